@@ -1,0 +1,88 @@
+"""What one evaluation of the objective returns, whatever ran it."""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+
+__all__ = ["EvalResult", "evaluate_safely", "as_objective_value"]
+
+logger = logging.getLogger("tao_opt.evaluation")
+
+
+@dataclass(frozen=True)
+class EvalResult:
+    """The outcome of one evaluation.
+
+    Attributes:
+        value: the objective value (finite float), or None when it failed.
+        failure: the reason it failed (exception text, timeout, exit code...),
+            or None when it succeeded.
+        wall_time: elapsed wall-clock time of the evaluation, seconds.
+    """
+
+    value: float | None
+    failure: str | None = None
+    wall_time: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        """True when the evaluation produced a finite value."""
+        return self.failure is None
+
+    @classmethod
+    def success(cls, value: float, wall_time: float = 0.0) -> "EvalResult":
+        """A successful result; a non-finite value becomes a failure."""
+        number = as_objective_value(value)
+        if number is None:
+            return cls(None, f"objective returned a non-finite value {value!r}", wall_time)
+        return cls(number, None, wall_time)
+
+    @classmethod
+    def failed(cls, reason: str, wall_time: float = 0.0) -> "EvalResult":
+        """A failed result with its reason."""
+        return cls(None, str(reason), wall_time)
+
+
+def as_objective_value(value: Any) -> float | None:
+    """Convert ``value`` to a float; None, NaN and infinities give None.
+
+    Raises:
+        TypeError: ``value`` is not a real number (a string, a list of several
+            values, a complex number...).
+    """
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"objective value must be a real number, got a boolean {value!r}")
+    if isinstance(value, np.ndarray) and value.size == 1:
+        value = value.reshape(()).item()
+    if isinstance(value, (str, bytes, complex)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"objective value must be a real number, got {type(value).__name__} {value!r}")
+    number = float(value)
+    return number if math.isfinite(number) else None
+
+
+def evaluate_safely(func: Callable[[np.ndarray], Any], x: np.ndarray) -> EvalResult:
+    """Call ``func(x)`` and wrap the outcome; an exception becomes a failure.
+
+    The failure reason is ``"<ExceptionType>: <message>"``. A returned value
+    that is not a real number is a failure too (its type is named).
+    """
+    start = time.perf_counter()
+    try:
+        raw = func(x)
+    except Exception as exc:  # the objective is user code: any error is this candidate's failure
+        elapsed = time.perf_counter() - start
+        logger.debug("evaluation raised %s: %s", type(exc).__name__, exc)
+        return EvalResult.failed(f"{type(exc).__name__}: {exc}", elapsed)
+    elapsed = time.perf_counter() - start
+    try:
+        return EvalResult.success(raw, elapsed)
+    except TypeError as exc:
+        return EvalResult.failed(str(exc), elapsed)

@@ -1,0 +1,184 @@
+"""The search space: a box with one interval per design parameter.
+
+All distances inside tao-opt are taken in *normalised* coordinates, where each
+parameter is scaled to [0, 1] by its bounds, so that the topological analysis
+does not depend on the units the user happens to work in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["SearchSpace", "as_space"]
+
+
+@dataclass(frozen=True)
+class SearchSpace:
+    """Box bounds ``lower[i] <= x[i] <= upper[i]`` with optional parameter names.
+
+    Build it with :meth:`from_bounds` (or :func:`as_space`), which validates the
+    input. Units are the user's; :meth:`normalize` maps them to the unit box.
+
+    Attributes:
+        lower: lower bounds, shape ``(N,)``, user units.
+        upper: upper bounds, shape ``(N,)``, user units.
+        names: one name per parameter (``"x0"``, ``"x1"``, ... when not given).
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    names: tuple[str, ...]
+
+    @classmethod
+    def from_bounds(
+        cls,
+        bounds: Sequence[Sequence[float]] | Mapping[str, Sequence[float]],
+        names: Sequence[str] | None = None,
+    ) -> "SearchSpace":
+        """Validate ``bounds`` and build the space.
+
+        Args:
+            bounds: a sequence of ``(lo, hi)`` pairs, one per parameter, or a
+                mapping ``name -> (lo, hi)`` (insertion order is kept).
+            names: parameter names, when ``bounds`` is a sequence.
+
+        Raises:
+            ValueError: no parameter, a pair that is not two numbers, a
+                non-finite bound, ``lo >= hi``, duplicated names or a number of
+                names that does not match. The message names the parameter.
+        """
+        if isinstance(bounds, Mapping):
+            if names is not None:
+                raise ValueError("give parameter names either as the keys of bounds or as names=, not both")
+            names = [str(k) for k in bounds.keys()]
+            pairs = list(bounds.values())
+        else:
+            pairs = list(bounds)
+        if len(pairs) == 0:
+            raise ValueError("bounds must hold at least one (lo, hi) pair, got none")
+        if names is None:
+            names = [f"x{i}" for i in range(len(pairs))]
+        names = [str(n) for n in names]
+        if len(names) != len(pairs):
+            raise ValueError(f"got {len(names)} parameter names for {len(pairs)} bounds")
+        if len(set(names)) != len(names):
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise ValueError(f"parameter names must be unique, repeated: {dup}")
+        lower, upper = [], []
+        for name, pair in zip(names, pairs):
+            lo, hi = _parse_pair(name, pair)
+            lower.append(lo)
+            upper.append(hi)
+        lo_arr = np.array(lower, dtype=float)
+        hi_arr = np.array(upper, dtype=float)
+        lo_arr.setflags(write=False)
+        hi_arr.setflags(write=False)
+        return cls(lo_arr, hi_arr, tuple(names))
+
+    @property
+    def dim(self) -> int:
+        """Number of parameters N."""
+        return int(self.lower.size)
+
+    @property
+    def width(self) -> np.ndarray:
+        """``upper - lower`` per parameter, user units."""
+        return self.upper - self.lower
+
+    def as_pairs(self) -> list[tuple[float, float]]:
+        """The bounds as a list of ``(lo, hi)`` floats."""
+        return [(float(a), float(b)) for a, b in zip(self.lower, self.upper)]
+
+    def check_points(self, x: Any, *, argument: str = "x", inside: bool = False) -> np.ndarray:
+        """Return ``x`` as a float array of shape ``(M, N)`` (a single point gives ``M = 1``).
+
+        Raises:
+            ValueError: wrong number of coordinates, non-finite coordinates, or
+                (with ``inside=True``) a coordinate outside its bounds; the
+                message names the parameter.
+        """
+        arr = np.asarray(x, dtype=float)
+        if arr.ndim == 1:
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != self.dim:
+            raise ValueError(
+                f"{argument} must have {self.dim} coordinates ({', '.join(self.names)}), got shape {np.shape(x)}"
+            )
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            row, col = np.argwhere(bad)[0]
+            raise ValueError(f"{argument}: parameter {self.names[col]!r} is {arr[row, col]} (row {row}); it must be finite")
+        if inside:
+            tol = 1e-12 * self.width
+            low = arr < self.lower - tol
+            high = arr > self.upper + tol
+            out = low | high
+            if out.any():
+                row, col = np.argwhere(out)[0]
+                raise ValueError(
+                    f"{argument}: parameter {self.names[col]!r} = {arr[row, col]!r} (row {row}) lies outside "
+                    f"its bounds [{self.lower[col]!r}, {self.upper[col]!r}]"
+                )
+        return arr
+
+    def normalize(self, x: np.ndarray) -> np.ndarray:
+        """Map user units to the unit box: ``(x - lower) / (upper - lower)``."""
+        return (np.asarray(x, dtype=float) - self.lower) / self.width
+
+    def denormalize(self, u: np.ndarray) -> np.ndarray:
+        """Map unit-box coordinates back to user units."""
+        return self.lower + np.asarray(u, dtype=float) * self.width
+
+    def clip(self, x: np.ndarray) -> np.ndarray:
+        """Clip ``x`` (user units) to the box."""
+        return np.clip(np.asarray(x, dtype=float), self.lower, self.upper)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form (used to store and compare run settings)."""
+        return {"names": list(self.names), "lower": self.lower.tolist(), "upper": self.upper.tolist()}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> "SearchSpace":
+        """Inverse of :meth:`to_dict`."""
+        return cls.from_bounds(list(zip(data["lower"], data["upper"])), names=data["names"])
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, SearchSpace):
+            return NotImplemented
+        return (
+            self.names == other.names
+            and np.array_equal(self.lower, other.lower)
+            and np.array_equal(self.upper, other.upper)
+        )
+
+    def __hash__(self) -> int:
+        return hash((self.names, tuple(self.lower.tolist()), tuple(self.upper.tolist())))
+
+
+def _parse_pair(name: str, pair: Any) -> tuple[float, float]:
+    try:
+        lo, hi = pair
+        lo, hi = float(lo), float(hi)
+    except (TypeError, ValueError):
+        raise ValueError(f"bounds of parameter {name!r} must be a pair of numbers (lo, hi), got {pair!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"bounds of parameter {name!r} must be finite, got ({lo!r}, {hi!r})")
+    if not lo < hi:
+        raise ValueError(f"bounds of parameter {name!r} need lo < hi, got ({lo!r}, {hi!r})")
+    return lo, hi
+
+
+def as_space(
+    bounds: "SearchSpace | Sequence[Sequence[float]] | Mapping[str, Sequence[float]]",
+    names: Iterable[str] | None = None,
+) -> SearchSpace:
+    """Return ``bounds`` as a :class:`SearchSpace` (a space is returned as it is)."""
+    if isinstance(bounds, SearchSpace):
+        if names is not None and tuple(names) != bounds.names:
+            raise ValueError("names= disagrees with the names of the given SearchSpace")
+        return bounds
+    return SearchSpace.from_bounds(bounds, names=None if names is None else list(names))

@@ -1,0 +1,109 @@
+"""Budget and progress stop rules."""
+
+from __future__ import annotations
+
+import math
+
+from tao_opt.stopping.base import RunView, StopReason, StopRule
+
+__all__ = ["MaxEvaluations", "MaxGenerations", "TargetValue", "Stagnation"]
+
+
+def _positive_int(name: str, value: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    return value
+
+
+class MaxEvaluations(StopRule):
+    """Stop once ``n`` evaluations have been told.
+
+    Counted are the results (successful or failed: a failed CFD run costs as
+    much as one that converged) of candidates this run asked; prior data told
+    without being asked does not count against the budget.
+    """
+
+    name = "max-evaluations"
+
+    def __init__(self, n: int) -> None:
+        self.n = _positive_int("n", n)
+
+    def check(self, run: RunView) -> StopReason | None:
+        if run.n_evaluations >= self.n:
+            return StopReason(
+                self.name,
+                f"{run.n_evaluations} evaluations reached the budget of {self.n}",
+                {"n_evaluations": run.n_evaluations, "max_evaluations": self.n},
+            )
+        return None
+
+
+class MaxGenerations(StopRule):
+    """Stop once ``n`` generations have been completed."""
+
+    name = "max-generations"
+
+    def __init__(self, n: int) -> None:
+        self.n = _positive_int("n", n)
+
+    def check(self, run: RunView) -> StopReason | None:
+        if run.generation >= self.n:
+            return StopReason(
+                self.name,
+                f"{run.generation} generations completed (limit {self.n})",
+                {"generations": run.generation, "max_generations": self.n},
+            )
+        return None
+
+
+class TargetValue(StopRule):
+    """Stop once the best value reaches ``target`` (>= when maximising, <= when minimising)."""
+
+    name = "target-value"
+
+    def __init__(self, target: float) -> None:
+        if not isinstance(target, (int, float)) or isinstance(target, bool) or not math.isfinite(target):
+            raise ValueError(f"target must be a finite number, got {target!r}")
+        self.target = float(target)
+
+    def check(self, run: RunView) -> StopReason | None:
+        if not run.best_values:
+            return None
+        best = run.best_values[-1]
+        reached = best >= self.target if run.maximize else best <= self.target
+        if reached:
+            return StopReason(
+                self.name, f"best value {best:.6g} reached the target {self.target:.6g}", {"best": best, "target": self.target}
+            )
+        return None
+
+
+class Stagnation(StopRule):
+    """Stop when the best value improved by less than ``tol`` over the last ``generations`` generations.
+
+    Args:
+        tol: smallest improvement that counts, in objective units (>= 0).
+        generations: the window k, in completed generations (default 10).
+    """
+
+    name = "stagnation"
+
+    def __init__(self, tol: float = 0.0, generations: int = 10) -> None:
+        if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol >= 0 or not math.isfinite(tol):
+            raise ValueError(f"tol must be a finite number >= 0, got {tol!r}")
+        self.tol = float(tol)
+        self.generations = _positive_int("generations", generations)
+
+    def check(self, run: RunView) -> StopReason | None:
+        values = run.best_values
+        if len(values) <= self.generations:
+            return None
+        then, now = values[-1 - self.generations], values[-1]
+        improvement = (now - then) if run.maximize else (then - now)
+        if improvement <= self.tol:
+            return StopReason(
+                self.name,
+                f"best value improved by {improvement:.3g} over the last {self.generations} generations (tolerance {self.tol:.3g})",
+                {"improvement": improvement, "tol": self.tol, "generations": self.generations},
+            )
+        return None

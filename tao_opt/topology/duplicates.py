@@ -1,0 +1,77 @@
+"""Merging repeated evaluations of one point (the paper's data cleaning)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+__all__ = ["MergedPoints", "merge_duplicates", "DEFAULT_DUPLICATE_TOL"]
+
+#: Two points closer than this (Euclidean, normalised coordinates) are one point.
+DEFAULT_DUPLICATE_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class MergedPoints:
+    """Result of :func:`merge_duplicates`.
+
+    Attributes:
+        X: one row per distinct point: the mean of the merged rows' coordinates.
+        y: mean value of each distinct point's evaluations.
+        counts: number of evaluations merged into each distinct point.
+        spread: sample standard deviation (ddof=1) of those evaluations; 0 for a
+            single evaluation.
+        groups: for each input row, the index of the distinct point it joined.
+    """
+
+    X: np.ndarray
+    y: np.ndarray
+    counts: np.ndarray
+    spread: np.ndarray
+    groups: np.ndarray
+
+    @property
+    def has_repeats(self) -> bool:
+        """True when at least one point was evaluated more than once."""
+        return bool((self.counts > 1).any())
+
+
+def merge_duplicates(X: np.ndarray, y: np.ndarray, tol: float = DEFAULT_DUPLICATE_TOL) -> MergedPoints:
+    """Merge rows of ``X`` closer than ``tol`` (chains of close rows merge too).
+
+    ``X`` must already be in the coordinates in which ``tol`` is meant
+    (tao-opt passes normalised coordinates). Distinct points keep the order of
+    their first occurrence. Inputs are assumed valid (finite, matching shapes).
+    """
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y, dtype=float)
+    m = X.shape[0]
+    if m == 0:
+        empty = np.zeros(0)
+        return MergedPoints(X.copy(), y.copy(), np.zeros(0, dtype=int), empty, np.zeros(0, dtype=int))
+    pairs = cKDTree(X).query_pairs(r=tol, output_type="ndarray") if tol > 0 else np.zeros((0, 2), dtype=int)
+    if len(pairs) == 0:
+        groups = np.arange(m)
+    else:
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
+        _, labels = connected_components(graph, directed=False)
+        # relabel by first occurrence so that the output keeps the input order
+        _, first = np.unique(labels, return_index=True)
+        order = np.argsort(first)
+        rank = np.empty_like(order)
+        rank[order] = np.arange(order.size)
+        groups = rank[labels]
+    n = int(groups.max()) + 1
+    counts = np.bincount(groups, minlength=n)
+    y_sum = np.bincount(groups, weights=y, minlength=n)
+    y_mean = y_sum / counts
+    sq = np.bincount(groups, weights=(y - y_mean[groups]) ** 2, minlength=n)
+    spread = np.where(counts > 1, np.sqrt(sq / np.maximum(counts - 1, 1)), 0.0)
+    Xm = np.zeros((n, X.shape[1]))
+    np.add.at(Xm, groups, X)
+    Xm /= counts[:, None]
+    return MergedPoints(Xm, y_mean, counts, spread, groups)
