@@ -1,0 +1,1 @@
+"""The genetic algorithm: DEAP operators and the ask/tell optimizer."""
