@@ -24,8 +24,8 @@ _LAZY = {
     "Archive": "tao_opt.archive",
     "Record": "tao_opt.archive",
     "TAOptimizer": "tao_opt.ga.optimizer",
-    "Candidate": "tao_opt.ga.optimizer",
-    "BestPoint": "tao_opt.ga.optimizer",
+    "Candidate": "tao_opt.candidate",
+    "BestPoint": "tao_opt.candidate",
     "maximize": "tao_opt.loop",
     "minimize": "tao_opt.loop",
     "OptimizeResult": "tao_opt.loop",
@@ -46,7 +46,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.archive import Archive, Record
     from tao_opt.decisions import Advice, Recommendation
     from tao_opt.evaluation import EvalResult
-    from tao_opt.ga.optimizer import BestPoint, Candidate, TAOptimizer
+    from tao_opt.candidate import BestPoint, Candidate
+    from tao_opt.ga.optimizer import TAOptimizer
     from tao_opt.loop import OptimizeResult, maximize, minimize
     from tao_opt.report import Maximum, TopologyReport
     from tao_opt.space import SearchSpace
