@@ -1,0 +1,612 @@
+"""The archive of every candidate asked and every result told."""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from collections import Counter
+from contextlib import contextmanager
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping, Sequence
+
+import numpy as np
+
+from tao_opt.archive.record import EVALUATED, FAILED, PENDING, STATUSES, Record
+from tao_opt.archive.storage import MemoryStorage, SQLiteStorage, Storage
+from tao_opt.space import SearchSpace
+from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, MergedPoints, merge_duplicates
+
+if TYPE_CHECKING:  # pragma: no cover
+    from tao_opt.report import TopologyReport
+
+__all__ = ["Archive"]
+
+logger = logging.getLogger("tao_opt.archive")
+
+
+class Archive:
+    """Every candidate ever asked and every result told, optionally in a SQLite file.
+
+    Args:
+        path: None (the default) keeps the archive in memory only; a file path
+            keeps it in a SQLite file (created when missing, resumed when it
+            exists: all its records, metadata, history and space are loaded).
+        space: the search space; bound with :meth:`bind_space` (stored in the file).
+        duplicate_tol: points closer than this (Euclidean distance in normalised
+            coordinates) are one point in :meth:`points` / :meth:`cleaned`.
+        durable: SQLite only. False (default): ``synchronous=NORMAL`` in WAL
+            mode; a crash or SIGKILL of the process loses nothing committed,
+            a power loss may lose the last transactions. True:
+            ``synchronous=FULL``, every commit survives power loss (slower).
+
+    Every write (``add_candidates``, ``set_value``...) is committed on its own,
+    unless inside :meth:`transaction`. All methods are thread-safe (one
+    re-entrant lock); a file should have one writing process at a time (a
+    second writer gets an error on the clashing ids, not silent corruption).
+
+    Raises:
+        ValueError: ``duplicate_tol`` negative or not finite; the file is not a
+            tao-opt archive or has an unknown schema version; ``space``
+            differs from the space stored in the file.
+        FileNotFoundError: the folder of ``path`` does not exist.
+    """
+
+    def __init__(
+        self,
+        path: str | Path | None = None,
+        *,
+        space: SearchSpace | None = None,
+        duplicate_tol: float = DEFAULT_DUPLICATE_TOL,
+        durable: bool = False,
+    ) -> None:
+        tol = float(duplicate_tol)
+        if not (math.isfinite(tol) and tol >= 0):
+            raise ValueError(f"duplicate_tol must be a finite number >= 0, got {duplicate_tol!r}")
+        if space is not None and not isinstance(space, SearchSpace):
+            raise TypeError(f"space must be a SearchSpace or None, got {type(space).__name__}")
+        self.duplicate_tol = tol
+        self.path = None if path is None else Path(path)
+        self._lock = threading.RLock()
+        self._storage: Storage = MemoryStorage() if path is None else SQLiteStorage(path, durable=durable)
+        self._depth = 0
+        self._undo: list[Callable[[], None]] = []
+        self._version = 0
+        self._cache: dict[str, tuple[int, Any]] = {}
+        try:
+            self._load()
+            if space is not None:
+                self.bind_space(space)
+        except Exception:
+            self._storage.close()
+            raise
+
+    def _load(self) -> None:
+        state = self._storage.load()
+        self._records: list[Record] = state.records
+        self._counts = Counter(r.status for r in self._records)
+        self._meta: dict[str, str] = state.meta
+        self._history: list[str] = state.history
+        self._space = None if state.space is None else SearchSpace.from_dict(json.loads(state.space))
+        self._dim = self._space.dim if self._space is not None else (self._records[0].x.size if self._records else None)
+        if self._records:
+            logger.info(
+                "resumed archive %s: %d records (%d evaluated, %d failed, %d pending)",
+                self.path, len(self._records), self.n_evaluated, self.n_failed, self.n_pending,
+            )  # fmt: skip
+
+    # ------------------------------------------------------------------ context, transactions
+
+    def __enter__(self) -> "Archive":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Close the file (nothing to do in memory). Committed data is on disk already."""
+        with self._lock:
+            self._storage.close()
+
+    @contextmanager
+    def transaction(self) -> Iterator["Archive"]:
+        """All writes inside are one commit; on an exception they are all undone.
+
+        Nestable: an inner transaction joins the outer one (a savepoint), so
+        nothing is committed before the outermost block ends. An exception
+        escaping a block undoes that block's writes, in the file and in memory,
+        and is re-raised; the enclosing block may catch it and go on.
+        The lock is held for the whole block: other threads wait.
+        """
+        with self._lock:
+            level = self._depth
+            mark = len(self._undo)
+            self._storage.begin(level)
+            self._depth += 1
+            try:
+                yield self
+                self._depth -= 1
+                self._storage.commit(level)
+            except BaseException:
+                self._depth = level
+                self._storage.rollback(level)
+                self._undo_to(mark)
+                raise
+            finally:
+                if level == 0:
+                    self._undo.clear()
+
+    def _undo_to(self, mark: int) -> None:
+        while len(self._undo) > mark:
+            self._undo.pop()()
+        self._version += 1
+
+    def _changed(self, undo: Callable[[], None]) -> None:
+        self._undo.append(undo)
+        self._version += 1
+
+    # ------------------------------------------------------------------ space
+
+    @property
+    def space(self) -> SearchSpace | None:
+        """The bound search space, or None."""
+        return self._space
+
+    def bind_space(self, space: SearchSpace) -> None:
+        """Bind ``space`` to the archive and store it in the file.
+
+        Binding the same space again does nothing.
+
+        Raises:
+            TypeError: ``space`` is not a SearchSpace.
+            ValueError: the archive has a different space (the message names
+                what differs), or holds points with another number of coordinates.
+        """
+        if not isinstance(space, SearchSpace):
+            raise TypeError(f"space must be a SearchSpace, got {type(space).__name__}")
+        with self._lock:
+            if self._space is not None:
+                if self._space != space:
+                    raise ValueError(f"cannot bind a different space to this archive: {_space_difference(self._space, space)}")
+                return
+            if self._dim is not None and self._dim != space.dim:
+                raise ValueError(f"space has {space.dim} parameters but the archive holds points with {self._dim} coordinates")
+            with self.transaction():
+                old_dim = self._dim
+                self._storage.put_space(json.dumps(space.to_dict()))
+                self._space, self._dim = space, space.dim
+                self._changed(lambda: self._restore_space(old_dim))
+
+    def _restore_space(self, dim: int | None) -> None:
+        self._space, self._dim = None, dim
+
+    # ------------------------------------------------------------------ writing records
+
+    def add_candidates(self, xs: Any, generation: int, source: str = "ga") -> list[int]:
+        """Add candidates (status pending) and return their ids.
+
+        Args:
+            xs: parameters, user units, shape ``(M, N)`` (or ``(N,)`` for one).
+                Points outside the bounds are accepted (the archive records
+                what was evaluated; keeping points in bounds is the optimizer's job).
+            generation: the generation that produced them.
+            source: who produced them.
+
+        Raises:
+            ValueError: wrong number of coordinates or non-finite coordinates.
+        """
+        X = self._check_xs(xs)
+        generation, source = _check_int(generation, "generation"), _check_source(source)
+        now = time.time()
+        return self._append([
+            dict(x=x, generation=generation, status=PENDING, source=source, created_time=now) for x in X
+        ])  # fmt: skip
+
+    def add_evaluated(self, xs: Any, values: Any, generation: int = -1, source: str = "prior") -> list[int]:
+        """Add already evaluated points (prior data, a DOE, another method's results).
+
+        Their ``ask_time`` is None (never asked); ``tell_time`` and
+        ``created_time`` are now.
+
+        Raises:
+            ValueError: bad ``xs`` (see :meth:`add_candidates`); ``values`` not one
+                finite number per point.
+        """
+        X = self._check_xs(xs)
+        y = np.asarray(values, dtype=float).reshape(-1)
+        if y.size != X.shape[0]:
+            raise ValueError(f"values must hold one number per point: got {y.size} values for {X.shape[0]} points")
+        bad = np.flatnonzero(~np.isfinite(y))
+        if bad.size:
+            raise ValueError(f"values must be finite, got {y[bad[0]]!r} at index {bad[0]}")
+        generation, source = _check_int(generation, "generation"), _check_source(source)
+        now = time.time()
+        return self._append([
+            dict(x=x, generation=generation, status=EVALUATED, value=float(v), source=source,
+                 tell_time=now, created_time=now)
+            for x, v in zip(X, y)
+        ])  # fmt: skip
+
+    def mark_asked(self, ids: int | Sequence[int], when: float | None = None) -> None:
+        """Record that pending candidates were handed out for evaluation, at ``when`` (default now).
+
+        Marking again (a re-ask after a lost worker) overwrites the ask time.
+
+        Raises:
+            KeyError: an unknown id.
+            ValueError: a candidate that is not pending (nothing is changed).
+        """
+        id_list = [ids] if isinstance(ids, (int, np.integer)) else list(ids)
+        when = _check_time(when)
+        with self.transaction():
+            for rid in id_list:
+                self._replace(self._pending(rid, "mark_asked"), ask_time=when)
+
+    def set_value(self, id: int, value: float, when: float | None = None) -> None:
+        """Record the value of pending candidate ``id``: pending -> evaluated.
+
+        Args:
+            id: the record id.
+            value: the objective value, a finite float.
+            when: tell time, seconds since the epoch (default now).
+
+        Raises:
+            KeyError: unknown id.
+            ValueError: ``value`` not a finite number, or the record is not
+                pending (the message names the id and its status); the archive
+                is unchanged.
+        """
+        number = _check_value(value)
+        when = _check_time(when)
+        with self.transaction():
+            self._replace(self._pending(id, "set_value"), status=EVALUATED, value=number, tell_time=when)
+
+    def set_failed(self, id: int, reason: str, when: float | None = None) -> None:
+        """Record that pending candidate ``id`` failed: pending -> failed.
+
+        Raises:
+            KeyError: unknown id.
+            ValueError: the record is not pending (the archive is unchanged).
+        """
+        when = _check_time(when)
+        with self.transaction():
+            self._replace(self._pending(id, "set_failed"), status=FAILED, reason=str(reason), tell_time=when)
+
+    def _insert_records(self, records: Sequence[Record]) -> None:
+        """Append complete records (ids must continue the sequence); used by CSV import."""
+        with self.transaction():
+            self._storage.insert(records)
+            for r in records:
+                self._push(r)
+
+    def _append(self, fields: list[dict[str, Any]]) -> list[int]:
+        with self.transaction():
+            start = len(self._records)
+            records = [Record(id=start + i, **f) for i, f in enumerate(fields)]
+            self._storage.insert(records)
+            for r in records:
+                self._push(r)
+            return [r.id for r in records]
+
+    def _push(self, record: Record) -> None:
+        old_dim = self._dim
+        self._records.append(record)
+        self._counts[record.status] += 1
+        self._dim = record.x.size
+        self._changed(lambda: self._pop(old_dim))
+
+    def _pop(self, dim: int | None) -> None:
+        self._counts[self._records.pop().status] -= 1
+        self._dim = dim
+
+    def _replace(self, old: Record, **changes: Any) -> None:
+        new = old.evolve(**changes)
+        self._storage.update(new)
+        self._put(new)
+        self._changed(lambda: self._put(old))
+
+    def _put(self, record: Record) -> None:
+        previous = self._records[record.id]
+        self._counts[previous.status] -= 1
+        self._counts[record.status] += 1
+        self._records[record.id] = record
+
+    def _pending(self, id: Any, action: str) -> Record:
+        record = self.record(id)
+        if record.status != PENDING:
+            raise ValueError(f"{action}: record {record.id} is {record.status}, only a pending record can change")
+        return record
+
+    def _check_xs(self, xs: Any) -> np.ndarray:
+        if self._space is not None:
+            return self._space.check_points(xs, argument="xs")
+        X = np.asarray(xs, dtype=float)
+        if X.ndim == 1:
+            X = X[None, :]
+        if X.ndim != 2 or X.shape[1] == 0 or (self._dim is not None and X.shape[1] != self._dim):
+            expected = "N >= 1" if self._dim is None else self._dim
+            raise ValueError(f"xs must have shape (M, {expected}), got {np.shape(xs)}")
+        if not np.isfinite(X).all():
+            row, col = np.argwhere(~np.isfinite(X))[0]
+            raise ValueError(f"xs: coordinate {col} of row {row} is {X[row, col]}; it must be finite")
+        return X
+
+    # ------------------------------------------------------------------ meta and history
+
+    def set_meta(self, key: str, value: Any) -> None:
+        """Store a JSON-serialisable ``value`` under ``key`` (replacing an older one).
+
+        numpy scalars and arrays are converted (``.item()``, ``.tolist()``).
+
+        Raises:
+            ValueError: ``key`` is not a non-empty string.
+            TypeError: ``value`` is not JSON-serialisable (the key is named).
+        """
+        if not isinstance(key, str) or not key:
+            raise ValueError(f"key must be a non-empty string, got {key!r}")
+        text = _to_json(value, f"set_meta({key!r})")
+        with self.transaction():
+            self._storage.put_meta(key, text)
+            old = self._meta.get(key)
+            self._meta[key] = text
+            self._changed(lambda: self._restore_meta(key, old))
+
+    def _restore_meta(self, key: str, old: str | None) -> None:
+        if old is None:
+            del self._meta[key]
+        else:
+            self._meta[key] = old
+
+    def get_meta(self, key: str, default: Any = None) -> Any:
+        """The value stored under ``key`` (a fresh copy), or ``default``."""
+        text = self._meta.get(key)
+        return default if text is None else json.loads(text)
+
+    def meta_keys(self) -> list[str]:
+        """The keys set with :meth:`set_meta`."""
+        return list(self._meta)
+
+    def append_history(self, row: Mapping[str, Any]) -> None:
+        """Append a per-generation diagnostic row (a JSON-serialisable mapping).
+
+        Raises:
+            TypeError: ``row`` is not a mapping or not JSON-serialisable.
+        """
+        if not isinstance(row, Mapping):
+            raise TypeError(f"row must be a mapping (dict), got {type(row).__name__}")
+        text = _to_json(dict(row), "append_history")
+        with self.transaction():
+            self._storage.append_history(len(self._history), text)
+            self._history.append(text)
+            self._changed(self._history.pop)
+
+    def history(self) -> list[dict[str, Any]]:
+        """The rows appended with :meth:`append_history`, oldest first (fresh copies)."""
+        return [json.loads(text) for text in self._history]
+
+    # ------------------------------------------------------------------ reading
+
+    def __len__(self) -> int:
+        return len(self._records)
+
+    def __repr__(self) -> str:
+        where = "memory" if self.path is None else str(self.path)
+        return (
+            f"Archive({where}: {len(self)} records, {self.n_evaluated} evaluated, "
+            f"{self.n_failed} failed, {self.n_pending} pending)"
+        )
+
+    @property
+    def n_evaluated(self) -> int:
+        """Number of evaluated records."""
+        return self._counts[EVALUATED]
+
+    @property
+    def n_failed(self) -> int:
+        """Number of failed records."""
+        return self._counts[FAILED]
+
+    @property
+    def n_pending(self) -> int:
+        """Number of pending records (created or asked, not told)."""
+        return self._counts[PENDING]
+
+    @property
+    def dim(self) -> int | None:
+        """Number of parameters, None while unknown (no space, no record)."""
+        return self._dim
+
+    def record(self, id: int) -> Record:
+        """The record with this id.
+
+        Raises:
+            KeyError: no record has this id.
+        """
+        if isinstance(id, (bool, np.bool_)) or not isinstance(id, (int, np.integer)) or not 0 <= id < len(self._records):
+            raise KeyError(f"no record with id {id!r} (the archive holds ids 0..{len(self._records) - 1})")
+        return self._records[int(id)]
+
+    def records(self, status: str | None = None, source: str | None = None) -> list[Record]:
+        """Records in id order, optionally only those with this status and/or source.
+
+        Raises:
+            ValueError: unknown ``status``.
+        """
+        if status is not None and status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES} or None, got {status!r}")
+        with self._lock:
+            return [
+                r for r in self._records
+                if (status is None or r.status == status) and (source is None or r.source == source)
+            ]  # fmt: skip
+
+    def evaluated_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(X, y)`` of all evaluated records in id order, raw (no merging), user units.
+
+        Cached until the next write; the arrays are read-only. ``X`` has shape
+        ``(M, N)`` (``(0, N)``, or ``(0, 0)`` while the dimension is unknown).
+        """
+        return self._cached("evaluated", self._build_evaluated)
+
+    def cleaned(self) -> MergedPoints:
+        """Evaluated records with duplicates merged, as in the paper's data cleaning.
+
+        Points within ``duplicate_tol`` of each other in normalised coordinates
+        are one point whose value is the mean of its evaluations; ``counts`` and
+        ``spread`` (sample std, ddof=1) of the repeats are kept. Normalisation
+        uses the bound space, else each coordinate's data range over the
+        evaluated points (a zero range counts as 1). ``X`` is in user units (the
+        mean of the merged rows). ``groups`` maps each row of
+        :meth:`evaluated_arrays` to its merged point. Failed and pending
+        records never enter. Cached until the next write.
+        """
+        return self._cached("cleaned", self._build_cleaned)
+
+    def points(self) -> tuple[np.ndarray, np.ndarray]:
+        """The cleaned ``(X, y)`` of :meth:`cleaned`, user units."""
+        merged = self.cleaned()
+        return merged.X, merged.y
+
+    def _cached(self, name: str, build: Callable[[], Any]) -> Any:
+        with self._lock:
+            hit = self._cache.get(name)
+            if hit is not None and hit[0] == self._version:
+                return hit[1]
+            value = build()
+            self._cache[name] = (self._version, value)
+            return value
+
+    def _build_evaluated(self) -> tuple[np.ndarray, np.ndarray]:
+        rows = [r for r in self._records if r.status == EVALUATED]
+        X = np.array([r.x for r in rows], dtype=float).reshape(len(rows), self._dim or 0)
+        y = np.array([r.value for r in rows], dtype=float)
+        X.setflags(write=False)
+        y.setflags(write=False)
+        return X, y
+
+    def _build_cleaned(self) -> MergedPoints:
+        X, y = self.evaluated_arrays()
+        merged = merge_duplicates(self._normalize(X), y, self.duplicate_tol)
+        # mean of the user-unit rows of each group (normalisation is affine, so this equals
+        # denormalising the merged mean, without the rounding of a round trip)
+        Xm = np.zeros((merged.counts.size, X.shape[1]))
+        np.add.at(Xm, merged.groups, X)
+        Xm /= np.maximum(merged.counts, 1)[:, None]
+        result = MergedPoints(Xm, merged.y, merged.counts, merged.spread, merged.groups)
+        for array in (result.X, result.y, result.counts, result.spread, result.groups):
+            array.setflags(write=False)
+        return result
+
+    def _normalize(self, X: np.ndarray) -> np.ndarray:
+        if self._space is not None:
+            return self._space.normalize(X)
+        if X.shape[0] == 0:
+            return X.copy()
+        low = X.min(axis=0)
+        span = X.max(axis=0) - low
+        return (X - low) / np.where(span > 0, span, 1.0)
+
+    # ------------------------------------------------------------------ analysis and CSV
+
+    def analyze(self, **kw: Any) -> "TopologyReport":
+        """Run :func:`tao_opt.analysis.analyze` on :meth:`evaluated_arrays`.
+
+        The raw rows are passed (the analysis merges duplicates itself and so
+        sees the repeat spread), with ``bounds=archive.space`` unless ``bounds``
+        is given in ``kw``. Pass ``maximize=`` yourself: the archive does not know it.
+
+        Raises:
+            whatever ``analyze`` raises (e.g. too few points).
+        """
+        from tao_opt.analysis import analyze
+
+        X, y = self.evaluated_arrays()
+        kw.setdefault("bounds", self._space)
+        return analyze(X, y, **kw)
+
+    def to_csv(self, path: str | Path) -> None:
+        """Write one row per record; see :func:`tao_opt.archive.csvio.write_csv`."""
+        from tao_opt.archive.csvio import write_csv
+
+        with self._lock:
+            write_csv(self, path)
+
+    @classmethod
+    def from_csv(
+        cls,
+        path: str | Path,
+        *,
+        objective: str = "value",
+        params: Sequence[str] | None = None,
+        space: SearchSpace | None = None,
+        path_out: str | Path | None = None,
+        status_column: str = "status",
+        duplicate_tol: float = DEFAULT_DUPLICATE_TOL,
+    ) -> "Archive":
+        """Load a table of evaluations; see :func:`tao_opt.archive.csvio.read_csv`."""
+        from tao_opt.archive.csvio import read_csv
+
+        return read_csv(
+            cls, path, objective=objective, params=params, space=space, path_out=path_out,
+            status_column=status_column, duplicate_tol=duplicate_tol,
+        )  # fmt: skip
+
+
+def _space_difference(old: SearchSpace, new: SearchSpace) -> str:
+    if old.names != new.names:
+        return f"parameter names differ: archive has {list(old.names)}, given {list(new.names)}"
+    for i, name in enumerate(old.names):
+        for label, a, b in (("lower", old.lower[i], new.lower[i]), ("upper", old.upper[i], new.upper[i])):
+            if a != b:
+                return f"{label} bound of {name!r} differs: archive has {a!r}, given {b!r}"
+    return "the spaces differ"  # pragma: no cover  (equality is names + bounds)
+
+
+def _check_int(value: Any, argument: str) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{argument} must be an integer, got {value!r}")
+    return int(value)
+
+
+def _check_source(source: Any) -> str:
+    if not isinstance(source, str) or not source:
+        raise ValueError(f"source must be a non-empty string, got {source!r}")
+    return source
+
+
+def _check_value(value: Any) -> float:
+    if isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"value must be a finite number, got {value!r}")
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"value must be a finite number, got {value!r}") from None
+    if not math.isfinite(number):
+        raise ValueError(f"value must be a finite number, got {number!r} (tell non-finite results as failures)")
+    return number
+
+
+def _check_time(when: Any) -> float:
+    if when is None:
+        return time.time()
+    number = float(when)
+    if not math.isfinite(number):
+        raise ValueError(f"when must be a finite time in seconds since the epoch, got {when!r}")
+    return number
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def _to_json(value: Any, where: str) -> str:
+    try:
+        return json.dumps(value, default=_json_default)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{where}: value is not JSON-serialisable ({exc})") from None

@@ -1,0 +1,72 @@
+"""One row of the archive: a candidate and what became of it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Literal
+
+import numpy as np
+
+__all__ = ["Record", "Status", "STATUSES", "PENDING", "EVALUATED", "FAILED"]
+
+Status = Literal["pending", "evaluated", "failed"]
+PENDING: Status = "pending"
+EVALUATED: Status = "evaluated"
+FAILED: Status = "failed"
+STATUSES: tuple[Status, ...] = (PENDING, EVALUATED, FAILED)
+
+
+@dataclass(frozen=True, eq=False)
+class Record:
+    """An archived candidate. Immutable: the archive replaces a record when it changes.
+
+    Attributes:
+        id: sequential integer from 0, in order of creation.
+        x: parameters, user units, shape ``(N,)``, read-only.
+        generation: GA generation that produced it (``-1`` for prior data).
+        status: ``"pending"`` (created, not told yet), ``"evaluated"`` or ``"failed"``.
+        value: the objective value (finite float) when evaluated, else None.
+        reason: why it failed (text) when failed, else None.
+        ask_time: when it was handed out for evaluation, seconds since the epoch
+            (``time.time()``), or None when it never was (prior data).
+        tell_time: when its value or failure was recorded, seconds since the epoch, or None.
+        source: who produced it (``"ga"``, ``"prior"``, ``"gradient-ascent"``, ``"csv"``...).
+        created_time: when the record was created, seconds since the epoch, or None
+            (unknown, e.g. imported from a foreign table).
+
+    Two records are equal when all fields are equal (``x`` exactly, element by element).
+    """
+
+    id: int
+    x: np.ndarray
+    generation: int
+    status: Status
+    value: float | None = None
+    reason: str | None = None
+    ask_time: float | None = None
+    tell_time: float | None = None
+    source: str = "ga"
+    created_time: float | None = field(default=None)
+
+    def __post_init__(self) -> None:
+        x = np.array(self.x, dtype=float)
+        x.setflags(write=False)
+        object.__setattr__(self, "x", x)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Record):
+            return NotImplemented
+        return (
+            self.id == other.id
+            and np.array_equal(self.x, other.x)
+            and (self.generation, self.status, self.value, self.reason)
+            == (other.generation, other.status, other.value, other.reason)
+            and (self.ask_time, self.tell_time, self.source, self.created_time)
+            == (other.ask_time, other.tell_time, other.source, other.created_time)
+        )
+
+    __hash__ = None  # type: ignore[assignment]  # mutable-looking array field: not hashable
+
+    def evolve(self, **changes: object) -> "Record":
+        """A copy with ``changes`` applied (dataclasses.replace)."""
+        return replace(self, **changes)
