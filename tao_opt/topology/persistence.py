@@ -1,0 +1,321 @@
+"""Exact 0-dimensional persistence of the objective on a k-nearest-neighbour graph.
+
+Why this is a bound for the paper's maxima
+------------------------------------------
+Let every vertex of a graph be joined to (at least) its N + 1 nearest
+neighbours (``k >= N + 1``, the graph symmetrised and, if needed, joined into
+one component). A *graph maximum* (a vertex with no higher neighbour) is then
+higher than its N + 1 nearest neighbours, so it satisfies the paper's
+maximality condition with L >= N + 1: it is a paper maximum, interior or
+one-sided. Any data has at least as many paper maxima as graph maxima.
+
+The superlevel-set filtration of the values on the graph has 0-dimensional
+persistence pairs (birth = a peak's value, death = the value at which its
+component merges into one with a higher peak, elder rule); the prominence of
+a peak is birth - death. By the stability theorem of persistence diagrams
+(Cohen-Steiner, Edelsbrunner & Harer, "Stability of persistence diagrams",
+2007: the bottleneck distance between the diagrams of f and g is at most
+||f - g||_inf), an eps-bounded perturbation g of the values moves every
+diagram point by at most eps in each coordinate, so each pair with
+prominence p > 2 eps survives as a pair of g; every pair of g has its own
+graph maximum, hence g has at least #{p > 2 eps} graph maxima. The bound is
+attained: cancelling every pair with p <= 2 eps costs an eps-perturbation
+(cut each such peak's component down to the midpoint (birth + death) / 2 of
+its pair and lift its merge vertex to that level; persistence-sensitive
+simplification, Edelsbrunner, Morozov & Pascucci 2006; Attali et al. 2009).
+So ``exact_count(prominence, eps)`` is the least number of graph maxima, and
+a lower bound for the number of paper maxima, of any eps-perturbed data.
+
+Ties
+----
+Equal values are ordered by index: of two vertices with equal values the one
+with the smaller index counts as higher. This is a strict total order, so a
+flat plateau of equal values has exactly one graph maximum (its smallest
+index) and every other plateau vertex has a "higher" neighbour.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components, minimum_spanning_tree
+from scipy.spatial import cKDTree
+
+__all__ = [
+    "PersistenceDiagram",
+    "default_graph_k",
+    "knn_graph_edges",
+    "superlevel_persistence",
+    "exact_count",
+]
+
+logger = logging.getLogger("tao_opt.topology")
+
+# Components up to this many points find their nearest outside point by one
+# query of the global tree (the (s+1)-th nearest neighbour of a point of an
+# s-point component is outside it); bigger ones build a tree of the rest.
+_SMALL_COMPONENT = 64
+
+
+@dataclass(frozen=True)
+class PersistenceDiagram:
+    """0-dimensional superlevel-set persistence of values on a graph.
+
+    Attributes:
+        peaks: indices (into the values) of the graph maxima, by decreasing
+            prominence (ties: the higher peak first, in the index order of ties).
+        prominence: peak value - death value, same units as the values; the
+            global peak (and the top of any other component that never merges)
+            gets ``max(values) - min(values)``.
+        death_value: value at which each peak's component merges into one with
+            a higher peak; ``min(values)`` for peaks that never die.
+        merged_into: the peak each one merges into (the highest peak of the
+            components meeting at its death vertex); -1 for peaks that never die.
+    """
+
+    peaks: np.ndarray
+    prominence: np.ndarray
+    death_value: np.ndarray
+    merged_into: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.peaks.size)
+
+
+def default_graph_k(n_dims: int) -> int:
+    """Default number of nearest neighbours of the persistence graph in ``n_dims`` dimensions.
+
+    Rule: ``k = 2 * n_dims + 2`` (always >= N + 1, as the bound requires).
+    Chosen by ``benchmarks/choose_graph_k.py`` (see docs/readme/persistence.md
+    for the table): on sums of 1, 3 and 5 separated Gaussian bumps in N = 2, 4,
+    8 with noise, k = N + 1 leaves spurious components and splits peaks through
+    false valleys; 2N + 2 recovers the true count about as well as the denser
+    graphs at a fraction of their cost.
+
+    Raises:
+        ValueError: if ``n_dims < 1``.
+    """
+    if n_dims < 1:
+        raise ValueError(f"n_dims must be >= 1, got {n_dims!r}")
+    return 2 * n_dims + 2
+
+
+def _unique_pairs(pairs: np.ndarray, m: int) -> np.ndarray:
+    """Sorted unique rows of an (E, 2) array of vertex indices below ``m``."""
+    code = np.unique(pairs[:, 0].astype(np.int64) * m + pairs[:, 1])
+    return np.stack([code // m, code % m], axis=1).astype(np.intp)
+
+
+def _knn_edges(Xn: np.ndarray, tree: cKDTree, k: int) -> np.ndarray:
+    """Unique (i < j) edges of the symmetrised k-nearest-neighbour graph."""
+    m = Xn.shape[0]
+    k = min(k, m - 1)
+    if k < 1:
+        return np.zeros((0, 2), dtype=np.intp)
+    _, nbr = tree.query(Xn, k=k + 1, workers=-1)
+    rows = np.repeat(np.arange(m), k + 1)
+    cols = nbr.reshape(-1)
+    # the point itself is normally in column 0; dropping self-pairs by value
+    # copes with distance ties (a point then keeps k + 1 neighbours)
+    pairs = np.stack([np.minimum(rows, cols), np.maximum(rows, cols)], axis=1)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    return _unique_pairs(pairs, m)
+
+
+def _nearest_outside(Xn: np.ndarray, tree: cKDTree, members: np.ndarray, inside: np.ndarray) -> tuple[float, int, int]:
+    """Shortest edge (distance, a, b) from a point a of ``members`` to a point b outside."""
+    s = members.size
+    if s <= _SMALL_COMPONENT:
+        dist, idx = tree.query(Xn[members], k=min(s + 1, Xn.shape[0]))
+        dist, idx = dist.reshape(s, -1), idx.reshape(s, -1)
+        dist = np.where(inside[idx], np.inf, dist)
+        flat = int(np.argmin(dist))
+        r, c = divmod(flat, dist.shape[1])
+        return float(dist[r, c]), int(members[r]), int(idx[r, c])
+    others = np.flatnonzero(~inside)
+    dist, idx = cKDTree(Xn[others]).query(Xn[members], k=1)
+    r = int(np.argmin(dist))
+    return float(dist[r]), int(members[r]), int(others[idx[r]])
+
+
+def _join_components(Xn: np.ndarray, tree: cKDTree, edges: np.ndarray) -> np.ndarray:
+    """Add the shortest edges between components until the graph is connected (Boruvka)."""
+    m = Xn.shape[0]
+    extra: list[tuple[int, int]] = []
+    while True:
+        graph = coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(m, m))
+        n_comp, labels = connected_components(graph, directed=False)
+        if n_comp == 1:
+            break
+        logger.debug("kNN graph has %d components; joining by shortest edges", n_comp)
+        # Boruvka round: each component's shortest outgoing edge belongs to a
+        # minimum spanning forest of the component graph; Kruskal on these
+        # candidates (sorted, ties by endpoints) avoids cycles.
+        candidates = []
+        for c in range(n_comp):
+            inside = labels == c
+            candidates.append(_nearest_outside(Xn, tree, np.flatnonzero(inside), inside))
+        parent = list(range(n_comp))
+
+        def find(a: int) -> int:
+            while parent[a] != a:
+                parent[a] = parent[parent[a]]
+                a = parent[a]
+            return a
+
+        new = []
+        for _, a, b in sorted(set((d, min(a, b), max(a, b)) for d, a, b in candidates)):
+            ra, rb = find(labels[a]), find(labels[b])
+            if ra != rb:
+                parent[ra] = rb
+                new.append((a, b))
+        extra.extend(new)
+        edges = np.concatenate([edges, np.asarray(new, dtype=edges.dtype).reshape(-1, 2)])
+    if extra:
+        edges = _unique_pairs(edges, m)
+    return edges
+
+
+def knn_graph_edges(Xn: np.ndarray, k: int) -> np.ndarray:
+    """Edges of the connected, symmetrised k-nearest-neighbour graph of the points.
+
+    Args:
+        Xn: (M, N) points, normalised coordinates (Euclidean distances).
+        k: neighbours per point (capped at M - 1). For the maxima bound of this
+            module use ``k >= N + 1`` (see :func:`default_graph_k`).
+
+    Returns:
+        (E, 2) integer array of unique edges ``i < j``, sorted; ``i -- j`` is an
+        edge when either point is among the other's k nearest, plus, when that
+        graph has several components, the shortest edges joining them (a
+        minimum spanning forest of the components, built by Boruvka rounds of
+        nearest-outside-point queries on k-d trees), so that the graph is
+        connected.
+
+    Raises:
+        ValueError: if ``k < 1``.
+    """
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k!r}")
+    Xn = np.asarray(Xn, dtype=float)
+    if Xn.shape[0] < 2:
+        return np.zeros((0, 2), dtype=np.intp)
+    tree = cKDTree(Xn)
+    return _join_components(Xn, tree, _knn_edges(Xn, tree, k))
+
+
+def _descending_rank(values: np.ndarray) -> np.ndarray:
+    """Rank 0 = highest; equal values ordered by index (smaller index higher)."""
+    order = np.lexsort((np.arange(values.size), -values))
+    rank = np.empty(values.size, dtype=np.intp)
+    rank[order] = np.arange(values.size)
+    return rank
+
+
+def _spanning_tree_edges(rank: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Edges of a minimum spanning forest for the weight max(rank[i], rank[j]).
+
+    A vertex enters the filtration at its rank and an edge with its later
+    endpoint, so the components of every superlevel set, and hence the
+    persistence pairs, are those of this forest (Kruskal's invariant).
+    """
+    m = rank.size
+    w = np.maximum(rank[edges[:, 0]], rank[edges[:, 1]]) + 1.0  # csgraph drops zero weights
+    mst = minimum_spanning_tree(coo_matrix((w, (edges[:, 0], edges[:, 1])), shape=(m, m)).tocsr()).tocoo()
+    return np.stack([mst.row, mst.col], axis=1)
+
+
+def superlevel_persistence(values: np.ndarray, edges: np.ndarray) -> PersistenceDiagram:
+    """0-dimensional persistence of the superlevel-set filtration of ``values`` on a graph.
+
+    Union-find over the vertices in decreasing value (GUDHI's ToMATo with no
+    merging threshold): a vertex with no higher neighbour is a graph maximum,
+    born at its value; when components meet at vertex v, all but the one with
+    the highest peak die at ``values[v]`` (elder rule) and are merged into it.
+    Ties are ordered by index (see the module docstring). The work is done on a
+    minimum spanning forest of the graph (same pairs, M - 1 edges).
+
+    Args:
+        values: (M,) objective values (maximisation sense).
+        edges: (E, 2) integer vertex pairs (any order, duplicates allowed), for
+            example from :func:`knn_graph_edges`.
+
+    Returns:
+        PersistenceDiagram; its prominences are in the units of ``values``.
+        The global peak never dies and gets prominence ``max - min``; so does
+        the top of every other connected component (pass a connected graph).
+    """
+    values = np.asarray(values, dtype=float)
+    m = values.size
+    rank = _descending_rank(values)
+    order = np.argsort(rank)
+    edges = np.asarray(edges, dtype=np.intp).reshape(-1, 2)
+    tree_edges = _spanning_tree_edges(rank, edges) if len(edges) else edges
+    # each forest edge is processed at its later (lower) endpoint
+    lo = np.where(rank[tree_edges[:, 0]] > rank[tree_edges[:, 1]], tree_edges[:, 0], tree_edges[:, 1])
+    hi = np.where(lo == tree_edges[:, 0], tree_edges[:, 1], tree_edges[:, 0])
+    by_lo = np.argsort(rank[lo], kind="stable")
+    lo, hi = lo[by_lo], hi[by_lo]
+    starts = np.searchsorted(rank[lo], np.arange(m + 1))
+
+    parent = np.arange(m)  # union-find; a root is its component's peak
+    death = np.full(m, np.nan)
+    into = np.full(m, -1)
+    is_peak = np.zeros(m, dtype=bool)
+
+    def find(a: int) -> int:
+        root = a
+        while parent[root] != root:
+            root = parent[root]
+        while parent[a] != root:
+            parent[a], a = root, parent[a]
+        return root
+
+    for r, v in enumerate(order):
+        s, e = starts[r], starts[r + 1]
+        if s == e:
+            is_peak[v] = True
+            continue
+        roots = {find(int(u)) for u in hi[s:e]}
+        elder = min(roots, key=lambda p: rank[p])
+        for p in roots:
+            if p != elder:
+                death[p] = values[v]
+                into[p] = elder
+                parent[p] = elder
+        parent[v] = elder
+
+    peaks = np.flatnonzero(is_peak)
+    vmin = float(values.min()) if m else 0.0
+    immortal = np.isnan(death[peaks])
+    death_value = np.where(immortal, vmin, death[peaks])
+    prominence = np.where(immortal, (float(values.max()) - vmin) if m else 0.0, values[peaks] - death_value)
+    sort = np.lexsort((rank[peaks], -prominence))
+    return PersistenceDiagram(
+        peaks=peaks[sort],
+        prominence=prominence[sort],
+        death_value=death_value[sort],
+        merged_into=into[peaks][sort],
+    )
+
+
+def exact_count(prominence: np.ndarray, eps: float | np.ndarray) -> int | np.ndarray:
+    """Least number of graph maxima left by any perturbation of size ``eps``: #{p > 2 eps}.
+
+    Args:
+        prominence: prominences from :func:`superlevel_persistence`.
+        eps: perturbation amplitude (units of the values), scalar or array.
+
+    Returns:
+        An int for scalar ``eps``, else an int array of the shape of ``eps``.
+        Non-increasing in eps; 0 from eps = (max - min) / 2 on.
+    """
+    p = np.sort(np.asarray(prominence, dtype=float))
+    e = np.asarray(eps, dtype=float)
+    counts = p.size - np.searchsorted(p, 2.0 * e, side="right")
+    if e.ndim == 0:
+        return int(counts)
+    return counts.astype(int)
