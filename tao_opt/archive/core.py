@@ -169,7 +169,8 @@ class Archive:
         with self._lock:
             if self._space is not None:
                 if self._space != space:
-                    raise ValueError(f"cannot bind a different space to this archive: {_space_difference(self._space, space)}")
+                    difference = _space_difference(self._space, space)
+                    raise ValueError(f"cannot bind a different space to this archive: {difference}")
                 return
             if self._dim is not None and self._dim != space.dim:
                 raise ValueError(f"space has {space.dim} parameters but the archive holds points with {self._dim} coordinates")
@@ -559,6 +560,7 @@ def _space_difference(old: SearchSpace, new: SearchSpace) -> str:
         return f"parameter names differ: archive has {list(old.names)}, given {list(new.names)}"
     for i, name in enumerate(old.names):
         for label, a, b in (("lower", old.lower[i], new.lower[i]), ("upper", old.upper[i], new.upper[i])):
+            a, b = float(a), float(b)
             if a != b:
                 return f"{label} bound of {name!r} differs: archive has {a!r}, given {b!r}"
     return "the spaces differ"  # pragma: no cover  (equality is names + bounds)

@@ -1,0 +1,250 @@
+"""Archive behaviour common to all backends (run here in memory)."""
+
+import threading
+
+import numpy as np
+import pytest
+
+from tao_opt.archive import Archive, Record
+from tao_opt.space import SearchSpace
+
+
+@pytest.fixture
+def space():
+    return SearchSpace.from_bounds([(0.0, 10.0), (-1.0, 1.0)], names=["chord", "twist"])
+
+
+@pytest.fixture
+def archive(space):
+    a = Archive(space=space)
+    a.add_candidates([[1.0, 0.0], [2.0, 0.5], [3.0, -0.5]], generation=0)
+    return a
+
+
+def snapshot(a):
+    return (a.records(), len(a), a.n_evaluated, a.n_failed, a.n_pending, a.history(), a.space)
+
+
+def test_ids_statuses_and_counts(archive):
+    assert [r.id for r in archive.records()] == [0, 1, 2]
+    assert archive.n_pending == 3 and len(archive) == 3
+    archive.mark_asked([0, 1], when=100.0)
+    archive.set_value(0, 2.5, when=101.0)
+    archive.set_failed(1, "solver diverged", when=102.0)
+    ids = archive.add_evaluated([[5.0, 0.0]], [7.0])
+    assert ids == [3]
+    r0, r1 = archive.record(0), archive.record(1)
+    assert (r0.status, r0.value, r0.ask_time, r0.tell_time) == ("evaluated", 2.5, 100.0, 101.0)
+    assert (r1.status, r1.value, r1.reason, r1.tell_time) == ("failed", None, "solver diverged", 102.0)
+    prior = archive.record(3)
+    assert (prior.source, prior.generation, prior.ask_time) == ("prior", -1, None)
+    assert (archive.n_evaluated, archive.n_failed, archive.n_pending) == (2, 1, 1)
+    assert [r.id for r in archive.records(status="evaluated")] == [0, 3]
+    assert [r.id for r in archive.records(source="prior")] == [3]
+    assert [r.id for r in archive.records(status="pending", source="ga")] == [2]
+
+
+def test_record_is_immutable(archive):
+    with pytest.raises(ValueError):
+        archive.record(0).x[0] = 99.0
+    assert archive.record(0).x[0] == 1.0
+
+
+@pytest.mark.parametrize(
+    "call, error, words",
+    [
+        (lambda a: a.set_value(0, 1.0), ValueError, ["record 0", "evaluated"]),
+        (lambda a: a.set_failed(0, "x"), ValueError, ["record 0", "evaluated"]),
+        (lambda a: a.set_value(1, 1.0), ValueError, ["record 1", "failed"]),
+        (lambda a: a.mark_asked([2, 0]), ValueError, ["record 0", "evaluated"]),
+        (lambda a: a.set_value(17, 1.0), KeyError, ["17"]),
+        (lambda a: a.set_failed(-1, "x"), KeyError, ["-1"]),
+        (lambda a: a.set_value(2, float("nan")), ValueError, ["nan"]),
+        (lambda a: a.set_value(2, float("inf")), ValueError, ["inf"]),
+        (lambda a: a.set_value(2, "abc"), ValueError, ["abc"]),
+        (lambda a: a.add_candidates([[1.0, 2.0, 3.0]], 1), ValueError, ["2 coordinates", "(1, 3)"]),
+        (lambda a: a.add_candidates([[np.nan, 0.0]], 1), ValueError, ["chord", "finite"]),
+        (lambda a: a.add_evaluated([[1.0, 0.0]], [np.inf]), ValueError, ["finite"]),
+        (lambda a: a.add_evaluated([[1.0, 0.0]], [1.0, 2.0]), ValueError, ["2 values for 1 points"]),
+        (lambda a: a.add_candidates([[1.0, 0.0]], 1.5), ValueError, ["generation", "1.5"]),
+        (lambda a: a.set_meta("k", object()), TypeError, ["'k'", "JSON"]),
+        (lambda a: a.append_history([1, 2]), TypeError, ["mapping"]),
+    ],
+)
+def test_errors_name_the_problem_and_leave_archive_unchanged(archive, call, error, words):
+    archive.set_value(0, 1.0, when=5.0)
+    archive.set_failed(1, "boom", when=6.0)
+    before = snapshot(archive)
+    with pytest.raises(error) as info:
+        call(archive)
+    for word in words:
+        assert word in str(info.value)
+    assert snapshot(archive) == before
+
+
+def test_unknown_status_filter_is_refused(archive):
+    with pytest.raises(ValueError, match="'done'"):
+        archive.records(status="done")
+
+
+def test_cleaning_merges_within_tolerance_not_beyond(space):
+    # tol 1e-3 in normalised units is 0.01 in chord (width 10)
+    a = Archive(space=space, duplicate_tol=1e-3)
+    a.add_evaluated([[1.0, 0.0], [1.004, 0.0], [1.008, 0.0]], [1.0, 2.0, 4.0])  # a chain within tol
+    a.add_evaluated([[1.03, 0.0]], [10.0])  # 3e-3 from the last: separate
+    merged = a.cleaned()
+    np.testing.assert_array_equal(merged.counts, [3, 1])
+    np.testing.assert_allclose(merged.y, [7.0 / 3.0, 10.0])
+    np.testing.assert_allclose(merged.spread, [np.sqrt(7.0 / 3.0), 0.0])
+    np.testing.assert_allclose(merged.X, [[1.004, 0.0], [1.03, 0.0]])
+    np.testing.assert_array_equal(merged.groups, [0, 0, 0, 1])
+    X, y = a.points()
+    assert X.shape == (2, 2) and y.tolist() == merged.y.tolist()
+
+
+def test_cleaning_without_space_normalises_by_data_range():
+    a = Archive(duplicate_tol=1e-3)
+    # chord spans 0..100, so 0.05 is 5e-4 normalised (merged) and 0.2 is 2e-3 (not merged);
+    # the second coordinate is constant: its zero range counts as 1, no division by zero
+    a.add_evaluated([[0.0, 5.0], [100.0, 5.0], [50.0, 5.0], [50.05, 5.0], [50.25, 5.0]], [0, 1, 2, 4, 8])
+    merged = a.cleaned()
+    np.testing.assert_array_equal(merged.counts, [1, 1, 2, 1])
+    np.testing.assert_allclose(merged.y, [0.0, 1.0, 3.0, 8.0])
+    np.testing.assert_allclose(merged.spread[2], np.sqrt(2.0))
+    assert np.isfinite(merged.X).all()
+
+
+def test_failed_and_pending_never_enter_points(space):
+    a = Archive(space=space)
+    a.add_evaluated([[1.0, 0.0]], [3.0])
+    ids = a.add_candidates([[1.0, 0.0], [1.0, 0.0], [4.0, 0.0]], generation=0)
+    a.set_failed(ids[0], "crash")
+    merged = a.cleaned()
+    assert merged.counts.tolist() == [1] and merged.y.tolist() == [3.0]
+    X, y = a.evaluated_arrays()
+    assert X.tolist() == [[1.0, 0.0]] and y.tolist() == [3.0]
+
+
+def test_cleaned_is_cached_and_invalidated_by_writes(archive):
+    archive.set_value(0, 1.0)
+    first = archive.cleaned()
+    assert archive.cleaned() is first
+    assert archive.evaluated_arrays()[1] is archive.evaluated_arrays()[1]
+    archive.set_value(2, 5.0)
+    second = archive.cleaned()
+    assert second is not first and second.y.tolist() == [1.0, 5.0]
+    archive.set_meta("note", 1)  # any write invalidates; the result is equal
+    assert archive.cleaned().y.tolist() == [1.0, 5.0]
+
+
+def test_empty_archive_points_have_the_space_dimension(space):
+    X, y = Archive(space=space).points()
+    assert X.shape == (0, 2) and y.shape == (0,)
+
+
+def test_dimension_is_fixed_by_first_points_without_space():
+    a = Archive()
+    a.add_candidates([[1.0, 2.0, 3.0]], 0)
+    with pytest.raises(ValueError, match=r"\(M, 3\)"):
+        a.add_candidates([[1.0, 2.0]], 0)
+    with pytest.raises(ValueError, match="2 parameters"):
+        a.bind_space(SearchSpace.from_bounds([(0, 1), (0, 1)]))
+
+
+def test_bind_space_mismatch_names_the_difference(space):
+    a = Archive(space=space)
+    a.bind_space(SearchSpace.from_bounds([(0.0, 10.0), (-1.0, 1.0)], names=["chord", "twist"]))  # same: fine
+    with pytest.raises(ValueError, match="upper bound of 'twist'"):
+        a.bind_space(SearchSpace.from_bounds([(0.0, 10.0), (-1.0, 2.0)], names=["chord", "twist"]))
+    with pytest.raises(ValueError, match="names differ"):
+        a.bind_space(SearchSpace.from_bounds([(0.0, 10.0), (-1.0, 1.0)], names=["chord", "sweep"]))
+
+
+def test_transaction_rollback_restores_everything():
+    a = Archive()
+    a.add_candidates([[1.0], [2.0]], 0)
+    a.set_meta("rng", {"state": 1})
+    before = snapshot(a), a.get_meta("rng")
+    with pytest.raises(RuntimeError, match="abort"):
+        with a.transaction():
+            a.bind_space(SearchSpace.from_bounds([(0, 5)]))
+            a.add_candidates([[3.0], [4.0]], 1)
+            a.set_value(0, 1.0)
+            a.set_failed(1, "x")
+            a.mark_asked([2])
+            a.set_meta("rng", {"state": 2})
+            a.set_meta("new", 3)
+            a.append_history({"generation": 1})
+            assert len(a) == 4 and a.n_evaluated == 1
+            raise RuntimeError("abort")
+    assert (snapshot(a), a.get_meta("rng")) == before
+    assert a.get_meta("new") is None and a.space is None and a.points()[1].size == 0
+    assert a.add_candidates([[5.0]], 1) == [2]  # ids continue from the restored state
+
+
+def test_nested_transaction_inner_failure_undoes_only_inner():
+    a = Archive()
+    with a.transaction():
+        a.add_candidates([[1.0]], 0)
+        with pytest.raises(KeyError):
+            with a.transaction():
+                a.add_candidates([[2.0]], 0)
+                a.set_value(5, 1.0)
+        a.set_value(0, 3.0)
+    assert len(a) == 1 and a.record(0).value == 3.0
+
+
+def test_meta_accepts_numpy_and_returns_copies(archive):
+    archive.set_meta("state", {"pos": np.int64(3), "key": np.arange(3, dtype=np.uint32), "x": np.float32(0.5)})
+    got = archive.get_meta("state")
+    assert got == {"pos": 3, "key": [0, 1, 2], "x": 0.5}
+    got["pos"] = 99
+    assert archive.get_meta("state")["pos"] == 3
+    assert archive.get_meta("missing", default="d") == "d"
+
+
+def test_history_keeps_order(archive):
+    for g in range(3):
+        archive.append_history({"generation": g, "best": g * 1.5})
+    assert archive.history() == [{"generation": g, "best": g * 1.5} for g in range(3)]
+
+
+def test_concurrent_tells_from_threads():
+    a = Archive()
+    ids = a.add_candidates(np.zeros((400, 1)) + np.arange(400)[:, None], 0)
+
+    def tell(part):
+        for i in part:
+            a.set_value(i, float(i))
+
+    threads = [threading.Thread(target=tell, args=(ids[k::4],)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert a.n_evaluated == 400 and a.n_pending == 0
+    assert a.evaluated_arrays()[1].tolist() == [float(i) for i in range(400)]
+
+
+def test_record_equality_compares_parameters():
+    r = Record(0, [1.0, 2.0], 0, "pending")
+    assert r == Record(0, np.array([1.0, 2.0]), 0, "pending")
+    assert r != Record(0, [1.0, 2.5], 0, "pending")
+
+
+def test_invalid_duplicate_tol():
+    with pytest.raises(ValueError, match="duplicate_tol.*-1"):
+        Archive(duplicate_tol=-1)
+
+
+def test_analyze_passes_raw_rows_and_bounds(space):
+    analysis = pytest.importorskip("tao_opt.analysis")
+    rng = np.random.default_rng(1)
+    a = Archive(space=space)
+    X = space.denormalize(rng.random((60, 2)))
+    y = -((X[:, 0] - 5.0) ** 2) - 10 * X[:, 1] ** 2
+    a.add_evaluated(X, y)
+    report = a.analyze(maximize=True)
+    expected = analysis.analyze(X, y, maximize=True, bounds=space)
+    assert report.best_index == expected.best_index
+    assert len(report.maxima) == len(expected.maxima)
