@@ -1,0 +1,150 @@
+"""CSV export and import: exact round trip, foreign (DOE) tables, error messages."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from tao_opt.archive import Archive
+from tao_opt.space import SearchSpace
+
+
+@pytest.fixture
+def space():
+    return SearchSpace.from_bounds([(0.0, 1.0), (-5.0, 5.0)], names=["chord", "twist"])
+
+
+def full_archive(space):
+    rng = np.random.default_rng(3)
+    a = Archive(space=space)
+    ids = a.add_candidates(space.denormalize(rng.random((6, 2))), generation=0)
+    a.mark_asked(ids[:5])
+    for i in ids[:3]:
+        a.set_value(i, float(rng.standard_normal()) / 3)
+    a.set_failed(ids[3], 'solver said "no", then, crashed\nsecond line')
+    a.set_failed(ids[4], "  leading spaces kept")
+    a.add_evaluated([[0.1 + 0.2, 1 / 3]], [-0.0], source="gradient-ascent", generation=4)
+    return a
+
+
+def write(path, rows):
+    with open(path, "w", newline="") as f:
+        csv.writer(f).writerows(rows)
+    return path
+
+
+def test_round_trip_gives_identical_records(tmp_path, space):
+    a = full_archive(space)
+    a.to_csv(tmp_path / "run.csv")
+    b = Archive.from_csv(tmp_path / "run.csv", space=space)
+    assert b.records() == a.records()
+    assert (b.n_evaluated, b.n_failed, b.n_pending) == (4, 2, 1)
+    assert b.evaluated_arrays()[0].tobytes() == a.evaluated_arrays()[0].tobytes()
+
+
+def test_header_and_cells(tmp_path, space):
+    a = full_archive(space)
+    a.to_csv(tmp_path / "run.csv")
+    with open(tmp_path / "run.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == ["id", "generation", "status", "source", "chord", "twist", "value", "reason",
+                             "ask_time", "tell_time", "created_time"]
+    last = rows[-1]
+    assert (last["chord"], last["twist"], last["value"]) == ("0.30000000000000004", "0.3333333333333333", "-0.0")
+    assert rows[5]["status"] == "pending" and rows[5]["value"] == "" and rows[5]["ask_time"] == ""
+
+
+def test_round_trip_into_sqlite(tmp_path, space):
+    a = full_archive(space)
+    a.to_csv(tmp_path / "run.csv")
+    Archive.from_csv(tmp_path / "run.csv", space=space, path_out=tmp_path / "run.sqlite").close()
+    with Archive(tmp_path / "run.sqlite") as b:
+        assert b.records() == a.records() and b.space == space
+    with pytest.raises(ValueError, match="already holds 7 records"):
+        Archive.from_csv(tmp_path / "run.csv", path_out=tmp_path / "run.sqlite")
+
+
+def test_doe_table_import(tmp_path):
+    path = write(tmp_path / "doe.csv", [
+        ["case", "span", "pitch", "thrust"],
+        ["run-a", "1.5", "10", "120.5"],
+        ["run-b", "2.5", "12", ""],
+        ["run-c", "3.5", "14", "nan"],
+        ["run-d", "2.5", "12", "130.5"],
+        ["run-e", "2.5", "12.0", "135.5"],
+    ])
+    a = Archive.from_csv(path, objective="thrust")
+    assert (len(a), a.n_evaluated, a.n_failed) == (5, 3, 2)
+    assert [r.reason for r in a.records(status="failed")] == ["missing value in CSV"] * 2
+    assert {r.source for r in a.records()} == {"csv"} and {r.generation for r in a.records()} == {-1}
+    X, y = a.points()  # the repeated (2.5, 12) merges: mean 133, spread of the two
+    np.testing.assert_array_equal(X, [[1.5, 10.0], [2.5, 12.0]])
+    np.testing.assert_allclose(y, [120.5, 133.0])
+    np.testing.assert_allclose(a.cleaned().spread, [0.0, np.sqrt(12.5)])
+
+
+def test_doe_with_explicit_params_and_space(tmp_path):
+    path = write(tmp_path / "doe.csv", [["p", "q", "r", "f"], ["1", "2", "3", "4"], ["2", "3", "4", "5"]])
+    space = SearchSpace.from_bounds([(0, 10), (0, 10)], names=["p", "r"])
+    a = Archive.from_csv(path, objective="f", space=space)
+    assert a.evaluated_arrays()[0].tolist() == [[1.0, 3.0], [2.0, 4.0]] and a.space == space
+    b = Archive.from_csv(path, objective="f", params=["q"])
+    assert b.evaluated_arrays()[0].tolist() == [[2.0], [3.0]]
+
+
+def test_status_column_is_kept(tmp_path):
+    path = write(tmp_path / "t.csv", [
+        ["x", "value", "status", "reason"],
+        ["1", "2.0", "evaluated", ""],
+        ["2", "", "pending", ""],
+        ["3", "", "failed", "timeout"],
+    ])
+    a = Archive.from_csv(path)
+    assert [(r.status, r.value, r.reason) for r in a.records()] == [
+        ("evaluated", 2.0, None), ("pending", None, None), ("failed", None, "timeout")]
+
+
+def test_rows_are_taken_in_id_order(tmp_path):
+    path = write(tmp_path / "t.csv", [["id", "x", "value"], ["5", "1", "10"], ["2", "2", "20"]])
+    a = Archive.from_csv(path)
+    assert [(r.id, r.x[0], r.value) for r in a.records()] == [(0, 2.0, 20.0), (1, 1.0, 10.0)]
+
+
+@pytest.mark.parametrize(
+    "rows, kwargs, pattern",
+    [
+        ([["x", "y"], ["1", "2"]], {}, r"line 1, column 'value': no such objective column"),
+        ([["x", "value"], ["1", "2"]], {"params": ["z"]}, r"line 1, column 'z': no such parameter column"),
+        ([["x", "value"], ["1", "2"], ["oops", "3"]], {"params": ["x"]}, r"line 3, column 'x': 'oops' is not a number"),
+        ([["x", "value"], ["1", "2"], ["2", "high"]], {}, r"line 3, column 'value': 'high' is not a number"),
+        ([["x", "value"], ["1", "2"], ["", "3"]], {}, r"line 3, column 'x': '' is not a number"),
+        ([["x", "value"], ["inf", "2"]], {}, r"line 2, column 'x': 'inf' is not a finite number"),
+        ([["x", "value", "status"], ["1", "2", "done"]], {}, r"line 2, column 'status': status 'done'"),
+        ([["x", "value", "status"], ["1", "", "evaluated"]], {}, r"line 2, column 'value': an evaluated row"),
+        ([["x", "value"], ["1", "2", "3"]], {}, r"line 2: 3 fields, the header has 2"),
+        ([["name", "value"], ["a", "2"]], {}, r"line 1: no parameter column"),
+        ([["id", "x", "value"], ["0", "1", "2"], ["0", "2", "3"]], {}, r"line 3, column 'id': id 0 repeats line 2"),
+        ([["x", "value"], ["1", "2"]], {"status_column": "state"}, r"column 'state': no such status column"),
+        ([["x", "x", "value"], ["1", "1", "2"]], {}, r"line 1: repeated column names \['x'\]"),
+    ],
+)
+def test_errors_name_file_line_and_column(tmp_path, rows, kwargs, pattern):
+    path = write(tmp_path / "bad.csv", rows)
+    with pytest.raises(ValueError, match=pattern) as info:
+        Archive.from_csv(path, **kwargs)
+    assert "bad.csv" in str(info.value)
+
+
+def test_missing_and_empty_files(tmp_path):
+    with pytest.raises(FileNotFoundError, match="absent.csv"):
+        Archive.from_csv(tmp_path / "absent.csv")
+    (tmp_path / "empty.csv").write_text("")
+    with pytest.raises(ValueError, match="empty"):
+        Archive.from_csv(tmp_path / "empty.csv")
+
+
+def test_to_csv_refuses_clashing_parameter_names(tmp_path):
+    a = Archive(space=SearchSpace.from_bounds([(0, 1)], names=["value"]))
+    with pytest.raises(ValueError, match=r"\['value'\] clash"):
+        a.to_csv(tmp_path / "t.csv")
+    assert not list(tmp_path.iterdir())
