@@ -165,18 +165,17 @@ def test_transaction_rollback_restores_everything():
     a.add_candidates([[1.0], [2.0]], 0)
     a.set_meta("rng", {"state": 1})
     before = snapshot(a), a.get_meta("rng")
-    with pytest.raises(RuntimeError, match="abort"):
-        with a.transaction():
-            a.bind_space(SearchSpace.from_bounds([(0, 5)]))
-            a.add_candidates([[3.0], [4.0]], 1)
-            a.set_value(0, 1.0)
-            a.set_failed(1, "x")
-            a.mark_asked([2])
-            a.set_meta("rng", {"state": 2})
-            a.set_meta("new", 3)
-            a.append_history({"generation": 1})
-            assert len(a) == 4 and a.n_evaluated == 1
-            raise RuntimeError("abort")
+    with pytest.raises(RuntimeError, match="abort"), a.transaction():
+        a.bind_space(SearchSpace.from_bounds([(0, 5)]))
+        a.add_candidates([[3.0], [4.0]], 1)
+        a.set_value(0, 1.0)
+        a.set_failed(1, "x")
+        a.mark_asked([2])
+        a.set_meta("rng", {"state": 2})
+        a.set_meta("new", 3)
+        a.append_history({"generation": 1})
+        assert len(a) == 4 and a.n_evaluated == 1
+        raise RuntimeError("abort")
     assert (snapshot(a), a.get_meta("rng")) == before
     assert a.get_meta("new") is None and a.space is None and a.points()[1].size == 0
     assert a.add_candidates([[5.0]], 1) == [2]  # ids continue from the restored state
@@ -186,10 +185,9 @@ def test_nested_transaction_inner_failure_undoes_only_inner():
     a = Archive()
     with a.transaction():
         a.add_candidates([[1.0]], 0)
-        with pytest.raises(KeyError):
-            with a.transaction():
-                a.add_candidates([[2.0]], 0)
-                a.set_value(5, 1.0)
+        with pytest.raises(KeyError), a.transaction():
+            a.add_candidates([[2.0]], 0)
+            a.set_value(5, 1.0)
         a.set_value(0, 3.0)
     assert len(a) == 1 and a.record(0).value == 3.0
 

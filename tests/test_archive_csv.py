@@ -47,8 +47,19 @@ def test_header_and_cells(tmp_path, space):
     a.to_csv(tmp_path / "run.csv")
     with open(tmp_path / "run.csv", newline="") as f:
         rows = list(csv.DictReader(f))
-    assert list(rows[0]) == ["id", "generation", "status", "source", "chord", "twist", "value", "reason",
-                             "ask_time", "tell_time", "created_time"]
+    assert list(rows[0]) == [
+        "id",
+        "generation",
+        "status",
+        "source",
+        "chord",
+        "twist",
+        "value",
+        "reason",
+        "ask_time",
+        "tell_time",
+        "created_time",
+    ]
     last = rows[-1]
     assert (last["chord"], last["twist"], last["value"]) == ("0.30000000000000004", "0.3333333333333333", "-0.0")
     assert rows[5]["status"] == "pending" and rows[5]["value"] == "" and rows[5]["ask_time"] == ""
@@ -65,14 +76,17 @@ def test_round_trip_into_sqlite(tmp_path, space):
 
 
 def test_doe_table_import(tmp_path):
-    path = write(tmp_path / "doe.csv", [
-        ["case", "span", "pitch", "thrust"],
-        ["run-a", "1.5", "10", "120.5"],
-        ["run-b", "2.5", "12", ""],
-        ["run-c", "3.5", "14", "nan"],
-        ["run-d", "2.5", "12", "130.5"],
-        ["run-e", "2.5", "12.0", "135.5"],
-    ])
+    path = write(
+        tmp_path / "doe.csv",
+        [
+            ["case", "span", "pitch", "thrust"],
+            ["run-a", "1.5", "10", "120.5"],
+            ["run-b", "2.5", "12", ""],
+            ["run-c", "3.5", "14", "nan"],
+            ["run-d", "2.5", "12", "130.5"],
+            ["run-e", "2.5", "12.0", "135.5"],
+        ],
+    )
     a = Archive.from_csv(path, objective="thrust")
     assert (len(a), a.n_evaluated, a.n_failed) == (5, 3, 2)
     assert [r.reason for r in a.records(status="failed")] == ["missing value in CSV"] * 2
@@ -93,15 +107,21 @@ def test_doe_with_explicit_params_and_space(tmp_path):
 
 
 def test_status_column_is_kept(tmp_path):
-    path = write(tmp_path / "t.csv", [
-        ["x", "value", "status", "reason"],
-        ["1", "2.0", "evaluated", ""],
-        ["2", "", "pending", ""],
-        ["3", "", "failed", "timeout"],
-    ])
+    path = write(
+        tmp_path / "t.csv",
+        [
+            ["x", "value", "status", "reason"],
+            ["1", "2.0", "evaluated", ""],
+            ["2", "", "pending", ""],
+            ["3", "", "failed", "timeout"],
+        ],
+    )
     a = Archive.from_csv(path)
     assert [(r.status, r.value, r.reason) for r in a.records()] == [
-        ("evaluated", 2.0, None), ("pending", None, None), ("failed", None, "timeout")]
+        ("evaluated", 2.0, None),
+        ("pending", None, None),
+        ("failed", None, "timeout"),
+    ]
 
 
 def test_rows_are_taken_in_id_order(tmp_path):

@@ -46,8 +46,12 @@ def test_reopen_reproduces_everything(tmp_path, space):
 
 def test_floats_round_trip_exactly(tmp_path):
     rng = np.random.default_rng(7)
-    X = np.vstack([rng.standard_normal((50, 3)) * 10.0 ** rng.integers(-300, 300, (50, 3)),
-                   [[5e-324, -0.0, 1 / 3], [np.nextafter(1.0, 2.0), 0.1 + 0.2, -1.7976931348623157e308]]])
+    X = np.vstack(
+        [
+            rng.standard_normal((50, 3)) * 10.0 ** rng.integers(-300, 300, (50, 3)),
+            [[5e-324, -0.0, 1 / 3], [np.nextafter(1.0, 2.0), 0.1 + 0.2, -1.7976931348623157e308]],
+        ]
+    )
     y = rng.standard_normal(52) * 1e-7 + 1.0
     path = tmp_path / "exact.sqlite"
     with Archive(path) as a:
@@ -139,13 +143,12 @@ def test_transaction_rollback_in_file_and_memory(tmp_path, space):
     with Archive(path, space=space) as a:
         fill(a)
         before = a.records(), a.history(), a.get_meta("rng")
-        with pytest.raises(ZeroDivisionError):
-            with a.transaction():
-                a.add_candidates([[0.5, 0.5]] * 3, 1)
-                a.set_value(2, 9.0)
-                a.set_meta("rng", "overwritten")
-                a.append_history({"generation": 2})
-                1 / 0
+        with pytest.raises(OSError, match="disk full"), a.transaction():
+            a.add_candidates([[0.5, 0.5]] * 3, 1)
+            a.set_value(2, 9.0)
+            a.set_meta("rng", "overwritten")
+            a.append_history({"generation": 2})
+            raise OSError("disk full")
         assert (a.records(), a.history(), a.get_meta("rng")) == before
         a.set_value(2, 3.0)  # the archive goes on working after the rollback
     with Archive(path) as b:
@@ -170,7 +173,9 @@ CHILD = textwrap.dedent(
 def test_sigkill_loses_nothing_committed(tmp_path):
     path = tmp_path / "killed.sqlite"
     k = 7
-    proc = subprocess.run([sys.executable, "-c", CHILD, str(path), str(k)], capture_output=True, timeout=60)
+    proc = subprocess.run(
+        [sys.executable, "-c", CHILD, str(path), str(k)], capture_output=True, timeout=60, check=False
+    )
     assert proc.returncode == -9, proc.stderr.decode()
     assert os.path.exists(str(path) + "-wal")  # the process died without checkpointing
     with Archive(path) as a:

@@ -8,9 +8,10 @@ import math
 import threading
 import time
 from collections import Counter
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -72,7 +73,7 @@ class Archive:
         self._lock = threading.RLock()
         self._storage: Storage = MemoryStorage() if path is None else SQLiteStorage(path, durable=durable)
         self._depth = 0
-        self._undo: list[Callable[[], None]] = []
+        self._undo: list[Callable[[], object]] = []
         self._version = 0
         self._cache: dict[str, tuple[int, Any]] = {}
         try:
@@ -99,7 +100,7 @@ class Archive:
 
     # ------------------------------------------------------------------ context, transactions
 
-    def __enter__(self) -> "Archive":
+    def __enter__(self) -> Archive:  # noqa: PYI034  (Self needs Python 3.11)
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -111,7 +112,7 @@ class Archive:
             self._storage.close()
 
     @contextmanager
-    def transaction(self) -> Iterator["Archive"]:
+    def transaction(self) -> Iterator[Archive]:
         """All writes inside are one commit; on an exception they are all undone.
 
         Nestable: an inner transaction joins the outer one (a savepoint), so
@@ -143,7 +144,7 @@ class Archive:
             self._undo.pop()()
         self._version += 1
 
-    def _changed(self, undo: Callable[[], None]) -> None:
+    def _changed(self, undo: Callable[[], object]) -> None:
         self._undo.append(undo)
         self._version += 1
 
@@ -173,7 +174,9 @@ class Archive:
                     raise ValueError(f"cannot bind a different space to this archive: {difference}")
                 return
             if self._dim is not None and self._dim != space.dim:
-                raise ValueError(f"space has {space.dim} parameters but the archive holds points with {self._dim} coordinates")
+                raise ValueError(
+                    f"space has {space.dim} parameters but the archive holds points with {self._dim} coordinates"
+                )
             with self.transaction():
                 old_dim = self._dim
                 self._storage.put_space(json.dumps(space.to_dict()))
@@ -202,7 +205,8 @@ class Archive:
         generation, source = _check_int(generation, "generation"), _check_source(source)
         now = time.time()
         return self._append([
-            dict(x=x, generation=generation, status=PENDING, source=source, created_time=now) for x in X
+            {"x": x, "generation": generation, "status": PENDING, "source": source, "created_time": now}
+            for x in X
         ])  # fmt: skip
 
     def add_evaluated(self, xs: Any, values: Any, generation: int = -1, source: str = "prior") -> list[int]:
@@ -225,8 +229,8 @@ class Archive:
         generation, source = _check_int(generation, "generation"), _check_source(source)
         now = time.time()
         return self._append([
-            dict(x=x, generation=generation, status=EVALUATED, value=float(v), source=source,
-                 tell_time=now, created_time=now)
+            {"x": x, "generation": generation, "status": EVALUATED, "value": float(v), "source": source,
+             "tell_time": now, "created_time": now}
             for x, v in zip(X, y)
         ])  # fmt: skip
 
@@ -425,7 +429,11 @@ class Archive:
         Raises:
             KeyError: no record has this id.
         """
-        if isinstance(id, (bool, np.bool_)) or not isinstance(id, (int, np.integer)) or not 0 <= id < len(self._records):
+        if (
+            isinstance(id, (bool, np.bool_))
+            or not isinstance(id, (int, np.integer))
+            or not 0 <= id < len(self._records)
+        ):
             raise KeyError(f"no record with id {id!r} (the archive holds ids 0..{len(self._records) - 1})")
         return self._records[int(id)]
 
@@ -511,7 +519,7 @@ class Archive:
 
     # ------------------------------------------------------------------ analysis and CSV
 
-    def analyze(self, **kw: Any) -> "TopologyReport":
+    def analyze(self, **kw: Any) -> TopologyReport:
         """Run :func:`tao_opt.analysis.analyze` on :meth:`evaluated_arrays`.
 
         The raw rows are passed (the analysis merges duplicates itself and so
@@ -545,7 +553,7 @@ class Archive:
         path_out: str | Path | None = None,
         status_column: str = "status",
         duplicate_tol: float = DEFAULT_DUPLICATE_TOL,
-    ) -> "Archive":
+    ) -> Archive:
         """Load a table of evaluations; see :func:`tao_opt.archive.csvio.read_csv`."""
         from tao_opt.archive.csvio import read_csv
 
@@ -568,7 +576,7 @@ def _space_difference(old: SearchSpace, new: SearchSpace) -> str:
 
 def _check_int(value: Any, argument: str) -> int:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{argument} must be an integer, got {value!r}")
+        raise ValueError(f"{argument} must be an integer, got {value!r}")  # noqa: TRY004  (1.5 is a bad value)
     return int(value)
 
 
@@ -580,7 +588,7 @@ def _check_source(source: Any) -> str:
 
 def _check_value(value: Any) -> float:
     if isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"value must be a finite number, got {value!r}")
+        raise ValueError(f"value must be a finite number, got {value!r}")  # noqa: TRY004  (one error type for bad values)
     try:
         number = float(value)
     except (TypeError, ValueError):

@@ -7,16 +7,19 @@ import logging
 import math
 import os
 import tempfile
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import TYPE_CHECKING, cast
 
-from tao_opt.archive.record import EVALUATED, FAILED, STATUSES, Record
+import numpy as np
+
+from tao_opt.archive.record import EVALUATED, FAILED, STATUSES, Record, Status
 from tao_opt.space import SearchSpace
 
 if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.archive.core import Archive
 
-__all__ = ["write_csv", "read_csv", "MISSING_VALUE_REASON"]
+__all__ = ["MISSING_VALUE_REASON", "read_csv", "write_csv"]
 
 logger = logging.getLogger("tao_opt.archive")
 
@@ -30,7 +33,7 @@ _TAIL = ("value", "reason", "ask_time", "tell_time", "created_time")
 _BOOKKEEPING = frozenset(_HEAD + _TAIL) - {"value"}
 
 
-def write_csv(archive: "Archive", path: str | Path) -> None:
+def write_csv(archive: Archive, path: str | Path) -> None:
     """Write one row per record of ``archive`` to ``path``.
 
     Columns: ``id, generation, status, source, <parameter names...>, value,
@@ -152,7 +155,7 @@ def _is_float(text: str) -> bool:
 
 
 def read_csv(
-    cls: type["Archive"],
+    cls: type[Archive],
     path: str | Path,
     *,
     objective: str = "value",
@@ -161,7 +164,7 @@ def read_csv(
     path_out: str | Path | None = None,
     status_column: str = "status",
     duplicate_tol: float,
-) -> "Archive":
+) -> Archive:
     """Load a table written by :meth:`Archive.to_csv`, or any table of evaluations.
 
     A foreign table (a DOE, results of another tool) needs only parameter
@@ -242,7 +245,9 @@ def _param_columns(
     if not names:
         raise ValueError(f"{table.where(1)}: no parameter column found; the columns are {table.header}")
     if space is not None and len(names) != space.dim:
-        raise ValueError(f"{table.where(1)}: {len(names)} parameter columns {names} for a space of {space.dim} parameters")
+        raise ValueError(
+            f"{table.where(1)}: {len(names)} parameter columns {names} for a space of {space.dim} parameters"
+        )
     return names
 
 
@@ -264,18 +269,19 @@ def _ordered_rows(table: _Table) -> list[tuple[int, list[str]]]:
 def _parse_row(
     table: _Table, line: int, row: list[str], names: list[str], objective: str, status_column: str | None
 ) -> Record:
-    x = [table.number(line, row, name) for name in names]
+    x = np.array([table.number(line, row, name) for name in names])
     text = table.cell(row, objective).strip()
     value = table.number(line, row, objective, finite=False) if text else math.nan
     reason = table.cell(row, "reason")
     if status_column is None:
-        status = EVALUATED if math.isfinite(value) else FAILED
+        status: Status = EVALUATED if math.isfinite(value) else FAILED
         if status == FAILED and not reason:
             reason = MISSING_VALUE_REASON if math.isnan(value) else f"non-finite value {text!r} in CSV"
     else:
-        status = table.cell(row, status_column).strip()
-        if status not in STATUSES:
-            raise ValueError(f"{table.where(line, status_column)}: status {status!r} is not one of {STATUSES}")
+        text_status = table.cell(row, status_column).strip()
+        if text_status not in STATUSES:
+            raise ValueError(f"{table.where(line, status_column)}: status {text_status!r} is not one of {STATUSES}")
+        status = cast(Status, text_status)
         if status == EVALUATED and not math.isfinite(value):
             raise ValueError(f"{table.where(line, objective)}: an evaluated row needs a finite value, got {text!r}")
         if status != EVALUATED and text:

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
-__all__ = ["Record", "Status", "STATUSES", "PENDING", "EVALUATED", "FAILED"]
+__all__ = ["EVALUATED", "FAILED", "PENDING", "STATUSES", "Record", "Status"]
 
 Status = Literal["pending", "evaluated", "failed"]
 PENDING: Status = "pending"
@@ -67,6 +67,6 @@ class Record:
 
     __hash__ = None  # type: ignore[assignment]  # mutable-looking array field: not hashable
 
-    def evolve(self, **changes: object) -> "Record":
+    def evolve(self, **changes: Any) -> Record:
         """A copy with ``changes`` applied (dataclasses.replace)."""
         return replace(self, **changes)

@@ -12,13 +12,13 @@ import json
 import logging
 import sqlite3
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Sequence
 
 from tao_opt.archive.record import STATUSES, Record
 
-__all__ = ["Storage", "MemoryStorage", "SQLiteStorage", "StoredState", "SCHEMA_VERSION", "FORMAT_NAME"]
+__all__ = ["FORMAT_NAME", "SCHEMA_VERSION", "MemoryStorage", "SQLiteStorage", "Storage", "StoredState"]
 
 logger = logging.getLogger("tao_opt.archive")
 
@@ -206,7 +206,9 @@ class SQLiteStorage(Storage):
         logger.info("created archive file %s (schema version %d)", self.path, SCHEMA_VERSION)
 
     def load(self) -> StoredState:
-        records = [_row_to_record(row) for row in self._con.execute(f"SELECT {_RECORD_COLUMNS} FROM records ORDER BY id")]
+        records = [
+            _row_to_record(row) for row in self._con.execute(f"SELECT {_RECORD_COLUMNS} FROM records ORDER BY id")
+        ]
         meta = dict(self._con.execute("SELECT key, value FROM meta"))
         history = [row[0] for row in self._con.execute("SELECT row FROM history ORDER BY seq")]
         space = self._con.execute("SELECT value FROM tao_opt_info WHERE key='space'").fetchone()
