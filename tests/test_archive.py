@@ -125,16 +125,35 @@ def test_failed_and_pending_never_enter_points(space):
     assert X.tolist() == [[1.0, 0.0]] and y.tolist() == [3.0]
 
 
-def test_cleaned_is_cached_and_invalidated_by_writes(archive):
+def test_cleaned_is_cached_until_the_evaluated_data_changes(archive):
     archive.set_value(0, 1.0)
     first = archive.cleaned()
     assert archive.cleaned() is first
     assert archive.evaluated_arrays()[1] is archive.evaluated_arrays()[1]
+    # writes that do not touch the evaluated points keep the cache
+    archive.set_meta("note", 1)
+    archive.append_history({"generation": 0})
+    new = archive.add_candidates([[4.0, 0.0]], 1)
+    archive.mark_asked(new)
+    archive.set_failed(1, "crash")
+    assert archive.cleaned() is first
     archive.set_value(2, 5.0)
     second = archive.cleaned()
     assert second is not first and second.y.tolist() == [1.0, 5.0]
-    archive.set_meta("note", 1)  # any write invalidates; the result is equal
+    with pytest.raises(RuntimeError), archive.transaction():
+        archive.set_value(new[0], 9.0)
+        assert archive.cleaned().y.tolist() == [1.0, 5.0, 9.0]
+        raise RuntimeError
     assert archive.cleaned().y.tolist() == [1.0, 5.0]
+
+
+def test_records_by_status_are_in_id_order_whatever_the_tell_order(archive):
+    archive.add_candidates([[4.0, 0.0], [5.0, 0.0]], 1)
+    for i in (4, 1, 3):
+        archive.set_value(i, float(i))
+    assert [r.id for r in archive.records(status="evaluated")] == [1, 3, 4]
+    assert [r.id for r in archive.records(status="pending")] == [0, 2]
+    assert archive.evaluated_arrays()[1].tolist() == [1.0, 3.0, 4.0]
 
 
 def test_empty_archive_points_have_the_space_dimension(space):

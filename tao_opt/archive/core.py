@@ -7,8 +7,7 @@ import logging
 import math
 import threading
 import time
-from collections import Counter
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -74,7 +73,7 @@ class Archive:
         self._storage: Storage = MemoryStorage() if path is None else SQLiteStorage(path, durable=durable)
         self._depth = 0
         self._undo: list[Callable[[], object]] = []
-        self._version = 0
+        self._version = 0  # of the evaluated data: the key of the cached arrays
         self._cache: dict[str, tuple[int, Any]] = {}
         try:
             self._load()
@@ -87,7 +86,9 @@ class Archive:
     def _load(self) -> None:
         state = self._storage.load()
         self._records: list[Record] = state.records
-        self._counts = Counter(r.status for r in self._records)
+        self._by_status: dict[str, dict[int, None]] = {status: {} for status in STATUSES}
+        for r in self._records:
+            self._by_status[r.status][r.id] = None
         self._meta: dict[str, str] = state.meta
         self._history: list[str] = state.history
         self._space = None if state.space is None else SearchSpace.from_dict(json.loads(state.space))
@@ -144,9 +145,11 @@ class Archive:
             self._undo.pop()()
         self._version += 1
 
-    def _changed(self, undo: Callable[[], object]) -> None:
+    def _changed(self, undo: Callable[[], object], *, data: bool) -> None:
+        """Log ``undo`` for a rollback; ``data``: the evaluated points or the space changed."""
         self._undo.append(undo)
-        self._version += 1
+        if data:
+            self._version += 1
 
     # ------------------------------------------------------------------ space
 
@@ -181,7 +184,7 @@ class Archive:
                 old_dim = self._dim
                 self._storage.put_space(json.dumps(space.to_dict()))
                 self._space, self._dim = space, space.dim
-                self._changed(lambda: self._restore_space(old_dim))
+                self._changed(lambda: self._restore_space(old_dim), data=True)
 
     def _restore_space(self, dim: int | None) -> None:
         self._space, self._dim = None, dim
@@ -298,24 +301,25 @@ class Archive:
     def _push(self, record: Record) -> None:
         old_dim = self._dim
         self._records.append(record)
-        self._counts[record.status] += 1
+        self._by_status[record.status][record.id] = None
         self._dim = record.x.size
-        self._changed(lambda: self._pop(old_dim))
+        self._changed(lambda: self._pop(old_dim), data=record.status == EVALUATED)
 
     def _pop(self, dim: int | None) -> None:
-        self._counts[self._records.pop().status] -= 1
+        record = self._records.pop()
+        del self._by_status[record.status][record.id]
         self._dim = dim
 
     def _replace(self, old: Record, **changes: Any) -> None:
         new = old.evolve(**changes)
         self._storage.update(new)
         self._put(new)
-        self._changed(lambda: self._put(old))
+        self._changed(lambda: self._put(old), data=EVALUATED in (old.status, new.status))
 
     def _put(self, record: Record) -> None:
         previous = self._records[record.id]
-        self._counts[previous.status] -= 1
-        self._counts[record.status] += 1
+        del self._by_status[previous.status][record.id]
+        self._by_status[record.status][record.id] = None
         self._records[record.id] = record
 
     def _pending(self, id: Any, action: str) -> Record:
@@ -356,7 +360,7 @@ class Archive:
             self._storage.put_meta(key, text)
             old = self._meta.get(key)
             self._meta[key] = text
-            self._changed(lambda: self._restore_meta(key, old))
+            self._changed(lambda: self._restore_meta(key, old), data=False)
 
     def _restore_meta(self, key: str, old: str | None) -> None:
         if old is None:
@@ -385,7 +389,7 @@ class Archive:
         with self.transaction():
             self._storage.append_history(len(self._history), text)
             self._history.append(text)
-            self._changed(self._history.pop)
+            self._changed(self._history.pop, data=False)
 
     def history(self) -> list[dict[str, Any]]:
         """The rows appended with :meth:`append_history`, oldest first (fresh copies)."""
@@ -406,17 +410,17 @@ class Archive:
     @property
     def n_evaluated(self) -> int:
         """Number of evaluated records."""
-        return self._counts[EVALUATED]
+        return len(self._by_status[EVALUATED])
 
     @property
     def n_failed(self) -> int:
         """Number of failed records."""
-        return self._counts[FAILED]
+        return len(self._by_status[FAILED])
 
     @property
     def n_pending(self) -> int:
         """Number of pending records (created or asked, not told)."""
-        return self._counts[PENDING]
+        return len(self._by_status[PENDING])
 
     @property
     def dim(self) -> int | None:
@@ -440,16 +444,20 @@ class Archive:
     def records(self, status: str | None = None, source: str | None = None) -> list[Record]:
         """Records in id order, optionally only those with this status and/or source.
 
+        Selecting by status costs O(k log k) for k matching records (an index
+        is kept), so ``records(status="pending")`` stays cheap on large archives.
+
         Raises:
             ValueError: unknown ``status``.
         """
         if status is not None and status not in STATUSES:
             raise ValueError(f"status must be one of {STATUSES} or None, got {status!r}")
         with self._lock:
-            return [
-                r for r in self._records
-                if (status is None or r.status == status) and (source is None or r.source == source)
-            ]  # fmt: skip
+            if status is None:
+                chosen: Iterable[Record] = self._records
+            else:
+                chosen = (self._records[i] for i in sorted(self._by_status[status]))
+            return [r for r in chosen if source is None or r.source == source]
 
     def evaluated_arrays(self) -> tuple[np.ndarray, np.ndarray]:
         """``(X, y)`` of all evaluated records in id order, raw (no merging), user units.
