@@ -1,0 +1,463 @@
+"""Run an external solver (CFD, FEM...) as the objective, one process per candidate.
+
+The command is an argument list; placeholders are substituted *inside each
+argument*, and the list goes to :class:`subprocess.Popen` with ``shell=False``, so
+no parameter value, parameter name or path ever reaches a shell.
+
+Placeholders (in the command and in an input template):
+
+=================  ==============================================================
+``{input}``        absolute path of the input file written for this candidate
+``{output}``       absolute path of the output file (when ``output_file`` is set)
+``{workdir}``      absolute path of the candidate's working directory
+``{id}``           the candidate id (archive id; a unique token when unknown)
+``{<name>}``       the value of the parameter called ``<name>`` (``{x0}``, ``{chord}``),
+                   written as the shortest text that reads back as the same float
+``{{`` and ``}}``  literal braces
+=================  ==============================================================
+
+Parameter names may be any text without braces; an unknown placeholder is a
+``ValueError`` when the evaluator is built (or, when the names are not given, at
+the first evaluation, where they default to ``x0, x1, ...``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from tao_opt.evaluation import EvalResult, as_objective_value
+
+from .evaluators import BaseEvaluator
+
+__all__ = ["SubprocessEvaluator", "parse_float", "substitute"]
+
+logger = logging.getLogger("tao_opt.adapters")
+
+_FIXED_KEYS = ("input", "output", "workdir", "id")
+_TOKEN = re.compile(r"\{\{|\}\}|\{([^{}]*)\}|[{}]")
+_XN = re.compile(r"x\d+")
+_STDOUT_FILE = "stdout.txt"
+_STDERR_FILE = "stderr.txt"
+
+
+def substitute(text: str, values: Mapping[str, str], *, argument: str = "text") -> str:
+    """Replace each ``{key}`` in ``text`` by ``values[key]``; ``{{``/``}}`` are literal braces.
+
+    This is plain string replacement, never ``str.format`` (no attribute access, no
+    format specs) and never a shell.
+
+    Raises:
+        ValueError: an unknown key, or an unmatched brace; the message names ``argument``.
+    """
+
+    def replace(match: re.Match[str]) -> str:
+        token = match.group(0)
+        if token == "{{":
+            return "{"
+        if token == "}}":
+            return "}"
+        key = match.group(1)
+        if key is None:
+            raise ValueError(f"{argument} has an unmatched brace in {text!r} (write {{{{ or }}}} for a literal one)")
+        if key not in values:
+            known = ", ".join("{" + k + "}" for k in values)
+            raise ValueError(f"{argument} has an unknown placeholder {{{key}}} in {text!r}; known: {known}")
+        return values[key]
+
+    return _TOKEN.sub(replace, text)
+
+
+def placeholders(text: str) -> set[str]:
+    """The placeholder keys used in ``text`` (without the braces)."""
+    return {m.group(1) for m in _TOKEN.finditer(text) if m.group(1) is not None}
+
+
+def parse_float(text: str) -> float:
+    """Default parser: the objective is the single number on the last non-empty line of ``text``.
+
+    For an output file holding just ``"0.8123\\n"`` this is that number; for a solver's
+    stdout it is the last line it printed.
+
+    Raises:
+        ValueError: no non-empty line, or the last one is not a single number.
+    """
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    if not lines:
+        raise ValueError("the output is empty")
+    return float(lines[-1])
+
+
+@dataclass(frozen=True)
+class _Run:
+    """What came out of one solver process."""
+
+    returncode: int | None  # None when it was killed for its time limit
+    timed_out: bool
+    stderr_tail: str
+
+
+class SubprocessEvaluator(BaseEvaluator):
+    """Evaluate each candidate by running an external command in its own working directory.
+
+    For each candidate: create ``<workdir_root>/eval-<id>`` (``-2``, ``-3``... appended
+    when it exists, e.g. on a resumed run), write the input file there, run the
+    command there (``stdin`` closed, ``stdout``/``stderr`` saved to ``stdout.txt`` and
+    ``stderr.txt``), then read the objective from ``output_file`` (or from stdout when
+    ``output_file`` is None) with ``parser``.
+
+    The candidate fails (the working directory is always kept for debugging) when the
+    command cannot start, exits non-zero or by a signal, exceeds ``timeout``, writes
+    no output file, or the parser raises or returns a non-finite number. The reason
+    holds the tail of stderr. On a timeout the whole process group is sent SIGTERM,
+    then SIGKILL after ``kill_grace`` seconds (the solver runs in a new session so
+    that its own children, e.g. ``mpirun`` ranks, are killed with it); any process the
+    solver leaves behind in its group after a normal exit is terminated the same way.
+
+    Args:
+        command: the argument list, e.g. ``["simpleFoam", "-case", "{workdir}"]``;
+            placeholders as in the module docstring.
+        workdir_root: the folder holding the working directories (created if needed).
+        names: the parameter names usable as placeholders (default ``x0, x1, ...``);
+            give the optimizer's ``space.names``.
+        input_file: the input file's name inside the working directory.
+        input_template: None to write JSON ``{"id": id, "x": [...], "params": {name: value}}``;
+            else a text in which placeholders are substituted (e.g. a solver's
+            dictionary file ``"chord {chord};\\naoa {aoa};\\n"``).
+        output_file: the name of the file the solver writes its objective to, relative
+            to the working directory; None to parse stdout instead.
+        parser: ``parser(text) -> float`` applied to the output file's text (or stdout);
+            default :func:`parse_float`. Must be picklable (module-level) to run in a
+            process pool or on Dask.
+        timeout: the time limit per evaluation, seconds (None: no limit).
+        kill_grace: seconds between SIGTERM and SIGKILL.
+        cleanup_on_success: remove the working directory after a successful
+            evaluation (default False: kept, CFD results are worth more than disk).
+        env: extra environment variables for the solver (added to the current environment).
+        stderr_tail: how many characters of the end of stderr go into a failure reason.
+
+    Raises:
+        TypeError: ``command`` is a string (give a list) or holds non-strings; ``parser`` is not callable.
+        ValueError: an empty command, an unknown placeholder, ``{output}`` without an
+            ``output_file``, a non-positive ``timeout``, a negative ``kill_grace``,
+            an ``input_file``/``output_file`` that is not a plain relative path.
+    """
+
+    batch_size: int | None = 1
+
+    def __init__(
+        self,
+        command: Sequence[str],
+        *,
+        workdir_root: str | os.PathLike[str],
+        names: Sequence[str] | None = None,
+        input_file: str = "input.json",
+        input_template: str | None = None,
+        output_file: str | None = "output.txt",
+        parser: Callable[[str], float] | None = None,
+        timeout: float | None = None,
+        kill_grace: float = 5.0,
+        cleanup_on_success: bool = False,
+        env: Mapping[str, str] | None = None,
+        stderr_tail: int = 2000,
+    ) -> None:
+        self.command = _check_command(command)
+        self.workdir_root = Path(workdir_root)
+        self.names = None if names is None else tuple(str(n) for n in names)
+        self.input_file = _check_relative(input_file, "input_file")
+        self.output_file = None if output_file is None else _check_relative(output_file, "output_file")
+        self.input_template = input_template
+        if parser is not None and not callable(parser):
+            raise TypeError(f"parser must be callable, got {type(parser).__name__} {parser!r}")
+        self.parser = parser if parser is not None else parse_float
+        self.timeout = _check_positive(timeout, "timeout", allow_none=True)
+        self.kill_grace = _check_non_negative(kill_grace, "kill_grace")
+        self.cleanup_on_success = bool(cleanup_on_success)
+        self.env = None if env is None else {str(k): str(v) for k, v in env.items()}
+        if isinstance(stderr_tail, bool) or not isinstance(stderr_tail, int) or stderr_tail < 0:
+            raise ValueError(f"stderr_tail must be a non-negative integer, got {stderr_tail!r}")
+        self.stderr_tail = stderr_tail
+        # Without names, {x0}, {x1}... are allowed now and checked against len(x) on use.
+        used = placeholders(" ".join(self.command) + " " + (input_template or ""))
+        self._check_placeholders(self.names if self.names is not None else sorted(k for k in used if _XN.fullmatch(k)))
+
+    # --- public -------------------------------------------------------------------------
+
+    def evaluate(self, x: np.ndarray, *, candidate_id: int | None = None) -> EvalResult:
+        """Run the command for one candidate and return its result (never raises for solver errors).
+
+        Raises:
+            ValueError: ``x`` is not 1-D or its length does not match ``names``.
+            OSError: the working directory or the input file cannot be created.
+            KeyboardInterrupt: re-raised after the solver's process group was killed.
+        """
+        x = np.asarray(x, dtype=float)
+        names = self._names_for(x)
+        start = time.perf_counter()
+        workdir = self._make_workdir(candidate_id)
+        token = str(candidate_id) if candidate_id is not None else workdir.name
+        values = self._values(x, names, workdir, token)
+        self._write_input(workdir, x, names, token, values)
+        argv = [substitute(arg, values, argument="command") for arg in self.command]
+        run = self._run(argv, workdir)
+        result = self._result(run, workdir, time.perf_counter() - start)
+        if result.ok and self.cleanup_on_success:
+            shutil.rmtree(workdir, ignore_errors=True)
+        elif not result.ok:
+            logger.info("candidate %s failed in %s: %s", token, workdir, result.failure)
+        return result
+
+    def __repr__(self) -> str:
+        return f"SubprocessEvaluator({self.command!r}, workdir_root={str(self.workdir_root)!r})"
+
+    # --- steps --------------------------------------------------------------------------
+
+    def _names_for(self, x: np.ndarray) -> tuple[str, ...]:
+        if x.ndim != 1:
+            raise ValueError(f"x must be a 1-D array, got shape {x.shape}")
+        if self.names is None:
+            names = tuple(f"x{i}" for i in range(len(x)))
+            self._check_placeholders(names)
+            return names
+        if len(self.names) != len(x):
+            raise ValueError(f"x has {len(x)} parameters but names has {len(self.names)}: {list(self.names)}")
+        return self.names
+
+    def _check_placeholders(self, names: Sequence[str]) -> None:
+        clash = sorted(set(names) & set(_FIXED_KEYS))
+        if clash:
+            raise ValueError(f"names must not use the reserved placeholder names {list(_FIXED_KEYS)}, got {clash}")
+        known = {key: "" for key in (*_FIXED_KEYS, *names)}
+        if self.output_file is None:
+            del known["output"]
+        for arg in self.command:
+            substitute(arg, known, argument="command")
+        if self.input_template is not None:
+            substitute(self.input_template, known, argument="input_template")
+
+    def _make_workdir(self, candidate_id: int | None) -> Path:
+        self.workdir_root.mkdir(parents=True, exist_ok=True)
+        stem = f"eval-{candidate_id:06d}" if candidate_id is not None else f"eval-{uuid.uuid4().hex[:12]}"
+        # os.mkdir is atomic: two processes never get the same folder.
+        for attempt in range(1, 10_000):
+            path = self.workdir_root / (stem if attempt == 1 else f"{stem}-{attempt}")
+            try:
+                path.mkdir()
+                return path.resolve()
+            except FileExistsError:
+                continue
+        raise OSError(f"could not create a working directory for {stem} under {self.workdir_root}")
+
+    def _values(self, x: np.ndarray, names: Sequence[str], workdir: Path, token: str) -> dict[str, str]:
+        values = {
+            "input": str(workdir / self.input_file),
+            "workdir": str(workdir),
+            "id": token,
+        }
+        if self.output_file is not None:
+            values["output"] = str(workdir / self.output_file)
+        values.update({name: repr(float(v)) for name, v in zip(names, x)})
+        return values
+
+    def _write_input(
+        self, workdir: Path, x: np.ndarray, names: Sequence[str], token: str, values: Mapping[str, str]
+    ) -> None:
+        if self.input_template is None:
+            ident: int | str = int(token) if token.isdigit() else token
+            payload = {
+                "id": ident,
+                "x": [float(v) for v in x],
+                "params": {name: float(v) for name, v in zip(names, x)},
+            }
+            text = json.dumps(payload, indent=2) + "\n"
+        else:
+            text = substitute(self.input_template, values, argument="input_template")
+        (workdir / self.input_file).write_text(text, encoding="utf-8")
+
+    def _run(self, argv: list[str], workdir: Path) -> _Run:
+        env = None if self.env is None else {**os.environ, **self.env}
+        with open(workdir / _STDOUT_FILE, "wb") as out, open(workdir / _STDERR_FILE, "wb") as err:
+            try:
+                proc = subprocess.Popen(
+                    argv,
+                    cwd=workdir,
+                    stdin=subprocess.DEVNULL,
+                    stdout=out,
+                    stderr=err,
+                    env=env,
+                    shell=False,
+                    start_new_session=True,  # own process group: a timeout kills its children too
+                )
+            except OSError as exc:
+                return _Run(None, False, f"could not start {argv[0]!r}: {exc}")
+            timed_out = False
+            try:
+                proc.wait(timeout=self.timeout)
+            except subprocess.TimeoutExpired:
+                timed_out = True
+                logger.warning("solver in %s exceeded %s s: killing its process group", workdir, self.timeout)
+                kill_group(proc, self.kill_grace)
+            except BaseException:  # Ctrl-C or cancellation: never leave a solver running
+                kill_group(proc, self.kill_grace)
+                raise
+            # Stragglers (daemons started by the solver) go with it.
+            kill_group(proc, self.kill_grace)
+        tail = _tail(workdir / _STDERR_FILE, self.stderr_tail)
+        return _Run(None if timed_out else proc.returncode, timed_out, tail)
+
+    def _result(self, run: _Run, workdir: Path, elapsed: float) -> EvalResult:
+        if run.timed_out:
+            return EvalResult.failed(_with_tail(f"timed out after {self.timeout:g} s", run.stderr_tail), elapsed)
+        if run.returncode is None:  # could not start
+            return EvalResult.failed(run.stderr_tail, elapsed)
+        if run.returncode != 0:
+            what = (
+                f"killed by signal {-run.returncode}" if run.returncode < 0 else f"exit code {run.returncode}"
+            )
+            return EvalResult.failed(_with_tail(f"solver failed ({what})", run.stderr_tail), elapsed)
+        source = workdir / (self.output_file or _STDOUT_FILE)
+        label = f"output file {self.output_file!r}" if self.output_file else "stdout"
+        try:
+            text = source.read_text(encoding="utf-8", errors="replace")
+        except FileNotFoundError:
+            return EvalResult.failed(_with_tail(f"solver wrote no {label}", run.stderr_tail), elapsed)
+        try:
+            value = as_objective_value(self.parser(text))
+        except Exception as exc:  # the parser is user code
+            reason = f"could not parse the objective from {label}: {type(exc).__name__}: {exc}"
+            return EvalResult.failed(_with_tail(reason, run.stderr_tail), elapsed)
+        if value is None:
+            return EvalResult.failed(_with_tail(f"the objective read from {label} is not finite", run.stderr_tail), elapsed)
+        return EvalResult(value, None, elapsed)
+
+
+# --- process groups ----------------------------------------------------------------------
+
+
+def kill_group(proc: subprocess.Popen[bytes], grace: float) -> None:
+    """SIGTERM the process group led by ``proc``, then SIGKILL what is left after ``grace`` seconds.
+
+    Reaps ``proc``. Does nothing for a group that has no live member any more.
+    """
+    pgid = proc.pid  # start_new_session=True: the solver leads its own group
+    if _group_alive(pgid):
+        _signal_group(pgid, signal.SIGTERM)
+        deadline = time.monotonic() + grace
+        while time.monotonic() < deadline and _group_alive(pgid):
+            _reap(proc)
+            time.sleep(0.05)
+        if _group_alive(pgid):
+            _signal_group(pgid, signal.SIGKILL)
+    try:
+        proc.wait(timeout=max(grace, 1.0))
+    except subprocess.TimeoutExpired:  # pragma: no cover - SIGKILL cannot be ignored
+        logger.error("solver process %d did not exit after SIGKILL", proc.pid)
+
+
+def _reap(proc: subprocess.Popen[bytes]) -> None:
+    # The leader turns into a zombie when it exits; reaping it lets the group disappear.
+    proc.poll()
+
+
+def _signal_group(pgid: int, sig: signal.Signals) -> None:
+    try:
+        os.killpg(pgid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def _group_alive(pgid: int) -> bool:
+    """True while some process of group ``pgid`` runs (zombies do not count)."""
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    proc_root = Path("/proc")
+    if not proc_root.is_dir():  # not Linux: killpg(0) succeeding is all we know
+        return True
+    for entry in proc_root.iterdir():
+        if entry.name.isdigit() and _live_member(entry, pgid):
+            return True
+    return False
+
+
+def _live_member(entry: Path, pgid: int) -> bool:
+    try:
+        stat = (entry / "stat").read_text()
+    except OSError:
+        return False
+    # Format: "pid (comm) state ppid pgrp ..."; comm may contain spaces and parentheses.
+    fields = stat[stat.rfind(")") + 2 :].split()
+    return len(fields) > 2 and int(fields[2]) == pgid and fields[0] not in ("Z", "X")
+
+
+# --- small helpers -------------------------------------------------------------------------
+
+
+def _tail(path: Path, n: int) -> str:
+    """The last ``n`` characters of a (possibly huge) log file, trailing blanks removed."""
+    if n == 0:
+        return ""
+    try:
+        with open(path, "rb") as f:
+            size = f.seek(0, os.SEEK_END)
+            f.seek(max(0, size - 4 * n - 1024))  # UTF-8: at most 4 bytes per character
+            data = f.read()
+    except OSError:
+        return ""
+    return data.decode("utf-8", errors="replace").rstrip()[-n:].strip()
+
+
+def _with_tail(reason: str, tail: str) -> str:
+    return f"{reason}; stderr tail:\n{tail}" if tail else f"{reason}; stderr was empty"
+
+
+def _check_command(command: Sequence[str]) -> tuple[str, ...]:
+    if isinstance(command, (str, bytes)):
+        raise TypeError(
+            f"command must be a list of arguments (never a shell string), got the string {command!r}; "
+            "split it yourself, e.g. ['solver', '-i', '{input}']"
+        )
+    args = tuple(command)
+    if not args:
+        raise ValueError("command must hold at least the program to run, got an empty list")
+    bad = [a for a in args if not isinstance(a, (str, os.PathLike))]
+    if bad:
+        raise TypeError(f"command arguments must be strings, got {bad!r}")
+    return tuple(os.fspath(a) for a in args)
+
+
+def _check_relative(name: str, argument: str) -> str:
+    path = Path(name)
+    if not name or path.is_absolute() or ".." in path.parts:
+        raise ValueError(f"{argument} must be a file name relative to the working directory, got {name!r}")
+    return name
+
+
+def _check_positive(value: float | None, argument: str, *, allow_none: bool = False) -> float | None:
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{argument} must be a positive number of seconds{' or None' if allow_none else ''}, got {value!r}")
+    return float(value)
+
+
+def _check_non_negative(value: float, argument: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+        raise ValueError(f"{argument} must be a non-negative number of seconds, got {value!r}")
+    return float(value)
