@@ -1,0 +1,484 @@
+"""What to do next, read from a topology report: the :class:`Recommendation` and its :class:`Advice`.
+
+The decision is taken on a few *facts* read from a :class:`~tao_opt.report.TopologyReport`
+(:func:`landscape_facts`): the noise level N_L, the interior maxima that persist at
+``eps = noise_multiple * N_L`` on the chosen persistence curve, and where the best
+point lies. The rules, in the order they are applied (first match wins):
+
+1. ``continue-ga`` when the cleaned data holds fewer than ``min_points`` points
+   (default ``5 (N + 1)``, :func:`default_min_points`): too sparse to tell.
+2. ``continue-ga`` when N_L cannot be estimated (no close pairs, no repeated
+   evaluations) and no ``noise_level`` was given: nothing can be called
+   "beyond the noise".
+3. ``continue-ga`` when more than ``max_multistart`` (default 5) interior maxima
+   persist: a multimodal landscape the GA has not resolved.
+4. ``multistart-gradient-ascent`` when 2 to ``max_multistart`` interior maxima
+   persist: one local ascent from each (starts: those maxima, best first).
+5. When the best point is one-sided (on the boundary of the sampled data) and at
+   most one interior maximum persists:
+
+   * ``expand-bounds`` when the search box stops the data there: the best point
+     lies on the box bounds, or the distance from it to the box along its outward
+     direction e* is at most ``EXPAND_BOUNDS_SPACING_FACTOR`` (1.0) times the
+     local spacing of the data (the median nearest-neighbour distance among the
+     ``2 (N + 1)`` data points nearest to it). A step of one data spacing
+     outward would leave the box, so the data cannot go further.
+   * ``ridgeline-extrapolation`` otherwise: the box leaves room beyond the data,
+     and better values probably lie there.
+6. ``gradient-ascent`` when exactly one interior maximum persists and it is the
+   best point: the GA can stop, a local method finishes the job.
+7. ``continue-ga`` otherwise (no maximum stands out of the noise).
+
+All distances are in normalised coordinates (the unit box of the search
+space, or of the data range when the report has no bounds).
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = [
+    "Recommendation",
+    "Advice",
+    "LandscapeFacts",
+    "recommend",
+    "decide",
+    "landscape_facts",
+    "default_min_points",
+    "box_exit_distance",
+    "local_spacing",
+    "DEFAULT_NOISE_MULTIPLE",
+    "DEFAULT_MAX_MULTISTART",
+    "MIN_POINTS_PER_DIMENSION",
+    "EXPAND_BOUNDS_SPACING_FACTOR",
+    "CURVES",
+]
+
+logger = logging.getLogger("tao_opt.decisions")
+
+#: Default c in eps = c * N_L: a maximum persists when it survives every
+#: perturbation of twice the noise level (the paper's rotor data needed ~1.7 N_L).
+DEFAULT_NOISE_MULTIPLE = 2.0
+#: At most this many persistent interior maxima get one local ascent each; more
+#: means the GA has not resolved the landscape yet.
+DEFAULT_MAX_MULTISTART = 5
+#: Default minimum number of cleaned points before any verdict: this many times N + 1
+#: (a maximum needs N + 1 lower neighbours; five such neighbourhoods is the least
+#: data on which "one maximum" means anything).
+MIN_POINTS_PER_DIMENSION = 5
+#: expand-bounds when the box lies within this many local data spacings along e*.
+EXPAND_BOUNDS_SPACING_FACTOR = 1.0
+#: The persistence curves a decision can read.
+CURVES = ("exact", "erm")
+
+
+class Recommendation(str, enum.Enum):
+    """The next method, as a string enum (``Recommendation.GRADIENT_ASCENT == "gradient-ascent"``)."""
+
+    CONTINUE_GA = "continue-ga"
+    GRADIENT_ASCENT = "gradient-ascent"
+    MULTISTART = "multistart-gradient-ascent"
+    RIDGELINE = "ridgeline-extrapolation"
+    EXPAND_BOUNDS = "expand-bounds"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True, eq=False)
+class Advice:
+    """A recommendation with its explanation.
+
+    Attributes:
+        recommendation: the method to run next.
+        text: one paragraph for a person, with the figures (eps, N_L, depth, L,
+            number of persistent maxima); ``str(advice)`` is this text.
+        figures: the same figures by name (JSON-serialisable).
+        starts: cleaned-data indices (rows of the report's data) of the maxima a
+            local method should start from, best first.
+        direction: the outward direction e* (unit vector, normalised coordinates)
+            for ``ridgeline-extrapolation`` and ``expand-bounds``, else None.
+
+    ``advice == Recommendation.GRADIENT_ASCENT`` and ``advice == "gradient-ascent"``
+    compare the recommendation.
+    """
+
+    recommendation: Recommendation
+    text: str
+    figures: dict = field(default_factory=dict)
+    starts: list[int] = field(default_factory=list)
+    direction: np.ndarray | None = None
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, Advice):
+            return (
+                self.recommendation == other.recommendation
+                and self.starts == other.starts
+                and self.text == other.text
+            )
+        if isinstance(other, (Recommendation, str)):
+            return self.recommendation.value == str(other)
+        return NotImplemented
+
+    def __hash__(self) -> int:
+        return hash(self.recommendation.value)
+
+    def __str__(self) -> str:
+        return self.text
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form."""
+        return {
+            "recommendation": self.recommendation.value,
+            "text": self.text,
+            "figures": dict(self.figures),
+            "starts": list(self.starts),
+            "direction": None if self.direction is None else [float(v) for v in self.direction],
+        }
+
+
+# ---------------------------------------------------------------------- pure numerics
+
+
+def default_min_points(n_dims: int) -> int:
+    """Default minimum number of cleaned points before a verdict: ``5 (N + 1)``.
+
+    Raises:
+        ValueError: ``n_dims < 1``.
+    """
+    if isinstance(n_dims, bool) or not isinstance(n_dims, (int, np.integer)) or n_dims < 1:
+        raise ValueError(f"n_dims must be an integer >= 1, got {n_dims!r}")
+    return MIN_POINTS_PER_DIMENSION * (int(n_dims) + 1)
+
+
+def box_exit_distance(u: np.ndarray, direction: np.ndarray, lower: np.ndarray | float = 0.0,
+                      upper: np.ndarray | float = 1.0) -> float:
+    """Distance from ``u`` along the unit vector ``direction`` to the boundary of the box.
+
+    Args:
+        u: (N,) a point (inside the box or on it).
+        direction: (N,) direction; it is normalised here.
+        lower, upper: the box (default the unit box), same coordinates as ``u``.
+
+    Returns:
+        The largest ``t >= 0`` with ``lower <= u + t * e <= upper`` (0 when ``u`` is
+        on a face the direction leaves through; ``inf`` for a zero direction).
+    """
+    u = np.asarray(u, dtype=float)
+    e = np.asarray(direction, dtype=float)
+    norm = float(np.linalg.norm(e))
+    if not norm > 0:
+        return math.inf
+    e = e / norm
+    lo = np.broadcast_to(np.asarray(lower, dtype=float), u.shape)
+    hi = np.broadcast_to(np.asarray(upper, dtype=float), u.shape)
+    t = math.inf
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pos = e > 1e-12
+        neg = e < -1e-12
+        if pos.any():
+            t = min(t, float(np.min((hi[pos] - u[pos]) / e[pos])))
+        if neg.any():
+            t = min(t, float(np.min((lo[neg] - u[neg]) / e[neg])))
+    return max(t, 0.0)
+
+
+def local_spacing(U: np.ndarray, index: int, k: int | None = None, *, tree: cKDTree | None = None) -> float:
+    """Local spacing of the data near ``U[index]``: the median nearest-neighbour distance
+    of its ``k`` nearest points (default ``2 (N + 1)``, itself included).
+
+    Args:
+        U: (M, N) points (normalised coordinates), M >= 2.
+        index: the row of the point.
+        k: size of the neighbourhood.
+        tree: a ``cKDTree`` of ``U`` to reuse.
+
+    Returns:
+        The spacing in the units of ``U`` (0 only when points coincide).
+    """
+    U = np.asarray(U, dtype=float)
+    m, n = U.shape
+    if m < 2:
+        return 0.0
+    k = 2 * (n + 1) if k is None else int(k)
+    k = max(1, min(k, m))
+    tree = cKDTree(U) if tree is None else tree
+    _, near = tree.query(U[index], k=k)
+    near = np.atleast_1d(near)
+    d, _ = tree.query(U[near], k=2)
+    return float(np.median(np.asarray(d).reshape(len(near), 2)[:, 1]))
+
+
+# ---------------------------------------------------------------------- facts
+
+
+@dataclass(frozen=True)
+class LandscapeFacts:
+    """The figures the decision rules read (see the module docstring).
+
+    Attributes:
+        n_points: cleaned data points M.
+        n_dims: N.
+        min_points: the minimum number of points for a verdict.
+        noise_level: N_L in objective units, or None when it cannot be estimated.
+        noise_source: ``"data"`` (close pairs/repeats), ``"user"`` or ``"none"``.
+        noise_multiple: c.
+        eps: ``c * N_L`` (objective units) or None.
+        curve: ``"exact"`` or ``"erm"``: the curve ``persistent`` is read on.
+        persistent_exact: interior maxima persisting at eps on the exact curve (or None).
+        persistent_erm: the same on the ERM curve (or None when not computed).
+        persistent: cleaned-data indices of the interior maxima persisting on
+            ``curve``, best first (empty when not known).
+        best_index: cleaned-data index of the best point.
+        best_value: its value (user's sign).
+        best_kind: ``"interior"`` or ``"one-sided"`` (or ``"none"`` when it is no maximum).
+        best_on_bounds: True when the best point lies on the search-box bounds.
+        best_L: L of the best point (largest maximal neighbourhood) or None.
+        depth: halfspace depth of the best point (points), or None.
+        direction: e* of the best point when one-sided (normalised coords), else None.
+        eps_single_maximum: smallest eps leaving one interior maximum on the exact
+            curve (objective units), or None.
+        box_distance: distance from the best point to the box along e* (normalised), or None.
+        spacing: local data spacing near the best point (normalised), or None.
+    """
+
+    n_points: int
+    n_dims: int
+    min_points: int
+    noise_level: float | None
+    noise_source: str
+    noise_multiple: float
+    eps: float | None
+    curve: str
+    persistent_exact: int | None
+    persistent_erm: int | None
+    persistent: tuple[int, ...]
+    best_index: int
+    best_value: float
+    best_kind: str
+    best_on_bounds: bool
+    best_L: int | None
+    depth: int | None
+    direction: np.ndarray | None
+    eps_single_maximum: float | None
+    box_distance: float | None
+    spacing: float | None
+
+    @property
+    def n_persistent(self) -> int | None:
+        """Persistent interior maxima on the chosen curve."""
+        return self.persistent_exact if self.curve == "exact" else self.persistent_erm
+
+    @property
+    def best_location(self) -> str:
+        """``"bounds"`` when on the box bounds, else ``"interior"`` or ``"one-sided"``."""
+        if self.best_on_bounds:
+            return "bounds"
+        return "interior" if self.best_kind == "interior" else "one-sided"
+
+    @property
+    def best_is_persistent_maximum(self) -> bool:
+        """The best point is an interior maximum that persists on the chosen curve."""
+        return self.best_kind == "interior" and self.best_index in self.persistent
+
+
+def _finite_or_none(v: Any) -> float | None:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def _check_options(noise_multiple: Any, curve: Any, max_multistart: Any, min_points: Any, noise_level: Any) -> None:
+    if isinstance(noise_multiple, bool) or not isinstance(noise_multiple, (int, float, np.floating)) or not (
+        math.isfinite(float(noise_multiple)) and noise_multiple > 0
+    ):
+        raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")
+    if curve not in CURVES:
+        raise ValueError(f"curve must be one of {CURVES}, got {curve!r}")
+    if isinstance(max_multistart, bool) or not isinstance(max_multistart, (int, np.integer)) or max_multistart < 2:
+        raise ValueError(f"max_multistart must be an integer >= 2, got {max_multistart!r}")
+    if min_points is not None and (
+        isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) or min_points < 1
+    ):
+        raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
+    if noise_level is not None and (
+        isinstance(noise_level, bool) or not isinstance(noise_level, (int, float, np.floating))
+        or not (math.isfinite(float(noise_level)) and noise_level > 0)
+    ):
+        raise ValueError(f"noise_level must be a finite number > 0 or None, got {noise_level!r}")
+
+
+def landscape_facts(
+    report: Any,
+    *,
+    noise_multiple: float = DEFAULT_NOISE_MULTIPLE,
+    curve: str = "exact",
+    min_points: int | None = None,
+    noise_level: float | None = None,
+) -> LandscapeFacts:
+    """Read the decision figures from a topology report (see :class:`LandscapeFacts`).
+
+    Args:
+        report: a :class:`~tao_opt.report.TopologyReport`.
+        noise_multiple: c > 0 in ``eps = c * N_L``.
+        curve: ``"exact"`` or ``"erm"``.
+        min_points: minimum cleaned points for a verdict (default ``5 (N + 1)``).
+        noise_level: N_L to use instead of the report's (objective units, > 0);
+            when None, the report's estimate.
+
+    Raises:
+        ValueError: an option out of range (the message names it).
+    """
+    _check_options(noise_multiple, curve, 2, min_points, noise_level)
+    return _facts_from_report(report, float(noise_multiple), curve, min_points, noise_level)
+
+
+def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None,
+                       noise_level: float | None) -> LandscapeFacts:
+    raise NotImplementedError
+
+
+# ---------------------------------------------------------------------- the rules
+
+
+def _fmt(v: float | None, spec: str = ".3g") -> str:
+    return "unknown" if v is None else format(v, spec)
+
+
+def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTART) -> Advice:
+    """Apply the recommendation rules (module docstring) to ``facts``.
+
+    Raises:
+        ValueError: ``max_multistart`` is not an integer >= 2.
+    """
+    if isinstance(max_multistart, bool) or not isinstance(max_multistart, (int, np.integer)) or max_multistart < 2:
+        raise ValueError(f"max_multistart must be an integer >= 2, got {max_multistart!r}")
+    f = facts
+    figures: dict[str, Any] = {
+        "n_points": f.n_points,
+        "min_points": f.min_points,
+        "noise_level": f.noise_level,
+        "noise_source": f.noise_source,
+        "noise_multiple": f.noise_multiple,
+        "eps": f.eps,
+        "curve": f.curve,
+        "n_persistent": f.n_persistent,
+        "persistent_exact": f.persistent_exact,
+        "persistent_erm": f.persistent_erm,
+        "best_value": f.best_value,
+        "best_location": f.best_location,
+        "depth": f.depth,
+        "L": f.best_L,
+        "eps_single_maximum": f.eps_single_maximum,
+        "box_distance": f.box_distance,
+        "spacing": f.spacing,
+        "max_multistart": int(max_multistart),
+    }
+    R = Recommendation
+
+    def advice(rec: Recommendation, text: str, starts: Sequence[int] = (), direction: np.ndarray | None = None) -> Advice:
+        return Advice(rec, text, figures, [int(s) for s in starts], direction)
+
+    if f.n_points < f.min_points:
+        return advice(R.CONTINUE_GA, (
+            f"continue-ga: the archive holds {f.n_points} cleaned points, fewer than the {f.min_points} "
+            f"(= {MIN_POINTS_PER_DIMENSION} (N + 1), N = {f.n_dims}) needed before a topology verdict; too sparse to tell."
+        ))
+    if f.noise_level is None or f.eps is None:
+        return advice(R.CONTINUE_GA, (
+            "continue-ga: the noise level N_L cannot be estimated (no pair of points is close enough and no point "
+            "was evaluated twice), so no maximum can be called persistent; waiting for more data "
+            "(give noise_level= to decide with a known noise level)."
+        ))
+    n = f.n_persistent
+    base = (f"at eps = {f.noise_multiple:g} N_L = {_fmt(f.eps)} (N_L = {_fmt(f.noise_level)}, {f.noise_source}), "
+            f"{'unknown' if n is None else n} interior maxima persist on the {f.curve} curve "
+            f"({f.n_points} points)")
+    where = (f"the best point (value {f.best_value:.6g}) is {f.best_location}, depth {_fmt(f.depth, 'd') if f.depth is not None else 'unknown'}, "
+             f"L = {f.best_L if f.best_L is not None else 'unknown'}")
+    if n is None:
+        return advice(R.CONTINUE_GA, f"continue-ga: the persistence on the {f.curve} curve is not known; {base}.")
+    if n > max_multistart:
+        return advice(R.CONTINUE_GA, (
+            f"continue-ga: {base}: more than {max_multistart} maxima stand out of the noise, a multimodal landscape "
+            f"the GA has not resolved; {where}."
+        ))
+    if n >= 2:
+        starts = list(f.persistent)[:max_multistart]
+        return advice(R.MULTISTART, (
+            f"multistart-gradient-ascent: {base}: a few separate maxima stand out of the noise (at most "
+            f"{max_multistart}); one local ascent from each; {where}."
+        ), starts)
+    if f.best_kind == "one-sided":
+        e = f.direction
+        if f.best_on_bounds or (
+            f.box_distance is not None and f.spacing is not None
+            and f.box_distance <= EXPAND_BOUNDS_SPACING_FACTOR * f.spacing
+        ):
+            return advice(R.EXPAND_BOUNDS, (
+                f"expand-bounds: {base}; {where}: it is one-sided, and the search box stops the data there "
+                f"(distance to the box along e* {_fmt(f.box_distance)} <= {EXPAND_BOUNDS_SPACING_FACTOR:g} x local "
+                f"spacing {_fmt(f.spacing)}, normalised units{', on the bounds' if f.best_on_bounds else ''}). "
+                "Better values probably lie outside the box: consider wider bounds."
+            ), [f.best_index], e)
+        return advice(R.RIDGELINE, (
+            f"ridgeline-extrapolation: {base}; {where}: it is one-sided, on the boundary of the sampled data, "
+            f"and the box leaves room beyond it (distance to the box along e* {_fmt(f.box_distance)} > "
+            f"{EXPAND_BOUNDS_SPACING_FACTOR:g} x local spacing {_fmt(f.spacing)}, normalised units): better values "
+            "probably lie outside the data, along the ridgeline."
+        ), [f.best_index], e)
+    if n == 1 and f.best_is_persistent_maximum:
+        return advice(R.GRADIENT_ASCENT, (
+            f"gradient-ascent: {base}: one interior maximum stands out of the noise and it is the best point; "
+            f"{where}; the smallest eps leaving one maximum is {_fmt(f.eps_single_maximum)}. "
+            "The GA can stop; a local method finishes the job."
+        ), [f.best_index])
+    return advice(R.CONTINUE_GA, (
+        f"continue-ga: {base}: no maximum at the best point stands out of the noise; {where}."
+    ))
+
+
+def recommend(
+    report: Any,
+    *,
+    noise_multiple: float = DEFAULT_NOISE_MULTIPLE,
+    curve: str = "exact",
+    max_multistart: int = DEFAULT_MAX_MULTISTART,
+    min_points: int | None = None,
+    noise_level: float | None = None,
+) -> Advice:
+    """Recommend the next method from a topology report.
+
+    Args:
+        report: a :class:`~tao_opt.report.TopologyReport` (from :func:`tao_opt.analyze`).
+        noise_multiple: c > 0; a maximum persists when it survives at
+            ``eps = c * N_L`` (objective units). Default 2.
+        curve: ``"exact"`` (default; the tight bound from exact persistence) or
+            ``"erm"`` (the paper's elastic response model: leaves more maxima).
+        max_multistart: most persistent maxima that still get one ascent each
+            (integer >= 2, default 5).
+        min_points: fewest cleaned points for a verdict (default ``5 (N + 1)``).
+        noise_level: a known N_L (objective units, > 0) used instead of the
+            report's estimate (needed when the data cannot estimate it).
+
+    Returns:
+        The :class:`Advice` (rules in the module docstring).
+
+    Raises:
+        ValueError: an option out of range; the message names the argument and value.
+    """
+    _check_options(noise_multiple, curve, max_multistart, min_points, noise_level)
+    facts = landscape_facts(report, noise_multiple=noise_multiple, curve=curve,
+                            min_points=min_points, noise_level=noise_level)
+    result = decide(facts, max_multistart=max_multistart)
+    logger.debug("recommendation: %s", result.text)
+    return result

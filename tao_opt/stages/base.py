@@ -1,0 +1,238 @@
+"""What every follow-up stage shares: ask/tell bookkeeping in the run's archive.
+
+A stage proposes *batches* of points (normalised coordinates); :meth:`Stage.ask`
+turns them into archive records (``archive.add_candidates(..., source=...)``,
+``mark_asked``) and :class:`~tao_opt.candidate.Candidate` objects; :meth:`Stage.tell`
+writes each result with ``archive.set_value`` (``set_failed`` for a failure or a
+non-finite value) and, when the whole batch is in, calls the stage's
+``_batch_done`` to decide the next batch or to stop.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from abc import ABC, abstractmethod
+from typing import Any, Sequence
+
+import numpy as np
+
+from tao_opt.candidate import BestPoint, Candidate
+from tao_opt.space import SearchSpace
+from tao_opt.stopping.base import StopDecision, StopReason
+
+__all__ = ["Stage"]
+
+logger = logging.getLogger("tao_opt.stages")
+
+
+class Stage(ABC):
+    """Base of the follow-up stages (ask/tell optimisers writing into a shared archive).
+
+    Args:
+        archive: the run's :class:`~tao_opt.archive.Archive` (read for data, written with results).
+        space: the search space (its box is where candidates are clipped).
+        maximize: the sense of the objective.
+        source: the archive ``source`` of the records this stage creates.
+        max_evaluations: the stage's own budget of told results (successes and failures).
+
+    Raises:
+        ValueError: ``max_evaluations`` is not a positive integer.
+    """
+
+    name: str = "stage"
+
+    def __init__(self, *, archive: Any, space: SearchSpace, maximize: bool, source: str, max_evaluations: int) -> None:
+        if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, (int, np.integer)) or max_evaluations < 1:
+            raise ValueError(f"max_evaluations must be a positive integer, got {max_evaluations!r}")
+        if not isinstance(space, SearchSpace):
+            raise TypeError(f"space must be a SearchSpace, got {type(space).__name__}")
+        self.archive = archive
+        self.space = space
+        self.maximize = bool(maximize)
+        self.source = source
+        self.max_evaluations = int(max_evaluations)
+        self.n_evaluations = 0
+        self.step = 0
+        self._sign = 1.0 if self.maximize else -1.0
+        self._queue: list[np.ndarray] = []  # proposed, not yet asked (normalised)
+        self._outstanding: dict[int, np.ndarray] = {}  # asked, waiting for a result
+        self._batch: list[tuple[int, np.ndarray, float | None]] = []  # told in the current batch
+        self._batch_size = 0
+        self._reasons: list[StopReason] = []
+
+    # ------------------------------------------------------------------ for subclasses
+
+    def _propose(self, points: Sequence[np.ndarray]) -> None:
+        """Queue a new batch (normalised coordinates; clipped to the unit box)."""
+        pts = [np.clip(np.asarray(p, dtype=float), 0.0, 1.0) for p in points]
+        self._queue = pts
+        self._batch = []
+        self._batch_size = len(pts)
+        self.step += 1
+
+    def _finish(self, rule: str, message: str, figures: dict[str, Any]) -> None:
+        """Stop the stage with a reason."""
+        if not self._reasons:
+            logger.info("%s stops: %s", self.name, message)
+            self._reasons.append(StopReason(rule, message, figures))
+        self._queue = []
+
+    @abstractmethod
+    def _batch_done(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+        """Called when every point of the batch was told: ``(id, u, signed value or None if failed)``."""
+
+    def _data(self) -> tuple[np.ndarray, np.ndarray]:
+        """Cleaned archive data: normalised points and signed values (larger is better)."""
+        X, y = self.archive.points()
+        if len(y) == 0:
+            return np.zeros((0, self.space.dim)), np.zeros(0)
+        return self.space.normalize(X), self._sign * np.asarray(y, dtype=float)
+
+    # ------------------------------------------------------------------ ask / tell
+
+    @property
+    def stopped(self) -> bool:
+        """True once the stage has said stop."""
+        return bool(self._reasons)
+
+    @property
+    def pending(self) -> list[Candidate]:
+        """Asked candidates waiting for a result."""
+        return [self._candidate(i, u) for i, u in sorted(self._outstanding.items())]
+
+    def owns(self, id: int) -> bool:
+        """True when ``id`` is a candidate of this stage waiting for a result."""
+        return int(id) in self._outstanding
+
+    def _candidate(self, id: int, u: np.ndarray) -> Candidate:
+        x = self.space.denormalize(u)
+        x.setflags(write=False)
+        return Candidate(int(id), x, self.step)
+
+    def ask(self, n: int | None = None) -> list[Candidate]:
+        """Hand out up to ``n`` candidates (all queued ones when None).
+
+        Returns [] when the stage waits for results or has stopped.
+
+        Raises:
+            ValueError: ``n`` is not a positive integer or None.
+        """
+        if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
+            raise ValueError(f"n must be a positive integer or None, got {n!r}")
+        self._check_budget()
+        if self.stopped or not self._queue:
+            return []
+        room = self.max_evaluations - self.n_evaluations - len(self._outstanding)
+        take = len(self._queue) if n is None else min(int(n), len(self._queue))
+        take = max(0, min(take, room))
+        if take == 0:
+            return []
+        pts, self._queue = self._queue[:take], self._queue[take:]
+        X = self.space.clip(self.space.denormalize(np.array(pts)))
+        with self.archive.transaction():
+            ids = self.archive.add_candidates(X, generation=self.step, source=self.source)
+            self.archive.mark_asked(ids)
+        out = []
+        for i, u in zip(ids, pts):
+            self._outstanding[int(i)] = u
+            out.append(self._candidate(int(i), u))
+        return out
+
+    def _resolve(self, c: Any) -> int:
+        cid = c.id if isinstance(c, Candidate) else c
+        if isinstance(cid, bool) or not isinstance(cid, (int, np.integer)):
+            raise TypeError(f"candidate must be a Candidate or an integer id, got {c!r}")
+        cid = int(cid)
+        if cid not in self._outstanding:
+            raise ValueError(f"candidate {cid} is not a pending candidate of this {self.name} stage")
+        return cid
+
+    def tell(self, candidate_or_id: Any, value: Any) -> None:
+        """Record the result of one candidate, or of a list of candidates with a list of values.
+
+        A None, NaN or infinite value marks the candidate failed.
+
+        Raises:
+            ValueError: unknown id, a candidate told twice, lengths that differ.
+            TypeError: a value that is not a number (the archive is unchanged).
+        """
+        if isinstance(candidate_or_id, (list, tuple)):
+            values = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
+            if values is None or len(values) != len(candidate_or_id):
+                raise ValueError(
+                    f"tell with {len(candidate_or_id)} candidates needs as many values, got {value!r}"
+                )
+            ids = [self._resolve(c) for c in candidate_or_id]
+            if len(set(ids)) != len(ids):
+                raise ValueError(f"candidates told twice in one call: {sorted(i for i in ids if ids.count(i) > 1)}")
+            checked = [self._check_value(i, v) for i, v in zip(ids, values)]
+            for i, v in zip(ids, checked):
+                self._record(i, v, None if v is not None else "non-finite value")
+            return
+        cid = self._resolve(candidate_or_id)
+        v = self._check_value(cid, value)
+        self._record(cid, v, None if v is not None else "non-finite value")
+
+    def tell_failure(self, candidate_or_id: Any, reason: str) -> None:
+        """Mark a candidate failed (it never enters the data).
+
+        Raises:
+            ValueError: unknown id or a candidate told twice.
+        """
+        cid = self._resolve(candidate_or_id)
+        self._record(cid, None, str(reason))
+
+    @staticmethod
+    def _check_value(cid: int, value: Any) -> float | None:
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+            raise TypeError(f"value of candidate {cid} must be a number, got {type(value).__name__} {value!r}")
+        v = float(value)
+        return v if math.isfinite(v) else None
+
+    def _record(self, cid: int, value: float | None, reason: str | None) -> None:
+        u = self._outstanding.pop(cid)
+        if value is None:
+            self.archive.set_failed(cid, reason or "failed")
+        else:
+            self.archive.set_value(cid, value)
+        self.n_evaluations += 1
+        self._batch.append((cid, u, None if value is None else self._sign * value))
+        if len(self._batch) >= self._batch_size and not self._queue and not self._outstanding and not self.stopped:
+            results, self._batch = self._batch, []
+            self._batch_done(results)
+        self._check_budget()
+
+    def _check_budget(self) -> None:
+        if not self.stopped and self.n_evaluations >= self.max_evaluations and not self._outstanding:
+            self._finish(
+                "max-evaluations",
+                f"{self.name}: {self.n_evaluations} evaluations reached the stage's budget of {self.max_evaluations}",
+                {"n_evaluations": self.n_evaluations, "max_evaluations": self.max_evaluations},
+            )
+
+    def stop(self) -> StopDecision:
+        """Falsy while the stage should go on; else the reasons, with figures."""
+        self._check_budget()
+        return StopDecision(tuple(self._reasons))
+
+    @property
+    @abstractmethod
+    def best(self) -> BestPoint | None:
+        """The stage's current best point (user units, user's sign)."""
+
+    def _best_point_at(self, u: np.ndarray) -> BestPoint | None:
+        """The cleaned archive point nearest ``u`` as a BestPoint (mean of its evaluations)."""
+        merged = self.archive.cleaned()
+        if merged.y.size == 0:
+            return None
+        Un = self.space.normalize(merged.X)
+        i = int(np.argmin(np.sum((Un - u) ** 2, axis=1)))
+        x = np.array(merged.X[i], dtype=float)
+        x.setflags(write=False)
+        # the id of the first evaluated record at that point
+        recs = self.archive.records(status="evaluated")
+        rid = recs[int(np.flatnonzero(merged.groups == i)[0])].id if len(recs) == len(merged.groups) else -1
+        return BestPoint(x, float(merged.y[i]), int(merged.counts[i]), int(rid))

@@ -1,0 +1,341 @@
+"""Gradient ascent on noisy data: a local regression gradient, a trust-region line search.
+
+Algorithm (normalised coordinates, values signed so that larger is better; N_L
+the noise level, sigma = N_L sqrt(pi) / 2 the noise standard deviation it implies):
+
+1. **Probe.** Around the current center c, evaluate c again and the 2N points
+   ``c +- h q_k`` of a stencil along a random orthonormal basis ``q_k`` (seeded
+   generator), clipped to the box. The spacing h is chosen so that the expected
+   change over it is above the noise: ``h = noise_steps * N_L / |g|`` (default
+   3 N_L), with g the latest gradient estimate, clipped to ``[min_step, max_step]``
+   (default ``[1e-3, 0.2]``). The first h is that rule applied to a fit on the
+   archive neighbours of the start, or the local data spacing when that fit shows no gradient.
+2. **Fit.** A weighted least-squares model ``y ~ a + g.d (+ sum q_i d_i^2)`` over
+   all archive points near c (Gaussian weights of scale h, radius 2.5 h; the
+   diagonal quadratic terms when enough points allow residual degrees of
+   freedom), with the sandwich covariance of the coefficients, the noise floor
+   being sigma (:func:`tao_opt.stages.regression.local_regression`).
+3. **Stop tests.** (a) The gradient is within its own uncertainty: the Wald
+   statistic ``g^T Cov^-1 g`` is below the 95% chi-square quantile with N degrees
+   of freedom. The stencil is then widened once (h doubled, up to ``max_step``)
+   in case the change over h was drowned by the noise; if it is still
+   insignificant the stage stops. (b) The fitted value at the center improved by
+   less than N_L over ``patience`` (2) consecutive accepted steps.
+4. **Step.** A trust-region step of length at most Delta (starting at 2 h): the
+   Newton step ``-g_i / (2 q_i)`` when the quadratic model is concave in every
+   coordinate, else the steepest-ascent direction. Three trial points at 0.5, 1
+   and 1.5 times the step are evaluated (one batch, clipped to the box). The best
+   trial is accepted when its value exceeds the fitted value at c; Delta then
+   becomes twice the distance moved when the farthest trial won, else that
+   distance (at least h). When no trial is better, Delta is divided by 4 and the
+   step retried; below ``min_step`` the stage stops. An accepted step whose new
+   fitted center value is more than N_L below the old one was a noise fluke: it
+   is undone and Delta divided by 4.
+
+``best`` is the current center (the archive's mean value there). The stage also
+stops at its evaluation budget (default ``40 (N + 1)``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+
+from tao_opt.candidate import BestPoint
+from tao_opt.space import SearchSpace
+from tao_opt.stages.base import Stage
+from tao_opt.stages.regression import LocalModel, gradient_is_significant, local_regression, noise_sd_from_level
+
+__all__ = ["GradientAscent", "default_budget"]
+
+logger = logging.getLogger("tao_opt.stages.gradient")
+
+
+def default_budget(n_dims: int) -> int:
+    """Default evaluation budget of one ascent: ``40 (N + 1)``."""
+    return 40 * (int(n_dims) + 1)
+
+
+def _positive(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
+        math.isfinite(float(value)) and value > 0
+    ):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+class GradientAscent(Stage):
+    """Ask/tell gradient ascent from one point, for noisy objectives (algorithm in the module docstring).
+
+    Args:
+        start: the start point, user units, shape ``(N,)`` (inside the box).
+        archive: the run's archive (data source and sink).
+        space: the search space.
+        maximize: the sense of the objective (False: descent).
+        noise_level: N_L in objective units (None or 0: only the residuals measure the noise).
+        seed: seed of the stage's own ``numpy.random.Generator`` (stencil rotation).
+        max_evaluations: budget of told results (default ``40 (N + 1)``).
+        step: initial stencil spacing h, normalised units (default: the rule of step 1).
+        max_step, min_step: bounds of h and of the trust radius, normalised units.
+        noise_steps: the change ``|g| h`` aimed at, in noise levels (default 3).
+        significance: level of the gradient test (default 0.95).
+        patience: consecutive accepted steps improving by less than N_L before stopping (default 2).
+        source: archive ``source`` of the stage's records.
+
+    Raises:
+        ValueError: an argument out of range (the message names it), a start
+            outside the box.
+    """
+
+    name = "gradient-ascent"
+
+    def __init__(
+        self,
+        start: Any,
+        *,
+        archive: Any,
+        space: SearchSpace,
+        maximize: bool = True,
+        noise_level: float | None = None,
+        seed: int | np.random.Generator | None = None,
+        max_evaluations: int | None = None,
+        step: float | None = None,
+        max_step: float = 0.2,
+        min_step: float = 1e-3,
+        noise_steps: float = 3.0,
+        significance: float = 0.95,
+        patience: int = 2,
+        source: str = "gradient-ascent",
+    ) -> None:
+        budget = default_budget(space.dim) if max_evaluations is None else max_evaluations
+        super().__init__(archive=archive, space=space, maximize=maximize, source=source, max_evaluations=budget)
+        x0 = space.check_points(start, argument="start", inside=True)
+        if x0.shape[0] != 1:
+            raise ValueError(f"start must be one point, got {x0.shape[0]}")
+        if noise_level is not None and not (math.isfinite(float(noise_level)) and noise_level >= 0):
+            raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
+        self.max_step = _positive("max_step", max_step)
+        self.min_step = _positive("min_step", min_step)
+        if self.min_step >= self.max_step:
+            raise ValueError(f"min_step ({min_step!r}) must be smaller than max_step ({max_step!r})")
+        self.noise_steps = _positive("noise_steps", noise_steps)
+        if not 0 < significance < 1:
+            raise ValueError(f"significance must be in (0, 1), got {significance!r}")
+        if isinstance(patience, bool) or not isinstance(patience, (int, np.integer)) or patience < 1:
+            raise ValueError(f"patience must be a positive integer, got {patience!r}")
+        self.significance = float(significance)
+        self.patience = int(patience)
+        self.noise_level = float(noise_level) if noise_level else 0.0
+        self._noise_sd = noise_sd_from_level(self.noise_level)
+        self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self.center = space.normalize(x0[0])
+        self.start = self.center.copy()
+        self.model: LocalModel | None = None
+        self.center_value: float | None = None
+        self._prev: tuple[np.ndarray, LocalModel, float] | None = None
+        self._widened = False
+        self._small = 0
+        self._phase = "probe"
+        self.n_accepted = 0
+        if step is not None:
+            self.h = min(max(_positive("step", step), self.min_step), self.max_step)
+        else:
+            self.h = self._initial_step()
+        self.trust = 2.0 * self.h
+        self._propose_probe()
+
+    # ------------------------------------------------------------------ pieces
+
+    def _clip_h(self, h: float) -> float:
+        return float(min(max(h, self.min_step), self.max_step))
+
+    def _initial_step(self) -> float:
+        U, v = self._data()
+        n = self.space.dim
+        if U.shape[0] < 2 * (n + 1) + 1:
+            return self._clip_h(0.05)
+        d = np.sqrt(((U - self.center) ** 2).sum(axis=1))
+        near = np.sort(d)[1 : 2 * (n + 1) + 1]
+        spacing = float(np.median(near)) if near.size else 0.05
+        try:
+            model = local_regression(U, v, self.center, max(spacing, 1e-6), noise_sd=self._noise_sd)
+        except ValueError:
+            return self._clip_h(spacing)
+        gnorm = float(np.linalg.norm(model.gradient))
+        if gradient_is_significant(model, self.significance) and gnorm > 0 and self.noise_level > 0:
+            return self._clip_h(max(spacing, self.noise_steps * self.noise_level / gnorm))
+        return self._clip_h(max(spacing, 2 * self.min_step))
+
+    def _propose_probe(self) -> None:
+        n = self.space.dim
+        Q, _ = np.linalg.qr(self._rng.standard_normal((n, n)))
+        pts = [self.center.copy()]
+        for k in range(n):
+            pts.append(self.center + self.h * Q[:, k])
+            pts.append(self.center - self.h * Q[:, k])
+        self._phase = "probe"
+        self._propose(pts)
+
+    def _fit(self) -> LocalModel:
+        U, v = self._data()
+        n = self.space.dim
+        radius = 2.5 * self.h
+        inside = int((np.sqrt(((U - self.center) ** 2).sum(axis=1)) <= radius).sum())
+        quadratic = inside >= 3 * n + 2
+        return local_regression(
+            U, v, self.center, self.h, quadratic=quadratic, noise_sd=self._noise_sd, radius=radius,
+            min_points=(2 * n + 1) if quadratic else (n + 2),
+        )
+
+    def _step_vector(self, model: LocalModel) -> np.ndarray:
+        g = model.gradient
+        q = model.curvature
+        if q is not None and np.all(q < 0):
+            d = -g / (2.0 * q)
+        else:
+            gn = float(np.linalg.norm(g))
+            d = g / gn * self.trust if gn > 0 else np.zeros_like(g)
+        norm = float(np.linalg.norm(d))
+        if norm > self.trust:
+            d = d * (self.trust / norm)
+        return d
+
+    def _propose_line(self) -> None:
+        assert self.model is not None
+        d = self._step_vector(self.model)
+        pts = []
+        for t in (0.5, 1.0, 1.5):
+            p = np.clip(self.center + t * d, 0.0, 1.0)
+            if np.linalg.norm(p - self.center) > 1e-9 and not any(np.allclose(p, o) for o in pts):
+                pts.append(p)
+        if not pts:
+            self._finish(
+                "at-bounds",
+                "gradient-ascent: the ascent direction points out of the box at the current point",
+                self._figures(),
+            )
+            return
+        self._phase = "line"
+        self._propose(pts)
+
+    def _figures(self) -> dict[str, Any]:
+        m = self.model
+        return {
+            "n_evaluations": self.n_evaluations,
+            "steps_accepted": self.n_accepted,
+            "noise_level": self.noise_level,
+            "h": self.h,
+            "trust_radius": self.trust,
+            "gradient_norm": None if m is None else float(np.linalg.norm(m.gradient)),
+            "gradient_se": None if m is None else float(np.linalg.norm(m.gradient_se)),
+            "wald": None if m is None else m.wald,
+            "value_estimate": None if m is None else float(self._sign * m.value),
+            "x": self.space.denormalize(self.center).tolist(),
+        }
+
+    # ------------------------------------------------------------------ the state machine
+
+    def _batch_done(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+        if self._phase == "probe":
+            self._after_probe()
+        else:
+            self._after_line(results)
+
+    def _after_probe(self) -> None:
+        try:
+            model = self._fit()
+        except ValueError as exc:
+            self._finish("too-few-points", f"gradient-ascent: cannot fit the local model ({exc})", self._figures())
+            return
+        nl = self.noise_level
+        if self._prev is not None and self.center_value is not None:
+            improvement = model.value - self.center_value
+            if improvement < -nl and nl > 0:
+                # the accepted trial was a noise fluke: undo it
+                self.center, self.model, self.center_value = self._prev
+                self._prev = None
+                self.trust /= 4.0
+                self._small += 1
+                logger.debug("gradient-ascent: step undone (fitted value fell by %.3g)", -improvement)
+                if self._stop_small():
+                    return
+                if self.trust < self.min_step:
+                    self._finish_resolution()
+                    return
+                self._propose_line()
+                return
+            self._small = self._small + 1 if improvement < nl else 0
+        self.model = model
+        self.center_value = model.value
+        self._prev = None
+        if self._stop_small():
+            return
+        if not gradient_is_significant(model, self.significance):
+            if not self._widened and self.h * 2 <= self.max_step + 1e-12:
+                self.h = self._clip_h(self.h * 2)
+                self._widened = True
+                self._propose_probe()
+                return
+            self._finish(
+                "gradient-within-uncertainty",
+                (f"gradient-ascent: the estimated gradient |g| = {np.linalg.norm(model.gradient):.3g} is within its "
+                 f"uncertainty (Wald {model.wald:.3g} below the chi-square {self.significance:.0%} quantile, N = "
+                 f"{self.space.dim}) at stencil spacing h = {self.h:.3g}; value there {self._sign * model.value:.6g}"),
+                self._figures(),
+            )
+            return
+        gn = float(np.linalg.norm(model.gradient))
+        if nl > 0 and gn > 0:
+            self._next_h = self._clip_h(self.noise_steps * nl / gn)
+        else:
+            self._next_h = self.h
+        self._propose_line()
+
+    def _stop_small(self) -> bool:
+        if self._small >= self.patience:
+            self._finish(
+                "improvement-below-noise",
+                (f"gradient-ascent: the fitted value improved by less than N_L = {self.noise_level:.3g} over "
+                 f"{self.patience} consecutive steps"),
+                self._figures(),
+            )
+            return True
+        return False
+
+    def _finish_resolution(self) -> None:
+        self._finish(
+            "step-below-resolution",
+            f"gradient-ascent: no trial step improved; the trust radius {self.trust:.3g} fell below {self.min_step:.3g}",
+            self._figures(),
+        )
+
+    def _after_line(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+        assert self.model is not None and self.center_value is not None
+        ok = [(u, v) for _, u, v in results if v is not None]
+        if ok:
+            k = int(np.argmax([v for _, v in ok]))
+            u_best, v_best = ok[k]
+            if v_best > self.center_value:
+                moved = float(np.linalg.norm(u_best - self.center))
+                farthest = k == len(ok) - 1 and len(ok) > 1
+                self._prev = (self.center.copy(), self.model, self.center_value)
+                self.center = np.array(u_best, dtype=float)
+                self.trust = min(max(2.0 * moved if farthest else moved, self.h), 0.5)
+                self.h = getattr(self, "_next_h", self.h)
+                self._widened = False
+                self.n_accepted += 1
+                self._propose_probe()
+                return
+        self.trust /= 4.0
+        if self.trust < self.min_step:
+            self._finish_resolution()
+            return
+        self._propose_line()
+
+    @property
+    def best(self) -> BestPoint | None:
+        """The current center: the archive point there with the mean of its evaluations."""
+        return self._best_point_at(self.center)

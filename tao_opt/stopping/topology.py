@@ -1,0 +1,224 @@
+"""Topology convergence: stop when the data shows one interior maximum beyond the noise.
+
+The rule reads the per-generation diagnostics rows that
+:class:`tao_opt.monitor.TopologyMonitor` writes into ``run.history`` (and
+``run.best_values``); it never runs an analysis itself, so asking it is cheap
+and a resumed run (whose history is stored in the archive) decides as the
+original would.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any, Mapping, Sequence
+
+from tao_opt.stopping.base import RunView, StopReason, StopRule
+
+__all__ = ["TopologyConvergence"]
+
+logger = logging.getLogger("tao_opt.stopping.topology")
+
+_CURVES = ("exact", "erm")
+
+
+class TopologyConvergence(StopRule):
+    """Stop when, for ``generations`` consecutive generations, exactly one maximum persists.
+
+    A generation *agrees* when its history row shows (all distances normalised,
+    values in objective units):
+
+    * at least ``min_points`` cleaned points (default ``5 (N + 1)``; a sparse
+      archive never stops a run);
+    * a noise level N_L (estimated from the data, or ``noise_level`` when given;
+      when neither is known the rule waits and logs it at INFO);
+    * exactly one interior maximum persisting at ``eps = noise_multiple * N_L``
+      on ``curve``, and the best point is that maximum (it is interior).
+
+    The rule says stop when the last ``generations`` rows all agree and the best
+    value improved by less than N_L (the last row's) across them, i.e. from the
+    generation before the window to the last one (so ``generations + 1``
+    completed generations are needed).
+
+    Args:
+        generations: k, consecutive agreeing generations (integer >= 1, default 2).
+        noise_multiple: c > 0 (default 2.0; the paper's rotor data needed ~1.7).
+        curve: ``"exact"`` (default: exact persistence, tight) or ``"erm"`` (the
+            paper's elastic response model; it leaves more maxima, so it stops later).
+        min_points: fewest cleaned points before a verdict (default ``5 (N + 1)``
+            from ``run.space``, else the row's own ``min_points``).
+        noise_level: a known N_L (objective units, > 0) used instead of the rows'
+            estimate. With the exact curve the count is recomputed from the
+            prominences stored in the row; with ``"erm"`` the monitor must use
+            the same noise level (give it to both).
+
+    Raises:
+        ValueError: an argument out of range (the message names it).
+
+    The rows must come from a monitor with the same ``noise_multiple`` (or
+    carry ``interior_prominences``, which the default monitor stores, for the
+    exact curve); a row computed at another c on the ERM curve cannot be
+    recounted and does not agree (logged at WARNING).
+    """
+
+    name = "topology-convergence"
+
+    def __init__(
+        self,
+        *,
+        generations: int = 2,
+        noise_multiple: float = 2.0,
+        curve: str = "exact",
+        min_points: int | None = None,
+        noise_level: float | None = None,
+    ) -> None:
+        if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
+            raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
+        if isinstance(noise_multiple, bool) or not isinstance(noise_multiple, (int, float)) or not (
+            math.isfinite(noise_multiple) and noise_multiple > 0
+        ):
+            raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")
+        if curve not in _CURVES:
+            raise ValueError(f"curve must be one of {_CURVES}, got {curve!r}")
+        if min_points is not None and (isinstance(min_points, bool) or not isinstance(min_points, int) or min_points < 1):
+            raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
+        if noise_level is not None and (
+            isinstance(noise_level, bool) or not isinstance(noise_level, (int, float))
+            or not (math.isfinite(noise_level) and noise_level > 0)
+        ):
+            raise ValueError(f"noise_level must be a finite number > 0 or None, got {noise_level!r}")
+        self.generations = generations
+        self.noise_multiple = float(noise_multiple)
+        self.curve = curve
+        self.min_points = min_points
+        self.noise_level = None if noise_level is None else float(noise_level)
+        self._logged: set[tuple[str, int]] = set()
+
+    # ------------------------------------------------------------------ one row
+
+    def _log_once(self, level: int, key: str, generation: int, msg: str, *args: Any) -> None:
+        if (key, generation) not in self._logged:
+            self._logged.add((key, generation))
+            logger.log(level, msg, *args)
+
+    def _min_points(self, run: RunView, row: Mapping[str, Any]) -> int | None:
+        if self.min_points is not None:
+            return self.min_points
+        space = getattr(run, "space", None)
+        if space is not None:
+            return 5 * (space.dim + 1)
+        mp = row.get("min_points")
+        return int(mp) if mp is not None else None
+
+    def _noise(self, row: Mapping[str, Any]) -> float | None:
+        if self.noise_level is not None:
+            return self.noise_level
+        nl = row.get("noise_level")
+        if nl is None:
+            return None
+        nl = float(nl)
+        return nl if math.isfinite(nl) and nl > 0 else None
+
+    def _count(self, row: Mapping[str, Any], noise: float) -> int | None:
+        """Interior maxima persisting at c * noise on the rule's curve, from the row."""
+        key = "persistent_exact" if self.curve == "exact" else "persistent_erm"
+        same_c = row.get("noise_multiple") is not None and math.isclose(
+            float(row["noise_multiple"]), self.noise_multiple, rel_tol=1e-9
+        )
+        row_noise = row.get("noise_level")
+        same_noise = row_noise is not None and math.isclose(float(row_noise), noise, rel_tol=1e-9)
+        if same_c and same_noise and row.get(key) is not None:
+            return int(row[key])
+        if self.curve == "exact" and row.get("interior_prominences") is not None:
+            eps = self.noise_multiple * noise
+            return sum(1 for p in row["interior_prominences"] if float(p) > 2.0 * eps)
+        self._log_once(
+            logging.WARNING, "mismatch", int(row.get("generation", -1)),
+            "topology-convergence: the history row of generation %s was computed at c=%s, N_L=%s and cannot be "
+            "recounted at c=%s, N_L=%s on the %s curve; give the monitor the same settings",
+            row.get("generation"), row.get("noise_multiple"), row_noise, self.noise_multiple, noise, self.curve,
+        )
+        return None
+
+    def agrees(self, run: RunView, row: Mapping[str, Any]) -> tuple[bool, str]:
+        """Whether one history row shows a single persistent interior maximum at the best point.
+
+        Returns ``(agrees, why)`` where ``why`` is a short phrase for logs.
+        """
+        generation = int(row.get("generation", -1))
+        n_points = row.get("n_points")
+        min_points = self._min_points(run, row)
+        if n_points is None or (min_points is not None and int(n_points) < min_points):
+            return False, f"{n_points} points < {min_points}"
+        noise = self._noise(row)
+        if noise is None:
+            self._log_once(
+                logging.INFO, "noise", generation,
+                "topology-convergence: generation %s: the noise level cannot be estimated (no close pairs, no "
+                "repeated evaluations); waiting (give noise_level= to decide)", generation,
+            )
+            return False, "noise level unknown"
+        count = self._count(row, noise)
+        if count is None:
+            return False, "persistence unknown"
+        if count != 1:
+            return False, f"{count} persistent interior maxima"
+        if self.noise_level is None and row.get("best_is_persistent_maximum") is not None:
+            if not row["best_is_persistent_maximum"]:
+                return False, "the best point is not the persistent maximum"
+        elif not row.get("best_is_interior", False):
+            return False, "the best point is not interior"
+        return True, "one persistent interior maximum at the best point"
+
+    # ------------------------------------------------------------------ the rule
+
+    def check(self, run: RunView) -> StopReason | None:
+        """Stop reason when the last ``generations`` rows agree and the best value stalled (< N_L)."""
+        rows: Sequence[Mapping[str, Any]] = run.history
+        k = self.generations
+        if len(rows) < k + 1:
+            return None
+        window = rows[-k:]
+        for row in window:
+            ok, _why = self.agrees(run, row)
+            if not ok:
+                return None
+        last = window[-1]
+        noise = self._noise(last)
+        assert noise is not None  # agrees() checked it
+        values = list(run.best_values)
+        if len(values) >= k + 1:
+            before, now = float(values[-1 - k]), float(values[-1])
+        else:
+            b0, b1 = rows[-1 - k].get("best_value"), last.get("best_value")
+            if b0 is None or b1 is None:
+                return None
+            before, now = float(b0), float(b1)
+        improvement = (now - before) if run.maximize else (before - now)
+        if not improvement < noise:
+            return None
+        eps = self.noise_multiple * noise
+        figures = {
+            "generations": k,
+            "noise_level": noise,
+            "noise_multiple": self.noise_multiple,
+            "eps": eps,
+            "curve": self.curve,
+            "n_points": last.get("n_points"),
+            "best_value": now,
+            "improvement": improvement,
+            "depth": last.get("depth"),
+            "L": last.get("L"),
+            "eps_single_maximum": last.get("eps_single_maximum"),
+            "persistent_exact": last.get("persistent_exact"),
+            "persistent_erm": last.get("persistent_erm"),
+            "recommendation": last.get("recommendation"),
+        }
+        depth = last.get("depth")
+        message = (
+            f"for {k} consecutive generations exactly one interior maximum persisted at eps = "
+            f"{self.noise_multiple:g} N_L = {eps:.3g} (N_L = {noise:.3g}, {self.curve} curve) and it is the best point "
+            f"(value {now:.6g}, depth {depth if depth is not None else 'unknown'}, {last.get('n_points')} points); "
+            f"the best value improved by {improvement:.3g} < N_L over those generations"
+        )
+        return StopReason(self.name, message, figures)
