@@ -111,7 +111,7 @@ class SearchSpace:
         bad = ~np.isfinite(arr)
         if bad.any():
             row, col = np.argwhere(bad)[0]
-            raise ValueError(f"{argument}: parameter {self.names[col]!r} is {arr[row, col]} (row {row}); it must be finite")
+            raise ValueError(f"{argument}: parameter {self.names[col]!r} is {float(arr[row, col])!r} (row {row}); it must be finite")
         if inside:
             tol = 1e-12 * self.width
             low = arr < self.lower - tol
@@ -120,8 +120,8 @@ class SearchSpace:
             if out.any():
                 row, col = np.argwhere(out)[0]
                 raise ValueError(
-                    f"{argument}: parameter {self.names[col]!r} = {arr[row, col]!r} (row {row}) lies outside "
-                    f"its bounds [{self.lower[col]!r}, {self.upper[col]!r}]"
+                    f"{argument}: parameter {self.names[col]!r} = {float(arr[row, col])!r} (row {row}) lies outside "
+                    f"its bounds [{float(self.lower[col])!r}, {float(self.upper[col])!r}]"
                 )
         return arr
 

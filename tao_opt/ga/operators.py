@@ -1,0 +1,188 @@
+"""Small pure GA operators on top of DEAP, with a random stream of their own.
+
+DEAP's operators draw from Python's global :mod:`random` module. tao-opt must
+neither depend on nor disturb the caller's global random state, so every call
+into DEAP runs inside :meth:`OwnRandom.active`, which swaps the optimizer's own
+state in and out under a process-wide lock.
+
+Individuals are plain lists with a DEAP ``Fitness`` attribute, defined here
+once; nothing is registered in DEAP's global ``creator`` namespace, so any
+number of optimizers and the user's own DEAP code can live in one process.
+"""
+
+from __future__ import annotations
+
+import random
+import threading
+from contextlib import contextmanager
+from typing import Any, Callable, Iterator, Sequence
+
+import numpy as np
+from deap import base, tools
+from scipy.spatial import cKDTree
+from scipy.stats import qmc
+
+__all__ = [
+    "OwnRandom",
+    "Individual",
+    "make_individual",
+    "latin_hypercube",
+    "uniform_random",
+    "vary",
+    "copies_of_known",
+    "select_best",
+    "select_tournament",
+]
+
+_GLOBAL_RANDOM_LOCK = threading.RLock()
+
+
+class OwnRandom:
+    """A private Mersenne-Twister stream that can stand in for the global ``random`` module.
+
+    Its state is a JSON-serialisable list (:meth:`to_json` / :meth:`from_json`),
+    so that it can be stored in an archive and a resumed run continues the same
+    stream.
+    """
+
+    def __init__(self, seed: int) -> None:
+        self._generator = random.Random(seed)
+
+    @contextmanager
+    def active(self) -> Iterator[random.Random]:
+        """Swap this stream into the global ``random`` module for the duration of the block."""
+        with _GLOBAL_RANDOM_LOCK:
+            saved = random.getstate()
+            random.setstate(self._generator.getstate())
+            try:
+                yield self._generator
+            finally:
+                self._generator.setstate(random.getstate())
+                random.setstate(saved)
+
+    def numpy_generator(self) -> np.random.Generator:
+        """A numpy Generator seeded from (and advancing) this stream."""
+        return np.random.default_rng(self._generator.getrandbits(64))
+
+    def to_json(self) -> list[Any]:
+        version, internal, gauss_next = self._generator.getstate()
+        return [version, list(internal), gauss_next]
+
+    def load_json(self, state: Sequence[Any]) -> None:
+        version, internal, gauss_next = state
+        self._generator.setstate((int(version), tuple(int(v) for v in internal), gauss_next))
+
+
+class _MaximizeFitness(base.Fitness):
+    weights = (1.0,)
+
+
+class _MinimizeFitness(base.Fitness):
+    weights = (-1.0,)
+
+
+class Individual(list):
+    """A list of floats (user units) with a DEAP fitness and the archive id it came from."""
+
+    __slots__ = ("fitness", "record_id")
+
+    def __init__(self, values: Sequence[float], maximize: bool, record_id: int | None = None) -> None:
+        super().__init__(float(v) for v in values)
+        self.fitness = _MaximizeFitness() if maximize else _MinimizeFitness()
+        self.record_id = record_id
+
+    def clone(self) -> "Individual":
+        twin = Individual(self, self.fitness.weights[0] > 0, self.record_id)
+        if self.fitness.valid:
+            twin.fitness.values = self.fitness.values
+        return twin
+
+
+def make_individual(x: Sequence[float], value: float | None, maximize: bool, record_id: int | None = None) -> Individual:
+    """An :class:`Individual` at ``x`` whose fitness is ``value`` (None leaves it invalid)."""
+    ind = Individual(x, maximize, record_id)
+    if value is not None:
+        ind.fitness.values = (float(value),)
+    return ind
+
+
+def latin_hypercube(n: int, lower: np.ndarray, upper: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``n`` points of a Latin hypercube in the box, shape ``(n, N)``, user units."""
+    sampler = qmc.LatinHypercube(d=lower.size, rng=rng) if _qmc_takes_rng() else qmc.LatinHypercube(d=lower.size, seed=rng)
+    return qmc.scale(sampler.random(n), lower, upper)
+
+
+def uniform_random(n: int, lower: np.ndarray, upper: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``n`` independent uniform points in the box, shape ``(n, N)``, user units."""
+    return lower + rng.random((n, lower.size)) * (upper - lower)
+
+
+def _qmc_takes_rng() -> bool:
+    import inspect
+
+    return "rng" in inspect.signature(qmc.LatinHypercube).parameters
+
+
+Operator = Callable[..., Any]
+
+
+def vary(
+    parents: Sequence[Individual],
+    n_offspring: int,
+    *,
+    mate: Operator,
+    mutate: Operator,
+    crossover_prob: float,
+    rand: random.Random,
+) -> list[Individual]:
+    """Make ``n_offspring`` children: shuffle the parents, pair them, cross each
+    pair with probability ``crossover_prob``, then mutate every child.
+
+    This is DEAP's ``varAnd`` scheme on clones, so the parents are untouched.
+    Must run inside :meth:`OwnRandom.active` (the operators draw from ``random``);
+    ``rand`` is that same stream, used for the shuffling.
+    """
+    children: list[Individual] = []
+    while len(children) < n_offspring:
+        pool = [p.clone() for p in parents]
+        rand.shuffle(pool)
+        if len(pool) == 1:
+            pool.append(pool[0].clone())
+        for first, second in zip(pool[::2], pool[1::2]):
+            if rand.random() < crossover_prob:
+                mate(first, second)
+            children.extend((first, second))
+    children = children[:n_offspring]
+    for child in children:
+        mutate(child)
+        child.record_id = None
+        del child.fitness.values
+    return children
+
+
+def copies_of_known(U: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
+    """For each row of ``U``: is it within ``tol`` of a row of ``known`` or of an earlier row of ``U``?
+
+    Coordinates are normalised; returns a boolean array of length ``len(U)``.
+    """
+    copies = np.zeros(len(U), dtype=bool)
+    if len(known):
+        distance, _ = cKDTree(known).query(U, distance_upper_bound=max(tol, 1e-300))
+        copies |= np.isfinite(distance)
+    for _, later in cKDTree(U).query_pairs(max(tol, 1e-300), output_type="ndarray"):
+        copies[later] = True
+    return copies
+
+
+def select_best(pool: Sequence[Individual], k: int) -> list[Individual]:
+    """The ``k`` fittest individuals (what NSGA-II's ranking reduces to with one
+    objective); ties keep the earlier archive id first, so the choice is deterministic."""
+    ordered = sorted(pool, key=lambda ind: (-ind.fitness.wvalues[0], ind.record_id if ind.record_id is not None else -1))
+    return ordered[:k]
+
+
+def select_tournament(pool: Sequence[Individual], k: int, tournament_size: int) -> list[Individual]:
+    """DEAP's tournament selection of ``k`` individuals, with elitism: the best one
+    always survives. Must run inside :meth:`OwnRandom.active`."""
+    elite = select_best(pool, 1)
+    return elite + list(tools.selTournament(list(pool), k - 1, tournsize=tournament_size))

@@ -1,0 +1,753 @@
+"""The ask/tell genetic algorithm at the core of tao-opt."""
+
+from __future__ import annotations
+
+import logging
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+from deap import tools
+
+from tao_opt.archive import Archive, Record
+from tao_opt.candidate import BestPoint, Candidate
+from tao_opt.evaluation import as_objective_value
+from tao_opt.ga import operators as ops
+from tao_opt.space import SearchSpace, as_space
+from tao_opt.stopping import MaxGenerations, Stagnation, StopDecision, StopRule
+from tao_opt.stopping.base import check_rules
+
+__all__ = ["TAOptimizer", "default_stop_rules", "GA_SOURCE"]
+
+logger = logging.getLogger("tao_opt.ga")
+
+#: ``source`` of the archive records this optimizer creates.
+GA_SOURCE = "ga"
+_STATE_KEY = "ga_state"
+_SETTINGS_KEY = "ga_settings"
+_MODES = ("generational", "steady-state")
+_SELECTIONS = ("best", "tournament")
+_INITIALS = ("lhs", "uniform")
+_DEFAULT = object()
+_DEDUP_TRIES = 10
+
+
+def default_stop_rules() -> list[StopRule]:
+    """The stop rules a :class:`TAOptimizer` uses when ``stop_rules`` is not given.
+
+    - topology convergence (:class:`tao_opt.stopping.topology.TopologyConvergence`
+      with its defaults): one persistent interior maximum for 2 generations;
+    - stagnation: no improvement at all of the best value over 30 generations;
+    - a safety net of 1,000 generations.
+
+    Compose your own list to change them, for example
+    ``default_stop_rules() + [MaxEvaluations(500)]``.
+    """
+    rules: list[StopRule] = []
+    try:
+        from tao_opt.stopping.topology import TopologyConvergence
+    except ImportError:  # pragma: no cover - only while the stopping layer is absent
+        logger.debug("topology stop rule not available")
+    else:
+        rules.append(TopologyConvergence())
+    rules += [Stagnation(tol=0.0, generations=30), MaxGenerations(1000)]
+    return rules
+
+
+def _default_monitor() -> Any:
+    try:
+        from tao_opt.monitor import TopologyMonitor
+    except ImportError:  # pragma: no cover - only while the analysis layer is absent
+        return None
+    return TopologyMonitor()
+
+
+@dataclass
+class _State:
+    """What the optimizer must persist to resume exactly (stored as JSON in the archive)."""
+
+    generation: int = 0  # index of the current generation = number of completed generations
+    created: bool = False  # candidates of the current generation exist in the archive
+    population: list[int] | None = None  # record ids of the parents (generational mode)
+    watermark: int = 0  # records with id >= watermark join the next selection
+    replacements: int = 0  # failed candidates replaced in the current generation
+    told_in_generation: int = 0  # steady-state: results told since the last generation mark
+
+    def to_json(self, rng: ops.OwnRandom) -> dict[str, Any]:
+        return {**vars(self), "random": rng.to_json()}
+
+
+class TAOptimizer:
+    """A DEAP-based single-objective genetic algorithm with an ask/tell interface.
+
+    The archive of every evaluation is analysed after each completed generation
+    (when a monitor is set, the default), and the stop rules read those
+    diagnostics: a plain ``while not opt.stop(): ...`` loop stops on topology.
+
+    Variation uses DEAP's bounded simulated-binary crossover
+    (``cxSimulatedBinaryBounded``) and bounded polynomial mutation
+    (``mutPolynomialBounded``), in user units (both are scale invariant).
+    Survivor selection is elitist (mu + lambda): with ``selection="best"`` the
+    ``population_size`` fittest of parents and offspring survive, which is what
+    NSGA-II's ranking reduces to with one objective (the paper's GA); with
+    ``selection="tournament"`` DEAP's tournament selection picks the survivors
+    and the best individual always survives. Mating partners are paired at
+    random (DEAP's ``varAnd`` scheme).
+
+    Args:
+        bounds: ``[(lo, hi), ...]`` per parameter, a mapping ``name -> (lo, hi)``,
+            or a :class:`~tao_opt.space.SearchSpace`.
+        names: parameter names (default ``x0, x1, ...``).
+        population_size: mu, the parents kept per generation (default 50).
+        offspring_size: lambda, candidates per generation after the first
+            (default ``population_size``). The first generation has
+            ``population_size`` candidates.
+        seed: seed of the optimizer's own random stream (default: drawn from the
+            OS and stored in the archive, so that a resume continues the stream).
+        maximize: True to maximise the objective (default), False to minimise.
+        archive: an :class:`~tao_opt.archive.Archive`, or a path to a SQLite file
+            (created, or resumed when it exists), or None for an in-memory archive.
+        mode: ``"generational"`` (default): ``ask`` hands out one generation at a
+            time and returns ``[]`` while the generation waits for results.
+            ``"steady-state"``: ``ask`` always returns candidates; each told result
+            joins the population (the ``population_size`` best evaluated so far,
+            i.e. replace-worst), new candidates are bred from parents picked by
+            tournament of ``tournament_size``, and a "generation" is counted (and
+            analysed) every ``population_size`` results. For asynchronous runs.
+        initial: ``"lhs"`` (Latin hypercube, default) or ``"uniform"``.
+        crossover_prob: probability that a pair is crossed (default 0.9).
+        crossover_eta: SBX distribution index (default 15, pymoo's default).
+        mutation_eta: polynomial-mutation distribution index (default 20).
+        mutation_prob: per-parameter mutation probability (default ``1/N``).
+        selection: ``"best"`` (default) or ``"tournament"`` (survivor selection).
+        tournament_size: tournament size (default 2).
+        max_replacements: failed candidates replaced by fresh ones per
+            generation (default ``population_size``); later failures are not
+            replaced and the generation completes without them.
+        stop_rules: the rules :meth:`stop` asks (default :func:`default_stop_rules`).
+        monitor: the per-generation analysis (default a
+            :class:`tao_opt.monitor.TopologyMonitor`; None disables it).
+        mate, mutate, select: your own DEAP toolbox operators (DEAP signatures:
+            ``mate(ind1, ind2)``, ``mutate(ind)``, ``select(individuals, k)``),
+            used instead of the defaults. Individuals are lists of floats in user
+            units with a DEAP ``fitness``; children are clipped to the bounds.
+        duplicate_tol: for a new in-memory archive, the distance in normalised
+            coordinates below which two points are one (see :class:`Archive`).
+
+    Raises:
+        ValueError: invalid bounds or settings (the message names the argument),
+            or settings that differ from those stored in a resumed archive.
+    """
+
+    def __init__(
+        self,
+        bounds: SearchSpace | Sequence[Sequence[float]] | Mapping[str, Sequence[float]],
+        *,
+        names: Sequence[str] | None = None,
+        population_size: int = 50,
+        offspring_size: int | None = None,
+        seed: int | None = None,
+        maximize: bool = True,
+        archive: Archive | str | os.PathLike[str] | None = None,
+        mode: str = "generational",
+        initial: str = "lhs",
+        crossover_prob: float = 0.9,
+        crossover_eta: float = 15.0,
+        mutation_eta: float = 20.0,
+        mutation_prob: float | None = None,
+        selection: str = "best",
+        tournament_size: int = 2,
+        max_replacements: int | None = None,
+        stop_rules: Iterable[StopRule] | None = None,
+        monitor: Any = _DEFAULT,
+        mate: Callable[..., Any] | None = None,
+        mutate: Callable[..., Any] | None = None,
+        select: Callable[..., Any] | None = None,
+        duplicate_tol: float | None = None,
+    ) -> None:
+        self.space = as_space(bounds, names)
+        self.maximize = bool(maximize)
+        self.population_size = _check_int("population_size", population_size, minimum=2)
+        self.offspring_size = _check_int("offspring_size", offspring_size, minimum=1) if offspring_size is not None else self.population_size
+        self.mode = _check_choice("mode", mode, _MODES)
+        self.initial = _check_choice("initial", initial, _INITIALS)
+        self.selection = _check_choice("selection", selection, _SELECTIONS)
+        self.crossover_prob = _check_probability("crossover_prob", crossover_prob)
+        self.crossover_eta = _check_positive("crossover_eta", crossover_eta)
+        self.mutation_eta = _check_positive("mutation_eta", mutation_eta)
+        self.mutation_prob = _check_probability("mutation_prob", mutation_prob) if mutation_prob is not None else 1.0 / self.space.dim
+        self.tournament_size = _check_int("tournament_size", tournament_size, minimum=2)
+        self.max_replacements = (
+            _check_int("max_replacements", max_replacements, minimum=0) if max_replacements is not None else self.population_size
+        )
+        for name, op in (("mate", mate), ("mutate", mutate), ("select", select)):
+            if op is not None and not callable(op):
+                raise ValueError(f"{name} must be callable (a DEAP toolbox operator), got {op!r}")
+        self._user_ops = {"mate": mate, "mutate": mutate, "select": select}
+        self.stop_rules: list[StopRule] = list(stop_rules) if stop_rules is not None else default_stop_rules()
+        for rule in self.stop_rules:
+            if not isinstance(rule, StopRule):
+                raise ValueError(f"stop_rules must hold StopRule objects, got {rule!r}")
+        self.monitor = _default_monitor() if monitor is _DEFAULT else monitor
+
+        self.archive = _open_archive(archive, duplicate_tol)
+        self.archive.bind_space(self.space)
+        self.seed = self._check_settings(seed)
+        self._rng = ops.OwnRandom(self.seed)
+        self._state = _State()
+        self._queue: list[int] = []  # pending GA records not yet handed out, in id order
+        self._open: set[int] = set()  # pending GA records of the current generation
+        self._population: list[ops.Individual] = []
+        self._n_evaluations = 0
+        self._history: list[dict[str, Any]] = []
+        self._load()
+
+    # ------------------------------------------------------------------ public API
+
+    @property
+    def generation(self) -> int:
+        """Number of completed generations (= index of the generation being evaluated)."""
+        return self._state.generation
+
+    @property
+    def n_evaluations(self) -> int:
+        """Results told (successful or failed) for candidates this optimizer asked."""
+        return self._n_evaluations
+
+    @property
+    def history(self) -> list[dict[str, Any]]:
+        """One diagnostics row per completed generation (stored in the archive)."""
+        return list(self._history)
+
+    @property
+    def best_values(self) -> list[float]:
+        """Best cleaned value after each completed generation (user's sign)."""
+        return [row["best_value"] for row in self._history if row.get("best_value") is not None]
+
+    @property
+    def pending(self) -> list[Candidate]:
+        """Candidates handed out by :meth:`ask` that wait for a result."""
+        records = (self.archive.record(i) for i in sorted(self._open | self._steady_open()))
+        return [_candidate(r) for r in records if r.ask_time is not None and r.status == "pending"]
+
+    @property
+    def best(self) -> BestPoint | None:
+        """The best cleaned point of the archive (mean of repeated evaluations), or None before any result."""
+        return _best_point(self.archive, self.maximize)
+
+    def ask(self, n: int | None = None) -> list[Candidate]:
+        """Hand out candidates to evaluate.
+
+        Args:
+            n: how many at most (default: in generational mode, all that remain
+                of the current generation; in steady-state mode, one).
+
+        Returns:
+            ``Candidate`` objects (``id``, ``x`` in user units, ``generation``).
+            In generational mode the list is empty while every candidate of the
+            current generation has been handed out and some wait for results.
+
+        Raises:
+            ValueError: ``n`` is not a positive integer.
+        """
+        if n is not None:
+            n = _check_int("n", n, minimum=1)
+        if self.mode == "steady-state":
+            return self._ask_steady(n if n is not None else 1)
+        if not self._state.created:
+            self._create_generation()
+        take = self._queue if n is None else self._queue[:n]
+        self._queue = self._queue[len(take):]
+        return self._hand_out(take)
+
+    def tell(self, candidate: Candidate | int | Sequence[Candidate | int], value: Any = None) -> None:
+        """Record the result of one candidate, or of several: ``tell(candidates, values)``.
+
+        A value that is None, NaN or infinite marks the candidate failed (it is
+        replaced by a fresh candidate, up to ``max_replacements`` per generation);
+        results may arrive in any order. Telling a pending candidate that was
+        asked before a resume is allowed.
+
+        Raises:
+            KeyError: an unknown candidate id.
+            ValueError: a candidate told twice, never asked, or created by another
+                optimizer or stage; mismatched batch lengths.
+            TypeError: a value that is not a real number.
+            In every case the archive is left unchanged (a batch is all or nothing).
+        """
+        if isinstance(candidate, (list, tuple)):
+            values = list(value) if isinstance(value, Iterable) and not isinstance(value, (str, bytes)) else None
+            if values is None or len(values) != len(candidate):
+                raise ValueError(
+                    f"tell(candidates, values) needs one value per candidate: got {len(candidate)} candidates and "
+                    f"{'no sequence' if values is None else len(values)} values"
+                )
+            pairs = list(zip(candidate, values))
+        else:
+            pairs = [(candidate, value)]
+        checked = self._check_results(pairs)
+        with self.archive.transaction():
+            for record_id, number, reason in checked:
+                self._record_result(record_id, number, reason)
+        self._advance()
+
+    def tell_failure(self, candidate: Candidate | int, reason: str) -> None:
+        """Mark a candidate failed (the solver crashed, did not converge...) with the reason.
+
+        The candidate never enters selection or analysis; it is replaced as
+        :meth:`tell` describes. Raises as :meth:`tell`.
+        """
+        (record_id, _, _), = self._check_results([(candidate, None)])
+        with self.archive.transaction():
+            self._record_result(record_id, None, str(reason) or "failed")
+        self._advance()
+
+    def tell_prior(self, X: Any, values: Sequence[float], *, source: str = "prior") -> list[int]:
+        """Add evaluations of points that were never asked (a DOE table, an earlier run).
+
+        They join the archive (``source``), the analysis and the next selection;
+        they do not count against ``n_evaluations``. Non-finite values are
+        recorded as failed.
+
+        Returns:
+            The new record ids.
+
+        Raises:
+            ValueError: wrong number of coordinates, points outside the bounds,
+                or a number of values that does not match.
+            TypeError: a value that is not a real number.
+        """
+        points = self.space.check_points(X, argument="X", inside=True)
+        values = list(values)
+        if len(values) != len(points):
+            raise ValueError(f"tell_prior needs one value per point: {len(points)} points, {len(values)} values")
+        numbers = [as_objective_value(v) for v in values]
+        with self.archive.transaction():
+            ok = [i for i, v in enumerate(numbers) if v is not None]
+            ids = self.archive.add_evaluated(points[ok], [numbers[i] for i in ok], generation=-1, source=source) if ok else []
+            failed = [i for i, v in enumerate(numbers) if v is None]
+            for i in failed:
+                (rid,) = self.archive.add_candidates(points[i : i + 1], -1, source=source)
+                self.archive.set_failed(rid, f"non-finite prior value {values[i]!r}")
+        return list(ids)
+
+    def stop(self) -> StopDecision:
+        """Ask every stop rule; falsy while the run should go on.
+
+        The decision carries each rule's reason with its figures, e.g.
+        ``[r.message for r in opt.stop().reasons]``.
+        """
+        return check_rules(self.stop_rules, self)
+
+    @property
+    def recommendation(self) -> Any:
+        """What to do next (a :class:`tao_opt.decisions.Advice`), from the latest analysis.
+
+        Uses the monitor's last verdict when there is one, otherwise analyses
+        the archive now.
+        """
+        advice = getattr(self.monitor, "last_advice", None)
+        if advice is not None:
+            return advice
+        from tao_opt.decisions import recommend
+
+        return recommend(self.analyze(levels=0))
+
+    def analyze(self, **options: Any) -> Any:
+        """The topological report of the archive (``tao_opt.analyze`` with this run's bounds and sense)."""
+        return self.archive.analyze(maximize=self.maximize, **options)
+
+    def next_stage(self, **options: Any) -> Any:
+        """The follow-up stage the recommendation names, as an ask/tell optimizer.
+
+        It is seeded with this run's archive and writes into it. Options are
+        passed to :func:`tao_opt.stages.make_stage`.
+
+        Raises:
+            ValueError: the recommendation names nothing to carry out
+                (``continue-ga``, ``expand-bounds``).
+        """
+        from tao_opt.decisions import recommend
+        from tao_opt.stages import make_stage
+
+        report = self.analyze(levels=0, noise_multiples=(getattr(self.monitor, "noise_multiple", 2.0),))
+        advice = self.recommendation if self.monitor is not None and self.monitor.last_advice is not None else recommend(report)
+        return make_stage(
+            advice, archive=self.archive, space=self.space, maximize=self.maximize, report=report, seed=self.seed, **options
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"TAOptimizer(dim={self.space.dim}, population_size={self.population_size}, mode={self.mode!r}, "
+            f"generation={self.generation}, n_evaluations={self.n_evaluations})"
+        )
+
+    # ------------------------------------------------------------------ settings and resume
+
+    def _settings(self) -> dict[str, Any]:
+        return {
+            "space": self.space.to_dict(),
+            "maximize": self.maximize,
+            "population_size": self.population_size,
+            "offspring_size": self.offspring_size,
+            "mode": self.mode,
+            "initial": self.initial,
+            "crossover_prob": self.crossover_prob,
+            "crossover_eta": self.crossover_eta,
+            "mutation_eta": self.mutation_eta,
+            "mutation_prob": self.mutation_prob,
+            "selection": self.selection,
+            "tournament_size": self.tournament_size,
+            "max_replacements": self.max_replacements,
+            "operators": {k: _operator_name(op) for k, op in self._user_ops.items()},
+        }
+
+    def _check_settings(self, seed: int | None) -> int:
+        stored = self.archive.get_meta(_SETTINGS_KEY)
+        if seed is not None:
+            seed = _check_int("seed", seed, minimum=0)
+        settings = self._settings()
+        if stored is None:
+            seed = seed if seed is not None else int.from_bytes(os.urandom(8), "little")
+            self.archive.set_meta(_SETTINGS_KEY, {**settings, "seed": seed})
+            return seed
+        if seed is not None and seed != stored["seed"]:
+            raise ValueError(f"seed={seed} differs from the seed {stored['seed']} stored in the archive being resumed")
+        differ = sorted(k for k in settings if stored.get(k) != settings[k])
+        if differ:
+            detail = "; ".join(f"{k}: stored {stored.get(k)!r}, given {settings[k]!r}" for k in differ)
+            raise ValueError(f"settings differ from those of the archive being resumed ({detail})")
+        return int(stored["seed"])
+
+    def _load(self) -> None:
+        self._history = self.archive.history()
+        ga_records = self.archive.records(source=GA_SOURCE)
+        self._n_evaluations = sum(1 for r in ga_records if r.status != "pending")
+        stored = self.archive.get_meta(_STATE_KEY)
+        if stored is None:
+            return
+        stored = dict(stored)
+        self._rng.load_json(stored.pop("random"))
+        self._state = _State(**stored)
+        pending = [r.id for r in ga_records if r.status == "pending"]
+        if self.mode == "generational":
+            self._open = {i for i in pending if self.archive.record(i).generation == self._state.generation}
+            self._population = self._individuals(self._state.population or [])
+        else:
+            self._population = self._best_evaluated()
+        self._queue = sorted(pending)
+        if pending:
+            logger.info("resuming at generation %d: %d pending candidates will be asked again", self.generation, len(pending))
+        self._advance()
+
+    # ------------------------------------------------------------------ generations
+
+    def _create_generation(self) -> None:
+        """Make the candidates of the current generation (lazily, at the first ask)."""
+        g = self._state.generation
+        with self._rng.active() as rand:
+            if g == 0:
+                xs = self._initial_points(self.population_size)
+            else:
+                xs = self._offspring(self._population, self.offspring_size, rand)
+        with self.archive.transaction():
+            ids = self.archive.add_candidates(xs, g, source=GA_SOURCE)
+            self._state.created = True
+            self._save_state()
+        self._queue.extend(ids)
+        self._open.update(ids)
+
+    def _initial_points(self, n: int) -> np.ndarray:
+        rng = self._rng.numpy_generator()
+        sample = ops.latin_hypercube if self.initial == "lhs" else ops.uniform_random
+        return sample(n, self.space.lower, self.space.upper, rng)
+
+    def _advance(self) -> None:
+        """Complete the current generation once every one of its candidates is told."""
+        if self.mode == "generational":
+            if self._state.created and not self._open:
+                self._complete_generation()
+        elif self._state.told_in_generation >= self.population_size:
+            self._complete_generation()
+
+    def _complete_generation(self) -> None:
+        row = self._diagnose()
+        if self.mode == "generational":
+            pool = self._population + self._individuals(self._new_evaluated_ids())
+            with self._rng.active():
+                survivors = self._select(pool, self.population_size) if pool else []
+            self._population = survivors
+            self._state.population = [ind.record_id for ind in survivors]
+            self._state.watermark = len(self.archive)
+            self._state.created = False
+            self._state.replacements = 0
+        else:
+            self._state.told_in_generation -= self.population_size
+        self._state.generation += 1
+        with self.archive.transaction():
+            self.archive.append_history(row)
+            self._save_state()
+        self._history.append(row)
+        logger.info(
+            "generation %d complete: %d evaluations, best %s", row["generation"], row["n_evaluations"], row.get("best_value")
+        )
+
+    def _diagnose(self) -> dict[str, Any]:
+        merged = self.archive.cleaned()
+        row: dict[str, Any] = {
+            "generation": self._state.generation,
+            "n_evaluations": self._n_evaluations,
+            "n_points": int(merged.y.size),
+            "best_value": None,
+        }
+        if merged.y.size:
+            row["best_value"] = float(merged.y.max() if self.maximize else merged.y.min())
+        if self.monitor is not None and merged.y.size:
+            row.update(
+                self.monitor.diagnose(merged.X, merged.y, space=self.space, maximize=self.maximize, generation=self._state.generation)
+            )
+        return row
+
+    def _new_evaluated_ids(self) -> list[int]:
+        ids = range(self._state.watermark, len(self.archive))
+        return [i for i in ids if self.archive.record(i).status == "evaluated"]
+
+    def _save_state(self) -> None:
+        self.archive.set_meta(_STATE_KEY, self._state.to_json(self._rng))
+
+    # ------------------------------------------------------------------ steady state
+
+    def _steady_open(self) -> set[int]:
+        if self.mode != "steady-state":
+            return set()
+        return {r.id for r in self.archive.records(status="pending", source=GA_SOURCE)}
+
+    def _ask_steady(self, n: int) -> list[Candidate]:
+        if not self._state.created:
+            self._create_generation()
+        take = self._queue[:n]
+        self._queue = self._queue[len(take):]
+        missing = n - len(take)
+        if missing:
+            take += self._breed(missing)
+        return self._hand_out(take)
+
+    def _breed(self, n: int) -> list[int]:
+        with self._rng.active() as rand:
+            if len(self._population) < 2:
+                xs = ops.uniform_random(n, self.space.lower, self.space.upper, self._rng.numpy_generator())
+            else:
+                parents = tools.selTournament(self._population, max(2, n + n % 2), tournsize=self.tournament_size)
+                xs = self._offspring(parents, n, rand)
+        with self.archive.transaction():
+            ids = self.archive.add_candidates(xs, self._state.generation, source=GA_SOURCE)
+            self._save_state()
+        return ids
+
+    def _best_evaluated(self) -> list[ops.Individual]:
+        ids = [r.id for r in self.archive.records(status="evaluated")]
+        return ops.select_best(self._individuals(ids), self.population_size)
+
+    # ------------------------------------------------------------------ results
+
+    def _check_results(self, pairs: Sequence[tuple[Any, Any]]) -> list[tuple[int, float | None, str | None]]:
+        checked = []
+        seen: set[int] = set()
+        for candidate, value in pairs:
+            record = self._told_record(candidate)
+            if record.id in seen:
+                raise ValueError(f"candidate {record.id} appears twice in one tell")
+            seen.add(record.id)
+            try:
+                number = as_objective_value(value)
+            except TypeError as exc:
+                raise TypeError(f"candidate {record.id}: {exc}") from None
+            reason = None if number is not None else f"objective value was {value!r}"
+            checked.append((record.id, number, reason))
+        return checked
+
+    def _told_record(self, candidate: Any) -> Record:
+        if isinstance(candidate, Candidate):
+            record_id = candidate.id
+        elif isinstance(candidate, (int, np.integer)) and not isinstance(candidate, bool):
+            record_id = int(candidate)
+        else:
+            raise TypeError(f"tell takes a Candidate or its integer id, got {type(candidate).__name__} {candidate!r}")
+        try:
+            record = self.archive.record(record_id)
+        except KeyError:
+            raise KeyError(f"candidate {record_id} is unknown to this optimizer's archive") from None
+        if record.source != GA_SOURCE:
+            raise ValueError(f"candidate {record_id} was created by {record.source!r}, not by this optimizer")
+        if record.status != "pending":
+            told = f"value {record.value!r}" if record.status == "evaluated" else f"failure {record.reason!r}"
+            raise ValueError(f"candidate {record_id} was already told ({record.status}, {told})")
+        if record.ask_time is None:
+            raise ValueError(f"candidate {record_id} was never asked")
+        return record
+
+    def _record_result(self, record_id: int, value: float | None, reason: str | None) -> None:
+        if value is not None:
+            self.archive.set_value(record_id, value)
+        else:
+            self.archive.set_failed(record_id, reason or "failed")
+        self._n_evaluations += 1
+        self._open.discard(record_id)
+        if record_id in self._queue:
+            self._queue.remove(record_id)
+        if self.mode == "steady-state":
+            self._state.told_in_generation += 1
+            if value is not None:
+                self._join_population(record_id, value)
+            self._save_state()
+        elif value is None and self.archive.record(record_id).generation == self._state.generation:
+            self._replace_failed()
+
+    def _join_population(self, record_id: int, value: float) -> None:
+        record = self.archive.record(record_id)
+        newcomer = ops.make_individual(record.x, value, self.maximize, record_id)
+        self._population = ops.select_best(self._population + [newcomer], self.population_size)
+
+    def _replace_failed(self) -> None:
+        """Add a fresh candidate in place of a failed one of the current generation.
+
+        The k-th replacement of generation g draws from its own stream seeded by
+        (seed, g, k), so the replacements do not depend on the order in which
+        results (and failures) arrive: parallel runs stay reproducible.
+        """
+        k = self._state.replacements
+        if k >= self.max_replacements:
+            logger.warning("generation %d: replacement limit %d reached; a failed candidate is not replaced",
+                           self.generation, self.max_replacements)
+            return
+        stream = ops.OwnRandom(_derived_seed(self.seed, self._state.generation, k))
+        with stream.active() as rand:
+            if self._state.generation == 0 or len(self._population) < 2:
+                xs = ops.uniform_random(1, self.space.lower, self.space.upper, stream.numpy_generator())
+            else:
+                xs = self._offspring(self._population, 1, rand)
+        (new_id,) = self.archive.add_candidates(xs, self._state.generation, source=GA_SOURCE)
+        self._state.replacements += 1
+        self._save_state()
+        self._queue.append(new_id)
+        self._open.add(new_id)
+
+    def _hand_out(self, ids: list[int]) -> list[Candidate]:
+        if not ids:
+            return []
+        self.archive.mark_asked(ids)
+        return [_candidate(self.archive.record(i)) for i in ids]
+
+    # ------------------------------------------------------------------ operators
+
+    def _offspring(self, parents: Sequence[ops.Individual], n: int, rand: Any) -> np.ndarray:
+        """``n`` children of ``parents``, clipped to the box, none a copy of an evaluated point.
+
+        An expensive evaluation of an exact copy (a child that crossover and
+        mutation left unchanged) would be wasted, so such children are mutated
+        again (polynomial mutation of every parameter) up to ``_DEDUP_TRIES``
+        times. Must run inside the optimizer's random stream.
+        """
+        children = ops.vary(parents, n, mate=self._mate, mutate=self._mutate, crossover_prob=self.crossover_prob, rand=rand)
+        known = self.space.normalize(self.archive.cleaned().X)
+        low, up = self.space.lower.tolist(), self.space.upper.tolist()
+        for _ in range(_DEDUP_TRIES):
+            xs = self.space.clip(np.array(children, dtype=float))
+            copies = ops.copies_of_known(self.space.normalize(xs), known, self.archive.duplicate_tol)
+            if not copies.any():
+                break
+            for i in np.flatnonzero(copies):
+                tools.mutPolynomialBounded(children[i], self.mutation_eta, low, up, 1.0)
+        return xs
+
+    def _individuals(self, ids: Iterable[int]) -> list[ops.Individual]:
+        records = (self.archive.record(i) for i in ids)
+        return [ops.make_individual(r.x, r.value, self.maximize, r.id) for r in records if r.status == "evaluated"]
+
+    def _mate(self, first: ops.Individual, second: ops.Individual) -> Any:
+        if self._user_ops["mate"] is not None:
+            return self._user_ops["mate"](first, second)
+        return tools.cxSimulatedBinaryBounded(first, second, self.crossover_eta, self.space.lower.tolist(), self.space.upper.tolist())
+
+    def _mutate(self, individual: ops.Individual) -> Any:
+        if self._user_ops["mutate"] is not None:
+            return self._user_ops["mutate"](individual)
+        return tools.mutPolynomialBounded(
+            individual, self.mutation_eta, self.space.lower.tolist(), self.space.upper.tolist(), self.mutation_prob
+        )
+
+    def _select(self, pool: list[ops.Individual], k: int) -> list[ops.Individual]:
+        if self._user_ops["select"] is not None:
+            return list(self._user_ops["select"](pool, k))
+        if self.selection == "tournament":
+            return ops.select_tournament(pool, k, self.tournament_size)
+        return ops.select_best(pool, k)
+
+
+# ---------------------------------------------------------------------- helpers
+
+
+def _open_archive(archive: Archive | str | os.PathLike[str] | None, duplicate_tol: float | None) -> Archive:
+    kwargs = {} if duplicate_tol is None else {"duplicate_tol": duplicate_tol}
+    if archive is None:
+        return Archive(**kwargs)
+    if isinstance(archive, Archive):
+        return archive
+    if isinstance(archive, (str, os.PathLike)):
+        return Archive(Path(archive), **kwargs)
+    raise ValueError(f"archive must be an Archive, a path to a SQLite file, or None; got {archive!r}")
+
+
+def _derived_seed(seed: int, *keys: int) -> int:
+    return int(np.random.SeedSequence([seed, *keys]).generate_state(2, dtype=np.uint64)[0])
+
+
+def _candidate(record: Record) -> Candidate:
+    x = np.array(record.x, dtype=float)
+    x.setflags(write=False)
+    return Candidate(record.id, x, record.generation)
+
+
+def _best_point(archive: Archive, maximize: bool) -> BestPoint | None:
+    merged = archive.cleaned()
+    if merged.y.size == 0:
+        return None
+    best = int(np.argmax(merged.y) if maximize else np.argmin(merged.y))
+    evaluated_ids = [r.id for r in archive.records(status="evaluated")]
+    first_id = evaluated_ids[int(np.flatnonzero(merged.groups == best)[0])]
+    x = np.array(merged.X[best], dtype=float)
+    x.setflags(write=False)
+    return BestPoint(x, float(merged.y[best]), int(merged.counts[best]), first_id)
+
+
+def _operator_name(op: Callable[..., Any] | None) -> str | None:
+    if op is None:
+        return None
+    func = getattr(op, "func", op)  # functools.partial, as DEAP's toolbox registers
+    return f"{getattr(func, '__module__', '?')}.{getattr(func, '__qualname__', repr(func))}"
+
+
+def _check_int(name: str, value: Any, *, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _check_choice(name: str, value: Any, choices: Sequence[str]) -> str:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
+    return str(value)
+
+
+def _check_probability(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+        raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
+    return float(value)
+
+
+def _check_positive(name: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or not np.isfinite(value):
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)

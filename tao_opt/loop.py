@@ -1,0 +1,178 @@
+"""Convenience loops: ``maximize(func, bounds)`` and ``minimize(func, bounds)``."""
+
+from __future__ import annotations
+
+import logging
+from concurrent.futures import Executor, Future, wait, FIRST_COMPLETED
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from tao_opt.archive import Archive
+from tao_opt.evaluation import EvalResult, evaluate_safely
+from tao_opt.ga.optimizer import TAOptimizer, default_stop_rules
+from tao_opt.space import SearchSpace
+from tao_opt.stopping import MaxEvaluations, StopReason, StopRule
+
+__all__ = ["OptimizeResult", "maximize", "minimize", "run_optimizer"]
+
+logger = logging.getLogger("tao_opt.loop")
+
+
+@dataclass
+class OptimizeResult:
+    """What :func:`maximize` / :func:`minimize` return (in the manner of scipy.optimize).
+
+    Attributes:
+        x: the best point found (the best cleaned point of the archive), user units.
+        value: its value (mean of its evaluations), the user's sign.
+        n_evaluations: results told during the run (successful or failed).
+        stop_reasons: why the run stopped, each with its figures.
+        archive: every evaluation of the run.
+        optimizer: the optimizer, for its history, recommendation and next stage.
+    """
+
+    x: np.ndarray
+    value: float
+    n_evaluations: int
+    stop_reasons: list[StopReason]
+    archive: Archive
+    optimizer: TAOptimizer = field(repr=False)
+
+    @property
+    def history(self) -> list[dict[str, Any]]:
+        """Per-generation diagnostics."""
+        return self.optimizer.history
+
+    @property
+    def recommendation(self) -> Any:
+        """What to do next (see :attr:`TAOptimizer.recommendation`)."""
+        return self.optimizer.recommendation
+
+
+def run_optimizer(optimizer: Any, func: Callable[[np.ndarray], Any], *, executor: Executor | None = None) -> None:
+    """Drive any ask/tell optimizer until its ``stop()`` is truthy.
+
+    Each candidate is evaluated with :func:`~tao_opt.evaluation.evaluate_safely`:
+    an exception raised by ``func`` marks that candidate failed with the
+    exception text as its reason, and the run goes on. With an ``executor``
+    (any :class:`concurrent.futures.Executor`), a whole batch is evaluated in
+    parallel and results are told as they complete. On ``KeyboardInterrupt`` the
+    outstanding futures are cancelled, the results already told stay in the
+    archive, and the interrupt propagates; a resume asks the rest again.
+    """
+    evaluate = partial(evaluate_safely, func)
+    while not optimizer.stop():
+        candidates = optimizer.ask()
+        if not candidates:
+            if not optimizer.pending:
+                logger.warning("the optimizer handed out no candidate and waits for none; stopping")
+                return
+            raise RuntimeError("the optimizer waits for results of candidates this loop never received")
+        if executor is None:
+            for candidate in candidates:
+                _tell(optimizer, candidate, evaluate(candidate.x))
+        else:
+            _evaluate_in_parallel(optimizer, candidates, evaluate, executor)
+
+
+def _evaluate_in_parallel(optimizer: Any, candidates: Sequence[Any], evaluate: Callable[[np.ndarray], EvalResult], executor: Executor) -> None:
+    futures: dict[Future[EvalResult], Any] = {executor.submit(evaluate, c.x): c for c in candidates}
+    try:
+        remaining = set(futures)
+        while remaining:
+            done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
+            for future in sorted(done, key=lambda f: futures[f].id):
+                _tell(optimizer, futures[future], _result_of(future))
+    except BaseException:
+        for future in futures:
+            future.cancel()
+        raise
+
+
+def _result_of(future: Future[EvalResult]) -> EvalResult:
+    try:
+        return future.result()
+    except Exception as exc:  # the executor itself failed (a dead worker process...)
+        return EvalResult.failed(f"{type(exc).__name__}: {exc}")
+
+
+def _tell(optimizer: Any, candidate: Any, result: EvalResult) -> None:
+    if result.ok:
+        optimizer.tell(candidate, result.value)
+    else:
+        optimizer.tell_failure(candidate, result.failure or "failed")
+
+
+def _optimize(
+    func: Callable[[np.ndarray], Any],
+    bounds: SearchSpace | Sequence[Sequence[float]] | Mapping[str, Sequence[float]],
+    *,
+    maximize: bool,
+    max_evaluations: int | None,
+    stop_rules: Iterable[StopRule] | None,
+    executor: Executor | None,
+    optimizer_options: dict[str, Any],
+) -> OptimizeResult:
+    if not callable(func):
+        raise ValueError(f"func must be callable, got {func!r}")
+    rules = list(stop_rules) if stop_rules is not None else default_stop_rules()
+    if max_evaluations is not None:
+        rules.append(MaxEvaluations(max_evaluations))
+    if executor is not None and not isinstance(executor, Executor):
+        raise ValueError(f"executor must be a concurrent.futures.Executor, got {executor!r}")
+    opt = TAOptimizer(bounds, maximize=maximize, stop_rules=rules, **optimizer_options)
+    run_optimizer(opt, func, executor=executor)
+    best = opt.best
+    if best is None:
+        raise RuntimeError(f"no evaluation succeeded in {opt.n_evaluations} attempts; see the archive's failure reasons")
+    return OptimizeResult(best.x, best.value, opt.n_evaluations, list(opt.stop().reasons), opt.archive, opt)
+
+
+def maximize(
+    func: Callable[[np.ndarray], Any],
+    bounds: SearchSpace | Sequence[Sequence[float]] | Mapping[str, Sequence[float]],
+    *,
+    max_evaluations: int | None = None,
+    stop_rules: Iterable[StopRule] | None = None,
+    executor: Executor | None = None,
+    **optimizer_options: Any,
+) -> OptimizeResult:
+    """Maximise ``func`` over the box ``bounds`` with a :class:`TAOptimizer`.
+
+    Args:
+        func: objective, called with a numpy array of parameters in user units;
+            returns a real number (None, NaN or inf mark the candidate failed; an
+            exception marks it failed with the exception text).
+        bounds: ``[(lo, hi), ...]``, a mapping ``name -> (lo, hi)`` or a SearchSpace.
+        max_evaluations: an evaluation budget added to the stop rules.
+        stop_rules: the rules (default :func:`~tao_opt.ga.optimizer.default_stop_rules`).
+        executor: evaluate each generation in parallel with this executor
+            (``func`` must then be picklable, e.g. a module-level function).
+        **optimizer_options: passed to :class:`TAOptimizer` (``population_size``,
+            ``seed``, ``archive``...).
+
+    Returns:
+        An :class:`OptimizeResult`.
+
+    Raises:
+        ValueError: invalid arguments. RuntimeError: no evaluation succeeded.
+    """
+    return _optimize(func, bounds, maximize=True, max_evaluations=max_evaluations, stop_rules=stop_rules,
+                     executor=executor, optimizer_options=optimizer_options)
+
+
+def minimize(
+    func: Callable[[np.ndarray], Any],
+    bounds: SearchSpace | Sequence[Sequence[float]] | Mapping[str, Sequence[float]],
+    *,
+    max_evaluations: int | None = None,
+    stop_rules: Iterable[StopRule] | None = None,
+    executor: Executor | None = None,
+    **optimizer_options: Any,
+) -> OptimizeResult:
+    """Minimise ``func`` over the box ``bounds``; as :func:`maximize` otherwise."""
+    return _optimize(func, bounds, maximize=False, max_evaluations=max_evaluations, stop_rules=stop_rules,
+                     executor=executor, optimizer_options=optimizer_options)

@@ -1,0 +1,60 @@
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+import tao_opt
+from tao_opt.stopping import MaxGenerations
+
+
+def paraboloid(x):
+    return -float(np.sum((np.asarray(x) - 0.3) ** 2))
+
+
+def flaky(x):
+    if x[0] > 0.8:
+        raise RuntimeError(f"solver diverged at {x[0]:.3f}")
+    return paraboloid(x)
+
+
+def test_maximize_returns_a_result_near_the_optimum():
+    result = tao_opt.maximize(paraboloid, [(-1, 1)] * 2, max_evaluations=400, seed=0, monitor=None, population_size=20)
+    assert result.n_evaluations == 400
+    assert result.stop_reasons[0].rule == "max-evaluations"
+    np.testing.assert_allclose(result.x, [0.3, 0.3], atol=0.05)
+    assert result.value == pytest.approx(paraboloid(result.x))
+    assert result.archive.n_evaluated == 400
+
+
+def test_minimize_flips_the_sense():
+    result = tao_opt.minimize(lambda x: -paraboloid(x), [(-1, 1)] * 2, max_evaluations=300, seed=1, monitor=None,
+                              population_size=20)
+    np.testing.assert_allclose(result.x, [0.3, 0.3], atol=0.08)
+    assert result.value >= 0
+
+
+def test_an_exception_fails_only_that_candidate_and_the_run_goes_on():
+    result = tao_opt.maximize(flaky, [(-1, 1)] * 2, stop_rules=[MaxGenerations(4)], seed=2, monitor=None,
+                              population_size=10)
+    failed = result.archive.records(status="failed")
+    assert failed and all(r.reason.startswith("RuntimeError: solver diverged at") for r in failed)
+    assert all(r.x[0] > 0.8 for r in failed)
+    assert result.optimizer.generation == 4
+
+
+@pytest.mark.parametrize("executor_type", [ThreadPoolExecutor, ProcessPoolExecutor])
+def test_an_executor_gives_the_same_run_as_serial_evaluation(executor_type):
+    kw = dict(stop_rules=[MaxGenerations(3)], seed=3, monitor=None, population_size=8)
+    serial = tao_opt.maximize(flaky, [(-1, 1)] * 2, **kw)
+    with executor_type(max_workers=2) as pool:
+        parallel = tao_opt.maximize(flaky, [(-1, 1)] * 2, executor=pool, **kw)
+    a = [(r.id, tuple(r.x), r.status, r.value) for r in serial.archive.records()]
+    b = [(r.id, tuple(r.x), r.status, r.value) for r in parallel.archive.records()]
+    assert a == b
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ValueError, match="func must be callable"):
+        tao_opt.maximize(3, [(0, 1)])
+    with pytest.raises(ValueError, match="executor must be a concurrent.futures.Executor"):
+        tao_opt.maximize(paraboloid, [(0, 1)], executor="pool")
