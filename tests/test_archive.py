@@ -67,6 +67,7 @@ def test_record_is_immutable(archive):
         (lambda a: a.add_evaluated([[1.0, 0.0]], [np.inf]), ValueError, ["finite"]),
         (lambda a: a.add_evaluated([[1.0, 0.0]], [1.0, 2.0]), ValueError, ["2 values for 1 points"]),
         (lambda a: a.add_candidates([[1.0, 0.0]], 1.5), ValueError, ["generation", "1.5"]),
+        (lambda a: a.set_value(2, 1.0, when="noon"), ValueError, ["when", "noon"]),
         (lambda a: a.set_meta("k", object()), TypeError, ["'k'", "JSON"]),
         (lambda a: a.append_history([1, 2]), TypeError, ["mapping"]),
     ],

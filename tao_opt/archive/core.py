@@ -609,7 +609,10 @@ def _check_value(value: Any) -> float:
 def _check_time(when: Any) -> float:
     if when is None:
         return time.time()
-    number = float(when)
+    try:
+        number = float(when)
+    except (TypeError, ValueError):
+        raise ValueError(f"when must be a time in seconds since the epoch, got {when!r}") from None
     if not math.isfinite(number):
         raise ValueError(f"when must be a finite time in seconds since the epoch, got {when!r}")
     return number
