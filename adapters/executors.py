@@ -1,0 +1,146 @@
+"""Executor plumbing for :func:`tao_opt.adapters.run`: any ``concurrent.futures.Executor``.
+
+The runner submits module-level tasks (:func:`evaluate_task`) to an executor and
+waits on ``concurrent.futures`` futures, so a ``ProcessPoolExecutor``, a
+``ThreadPoolExecutor``, :class:`~tao_opt.adapters.dask.DaskExecutor` or any other
+``Executor`` subclass work the same way.
+
+What a process pool requires (the default on one machine):
+
+* the script that calls ``run`` guards its entry point with
+  ``if __name__ == "__main__":`` (worker processes import the main module under
+  the ``spawn`` and ``forkserver`` start methods);
+* the objective (and the evaluator holding it) is picklable: a function defined at
+  module level, not a lambda, a local function or a bound method of an object
+  holding open files or sockets.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+import os
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from tao_opt.evaluation import EvalResult
+
+from .evaluators import Evaluator
+
+__all__ = [
+    "evaluate_task",
+    "default_executor",
+    "executor_workers",
+    "lost_worker_errors",
+    "ExecutorHandle",
+]
+
+logger = logging.getLogger("tao_opt.adapters")
+
+
+def evaluate_task(evaluator: Evaluator, X: np.ndarray, ids: Sequence[int]) -> list[EvalResult]:
+    """The unit of work sent to an executor: evaluate the rows of ``X`` (ids ``ids``).
+
+    Module-level so that process pools and Dask can pickle it. One row goes to
+    ``evaluator.evaluate``, several to ``evaluator.evaluate_batch``.
+    """
+    if len(ids) == 1:
+        return [evaluator.evaluate(X[0], candidate_id=ids[0])]
+    return list(evaluator.evaluate_batch(X, candidate_ids=list(ids)))
+
+
+def default_executor(max_workers: int | None = None) -> cf.ProcessPoolExecutor:
+    """A process pool with ``max_workers`` processes (default: the number of CPUs)."""
+    return cf.ProcessPoolExecutor(max_workers=max_workers)
+
+
+def executor_workers(executor: cf.Executor) -> int:
+    """How many evaluations ``executor`` runs at once (its ``n_workers`` or ``_max_workers``; else the CPU count)."""
+    for attribute in ("n_workers", "_max_workers"):
+        value = getattr(executor, attribute, None)
+        if isinstance(value, int) and value > 0:
+            return value
+    return os.cpu_count() or 1
+
+
+def lost_worker_errors(executor: cf.Executor) -> tuple[type[BaseException], ...]:
+    """The exception types meaning "the worker running this task is gone", not "the task is wrong".
+
+    ``concurrent.futures.BrokenExecutor`` (a process pool whose worker died), plus the
+    executor's own ``lost_worker_errors`` attribute when it has one (Dask's ``KilledWorker``).
+    """
+    extra = tuple(getattr(executor, "lost_worker_errors", ()))
+    return (cf.BrokenExecutor, *extra)
+
+
+class ExecutorHandle:
+    """The executor a run submits to; it owns (and may rebuild) the default process pool.
+
+    A ``ProcessPoolExecutor`` whose worker died is broken for good: when the handle
+    created it, it replaces it by a fresh pool; a user's executor is never replaced
+    (nor shut down).
+
+    Args:
+        executor: the user's executor, or None for a fresh process pool.
+        factory: builds the default executor.
+    """
+
+    def __init__(self, executor: cf.Executor | None, factory: Callable[[], cf.Executor] = default_executor) -> None:
+        if executor is not None and not isinstance(executor, cf.Executor):
+            raise TypeError(
+                "executor must be a concurrent.futures.Executor (or a dask.distributed.Client), "
+                f"got {type(executor).__name__} {executor!r}"
+            )
+        self.owned = executor is None
+        self._factory = factory
+        self.executor = factory() if executor is None else executor
+        self.lost_errors = lost_worker_errors(self.executor)
+
+    @property
+    def workers(self) -> int:
+        return executor_workers(self.executor)
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> cf.Future:
+        """Submit ``fn(*args)``; an owned pool that is broken is rebuilt first."""
+        try:
+            return self.executor.submit(fn, *args)
+        except cf.BrokenExecutor:
+            if not self.owned:
+                raise
+            self.rebuild()
+            return self.executor.submit(fn, *args)
+
+    def rebuild(self) -> None:
+        """Replace an owned, broken pool by a fresh one."""
+        logger.warning("the process pool is broken (a worker died); starting a new one")
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        self.executor = self._factory()
+
+    def abort(self, futures: Sequence[cf.Future]) -> None:
+        """Cancel ``futures``; when the pool is ours, also stop the evaluations already running."""
+        for future in futures:
+            future.cancel()
+        if self.owned:
+            _terminate_workers(self.executor)
+            self.executor.shutdown(wait=False, cancel_futures=True)
+
+    def close(self) -> None:
+        """Shut down an owned executor (waits for nothing left running)."""
+        if self.owned:
+            self.executor.shutdown(wait=True, cancel_futures=True)
+
+
+def _terminate_workers(executor: cf.Executor) -> None:
+    """Stop a process pool's workers now (otherwise interpreter exit waits for running evaluations)."""
+    terminate = getattr(executor, "terminate_workers", None)  # Python >= 3.14
+    if callable(terminate):
+        terminate()
+        return
+    processes = getattr(executor, "_processes", None)  # private before 3.14; guarded
+    if isinstance(processes, dict):
+        for process in list(processes.values()):
+            try:
+                process.terminate()
+            except Exception:  # already gone
+                pass

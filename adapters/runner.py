@@ -1,0 +1,321 @@
+"""Drive any ask/tell optimizer with an executor until it says stop.
+
+The optimizer needs ``ask(n=None) -> list[Candidate]``, ``tell(candidate, value)``,
+``tell_failure(candidate, reason)``, ``stop() -> StopDecision`` (truthy: stop) and
+``pending``: :class:`tao_opt.TAOptimizer` and the follow-up stages have them.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from tao_opt.evaluation import EvalResult
+
+from .evaluators import Evaluator, as_evaluator
+from .executors import ExecutorHandle, evaluate_task
+
+__all__ = ["run", "RunStats", "RunEvent"]
+
+logger = logging.getLogger("tao_opt.adapters")
+
+
+@dataclass(frozen=True)
+class RunEvent:
+    """What the ``progress`` callback receives after each told result.
+
+    Attributes:
+        candidate: the candidate just told.
+        result: its evaluation result.
+        n_told: results told so far in this run (values and failures).
+        n_failed: failures told so far in this run.
+        n_in_flight: candidates still being evaluated.
+    """
+
+    candidate: Any
+    result: EvalResult
+    n_told: int
+    n_failed: int
+    n_in_flight: int
+
+
+@dataclass
+class RunStats:
+    """The outcome of :func:`run`.
+
+    Attributes:
+        n_told: results told to the optimizer (values and failures).
+        n_failed: failures among them.
+        n_resubmitted: evaluations submitted again after their worker was lost.
+        decision: the optimizer's last ``stop()`` decision (truthy).
+        wall_time: duration of the run, seconds.
+        told_ids: candidate ids in the order their results were told.
+    """
+
+    n_told: int = 0
+    n_failed: int = 0
+    n_resubmitted: int = 0
+    decision: Any = None
+    wall_time: float = 0.0
+    told_ids: list[int] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class _Task:
+    candidates: tuple[Any, ...]
+
+    @property
+    def ids(self) -> list[int]:
+        return [c.id for c in self.candidates]
+
+
+def run(
+    optimizer: Any,
+    evaluator_or_func: Evaluator | Callable[[np.ndarray], Any],
+    *,
+    executor: cf.Executor | Any | None = None,
+    asynchronous: bool = False,
+    max_in_flight: int | None = None,
+    retries: int = 1,
+    progress: Callable[[RunEvent], None] | None = None,
+) -> RunStats:
+    """Evaluate the optimizer's candidates in parallel until ``optimizer.stop()`` is truthy.
+
+    Generational mode (default): submit what ``ask()`` returns, tell each result as it
+    completes, ask again (``ask`` may return ``[]`` while a generation waits for its
+    last results). Asynchronous mode: keep ``max_in_flight`` evaluations running;
+    whenever one finishes it is told and a new candidate is asked for the free slot,
+    so uneven evaluation times never leave workers idle (use it with
+    ``TAOptimizer(mode="steady-state")``, whose ``ask`` always returns candidates).
+
+    When ``stop()`` becomes truthy no more candidates are asked; the evaluations
+    already running are waited for and told (they cost CPU hours).
+
+    A worker lost during an evaluation (a process-pool worker that died, a Dask
+    ``KilledWorker``) costs its candidates one attempt: they are resubmitted up to
+    ``retries`` times, then told as failures. Each candidate is told at most once.
+    Any other exception from the evaluation machinery (an unpicklable objective, an
+    ``OSError`` creating a working directory) aborts the run like Ctrl-C does.
+
+    On KeyboardInterrupt (or any such abort) outstanding evaluations are cancelled
+    (an owned process pool is terminated), results already told stay in the archive,
+    candidates still running stay pending (a new optimizer on the same archive asks
+    them again), and the exception is re-raised.
+
+    Args:
+        optimizer: an ask/tell optimizer (see the module docstring).
+        evaluator_or_func: an :class:`~tao_opt.adapters.evaluators.Evaluator` or a
+            callable ``f(x) -> float`` (wrapped in a ``FunctionEvaluator``).
+        executor: any ``concurrent.futures.Executor`` or a ``dask.distributed.Client``
+            (wrapped in a :class:`~tao_opt.adapters.dask.DaskExecutor`); None for a
+            ``ProcessPoolExecutor`` with one process per CPU, created and shut down
+            here. A user's executor is never shut down.
+        asynchronous: the asynchronous (steady-state) mode described above.
+        max_in_flight: the most candidates evaluated at once; default: the number
+            of workers in asynchronous mode, unlimited (all that ``ask`` returns) in
+            generational mode.
+        retries: how many times a candidate whose worker was lost is resubmitted.
+        progress: called with a :class:`RunEvent` after each told result.
+
+    Returns:
+        :class:`RunStats`.
+
+    Raises:
+        TypeError: an argument of the wrong kind (the message names it).
+        ValueError: ``max_in_flight`` or ``retries`` out of range.
+        RuntimeError: the optimizer returned no candidate while nothing was running
+            and it did not want to stop (it would wait forever).
+        KeyboardInterrupt: re-raised after the clean-up above.
+    """
+    _check_optimizer(optimizer)
+    evaluator = as_evaluator(evaluator_or_func)
+    max_in_flight = _check_count(max_in_flight, "max_in_flight", minimum=1, allow_none=True)
+    retries = _check_count(retries, "retries", minimum=0)
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be callable or None, got {type(progress).__name__} {progress!r}")
+    handle = ExecutorHandle(_as_executor(executor))
+    if asynchronous and max_in_flight is None:
+        max_in_flight = handle.workers
+    if asynchronous and getattr(optimizer, "mode", None) == "generational":
+        logger.warning(
+            "asynchronous=True with a generational optimizer: workers wait at each generation's end; "
+            "use TAOptimizer(mode='steady-state')"
+        )
+    driver = _Driver(optimizer, evaluator, handle, max_in_flight, retries, progress)
+    completed = False
+    try:
+        stats = driver.loop()
+        completed = True
+        return stats
+    finally:
+        if completed:
+            handle.close()
+        else:  # KeyboardInterrupt or an error: stop what runs, keep the archive as it is
+            driver.abort()
+
+
+class _Driver:
+    """The state of one :func:`run`: futures in flight, attempts per candidate, told ids."""
+
+    def __init__(
+        self,
+        optimizer: Any,
+        evaluator: Evaluator,
+        handle: ExecutorHandle,
+        max_in_flight: int | None,
+        retries: int,
+        progress: Callable[[RunEvent], None] | None,
+    ) -> None:
+        self.optimizer = optimizer
+        self.evaluator = evaluator
+        self.handle = handle
+        self.max_in_flight = max_in_flight
+        self.retries = retries
+        self.progress = progress
+        self.in_flight: dict[cf.Future, _Task] = {}
+        self.attempts: dict[int, int] = {}
+        self.told: set[int] = set()
+        self.stats = RunStats()
+        self.batch_size = getattr(evaluator, "batch_size", 1)
+
+    # --- main loop ------------------------------------------------------------------------
+
+    def loop(self) -> RunStats:
+        start = time.monotonic()
+        decision = None
+        while True:
+            if not decision:
+                decision = self.optimizer.stop()
+                if not decision:
+                    self._fill()
+            if not self.in_flight:
+                if decision:
+                    break
+                raise RuntimeError(
+                    "the optimizer returned no candidate while no evaluation was running and stop() was false; "
+                    f"its pending candidates: {[c.id for c in getattr(self.optimizer, 'pending', [])]}"
+                )
+            done, _ = cf.wait(list(self.in_flight), return_when=cf.FIRST_COMPLETED)
+            for future in done:
+                self._complete(future)
+        self.stats.decision = decision
+        self.stats.wall_time = time.monotonic() - start
+        logger.info(
+            "run finished: %d results told (%d failed, %d resubmitted) in %.1f s",
+            self.stats.n_told, self.stats.n_failed, self.stats.n_resubmitted, self.stats.wall_time,
+        )
+        return self.stats
+
+    def abort(self) -> None:
+        pending = list(self.in_flight)
+        logger.warning("run interrupted: cancelling %d outstanding evaluation(s)", len(pending))
+        self.handle.abort(pending)
+        self.in_flight.clear()
+
+    # --- asking and submitting ------------------------------------------------------------------
+
+    def _n_running(self) -> int:
+        return sum(len(task.candidates) for task in self.in_flight.values())
+
+    def _fill(self) -> None:
+        if self.max_in_flight is None:
+            candidates = list(self.optimizer.ask())
+        else:
+            free = self.max_in_flight - self._n_running()
+            if free <= 0:
+                return
+            candidates = list(self.optimizer.ask(free))
+        size = self.batch_size or max(len(candidates), 1)
+        for i in range(0, len(candidates), size):
+            self._submit(_Task(tuple(candidates[i : i + size])))
+
+    def _submit(self, task: _Task) -> None:
+        for cid in task.ids:
+            self.attempts[cid] = self.attempts.get(cid, 0) + 1
+        X = np.array([np.asarray(c.x, dtype=float) for c in task.candidates])
+        future = self.handle.submit(evaluate_task, self.evaluator, X, task.ids)
+        self.in_flight[future] = task
+
+    # --- results ----------------------------------------------------------------------------
+
+    def _complete(self, future: cf.Future) -> None:
+        task = self.in_flight.pop(future)
+        try:
+            results = future.result()
+        except cf.CancelledError as exc:  # cancelled behind our back (e.g. the client closed)
+            self._lost(task, exc)
+            return
+        except self.handle.lost_errors as exc:
+            self._lost(task, exc)
+            return
+        if len(results) != len(task.candidates):
+            raise RuntimeError(
+                f"evaluator {self.evaluator!r} returned {len(results)} results for {len(task.candidates)} candidates"
+            )
+        for candidate, result in zip(task.candidates, results):
+            self._tell(candidate, result)
+
+    def _lost(self, task: _Task, exc: BaseException) -> None:
+        why = f"{type(exc).__name__}: {exc}".strip()
+        # A broken process pool fails every evaluation running in it, not only the one that
+        # killed it: all pay one attempt; the resubmission rebuilds an owned pool (ExecutorHandle.submit).
+        again = [c for c in task.candidates if self.attempts[c.id] <= self.retries]
+        for candidate in task.candidates:
+            if self.attempts[candidate.id] > self.retries:
+                attempts = self.attempts[candidate.id]
+                reason = f"worker lost during evaluation ({attempts} attempt{'s' if attempts > 1 else ''}): {why}"
+                self._tell(candidate, EvalResult.failed(reason))
+        for candidate in again:
+            logger.warning("worker lost while evaluating candidate %d (%s): resubmitting", candidate.id, why)
+            self.stats.n_resubmitted += 1
+            self._submit(_Task((candidate,)))
+
+    def _tell(self, candidate: Any, result: EvalResult) -> None:
+        if candidate.id in self.told:  # never tell twice (defensive: a stray duplicate completion)
+            logger.warning("candidate %d already told: ignoring a second result", candidate.id)
+            return
+        if result.ok:
+            self.optimizer.tell(candidate, result.value)
+        else:
+            self.optimizer.tell_failure(candidate, result.failure)
+            self.stats.n_failed += 1
+        self.told.add(candidate.id)
+        self.stats.n_told += 1
+        self.stats.told_ids.append(candidate.id)
+        if self.progress is not None:
+            self.progress(RunEvent(candidate, result, self.stats.n_told, self.stats.n_failed, self._n_running()))
+
+
+# --- validation --------------------------------------------------------------------------------
+
+
+def _check_optimizer(optimizer: Any) -> None:
+    missing = [name for name in ("ask", "tell", "tell_failure", "stop") if not callable(getattr(optimizer, name, None))]
+    if missing:
+        raise TypeError(
+            f"optimizer must be an ask/tell optimizer with ask, tell, tell_failure and stop; "
+            f"{type(optimizer).__name__} lacks {missing}"
+        )
+
+
+def _as_executor(executor: Any) -> cf.Executor | None:
+    """A ``dask.distributed.Client`` becomes a DaskExecutor; anything else is checked by ExecutorHandle."""
+    if executor is not None and type(executor).__module__.startswith("distributed") and hasattr(executor, "get_executor"):
+        from .dask import DaskExecutor
+
+        return DaskExecutor(executor)
+    return executor
+
+
+def _check_count(value: Any, argument: str, *, minimum: int, allow_none: bool = False) -> Any:
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        suffix = " or None" if allow_none else ""
+        raise ValueError(f"{argument} must be an integer >= {minimum}{suffix}, got {value!r}")
+    return int(value)
