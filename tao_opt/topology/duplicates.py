@@ -40,6 +40,34 @@ class MergedPoints:
         return bool((self.counts > 1).any())
 
 
+def _close_pairs(X: np.ndarray, tol: float) -> np.ndarray:
+    """Index pairs ``(i, j)``, ``i < j``, with ``||X[i] - X[j]|| <= tol``.
+
+    A sweep along the coordinate of largest spread: only rows whose coordinate
+    lies within ``tol`` of each other are compared in full. With the tiny
+    tolerances used for duplicates this is O(M log M), where a k-d tree in many
+    dimensions is far slower.
+    """
+    if tol <= 0 or len(X) < 2:
+        return np.zeros((0, 2), dtype=int)
+    axis = int(np.argmax(np.ptp(X, axis=0))) if X.shape[1] else 0
+    order = np.argsort(X[:, axis], kind="stable")
+    key = X[order, axis]
+    reach = np.searchsorted(key, key + tol, side="right") - np.arange(len(key)) - 1
+    if not reach.any():
+        return np.zeros((0, 2), dtype=int)
+    if reach.sum() > 50 * len(X):  # a coarse tolerance: a tree is the better tool
+        return cKDTree(X).query_pairs(r=tol, output_type="ndarray")
+    starts = np.flatnonzero(reach)
+    first = np.repeat(starts, reach[starts])
+    offsets = np.arange(first.size) - np.repeat(np.cumsum(reach[starts]) - reach[starts], reach[starts])
+    second = first + 1 + offsets
+    a, b = order[first], order[second]
+    close = np.linalg.norm(X[a] - X[b], axis=1) <= tol
+    pairs = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)[close]
+    return pairs
+
+
 def merge_duplicates(X: np.ndarray, y: np.ndarray, tol: float = DEFAULT_DUPLICATE_TOL) -> MergedPoints:
     """Merge rows of ``X`` closer than ``tol`` (chains of close rows merge too).
 
@@ -53,7 +81,7 @@ def merge_duplicates(X: np.ndarray, y: np.ndarray, tol: float = DEFAULT_DUPLICAT
     if m == 0:
         empty = np.zeros(0)
         return MergedPoints(X.copy(), y.copy(), np.zeros(0, dtype=int), empty, np.zeros(0, dtype=int))
-    pairs = cKDTree(X).query_pairs(r=tol, output_type="ndarray") if tol > 0 else np.zeros((0, 2), dtype=int)
+    pairs = _close_pairs(X, tol)
     if len(pairs) == 0:
         groups = np.arange(m)
     else:

@@ -1,0 +1,34 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from tao_opt.topology.duplicates import _close_pairs, merge_duplicates
+
+
+def test_repeats_merge_into_their_mean_with_count_and_spread():
+    X = np.array([[0.1, 0.2], [0.5, 0.5], [0.1, 0.2], [0.1 + 1e-12, 0.2], [0.9, 0.1]])
+    y = np.array([1.0, 5.0, 2.0, 3.0, 7.0])
+    merged = merge_duplicates(X, y, tol=1e-9)
+    np.testing.assert_allclose(merged.y, [2.0, 5.0, 7.0])
+    np.testing.assert_array_equal(merged.counts, [3, 1, 1])
+    np.testing.assert_allclose(merged.spread, [1.0, 0.0, 0.0])  # sample std of 1, 2, 3
+    np.testing.assert_array_equal(merged.groups, [0, 1, 0, 0, 2])
+    assert merged.has_repeats
+
+
+def test_points_beyond_the_tolerance_stay_apart():
+    X = np.array([[0.0], [2e-9], [1.0]])
+    merged = merge_duplicates(X, np.array([1.0, 2.0, 3.0]), tol=1e-9)
+    assert merged.y.size == 3 and not merged.has_repeats
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 6), st.sampled_from([1e-9, 1e-2, 0.1, 0.4]))
+def test_close_pairs_equal_brute_force(seed, dim, tol):
+    rng = np.random.default_rng(seed)
+    X = rng.random((60, dim))
+    X[10:20] = X[:10] + rng.normal(0, tol / 10, (10, dim))
+    found = {tuple(p) for p in _close_pairs(X, tol)}
+    D = np.linalg.norm(X[:, None] - X[None], axis=2)
+    expected = {(i, j) for i in range(60) for j in range(i + 1, 60) if D[i, j] <= tol}
+    assert found == expected
