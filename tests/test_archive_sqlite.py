@@ -181,3 +181,14 @@ def test_sigkill_loses_nothing_committed(tmp_path):
     with Archive(path) as a:
         assert (len(a), a.n_evaluated, a.n_pending) == (k + 5, k, 5)
         assert a.evaluated_arrays()[1].tolist() == [i * 0.1 for i in range(k)]
+
+
+@pytest.mark.parametrize("in_file", [False, True])
+def test_writes_after_close_are_refused_reads_work(tmp_path, in_file):
+    a = Archive(tmp_path / "run.sqlite" if in_file else None)
+    a.add_candidates([[1.0]], 0)
+    a.close()
+    a.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        a.set_value(0, 1.0)
+    assert a.record(0).status == "pending" and len(a) == 1

@@ -72,6 +72,7 @@ class Archive:
         self._lock = threading.RLock()
         self._storage: Storage = MemoryStorage() if path is None else SQLiteStorage(path, durable=durable)
         self._depth = 0
+        self._closed = False
         self._undo: list[Callable[[], object]] = []
         self._version = 0  # of the evaluated data: the key of the cached arrays
         self._cache: dict[str, tuple[int, Any]] = {}
@@ -108,8 +109,12 @@ class Archive:
         self.close()
 
     def close(self) -> None:
-        """Close the file (nothing to do in memory). Committed data is on disk already."""
+        """Close the file; later writes raise ``RuntimeError``, reads keep working.
+
+        Committed data is on disk already. Closing twice is harmless.
+        """
         with self._lock:
+            self._closed = True
             self._storage.close()
 
     @contextmanager
@@ -123,6 +128,8 @@ class Archive:
         The lock is held for the whole block: other threads wait.
         """
         with self._lock:
+            if self._closed:
+                raise RuntimeError(f"archive {self.path or '(in memory)'} is closed; writing needs an open archive")
             level = self._depth
             mark = len(self._undo)
             self._storage.begin(level)
