@@ -228,7 +228,12 @@ class LandscapeFacts:
         n_dims: N.
         min_points: the minimum number of points for a verdict.
         noise_level: N_L in objective units, or None when it cannot be estimated.
-        noise_source: ``"data"`` (close pairs/repeats), ``"user"`` or ``"none"``.
+        noise_source: ``"data"`` (the report's close-pair estimate), ``"repeats"``
+            (no close pairs; the spread of repeated evaluations), ``"user"`` or
+            ``"none"`` (no close pairs and no repeats: N_L is unknown and the
+            report's nearest-pair fallback is *not* used, since it mixes the
+            landscape's own variation into the noise and would make maxima look
+            less persistent than they are).
         noise_multiple: c.
         eps: ``c * N_L`` (objective units) or None.
         curve: ``"exact"`` or ``"erm"``: the curve ``persistent`` is read on.
@@ -247,6 +252,8 @@ class LandscapeFacts:
             curve (objective units), or None.
         box_distance: distance from the best point to the box along e* (normalised), or None.
         spacing: local data spacing near the best point (normalised), or None.
+        interior_prominences: prominences (exact persistence) of the interior
+            graph maxima, largest first (at most 20), objective units.
     """
 
     n_points: int
@@ -270,6 +277,7 @@ class LandscapeFacts:
     eps_single_maximum: float | None
     box_distance: float | None
     spacing: float | None
+    interior_prominences: tuple[float, ...] = ()
 
     @property
     def n_persistent(self) -> int | None:
@@ -342,9 +350,104 @@ def landscape_facts(
     return _facts_from_report(report, float(noise_multiple), curve, min_points, noise_level)
 
 
+def _noise_of(report: Any, noise_level: float | None) -> tuple[float | None, str]:
+    """N_L to decide with and where it comes from (see :func:`landscape_facts`)."""
+    if noise_level is not None:
+        return float(noise_level), "user"
+    noise = report.noise
+    method = getattr(noise, "method", "")
+    level = _finite_or_none(getattr(noise, "level", None))
+    if method == "user":
+        return level, "user"
+    if method == "close pairs" and level is not None:
+        return level, "data"
+    repeat = _finite_or_none(getattr(noise, "repeat_mean_abs_difference", None))
+    if repeat is not None and getattr(noise, "n_repeated", 0) > 0:
+        return repeat, "repeats"
+    return None, "none"
+
+
 def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None,
                        noise_level: float | None) -> LandscapeFacts:
-    raise NotImplementedError
+    n_points, n_dims = int(report.n_points), int(report.n_dims)
+    min_pts = default_min_points(n_dims) if min_points is None else int(min_points)
+    nl, source = _noise_of(report, noise_level)
+    eps = None if nl is None else c * nl
+    maxima = list(report.maxima)
+    interior_rows = {int(m.index) for m in maxima if m.kind != "one-sided"}
+    pers = report.persistence
+    peaks = np.asarray(getattr(pers, "peaks", np.zeros(0, dtype=int)), dtype=int)
+    prom = np.asarray(getattr(pers, "prominence", np.zeros(0)), dtype=float)
+    interior_peak = np.array([int(p) in interior_rows for p in peaks], dtype=bool)
+    interior_prom = np.sort(prom[interior_peak])[::-1] if peaks.size else np.zeros(0)
+    eps_single = None
+    if interior_prom.size == 1:
+        eps_single = 0.0
+    elif interior_prom.size >= 2:
+        eps_single = float(interior_prom[1] / 2.0)
+    p_exact: int | None = None
+    p_erm: int | None = None
+    rows_exact: list[int] = []
+    rows_erm: list[int] | None = None
+    if eps is not None:
+        entry = None
+        for row in getattr(pers, "at_noise", {}).values():
+            if math.isclose(float(row.eps), eps, rel_tol=1e-9, abs_tol=1e-300):
+                entry = row
+                break
+        alive = set(int(p) for p in peaks[prom > 2.0 * eps]) if peaks.size else set()
+        rows_exact = [int(m.index) for m in maxima if m.kind != "one-sided" and int(m.index) in alive]
+        p_exact = len(rows_exact)
+        if entry is not None:
+            p_erm = int(entry.erm_interior)
+            erm_alive = set(int(r) for r in entry.persistent_erm)
+            rows_erm = [int(m.index) for m in maxima if m.kind != "one-sided" and int(m.index) in erm_alive]
+        elif curve == "erm":
+            found = report.persistent_maxima(eps, curve="erm")
+            rows_erm = [int(m.index) for m in found if m.kind != "one-sided"]
+            p_erm = len(rows_erm)
+    persistent = rows_exact if curve == "exact" else (rows_erm or [])
+    best = report.best
+    best_kind = "none" if best is None else ("one-sided" if best.kind == "one-sided" else "interior")
+    direction = None
+    if best is not None and best.direction is not None:
+        direction = np.asarray(best.direction, dtype=float)
+        norm = float(np.linalg.norm(direction))
+        direction = direction / norm if norm > 0 else None
+    box_distance = spacing = None
+    space = getattr(report, "bounds", None)
+    X = np.asarray(report.X, dtype=float)
+    if getattr(report, "normalized", True) and space is not None:
+        U = space.normalize(X)
+        b = int(report.best_index)
+        spacing = local_spacing(U, b)
+        if direction is not None:
+            box_distance = box_exit_distance(U[b], direction)
+    depth = getattr(report, "depth", None)
+    return LandscapeFacts(
+        n_points=n_points,
+        n_dims=n_dims,
+        min_points=min_pts,
+        noise_level=nl,
+        noise_source=source,
+        noise_multiple=c,
+        eps=eps,
+        curve=curve,
+        persistent_exact=p_exact,
+        persistent_erm=p_erm,
+        persistent=tuple(persistent),
+        best_index=int(report.best_index),
+        best_value=float(report.y[int(report.best_index)]),
+        best_kind=best_kind,
+        best_on_bounds=bool(getattr(report, "best_on_bounds", False) or False),
+        best_L=None if best is None else int(best.L),
+        depth=None if depth is None else int(depth),
+        direction=direction,
+        eps_single_maximum=eps_single,
+        box_distance=box_distance,
+        spacing=spacing,
+        interior_prominences=tuple(float(p) for p in interior_prom[:20]),
+    )
 
 
 # ---------------------------------------------------------------------- the rules

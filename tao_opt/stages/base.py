@@ -213,6 +213,10 @@ class Stage(ABC):
                 {"n_evaluations": self.n_evaluations, "max_evaluations": self.max_evaluations},
             )
 
+    def __repr__(self) -> str:
+        state = "stopped" if self.stopped else "running"
+        return f"{type(self).__name__}({state}, {self.n_evaluations}/{self.max_evaluations} evaluations, step {self.step})"
+
     def stop(self) -> StopDecision:
         """Falsy while the stage should go on; else the reasons, with figures."""
         self._check_budget()

@@ -1,0 +1,280 @@
+"""Continuous analysis: one topology diagnostics row per completed generation.
+
+:class:`TopologyMonitor` is what :class:`~tao_opt.ga.optimizer.TAOptimizer` calls after each
+generation with the cleaned archive. It runs the light form of the analysis
+(``analyze(..., levels=0, noise_multiples=(c,), compute_mds=False)``: the maxima,
+the noise level, the exact persistence diagram, the ERM at the single eps
+``c * N_L`` instead of the 50-level curve, the depth of the best point), applies
+the recommendation rules (:func:`tao_opt.decisions.decide`) and returns a
+JSON-serialisable row that the stop rule
+:class:`~tao_opt.stopping.topology.TopologyConvergence` reads.
+
+Caching across generations: the archive only grows, so the hull tests (the
+linear programs of the maxima test) of points whose neighbourhood did not
+change are reused through one :class:`tao_opt.topology.maxima.HullCache` kept by
+the monitor, when ``analyze`` accepts it (``hull_cache=``); below
+``min_points`` no analysis runs at all.
+"""
+
+from __future__ import annotations
+
+import inspect
+import logging
+import math
+import time
+from typing import Any
+
+import numpy as np
+
+from tao_opt.decisions import (
+    CURVES,
+    DEFAULT_MAX_MULTISTART,
+    DEFAULT_NOISE_MULTIPLE,
+    Advice,
+    LandscapeFacts,
+    decide,
+    default_min_points,
+    landscape_facts,
+)
+from tao_opt.space import SearchSpace, as_space
+
+__all__ = ["TopologyMonitor", "ROW_FIELDS"]
+
+logger = logging.getLogger("tao_opt.monitor")
+
+#: The fields of a diagnostics row (all JSON-serialisable; None when unknown).
+ROW_FIELDS = (
+    "n_points", "min_points", "verdict", "best_value", "noise_level", "noise_source", "noise_multiple", "eps",
+    "curve", "persistent_exact", "persistent_erm", "persistent_one_sided_exact", "erm_converged", "best_location",
+    "best_is_interior", "best_on_bounds", "best_is_persistent_maximum", "depth", "L", "eps_single_maximum",
+    "box_distance", "spacing", "interior_prominences", "recommendation", "analysis_seconds",
+)
+
+
+def _check_positive_number(name: str, value: Any, *, allow_none: bool = False) -> float | None:
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
+        math.isfinite(float(value)) and value > 0
+    ):
+        raise ValueError(f"{name} must be a finite number > 0{' or None' if allow_none else ''}, got {value!r}")
+    return float(value)
+
+
+class TopologyMonitor:
+    """Per-generation topology diagnostics with caches.
+
+    Args:
+        noise_multiple: c in ``eps = c * N_L`` (> 0, default 2).
+        min_points: fewest cleaned points before any analysis and verdict
+            (default ``5 (N + 1)``); below it the row says ``"too-sparse"``.
+        noise_level: a known N_L (objective units, > 0) used instead of the
+            data's estimate (needed when the data has no close pairs or repeats).
+        curve: ``"exact"`` (default) or ``"erm"``: the curve the recommendation reads.
+            Both counts are in every row.
+        max_multistart: the most persistent maxima that get one ascent each (default 5).
+        compute_depth: compute the halfspace depth of the best point (default True).
+        seed: seed of the analysis' randomised searches (default 0: rows are reproducible).
+
+    Attributes:
+        last_report: the latest :class:`~tao_opt.report.TopologyReport` (None before
+            the first analysis, and for a generation too sparse to analyse).
+        last_advice: the latest :class:`~tao_opt.decisions.Advice` (None before the first row).
+        last_facts: the latest :class:`~tao_opt.decisions.LandscapeFacts`.
+
+    Raises:
+        ValueError: an argument out of range (the message names it).
+    """
+
+    def __init__(
+        self,
+        *,
+        noise_multiple: float = DEFAULT_NOISE_MULTIPLE,
+        min_points: int | None = None,
+        noise_level: float | None = None,
+        curve: str = "exact",
+        max_multistart: int = DEFAULT_MAX_MULTISTART,
+        compute_depth: bool = True,
+        seed: int = 0,
+    ) -> None:
+        self.noise_multiple = _check_positive_number("noise_multiple", noise_multiple)
+        if min_points is not None and (
+            isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) or min_points < 1
+        ):
+            raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
+        self.min_points = None if min_points is None else int(min_points)
+        self.noise_level = _check_positive_number("noise_level", noise_level, allow_none=True)
+        if curve not in CURVES:
+            raise ValueError(f"curve must be one of {CURVES}, got {curve!r}")
+        self.curve = curve
+        if isinstance(max_multistart, bool) or not isinstance(max_multistart, (int, np.integer)) or max_multistart < 2:
+            raise ValueError(f"max_multistart must be an integer >= 2, got {max_multistart!r}")
+        self.max_multistart = int(max_multistart)
+        self.compute_depth = bool(compute_depth)
+        self.seed = seed
+        self.last_report: Any = None
+        self.last_advice: Advice | None = None
+        self.last_facts: LandscapeFacts | None = None
+        self._hull_cache: Any = None
+        self._analyze: Any = None
+        self._accepts_cache = False
+
+    def __repr__(self) -> str:
+        return (f"TopologyMonitor(noise_multiple={self.noise_multiple!r}, min_points={self.min_points!r}, "
+                f"noise_level={self.noise_level!r}, curve={self.curve!r}, max_multistart={self.max_multistart!r})")
+
+    # ------------------------------------------------------------------ analysis
+
+    def _analyzer(self) -> Any:
+        if self._analyze is None:
+            from tao_opt.analysis import analyze
+
+            self._analyze = analyze
+            try:
+                self._accepts_cache = "hull_cache" in inspect.signature(analyze).parameters
+            except (TypeError, ValueError):  # pragma: no cover
+                self._accepts_cache = False
+            if self._accepts_cache:
+                from tao_opt.topology.maxima import HullCache
+
+                self._hull_cache = HullCache()
+        return self._analyze
+
+    def analyze(self, X: np.ndarray, y: np.ndarray, *, space: SearchSpace | None, maximize: bool) -> Any:
+        """The light analysis the rows are made of (a :class:`~tao_opt.report.TopologyReport`)."""
+        analyze = self._analyzer()
+        kw: dict[str, Any] = dict(
+            maximize=maximize, bounds=space, levels=0, noise_multiples=(self.noise_multiple,), compute_mds=False,
+            compute_depth=self.compute_depth, noise_level=self.noise_level, seed=self.seed,
+        )
+        if self._accepts_cache:
+            kw["hull_cache"] = self._hull_cache
+        return analyze(X, y, **kw)
+
+    def diagnose(
+        self,
+        X: Any,
+        y: Any,
+        *,
+        space: SearchSpace | Any | None,
+        maximize: bool,
+        generation: int,
+    ) -> dict[str, Any]:
+        """Analyse the data of one completed generation and return its history row.
+
+        Args:
+            X: evaluated points, user units, shape ``(M, N)`` (cleaned or raw: duplicates are merged).
+            y: their values, shape ``(M,)``.
+            space: the search space (or ``(lo, hi)`` pairs, or None: no box, so
+                no ``expand-bounds`` verdict).
+            maximize: the sense of the objective.
+            generation: the generation number (for logs).
+
+        Returns:
+            A JSON-serialisable dict with the fields of :data:`ROW_FIELDS`:
+            ``n_points``; ``best_value`` (user's sign); ``noise_level`` N_L and
+            ``noise_source``; ``eps = noise_multiple * N_L``; ``persistent_exact`` and
+            ``persistent_erm``, the interior maxima persisting at eps on each
+            curve; ``best_location`` (``"interior"``, ``"one-sided"``, ``"bounds"``),
+            ``best_is_interior``, ``best_on_bounds``, ``best_is_persistent_maximum``;
+            ``depth`` (halfspace depth of the best point, points); ``L``;
+            ``eps_single_maximum`` (smallest eps leaving one interior maximum,
+            exact curve); ``interior_prominences`` (largest first, at most 20, so a
+            stop rule can recount at another eps); ``recommendation`` (the
+            :class:`~tao_opt.decisions.Recommendation` value); ``verdict``
+            (``"too-sparse"``, ``"no-noise-level"`` or ``"analysed"``);
+            ``analysis_seconds``.
+
+        Raises:
+            ValueError: non-finite or mis-shaped data (from the analysis), a bad space.
+        """
+        t0 = time.perf_counter()
+        X_arr = np.asarray(X, dtype=float)
+        y_arr = np.asarray(y, dtype=float)
+        if X_arr.ndim == 1:
+            X_arr = X_arr[:, None]
+        if X_arr.ndim != 2 or y_arr.ndim != 1 or X_arr.shape[0] != y_arr.shape[0]:
+            raise ValueError(f"X must be (M, N) and y (M,) with the same M, got shapes {np.shape(X)} and {np.shape(y)}")
+        if not (np.isfinite(X_arr).all() and np.isfinite(y_arr).all()):
+            raise ValueError("X and y must be finite (failed evaluations never enter the data)")
+        space = None if space is None else as_space(space)
+        n_dims = X_arr.shape[1]
+        min_points = default_min_points(n_dims) if self.min_points is None else self.min_points
+        if y_arr.size < max(min_points, n_dims + 2):
+            facts = _sparse_facts(X_arr, y_arr, maximize, min_points, self.noise_multiple, self.curve, self.noise_level)
+            self.last_report = None
+            verdict = "too-sparse"
+            logger.info("generation %s: %d points, fewer than the %d needed for a topology verdict",
+                        generation, y_arr.size, min_points)
+        else:
+            report = self.analyze(X_arr, y_arr, space=space, maximize=maximize)
+            facts = landscape_facts(report, noise_multiple=self.noise_multiple, curve=self.curve,
+                                    min_points=min_points, noise_level=self.noise_level)
+            self.last_report = report
+            if facts.n_points < min_points:
+                verdict = "too-sparse"
+            elif facts.noise_level is None:
+                verdict = "no-noise-level"
+                logger.info("generation %s: the noise level cannot be estimated (no pair closer than 0.5%% of the "
+                            "data diameter, no repeated evaluation); no topology verdict yet", generation)
+            else:
+                verdict = "analysed"
+        advice = decide(facts, max_multistart=self.max_multistart)
+        if self.last_report is not None and advice.starts:
+            advice.figures["starts_x"] = [[float(v) for v in self.last_report.X[i]] for i in advice.starts]
+        self.last_facts = facts
+        self.last_advice = advice
+        row = _row(facts, advice, verdict, self.last_report)
+        row["analysis_seconds"] = time.perf_counter() - t0
+        logger.debug("generation %s diagnostics: %s", generation, row)
+        return row
+
+
+def _sparse_facts(X: np.ndarray, y: np.ndarray, maximize: bool, min_points: int, c: float, curve: str,
+                  noise_level: float | None) -> LandscapeFacts:
+    best = int(np.argmax(y) if maximize else np.argmin(y)) if y.size else -1
+    return LandscapeFacts(
+        n_points=int(y.size), n_dims=int(X.shape[1]), min_points=int(min_points),
+        noise_level=noise_level, noise_source="user" if noise_level is not None else "none", noise_multiple=c,
+        eps=None if noise_level is None else c * noise_level, curve=curve, persistent_exact=None,
+        persistent_erm=None, persistent=(), best_index=best, best_value=float(y[best]) if y.size else math.nan,
+        best_kind="none", best_on_bounds=False, best_L=None, depth=None, direction=None,
+        eps_single_maximum=None, box_distance=None, spacing=None,
+    )
+
+
+def _row(f: LandscapeFacts, advice: Advice, verdict: str, report: Any) -> dict[str, Any]:
+    one_sided = None
+    erm_converged = None
+    if report is not None and f.eps is not None:
+        for entry in report.persistence.at_noise.values():
+            if math.isclose(float(entry.eps), f.eps, rel_tol=1e-9, abs_tol=1e-300):
+                one_sided = int(entry.exact - entry.exact_interior)
+                erm_converged = bool(entry.erm_converged)
+    analysed = report is not None
+    return {
+        "n_points": f.n_points,
+        "min_points": f.min_points,
+        "verdict": verdict,
+        "best_value": None if not math.isfinite(f.best_value) else float(f.best_value),
+        "noise_level": f.noise_level,
+        "noise_source": f.noise_source,
+        "noise_multiple": f.noise_multiple,
+        "eps": f.eps,
+        "curve": f.curve,
+        "persistent_exact": f.persistent_exact,
+        "persistent_erm": f.persistent_erm,
+        "persistent_one_sided_exact": one_sided,
+        "erm_converged": erm_converged,
+        "best_location": f.best_location if analysed else None,
+        "best_is_interior": f.best_kind == "interior" if analysed else None,
+        "best_on_bounds": f.best_on_bounds if analysed else None,
+        "best_is_persistent_maximum": f.best_is_persistent_maximum if analysed else None,
+        "depth": f.depth,
+        "L": f.best_L,
+        "eps_single_maximum": f.eps_single_maximum,
+        "box_distance": None if f.box_distance is None or not math.isfinite(f.box_distance) else f.box_distance,
+        "spacing": f.spacing,
+        "interior_prominences": list(f.interior_prominences),
+        "recommendation": advice.recommendation.value,
+    }

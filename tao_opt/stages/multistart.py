@@ -1,0 +1,175 @@
+"""Several gradient ascents, one per persistent maximum, interleaved and sharing the archive."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, Sequence
+
+import numpy as np
+
+from tao_opt.candidate import BestPoint, Candidate
+from tao_opt.space import SearchSpace
+from tao_opt.stages.gradient import GradientAscent, default_budget
+from tao_opt.stopping.base import StopDecision, StopReason
+
+__all__ = ["MultistartGradientAscent"]
+
+logger = logging.getLogger("tao_opt.stages.multistart")
+
+
+class MultistartGradientAscent:
+    """One :class:`~tao_opt.stages.gradient.GradientAscent` per start, interleaved.
+
+    ``ask(n)`` deals candidates round-robin from the ascents that have some to
+    hand out, so that a parallel evaluator keeps all of them moving; ``tell``
+    routes each result to the ascent that asked it. All ascents read and write
+    the same archive, so each one's regression also uses the others' points.
+    Two ascents whose centers come closer than the larger of their stencil
+    spacings have found the same maximum: the one with the lower fitted value
+    stops (``"merged"``). The stage stops when every ascent has stopped.
+
+    Args:
+        starts: start points, user units, shape ``(K, N)`` (K >= 1; best first).
+        archive, space, maximize, noise_level: as for :class:`GradientAscent`.
+        seed: seed of the stage's generator; each ascent gets an independent
+            child generator (``numpy.random.SeedSequence.spawn``).
+        max_evaluations: the budget of each ascent (default ``40 (N + 1)``).
+        **options: further :class:`GradientAscent` options.
+
+    Raises:
+        ValueError: no start, or an argument out of range.
+    """
+
+    name = "multistart-gradient-ascent"
+
+    def __init__(
+        self,
+        starts: Any,
+        *,
+        archive: Any,
+        space: SearchSpace,
+        maximize: bool = True,
+        noise_level: float | None = None,
+        seed: int | None = None,
+        max_evaluations: int | None = None,
+        **options: Any,
+    ) -> None:
+        pts = space.check_points(starts, argument="starts", inside=True)
+        if pts.shape[0] < 1:
+            raise ValueError("starts must hold at least one point, got none")
+        children = np.random.SeedSequence(seed).spawn(pts.shape[0])
+        budget = default_budget(space.dim) if max_evaluations is None else max_evaluations
+        self.space = space
+        self.maximize = bool(maximize)
+        self.ascents = [
+            GradientAscent(p, archive=archive, space=space, maximize=maximize, noise_level=noise_level,
+                           seed=np.random.default_rng(s), max_evaluations=budget, **options)
+            for p, s in zip(pts, children)
+        ]
+        self._merged: dict[int, StopReason] = {}
+        self._turn = 0
+
+    @property
+    def n_evaluations(self) -> int:
+        """Results told to all ascents."""
+        return sum(a.n_evaluations for a in self.ascents)
+
+    def _active(self) -> list[int]:
+        return [i for i, a in enumerate(self.ascents) if not a.stopped and i not in self._merged]
+
+    def _merge_check(self) -> None:
+        active = self._active()
+        for a_pos, i in enumerate(active):
+            for j in active[a_pos + 1:]:
+                if i in self._merged or j in self._merged:
+                    continue
+                ai, aj = self.ascents[i], self.ascents[j]
+                if ai.center_value is None or aj.center_value is None:
+                    continue
+                if np.linalg.norm(ai.center - aj.center) < max(ai.h, aj.h):
+                    lose = i if ai.center_value < aj.center_value else j
+                    win = j if lose == i else i
+                    if self.ascents[lose].pending:
+                        continue  # wait for its outstanding results
+                    self._merged[lose] = StopReason(
+                        "merged", f"ascent {lose} reached the maximum of ascent {win}", {"ascent": lose, "into": win}
+                    )
+                    self.ascents[lose]._finish("merged", f"ascent {lose} reached the maximum of ascent {win}",
+                                               {"into": win})
+                    logger.info("multistart: ascent %d merged into ascent %d", lose, win)
+
+    def ask(self, n: int | None = None) -> list[Candidate]:
+        """Up to ``n`` candidates (all available when None), dealt round-robin across the ascents."""
+        if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
+            raise ValueError(f"n must be a positive integer or None, got {n!r}")
+        self._merge_check()
+        out: list[Candidate] = []
+        k = len(self.ascents)
+        idle = 0
+        while (n is None or len(out) < n) and idle < k:
+            i = self._turn % k
+            self._turn += 1
+            got = self.ascents[i].ask(1) if i in self._active() else []
+            if got:
+                out.extend(got)
+                idle = 0
+            else:
+                idle += 1
+        return out
+
+    def _owner(self, c: Any) -> GradientAscent:
+        cid = c.id if isinstance(c, Candidate) else c
+        for a in self.ascents:
+            if a.owns(int(cid)):
+                return a
+        raise ValueError(f"candidate {cid!r} is not a pending candidate of this multistart stage")
+
+    def tell(self, candidate_or_id: Any, value: Any) -> None:
+        """Record one result, or a list of candidates with a list of values (see :meth:`GradientAscent.tell`)."""
+        if isinstance(candidate_or_id, (list, tuple)):
+            values = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
+            if values is None or len(values) != len(candidate_or_id):
+                raise ValueError(f"tell with {len(candidate_or_id)} candidates needs as many values, got {value!r}")
+            owners = [self._owner(c) for c in candidate_or_id]
+            for a, c, v in zip(owners, candidate_or_id, values):
+                a.tell(c, v)
+            return
+        self._owner(candidate_or_id).tell(candidate_or_id, value)
+
+    def tell_failure(self, candidate_or_id: Any, reason: str) -> None:
+        """Mark a candidate failed."""
+        self._owner(candidate_or_id).tell_failure(candidate_or_id, reason)
+
+    @property
+    def pending(self) -> list[Candidate]:
+        """Asked candidates waiting for a result."""
+        return [c for a in self.ascents for c in a.pending]
+
+    def stop(self) -> StopDecision:
+        """Falsy while some ascent goes on; then one reason per ascent."""
+        self._merge_check()
+        decisions = [a.stop() for a in self.ascents]
+        if not all(decisions):
+            return StopDecision(())
+        reasons = []
+        for i, d in enumerate(decisions):
+            for r in d.reasons:
+                reasons.append(StopReason(r.rule, f"ascent {i}: {r.message}", {"ascent": i, **r.figures}))
+        return StopDecision(tuple(reasons))
+
+    @property
+    def best(self) -> BestPoint | None:
+        """The best of the ascents' current centers (by the archive's mean value there)."""
+        points = [b for a in self.ascents if (b := a.best) is not None]
+        if not points:
+            return None
+        sign = 1.0 if self.maximize else -1.0
+        return max(points, key=lambda b: sign * b.value)
+
+    @property
+    def centers(self) -> list[np.ndarray]:
+        """Each ascent's current center, user units."""
+        return [self.space.denormalize(a.center) for a in self.ascents]
+
+    def __repr__(self) -> str:
+        return f"MultistartGradientAscent({len(self.ascents)} ascents, {self.n_evaluations} evaluations)"

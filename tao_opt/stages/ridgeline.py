@@ -1,0 +1,247 @@
+"""Ridgeline extrapolation: follow the path of best values out of the data.
+
+Algorithm (normalised coordinates, values signed so that larger is better, N_L
+the noise level):
+
+1. **Direction.** e* is the outward direction of the best one-sided maximum
+   u* (from the report: every neighbour of u* lies on the negative side of the
+   hyperplane through u* with normal e*). Positions along it: ``t = (u - u*) . e*``.
+2. **Smoothing.** The data's values are replaced by the anti-noise-smoothed
+   values: the ERM solution at ``eps = noise_multiple * N_L`` (default 2 N_L;
+   a k-nearest-neighbour mean when N_L is 0 or unknown), so that a single
+   lucky evaluation does not pull the ridge.
+3. **Ridge points.** The data with ``t`` in the back half of its extent
+   behind the boundary, ``[t_max - (t_max - t_min) / 2, t_max]``, is cut into S
+   slices of equal width along e* (S = points in that range / (2 (N + 1)),
+   clipped to [3, 8]); the ridge point of a slice is its point with the best
+   smoothed value. u* itself is a ridge point.
+4. **Curve.** Each coordinate of the ridge points is fitted by least squares
+   as a polynomial in t of degree ``min(degree, K - 2)`` (default degree 2, K
+   ridge points; at least 1): the ridgeline ``p(t)``.
+5. **Extrapolation.** Beyond the data boundary ``t_f`` (at first the largest t
+   of the data), one step is a batch at ``t_f + h``: the curve point ``p(t_f + h)``
+   and, in N >= 2, two lateral probes ``p +- h w`` (w a random unit vector
+   orthogonal to the curve's tangent, seeded generator) so that a bending
+   ridge can be followed; all clipped to the box. h is the local data spacing
+   (median nearest-neighbour distance of the ``2 (N + 1)`` data points nearest
+   u*), unless given.
+6. **Refit.** When a step's results are in, its best point becomes a ridge
+   point at its own t, the curve is refitted, and ``t_f`` advances by h.
+7. **Stop.** When ``patience`` (default 3) consecutive steps brought no value
+   above the best so far by more than N_L (the extrapolated points stopped
+   improving), when the clipped curve point no longer moves (the box bounds
+   stop the ridge: consider expanding them), or at the budget (default
+   ``20 (N + 1)`` evaluations).
+
+``best`` is the best evaluated point of the stage (or u* when none is better).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+
+from tao_opt.candidate import BestPoint
+from tao_opt.decisions import local_spacing
+from tao_opt.space import SearchSpace
+from tao_opt.stages.base import Stage
+from tao_opt.stages.ridge import erm_smooth, fit_ridgeline, ridge_points, ridgeline_at, ridgeline_tangent
+
+__all__ = ["RidgelineExtrapolation"]
+
+logger = logging.getLogger("tao_opt.stages.ridgeline")
+
+
+class RidgelineExtrapolation(Stage):
+    """Ask/tell ridgeline extrapolation beyond the data (algorithm in the module docstring).
+
+    Args:
+        start: u*, the best one-sided maximum, user units, shape ``(N,)``.
+        direction: its outward direction e*, normalised coordinates, shape ``(N,)``.
+        archive, space, maximize: the run's archive, space and sense.
+        noise_level: N_L in objective units (None: 0).
+        seed: seed of the stage's ``numpy.random.Generator`` (lateral probes).
+        max_evaluations: budget (default ``20 (N + 1)``).
+        step: h, normalised units (default the local data spacing at u*).
+        degree: the largest degree of the ridgeline polynomial (default 2).
+        n_slices: slices of step 3 (default: the rule of step 3).
+        lateral: evaluate the two lateral probes per step (default True).
+        patience: steps without improvement beyond N_L before stopping (default 3).
+        noise_multiple: c of the smoothing eps (default 2).
+        source: archive ``source`` of the records.
+
+    Raises:
+        ValueError: an argument out of range (the message names it), a zero
+            direction, a start outside the box, an archive with too few points.
+    """
+
+    name = "ridgeline-extrapolation"
+
+    def __init__(
+        self,
+        start: Any,
+        direction: Any,
+        *,
+        archive: Any,
+        space: SearchSpace,
+        maximize: bool = True,
+        noise_level: float | None = None,
+        seed: int | np.random.Generator | None = None,
+        max_evaluations: int | None = None,
+        step: float | None = None,
+        degree: int = 2,
+        n_slices: int | None = None,
+        lateral: bool = True,
+        patience: int = 3,
+        noise_multiple: float = 2.0,
+        source: str = "ridgeline-extrapolation",
+    ) -> None:
+        budget = 20 * (space.dim + 1) if max_evaluations is None else max_evaluations
+        super().__init__(archive=archive, space=space, maximize=maximize, source=source, max_evaluations=budget)
+        x0 = space.check_points(start, argument="start", inside=True)[0]
+        e = np.asarray(direction, dtype=float).reshape(-1)
+        if e.shape != (space.dim,) or not np.isfinite(e).all() or not np.linalg.norm(e) > 0:
+            raise ValueError(f"direction must be a finite non-zero vector of {space.dim} coordinates, got {direction!r}")
+        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 1:
+            raise ValueError(f"degree must be an integer >= 1, got {degree!r}")
+        if n_slices is not None and (isinstance(n_slices, bool) or not isinstance(n_slices, (int, np.integer)) or n_slices < 1):
+            raise ValueError(f"n_slices must be a positive integer or None, got {n_slices!r}")
+        if isinstance(patience, bool) or not isinstance(patience, (int, np.integer)) or patience < 1:
+            raise ValueError(f"patience must be a positive integer, got {patience!r}")
+        if noise_level is not None and not (math.isfinite(float(noise_level)) and noise_level >= 0):
+            raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
+        if not (math.isfinite(noise_multiple) and noise_multiple > 0):
+            raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")
+        self.direction = e / np.linalg.norm(e)
+        self.origin = space.normalize(x0)
+        self.noise_level = float(noise_level) if noise_level else 0.0
+        self.degree = int(degree)
+        self.lateral = bool(lateral)
+        self.patience = int(patience)
+        self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+        U, v = self._data()
+        n = space.dim
+        if U.shape[0] < n + 2:
+            raise ValueError(f"the archive holds {U.shape[0]} points; the ridgeline needs at least N + 2 = {n + 2}")
+        i0 = int(np.argmin(((U - self.origin) ** 2).sum(axis=1)))
+        self.h = float(step) if step is not None else local_spacing(U, i0)
+        if not (math.isfinite(self.h) and self.h > 0):
+            raise ValueError(f"step must be a finite number > 0, got {step!r} (local spacing {self.h!r})")
+        smooth = erm_smooth(U, v, noise_multiple * self.noise_level)
+        t = (U - self.origin) @ self.direction
+        t_hi, t_lo = float(t.max()), float(t.min())
+        back = t_hi - 0.5 * (t_hi - t_lo)
+        in_range = int((t >= back).sum())
+        s = n_slices if n_slices is not None else int(np.clip(in_range // (2 * (n + 1)), 3, 8))
+        ts, rows = ridge_points(U, smooth, self.origin, self.direction, n_slices=s, t_min=back)
+        self.ridge_t = list(ts.tolist())
+        self.ridge_p = [U[r].copy() for r in rows]
+        if i0 not in set(rows.tolist()):
+            self.ridge_t.append(float(t[i0]))
+            self.ridge_p.append(U[i0].copy())
+        self.data_front = t_hi
+        self.front = t_hi
+        self.best_u = U[i0].copy()
+        self.best_value = float(v[i0])
+        self.start_value = float(v[i0])
+        self._since_improvement = 0
+        self._last_point: np.ndarray | None = None
+        self.steps_done = 0
+        self._refit()
+        self._propose_step()
+
+    # ------------------------------------------------------------------ pieces
+
+    def _refit(self) -> None:
+        order = np.argsort(self.ridge_t, kind="stable")
+        t = np.asarray(self.ridge_t)[order]
+        P = np.asarray(self.ridge_p)[order]
+        if t.size >= 2 and np.ptp(t) > 0:
+            self.coefs = fit_ridgeline(t, P, self.degree)
+        else:
+            # a single ridge point: the straight line along e* through it
+            self.coefs = np.vstack([self.direction, P[0] - t[0] * self.direction])
+
+    def curve(self, t: float | np.ndarray) -> np.ndarray:
+        """The current ridgeline at positions t along e* (normalised coordinates)."""
+        return ridgeline_at(self.coefs, t)
+
+    def _propose_step(self) -> None:
+        t_new = self.front + self.h
+        p = np.clip(self.curve(t_new), 0.0, 1.0)
+        if self._last_point is not None and np.linalg.norm(p - self._last_point) < 1e-3 * self.h:
+            self._finish(
+                "at-bounds",
+                ("ridgeline-extrapolation: the ridgeline leaves the search box here (the clipped curve point no "
+                 "longer moves); better values may lie beyond the bounds: consider expand-bounds"),
+                self._figures(),
+            )
+            return
+        pts = [p]
+        n = self.space.dim
+        if self.lateral and n >= 2:
+            tan = ridgeline_tangent(self.coefs, t_new)
+            if not np.linalg.norm(tan) > 0:
+                tan = self.direction
+            w = self._rng.standard_normal(n)
+            w -= (w @ tan) * tan
+            nw = float(np.linalg.norm(w))
+            if nw > 0:
+                w /= nw
+                pts += [p + self.h * w, p - self.h * w]
+        self._t_new = t_new
+        self._last_point = p
+        self._propose(pts)
+
+    def _figures(self) -> dict[str, Any]:
+        return {
+            "n_evaluations": self.n_evaluations,
+            "steps": self.steps_done,
+            "noise_level": self.noise_level,
+            "h": self.h,
+            "data_front": self.data_front,
+            "front": self.front,
+            "beyond_data": self.front - self.data_front,
+            "best_value": float(self._sign * self.best_value),
+            "start_value": float(self._sign * self.start_value),
+            "improvement": float(self.best_value - self.start_value),
+            "direction": self.direction.tolist(),
+        }
+
+    def _batch_done(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+        self.steps_done += 1
+        self.front = self._t_new
+        ok = [(u, v) for _, u, v in results if v is not None]
+        if ok:
+            k = int(np.argmax([v for _, v in ok]))
+            u, val = ok[k]
+            self.ridge_t.append(float((u - self.origin) @ self.direction))
+            self.ridge_p.append(np.array(u, dtype=float))
+            if val > self.best_value + self.noise_level:
+                self._since_improvement = 0
+            else:
+                self._since_improvement += 1
+            if val > self.best_value:
+                self.best_value, self.best_u = float(val), np.array(u, dtype=float)
+            self._refit()
+        else:
+            self._since_improvement += 1
+        if self._since_improvement >= self.patience:
+            self._finish(
+                "no-improvement",
+                (f"ridgeline-extrapolation: {self.patience} consecutive steps along the ridgeline brought no value "
+                 f"above the best by more than N_L = {self.noise_level:.3g}; best {self._sign * self.best_value:.6g} "
+                 f"(start {self._sign * self.start_value:.6g}), {self.front - self.data_front:.3g} beyond the data"),
+                self._figures(),
+            )
+            return
+        self._propose_step()
+
+    @property
+    def best(self) -> BestPoint | None:
+        """The best evaluated point of the stage, or the start when none is better."""
+        return self._best_point_at(self.best_u)
