@@ -1,0 +1,395 @@
+"""``tao_opt.analyze``: the topological analysis of evaluated data (issue 3).
+
+This module validates the input once, normalises and cleans the data, and
+orchestrates the pure numerics of :mod:`tao_opt.topology` into a
+:class:`~tao_opt.report.TopologyReport`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import numbers
+from typing import Any, Sequence
+
+import numpy as np
+
+from tao_opt.report import Maximum, NoiseEstimate, NoiseMultiple, PersistenceCurve, TopologyReport
+from tao_opt.space import SearchSpace, as_space
+from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, merge_duplicates
+from tao_opt.topology.erm import (
+    DEFAULT_MAX_ITER,
+    STEP_RULES,
+    ERMCurve,
+    default_beta,
+    erm_operator,
+    erm_persistence,
+    erm_solve,
+)
+from tao_opt.topology.maxima import HullCache, MaximaResult, classify_maxima
+from tao_opt.topology.neighbors import Neighborhoods
+from tao_opt.topology.noise import close_pair_discrepancy, data_diameter, repeat_noise
+from tao_opt.topology.persistence import PersistenceDiagram, default_graph_k, knn_graph_edges, superlevel_persistence
+
+__all__ = ["analyze", "DEFAULT_TIE_TOL", "DEFAULT_LEVELS", "BOUND_TOL"]
+
+logger = logging.getLogger("tao_opt.analysis")
+
+#: A neighbour within this fraction of (max y - min y) of a point's value is not lower.
+DEFAULT_TIE_TOL = 1e-9
+DEFAULT_LEVELS = 50
+#: The best point is "on the bounds" when a normalised coordinate is within this of 0 or 1.
+BOUND_TOL = 1e-6
+
+
+def analyze(
+    X: Any,
+    y: Any,
+    *,
+    maximize: bool = True,
+    bounds: Any = None,
+    normalize: bool = True,
+    levels: int | Sequence[float] = DEFAULT_LEVELS,
+    noise_multiples: Sequence[float] = (),
+    tie_tol: float = DEFAULT_TIE_TOL,
+    duplicate_tol: float = DEFAULT_DUPLICATE_TOL,
+    erm_alpha: float | None = None,
+    erm_beta: float | None = None,
+    erm_max_iter: int = DEFAULT_MAX_ITER,
+    erm_step: str = "normalized",
+    graph_k: int | None = None,
+    noise_level: float | None = None,
+    compute_depth: bool = True,
+    compute_mds: bool = True,
+    seed: int | np.random.Generator | None = 0,
+) -> TopologyReport:
+    """Analyse evaluated points: maxima, noise, anti-noise persistence, optimum location.
+
+    Args:
+        X: evaluated points, shape ``(M, N)`` (a 1-D array is ``N = 1``), user units.
+        y: objective values, shape ``(M,)``.
+        maximize: analyse maxima (True) or minima (False: ``-y`` is analysed and
+            every value is reported in the user's sign).
+        bounds: the search box (``SearchSpace`` or ``(lo, hi)`` pairs). Used to
+            normalise and for ``best_on_bounds``; every point must lie inside.
+        normalize: take distances in the unit box (by ``bounds``, else by each
+            coordinate's data range; a constant coordinate is left unscaled).
+            ``False`` keeps raw units, to reproduce published numbers.
+        levels: number of eps levels of the persistence grid, from 0 to
+            ``(max y - min y) / 2`` (0: no grid), or an explicit sequence of
+            eps values >= 0 (objective units; sorted and deduplicated).
+        noise_multiples: factors ``c > 0``; the four counts are also reported at
+            ``eps = c * N_L`` (``report.persistence.at_noise``).
+        tie_tol: a neighbour within ``tie_tol * (max y - min y)`` of a point's
+            value counts as not lower (so plateaus have no maxima). Default 1e-9.
+        duplicate_tol: points closer than this (normalised units; raw units with
+            ``normalize=False``) are merged (mean value) before the analysis.
+        erm_alpha: ERM step parameter; default 0.5 for ``erm_step="normalized"``
+            (must lie in (0, 1]); for ``"paper"`` a bound that keeps every
+            point's step factor <= 1/2 (see :mod:`tao_opt.topology.erm`).
+        erm_beta: stop the ERM when ``sum |j_n - j_{n-1}| <= erm_beta``
+            (objective units); default ``1e-5 * (max y - min y) * sqrt(M)``.
+        erm_max_iter: iteration cap per ERM run; a run that hits it is flagged
+            in ``persistence.erm_converged`` and logged as a warning.
+        erm_step: ``"normalized"`` (provably convergent, default) or ``"paper"``.
+        graph_k: neighbours per point of the exact-persistence graph, ``>= N + 1``
+            (default ``default_graph_k(N)``).
+        noise_level: give ``N_L`` (objective units) instead of estimating it.
+        compute_depth: compute the halfspace depth and barrier vector of the best point.
+        compute_mds: compute the 2-D classical MDS proximity map.
+        seed: seed or ``numpy.random.Generator`` for the randomised searches
+            (diameter sweeps, depth search, landmark MDS).
+
+    Returns:
+        A :class:`~tao_opt.report.TopologyReport`.
+
+    Raises:
+        ValueError: non-numeric, NaN or infinite entries in ``X`` or ``y``,
+            mismatched shapes, fewer than ``N + 2`` distinct points, points
+            outside ``bounds``, or a bad option; the message names the argument
+            and the bad value.
+    """
+    X_arr, y_arr = _check_data(X, y)
+    n_dims = X_arr.shape[1]
+    space = None if bounds is None else _check_bounds(bounds, X_arr)
+    eps_request = _check_levels(levels)
+    multiples = _check_multiples(noise_multiples)
+    _check_nonneg("tie_tol", tie_tol)
+    _check_nonneg("duplicate_tol", duplicate_tol)
+    _check_erm(erm_step, erm_alpha, erm_beta, erm_max_iter)
+    if graph_k is not None and not (_is_int(graph_k) and graph_k >= n_dims + 1):
+        raise ValueError(f"graph_k must be an integer >= N + 1 = {n_dims + 1}, got {graph_k!r}")
+    if noise_level is not None:
+        _check_nonneg("noise_level", noise_level)
+    rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+
+    to_unit, from_unit = _transform(X_arr, space, normalize)
+    merged = merge_duplicates(to_unit(X_arr), y_arr if maximize else -y_arr, tol=duplicate_tol)
+    if merged.X.shape[0] < n_dims + 2:
+        raise ValueError(
+            f"X must hold at least N + 2 = {n_dims + 2} distinct points in {n_dims} dimensions, "
+            f"got {merged.X.shape[0]} (from {X_arr.shape[0]} rows after merging duplicates)"
+        )
+    return _analyze_clean(
+        merged, from_unit, space, maximize=maximize, normalize=normalize, eps_request=eps_request,
+        multiples=multiples, tie_tol=float(tie_tol), erm=dict(step=erm_step, alpha=erm_alpha, beta=erm_beta,
+        max_iter=int(erm_max_iter)), graph_k=graph_k, noise_level=noise_level, compute_depth=compute_depth,
+        compute_mds=compute_mds, rng=rng,
+    )
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
+
+
+def _finite_array(value: Any, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numeric, got {type(value).__name__} that does not convert to floats") from None
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        where = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{name} must be finite, got {arr[where]} at index {where if len(where) > 1 else where[0]}")
+    return arr
+
+
+def _check_data(X: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+    X_arr = _finite_array(X, "X")
+    y_arr = _finite_array(y, "y")
+    if X_arr.ndim == 1:
+        X_arr = X_arr[:, None]
+    if X_arr.ndim != 2 or X_arr.shape[1] < 1:
+        raise ValueError(f"X must have shape (M, N) with N >= 1, got shape {np.shape(X)}")
+    if y_arr.ndim != 1:
+        raise ValueError(f"y must be one-dimensional, shape (M,), got shape {np.shape(y)}")
+    if y_arr.shape[0] != X_arr.shape[0]:
+        raise ValueError(f"X and y must have the same number of rows, got X {X_arr.shape[0]} and y {y_arr.shape[0]}")
+    return X_arr, y_arr
+
+
+def _check_bounds(bounds: Any, X: np.ndarray) -> SearchSpace:
+    space = as_space(bounds)
+    if space.dim != X.shape[1]:
+        raise ValueError(f"bounds has {space.dim} parameters but X has {X.shape[1]} columns")
+    space.check_points(X, argument="X", inside=True)
+    return space
+
+
+def _check_levels(levels: Any) -> int | np.ndarray:
+    if _is_int(levels):
+        if levels < 0:
+            raise ValueError(f"levels must be >= 0 (0 skips the persistence grid), got {levels!r}")
+        return int(levels)
+    try:
+        eps = np.asarray(levels, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"levels must be an integer or a sequence of eps values, got {levels!r}") from None
+    if eps.ndim != 1 or not np.isfinite(eps).all() or (eps < 0).any():
+        raise ValueError(f"levels as a sequence must hold finite eps values >= 0, got {levels!r}")
+    return np.unique(eps)
+
+
+def _check_multiples(multiples: Any) -> tuple[float, ...]:
+    try:
+        arr = np.asarray(multiples, dtype=float).ravel()
+    except (TypeError, ValueError):
+        raise ValueError(f"noise_multiples must be a sequence of numbers, got {multiples!r}") from None
+    if not np.isfinite(arr).all() or (arr <= 0).any():
+        raise ValueError(f"noise_multiples must be finite numbers > 0, got {multiples!r}")
+    return tuple(dict.fromkeys(float(c) for c in arr))
+
+
+def _check_nonneg(name: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or value < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+def _check_erm(step: Any, alpha: Any, beta: Any, max_iter: Any) -> None:
+    if step not in STEP_RULES:
+        raise ValueError(f"erm_step must be one of {STEP_RULES}, got {step!r}")
+    if alpha is not None:
+        ok = isinstance(alpha, numbers.Real) and math.isfinite(alpha) and alpha > 0
+        if not ok or (step == "normalized" and alpha > 1):
+            rng_txt = "in (0, 1]" if step == "normalized" else "> 0"
+            raise ValueError(f"erm_alpha must be a number {rng_txt} for erm_step={step!r}, got {alpha!r}")
+    if beta is not None and not (isinstance(beta, numbers.Real) and math.isfinite(beta) and beta > 0):
+        raise ValueError(f"erm_beta must be a finite number > 0, got {beta!r}")
+    if not (_is_int(max_iter) and max_iter >= 1):
+        raise ValueError(f"erm_max_iter must be an integer >= 1, got {max_iter!r}")
+
+
+def _transform(X: np.ndarray, space: SearchSpace | None, normalize: bool):
+    """Maps user units <-> the coordinates distances are taken in."""
+    if not normalize:
+        return (lambda a: np.array(a, dtype=float)), (lambda u: np.array(u, dtype=float))
+    if space is not None:
+        return space.normalize, space.denormalize
+    lo = X.min(axis=0)
+    width = X.max(axis=0) - lo
+    width = np.where(width > 0, width, 1.0)
+    return (lambda a: (a - lo) / width), (lambda u: lo + u * width)
+
+
+# --------------------------------------------------------------------------- orchestration
+
+
+def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request, multiples, tie_tol, erm,
+                   graph_k, noise_level, compute_depth, compute_mds, rng) -> TopologyReport:
+    Xn, J = merged.X, merged.y
+    n_points, n_dims = Xn.shape
+    sign = 1.0 if maximize else -1.0
+    value_range = float(J.max() - J.min())
+    tie = tie_tol * value_range
+    notes: list[str] = []
+    if value_range == 0:
+        notes.append("the objective is constant: no maxima, noise level 0")
+
+    nb = Neighborhoods(Xn)
+    cache = HullCache()
+    base = classify_maxima(Xn, J, tie=tie, neighborhoods=nb, cache=cache)
+    X_user = from_unit(Xn)
+    maxima = [
+        Maximum(int(r), X_user[r].copy(), float(sign * J[r]), k, int(L), d)
+        for r, k, L, d in zip(base.index, base.kind, base.L, base.direction)
+    ]
+    noise = _noise(Xn, J, merged, nb, value_range, noise_level, rng)
+
+    beta = erm["beta"] if erm["beta"] is not None else default_beta(value_range, n_points)
+    eps_grid = (np.linspace(0.0, value_range / 2, eps_request) if _is_int(eps_request) else eps_request)
+    erm_kw = dict(tie=tie, beta=beta, max_iter=erm["max_iter"], step=erm["step"], alpha=erm["alpha"], cache=cache)
+    curve = erm_persistence(J, eps_grid, nb, **erm_kw)
+    k = default_graph_k(n_dims) if graph_k is None else int(graph_k)
+    diagram = superlevel_persistence(J, knn_graph_edges(Xn, k))
+    persistence = _persistence(base, curve, diagram, J, nb, noise.level, multiples, erm_kw, k, erm)
+
+    best = int(np.argmax(J))
+    best_kind = next((m.kind for m in maxima if m.index == best), None)
+    depth_fields = _depth(Xn, best, rng) if compute_depth else (None, None, None, None)
+    mds = _mds(Xn, rng) if compute_mds else None
+    if noise.note:
+        logger.info("noise: %s", noise.note)
+
+    def erm_at(eps: float) -> np.ndarray:
+        sol = erm_solve(J, eps, erm_operator(Xn, nb.base_dist, nb.base_idx, step=erm["step"], alpha=erm["alpha"]),
+                        beta=beta, max_iter=erm["max_iter"])
+        return classify_maxima(Xn, sol.j, tie=tie, neighborhoods=nb, cache=cache).index
+
+    return TopologyReport(
+        maxima=maxima, noise=noise, persistence=persistence, best_index=best,
+        best_is_interior=best_kind in ("global", "local"), best_kind=best_kind,
+        best_on_bounds=_on_bounds(X_user[best], space),
+        depth=depth_fields[0], depth_exact=depth_fields[1], barrier_vector=depth_fields[2],
+        projection=depth_fields[3], mds=mds, X=X_user, y=sign * J, counts=merged.counts, spread=merged.spread,
+        n_points=n_points, n_dims=n_dims, maximize=bool(maximize), bounds=space, normalized=bool(normalize),
+        tie_tol=tie_tol, notes=tuple(notes), _erm_at=erm_at,
+    )
+
+
+def _noise(Xn, J, merged, nb, value_range, noise_level, rng) -> NoiseEstimate:
+    diameter = data_diameter(Xn, rng=rng)
+    close = close_pair_discrepancy(Xn, J, diameter.value, tree=nb.tree)
+    repeats = repeat_noise(merged.counts, merged.spread)
+    notes = []
+    if close.method == "nearest pairs":
+        notes.append(
+            f"no pair of points is closer than 0.5% of the diameter ({0.005 * diameter.value:.3g}); "
+            f"N_L uses the {close.n_pairs} closest nearest-neighbour pairs (up to distance {close.threshold:.3g})"
+        )
+    if not diameter.exact:
+        notes.append(f"diameter {diameter.value:.6g} is a lower bound ({diameter.method}; upper bound {diameter.upper:.6g})")
+    if value_range == 0:
+        notes.append("constant objective: noise level 0")
+    level, method = close.level, close.method
+    if noise_level is not None:
+        level, method = float(noise_level), "user"
+    percent = 100.0 * close.max_discrepancy / value_range if value_range > 0 else 0.0
+    return NoiseEstimate(
+        level=level, max_discrepancy=close.max_discrepancy, max_discrepancy_percent=percent,
+        n_pairs=close.n_pairs, threshold=close.threshold, diameter=diameter.value, method=method,
+        repeat_level=repeats.std, note="; ".join(notes), repeat_mean_abs_difference=repeats.mean_abs_difference,
+        n_repeated=repeats.n_repeated, estimated_level=close.level, diameter_exact=diameter.exact,
+        diameter_upper=diameter.upper, diameter_method=diameter.method,
+    )
+
+
+def _persistence(base: MaximaResult, curve: ERMCurve, diagram: PersistenceDiagram, J, nb, noise_level,
+                 multiples, erm_kw, graph_k, erm) -> PersistenceCurve:
+    interior_rows = {int(r) for r, k in zip(base.index, base.kind) if k != "one-sided"}
+    peak_interior = np.array([int(p) in interior_rows for p in diagram.peaks], dtype=bool)
+    eps = curve.eps
+    exact = _exact_counts(diagram.prominence, eps)
+    exact_interior = _exact_counts(diagram.prominence[peak_interior], eps)
+    prominence_of = dict(zip(diagram.peaks.tolist(), diagram.prominence.tolist()))
+    death_exact = np.array([prominence_of.get(int(r), np.nan) / 2 for r in base.index])
+    if not curve.converged.all():
+        logger.warning("the ERM did not converge at %d of %d levels (flagged in persistence.erm_converged)",
+                       int((~curve.converged).sum()), eps.size)
+    at_noise = {}
+    if multiples:
+        noise_curve = erm_persistence(J, np.array([c * noise_level for c in multiples]), nb, **erm_kw)
+        for i, c in enumerate(multiples):
+            e = float(noise_curve.eps[i])
+            alive = diagram.prominence > 2 * e
+            level = noise_curve.maxima[i]
+            base_rows = set(base.index.tolist())
+            at_noise[c] = NoiseMultiple(
+                multiple=c, eps=e, erm_interior=int(noise_curve.n_interior[i]),
+                erm_one_sided=int(noise_curve.n_one_sided[i]), exact=int(alive.sum()),
+                exact_interior=int((alive & peak_interior).sum()), erm_converged=bool(noise_curve.converged[i]),
+                persistent_erm=tuple(int(r) for r in level.index if int(r) in base_rows),
+                persistent_exact=tuple(int(r) for r in diagram.peaks[alive]),
+            )
+    return PersistenceCurve(
+        eps=eps, erm_interior=curve.n_interior, erm_one_sided=curve.n_one_sided, exact=exact,
+        exact_interior=exact_interior, erm_converged=curve.converged, death_eps=curve.death_eps(base.index),
+        prominence=diagram.prominence, eps_single_interior_erm=curve.first_eps(curve.n_interior, 1),
+        eps_last_interior_dies_erm=_first_zero_after_some(eps, curve.n_interior),
+        eps_single_interior_exact=curve.first_eps(exact_interior, 1),
+        eps_last_interior_dies_exact=_first_zero_after_some(eps, exact_interior), at_noise=at_noise,
+        peaks=diagram.peaks, death_eps_exact=death_exact, erm_iterations=curve.n_iter, graph_k=graph_k,
+        erm_step=erm["step"], erm_alpha=erm["alpha"], erm_beta=erm_kw["beta"], erm_max_iter=erm["max_iter"],
+    )
+
+
+def _exact_counts(prominence: np.ndarray, eps: np.ndarray) -> np.ndarray:
+    # #{p > 2 eps} for every eps at once
+    return (prominence[None, :] > 2 * eps[:, None]).sum(axis=1).astype(int)
+
+
+def _first_zero_after_some(eps: np.ndarray, counts: np.ndarray) -> float | None:
+    """Smallest eps with no interior maximum left, after at least one level had some."""
+    had = np.flatnonzero(counts > 0)
+    if had.size == 0:
+        return None
+    zero = np.flatnonzero((counts == 0) & (np.arange(counts.size) > had[0]))
+    return float(eps[zero[0]]) if zero.size else None
+
+
+def _on_bounds(x_best: np.ndarray, space: SearchSpace | None) -> bool | None:
+    if space is None:
+        return None
+    u = space.normalize(x_best)
+    return bool(((u <= BOUND_TOL) | (u >= 1 - BOUND_TOL)).any())
+
+
+def _depth(Xn: np.ndarray, best: int, rng: np.random.Generator):
+    try:
+        from tao_opt.topology.depth import halfspace_depth, project_on
+    except ImportError:  # pragma: no cover - until tao_opt.topology.depth lands
+        logger.warning("tao_opt.topology.depth is not available: depth not computed")
+        return None, None, None, None
+    res = halfspace_depth(Xn, best, rng=rng)
+    return int(res.depth), bool(res.exact), np.asarray(res.normal), project_on(Xn, best, res.normal)
+
+
+def _mds(Xn: np.ndarray, rng: np.random.Generator):
+    try:
+        from tao_opt.topology.mds import classical_mds
+    except ImportError:  # pragma: no cover - until tao_opt.topology.mds lands
+        logger.warning("tao_opt.topology.mds is not available: MDS not computed")
+        return None
+    return classical_mds(Xn, 2, rng=rng)
