@@ -255,14 +255,26 @@ def test_invalid_duplicate_tol():
         Archive(duplicate_tol=-1)
 
 
-def test_analyze_passes_raw_rows_and_bounds(space):
+def test_analyze_passes_raw_rows_bounds_and_options(space, monkeypatch):
     analysis = pytest.importorskip("tao_opt.analysis")
+    seen = {}
+    monkeypatch.setattr(analysis, "analyze", lambda X, y, **kw: seen.update(X=X, y=y, kw=kw) or "report")
+    a = Archive(space=space)
+    a.add_evaluated([[1.0, 0.0], [1.0, 0.0], [2.0, 0.5]], [1.0, 3.0, 2.0])  # a repeat: passed unmerged
+    a.add_candidates([[3.0, 0.0]], 0)
+    assert a.analyze(maximize=False, levels=7) == "report"
+    assert seen["X"].tolist() == [[1.0, 0.0], [1.0, 0.0], [2.0, 0.5]] and seen["y"].tolist() == [1.0, 3.0, 2.0]
+    assert seen["kw"] == {"maximize": False, "levels": 7, "bounds": space}
+    a.analyze(bounds=None)
+    assert seen["kw"] == {"bounds": None}
+
+
+def test_analyze_runs_the_real_analysis(space):
+    pytest.importorskip("tao_opt.analysis")
     rng = np.random.default_rng(1)
     a = Archive(space=space)
-    X = space.denormalize(rng.random((60, 2)))
+    X = space.denormalize(rng.random((25, 2)))
     y = -((X[:, 0] - 5.0) ** 2) - 10 * X[:, 1] ** 2
     a.add_evaluated(X, y)
     report = a.analyze(maximize=True)
-    expected = analysis.analyze(X, y, maximize=True, bounds=space)
-    assert report.best_index == expected.best_index
-    assert len(report.maxima) == len(expected.maxima)
+    assert max(m.value for m in report.maxima) == y.max()

@@ -1,9 +1,13 @@
 """CSV export and import: exact round trip, foreign (DOE) tables, error messages."""
 
 import csv
+import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from tao_opt.archive import Archive
 from tao_opt.space import SearchSpace
@@ -168,3 +172,25 @@ def test_to_csv_refuses_clashing_parameter_names(tmp_path):
     with pytest.raises(ValueError, match=r"\['value'\] clash"):
         a.to_csv(tmp_path / "t.csv")
     assert not list(tmp_path.iterdir())
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=25, deadline=None)
+@given(rows=st.lists(st.tuples(finite, finite, st.one_of(st.none(), finite)), min_size=1, max_size=8))
+def test_any_finite_floats_round_trip_exactly_through_csv_and_sqlite(rows):
+    a = Archive()
+    for x0, x1, value in rows:
+        (rid,) = a.add_candidates([[x0, x1]], 0)
+        if value is None:
+            a.set_failed(rid, "no value")
+        else:
+            a.set_value(rid, value)
+    with tempfile.TemporaryDirectory() as folder:
+        a.to_csv(Path(folder) / "t.csv")
+        b = Archive.from_csv(Path(folder) / "t.csv", path_out=Path(folder) / "t.sqlite")
+        b.close()
+        with Archive(Path(folder) / "t.sqlite") as c:
+            assert c.records() == a.records()
+            assert c.evaluated_arrays()[0].tobytes() == a.evaluated_arrays()[0].tobytes()
