@@ -297,12 +297,10 @@ class Archive:
                 self._push(r)
 
     def _append(self, fields: list[dict[str, Any]]) -> list[int]:
-        with self.transaction():
+        with self._lock:
             start = len(self._records)
             records = [Record(id=start + i, **f) for i, f in enumerate(fields)]
-            self._storage.insert(records)
-            for r in records:
-                self._push(r)
+            self._insert_records(records)
             return [r.id for r in records]
 
     def _push(self, record: Record) -> None:

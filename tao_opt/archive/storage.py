@@ -265,7 +265,7 @@ def _record_to_row(r: Record) -> tuple:
 
 def _row_to_record(row: tuple) -> Record:
     rid, x, generation, status, value, reason, ask_time, tell_time, source, created_time = row
-    if status not in STATUSES:  # the CHECK constraint makes this unreachable for files we wrote
+    if status not in STATUSES:  # a file from elsewhere may have been written without our CHECK constraint
         raise ValueError(f"record {rid} has unknown status {status!r}")
     return Record(
         id=int(rid), x=json.loads(x), generation=int(generation), status=status, value=value,
