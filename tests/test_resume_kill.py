@@ -47,7 +47,8 @@ def run(script, path, kill_at=-1, slow=0.0):
 def snapshot(path):
     with Archive(path) as archive:
         rows = [(r.id, tuple(r.x), r.generation, r.status, r.value, r.reason, r.source) for r in archive.records()]
-        return rows, archive.history(), archive.get_meta("ga_state")
+        history = [{k: v for k, v in row.items() if not k.endswith("_seconds")} for row in archive.history()]
+        return rows, history, archive.get_meta("ga_state")  # wall-clock timings aside, everything must match
 
 
 def finish(script, path):

@@ -68,5 +68,16 @@ class Record:
     __hash__ = None  # type: ignore[assignment]  # mutable-looking array field: not hashable
 
     def evolve(self, **changes: Any) -> Record:
-        """A copy with ``changes`` applied (dataclasses.replace)."""
-        return replace(self, **changes)
+        """A copy with ``changes`` applied (like dataclasses.replace).
+
+        The read-only ``x`` is shared, not copied: this runs at every ask and
+        tell, and dataclasses.replace (which re-runs ``__init__``) costs several
+        times more.
+        """
+        unknown = changes.keys() - self.__dataclass_fields__.keys()
+        if unknown or "x" in changes:
+            return replace(self, **changes)
+        twin = object.__new__(Record)
+        twin.__dict__.update(self.__dict__)
+        twin.__dict__.update(changes)
+        return twin
