@@ -31,11 +31,13 @@ import re
 import shutil
 import signal
 import subprocess
+import threading
 import time
 import uuid
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -305,7 +307,8 @@ class SubprocessEvaluator(BaseEvaluator):
                 return _Run(None, False, f"could not start {argv[0]!r}: {exc}")
             timed_out = False
             try:
-                proc.wait(timeout=self.timeout)
+                with _kill_on_sigterm(proc, self.kill_grace):
+                    proc.wait(timeout=self.timeout)
             except subprocess.TimeoutExpired:
                 timed_out = True
                 logger.warning("solver in %s exceeded %s s: killing its process group", workdir, self.timeout)
@@ -345,6 +348,38 @@ class SubprocessEvaluator(BaseEvaluator):
 
 
 # --- process groups ----------------------------------------------------------------------
+
+
+@contextmanager
+def _kill_on_sigterm(proc: subprocess.Popen[bytes], grace: float) -> Iterator[None]:
+    """While the block runs, a SIGTERM to this process first kills the solver's group.
+
+    The solver runs in its own session, so a process-pool worker terminated by the
+    runner, or a batch job cancelled by SLURM/PBS, would otherwise leave it running.
+    After the clean-up the previous handler is restored and the signal re-sent, so
+    the process still ends as the sender intended. Signal handlers can be set only
+    in the main thread (process-pool workers); elsewhere (Dask worker threads) this
+    does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGTERM)
+    if previous is None:  # installed from C: restore the default action
+        previous = signal.SIG_DFL
+
+    def handler(signum: int, frame: object) -> None:
+        logger.warning("SIGTERM while solver %d runs: killing its process group first", proc.pid)
+        kill_group(proc, grace)
+        signal.signal(signal.SIGTERM, previous)
+        os.kill(os.getpid(), signum)
+
+    signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
 
 
 def kill_group(proc: subprocess.Popen[bytes], grace: float) -> None:

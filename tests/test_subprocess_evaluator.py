@@ -2,6 +2,8 @@
 
 import json
 import os
+import signal
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -134,6 +136,28 @@ def test_sigterm_ignored_gets_sigkill(tmp_path):
     result = ev.evaluate(np.array([1.0]), candidate_id=1)
     assert "timed out after 1.5 s" in result.failure
     assert not pid_running(int(wait_for_file(tmp_path / "eval-000001" / "stubborn.pid")))
+
+
+def test_sigterm_to_the_worker_kills_the_solver_first(tmp_path):
+    """A process-pool worker (or a batch job) terminated mid-evaluation leaves no solver running."""
+    worker_code = (
+        "import sys, numpy as np; from tao_opt.adapters.external import SubprocessEvaluator; "
+        f"SubprocessEvaluator([sys.executable, {SOLVER!r}, 'grandchild'], workdir_root={str(tmp_path)!r}, "
+        "kill_grace=1.0).evaluate(np.zeros(1), candidate_id=1)"
+    )
+    worker = subprocess.Popen([sys.executable, "-c", worker_code], start_new_session=True)
+    try:
+        grandchild = int(wait_for_file(tmp_path / "eval-000001" / "grandchild.pid"))
+        assert pid_running(grandchild)
+        worker.terminate()
+        assert worker.wait(timeout=30) == -signal.SIGTERM  # still ends by the signal it got
+    finally:
+        if worker.poll() is None:
+            os.killpg(worker.pid, signal.SIGKILL)
+    deadline = time.monotonic() + 10
+    while pid_running(grandchild) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not pid_running(grandchild)
 
 
 def test_no_shell_anywhere(tmp_path, monkeypatch):
