@@ -25,9 +25,16 @@ point lies. The rules, in the order they are applied (first match wins):
      outward would leave the box, so the data cannot go further.
    * ``ridgeline-extrapolation`` otherwise: the box leaves room beyond the data,
      and better values probably lie there.
-6. ``gradient-ascent`` when exactly one interior maximum persists and it is the
+6. ``expand-bounds`` also when the best point is interior (a GA clips its
+   candidates to the box, so points on the bound can surround it) but lies
+   within the local spacing of a box face and the data rises towards that
+   face: the slope at it along the outward normal, from a local regression
+   with linear and diagonal quadratic terms over its nearest points, exceeds
+   ``WALL_SLOPE_Z`` (2) standard errors (neighbourhoods of ``K = 4 (2N + 1)``,
+   ``4 K`` and ``16 K`` points are tried in turn, the first significant one decides).
+7. ``gradient-ascent`` when exactly one interior maximum persists and it is the
    best point: the GA can stop, a local method finishes the job.
-7. ``continue-ga`` otherwise (no maximum stands out of the noise).
+8. ``continue-ga`` otherwise (no maximum stands out of the noise).
 
 All distances are in normalised coordinates (the unit box of the search
 space, or of the data range when the report has no bounds).
@@ -75,6 +82,9 @@ DEFAULT_MAX_MULTISTART = 5
 MIN_POINTS_PER_DIMENSION = 5
 #: expand-bounds when the box lies within this many local data spacings along e*.
 EXPAND_BOUNDS_SPACING_FACTOR = 1.0
+#: An interior best point at the box wall counts as "rising into the wall" when the
+#: local regression slope towards the wall exceeds this many standard errors.
+WALL_SLOPE_Z = 2.0
 #: The persistence curves a decision can read.
 CURVES = ("exact", "erm")
 
@@ -254,6 +264,14 @@ class LandscapeFacts:
         spacing: local data spacing near the best point (normalised), or None.
         interior_prominences: prominences (exact persistence) of the interior
             graph maxima, largest first (at most 20), objective units.
+        wall_distance: distance from the best point to the nearest box face
+            (normalised), or None without a box.
+        wall_normal: the outward unit normal of that face.
+        wall_slope, wall_slope_se: the slope at the best point along
+            ``wall_normal`` of a local regression (linear and diagonal quadratic
+            terms) over its nearest data points, and its standard error
+            (objective units per normalised unit); computed only when
+            ``wall_distance`` is within the local spacing.
     """
 
     n_points: int
@@ -278,6 +296,20 @@ class LandscapeFacts:
     box_distance: float | None
     spacing: float | None
     interior_prominences: tuple[float, ...] = ()
+    wall_distance: float | None = None
+    wall_normal: np.ndarray | None = None
+    wall_slope: float | None = None
+    wall_slope_se: float | None = None
+
+    @property
+    def rises_into_wall(self) -> bool:
+        """An interior best point within the local spacing of a box face, the data rising towards that face."""
+        return (
+            self.wall_distance is not None and self.spacing is not None and self.wall_slope is not None
+            and self.wall_slope_se is not None
+            and self.wall_distance <= EXPAND_BOUNDS_SPACING_FACTOR * self.spacing
+            and self.wall_slope > WALL_SLOPE_Z * self.wall_slope_se
+        )
 
     @property
     def n_persistent(self) -> int | None:
@@ -415,6 +447,7 @@ def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None
         norm = float(np.linalg.norm(direction))
         direction = direction / norm if norm > 0 else None
     box_distance = spacing = None
+    wall_distance = wall_normal = wall_slope = wall_slope_se = None
     space = getattr(report, "bounds", None)
     X = np.asarray(report.X, dtype=float)
     if getattr(report, "normalized", True) and space is not None:
@@ -423,6 +456,13 @@ def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None
         spacing = local_spacing(U, b)
         if direction is not None:
             box_distance = box_exit_distance(U[b], direction)
+        face = np.concatenate([U[b], 1.0 - U[b]])
+        j = int(np.argmin(face))
+        wall_distance = float(max(face[j], 0.0))
+        wall_normal = np.zeros(n_dims)
+        wall_normal[j % n_dims] = -1.0 if j < n_dims else 1.0
+        if best_kind == "interior" and wall_distance <= EXPAND_BOUNDS_SPACING_FACTOR * spacing:
+            wall_slope, wall_slope_se = _slope_towards(U, report, b, wall_normal, nl)
     depth = getattr(report, "depth", None)
     return LandscapeFacts(
         n_points=n_points,
@@ -447,7 +487,49 @@ def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None
         box_distance=box_distance,
         spacing=spacing,
         interior_prominences=tuple(float(p) for p in interior_prom[:20]),
+        wall_distance=wall_distance,
+        wall_normal=wall_normal,
+        wall_slope=wall_slope,
+        wall_slope_se=wall_slope_se,
     )
+
+
+def _slope_towards(U: np.ndarray, report: Any, b: int, normal: np.ndarray,
+                   noise_level: float | None) -> tuple[float | None, float | None]:
+    """Slope at row ``b`` of the (maximisation-sense) values along ``normal``, and its standard error.
+
+    A weighted regression with linear and diagonal quadratic terms (so that a
+    maximum just inside the wall gives a slope near zero at it) over the
+    ``K = 4 (2N + 1)`` nearest points, then ``4 K`` and ``16 K`` (a GA packs its
+    points against a wall, so a small neighbourhood may not resolve the slope
+    above the noise); the first neighbourhood whose slope differs from zero by
+    more than ``WALL_SLOPE_Z`` standard errors decides, else the largest one.
+    """
+    from tao_opt.stages.regression import local_regression, noise_sd_from_level
+
+    m, n = U.shape
+    base = 4 * (2 * n + 1)
+    if m < base:
+        return None, None
+    d = np.sqrt(((U - U[b]) ** 2).sum(axis=1))
+    order = np.argsort(d, kind="stable")
+    sign = 1.0 if getattr(report, "maximize", True) else -1.0
+    v = sign * np.asarray(report.y, dtype=float)
+    slope = se = None
+    for k in (base, 4 * base, 16 * base):
+        k = min(k, m)
+        near = order[:k]
+        scale = float(d[near].max()) or 1.0
+        try:
+            model = local_regression(U[near], v[near], U[b], scale, quadratic=True, radius=np.inf, min_points=k,
+                                     noise_sd=noise_sd_from_level(noise_level))
+        except ValueError:
+            break
+        slope = float(model.gradient @ normal)
+        se = float(np.sqrt(max(normal @ model.gradient_cov @ normal, 0.0)))
+        if abs(slope) > WALL_SLOPE_Z * se or k == m:
+            break
+    return slope, se
 
 
 # ---------------------------------------------------------------------- the rules
@@ -485,6 +567,9 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
         "box_distance": f.box_distance,
         "spacing": f.spacing,
         "max_multistart": int(max_multistart),
+        "wall_distance": f.wall_distance,
+        "wall_slope": f.wall_slope,
+        "wall_slope_se": f.wall_slope_se,
     }
     R = Recommendation
 
@@ -539,6 +624,13 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
             f"{EXPAND_BOUNDS_SPACING_FACTOR:g} x local spacing {_fmt(f.spacing)}, normalised units): better values "
             "probably lie outside the data, along the ridgeline."
         ), [f.best_index], e)
+    if f.best_kind == "interior" and f.rises_into_wall:
+        return advice(R.EXPAND_BOUNDS, (
+            f"expand-bounds: {base}; {where}: it lies {_fmt(f.wall_distance)} from a face of the search box (within "
+            f"the local spacing {_fmt(f.spacing)}, normalised units) and the data rises towards that face (slope "
+            f"{_fmt(f.wall_slope)} > {WALL_SLOPE_Z:g} standard errors {_fmt(f.wall_slope_se)}). The maximum is "
+            "probably beyond the bound: consider wider bounds."
+        ), [f.best_index], f.wall_normal)
     if n == 1 and f.best_is_persistent_maximum:
         return advice(R.GRADIENT_ASCENT, (
             f"gradient-ascent: {base}: one interior maximum stands out of the noise and it is the best point; "

@@ -15,16 +15,21 @@ the noise level):
    slices of equal width along e* (S = points in that range / (2 (N + 1)),
    clipped to [3, 8]); the ridge point of a slice is its point with the best
    smoothed value. u* itself is a ridge point.
-4. **Curve.** Each coordinate of the ridge points is fitted by least squares
-   as a polynomial in t of degree ``min(degree, K - 2)`` (default degree 2, K
-   ridge points; at least 1): the ridgeline ``p(t)``.
+4. **Curve.** Each coordinate of the ridge points is fitted by weighted least
+   squares as a polynomial in t of degree ``min(degree, K - 2)`` (default degree
+   2, K ridge points; at least 1): the ridgeline ``p(t)``. The weights
+   ``1 / (1 + ((t_f - t) / W)^2)`` favour the points near the front ``t_f`` (W is
+   a quarter of the sliced range, at least 4 h), since the curve is used to
+   extrapolate from there.
 5. **Extrapolation.** Beyond the data boundary ``t_f`` (at first the largest t
    of the data), one step is a batch at ``t_f + h``: the curve point ``p(t_f + h)``
    and, in N >= 2, two lateral probes ``p +- h w`` (w a random unit vector
    orthogonal to the curve's tangent, seeded generator) so that a bending
    ridge can be followed; all clipped to the box. h is the local data spacing
    (median nearest-neighbour distance of the ``2 (N + 1)`` data points nearest
-   u*), unless given.
+   u*), unless given. After a step that improved the best value by more than
+   N_L the next step is ``growth`` (default 1.5) times longer, up to
+   ``8 h``; after one that did not, it is back to h.
 6. **Refit.** When a step's results are in, its best point becomes a ridge
    point at its own t, the curve is refitted, and ``t_f`` advances by h.
 7. **Stop.** When ``patience`` (default 3) consecutive steps brought no value
@@ -70,6 +75,7 @@ class RidgelineExtrapolation(Stage):
         n_slices: slices of step 3 (default: the rule of step 3).
         lateral: evaluate the two lateral probes per step (default True).
         patience: steps without improvement beyond N_L before stopping (default 3).
+        growth: step growth after an improving step (>= 1, default 1.5; 1 keeps h fixed).
         noise_multiple: c of the smoothing eps (default 2).
         source: archive ``source`` of the records.
 
@@ -97,6 +103,7 @@ class RidgelineExtrapolation(Stage):
         lateral: bool = True,
         patience: int = 3,
         noise_multiple: float = 2.0,
+        growth: float = 1.5,
         source: str = "ridgeline-extrapolation",
     ) -> None:
         budget = 20 * (space.dim + 1) if max_evaluations is None else max_evaluations
@@ -115,6 +122,9 @@ class RidgelineExtrapolation(Stage):
             raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
         if not (math.isfinite(noise_multiple) and noise_multiple > 0):
             raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")
+        if not (math.isfinite(growth) and growth >= 1):
+            raise ValueError(f"growth must be a finite number >= 1, got {growth!r}")
+        self.growth = float(growth)
         self.direction = e / np.linalg.norm(e)
         self.origin = space.normalize(x0)
         self.noise_level = float(noise_level) if noise_level else 0.0
@@ -138,6 +148,8 @@ class RidgelineExtrapolation(Stage):
         in_range = int((t >= back).sum())
         s = n_slices if n_slices is not None else int(np.clip(in_range // (2 * (n + 1)), 3, 8))
         ts, rows = ridge_points(U, smooth, self.origin, self.direction, n_slices=s, t_min=back)
+        self.h_base = self.h
+        self.width = max(0.25 * (t_hi - back), 4.0 * self.h)
         self.ridge_t = list(ts.tolist())
         self.ridge_p = [U[r].copy() for r in rows]
         if i0 not in set(rows.tolist()):
@@ -161,7 +173,8 @@ class RidgelineExtrapolation(Stage):
         t = np.asarray(self.ridge_t)[order]
         P = np.asarray(self.ridge_p)[order]
         if t.size >= 2 and np.ptp(t) > 0:
-            self.coefs = fit_ridgeline(t, P, self.degree)
+            w = 1.0 / (1.0 + ((self.front - t) / self.width) ** 2)
+            self.coefs = fit_ridgeline(t, P, self.degree, weights=w)
         else:
             # a single ridge point: the straight line along e* through it
             self.coefs = np.vstack([self.direction, P[0] - t[0] * self.direction])
@@ -223,13 +236,16 @@ class RidgelineExtrapolation(Stage):
             self.ridge_p.append(np.array(u, dtype=float))
             if val > self.best_value + self.noise_level:
                 self._since_improvement = 0
+                self.h = min(self.h * self.growth, 8.0 * self.h_base)
             else:
                 self._since_improvement += 1
+                self.h = self.h_base
             if val > self.best_value:
                 self.best_value, self.best_u = float(val), np.array(u, dtype=float)
             self._refit()
         else:
             self._since_improvement += 1
+            self.h = self.h_base
         if self._since_improvement >= self.patience:
             self._finish(
                 "no-improvement",
