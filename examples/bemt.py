@@ -171,9 +171,11 @@ class PolarTable:
     stall_pos_deg: NDArray
     _log_re: NDArray = field(repr=False, default=None)  # type: ignore[assignment]
     _packed: NDArray = field(repr=False, default=None)  # type: ignore[assignment]
+    _row_index: NDArray = field(repr=False, default=None)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "_log_re", np.log(self.reynolds))
+        object.__setattr__(self, "_row_index", np.arange(self.reynolds.size, dtype=float))
         # Cl + i Cd: one gather fetches both (the interpolation weights are real).
         object.__setattr__(self, "_packed", (np.asarray(self.cl) + 1j * np.asarray(self.cd)).ravel())
 
@@ -218,47 +220,67 @@ class PolarTable:
     def _re_weights(self, reynolds: NDArray) -> tuple[NDArray, NDArray, NDArray]:
         """Lower Re index, weight of the upper row (linear in ln Re), and the clamped mask."""
         lr = np.log(np.maximum(reynolds, 1e-300))
-        lo_lr, hi_lr = self._log_re[0], self._log_re[-1]
-        clamped = (lr < lo_lr) | (lr > hi_lr)
-        lr = np.minimum(np.maximum(lr, lo_lr), hi_lr)
-        j = np.minimum(np.searchsorted(self._log_re, lr, side="right") - 1, self._log_re.size - 2)
-        s = (lr - self._log_re[j]) / (self._log_re[j + 1] - self._log_re[j])
-        return j, s, clamped
+        j, s = self._re_index(lr)
+        return j, s, (lr < self._log_re[0]) | (lr > self._log_re[-1])
+
+    def _re_index(self, log_re: NDArray) -> tuple[NDArray, NDArray]:
+        # fractional row index, clamped to the table's ends by np.interp itself
+        pos = np.interp(log_re, self._log_re, self._row_index)
+        j = np.minimum(pos.astype(np.intp), self._log_re.size - 2)
+        return j, pos - j
+
+    def prepare_reynolds(self, reynolds: ArrayLike,
+                         group: NDArray | None = None) -> tuple[NDArray, NDArray]:
+        """The Reynolds-number part of a look-up: flat row offsets and the ln Re weight.
+
+        Split from :meth:`lookup` so that a solver can prepare it once for a fixed grid of
+        Reynolds numbers. ``group`` (internal, used by :class:`StationPolars`) selects a
+        pre-blended table per last-axis entry.
+        """
+        j, s = self._re_index(np.log(np.maximum(np.asarray(reynolds, dtype=float), 1e-300)))
+        offset = j * ALPHA_GRID_DEG.size
+        if group is not None:
+            offset = offset + group * (self.reynolds.size * ALPHA_GRID_DEG.size)
+        return offset, s
+
+    def lookup(self, alpha: ArrayLike, prepared: tuple[NDArray, NDArray]) -> tuple[NDArray, NDArray]:
+        """Cl, Cd at ``alpha`` (radians, any value: wrapped to [-pi, pi)) and the Reynolds
+        numbers of ``prepared`` (from :meth:`prepare_reynolds`; broadcast with ``alpha``)."""
+        offset, s = prepared
+        # grid position of alpha wrapped to [-180, 180) deg (the grid starts at -180 deg)
+        pos = (np.asarray(alpha, dtype=float) * (180.0 / np.pi) + 180.0) % 360.0
+        pos *= 1.0 / ALPHA_STEP_DEG
+        i = np.minimum(pos.astype(np.intp), ALPHA_GRID_DEG.size - 2)
+        t = pos - i
+        k = offset + i
+        n_a = ALPHA_GRID_DEG.size
+        table = self._packed
+        lo = table[k]
+        lo = lo + t * (table[k + 1] - lo)
+        hi = table[k + n_a]
+        hi = hi + t * (table[k + n_a + 1] - hi)
+        out = lo + s * (hi - lo)
+        return out.real, out.imag
 
     def coefficients(self, alpha: ArrayLike, reynolds: ArrayLike,
                      group: NDArray | None = None) -> tuple[NDArray, NDArray]:
         """Cl and Cd at angle of attack ``alpha`` (radians, any value: wrapped to [-pi, pi))
         and Reynolds number ``reynolds`` (broadcast together; clamped to the table's range).
 
-        Bilinear interpolation in (alpha, ln Re). Pure and vectorised. ``group`` (internal,
-        used by :class:`StationPolars`) selects a pre-blended table per last-axis entry.
+        Bilinear interpolation in (alpha, ln Re). Pure and vectorised.
         """
-        a_deg = np.degrees(np.asarray(alpha, dtype=float))
-        a_deg = (a_deg + 180.0) % 360.0 - 180.0
-        pos = (a_deg - ALPHA_GRID_DEG[0]) * (1.0 / ALPHA_STEP_DEG)
-        i = np.minimum(pos.astype(np.intp), ALPHA_GRID_DEG.size - 2)
-        t = pos - i
-        j, s, _ = self._re_weights(np.asarray(reynolds, dtype=float))
-        n_a = ALPHA_GRID_DEG.size
-        k = j * n_a + i
-        if group is not None:
-            k = k + group * (self.reynolds.size * n_a)
-        table = self._packed
-        lo = table[k] + t * (table[k + 1] - table[k])
-        hi = table[k + n_a] + t * (table[k + n_a + 1] - table[k + n_a])
-        out = lo + s * (hi - lo)
-        return out.real, out.imag
+        return self.lookup(alpha, self.prepare_reynolds(reynolds, group))
 
     def stall_limits(self, reynolds: ArrayLike,
                      group: NDArray | None = None) -> tuple[NDArray, NDArray]:
         """Negative and positive stall angles (radians) at ``reynolds`` (interpolated in ln Re)."""
         j, s, _ = self._re_weights(np.asarray(reynolds, dtype=float))
+        if group is not None:
+            j = j + group * self.reynolds.size
         out = []
         for table in (self.stall_neg_deg, self.stall_pos_deg):
-            row = table if group is None else table[group]
-            lo = np.take_along_axis(row, j[..., None], -1)[..., 0] if row.ndim > 1 else row[j]
-            hi = np.take_along_axis(row, j[..., None] + 1, -1)[..., 0] if row.ndim > 1 else row[j + 1]
-            out.append(np.radians(lo + s * (hi - lo)))
+            flat = np.ravel(table)
+            out.append(np.radians(flat[j] + s * (flat[j + 1] - flat[j])))
         return out[0], out[1]
 
     def reynolds_clamped(self, reynolds: ArrayLike) -> NDArray:
@@ -378,11 +400,21 @@ class StationPolars:
             first = [f + w * v for f, v in zip(first, vals)]
         return first[0], first[1]
 
+    def prepare(self, reynolds: NDArray) -> object:
+        """The Reynolds-number part of :meth:`lookup`, for a fixed set of Reynolds numbers."""
+        if self._merged is not None:
+            return self._merged.prepare_reynolds(reynolds, group=self._group)
+        return reynolds
+
+    def lookup(self, alpha: NDArray, prepared: object) -> tuple[NDArray, NDArray]:
+        """Cl, Cd at ``alpha`` (radians) and the Reynolds numbers given to :meth:`prepare`."""
+        if self._merged is not None:
+            return self._merged.lookup(alpha, prepared)  # type: ignore[arg-type]
+        return self._blend([t.coefficients(alpha, prepared) for t in self.tables])
+
     def coefficients(self, alpha: NDArray, reynolds: NDArray) -> tuple[NDArray, NDArray]:
         """Cl, Cd; ``alpha`` (radians) and ``reynolds`` have the stations on the last axis."""
-        if self._merged is not None:
-            return self._merged.coefficients(alpha, reynolds, group=self._group)
-        return self._blend([t.coefficients(alpha, reynolds) for t in self.tables])
+        return self.lookup(alpha, self.prepare(reynolds))
 
     def stall_limits(self, reynolds: NDArray) -> tuple[NDArray, NDArray]:
         """Blended negative and positive stall angles (radians) per station."""
@@ -565,148 +597,195 @@ PHI_SCAN = 0.5 * np.pi * (0.15 * _SCAN_U + 0.85 * _SCAN_U**2)
 _PHI_ZERO = 1e-9
 
 
-class _Residual:
-    """``g(phi)`` of every station (see the module docstring), and the loads at ``phi``."""
-
-    def __init__(self, blade: Blade, omega: float, nu: float, tip_loss: bool = True,
-                 root_loss: bool = True) -> None:
-        self.blade = blade
-        self.has_tip = bool(tip_loss)
-        self.sigma = blade.n_blades * blade.chord / (2 * math.pi * blade.r)
-        self.half_b = 0.5 * blade.n_blades
-        self.tip = self.half_b * (blade.radius - blade.r) / blade.r
-        self.root = self.half_b * (blade.r - blade.root_radius) / max(blade.root_radius, 1e-12)
-        self.has_root = bool(root_loss) and blade.root_radius > 0
-        self.re_factor = omega * blade.r * blade.chord / nu  # Re = re_factor / cos(phi)
-
-    def loss(self, phi: NDArray) -> NDArray:
-        """Prandtl tip x root loss factor F at inflow angle ``phi``."""
-        s = np.maximum(np.abs(np.sin(phi)), 1e-12)
-        f = np.ones(np.shape(phi))
-        if self.has_tip:
-            f = f * (2.0 / np.pi) * np.arccos(np.exp(-self.tip / s))
-        if self.has_root:
-            f = f * (2.0 / np.pi) * np.arccos(np.exp(-self.root / s))
-        return f
-
-    def state(self, phi: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
-        """Angle of attack, Reynolds number, Cl, Cd at ``phi``."""
-        alpha = self.blade.twist - phi
-        reynolds = self.re_factor / np.cos(phi)
-        cl, cd = self.blade.polars.coefficients(alpha, reynolds)
-        return alpha, reynolds, cl, cd
-
-    def __call__(self, phi: NDArray) -> NDArray:
-        _, _, cl, cd = self.state(phi)
-        sin, cos = np.sin(phi), np.cos(phi)
-        return self.sigma * (cl * cos - cd * sin) - 4.0 * self.loss(phi) * sin * np.abs(sin)
-
-
-def _bracket(res: _Residual) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray, NDArray, NDArray]:
-    """Scan direction and the first sign change of every station.
-
-    Returns ``direction`` (+1/-1), bracket ends ``lo, hi`` in |phi| with residuals
-    (``h_lo > 0 >= h_hi`` for ``h = direction g(direction |phi|)``), ``found`` and
-    ``multiple`` masks.
-    """
-    g0 = res(np.full(res.sigma.shape, _PHI_ZERO))
-    direction = np.where(g0 >= 0.0, 1.0, -1.0)
-    h = direction * res(direction * PHI_SCAN[:, None])      # (N_SCAN, n_stations)
-    h = np.vstack([np.abs(g0)[None, :], h])
-    u = np.concatenate([[0.0], PHI_SCAN])
-    change = (h[:-1] > 0.0) & (h[1:] <= 0.0)
-    found = change.any(axis=0)
-    k = np.argmax(change, axis=0)                            # first sign change from phi = 0
-    cols = np.arange(h.shape[1])
-    multiple = (np.diff(np.sign(h), axis=0) != 0).sum(axis=0) > 1
-    return (direction, u[k], u[k + 1], h[k, cols], h[k + 1, cols], found, multiple)
-
-
-def _illinois(func, lo: NDArray, hi: NDArray, f_lo: NDArray, f_hi: NDArray,
-              xtol: float, ftol: float, max_iter: int) -> tuple[NDArray, NDArray, int]:
-    """Vectorised Illinois regula falsi on brackets with ``f_lo > 0 >= f_hi``.
-
-    Returns the roots, a converged mask and the number of iterations. Every third
-    iteration is a bisection when the bracket has not at least halved in the meantime, which
-    bounds the cost on the kinked (piecewise-linear) residuals of tabulated polars.
-    """
-    x = np.where(f_hi == 0.0, hi, 0.5 * (lo + hi))
-    done = (f_hi == 0.0) | (hi - lo < xtol)
-    side = np.zeros(lo.shape, dtype=np.int8)
-    width0 = hi - lo
-    it = 0
-    for it in range(1, max_iter + 1):
-        if done.all():
-            break
-        if it % 3 == 0:
-            bisect = (hi - lo) > 0.5 * width0
-            width0 = hi - lo
-        else:
-            bisect = np.zeros(lo.shape, dtype=bool)
-        x_new = hi - f_hi * (hi - lo) / (f_hi - f_lo)
-        x_new = np.where(bisect | ~np.isfinite(x_new) | (x_new <= lo) | (x_new >= hi),
-                         0.5 * (lo + hi), x_new)
-        x = np.where(done, x, x_new)
-        f = func(x)
-        left = (f > 0.0) & ~done                                 # root in [x, hi]
-        right = (f <= 0.0) & ~done                               # root in [lo, x]
-        f_hi = np.where(left & (side == -1), 0.5 * f_hi, f_hi)   # Illinois: halve the stale end
-        f_lo = np.where(right & (side == 1), 0.5 * f_lo, f_lo)
-        lo, f_lo = np.where(left, x, lo), np.where(left, f, f_lo)
-        hi, f_hi = np.where(right, x, hi), np.where(right, f, f_hi)
-        side = np.where(left, -1, np.where(right, 1, side)).astype(np.int8)
-        done = done | (np.abs(f) < ftol) | (hi - lo < xtol)
-    x = np.where(done, x, 0.5 * (lo + hi))
-    return x, done, it
-
-
-def _check_conditions(omega: float, rho: float, nu: float, xtol: float, max_iter: int) -> None:
+def _check_conditions(omega: float, rho: float, nu: float, xtol: float, ftol: float,
+                      max_iter: int) -> None:
     if int(max_iter) != max_iter or max_iter < 1:
         raise ValueError(f"max_iter must be a positive integer, got {max_iter!r}")
-    for name, value in (("omega", omega), ("rho", rho), ("nu", nu), ("xtol", xtol)):
+    for name, value in (("omega", omega), ("rho", rho), ("nu", nu), ("xtol", xtol),
+                        ("ftol", ftol)):
         if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value) and value > 0):
             raise ValueError(f"{name} must be a finite positive number, got {value!r}")
 
 
+class HoverSolver:
+    """Hover BEMT of one blade geometry at one operating condition, for any twist.
+
+    Everything that does not depend on the twist is computed once here: solidity, Prandtl
+    loss factors and Reynolds numbers on the ``|phi|`` scan grid (at fixed ``phi`` they
+    depend on geometry and ``omega`` only, since without swirl ``Re = omega r c / (nu cos
+    phi)``) and their polar-table row offsets. An optimiser calling :meth:`solve` for many
+    twists of the same rotor pays only for the twist-dependent part.
+
+    Arguments as :func:`solve_hover`. Raises ValueError for non-positive or non-finite
+    ``omega``, ``rho``, ``nu``, ``xtol``, ``ftol``, or ``max_iter < 1``.
+    """
+
+    def __init__(self, blade: Blade, omega: float, *, rho: float = RHO_SEA_LEVEL,
+                 nu: float = NU_SEA_LEVEL, tip_loss: bool = True, root_loss: bool = True,
+                 xtol: float = 1e-8, ftol: float = 1e-10, max_iter: int = 60) -> None:
+        _check_conditions(omega, rho, nu, xtol, ftol, max_iter)
+        self.blade, self.omega, self.rho, self.nu = blade, float(omega), float(rho), float(nu)
+        self.xtol, self.ftol, self.max_iter = float(xtol), float(ftol), int(max_iter)
+        half_b = 0.5 * blade.n_blades
+        self._sigma = blade.n_blades * blade.chord / (2 * math.pi * blade.r)
+        self._tip: NDArray | None = (half_b * (blade.radius - blade.r) / blade.r
+                                     if tip_loss else None)
+        has_root = root_loss and blade.root_radius > 0
+        self._root: NDArray | None = (half_b * (blade.r - blade.root_radius) / blade.root_radius
+                                      if has_root else None)
+        self._re_factor = self.omega * blade.r * blade.chord / self.nu
+        sin_u, cos_u = np.sin(PHI_SCAN)[:, None], np.cos(PHI_SCAN)[:, None]
+        self._scan_sin, self._scan_cos = sin_u, cos_u
+        self._scan_4f_sin2 = 4.0 * self.loss(PHI_SCAN[:, None]) * sin_u**2
+        self._scan_re = blade.polars.prepare(self._re_factor / cos_u)
+        self._zero_re = blade.polars.prepare(self._re_factor)
+
+    def loss(self, phi: NDArray) -> NDArray:
+        """Prandtl tip x root loss factor F at inflow angle ``phi`` (radians, per station)."""
+        inv = 1.0 / np.maximum(np.abs(np.sin(phi)), 1e-12)
+        if self._tip is not None and self._root is not None:
+            return (4.0 / np.pi**2) * (np.arccos(np.exp(-self._tip * inv))
+                                       * np.arccos(np.exp(-self._root * inv)))
+        if self._tip is not None:
+            return (2.0 / np.pi) * np.arccos(np.exp(-self._tip * inv))
+        if self._root is not None:
+            return (2.0 / np.pi) * np.arccos(np.exp(-self._root * inv))
+        return np.ones(np.shape(phi))
+
+    def _state(self, twist: NDArray, phi: NDArray) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Angle of attack, Reynolds number, Cl, Cd at ``phi``."""
+        alpha = twist - phi
+        reynolds = self._re_factor / np.cos(phi)
+        cl, cd = self.blade.polars.coefficients(alpha, reynolds)
+        return alpha, reynolds, cl, cd
+
+    def residual(self, twist: NDArray, phi: NDArray) -> NDArray:
+        """``g(phi) = sigma (Cl cos phi - Cd sin phi) - 4 F sin(phi)|sin(phi)|`` per station."""
+        _, _, cl, cd = self._state(twist, phi)
+        sin, cos = np.sin(phi), np.cos(phi)
+        return self._sigma * (cl * cos - cd * sin) - 4.0 * self.loss(phi) * sin * np.abs(sin)
+
+    def _bracket(self, twist: NDArray) -> tuple[NDArray, ...]:
+        """Scan direction and first sign change of every station (module docstring, 1-2).
+
+        Returns ``direction`` (+1/-1), bracket ends ``lo, hi`` in ``|phi|`` and their values
+        of ``h = direction g(direction |phi|)`` (``h_lo > 0 >= h_hi``), ``found``, ``multiple``.
+        """
+        polars = self.blade.polars
+        # phi -> 0+: F -> 1, sin -> 0, so g = sigma Cl(theta) at Re = omega r c / nu
+        g0 = self._sigma * polars.lookup(twist, self._zero_re)[0]
+        direction = np.where(g0 >= 0.0, 1.0, -1.0)
+        cl, cd = polars.lookup(twist - direction * PHI_SCAN[:, None], self._scan_re)
+        # h = direction g(direction u), with sin(-u) = -sin(u) and F, cos, Re even in u
+        h = (direction * self._sigma * (cl * self._scan_cos - direction * cd * self._scan_sin)
+             - self._scan_4f_sin2)
+        h = np.vstack([np.abs(g0)[None, :], h])
+        u = np.concatenate([[0.0], PHI_SCAN])
+        change = (h[:-1] > 0.0) & (h[1:] <= 0.0)
+        found = change.any(axis=0)
+        k = np.argmax(change, axis=0)                            # first sign change from phi = 0
+        cols = np.arange(h.shape[1])
+        multiple = np.count_nonzero(np.diff(h > 0.0, axis=0), axis=0) > 1
+        return direction, u[k], u[k + 1], h[k, cols], h[k + 1, cols], found, multiple
+
+    def solve(self, twist: ArrayLike | None = None) -> HoverSolution:
+        """Solve for ``twist`` (radians, one per station; default: the blade's own twist).
+
+        Raises ValueError when ``twist`` has the wrong shape or a non-finite value."""
+        twist = self.blade.twist if twist is None else np.asarray(twist, dtype=float)
+        if twist.shape != self.blade.r.shape or not np.all(np.isfinite(twist)):
+            raise ValueError(f"twist must be {self.blade.r.size} finite angles in radians, "
+                             f"got shape {twist.shape}")
+        direction, lo, hi, h_lo, h_hi, found, multiple = self._bracket(twist)
+        h_lo, h_hi = np.where(found, h_lo, 1.0), np.where(found, h_hi, -1.0)
+        root, done, iterations = _illinois(
+            lambda u: direction * self.residual(twist, direction * u), lo, hi, h_lo, h_hi,
+            self.xtol, self.ftol, self.max_iter)
+        return self._solution(twist, direction * root, found, found & ~done, multiple, iterations)
+
+    def _solution(self, twist: NDArray, phi: NDArray, found: NDArray, not_converged: NDArray,
+                  multiple: NDArray, iterations: int) -> HoverSolution:
+        """Loads at the solved inflow angles (rule for failed stations: module docstring)."""
+        blade, omega, rho = self.blade, self.omega, self.rho
+        alpha, reynolds, cl, cd = self._state(twist, phi)
+        sin, cos = np.sin(phi), np.cos(phi)
+        q = 0.5 * rho * (omega * blade.r / cos) ** 2 * blade.chord * blade.n_blades * blade.dr
+        d_thrust = np.where(found, q * (cl * cos - cd * sin), 0.0)
+        d_torque = np.where(found, q * (cl * sin + cd * cos) * blade.r, 0.0)
+        stall_neg, stall_pos = blade.polars.stall_limits(reynolds)
+        if (~found).any() or not_converged.any():
+            LOGGER.debug("hover BEMT: %d stations without root, %d not converged",
+                         int((~found).sum()), int(not_converged.sum()))
+        torque = float(d_torque.sum())
+        return HoverSolution(
+            thrust=float(d_thrust.sum()), torque=torque, power=torque * omega, omega=omega,
+            rho=rho, radius=blade.radius, phi=phi, alpha=alpha, reynolds=reynolds, cl=cl, cd=cd,
+            loss=self.loss(phi), d_thrust=d_thrust, d_torque=d_torque,
+            stalled=(alpha > stall_pos) | (alpha < stall_neg), not_converged=not_converged,
+            no_root=~found, multiple=multiple, re_clamped=blade.polars.reynolds_clamped(reynolds),
+            iterations=iterations)
+
+
+def _illinois(func, lo: NDArray, hi: NDArray, f_lo: NDArray, f_hi: NDArray,
+              xtol: float, ftol: float, max_iter: int) -> tuple[NDArray, NDArray, int]:
+    """Vectorised regula falsi (Illinois family, Anderson-Bjorck variant) on brackets with
+    ``f_lo > 0 >= f_hi``.
+
+    Returns the roots, a converged mask and the number of iterations. Every eighth
+    iteration is a bisection where the bracket has not at least halved in the meantime
+    (typical solves converge in 4 to 7 iterations, before it acts): a guard that bounds the
+    cost on pathological, kinked residuals of tabulated polars.
+    """
+    root = np.where(f_hi == 0.0, hi, 0.5 * (lo + hi))
+    done = (f_hi == 0.0) | (hi - lo < xtol)
+    side = np.zeros(lo.shape, dtype=np.int8)
+    width0 = hi - lo
+    it = 0
+    # Converged stations keep iterating with the others (cheaper than masking); their root
+    # is frozen at the iterate that met the tolerance.
+    while it < max_iter and not done.all():
+        it += 1
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = hi - f_hi * (hi - lo) / (f_hi - f_lo)
+        bad = ~((x > lo) & (x < hi))
+        if it % 8 == 0:
+            bad |= (hi - lo) > 0.5 * width0
+            width0 = hi - lo
+        x = np.where(bad, 0.5 * (lo + hi), x)
+        f = func(x)
+        left = f > 0.0                                           # root in [x, hi]
+        # Anderson-Bjorck: when the same end is replaced twice running, scale the other
+        # end's value by m = 1 - f_new / f_old (0.5, i.e. Illinois, when m <= 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            m = 1.0 - f / np.where(left, f_lo, f_hi)
+        m = np.where(m > 0.0, m, 0.5)
+        f_hi = np.where(left & (side == -1), m * f_hi, f_hi)
+        f_lo = np.where(~left & (side == 1), m * f_lo, f_lo)
+        lo, f_lo = np.where(left, x, lo), np.where(left, f, f_lo)
+        hi, f_hi = np.where(left, hi, x), np.where(left, f_hi, f)
+        side = np.where(left, -1, 1).astype(np.int8)
+        converged = (np.abs(f) < ftol) | (hi - lo < xtol)
+        root = np.where(converged & ~done, x, root)
+        done |= converged
+    root = np.where(done, root, 0.5 * (lo + hi))
+    return root, done, it
+
+
 def solve_hover(blade: Blade, omega: float, *, rho: float = RHO_SEA_LEVEL,
                 nu: float = NU_SEA_LEVEL, tip_loss: bool = True, root_loss: bool = True,
-                xtol: float = 1e-9, ftol: float = 1e-12, max_iter: int = 60) -> HoverSolution:
+                xtol: float = 1e-8, ftol: float = 1e-10, max_iter: int = 60) -> HoverSolution:
     """Solve the hover BEMT equations of ``blade`` at angular speed ``omega`` (rad/s).
 
     ``rho`` air density (kg/m^3), ``nu`` kinematic viscosity (m^2/s); ``tip_loss`` and
     ``root_loss`` switch Prandtl's factors (on by default; off is for checks against
-    closed-form momentum theory); ``xtol`` (rad) and
-    ``ftol`` the root finder's tolerances on bracket width and residual; ``max_iter`` its
-    iteration limit. Rules for several roots, stall and non-convergence: module docstring.
-    Raises ValueError for non-positive or non-finite ``omega``, ``rho``, ``nu``, ``xtol``, or
-    ``max_iter < 1``.
+    closed-form momentum theory); ``xtol`` (radians) and ``ftol`` are the root finder's
+    tolerances on bracket width and residual, ``max_iter`` its iteration limit. Rules for
+    several roots, stall and non-convergence: module docstring. For many twists of one
+    rotor use :class:`HoverSolver`. Raises ValueError for non-positive or non-finite
+    ``omega``, ``rho``, ``nu``, ``xtol``, ``ftol``, or ``max_iter < 1``.
     """
-    _check_conditions(omega, rho, nu, xtol, max_iter)
-    res = _Residual(blade, float(omega), float(nu), tip_loss, root_loss)
-    direction, lo, hi, h_lo, h_hi, found, multiple = _bracket(res)
-    h_lo, h_hi = np.where(found, h_lo, 1.0), np.where(found, h_hi, -1.0)
-    root, done, iterations = _illinois(lambda u: direction * res(direction * u), lo, hi,
-                                       h_lo, h_hi, xtol, ftol, max_iter)
-    phi = direction * root
-    alpha, reynolds, cl, cd = res.state(phi)
-    loss = res.loss(phi)
-    w2 = (omega * blade.r / np.cos(phi)) ** 2
-    q = 0.5 * rho * w2 * blade.chord * blade.n_blades * blade.dr
-    d_thrust = np.where(found, q * (cl * np.cos(phi) - cd * np.sin(phi)), 0.0)
-    d_torque = np.where(found, q * (cl * np.sin(phi) + cd * np.cos(phi)) * blade.r, 0.0)
-    stall_neg, stall_pos = blade.polars.stall_limits(reynolds)
-    not_converged = found & ~done
-    if (~found).any() or not_converged.any():
-        LOGGER.debug("hover BEMT: %d stations without root, %d not converged",
-                     int((~found).sum()), int(not_converged.sum()))
-    torque = float(d_torque.sum())
-    return HoverSolution(
-        thrust=float(d_thrust.sum()), torque=torque, power=torque * float(omega),
-        omega=float(omega), rho=float(rho), radius=blade.radius, phi=phi, alpha=alpha,
-        reynolds=reynolds, cl=cl, cd=cd, loss=loss, d_thrust=d_thrust, d_torque=d_torque,
-        stalled=(alpha > stall_pos) | (alpha < stall_neg), not_converged=not_converged,
-        no_root=~found, multiple=multiple, re_clamped=blade.polars.reynolds_clamped(reynolds),
-        iterations=iterations)
+    return HoverSolver(blade, omega, rho=rho, nu=nu, tip_loss=tip_loss, root_loss=root_loss,
+                       xtol=xtol, ftol=ftol, max_iter=max_iter).solve()
 
 
 def rpm_to_omega(rpm: float) -> float:

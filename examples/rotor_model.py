@@ -153,6 +153,13 @@ class RotorModel:
         self.max_failed = int(max_failed)
         self._blade = rotor_blade(BASELINE_TWIST_DEG, n_elements, polar_dir)
         self._basis = np.radians(cubic_through(TWIST_STATIONS, self._blade.r / RADIUS))
+        # geometry and operating point are fixed: the solver's precomputation is reused
+        self._solver = bemt.HoverSolver(self._blade, self.omega, rho=RHO, nu=NU)
+
+    @property
+    def blade(self) -> bemt.Blade:
+        """The blade (baseline twist); its stations ``r`` (m) are those of every solve."""
+        return self._blade
 
     def twist_distribution(self, twist_deg: ArrayLike) -> NDArray:
         """Twist (radians) at the blade elements for the 4 design angles (degrees)."""
@@ -160,8 +167,7 @@ class RotorModel:
 
     def solve(self, twist_deg: ArrayLike) -> bemt.HoverSolution:
         """The full BEMT solution for ``twist_deg``."""
-        blade = self._blade.with_twist(self.twist_distribution(twist_deg))
-        return bemt.solve_hover(blade, self.omega, rho=RHO, nu=NU)
+        return self._solver.solve(self.twist_distribution(twist_deg))
 
     def performance(self, twist_deg: ArrayLike) -> RotorPerformance:
         """Thrust, torque, power, FM of ``twist_deg``. Raises RotorEvaluationError when the

@@ -211,3 +211,29 @@ def test_uiuc_coefficients():
     sol = bemt.solve_hover(blade, 2 * math.pi * 100.0)     # n = 100 rev/s
     assert sol.ct_uiuc == pytest.approx(sol.thrust / (sol.rho * 100.0**2 * 0.2**4))
     assert sol.cp_uiuc == pytest.approx(sol.power / (sol.rho * 100.0**3 * 0.2**5))
+
+
+def test_iteration_limit_flags_unconverged_stations_and_fails_the_solution():
+    r, _ = bemt.element_stations(0.01, 0.1, 12)
+    blade = blade_with(linear_table(cd=0.015), np.radians(25.0 - 150.0 * r), 0.012, 0.1, 0.01)
+    full = bemt.solve_hover(blade, 700.0)
+    assert full.n_failed == 0 and 3 <= full.iterations <= 8
+    cut = bemt.solve_hover(blade, 700.0, max_iter=1)
+    assert cut.iterations == 1 and cut.not_converged.sum() > 0
+    assert cut.n_failed == int(cut.not_converged.sum())
+    assert "stations failed" in cut.failure()
+    assert cut.failure(max_failed=blade.r.size) is None
+    # unconverged stations keep the midpoint of their bracket: finite, close to the root
+    assert np.all(np.isfinite(cut.phi)) and np.abs(cut.phi - full.phi).max() < math.radians(2.5)
+
+
+def test_solver_reused_for_many_twists_matches_fresh_solves():
+    r, _ = bemt.element_stations(0.01, 0.1, 16)
+    blade = blade_with(stall_table(), np.radians(30.0 - 150.0 * r), 0.015, 0.1, 0.01)
+    solver = bemt.HoverSolver(blade, 650.0)
+    for offset in (-4.0, 0.0, 6.0):
+        twist = blade.twist + math.radians(offset)
+        again = bemt.solve_hover(blade.with_twist(twist), 650.0)
+        np.testing.assert_allclose(solver.solve(twist).phi, again.phi, atol=1e-12)
+    with pytest.raises(ValueError, match="twist"):
+        solver.solve(np.zeros(3))

@@ -25,7 +25,7 @@ def test_cubic_twist_passes_through_the_four_design_values(model):
     values = np.array([30.0, 12.0, 9.0, 4.0])
     # a cubic is reproduced exactly: check one off-node value against numpy's polyfit
     coeffs = np.polyfit(rm.TWIST_STATIONS, values, 3)
-    x = model._blade.r / rm.RADIUS
+    x = model.blade.r / rm.RADIUS
     np.testing.assert_allclose(np.degrees(model.twist_distribution(values)),
                                np.polyval(coeffs, x), atol=1e-9)
 
