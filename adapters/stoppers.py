@@ -1,0 +1,675 @@
+"""Topology-aware stopping for other optimizers: pycma, Optuna, pymoo, or your own loop.
+
+:class:`TopologyStopper` is fed ``(x, value)`` pairs from any optimizer. It keeps
+them in a :class:`tao_opt.Archive` (duplicates merged as tao-opt merges them) and
+treats every ``batch_size`` pairs, or each explicit :meth:`~TopologyStopper.end_generation`,
+as one generation. After each generation it runs the same
+:meth:`tao_opt.monitor.TopologyMonitor.diagnose` as :class:`tao_opt.TAOptimizer`
+and writes the same history row, so the same stop rule
+(:class:`tao_opt.stopping.topology.TopologyConvergence` by default) reads the same
+figures: for the same data it gives the same stop decision and the same
+recommendation as tao-opt's own run.
+
+The hooks:
+
+* :class:`PycmaCallback`: a pycma ``termination_callback`` (pycma minimises);
+* :class:`OptunaCallback`: an Optuna study callback ``(study, trial)`` that
+  calls ``study.stop()``;
+* :class:`PymooTermination`: a ``pymoo.core.termination.Termination`` (pymoo minimises).
+
+cma, optuna and pymoo are imported only by the hook that needs them.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import numbers
+import os
+import threading
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from tao_opt.archive import Archive
+from tao_opt.candidate import BestPoint
+from tao_opt.evaluation import as_objective_value
+from tao_opt.space import SearchSpace, as_space
+from tao_opt.stopping.base import StopDecision, StopRule, check_rules
+
+if TYPE_CHECKING:  # pragma: no cover
+    from tao_opt.decisions import Advice
+    from tao_opt.report import TopologyReport
+
+# PymooTermination is importable by name too (built on first access, see the end of the module);
+# it is left out of __all__ so that a star import does not import pymoo.
+__all__ = ["TopologyStopper", "PycmaCallback", "OptunaCallback", "OBSERVED_SOURCE"]
+
+logger = logging.getLogger("tao_opt.adapters.stoppers")
+
+#: ``source`` of the archive records a stopper creates.
+OBSERVED_SOURCE = "observed"
+#: Archive metadata key holding the stopper's settings (read by ``tao-opt report``).
+SETTINGS_KEY = "stopper_settings"
+
+
+def _default_monitor() -> Any:
+    from tao_opt.monitor import TopologyMonitor
+
+    return TopologyMonitor()
+
+
+def _default_rules() -> list[StopRule]:
+    from tao_opt.stopping.topology import TopologyConvergence
+
+    return [TopologyConvergence()]
+
+
+def _check_batch_size(batch_size: Any) -> int | None:
+    if batch_size is None:
+        return None
+    if isinstance(batch_size, bool) or not isinstance(batch_size, numbers.Integral) or batch_size < 1:
+        raise ValueError(f"batch_size must be a positive integer or None, got {batch_size!r}")
+    return int(batch_size)
+
+
+def _check_rules(rule: Any) -> list[StopRule]:
+    if rule is None:
+        return _default_rules()
+    rules = [rule] if isinstance(rule, StopRule) else list(rule) if isinstance(rule, Iterable) else [rule]
+    for r in rules:
+        if not isinstance(r, StopRule):
+            raise ValueError(f"rule must be a StopRule or a sequence of StopRule objects, got {r!r}")
+    if not rules:
+        raise ValueError("rule must hold at least one StopRule, got an empty sequence")
+    return rules
+
+
+class TopologyStopper:
+    """Topology-aware stop decision for any optimizer, fed ``(x, value)`` pairs.
+
+    Satisfies the stop-rule ``RunView`` protocol (``maximize``, ``n_evaluations``,
+    ``generation``, ``space``, ``best_values``, ``history``), so any
+    :class:`~tao_opt.stopping.base.StopRule` can be asked about it.
+
+    Args:
+        bounds: the search box (``[(lo, hi), ...]``, a mapping ``name -> (lo, hi)``
+            or a :class:`~tao_opt.SearchSpace`), user units. ``None`` (default):
+            no box; distances are normalised by the range of the data seen so far
+            (each coordinate's max - min), and the ``expand-bounds``
+            recommendation cannot be given.
+        names: parameter names (with ``bounds`` given as pairs).
+        maximize: True (default) when larger values are better. pycma and pymoo
+            minimise: their hooks need ``maximize=False``.
+        batch_size: every this many observed pairs complete a generation (the
+            analogue of a GA's population size). ``None`` (default): only
+            :meth:`end_generation` completes one (the pycma and pymoo hooks call
+            it once per iteration of their optimizer).
+        monitor: the per-generation analysis (default a new
+            :class:`tao_opt.monitor.TopologyMonitor`, as TAOptimizer's default).
+        rule: the stop rule, or a sequence of them (default
+            ``[TopologyConvergence()]``, TAOptimizer's topology rule; budgets are
+            left to the optimizer being watched).
+        archive: an :class:`~tao_opt.Archive`, a path to a SQLite file (created,
+            or resumed: its history and counts are read back), or None (in memory).
+        duplicate_tol: for a new archive, the distance in normalised coordinates
+            below which two points are one (default: the archive's).
+
+    Raises:
+        ValueError: bad bounds, batch size, rules or archive (the message names
+            the argument), or an archive whose stored settings differ.
+    """
+
+    def __init__(
+        self,
+        bounds: SearchSpace | Sequence[Sequence[float]] | Mapping[str, Sequence[float]] | None = None,
+        *,
+        names: Sequence[str] | None = None,
+        maximize: bool = True,
+        batch_size: int | None = None,
+        monitor: Any = None,
+        rule: StopRule | Sequence[StopRule] | None = None,
+        archive: Archive | str | os.PathLike[str] | None = None,
+        duplicate_tol: float | None = None,
+    ) -> None:
+        self.space: SearchSpace | None = None if bounds is None else as_space(bounds, names)
+        if bounds is None and names is not None:
+            raise ValueError("names= needs bounds=: without bounds the parameters stay unnamed (x0, x1, ...)")
+        self.maximize = bool(maximize)
+        self.batch_size = _check_batch_size(batch_size)
+        self.monitor = _default_monitor() if monitor is None else monitor
+        if not callable(getattr(self.monitor, "diagnose", None)):
+            raise ValueError(f"monitor must have a diagnose(X, y, *, space, maximize, generation) method, got {monitor!r}")
+        self.rules = _check_rules(rule)
+        self.archive = _open_archive(archive, duplicate_tol)
+        if self.space is not None:
+            self.archive.bind_space(self.space)
+        elif self.archive.space is not None:
+            self.space = self.archive.space
+        self._check_settings()
+        self._lock = threading.RLock()
+        self._history: list[dict[str, Any]] = self.archive.history()
+        observed = self.archive.records(source=OBSERVED_SOURCE)
+        self._n_evaluations = sum(1 for r in observed if r.status != "pending")
+        self._in_generation = sum(1 for r in observed if r.generation == self.generation)
+
+    # ------------------------------------------------------------------ RunView
+
+    @property
+    def generation(self) -> int:
+        """Number of completed generations."""
+        return len(self._history)
+
+    @property
+    def n_evaluations(self) -> int:
+        """Pairs observed (successful or failed)."""
+        return self._n_evaluations
+
+    @property
+    def history(self) -> list[dict[str, Any]]:
+        """One diagnostics row per completed generation (the rows TAOptimizer writes)."""
+        return list(self._history)
+
+    @property
+    def best_values(self) -> list[float]:
+        """Best cleaned value after each completed generation (user's sign)."""
+        return [row["best_value"] for row in self._history if row.get("best_value") is not None]
+
+    @property
+    def n_pending(self) -> int:
+        """Pairs observed in the current, not yet completed, generation."""
+        return self._in_generation
+
+    # ------------------------------------------------------------------ feeding
+
+    def observe(self, x: Any, value: Any) -> dict[str, Any] | None:
+        """Record one evaluation ``f(x) = value``.
+
+        Args:
+            x: the point, user units, shape ``(N,)``.
+            value: its objective value (user's sign); None, NaN or inf record a
+                failed evaluation: counted, never analysed.
+
+        Returns:
+            The history row of the generation this pair completed (with
+            ``batch_size``), else None.
+
+        Raises:
+            ValueError: wrong number of coordinates, non-finite coordinates, a point
+                outside ``bounds``. TypeError: a value that is not a real number.
+        """
+        rows = self.observe_batch(np.asarray(x, dtype=float)[None, ...], [value])
+        return rows[-1] if rows else None
+
+    def observe_batch(self, X: Any, values: Any) -> list[dict[str, Any]]:
+        """Record several evaluations (a generation of your optimizer, or part of one).
+
+        With ``batch_size``, a generation completes each time ``batch_size`` pairs
+        have been observed since the last one (a batch may complete several).
+
+        Args:
+            X: points, user units, shape ``(M, N)``.
+            values: their values, shape ``(M,)`` (None/NaN/inf: failed).
+
+        Returns:
+            The history rows of the generations completed, oldest first.
+
+        Raises:
+            ValueError: mis-shaped or non-finite points, points outside ``bounds``,
+                a number of values that differs from the number of points.
+            TypeError: a value that is not a real number.
+            Nothing is recorded when an error is raised.
+        """
+        points, numbers_ = self._check_pairs(X, values)
+        rows: list[dict[str, Any]] = []
+        with self._lock:
+            start = 0
+            while start < len(points):
+                room = len(points) - start if self.batch_size is None else self.batch_size - self._in_generation
+                chunk = slice(start, start + room)
+                self._record(points[chunk], numbers_[chunk])
+                start += room
+                if self.batch_size is not None and self._in_generation >= self.batch_size:
+                    rows.append(self._complete_generation())
+        return rows
+
+    def end_generation(self) -> dict[str, Any] | None:
+        """Complete the current generation now: analyse the data and append its history row.
+
+        Returns:
+            The new history row, or None when nothing was observed since the last
+            generation (no row is added: an empty generation carries no news).
+        """
+        with self._lock:
+            if self._in_generation == 0:
+                logger.debug("end_generation: nothing observed since generation %d; no row added", self.generation)
+                return None
+            return self._complete_generation()
+
+    # ------------------------------------------------------------------ decisions
+
+    def stop(self) -> StopDecision:
+        """Ask every rule (as ``TAOptimizer.stop()``); falsy while the run should go on."""
+        return check_rules(self.rules, self)
+
+    @property
+    def recommendation(self) -> Advice:
+        """What to do next (a :class:`tao_opt.decisions.Advice`), as TAOptimizer gives it.
+
+        The monitor's verdict of the last generation when there is one, otherwise
+        the recommendation of an analysis of the data now.
+
+        Raises:
+            ValueError: no generation analysed yet and too few points to analyse.
+        """
+        advice = getattr(self.monitor, "last_advice", None)
+        if advice is not None:
+            return advice
+        from tao_opt.decisions import recommend
+
+        return recommend(self.analyze(levels=0))
+
+    @property
+    def best(self) -> BestPoint | None:
+        """The best cleaned point (mean of repeated evaluations), or None before any value."""
+        merged = self.archive.cleaned()
+        if merged.y.size == 0:
+            return None
+        best = int(np.argmax(merged.y) if self.maximize else np.argmin(merged.y))
+        ids = [r.id for r in self.archive.records(status="evaluated")]
+        first = ids[int(np.flatnonzero(merged.groups == best)[0])]
+        return BestPoint(np.array(merged.X[best]), float(merged.y[best]), int(merged.counts[best]), first)
+
+    def analyze(self, **options: Any) -> TopologyReport:
+        """The full topological report of the data (``tao_opt.analyze`` with this run's bounds and sense).
+
+        Raises:
+            ValueError: too few distinct points (from the analysis).
+        """
+        return self.archive.analyze(maximize=self.maximize, **options)
+
+    def __repr__(self) -> str:
+        dim = "?" if self.archive.dim is None else self.archive.dim
+        return (f"TopologyStopper(dim={dim}, maximize={self.maximize}, batch_size={self.batch_size}, "
+                f"generation={self.generation}, n_evaluations={self.n_evaluations})")
+
+    # ------------------------------------------------------------------ internals
+
+    def _check_settings(self) -> None:
+        settings = {"maximize": self.maximize}
+        stored = self.archive.get_meta(SETTINGS_KEY)
+        if stored is None:
+            self.archive.set_meta(SETTINGS_KEY, {**settings, "batch_size": self.batch_size})
+        elif stored.get("maximize") != self.maximize:
+            raise ValueError(f"maximize={self.maximize} differs from maximize={stored.get('maximize')} stored in the archive")
+
+    def _check_pairs(self, X: Any, values: Any) -> tuple[np.ndarray, list[float | None]]:
+        if self.space is not None:
+            points = self.space.check_points(X, argument="X", inside=True)
+        else:
+            points = np.asarray(X, dtype=float)
+            if points.ndim == 1:
+                points = points[None, :]  # one point, as SearchSpace.check_points reads it
+            dim = self.archive.dim
+            if points.ndim != 2 or points.shape[1] < 1 or (dim is not None and points.shape[1] != dim):
+                want = f"(M, {dim})" if dim is not None else "(M, N)"
+                raise ValueError(f"X must have shape {want}, got shape {np.shape(X)}")
+            bad = ~np.isfinite(points)
+            if bad.any():
+                row, col = np.argwhere(bad)[0]
+                raise ValueError(f"X: coordinate {col} of row {row} is {points[row, col]!r}; it must be finite")
+        vals = list(np.asarray(values, dtype=object).ravel()) if not np.isscalar(values) else [values]
+        if len(vals) != len(points):
+            raise ValueError(f"values must hold one value per point: got {len(points)} points and {len(vals)} values")
+        return points, [as_objective_value(v) for v in vals]
+
+    def _record(self, points: np.ndarray, values: Sequence[float | None]) -> None:
+        g = self.generation
+        with self.archive.transaction():
+            ok = [i for i, v in enumerate(values) if v is not None]
+            if ok:
+                self.archive.add_evaluated(points[ok], [values[i] for i in ok], generation=g, source=OBSERVED_SOURCE)
+            for i, v in enumerate(values):
+                if v is None:
+                    (rid,) = self.archive.add_candidates(points[i : i + 1], g, source=OBSERVED_SOURCE)
+                    self.archive.set_failed(rid, "non-finite objective value")
+        self._n_evaluations += len(values)
+        self._in_generation += len(values)
+
+    def _complete_generation(self) -> dict[str, Any]:
+        row = _generation_row(self.archive, self.monitor, self.space, self.maximize, self.generation, self._n_evaluations)
+        self.archive.append_history(row)
+        self._history.append(row)
+        self._in_generation = 0
+        logger.info("generation %d complete: %d evaluations, best %s, recommendation %s",
+                    row["generation"], row["n_evaluations"], row.get("best_value"), row.get("recommendation"))
+        return row
+
+
+def _generation_row(archive: Archive, monitor: Any, space: SearchSpace | None, maximize: bool, generation: int,
+                    n_evaluations: int) -> dict[str, Any]:
+    """The history row of one completed generation, built exactly as TAOptimizer builds its own."""
+    merged = archive.cleaned()
+    row: dict[str, Any] = {
+        "generation": generation,
+        "n_evaluations": n_evaluations,
+        "n_points": int(merged.y.size),
+        "best_value": None,
+    }
+    if merged.y.size:
+        row["best_value"] = float(merged.y.max() if maximize else merged.y.min())
+        row.update(monitor.diagnose(merged.X, merged.y, space=space, maximize=maximize, generation=generation))
+    return row
+
+
+def _open_archive(archive: Any, duplicate_tol: float | None) -> Archive:
+    kwargs = {} if duplicate_tol is None else {"duplicate_tol": duplicate_tol}
+    if archive is None:
+        return Archive(**kwargs)
+    if isinstance(archive, Archive):
+        return archive
+    if isinstance(archive, (str, os.PathLike)):
+        return Archive(Path(archive), **kwargs)
+    raise ValueError(f"archive must be an Archive, a path to a SQLite file, or None; got {archive!r}")
+
+
+def _finite_box(lower: Any, upper: Any, dim: int) -> list[tuple[float, float]] | None:
+    """``[(lo, hi), ...]`` when both bounds are finite for every coordinate, else None."""
+    if lower is None or upper is None:
+        return None
+    try:
+        lo = np.broadcast_to(np.asarray(lower, dtype=float), (dim,))
+        hi = np.broadcast_to(np.asarray(upper, dtype=float), (dim,))
+    except (TypeError, ValueError):
+        return None
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all() and (hi > lo).all()):
+        return None
+    return [(float(a), float(b)) for a, b in zip(lo, hi)]
+
+
+def _make_stopper(stopper: TopologyStopper | None, options: dict[str, Any], *, hook: str, maximize: bool,
+                  bounds: Any = None, names: Sequence[str] | None = None) -> TopologyStopper:
+    if stopper is not None:
+        if stopper.maximize != maximize:
+            sense = "maximises" if maximize else "minimises"
+            raise ValueError(f"{hook} {sense}: give a TopologyStopper(maximize={maximize}), got maximize={stopper.maximize}")
+        return stopper
+    options = dict(options)
+    if "bounds" not in options and bounds is not None:
+        options["bounds"] = bounds
+        if names is not None:
+            options.setdefault("names", list(names))
+    options.setdefault("maximize", maximize)
+    if options["maximize"] != maximize:
+        raise ValueError(f"{hook} {'maximises' if maximize else 'minimises'}: maximize={options['maximize']!r} contradicts it")
+    return TopologyStopper(**options)
+
+
+# ---------------------------------------------------------------------- pycma
+
+
+class PycmaCallback:
+    """A pycma ``termination_callback``: ``CMAEvolutionStrategy(x0, sigma0, {"termination_callback": cb})``.
+
+    pycma calls it from ``es.stop()`` with the strategy. Once per iteration
+    (``es.countiter``) it feeds that iteration's solutions and f-values to the
+    stopper: the solutions are the phenotypes of ``es.pop_sorted`` (what
+    ``es.ask()`` handed out, in bounds; the elitist point pycma may prepend is
+    left out), the values are ``es.fit.fit`` (sorted, as told). With
+    ``stopper.batch_size`` None each iteration is one generation. It returns
+    True (pycma then stops with reason ``"callback"``) when the stopper says stop.
+
+    Args:
+        stopper: a :class:`TopologyStopper` with ``maximize=False`` (pycma
+            minimises). None: one is made at the first call, with ``bounds``
+            from ``es.opts["bounds"]`` when both are finite for every coordinate.
+        **stopper_options: for the stopper made here (``batch_size``, ``rule``...).
+
+    Attributes:
+        stopper: the stopper (None before the first call when made here).
+        decision: the last :class:`~tao_opt.stopping.StopDecision`.
+
+    Raises:
+        ValueError: a stopper with ``maximize=True``; both ``stopper`` and options.
+    """
+
+    def __init__(self, stopper: TopologyStopper | None = None, **stopper_options: Any) -> None:
+        if stopper is not None and stopper_options:
+            raise ValueError(f"give either stopper or stopper options, not both (got {sorted(stopper_options)})")
+        if stopper is not None:
+            _make_stopper(stopper, {}, hook="pycma", maximize=False)
+        self.stopper = stopper
+        self._options = stopper_options
+        self._last_iteration = 0
+        self.decision = StopDecision()
+
+    def __call__(self, es: Any) -> bool:
+        iteration = int(es.countiter)
+        if iteration <= self._last_iteration:
+            return bool(self.decision)  # stop() asked again within one iteration
+        self._last_iteration = iteration
+        if self.stopper is None:
+            bounds = es.opts.get("bounds") if hasattr(es.opts, "get") else None
+            box = _finite_box(*bounds, int(es.N)) if isinstance(bounds, (list, tuple)) and len(bounds) == 2 else None
+            self.stopper = _make_stopper(None, self._options, hook="pycma", maximize=False, bounds=box)
+        values = np.asarray(es.fit.fit, dtype=float)
+        genotypes = list(es.pop_sorted)[-len(values):]  # drop the prepended elitist, if any
+        X = np.array([es.to_phenotype(g) for g in genotypes], dtype=float)
+        self.stopper.observe_batch(X, values)
+        if self.stopper.batch_size is None:
+            self.stopper.end_generation()
+        self.decision = self.stopper.stop()
+        if self.decision:
+            logger.info("pycma: stop at iteration %d: %s", iteration, self.decision)
+        return bool(self.decision)
+
+
+# ---------------------------------------------------------------------- Optuna
+
+
+class OptunaCallback:
+    """An Optuna study callback: ``study.optimize(objective, callbacks=[OptunaCallback()])``.
+
+    Each finished trial is fed once (a completed trial with its value; a failed
+    or pruned one as a failed evaluation: counted, never analysed), in the
+    order of the parameters' distributions; at the first call the trials the
+    study already holds are fed too (a resumed study). Every ``batch_size``
+    trials make a generation; when the stopper says stop, ``study.stop()`` is
+    called (Optuna then lets the running trials finish). Thread-safe
+    (``n_jobs > 1``).
+
+    Args:
+        stopper: a :class:`TopologyStopper` whose ``maximize`` matches the study's
+            direction. None: one is made at the first call with ``maximize`` from
+            the study's direction and ``bounds`` from the trial's distributions
+            (FloatDistribution / IntDistribution ``low``, ``high``; linear units,
+            also for ``log=True`` parameters).
+        batch_size: trials per generation for the stopper made here (default 10).
+        **stopper_options: for the stopper made here.
+
+    Attributes:
+        stopper, decision: as :class:`PycmaCallback`.
+
+    Raises:
+        ValueError (at the first call): a multi-objective study, a categorical
+        parameter, a stopper whose direction differs from the study's.
+    """
+
+    def __init__(self, stopper: TopologyStopper | None = None, *, batch_size: int = 10, **stopper_options: Any) -> None:
+        if stopper is not None and stopper_options:
+            raise ValueError(f"give either stopper or stopper options, not both (got {sorted(stopper_options)})")
+        self.stopper = stopper
+        self._options = {"batch_size": _check_batch_size(batch_size), **stopper_options}
+        self._names: list[str] | None = None
+        self._seen: set[int] = set()
+        self._lock = threading.Lock()
+        self.decision = StopDecision()
+
+    def __call__(self, study: Any, trial: Any) -> None:
+        with self._lock:
+            if self.stopper is None or self._names is None:
+                self._start(study, trial)
+                earlier = [t for t in study.get_trials(deepcopy=False) if t.number != trial.number]
+                for t in sorted(earlier, key=lambda t: t.number):
+                    self._feed(t)
+            self._feed(trial)
+            self.decision = self.stopper.stop()  # type: ignore[union-attr]
+            if self.decision:
+                logger.info("optuna: stop after trial %d: %s", trial.number, self.decision)
+                study.stop()
+
+    def _start(self, study: Any, trial: Any) -> None:
+        import optuna
+
+        if len(study.directions) != 1:
+            raise ValueError(f"OptunaCallback needs a single-objective study, got {len(study.directions)} objectives")
+        maximize = study.direction == optuna.study.StudyDirection.MAXIMIZE
+        names = list(trial.distributions)
+        for name, dist in trial.distributions.items():
+            if not hasattr(dist, "low"):
+                raise ValueError(f"parameter {name!r} has a {type(dist).__name__}: the topology analysis needs numbers")
+        if self.stopper is not None and self.stopper.space is not None:
+            names = list(self.stopper.space.names)
+        bounds = [(float(trial.distributions[n].low), float(trial.distributions[n].high)) for n in names]
+        self.stopper = _make_stopper(self.stopper, self._options, hook=f"the study ({study.direction.name.lower()})",
+                                     maximize=maximize, bounds=bounds, names=names)
+        self._names = names
+
+    def _feed(self, trial: Any) -> None:
+        import optuna
+
+        state = trial.state
+        if trial.number in self._seen or not state.is_finished():
+            return
+        self._seen.add(trial.number)
+        assert self._names is not None and self.stopper is not None
+        if any(n not in trial.params for n in self._names):
+            logger.debug("optuna: trial %d lacks some of the parameters %s; not fed", trial.number, self._names)
+            return
+        x = [float(trial.params[n]) for n in self._names]
+        value = trial.value if state == optuna.trial.TrialState.COMPLETE else None
+        self.stopper.observe(x, value)
+
+
+# ---------------------------------------------------------------------- pymoo
+
+_PYMOO_CLASS: type | None = None
+
+
+def _pymoo_class() -> type:
+    """Build the Termination subclass at first use (pymoo is imported only then)."""
+    global _PYMOO_CLASS
+    if _PYMOO_CLASS is not None:
+        return _PYMOO_CLASS
+    try:
+        from pymoo.core.termination import Termination
+    except ImportError as exc:  # pragma: no cover - pymoo is in the test extra
+        raise ImportError('PymooTermination needs pymoo: pip install "tao-opt[test]" or pip install pymoo') from exc
+
+    class PymooTermination(Termination):  # noqa: D401 - documented below
+        __doc__ = _PYMOO_DOC
+
+        def __init__(self, stopper: TopologyStopper | None = None, **stopper_options: Any) -> None:
+            super().__init__()
+            if stopper is not None and stopper_options:
+                raise ValueError(f"give either stopper or stopper options, not both (got {sorted(stopper_options)})")
+            if stopper is not None:
+                _make_stopper(stopper, {}, hook="pymoo", maximize=False)
+            # pymoo's minimize() deep-copies the termination; the copies share this
+            # state (the stopper holds an archive, which is not to be copied), so the
+            # object you passed sees the stopper and the decision
+            self._state: dict[str, Any] = {"stopper": stopper, "decision": StopDecision(), "iteration": None,
+                                           "previous": {}}
+            self._options = stopper_options
+
+        def __deepcopy__(self, memo: dict[int, Any]) -> Any:
+            clone = copy.copy(self)
+            memo[id(self)] = clone
+            return clone
+
+        @property
+        def stopper(self) -> TopologyStopper | None:
+            """The stopper (None before the first generation when made here)."""
+            return self._state["stopper"]
+
+        @property
+        def decision(self) -> StopDecision:
+            """The last stop decision."""
+            return self._state["decision"]
+
+        def _update(self, algorithm: Any) -> float:
+            state = self._state
+            iteration = int(getattr(algorithm, "n_iter", 0) or 0)
+            if iteration == state["iteration"]:
+                return 1.0 if state["decision"] else 0.0
+            state["iteration"] = iteration
+            problem = algorithm.problem
+            if int(problem.n_obj) != 1:
+                raise ValueError(f"PymooTermination needs a single-objective problem, got n_obj={problem.n_obj}")
+            if state["stopper"] is None:
+                box = _finite_box(getattr(problem, "xl", None), getattr(problem, "xu", None), int(problem.n_var))
+                state["stopper"] = _make_stopper(None, self._options, hook="pymoo", maximize=False, bounds=box)
+            stopper = state["stopper"]
+            X, values = self._new_evaluations(algorithm)
+            if len(X):
+                stopper.observe_batch(X, values)
+            if stopper.batch_size is None:
+                stopper.end_generation()
+            state["decision"] = stopper.stop()
+            if state["decision"]:
+                logger.info("pymoo: stop at generation %d: %s", iteration, state["decision"])
+            return 1.0 if state["decision"] else 0.0
+
+        def _new_evaluations(self, algorithm: Any) -> tuple[np.ndarray, list[float | None]]:
+            # algorithm.off holds the individuals evaluated in this iteration (the
+            # initial population at the first); an algorithm that has none is
+            # fed the members of its population not seen in the previous one, so
+            # that survivors are never fed twice (that would fake repeats).
+            pop = algorithm.off if getattr(algorithm, "off", None) is not None else None
+            if pop is None:
+                current = {id(ind): ind for ind in algorithm.pop}
+                pop = [ind for key, ind in current.items() if key not in self._state["previous"]]
+                self._state["previous"] = current  # kept alive, so no new individual reuses an id
+            if len(pop) == 0:
+                return np.zeros((0, int(algorithm.problem.n_var))), []
+            X = np.array([ind.X for ind in pop], dtype=float)
+            F = np.array([np.ravel(ind.F)[0] if ind.F is not None else np.nan for ind in pop], dtype=float)
+            feasible = np.array([bool(np.all(np.ravel(ind.CV) <= 0)) if ind.CV is not None else True for ind in pop])
+            values = [float(f) if ok else None for f, ok in zip(F, feasible)]  # infeasible: counted as failed
+            return X, values
+
+    _PYMOO_CLASS = PymooTermination
+    return PymooTermination
+
+
+_PYMOO_DOC = """A ``pymoo.core.termination.Termination`` that stops on topology (pymoo minimises).
+
+``minimize(problem, algorithm, termination=PymooTermination())``. After each
+generation pymoo calls ``update(algorithm)``; the individuals evaluated in it
+(``algorithm.off``, the initial population at the first) are fed to the
+stopper with their single objective ``F``; an infeasible individual (``CV > 0``)
+counts as a failed evaluation. With ``stopper.batch_size`` None each pymoo
+generation is one topology generation. Combine with a budget through
+``pymoo.core.termination.TerminateIfAny(PymooTermination(), get_termination("n_eval", 5000))``.
+
+Args:
+    stopper: a :class:`TopologyStopper` with ``maximize=False``. None: one is
+        made at the first generation, with ``bounds`` from ``problem.xl``/``xu``
+        when finite.
+    **stopper_options: for the stopper made here.
+
+Attributes:
+    stopper, decision: as :class:`PycmaCallback`.
+
+Raises:
+    ImportError: pymoo is not installed (when the class is first used).
+    ValueError: a stopper with ``maximize=True``; a multi-objective problem.
+"""
+
+
+def __getattr__(name: str) -> Any:
+    # PymooTermination subclasses pymoo's Termination: it is built on first access
+    if name == "PymooTermination":
+        return _pymoo_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
