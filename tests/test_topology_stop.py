@@ -1,0 +1,135 @@
+"""TopologyConvergence on synthetic history rows (the rule never analyses; it reads rows)."""
+
+from __future__ import annotations
+
+import logging
+from types import SimpleNamespace
+
+import pytest
+
+from tao_opt.space import SearchSpace
+from tao_opt.stopping.base import StopRule
+from tao_opt.stopping.topology import TopologyConvergence
+
+
+def row(gen, *, n_points=100, noise=0.01, c=2.0, exact=1, erm=1, interior=True, best_is_max=True, best=1.0,
+        prominences=(0.5,)):
+    return {
+        "generation": gen, "n_points": n_points, "noise_level": noise, "noise_multiple": c,
+        "eps": None if noise is None else c * noise, "persistent_exact": exact, "persistent_erm": erm,
+        "best_is_interior": interior, "best_is_persistent_maximum": best_is_max, "best_value": best, "depth": 4,
+        "L": n_points - 1, "interior_prominences": list(prominences), "recommendation": "gradient-ascent",
+    }
+
+
+def run(rows, *, maximize=True, dim=2, best_values=None):
+    return SimpleNamespace(
+        maximize=maximize, n_evaluations=sum(r["n_points"] for r in rows), generation=len(rows),
+        history=rows, best_values=[r["best_value"] for r in rows] if best_values is None else best_values,
+        space=SearchSpace.from_bounds([(0, 1)] * dim),
+    )
+
+
+def test_is_a_stop_rule_with_its_name():
+    rule = TopologyConvergence()
+    assert isinstance(rule, StopRule) and rule.name == "topology-convergence"
+    assert rule.generations == 2 and rule.noise_multiple == 2.0 and rule.curve == "exact"
+
+
+def test_stops_after_k_agreeing_generations_with_the_figures():
+    rule = TopologyConvergence()
+    rows = [row(0, exact=3, best=0.995), row(1, best=0.998), row(2, best=1.0)]
+    reason = rule.check(run(rows))
+    assert reason is not None and reason.rule == "topology-convergence"
+    assert reason.figures["noise_level"] == 0.01 and reason.figures["eps"] == pytest.approx(0.02)
+    assert reason.figures["improvement"] == pytest.approx(0.005)
+    assert "0.02" in reason.message and "N_L = 0.01" in reason.message
+
+
+def test_needs_k_plus_one_generations_and_k_agreeing():
+    rule = TopologyConvergence(generations=2)
+    assert rule.check(run([row(0), row(1)])) is None  # no generation before the window
+    assert rule.check(run([row(0), row(1, exact=2), row(2)])) is None  # only 1 of the last 2 agree
+    assert TopologyConvergence(generations=1).check(run([row(0), row(1, exact=2), row(2)])) is not None
+
+
+def test_improvement_of_at_least_noise_level_continues():
+    rule = TopologyConvergence()
+    assert rule.check(run([row(0, best=0.98), row(1, best=0.985), row(2, best=0.99)])) is None  # +0.01 = N_L
+    assert rule.check(run([row(0, best=0.98), row(1, best=0.985), row(2, best=0.9899)])) is not None
+
+
+def test_minimisation_improvement_sign():
+    rule = TopologyConvergence()
+    rows = [row(0, best=1.02), row(1, best=1.01), row(2, best=1.0)]
+    assert rule.check(run(rows, maximize=False)) is None  # improved by 0.02 > N_L
+    rows = [row(0, best=1.005), row(1, best=1.002), row(2, best=1.0)]
+    assert rule.check(run(rows, maximize=False)) is not None
+
+
+@pytest.mark.parametrize("bad", [
+    dict(exact=2), dict(exact=0), dict(interior=False, best_is_max=False), dict(best_is_max=False),
+    dict(n_points=14), dict(noise=None),
+])
+def test_no_stop_when_a_condition_fails(bad):
+    rule = TopologyConvergence()
+    rows = [row(0), row(1, **bad), row(2, **bad)]
+    assert rule.check(run(rows)) is None
+
+
+def test_min_points_default_and_explicit():
+    rows = [row(0, n_points=15), row(1, n_points=15), row(2, n_points=15)]
+    assert TopologyConvergence().check(run(rows, dim=2)) is not None  # 5 (N + 1) = 15
+    assert TopologyConvergence().check(run(rows, dim=3)) is None  # 20
+    assert TopologyConvergence(min_points=16).check(run(rows, dim=2)) is None
+
+
+def test_unknown_noise_waits_logs_info_and_user_level_decides(caplog):
+    rows = [row(0, noise=None, exact=None, erm=None), row(1, noise=None, exact=None, erm=None),
+            row(2, noise=None, exact=None, erm=None)]
+    with caplog.at_level(logging.INFO, logger="tao_opt.stopping.topology"):
+        assert TopologyConvergence().check(run(rows)) is None
+    assert "cannot be estimated" in caplog.text
+    # a user noise level: the exact count is recomputed from the stored prominences (0.5 > 2 * 2 * 0.01)
+    reason = TopologyConvergence(noise_level=0.01).check(run(rows))
+    assert reason is not None and reason.figures["noise_level"] == 0.01
+    # a noise level so large that the one peak (prominence 0.5) no longer persists
+    assert TopologyConvergence(noise_level=0.2).check(run(rows)) is None
+
+
+def test_recount_at_another_noise_multiple_from_prominences():
+    rows = [row(0, prominences=(0.5, 0.05)), row(1, exact=2, prominences=(0.5, 0.05)),
+            row(2, exact=2, prominences=(0.5, 0.05))]
+    assert TopologyConvergence(noise_multiple=2.0).check(run(rows)) is None  # rows at c = 2: 2 maxima
+    # at c = 3 the second peak (0.05 <= 2 * 3 * 0.01) no longer persists
+    assert TopologyConvergence(noise_multiple=3.0).check(run(rows)) is not None
+
+
+def test_erm_curve_reads_the_erm_count():
+    rows = [row(0), row(1, erm=3), row(2, erm=3)]
+    assert TopologyConvergence().check(run(rows)) is not None
+    assert TopologyConvergence(curve="erm").check(run(rows)) is None
+
+
+def test_erm_rows_at_another_multiple_do_not_agree_and_warn(caplog):
+    rows = [row(0), row(1), row(2)]
+    with caplog.at_level(logging.WARNING, logger="tao_opt.stopping.topology"):
+        assert TopologyConvergence(curve="erm", noise_multiple=3.0).check(run(rows)) is None
+    assert "cannot be" in caplog.text
+
+
+def test_decides_from_history_alone_like_a_resumed_run():
+    rows = [row(0, exact=2), row(1), row(2)]
+    first = TopologyConvergence().check(run(rows))
+    again = TopologyConvergence().check(run(list(rows)))
+    assert first is not None and again is not None and first.figures == again.figures
+
+
+@pytest.mark.parametrize("kw,word", [
+    (dict(generations=0), "generations"), (dict(generations=1.5), "generations"),
+    (dict(noise_multiple=0.0), "noise_multiple"), (dict(noise_multiple=float("inf")), "noise_multiple"),
+    (dict(curve="tight"), "curve"), (dict(min_points=0), "min_points"), (dict(noise_level=0), "noise_level"),
+])
+def test_rejects_bad_arguments(kw, word):
+    with pytest.raises(ValueError, match=word):
+        TopologyConvergence(**kw)
