@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from tao_opt.topology.duplicates import _close_pairs, merge_duplicates
+from tao_opt.topology.duplicates import close_pairs, merge_duplicates
 
 
 def test_repeats_merge_into_their_mean_with_count_and_spread():
@@ -24,11 +24,11 @@ def test_points_beyond_the_tolerance_stay_apart():
 
 @settings(max_examples=40, deadline=None)
 @given(st.integers(0, 10_000), st.integers(1, 6), st.sampled_from([1e-9, 1e-2, 0.1, 0.4]))
-def test_close_pairs_equal_brute_force(seed, dim, tol):
+def testclose_pairs_equal_brute_force(seed, dim, tol):
     rng = np.random.default_rng(seed)
     X = rng.random((60, dim))
     X[10:20] = X[:10] + rng.normal(0, tol / 10, (10, dim))
-    found = {tuple(p) for p in _close_pairs(X, tol)}
+    found = {tuple(p) for p in close_pairs(X, tol)}
     D = np.linalg.norm(X[:, None] - X[None], axis=2)
     expected = {(i, j) for i in range(60) for j in range(i + 1, 60) if D[i, j] <= tol}
     assert found == expected

@@ -501,7 +501,7 @@ class Archive:
             return value
 
     def _build_evaluated(self) -> tuple[np.ndarray, np.ndarray]:
-        rows = [r for r in self._records if r.status == EVALUATED]
+        rows = [self._records[i] for i in sorted(self._by_status[EVALUATED])]
         X = np.array([r.x for r in rows], dtype=float).reshape(len(rows), self._dim or 0)
         y = np.array([r.value for r in rows], dtype=float)
         X.setflags(write=False)
@@ -513,9 +513,12 @@ class Archive:
         merged = merge_duplicates(self._normalize(X), y, self.duplicate_tol)
         # mean of the user-unit rows of each group (normalisation is affine, so this equals
         # denormalising the merged mean, without the rounding of a round trip)
-        Xm = np.zeros((merged.counts.size, X.shape[1]))
-        np.add.at(Xm, merged.groups, X)
-        Xm /= np.maximum(merged.counts, 1)[:, None]
+        if merged.counts.size == X.shape[0]:  # no repeats: the rows themselves
+            Xm = X.copy()
+        else:
+            Xm = np.zeros((merged.counts.size, X.shape[1]))
+            np.add.at(Xm, merged.groups, X)
+            Xm /= np.maximum(merged.counts, 1)[:, None]
         result = MergedPoints(Xm, merged.y, merged.counts, merged.spread, merged.groups)
         for array in (result.X, result.y, result.counts, result.spread, result.groups):
             array.setflags(write=False)

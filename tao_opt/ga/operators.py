@@ -19,7 +19,8 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 from deap import base, tools
-from scipy.spatial import cKDTree
+
+from tao_opt.topology.duplicates import close_pairs
 from scipy.stats import qmc
 
 __all__ = [
@@ -165,12 +166,10 @@ def copies_of_known(U: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
 
     Coordinates are normalised; returns a boolean array of length ``len(U)``.
     """
+    pairs = close_pairs(np.vstack([known, U]), tol)
+    later = pairs[:, 1]
     copies = np.zeros(len(U), dtype=bool)
-    if len(known):
-        distance, _ = cKDTree(known).query(U, distance_upper_bound=max(tol, 1e-300))
-        copies |= np.isfinite(distance)
-    for _, later in cKDTree(U).query_pairs(max(tol, 1e-300), output_type="ndarray"):
-        copies[later] = True
+    copies[later[later >= len(known)] - len(known)] = True
     return copies
 
 

@@ -288,9 +288,12 @@ class TAOptimizer:
         else:
             pairs = [(candidate, value)]
         checked = self._check_results(pairs)
-        with self.archive.transaction():
-            for record_id, number, reason in checked:
-                self._record_result(record_id, number, reason)
+        if len(checked) == 1 and checked[0][1] is not None:
+            self._record_result(*checked[0])  # one write, one commit: no outer transaction needed
+        else:
+            with self.archive.transaction():  # a batch, or a failure with its replacement: all or nothing
+                for record_id, number, reason in checked:
+                    self._record_result(record_id, number, reason)
         self._advance()
 
     def tell_failure(self, candidate: Candidate | int, reason: str) -> None:
@@ -589,6 +592,7 @@ class TAOptimizer:
         return record
 
     def _record_result(self, record_id: int, value: float | None, reason: str | None) -> None:
+        generation = self.archive.record(record_id).generation
         if value is not None:
             self.archive.set_value(record_id, value)
         else:
@@ -602,7 +606,7 @@ class TAOptimizer:
             if value is not None:
                 self._join_population(record_id, value)
             self._save_state()
-        elif value is None and self.archive.record(record_id).generation == self._state.generation:
+        elif value is None and generation == self._state.generation:
             self._replace_failed()
 
     def _join_population(self, record_id: int, value: float) -> None:
@@ -705,9 +709,7 @@ def _derived_seed(seed: int, *keys: int) -> int:
 
 
 def _candidate(record: Record) -> Candidate:
-    x = np.array(record.x, dtype=float)
-    x.setflags(write=False)
-    return Candidate(record.id, x, record.generation)
+    return Candidate(record.id, record.x, record.generation)  # record.x is a read-only array
 
 
 def _best_point(archive: Archive, maximize: bool) -> BestPoint | None:

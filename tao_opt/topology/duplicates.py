@@ -9,7 +9,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-__all__ = ["MergedPoints", "merge_duplicates", "DEFAULT_DUPLICATE_TOL"]
+__all__ = ["MergedPoints", "merge_duplicates", "close_pairs", "DEFAULT_DUPLICATE_TOL"]
 
 #: Two points closer than this (Euclidean, normalised coordinates) are one point.
 DEFAULT_DUPLICATE_TOL = 1e-9
@@ -40,19 +40,21 @@ class MergedPoints:
         return bool((self.counts > 1).any())
 
 
-def _close_pairs(X: np.ndarray, tol: float) -> np.ndarray:
+def close_pairs(X: np.ndarray, tol: float) -> np.ndarray:
     """Index pairs ``(i, j)``, ``i < j``, with ``||X[i] - X[j]|| <= tol``.
 
-    A sweep along the coordinate of largest spread: only rows whose coordinate
-    lies within ``tol`` of each other are compared in full. With the tiny
-    tolerances used for duplicates this is O(M log M), where a k-d tree in many
-    dimensions is far slower.
+    A sweep along a fixed generic direction w (unit length): two rows within
+    ``tol`` have projections within ``tol`` (Cauchy-Schwarz), so only rows whose
+    projections are that close are compared in full. A generic direction, not a
+    coordinate axis, because GA offspring often share exact coordinate values.
+    With the tiny tolerances used for duplicates this is O(M log M), where a
+    k-d tree in many dimensions is far slower.
     """
     if tol <= 0 or len(X) < 2:
         return np.zeros((0, 2), dtype=int)
-    axis = int(np.argmax(np.ptp(X, axis=0))) if X.shape[1] else 0
-    order = np.argsort(X[:, axis], kind="stable")
-    key = X[order, axis]
+    key_all = X @ _sweep_direction(X.shape[1])
+    order = np.argsort(key_all, kind="stable")
+    key = key_all[order]
     reach = np.searchsorted(key, key + tol, side="right") - np.arange(len(key)) - 1
     if not reach.any():
         return np.zeros((0, 2), dtype=int)
@@ -64,8 +66,13 @@ def _close_pairs(X: np.ndarray, tol: float) -> np.ndarray:
     second = first + 1 + offsets
     a, b = order[first], order[second]
     close = np.linalg.norm(X[a] - X[b], axis=1) <= tol
-    pairs = np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)[close]
-    return pairs
+    return np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)[close]
+
+
+def _sweep_direction(dim: int) -> np.ndarray:
+    # fractional parts of multiples of the golden ratio: fixed, and generic for any data
+    w = (np.arange(1, dim + 1) * 0.6180339887498949) % 1.0 + 0.5
+    return w / np.linalg.norm(w)
 
 
 def merge_duplicates(X: np.ndarray, y: np.ndarray, tol: float = DEFAULT_DUPLICATE_TOL) -> MergedPoints:
@@ -81,9 +88,9 @@ def merge_duplicates(X: np.ndarray, y: np.ndarray, tol: float = DEFAULT_DUPLICAT
     if m == 0:
         empty = np.zeros(0)
         return MergedPoints(X.copy(), y.copy(), np.zeros(0, dtype=int), empty, np.zeros(0, dtype=int))
-    pairs = _close_pairs(X, tol)
+    pairs = close_pairs(X, tol)
     if len(pairs) == 0:
-        groups = np.arange(m)
+        return MergedPoints(X.copy(), y.copy(), np.ones(m, dtype=int), np.zeros(m), np.arange(m))
     else:
         graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
         _, labels = connected_components(graph, directed=False)
