@@ -755,10 +755,10 @@ def _illinois(func, lo: NDArray, hi: NDArray, f_lo: NDArray, f_hi: NDArray,
         f = func(x)
         left = f > 0.0                                           # root in [x, hi]
         # Anderson-Bjorck: when the same end is replaced twice running, scale the other
-        # end's value by m = 1 - f_new / f_old (0.5, i.e. Illinois, when m <= 0)
+        # end's value by m = 1 - f_new / f_old (0.5, i.e. Illinois, when m is not in (0, 1))
         with np.errstate(divide="ignore", invalid="ignore"):
             m = 1.0 - f / np.where(left, f_lo, f_hi)
-        m = np.where(m > 0.0, m, 0.5)
+        m = np.where((m > 0.0) & (m < 1.0), m, 0.5)          # also catches f_old == 0, NaN
         f_hi = np.where(left & (side == -1), m * f_hi, f_hi)
         f_lo = np.where(~left & (side == 1), m * f_lo, f_lo)
         lo, f_lo = np.where(left, x, lo), np.where(left, f, f_lo)

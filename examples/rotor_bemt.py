@@ -1,0 +1,352 @@
+"""The paper's rotor twist optimisation with tao-opt, on a validated hover BEMT model.
+
+Pipeline (issue 6, "The optimisation"):
+
+1. the problem: maximise the hover figure of merit of the two-blade rotor of
+   ``rotor_model.py`` over its four twist angles (degrees, at r/R = 0, 0.4, 0.7, 0.95), in a
+   box of ``--bounds-width`` degrees around the baseline twist, with optional noise that
+   imitates pre-converged CFD (``--noise``, relative, default 1 % of FM);
+2. the ask/tell GA (``tao_opt.TAOptimizer``) with its topology-aware stop rules plus a
+   budget (``--budget`` evaluations), one line per generation with the diagnostics of
+   ``opt.history[-1]`` (points, best FM, noise level, persistent maxima, interior or
+   boundary, recommendation);
+3. the final topological report (``opt.archive.analyze(maximize=True).summary()``) and the
+   recommendation (``opt.recommendation``);
+4. the recommended follow-up stage (``opt.next_stage()``, ask/tell/stop/best) when the
+   recommendation names one;
+5. the FM improvement over the baseline (noise-free re-evaluation of the best twist; the
+   paper reports about 9.5 % with CFD) and the best twist distribution;
+6. with matplotlib: the plots of ``tao_opt.plots`` when that module exists, and the twist
+   distributions of baseline and optimum and the best-FM history (this script's own).
+
+Usage::
+
+    python examples/rotor_bemt.py [--budget 1200] [--seed 1] [--noise 0.01] [--out DIR]
+    python examples/rotor_bemt.py --validate      # the DA4002 validation table only
+
+Only numpy, scipy and tao-opt are needed (matplotlib for the plots).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import bemt  # noqa: E402
+import rotor_model  # noqa: E402
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "rotor_bemt"
+DEFAULT_BUDGET = 1200
+DEFAULT_POPULATION = 40
+DEFAULT_STAGE_BUDGET = 150
+
+
+# --------------------------------------------------------------------------- command line
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    """The command-line options (see ``--help``)."""
+    p = argparse.ArgumentParser(description="Rotor twist optimisation for hover figure of merit "
+                                "with tao-opt on a hover BEMT model.")
+    p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
+                   help=f"maximum GA evaluations (default {DEFAULT_BUDGET})")
+    p.add_argument("--stage-budget", type=int, default=DEFAULT_STAGE_BUDGET,
+                   help=f"maximum evaluations of the follow-up stage (default {DEFAULT_STAGE_BUDGET})")
+    p.add_argument("--population", type=int, default=DEFAULT_POPULATION,
+                   help=f"GA population size (default {DEFAULT_POPULATION})")
+    p.add_argument("--seed", type=int, default=1, help="seed of the GA and of the noise (default 1)")
+    p.add_argument("--noise", type=float, default=0.01,
+                   help="relative noise level of FM, standard deviation (default 0.01; 0 = off)")
+    p.add_argument("--bounds-width", type=float, default=rotor_model.DEFAULT_BOUNDS_WIDTH_DEG,
+                   help="full width of the box around the baseline twist, degrees "
+                        f"(default {rotor_model.DEFAULT_BOUNDS_WIDTH_DEG:g})")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                   help=f"output folder for the archive CSV, summary JSON and plots (default {DEFAULT_OUT})")
+    p.add_argument("--no-plots", action="store_true", help="do not write plots")
+    p.add_argument("--validate", action="store_true",
+                   help="print the DA4002 validation table of the BEMT solver and exit")
+    args = p.parse_args(argv)
+    for name in ("budget", "stage_budget", "population"):
+        if getattr(args, name) < 1 or (name == "population" and args.population < 4):
+            p.error(f"--{name.replace('_', '-')} is too small: {getattr(args, name)}")
+    if not (args.noise >= 0 and math.isfinite(args.noise)):
+        p.error(f"--noise must be >= 0, got {args.noise}")
+    if not (args.bounds_width > 0):
+        p.error(f"--bounds-width must be > 0 degrees, got {args.bounds_width}")
+    return args
+
+
+# --------------------------------------------------------------------------- printing
+def fmt(value: Any, spec: str = ".4f") -> str:
+    """A number formatted with ``spec``, or '-' for None/NaN."""
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    return format(value, spec)
+
+
+def print_validation() -> None:
+    """The DA4002 table: measured and computed CT, CP and errors at every speed."""
+    rows = bemt.da4002_validation()
+    print("DA4002 9x6.75 static test (UIUC) vs hover BEMT with the source's XFOIL polars, no tuning")
+    print(f"{'rpm':>8} {'Re(0.75R)':>10} {'CT meas':>8} {'CT BEMT':>8} {'err %':>7} "
+          f"{'CP meas':>8} {'CP BEMT':>8} {'err %':>7} {'stalled':>7} {'multi':>5}")
+    for r in rows:
+        print(f"{r.rpm:8.1f} {r.re_75:10.0f} {r.ct_measured:8.4f} {r.ct:8.4f} {r.ct_error_percent:+7.1f} "
+              f"{r.cp_measured:8.4f} {r.cp:8.4f} {r.cp_error_percent:+7.1f} {r.n_stalled:7d} {r.n_multiple:5d}")
+    high = [r for r in rows if r.rpm >= 4000]
+    print(f"max |error| at >= 4000 rpm: CT {max(abs(r.ct_error_percent) for r in high):.1f} %, "
+          f"CP {max(abs(r.cp_error_percent) for r in high):.1f} %")
+
+
+def generation_line(row: dict[str, Any], generation: int, n_evals: int) -> str:
+    """One line of diagnostics from a history row of the optimizer."""
+    persistent = row.get("persistent_exact")
+    erm = row.get("persistent_erm")
+    where = row.get("best_location") or ("-" if row.get("best_is_interior") is None else
+                                         ("interior" if row.get("best_is_interior") else "boundary"))
+    return (f"gen {generation:3d}  evals {n_evals:5d}  points {row.get('n_points', 0):5d}  "
+            f"best FM {fmt(row.get('best_value'))}  N_L {fmt(row.get('noise_level'), '.5f')}  "
+            f"persistent maxima {fmt(persistent, 'd') if persistent is not None else '-'}"
+            f"/{fmt(erm, 'd') if erm is not None else '-'} (exact/ERM)  best {where:9s}  "
+            f"-> {row.get('recommendation', '-')}")
+
+
+# --------------------------------------------------------------------------- evaluation
+def evaluate_batch(problem: rotor_model.RotorProblem, candidates: list[Any]
+                   ) -> tuple[list[Any], list[float], list[tuple[Any, str]]]:
+    """Evaluate candidates: (ok candidates, their values, (failed candidate, reason))."""
+    ok, values, failed = [], [], []
+    for cand in candidates:
+        try:
+            values.append(problem(cand.x))
+            ok.append(cand)
+        except rotor_model.RotorEvaluationError as exc:   # an unusable BEMT solution
+            failed.append((cand, str(exc)))
+    return ok, values, failed
+
+
+def run_ask_tell(opt: Any, problem: rotor_model.RotorProblem, on_generation=None) -> Any:
+    """The ask/tell loop until ``opt.stop()``; returns the stop decision."""
+    seen = len(getattr(opt, "history", []))
+    while not (decision := opt.stop()):
+        candidates = opt.ask()
+        if not candidates:       # every result is told at once here, so nothing is pending:
+            break                # an empty ask means the optimizer has nothing more to try
+        ok, values, failed = evaluate_batch(problem, candidates)
+        if ok:
+            opt.tell(ok, values)
+        for cand, reason in failed:
+            opt.tell_failure(cand, reason)
+        history = getattr(opt, "history", [])
+        if on_generation is not None and len(history) > seen:
+            seen = len(history)
+            on_generation(history[-1])
+    return decision
+
+
+# --------------------------------------------------------------------------- stages
+def run_ga(args: argparse.Namespace, problem: rotor_model.RotorProblem) -> Any:
+    """Build the GA with topology-aware stopping plus the budget and run it."""
+    from tao_opt import TAOptimizer
+    from tao_opt.ga.optimizer import default_stop_rules
+    from tao_opt.stopping import MaxEvaluations
+
+    opt = TAOptimizer(problem.bounds, names=list(problem.names), population_size=args.population,
+                      seed=args.seed, maximize=True,
+                      stop_rules=default_stop_rules() + [MaxEvaluations(args.budget)])
+
+    def show(row: dict[str, Any]) -> None:
+        print(generation_line(row, opt.generation, opt.n_evaluations), flush=True)
+
+    decision = run_ask_tell(opt, problem, show)
+    print("GA stopped: " + "; ".join(f"[{r.rule}] {r.message}" for r in decision.reasons))
+    return opt
+
+
+def report_and_recommendation(opt: Any) -> Any:
+    """Print the final topological report and the recommendation; return the advice."""
+    print("\n=== topological report of the GA archive ===")
+    try:
+        report = opt.archive.analyze(maximize=True)
+        print(report.summary())
+    except Exception as exc:  # the analysis layer may not be complete yet
+        print(f"(topological report not available: {type(exc).__name__}: {exc})")
+        report = None
+    advice = opt.recommendation
+    rec = getattr(advice, "recommendation", advice)
+    print(f"\nrecommendation: {getattr(rec, 'value', rec)}")
+    text = getattr(advice, "text", None)
+    if text:
+        print(f"  {text}")
+    return advice, report
+
+
+def run_follow_up(opt: Any, problem: rotor_model.RotorProblem, budget: int) -> Any | None:
+    """Carry out the recommended stage (``opt.next_stage()``); None when there is none."""
+    try:
+        stage = opt.next_stage(max_evaluations=budget)
+    except ValueError as exc:   # continue-ga / expand-bounds: nothing to carry out in this box
+        print(f"\nno follow-up stage: {exc}")
+        return None
+    name = type(stage).__name__
+    print(f"\n=== follow-up stage: {name} (at most {budget} evaluations) ===")
+    decision = run_ask_tell(stage, problem)
+    reasons = getattr(decision, "reasons", [])
+    print(f"{name} stopped: " + "; ".join(f"[{r.rule}] {r.message}" for r in reasons))
+    best = stage.best
+    if best is not None:
+        print(f"{name} best FM (noisy mean) {best.value:.4f} at twist {np.round(best.x, 2).tolist()} deg")
+    return stage
+
+
+# --------------------------------------------------------------------------- results
+def summarise(problem: rotor_model.RotorProblem, ga_best: Any, stage: Any | None) -> dict[str, Any]:
+    """Noise-free re-evaluation of the GA's and the stage's best points and the FM improvement.
+
+    The final answer is the follow-up stage's best point when a stage ran, else the GA's
+    (chosen from the noisy data, as with CFD; the noise-free model only reports on it).
+    """
+    base = problem.model.performance(problem.baseline)
+    picks = [("GA", ga_best)]
+    if stage is not None and stage.best is not None:
+        picks.append((type(stage).__name__, stage.best))
+    print("\n=== result (noise-free re-evaluation of the best points) ===")
+    print(f"baseline twist {np.round(problem.baseline, 2).tolist()} deg: T = {base.thrust:.3f} N, "
+          f"P = {base.power:.2f} W, FM = {base.figure_of_merit:.4f}")
+    results: dict[str, Any] = {}
+    for label, best in picks:
+        try:
+            perf = problem.model.performance(best.x)
+        except rotor_model.RotorEvaluationError as exc:
+            print(f"{label} best twist {np.round(best.x, 2).tolist()} deg: not evaluable ({exc})")
+            continue
+        gain = 100.0 * (perf.figure_of_merit / base.figure_of_merit - 1.0)
+        results[label] = {**vars(perf), "noisy_value": float(best.value),
+                          "fm_improvement_percent": gain}
+        print(f"{label:>17s} best twist {np.round(perf.twist_deg, 2).tolist()} deg: T = {perf.thrust:.3f} N, "
+              f"P = {perf.power:.2f} W, FM = {perf.figure_of_merit:.4f} (noisy mean {best.value:.4f}), "
+              f"{gain:+.2f} %")
+    final = picks[-1][0] if picks[-1][0] in results else "GA"
+    gain = results[final]["fm_improvement_percent"]
+    print(f"FM improvement over the baseline ({final}): {gain:+.2f} % (paper, CFD: about +9.5 %)")
+    return {"baseline": vars(base), "results": results, "final": final,
+            "fm_improvement_percent": gain, "best_twist_deg": results[final]["twist_deg"],
+            "n_evaluations": problem.n_calls, "bounds_deg": problem.bounds.tolist(),
+            "noise": problem.noise}
+
+
+def write_outputs(out: Path, opt: Any, summary: dict[str, Any], problem: rotor_model.RotorProblem,
+                  plots: bool) -> list[str]:
+    """Archive CSV, summary JSON and (matplotlib) plots; returns what was skipped."""
+    out.mkdir(parents=True, exist_ok=True)
+    skipped: list[str] = []
+    opt.archive.to_csv(out / "archive.csv")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=list), encoding="utf-8")
+    if not plots:
+        return skipped
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return ["all plots (matplotlib is not installed)"]
+    plot_twist(plt, out / "twist.png", problem, np.array(summary["best_twist_deg"]))
+    plot_history(plt, out / "history.png", opt)
+    skipped += tao_opt_plots(out, opt)
+    return skipped
+
+
+def plot_twist(plt: Any, path: Path, problem: rotor_model.RotorProblem, best: np.ndarray) -> None:
+    """Twist distributions (degrees) of baseline and optimum along the blade."""
+    x = np.linspace(rotor_model.ROOT_CUTOUT, 1.0, 200)
+    basis = rotor_model.cubic_through(rotor_model.TWIST_STATIONS, x)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(x, basis @ problem.baseline, label="baseline")
+    ax.plot(x, basis @ best, label="optimum")
+    ax.plot(rotor_model.TWIST_STATIONS[1:], best[1:], "o", color="C1")
+    ax.plot(rotor_model.TWIST_STATIONS[1:], problem.baseline[1:], "o", color="C0")
+    ax.set_xlabel("r/R")
+    ax.set_ylabel("twist (degrees)")
+    ax.set_title("Twist: cubic through r/R = 0, 0.4, 0.7, 0.95")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_history(plt: Any, path: Path, opt: Any) -> None:
+    """Best FM and noise level per generation."""
+    rows = opt.history
+    gens = np.arange(1, len(rows) + 1)
+    best = [np.nan if r.get("best_value") is None else r["best_value"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(gens, best, "o-", label="best FM (cleaned archive)")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("figure of merit")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def tao_opt_plots(out: Path, opt: Any) -> list[str]:
+    """The library's plots (persistence curve, proximity map, projection on e^H, history)."""
+    try:
+        from tao_opt import plots
+    except ImportError:
+        return ["persistence curve, proximity map, projection on e^H, library history plot "
+                "(tao_opt.plots does not exist yet)"]
+    skipped = []
+    report = opt.archive.analyze(maximize=True)
+    for name in ("plot_persistence", "plot_proximity_map", "plot_projection", "plot_history"):
+        func = getattr(plots, name, None)
+        if func is None:
+            skipped.append(f"{name} (not in tao_opt.plots)")
+            continue
+        try:
+            fig = func(opt.history) if name == "plot_history" else func(report)
+            fig = getattr(fig, "figure", fig)
+            fig.savefig(out / f"{name.removeprefix('plot_')}.png", dpi=120)
+        except Exception as exc:  # a plot must not break the run
+            skipped.append(f"{name} ({type(exc).__name__}: {exc})")
+    return skipped
+
+
+# --------------------------------------------------------------------------- main
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the pipeline; returns the exit status."""
+    args = parse_args(argv)
+    if args.validate:
+        print_validation()
+        return 0
+    t0 = time.perf_counter()
+    problem = rotor_model.RotorProblem(noise=args.noise, seed=args.seed,
+                                       bounds_width_deg=args.bounds_width)
+    base = problem.model.performance(problem.baseline)
+    print(f"rotor: {rotor_model.N_BLADES} blades, R = {rotor_model.RADIUS} m, {rotor_model.RPM:.0f} rpm, "
+          f"hover, sea level; baseline T = {base.thrust:.3f} N, FM = {base.figure_of_merit:.4f}")
+    print(f"search box: baseline +- {args.bounds_width / 2:g} deg; noise {100 * args.noise:g} % of FM; "
+          f"GA budget {args.budget}, population {args.population}, seed {args.seed}\n")
+    opt = run_ga(args, problem)
+    ga_best = opt.best          # before the stage writes its points into the same archive
+    report_and_recommendation(opt)
+    stage = run_follow_up(opt, problem, args.stage_budget)
+    summary = summarise(problem, ga_best, stage)
+    summary["wall_seconds"] = time.perf_counter() - t0
+    skipped = write_outputs(args.out, opt, summary, problem, plots=not args.no_plots)
+    for item in skipped:
+        print(f"plot skipped: {item}")
+    print(f"\noutputs in {args.out}; {problem.n_calls} rotor evaluations, "
+          f"{summary['wall_seconds']:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
