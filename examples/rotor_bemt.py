@@ -16,8 +16,10 @@ Pipeline (issue 6, "The optimisation"):
    recommendation names one;
 5. the FM improvement over the baseline (noise-free re-evaluation of the best twist; the
    paper reports about 9.5 % with CFD) and the best twist distribution;
-6. with matplotlib: the plots of ``tao_opt.plots`` when that module exists, and the twist
-   distributions of baseline and optimum and the best-FM history (this script's own).
+6. with matplotlib: the plots of ``tao_opt.plots.save_all`` (persistence curve, proximity
+   map, cliff plot = projection on e^H, evaluation history, per-generation diagnostics) and
+   this script's twist distributions of baseline and optimum (a best-FM history replaces
+   the library's plots when ``tao_opt.plots`` is missing).
 
 Usage::
 
@@ -69,11 +71,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                         f"(default {rotor_model.DEFAULT_BOUNDS_WIDTH_DEG:g})")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT,
                    help=f"output folder for the archive CSV, summary JSON and plots (default {DEFAULT_OUT})")
+    p.add_argument("--report-levels", type=int, default=50,
+                   help="eps levels of the final report's persistence curve (default 50, the "
+                        "library's; fewer is faster)")
     p.add_argument("--no-plots", action="store_true", help="do not write plots")
     p.add_argument("--validate", action="store_true",
                    help="print the DA4002 validation table of the BEMT solver and exit")
     args = p.parse_args(argv)
-    for name in ("budget", "stage_budget", "population"):
+    for name in ("budget", "stage_budget", "population", "report_levels"):
         if getattr(args, name) < 1 or (name == "population" and args.population < 4):
             p.error(f"--{name.replace('_', '-')} is too small: {getattr(args, name)}")
     if not (args.noise >= 0 and math.isfinite(args.noise)):
@@ -170,11 +175,11 @@ def run_ga(args: argparse.Namespace, problem: rotor_model.RotorProblem) -> Any:
     return opt
 
 
-def report_and_recommendation(opt: Any) -> Any:
-    """Print the final topological report and the recommendation; return the advice."""
+def report_and_recommendation(opt: Any, levels: int = 50) -> tuple[Any, Any]:
+    """Print the final topological report and the recommendation; return (advice, report)."""
     print("\n=== topological report of the GA archive ===")
     try:
-        report = opt.archive.analyze(maximize=True)
+        report = opt.archive.analyze(maximize=True, levels=levels)
         print(report.summary())
     except Exception as exc:  # the analysis layer may not be complete yet
         print(f"(topological report not available: {type(exc).__name__}: {exc})")
@@ -242,25 +247,28 @@ def summarise(problem: rotor_model.RotorProblem, ga_best: Any, stage: Any | None
             "noise": problem.noise}
 
 
-def write_outputs(out: Path, opt: Any, summary: dict[str, Any], problem: rotor_model.RotorProblem,
-                  plots: bool) -> list[str]:
-    """Archive CSV, summary JSON and (matplotlib) plots; returns what was skipped."""
+def write_outputs(out: Path, opt: Any, report: Any, summary: dict[str, Any],
+                  problem: rotor_model.RotorProblem, plots: bool) -> tuple[list[Path], list[str]]:
+    """Archive CSV, summary JSON and (matplotlib) plots; returns (files written, skipped)."""
     out.mkdir(parents=True, exist_ok=True)
-    skipped: list[str] = []
-    opt.archive.to_csv(out / "archive.csv")
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=list), encoding="utf-8")
+    written = [out / "archive.csv", out / "summary.json"]
+    opt.archive.to_csv(written[0])
+    written[1].write_text(json.dumps(summary, indent=2, default=list), encoding="utf-8")
     if not plots:
-        return skipped
+        return written, []
     try:
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        return ["all plots (matplotlib is not installed)"]
+        return written, ["all plots (matplotlib is not installed)"]
     plot_twist(plt, out / "twist.png", problem, np.array(summary["best_twist_deg"]))
-    plot_history(plt, out / "history.png", opt)
-    skipped += tao_opt_plots(out, opt)
-    return skipped
+    written.append(out / "twist.png")
+    library, skipped = tao_opt_plots(out, opt, report)
+    if not library:              # the library's history plot is missing: draw a simple one
+        plot_history(plt, out / "best_fm_history.png", opt)
+        written.append(out / "best_fm_history.png")
+    return written + library, skipped
 
 
 def plot_twist(plt: Any, path: Path, problem: rotor_model.RotorProblem, best: np.ndarray) -> None:
@@ -296,27 +304,28 @@ def plot_history(plt: Any, path: Path, opt: Any) -> None:
     plt.close(fig)
 
 
-def tao_opt_plots(out: Path, opt: Any) -> list[str]:
-    """The library's plots (persistence curve, proximity map, projection on e^H, history)."""
+def tao_opt_plots(out: Path, opt: Any, report: Any) -> tuple[list[Path], list[str]]:
+    """The library's plots (``tao_opt.plots.save_all``: persistence curve, proximity map,
+    cliff plot = projection on e^H, evaluation history, per-generation diagnostics)."""
     try:
         from tao_opt import plots
     except ImportError:
-        return ["persistence curve, proximity map, projection on e^H, library history plot "
-                "(tao_opt.plots does not exist yet)"]
-    skipped = []
-    report = opt.archive.analyze(maximize=True)
-    for name in ("plot_persistence", "plot_proximity_map", "plot_projection", "plot_history"):
-        func = getattr(plots, name, None)
-        if func is None:
-            skipped.append(f"{name} (not in tao_opt.plots)")
-            continue
-        try:
-            fig = func(opt.history) if name == "plot_history" else func(report)
-            fig = getattr(fig, "figure", fig)
-            fig.savefig(out / f"{name.removeprefix('plot_')}.png", dpi=120)
-        except Exception as exc:  # a plot must not break the run
-            skipped.append(f"{name} ({type(exc).__name__}: {exc})")
-    return skipped
+        return [], ["persistence curve, proximity map, projection on e^H, history "
+                    "(tao_opt.plots is not available)"]
+    save_all = getattr(plots, "save_all", None)
+    if save_all is None:
+        return [], ["library plots (tao_opt.plots has no save_all)"]
+    try:
+        paths = save_all(report=report, history=opt.history, archive=opt.archive, folder=out,
+                         objective="figure of merit", maximize=True)
+    except Exception as exc:  # a plot must not break the run: report and go on
+        return [], [f"library plots ({type(exc).__name__}: {exc})"]
+    paths = [Path(p) for p in paths]
+    names = {p.name for p in paths}
+    missing = [f"{key} ({name} not written: not applicable to this report, e.g. no projection "
+               "on e^H without a computed depth)"
+               for key, name in getattr(plots, "PLOT_FILES", {}).items() if name not in names]
+    return paths, missing
 
 
 # --------------------------------------------------------------------------- main
@@ -336,13 +345,15 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"GA budget {args.budget}, population {args.population}, seed {args.seed}\n")
     opt = run_ga(args, problem)
     ga_best = opt.best          # before the stage writes its points into the same archive
-    report_and_recommendation(opt)
+    _, report = report_and_recommendation(opt, args.report_levels)
     stage = run_follow_up(opt, problem, args.stage_budget)
     summary = summarise(problem, ga_best, stage)
     summary["wall_seconds"] = time.perf_counter() - t0
-    skipped = write_outputs(args.out, opt, summary, problem, plots=not args.no_plots)
+    written, skipped = write_outputs(args.out, opt, report, summary, problem,
+                                     plots=not args.no_plots)
     for item in skipped:
         print(f"plot skipped: {item}")
+    print("wrote " + ", ".join(p.name for p in written))
     print(f"\noutputs in {args.out}; {problem.n_calls} rotor evaluations, "
           f"{summary['wall_seconds']:.1f} s")
     return 0

@@ -1,0 +1,52 @@
+"""The rotor pipeline script (examples/rotor_bemt.py) end to end with a small budget."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import rotor_bemt
+
+
+def test_pipeline_small_budget_writes_results_and_improves_fm(tmp_path, capsys):
+    out = tmp_path / "run"
+    status = rotor_bemt.main(["--budget", "48", "--population", "12", "--stage-budget", "16",
+                              "--seed", "3", "--report-levels", "8", "--out", str(out)])
+    text = capsys.readouterr().out
+    assert status == 0
+    assert "gen   1" in text and "best FM" in text and "N_L" in text
+    assert "GA stopped:" in text and "recommendation:" in text
+    assert "FM improvement over the baseline" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["baseline"]["thrust"] == pytest.approx(2.15, abs=0.01)
+    # any twist found in the box beats the baseline by a clear margin (noise-free re-evaluation)
+    assert 2.0 < summary["fm_improvement_percent"] < 12.0
+    assert summary["n_evaluations"] >= 48
+    assert (out / "archive.csv").read_text().count("\n") >= 48
+    assert (out / "twist.png").stat().st_size > 1000
+
+
+def test_pipeline_noise_off_without_plots(tmp_path, capsys):
+    out = tmp_path / "quiet"
+    status = rotor_bemt.main(["--budget", "36", "--population", "12", "--stage-budget", "8",
+                              "--noise", "0", "--report-levels", "4", "--no-plots",
+                              "--out", str(out)])
+    assert status == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["noise"] == 0.0
+    ga = summary["results"]["GA"]
+    assert ga["noisy_value"] == pytest.approx(ga["figure_of_merit"], rel=1e-12)
+    assert not (out / "twist.png").exists()
+
+
+def test_validation_table_command(capsys):
+    assert rotor_bemt.main(["--validate"]) == 0
+    text = capsys.readouterr().out
+    assert text.count("\n") >= 21 and "5943.3" in text and "max |error|" in text
+
+
+def test_bad_options_are_refused(capsys):
+    with pytest.raises(SystemExit):
+        rotor_bemt.main(["--noise", "-1"])
+    assert "--noise" in capsys.readouterr().err
