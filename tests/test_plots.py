@@ -1,0 +1,183 @@
+"""Plots: each PNG is written and is a valid image; the drawn data are the report's numbers."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+import numpy as np
+import pytest
+
+matplotlib = pytest.importorskip("matplotlib")
+matplotlib.use("Agg")
+from matplotlib import image as mpimg  # noqa: E402
+
+from tao_opt import TAOptimizer  # noqa: E402
+from tao_opt import plots  # noqa: E402
+from tao_opt.stopping import MaxGenerations  # noqa: E402
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def check_png(path) -> np.ndarray:
+    """The file exists, is a PNG, decodes, is of a reasonable size and is not blank."""
+    assert path.is_file()
+    assert path.read_bytes()[:8] == PNG_SIGNATURE
+    img = mpimg.imread(path)
+    assert img.shape[0] >= 300 and img.shape[1] >= 400
+    ink = (img[..., :3] < 0.9).any(axis=-1).mean()  # share of pixels that are not (nearly) white
+    assert 0.01 < ink < 0.9  # drawn, not an empty or a solid canvas
+    return img
+
+
+def bimodal(seed):
+    rng = np.random.default_rng(seed)
+
+    def f(x):
+        x = np.asarray(x)
+        return float(np.exp(-8 * np.sum((x - 0.4) ** 2)) + 0.6 * np.exp(-10 * np.sum((x + 0.4) ** 2))
+                     + 0.02 * rng.normal())
+
+    return f
+
+
+@pytest.fixture(scope="module")
+def run():
+    f = bimodal(0)
+    opt = TAOptimizer([(-1, 1), (-1, 1)], population_size=15, seed=1, stop_rules=[MaxGenerations(5)])
+    while not opt.stop():
+        batch = opt.ask()
+        opt.tell(batch, [f(c.x) for c in batch])
+    report = opt.analyze(levels=15, noise_multiples=(2.0,))
+    return opt, report
+
+
+@pytest.fixture(scope="module")
+def report_with_projection(run):
+    opt, report = run
+    if report.projection is not None:
+        return report
+    # until the depth module lands: a barrier vector and projection of the right form
+    e = np.array([0.6, 0.8])
+    U = opt.space.normalize(report.X)
+    return dataclasses.replace(report, barrier_vector=e, projection=(U - U[report.best_index]) @ e, depth=2,
+                               depth_exact=True)
+
+
+def test_save_all_writes_every_plot(run, report_with_projection, tmp_path):
+    opt, _ = run
+    paths = plots.save_all(report_with_projection, opt.history, opt.archive, folder=tmp_path / "new", objective="thrust")
+    assert [p.name for p in paths] == list(plots.PLOT_FILES.values())
+    for p in paths:
+        check_png(p)
+
+
+def test_save_all_skips_what_does_not_apply(run, tmp_path):
+    opt, report = run
+    flat = dataclasses.replace(report, projection=None)
+    paths = plots.save_all(flat, folder=tmp_path)
+    assert [p.name for p in paths] == ["persistence.png", "proximity_map.png"]
+    assert plots.save_all(history=opt.history, folder=tmp_path / "h") == [tmp_path / "h" / "diagnostics.png"]
+
+
+def test_persistence_curves_and_single_maximum_band(run, tmp_path):
+    _, report = run
+    fig = plots.plot_persistence(report, objective="thrust", path=tmp_path / "p.png")
+    check_png(tmp_path / "p.png")
+    ax = fig.axes[0]
+    p = report.persistence
+    by_label = {line.get_label(): line for line in ax.lines}
+    assert np.array_equal(by_label["exact: interior maxima"].get_ydata(), p.exact_interior)
+    assert np.array_equal(by_label["ERM: one-sided maxima"].get_ydata(), p.erm_one_sided)
+    assert np.allclose(by_label["ERM: interior maxima"].get_xdata(), p.eps)
+    # the band starts where exactly one interior maximum is first left on the exact curve
+    bands = [patch for patch in ax.patches if patch.get_label() == "one interior maximum (exact)"]
+    if p.eps_single_interior_exact is not None:
+        assert bands and bands[0].get_x() == pytest.approx(p.eps_single_interior_exact)
+    nl = report.noise.level
+    assert any(np.allclose(line.get_xdata(), nl) for line in ax.lines if line.get_label().startswith("noise level"))
+    assert "thrust units" in ax.get_xlabel()
+
+
+def test_persistence_needs_a_grid(run):
+    opt, _ = run
+    light = opt.analyze(levels=0)
+    with pytest.raises(ValueError, match="levels=0"):
+        plots.plot_persistence(light)
+    with pytest.raises(ValueError, match="report must be a TopologyReport"):
+        plots.plot_persistence({"maxima": []})
+
+
+def test_proximity_map_marks_each_kind_of_maximum(run, tmp_path):
+    _, report = run
+    fig = plots.plot_proximity_map(report, path=tmp_path / "m.png")
+    check_png(tmp_path / "m.png")
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    kinds = {m.kind for m in report.maxima}
+    for kind in kinds:
+        n = sum(m.kind == kind for m in report.maxima)
+        assert f"{kind} maximum ({n})" in labels
+    assert fig.axes[1].get_ylabel() == "objective"  # the colour bar
+
+
+def test_classical_mds_keeps_distances_of_planar_data():
+    rng = np.random.default_rng(2)
+    P = rng.normal(size=(30, 2))
+    basis = np.linalg.qr(rng.normal(size=(4, 2)))[0]  # a plane in 4-D
+    U = P @ basis.T + 3.0
+    coords = plots.classical_mds_2d(U)
+    d_in = np.linalg.norm(U[:, None] - U[None], axis=-1)
+    d_out = np.linalg.norm(coords[:, None] - coords[None], axis=-1)
+    assert np.allclose(d_in, d_out, atol=1e-9)
+
+
+def test_cliff_plot_marks_the_best_point(report_with_projection, run, tmp_path):
+    fig = plots.plot_cliff(report_with_projection, objective="thrust", path=tmp_path / "c.png")
+    check_png(tmp_path / "c.png")
+    best = fig.axes[0].collections[1].get_offsets()[0]
+    r = report_with_projection
+    assert best[0] == pytest.approx(r.projection[r.best_index]) and best[1] == pytest.approx(r.y[r.best_index])
+    with pytest.raises(ValueError, match="no projection"):
+        plots.plot_cliff(dataclasses.replace(run[1], projection=None))
+
+
+def test_history_envelope_is_the_running_best(tmp_path):
+    values = [1.0, 3.0, None, 2.0, 5.0, float("nan"), 4.0]
+    fig = plots.plot_history(values, path=tmp_path / "h.png")
+    check_png(tmp_path / "h.png")
+    envelope = fig.axes[0].lines[0].get_ydata()
+    assert np.array_equal(envelope, [1, 3, 3, 3, 5, 5, 5])
+    fig = plots.plot_history(values, maximize=False)
+    assert np.array_equal(fig.axes[0].lines[0].get_ydata(), [1, 1, 1, 1, 1, 1, 1])
+    with pytest.raises(ValueError, match="no successful evaluation"):
+        plots.plot_history([None, float("nan")])
+
+
+def test_history_from_an_archive_in_order_of_results(run):
+    opt, _ = run
+    fig = plots.plot_history(opt.archive)
+    points = fig.axes[0].collections[0].get_offsets()
+    told = sorted((r for r in opt.archive.records() if r.status == "evaluated"), key=lambda r: (r.tell_time, r.id))
+    assert np.allclose(points[:, 1], [r.value for r in told])
+
+
+def test_diagnostics_plot_the_history_rows(run, tmp_path):
+    opt, _ = run
+    fig = plots.plot_diagnostics(opt.history, objective="thrust", path=tmp_path / "d.png")
+    check_png(tmp_path / "d.png")
+    best_axis, noise_axis, count_axis = fig.axes
+    assert np.allclose(best_axis.lines[0].get_ydata(), [r["best_value"] for r in opt.history])
+    exact = count_axis.lines[0].get_ydata()
+    expected = [np.nan if r["persistent_exact"] is None else r["persistent_exact"] for r in opt.history]
+    assert np.allclose(exact, expected, equal_nan=True)
+    assert count_axis.get_xlabel() == "generation"
+    with pytest.raises(ValueError, match="no diagnostics row"):
+        plots.plot_diagnostics([])
+
+
+def test_missing_folder_and_missing_matplotlib(run, tmp_path, monkeypatch):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        plots.plot_history([1.0, 2.0], path=tmp_path / "absent" / "h.png")
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    with pytest.raises(ImportError, match=r'pip install "tao-opt\[plot\]"'):
+        plots.plot_history([1.0, 2.0])
