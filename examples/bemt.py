@@ -287,6 +287,18 @@ class PolarTable:
         """Boolean mask: where ``reynolds`` lies outside the table's Reynolds range."""
         return self._re_weights(np.asarray(reynolds, dtype=float))[2]
 
+    def stall_and_clamp(self, reynolds: ArrayLike, group: NDArray | None = None
+                        ) -> tuple[NDArray, NDArray, NDArray]:
+        """:meth:`stall_limits` and :meth:`reynolds_clamped` in one pass."""
+        j, s, clamped = self._re_weights(np.asarray(reynolds, dtype=float))
+        if group is not None:
+            j = j + group * self.reynolds.size
+        out = []
+        for table in (self.stall_neg_deg, self.stall_pos_deg):
+            flat = np.ravel(table)
+            out.append(np.radians(flat[j] + s * (flat[j + 1] - flat[j])))
+        return out[0], out[1], clamped
+
 
 _RE_HEADER = _re.compile(r"Re\s*=\s*([0-9.]+)\s*e\s*([0-9]+)")
 
@@ -428,6 +440,13 @@ class StationPolars:
         for w, t in zip(self.weights, self.tables):
             out |= (w > 0) & t.reynolds_clamped(reynolds)
         return out
+
+    def stall_and_clamp(self, reynolds: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """:meth:`stall_limits` and :meth:`reynolds_clamped` in one pass (radians, mask)."""
+        if self._merged is not None:
+            return self._merged.stall_and_clamp(reynolds, group=self._group)
+        neg, pos = self.stall_limits(reynolds)
+        return neg, pos, self.reynolds_clamped(reynolds)
 
 
 # --------------------------------------------------------------------------- blade
@@ -661,9 +680,14 @@ class HoverSolver:
 
     def residual(self, twist: NDArray, phi: NDArray) -> NDArray:
         """``g(phi) = sigma (Cl cos phi - Cd sin phi) - 4 F sin(phi)|sin(phi)|`` per station."""
+        return self._residual_state(twist, phi)[0]
+
+    def _residual_state(self, twist: NDArray, phi: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+        """``g(phi)`` and the Cl, Cd it used (kept by the root finder for the loads)."""
         _, _, cl, cd = self._state(twist, phi)
         sin, cos = np.sin(phi), np.cos(phi)
-        return self._sigma * (cl * cos - cd * sin) - 4.0 * self.loss(phi) * sin * np.abs(sin)
+        g = self._sigma * (cl * cos - cd * sin) - 4.0 * self.loss(phi) * sin * np.abs(sin)
+        return g, cl, cd
 
     def _bracket(self, twist: NDArray) -> tuple[NDArray, ...]:
         """Scan direction and first sign change of every station (module docstring, 1-2).
@@ -698,21 +722,33 @@ class HoverSolver:
                              f"got shape {twist.shape}")
         direction, lo, hi, h_lo, h_hi, found, multiple = self._bracket(twist)
         h_lo, h_hi = np.where(found, h_lo, 1.0), np.where(found, h_hi, -1.0)
-        root, done, iterations = _illinois(
-            lambda u: direction * self.residual(twist, direction * u), lo, hi, h_lo, h_hi,
-            self.xtol, self.ftol, self.max_iter)
-        return self._solution(twist, direction * root, found, found & ~done, multiple, iterations)
+        def h(u: NDArray) -> tuple[NDArray, NDArray, NDArray]:
+            g, cl, cd = self._residual_state(twist, direction * u)
+            return direction * g, cl, cd
+
+        root, done, iterations, kept = _illinois(h, lo, hi, h_lo, h_hi, self.xtol, self.ftol,
+                                                 self.max_iter)
+        return self._solution(twist, direction * root, found, found & ~done, multiple,
+                              iterations, kept)
 
     def _solution(self, twist: NDArray, phi: NDArray, found: NDArray, not_converged: NDArray,
-                  multiple: NDArray, iterations: int) -> HoverSolution:
-        """Loads at the solved inflow angles (rule for failed stations: module docstring)."""
+                  multiple: NDArray, iterations: int,
+                  kept: tuple[NDArray, NDArray] | None = None) -> HoverSolution:
+        """Loads at the solved inflow angles (rule for failed stations: module docstring).
+
+        ``kept``: Cl, Cd at ``phi`` from the root finder (NaN where it has none)."""
         blade, omega, rho = self.blade, self.omega, self.rho
-        alpha, reynolds, cl, cd = self._state(twist, phi)
+        alpha = twist - phi
+        reynolds = self._re_factor / np.cos(phi)
+        if kept is None or np.isnan(kept[0]).any():
+            cl, cd = blade.polars.coefficients(alpha, reynolds)
+        else:
+            cl, cd = kept
         sin, cos = np.sin(phi), np.cos(phi)
         q = 0.5 * rho * (omega * blade.r / cos) ** 2 * blade.chord * blade.n_blades * blade.dr
         d_thrust = np.where(found, q * (cl * cos - cd * sin), 0.0)
         d_torque = np.where(found, q * (cl * sin + cd * cos) * blade.r, 0.0)
-        stall_neg, stall_pos = blade.polars.stall_limits(reynolds)
+        stall_neg, stall_pos, clamped = blade.polars.stall_and_clamp(reynolds)
         if (~found).any() or not_converged.any():
             LOGGER.debug("hover BEMT: %d stations without root, %d not converged",
                          int((~found).sum()), int(not_converged.sum()))
@@ -722,27 +758,29 @@ class HoverSolver:
             rho=rho, radius=blade.radius, phi=phi, alpha=alpha, reynolds=reynolds, cl=cl, cd=cd,
             loss=self.loss(phi), d_thrust=d_thrust, d_torque=d_torque,
             stalled=(alpha > stall_pos) | (alpha < stall_neg), not_converged=not_converged,
-            no_root=~found, multiple=multiple, re_clamped=blade.polars.reynolds_clamped(reynolds),
-            iterations=iterations)
+            no_root=~found, multiple=multiple, re_clamped=clamped, iterations=iterations)
 
 
-def _illinois(func, lo: NDArray, hi: NDArray, f_lo: NDArray, f_hi: NDArray,
-              xtol: float, ftol: float, max_iter: int) -> tuple[NDArray, NDArray, int]:
+def _illinois(func, lo: NDArray, hi: NDArray, f_lo: NDArray, f_hi: NDArray, xtol: float,
+              ftol: float, max_iter: int) -> tuple[NDArray, NDArray, int, tuple[NDArray, ...]]:
     """Vectorised regula falsi (Illinois family, Anderson-Bjorck variant) on brackets with
-    ``f_lo > 0 >= f_hi``.
+    ``f_lo > 0 >= f_hi``; ``func(x)`` returns ``(f, *extras)`` (arrays like ``x``).
 
-    Returns the roots, a converged mask and the number of iterations. Every eighth
-    iteration is a bisection where the bracket has not at least halved in the meantime
-    (typical solves converge in 4 to 7 iterations, before it acts): a guard that bounds the
-    cost on pathological, kinked residuals of tabulated polars.
+    Returns the roots, a converged mask, the number of iterations and the extras at the
+    roots (NaN where the root was not an iterate: converged before the first iteration, or
+    not converged, whose root is its bracket's midpoint). Every eighth iteration is a
+    bisection where the bracket has not at least halved in the meantime (typical solves
+    converge in 4 to 7 iterations, before it acts): a guard that bounds the cost on
+    pathological, kinked residuals of tabulated polars.
     """
     root = np.where(f_hi == 0.0, hi, 0.5 * (lo + hi))
     done = (f_hi == 0.0) | (hi - lo < xtol)
     side = np.zeros(lo.shape, dtype=np.int8)
     width0 = hi - lo
+    kept: tuple[NDArray, ...] = ()
     it = 0
     # Converged stations keep iterating with the others (cheaper than masking); their root
-    # is frozen at the iterate that met the tolerance.
+    # (and extras) are frozen at the iterate that met the tolerance.
     while it < max_iter and not done.all():
         it += 1
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -752,7 +790,9 @@ def _illinois(func, lo: NDArray, hi: NDArray, f_lo: NDArray, f_hi: NDArray,
             bad |= (hi - lo) > 0.5 * width0
             width0 = hi - lo
         x = np.where(bad, 0.5 * (lo + hi), x)
-        f = func(x)
+        f, *extras = func(x)
+        if not kept:
+            kept = tuple(np.full(lo.shape, np.nan) for _ in extras)
         left = f > 0.0                                           # root in [x, hi]
         # Anderson-Bjorck: when the same end is replaced twice running, scale the other
         # end's value by m = 1 - f_new / f_old (0.5, i.e. Illinois, when m is not in (0, 1))
@@ -764,11 +804,15 @@ def _illinois(func, lo: NDArray, hi: NDArray, f_lo: NDArray, f_hi: NDArray,
         lo, f_lo = np.where(left, x, lo), np.where(left, f, f_lo)
         hi, f_hi = np.where(left, hi, x), np.where(left, f_hi, f)
         side = np.where(left, -1, 1).astype(np.int8)
-        converged = (np.abs(f) < ftol) | (hi - lo < xtol)
-        root = np.where(converged & ~done, x, root)
-        done |= converged
-    root = np.where(done, root, 0.5 * (lo + hi))
-    return root, done, it
+        new = ((np.abs(f) < ftol) | (hi - lo < xtol)) & ~done
+        root = np.where(new, x, root)
+        kept = tuple(np.where(new, e, k) for e, k in zip(extras, kept))
+        done |= new
+    unconverged = ~done
+    if unconverged.any():
+        root = np.where(unconverged, 0.5 * (lo + hi), root)
+        kept = tuple(np.where(unconverged, np.nan, k) for k in kept)
+    return root, done, it, kept
 
 
 def solve_hover(blade: Blade, omega: float, *, rho: float = RHO_SEA_LEVEL,
