@@ -10,28 +10,34 @@ point lies. The rules, in the order they are applied (first match wins):
 2. ``continue-ga`` when N_L cannot be estimated (no close pairs, no repeated
    evaluations) and no ``noise_level`` was given: nothing can be called
    "beyond the noise".
-3. ``continue-ga`` when more than ``max_multistart`` (default 5) interior maxima
-   persist: a multimodal landscape the GA has not resolved.
-4. ``multistart-gradient-ascent`` when 2 to ``max_multistart`` interior maxima
-   persist: one local ascent from each (starts: those maxima, best first).
-5. When the best point is one-sided (on the boundary of the sampled data) and at
-   most one interior maximum persists:
+3. ``expand-bounds`` when the search box stops the data at the best point:
 
-   * ``expand-bounds`` when the search box stops the data there: the best point
-     lies on the box bounds, or the distance from it to the box along its outward
-     direction e* is at most ``EXPAND_BOUNDS_SPACING_FACTOR`` (1.0) times the
-     local spacing of the data (the median nearest-neighbour distance among the
-     ``2 (N + 1)`` data points nearest to it). A step of one data spacing
-     outward would leave the box, so the data cannot go further.
-   * ``ridgeline-extrapolation`` otherwise: the box leaves room beyond the data,
-     and better values probably lie there.
-6. ``expand-bounds`` also when the best point is interior (a GA clips its
-   candidates to the box, so points on the bound can surround it) but lies
-   within the local spacing of a box face and the data rises towards that
-   face: the slope at it along the outward normal, from a local regression
-   with linear and diagonal quadratic terms over its nearest points, exceeds
-   ``WALL_SLOPE_Z`` (2) standard errors (neighbourhoods of ``K = 4 (2N + 1)``,
-   ``4 K`` and ``16 K`` points are tried in turn, the first significant one decides).
+   * the best point is one-sided and lies on the box bounds, or the distance
+     from it to the box along its outward direction e* is at most
+     ``EXPAND_BOUNDS_SPACING_FACTOR`` (1.0) times the local spacing of the data
+     (the median nearest-neighbour distance among the ``2 (N + 1)`` data points
+     nearest to it): a step of one data spacing outward would leave the box;
+   * or the best point is interior (a GA clips its candidates to the box, so
+     points on the bound can surround it) but a box face is within reach of
+     the data near it (closer than the larger of the local spacing and the
+     distance to its ``4 (2N + 1)``-th nearest point) and the data rises
+     towards that face: the slope *at the face* along its outward normal,
+     extrapolated from a local regression with linear and diagonal quadratic
+     terms around the best point, exceeds ``WALL_SLOPE_Z`` (2) standard errors
+     (a maximum between the point and the face gives a negative slope there) (neighbourhoods of ``K = 4 (2N + 1)``,
+     ``4 K`` and ``16 K`` points are tried in turn; the first significant one
+     decides).
+
+   This comes before the multimodality rules: a GA packed against a box face
+   leaves clusters along it that look like separate maxima.
+4. ``continue-ga`` when more than ``max_multistart`` (default 5) interior maxima
+   persist: a multimodal landscape the GA has not resolved.
+5. ``multistart-gradient-ascent`` when 2 to ``max_multistart`` interior maxima
+   persist: one local ascent from each (starts: those maxima, best first).
+6. ``ridgeline-extrapolation`` when the best point is one-sided (on the
+   boundary of the sampled data), at most one interior maximum persists, and
+   the box leaves room beyond it along e* (rule 3 did not apply): better values
+   probably lie outside the data.
 7. ``gradient-ascent`` when exactly one interior maximum persists and it is the
    best point: the GA can stop, a local method finishes the job.
 8. ``continue-ga`` otherwise (no maximum stands out of the noise).
@@ -267,11 +273,13 @@ class LandscapeFacts:
         wall_distance: distance from the best point to the nearest box face
             (normalised), or None without a box.
         wall_normal: the outward unit normal of that face.
-        wall_slope, wall_slope_se: the slope at the best point along
-            ``wall_normal`` of a local regression (linear and diagonal quadratic
-            terms) over its nearest data points, and its standard error
-            (objective units per normalised unit); computed only when
-            ``wall_distance`` is within the local spacing.
+        wall_slope, wall_slope_se: the slope at the box face along
+            ``wall_normal``, extrapolated from a local regression (linear and
+            diagonal quadratic terms) around the best point, and its standard error
+            (objective units per normalised unit); computed only when the face
+            is within reach of the data near the best point: ``wall_distance``
+            at most the larger of the local spacing and the distance to the
+            ``4 (2N + 1)``-th nearest point.
     """
 
     n_points: int
@@ -303,11 +311,9 @@ class LandscapeFacts:
 
     @property
     def rises_into_wall(self) -> bool:
-        """An interior best point within the local spacing of a box face, the data rising towards that face."""
+        """An interior best point near a box face (``wall_slope`` was computed), the data rising towards that face."""
         return (
-            self.wall_distance is not None and self.spacing is not None and self.wall_slope is not None
-            and self.wall_slope_se is not None
-            and self.wall_distance <= EXPAND_BOUNDS_SPACING_FACTOR * self.spacing
+            self.wall_distance is not None and self.wall_slope is not None and self.wall_slope_se is not None
             and self.wall_slope > WALL_SLOPE_Z * self.wall_slope_se
         )
 
@@ -461,8 +467,10 @@ def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None
         wall_distance = float(max(face[j], 0.0))
         wall_normal = np.zeros(n_dims)
         wall_normal[j % n_dims] = -1.0 if j < n_dims else 1.0
-        if best_kind == "interior" and wall_distance <= EXPAND_BOUNDS_SPACING_FACTOR * spacing:
-            wall_slope, wall_slope_se = _slope_towards(U, report, b, wall_normal, nl)
+        k_wall = min(U.shape[0], 4 * (2 * n_dims + 1))
+        wall_reach = float(np.sort(np.sqrt(((U - U[b]) ** 2).sum(axis=1)))[k_wall - 1])
+        if best_kind == "interior" and wall_distance <= max(EXPAND_BOUNDS_SPACING_FACTOR * spacing, wall_reach):
+            wall_slope, wall_slope_se = _slope_towards(U, report, b, wall_normal, wall_distance, nl)
     depth = getattr(report, "depth", None)
     return LandscapeFacts(
         n_points=n_points,
@@ -494,16 +502,20 @@ def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None
     )
 
 
-def _slope_towards(U: np.ndarray, report: Any, b: int, normal: np.ndarray,
+def _slope_towards(U: np.ndarray, report: Any, b: int, normal: np.ndarray, wall_distance: float,
                    noise_level: float | None) -> tuple[float | None, float | None]:
-    """Slope at row ``b`` of the (maximisation-sense) values along ``normal``, and its standard error.
+    """Slope, at the box face, of the (maximisation-sense) values along its outward ``normal``, and its standard error.
 
-    A weighted regression with linear and diagonal quadratic terms (so that a
-    maximum just inside the wall gives a slope near zero at it) over the
-    ``K = 4 (2N + 1)`` nearest points, then ``4 K`` and ``16 K`` (a GA packs its
-    points against a wall, so a small neighbourhood may not resolve the slope
-    above the noise); the first neighbourhood whose slope differs from zero by
-    more than ``WALL_SLOPE_Z`` standard errors decides, else the largest one.
+    A weighted regression around row ``b`` with linear and diagonal quadratic
+    terms, ``v ~ a + g.d + sum q_i d_i^2``, extrapolated to the face: the slope
+    there is ``g_n + 2 q_n w`` (``w`` the distance to the face, n the face's
+    axis, signs along the outward normal), so that a maximum between the best
+    point and the face gives a negative slope and one beyond the face a
+    positive one. Fitted over the ``K = 4 (2N + 1)`` nearest points, then
+    ``4 K`` and ``16 K`` (a GA packs its points against a wall, so a small
+    neighbourhood may not resolve the slope above the noise); the first
+    neighbourhood whose slope differs from zero by more than ``WALL_SLOPE_Z``
+    standard errors decides, else the largest one.
     """
     from tao_opt.stages.regression import local_regression, noise_sd_from_level
 
@@ -511,6 +523,11 @@ def _slope_towards(U: np.ndarray, report: Any, b: int, normal: np.ndarray,
     base = 4 * (2 * n + 1)
     if m < base:
         return None, None
+    axis = int(np.argmax(np.abs(normal)))
+    s_n = float(np.sign(normal[axis]))
+    c = np.zeros(1 + 2 * n)
+    c[1 + axis] = s_n
+    c[1 + n + axis] = 2.0 * wall_distance
     d = np.sqrt(((U - U[b]) ** 2).sum(axis=1))
     order = np.argsort(d, kind="stable")
     sign = 1.0 if getattr(report, "maximize", True) else -1.0
@@ -525,8 +542,9 @@ def _slope_towards(U: np.ndarray, report: Any, b: int, normal: np.ndarray,
                                      noise_sd=noise_sd_from_level(noise_level))
         except ValueError:
             break
-        slope = float(model.gradient @ normal)
-        se = float(np.sqrt(max(normal @ model.gradient_cov @ normal, 0.0)))
+        coef = np.concatenate([[model.value], model.gradient, model.curvature])
+        slope = float(c @ coef)
+        se = float(np.sqrt(max(c @ model.coef_cov @ c, 0.0)))
         if abs(slope) > WALL_SLOPE_Z * se or k == m:
             break
     return slope, se
@@ -595,6 +613,24 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
              f"L = {f.best_L if f.best_L is not None else 'unknown'}")
     if n is None:
         return advice(R.CONTINUE_GA, f"continue-ga: the persistence on the {f.curve} curve is not known; {base}.")
+    e = f.direction
+    if f.best_kind == "one-sided" and (f.best_on_bounds or (
+            f.box_distance is not None and f.spacing is not None
+            and f.box_distance <= EXPAND_BOUNDS_SPACING_FACTOR * f.spacing
+    )):
+        return advice(R.EXPAND_BOUNDS, (
+                f"expand-bounds: {base}; {where}: it is one-sided, and the search box stops the data there "
+                f"(distance to the box along e* {_fmt(f.box_distance)} <= {EXPAND_BOUNDS_SPACING_FACTOR:g} x local "
+                f"spacing {_fmt(f.spacing)}, normalised units{', on the bounds' if f.best_on_bounds else ''}). "
+                "Better values probably lie outside the box: consider wider bounds."
+            ), [f.best_index], e)
+    if f.best_kind == "interior" and f.rises_into_wall:
+        return advice(R.EXPAND_BOUNDS, (
+            f"expand-bounds: {base}; {where}: it lies {_fmt(f.wall_distance)} from a face of the search box "
+            f"(normalised units; local spacing {_fmt(f.spacing)}) and the data rises towards that face (slope "
+            f"{_fmt(f.wall_slope)} > {WALL_SLOPE_Z:g} standard errors {_fmt(f.wall_slope_se)}). The maximum is "
+            "probably beyond the bound: consider wider bounds."
+        ), [f.best_index], f.wall_normal)
     if n > max_multistart:
         return advice(R.CONTINUE_GA, (
             f"continue-ga: {base}: more than {max_multistart} maxima stand out of the noise, a multimodal landscape "
@@ -608,29 +644,12 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
         ), starts)
     if f.best_kind == "one-sided":
         e = f.direction
-        if f.best_on_bounds or (
-            f.box_distance is not None and f.spacing is not None
-            and f.box_distance <= EXPAND_BOUNDS_SPACING_FACTOR * f.spacing
-        ):
-            return advice(R.EXPAND_BOUNDS, (
-                f"expand-bounds: {base}; {where}: it is one-sided, and the search box stops the data there "
-                f"(distance to the box along e* {_fmt(f.box_distance)} <= {EXPAND_BOUNDS_SPACING_FACTOR:g} x local "
-                f"spacing {_fmt(f.spacing)}, normalised units{', on the bounds' if f.best_on_bounds else ''}). "
-                "Better values probably lie outside the box: consider wider bounds."
-            ), [f.best_index], e)
         return advice(R.RIDGELINE, (
             f"ridgeline-extrapolation: {base}; {where}: it is one-sided, on the boundary of the sampled data, "
             f"and the box leaves room beyond it (distance to the box along e* {_fmt(f.box_distance)} > "
             f"{EXPAND_BOUNDS_SPACING_FACTOR:g} x local spacing {_fmt(f.spacing)}, normalised units): better values "
             "probably lie outside the data, along the ridgeline."
         ), [f.best_index], e)
-    if f.best_kind == "interior" and f.rises_into_wall:
-        return advice(R.EXPAND_BOUNDS, (
-            f"expand-bounds: {base}; {where}: it lies {_fmt(f.wall_distance)} from a face of the search box (within "
-            f"the local spacing {_fmt(f.spacing)}, normalised units) and the data rises towards that face (slope "
-            f"{_fmt(f.wall_slope)} > {WALL_SLOPE_Z:g} standard errors {_fmt(f.wall_slope_se)}). The maximum is "
-            "probably beyond the bound: consider wider bounds."
-        ), [f.best_index], f.wall_normal)
     if n == 1 and f.best_is_persistent_maximum:
         return advice(R.GRADIENT_ASCENT, (
             f"gradient-ascent: {base}: one interior maximum stands out of the noise and it is the best point; "

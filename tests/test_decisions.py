@@ -122,7 +122,7 @@ def test_interior_best_rising_into_the_wall_is_expand_bounds():
     a = decide(f)
     assert a == R.EXPAND_BOUNDS and np.allclose(a.direction, normal)
     assert decide(replace(f, wall_slope=0.15)) == R.GRADIENT_ASCENT  # 1.5 se: not significant
-    assert decide(replace(f, wall_distance=0.003)) == R.GRADIENT_ASCENT  # farther than the spacing
+    assert decide(replace(f, wall_slope=None, wall_slope_se=None)) == R.GRADIENT_ASCENT  # face out of reach
 
 
 def test_nothing_persists_is_continue_ga():

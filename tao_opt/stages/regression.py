@@ -50,6 +50,8 @@ class LocalModel:
         sigma: noise standard deviation used for the covariance.
         n_points: points with non-negligible weight in the fit.
         dof: residual degrees of freedom (n_points - coefficients).
+        coef_cov: covariance of all coefficients, in the order
+            ``(a, g_1..g_N, q_1..q_N)`` (None when not kept).
     """
 
     center: np.ndarray
@@ -62,6 +64,7 @@ class LocalModel:
     sigma: float
     n_points: int
     dof: int
+    coef_cov: np.ndarray | None = None
 
     @property
     def gradient_se(self) -> np.ndarray:
@@ -172,6 +175,7 @@ def local_regression(
         sigma=sigma,
         n_points=int(len(yy)),
         dof=dof,
+        coef_cov=cov,
     )
 
 
