@@ -11,7 +11,10 @@ Pipeline (issue 6, "The optimisation"):
    ``opt.history[-1]`` (points, best FM, noise level, persistent maxima, interior or
    boundary, recommendation);
 3. the final topological report (``opt.archive.analyze(maximize=True).summary()``) and the
-   recommendation (``opt.recommendation``);
+   recommendation (``opt.recommendation``); an ``expand-bounds`` recommendation (the data
+   rise into a face of the box) is carried out by moving the faces e* points to outward by
+   half the box width and resuming the GA with every evaluated point (``tell_prior``), at
+   most ``--max-expansions`` times;
 4. the recommended follow-up stage (``opt.next_stage()``, ask/tell/stop/best) when the
    recommendation names one;
 5. the FM improvement over the baseline (noise-free re-evaluation of the best twist; the
@@ -74,6 +77,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p.add_argument("--report-levels", type=int, default=50,
                    help="eps levels of the final report's persistence curve (default 50, the "
                         "library's; fewer is faster)")
+    p.add_argument("--max-expansions", type=int, default=1,
+                   help="how many times an 'expand-bounds' recommendation is carried out by "
+                        "widening the box and resuming the GA (default 1; 0 = never)")
     p.add_argument("--no-plots", action="store_true", help="do not write plots")
     p.add_argument("--validate", action="store_true",
                    help="print the DA4002 validation table of the BEMT solver and exit")
@@ -81,6 +87,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     for name in ("budget", "stage_budget", "population", "report_levels"):
         if getattr(args, name) < 1 or (name == "population" and args.population < 4):
             p.error(f"--{name.replace('_', '-')} is too small: {getattr(args, name)}")
+    if args.max_expansions < 0:
+        p.error(f"--max-expansions must be >= 0, got {args.max_expansions}")
     if not (args.noise >= 0 and math.isfinite(args.noise)):
         p.error(f"--noise must be >= 0, got {args.noise}")
     if not (args.bounds_width > 0):
@@ -157,15 +165,21 @@ def run_ask_tell(opt: Any, problem: rotor_model.RotorProblem, on_generation=None
 
 
 # --------------------------------------------------------------------------- stages
-def run_ga(args: argparse.Namespace, problem: rotor_model.RotorProblem) -> Any:
-    """Build the GA with topology-aware stopping plus the budget and run it."""
+def run_ga(args: argparse.Namespace, problem: rotor_model.RotorProblem, bounds: np.ndarray,
+           budget: int, seed: int, prior: tuple[np.ndarray, np.ndarray] | None = None) -> Any:
+    """Build the GA (topology-aware stop rules plus ``budget`` evaluations) and run it.
+
+    ``bounds`` (4, 2) degrees; ``prior``: evaluated points (X, y) of an earlier box, told to
+    the new GA with ``tell_prior`` (they join its archive, analysis and selection)."""
     from tao_opt import TAOptimizer
     from tao_opt.ga.optimizer import default_stop_rules
     from tao_opt.stopping import MaxEvaluations
 
-    opt = TAOptimizer(problem.bounds, names=list(problem.names), population_size=args.population,
-                      seed=args.seed, maximize=True,
-                      stop_rules=default_stop_rules() + [MaxEvaluations(args.budget)])
+    opt = TAOptimizer(bounds, names=list(problem.names), population_size=args.population,
+                      seed=seed, maximize=True,
+                      stop_rules=default_stop_rules() + [MaxEvaluations(budget)])
+    if prior is not None and len(prior[1]):
+        opt.tell_prior(prior[0], prior[1].tolist(), source="previous-box")
 
     def show(row: dict[str, Any]) -> None:
         print(generation_line(row, opt.generation, opt.n_evaluations), flush=True)
@@ -173,6 +187,32 @@ def run_ga(args: argparse.Namespace, problem: rotor_model.RotorProblem) -> Any:
     decision = run_ask_tell(opt, problem, show)
     print("GA stopped: " + "; ".join(f"[{r.rule}] {r.message}" for r in decision.reasons))
     return opt
+
+
+def recommendation_value(advice: Any) -> str:
+    """The recommendation's name (e.g. ``"gradient-ascent"``)."""
+    rec = getattr(advice, "recommendation", advice)
+    return str(getattr(rec, "value", rec))
+
+
+def expanded_bounds(bounds: np.ndarray, advice: Any, grow_deg: float) -> np.ndarray:
+    """Carry out ``expand-bounds``: move the box faces the outward direction e* points to.
+
+    Each parameter whose component of e* (normalised coordinates) exceeds 0.3 in size gets
+    its face on that side moved out by ``grow_deg`` degrees; when no component does, the
+    largest one's face is moved. Without a direction every face moves by ``grow_deg / 2``.
+    """
+    new = np.array(bounds, dtype=float)
+    direction = getattr(advice, "direction", None)
+    if direction is None:
+        return new + np.array([-0.5, 0.5]) * grow_deg
+    e = np.asarray(direction, dtype=float)
+    chosen = np.abs(e) > 0.3
+    if not chosen.any():
+        chosen[np.argmax(np.abs(e))] = True
+    new[chosen & (e > 0), 1] += grow_deg
+    new[chosen & (e < 0), 0] -= grow_deg
+    return new
 
 
 def report_and_recommendation(opt: Any, levels: int = 50) -> tuple[Any, Any]:
@@ -243,8 +283,7 @@ def summarise(problem: rotor_model.RotorProblem, ga_best: Any, stage: Any | None
     print(f"FM improvement over the baseline ({final}): {gain:+.2f} % (paper, CFD: about +9.5 %)")
     return {"baseline": vars(base), "results": results, "final": final,
             "fm_improvement_percent": gain, "best_twist_deg": results[final]["twist_deg"],
-            "n_evaluations": problem.n_calls, "bounds_deg": problem.bounds.tolist(),
-            "noise": problem.noise}
+            "n_evaluations": problem.n_calls, "noise": problem.noise}
 
 
 def write_outputs(out: Path, opt: Any, report: Any, summary: dict[str, Any],
@@ -343,12 +382,28 @@ def main(argv: Sequence[str] | None = None) -> int:
           f"hover, sea level; baseline T = {base.thrust:.3f} N, FM = {base.figure_of_merit:.4f}")
     print(f"search box: baseline +- {args.bounds_width / 2:g} deg; noise {100 * args.noise:g} % of FM; "
           f"GA budget {args.budget}, population {args.population}, seed {args.seed}\n")
-    opt = run_ga(args, problem)
+    bounds = problem.bounds
+    opt = run_ga(args, problem, bounds, args.budget, args.seed)
     ga_best = opt.best          # before the stage writes its points into the same archive
-    _, report = report_and_recommendation(opt, args.report_levels)
+    advice, report = report_and_recommendation(opt, args.report_levels)
+    expansions = 0
+    while recommendation_value(advice) == "expand-bounds" and expansions < args.max_expansions:
+        # the box stops the data: widen it where e* points and resume with all the data
+        expansions += 1
+        bounds = expanded_bounds(bounds, advice, args.bounds_width / 2)
+        print(f"\n=== expand-bounds carried out ({expansions}/{args.max_expansions}): new box "
+              f"{np.round(bounds, 2).tolist()} deg; the GA resumes with the "
+              f"{opt.archive.n_evaluated} evaluated points ===")
+        X, y = opt.archive.evaluated_arrays()
+        remaining = max(args.budget - problem.n_calls, 2 * args.population)
+        opt = run_ga(args, problem, bounds, remaining, args.seed + expansions, prior=(X, y))
+        ga_best = opt.best
+        advice, report = report_and_recommendation(opt, args.report_levels)
     stage = run_follow_up(opt, problem, args.stage_budget)
     summary = summarise(problem, ga_best, stage)
-    summary["wall_seconds"] = time.perf_counter() - t0
+    summary.update(bounds_deg=np.asarray(bounds).tolist(), expansions=expansions,
+                   recommendation=recommendation_value(advice),
+                   wall_seconds=time.perf_counter() - t0)
     written, skipped = write_outputs(args.out, opt, report, summary, problem,
                                      plots=not args.no_plots)
     for item in skipped:

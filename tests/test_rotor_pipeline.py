@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 import rotor_bemt
+import rotor_model
 
 
 def test_pipeline_small_budget_writes_results_and_improves_fm(tmp_path, capsys):
@@ -50,3 +52,29 @@ def test_bad_options_are_refused(capsys):
     with pytest.raises(SystemExit):
         rotor_bemt.main(["--noise", "-1"])
     assert "--noise" in capsys.readouterr().err
+
+
+class _Advice:
+    def __init__(self, direction):
+        self.direction = None if direction is None else np.asarray(direction, dtype=float)
+
+
+def test_expanded_bounds_moves_the_faces_e_star_points_to():
+    bounds = np.array([[0.0, 10.0], [0.0, 10.0], [0.0, 10.0], [0.0, 10.0]])
+    new = rotor_bemt.expanded_bounds(bounds, _Advice([0.8, -0.5, 0.1, 0.2]), 5.0)
+    np.testing.assert_allclose(new, [[0, 15], [-5, 10], [0, 10], [0, 10]])
+    new = rotor_bemt.expanded_bounds(bounds, _Advice([0.2, 0.1, -0.25, 0.1]), 5.0)
+    np.testing.assert_allclose(new, [[0, 10], [0, 10], [-5, 10], [0, 10]])
+    new = rotor_bemt.expanded_bounds(bounds, _Advice(None), 4.0)
+    np.testing.assert_allclose(new, [[-2, 12]] * 4)
+
+
+def test_resumed_ga_in_a_wider_box_keeps_the_earlier_data():
+    args = rotor_bemt.parse_args(["--population", "8"])
+    problem = rotor_model.RotorProblem(noise=0.01, seed=5)
+    first = rotor_bemt.run_ga(args, problem, problem.bounds, 16, seed=5)
+    X, y = first.archive.evaluated_arrays()
+    wider = problem.bounds + np.array([-2.0, 2.0])
+    second = rotor_bemt.run_ga(args, problem, wider, 16, seed=6, prior=(X, y))
+    assert second.archive.n_evaluated >= len(y) + 16
+    assert second.best.value >= first.best.value - 1e-12
