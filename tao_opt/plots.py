@@ -255,7 +255,9 @@ def plot_proximity_map(
     _, single = _words(report)
     fig, ax = _axes(ax, (6.5, 5.2))
     order = np.argsort(y if report.maximize else -y)  # best points drawn last, on top
-    sc = ax.scatter(coords[order, 0], coords[order, 1], c=y[order], cmap="viridis", s=22, edgecolors="none")
+    # bright is better in both senses: the colour map is reversed when minimising
+    cmap = "viridis" if report.maximize else "viridis_r"
+    sc = ax.scatter(coords[order, 0], coords[order, 1], c=y[order], cmap=cmap, s=22, edgecolors="none")
     cbar = fig.colorbar(sc, ax=ax)
     cbar.set_label(_value_label(objective))
     styles = {"global": dict(marker="*", s=260, facecolors="#d62728", edgecolors="k", linewidths=0.8),
