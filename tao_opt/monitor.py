@@ -4,7 +4,8 @@
 generation with the cleaned archive. It runs the light form of the analysis
 (``analyze(..., levels=0, noise_multiples=(c,), compute_mds=False)``: the maxima,
 the noise level, the exact persistence diagram, the ERM at the single eps
-``c * N_L`` instead of the 50-level curve, the depth of the best point), applies
+``c * N_L`` instead of the 50-level curve; the halfspace depth of the best point
+only for rows whose recommendation is not ``continue-ga``, by default), applies
 the recommendation rules (:func:`tao_opt.decisions.decide`) and returns a
 JSON-serialisable row that the stop rule
 :class:`~tao_opt.stopping.topology.TopologyConvergence` reads.
@@ -22,6 +23,7 @@ import inspect
 import logging
 import math
 import time
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -32,13 +34,17 @@ from tao_opt.decisions import (
     DEFAULT_NOISE_MULTIPLE,
     Advice,
     LandscapeFacts,
+    Recommendation,
     decide,
     default_min_points,
     landscape_facts,
 )
 from tao_opt.space import SearchSpace, as_space
 
-__all__ = ["TopologyMonitor", "ROW_FIELDS"]
+__all__ = ["TopologyMonitor", "ROW_FIELDS", "DEPTH_MODES"]
+
+#: When the monitor computes the depth of the best point.
+DEPTH_MODES = ("decisive", "always", "never")
 
 logger = logging.getLogger("tao_opt.monitor")
 
@@ -73,7 +79,11 @@ class TopologyMonitor:
         curve: ``"exact"`` (default) or ``"erm"``: the curve the recommendation reads.
             Both counts are in every row.
         max_multistart: the most persistent maxima that get one ascent each (default 5).
-        compute_depth: compute the halfspace depth of the best point (default True).
+        depth: when to compute the halfspace depth of the best point (its cost
+            grows with M N and, at M = 5,000 in 10-D, exceeds the rest of the
+            light analysis): ``"decisive"`` (default) only for rows whose
+            recommendation is not ``continue-ga`` (the rows a user acts on and
+            the stop rule stops on), ``"always"``, or ``"never"``.
         seed: seed of the analysis' randomised searches (default 0: rows are reproducible).
 
     Attributes:
@@ -94,7 +104,7 @@ class TopologyMonitor:
         noise_level: float | None = None,
         curve: str = "exact",
         max_multistart: int = DEFAULT_MAX_MULTISTART,
-        compute_depth: bool = True,
+        depth: str = "decisive",
         seed: int = 0,
     ) -> None:
         self.noise_multiple = _check_positive_number("noise_multiple", noise_multiple)
@@ -110,7 +120,9 @@ class TopologyMonitor:
         if isinstance(max_multistart, bool) or not isinstance(max_multistart, (int, np.integer)) or max_multistart < 2:
             raise ValueError(f"max_multistart must be an integer >= 2, got {max_multistart!r}")
         self.max_multistart = int(max_multistart)
-        self.compute_depth = bool(compute_depth)
+        if depth not in DEPTH_MODES:
+            raise ValueError(f"depth must be one of {DEPTH_MODES}, got {depth!r}")
+        self.depth = depth
         self.seed = seed
         self.last_report: Any = None
         self.last_advice: Advice | None = None
@@ -145,7 +157,7 @@ class TopologyMonitor:
         analyze = self._analyzer()
         kw: dict[str, Any] = dict(
             maximize=maximize, bounds=space, levels=0, noise_multiples=(self.noise_multiple,), compute_mds=False,
-            compute_depth=self.compute_depth, noise_level=self.noise_level, seed=self.seed,
+            compute_depth=self.depth == "always", noise_level=self.noise_level, seed=self.seed,
         )
         if self._accepts_cache:
             kw["hull_cache"] = self._hull_cache
@@ -220,6 +232,10 @@ class TopologyMonitor:
             else:
                 verdict = "analysed"
         advice = decide(facts, max_multistart=self.max_multistart)
+        if (self.depth == "decisive" and self.last_report is not None and facts.depth is None
+                and advice.recommendation != Recommendation.CONTINUE_GA):
+            facts = replace(facts, depth=self._depth_of_best(self.last_report))
+            advice = decide(facts, max_multistart=self.max_multistart)
         if self.last_report is not None and advice.starts:
             advice.figures["starts_x"] = [[float(v) for v in self.last_report.X[i]] for i in advice.starts]
         self.last_facts = facts
@@ -228,6 +244,22 @@ class TopologyMonitor:
         row["analysis_seconds"] = time.perf_counter() - t0
         logger.debug("generation %s diagnostics: %s", generation, row)
         return row
+
+    def _depth_of_best(self, report: Any) -> int | None:
+        """Halfspace depth of the report's best point (normalised coordinates), or None."""
+        try:
+            from tao_opt.topology.depth import halfspace_depth
+        except ImportError:  # pragma: no cover - part of the package
+            return None
+        X = np.asarray(report.X, dtype=float)
+        if report.bounds is not None and report.normalized:
+            Xn = report.bounds.normalize(X)
+        elif report.normalized:
+            lo, width = X.min(axis=0), np.ptp(X, axis=0)
+            Xn = (X - lo) / np.where(width > 0, width, 1.0)
+        else:
+            Xn = X
+        return int(halfspace_depth(Xn, int(report.best_index), rng=np.random.default_rng(self.seed)).depth)
 
 
 def _sparse_facts(X: np.ndarray, y: np.ndarray, maximize: bool, min_points: int, c: float, curve: str,

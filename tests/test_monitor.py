@@ -105,3 +105,33 @@ def test_rejects_bad_data():
         mon.diagnose(np.array([[0.1, np.nan]] * 20), np.zeros(20), space=SPACE2, maximize=True, generation=0)
     with pytest.raises(ValueError, match="shape"):
         mon.diagnose(np.zeros((20, 2)), np.zeros(19), space=SPACE2, maximize=True, generation=0)
+
+
+def test_depth_only_for_decisive_rows_by_default_and_matches_the_full_analysis():
+    from tao_opt.analysis import analyze
+
+    rng = np.random.default_rng(5)
+    X, y = bowl_data(rng)
+    row = TopologyMonitor().diagnose(X, y, space=SPACE2, maximize=True, generation=0)
+    assert row["recommendation"] == "gradient-ascent"
+    full = analyze(X, y, bounds=SPACE2, levels=0, compute_mds=False)
+    assert full.depth_exact  # 2-D depth is exact, so both must agree
+    assert row["depth"] == full.depth and row["depth"] > 10
+    assert TopologyMonitor(depth="always").diagnose(X, y, space=SPACE2, maximize=True, generation=0)["depth"] == full.depth
+    assert TopologyMonitor(depth="never").diagnose(X, y, space=SPACE2, maximize=True, generation=0)["depth"] is None
+
+
+def test_depth_skipped_on_continue_ga_rows_unless_always():
+    rng = np.random.default_rng(6)
+    X = rng.uniform(0, 1, (800, 2))
+    X = np.vstack([X, X[:80] + 1e-4])
+    y = np.cos(8 * np.pi * (X[:, 0] - 0.125)) + np.cos(8 * np.pi * (X[:, 1] - 0.125))  # 16 interior peaks + 0.01 * rng.standard_normal(X.shape[0])
+    row = TopologyMonitor().diagnose(X, y, space=SPACE2, maximize=True, generation=0)
+    assert row["recommendation"] == "continue-ga" and row["persistent_exact"] > 5 and row["depth"] is None
+    row = TopologyMonitor(depth="always").diagnose(X, y, space=SPACE2, maximize=True, generation=0)
+    assert isinstance(row["depth"], int) and row["depth"] >= 1
+
+
+def test_rejects_an_unknown_depth_mode():
+    with pytest.raises(ValueError, match="depth"):
+        TopologyMonitor(depth="sometimes")
