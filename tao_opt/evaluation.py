@@ -56,6 +56,8 @@ def as_objective_value(value: Any) -> float | None:
         TypeError: ``value`` is not a real number (a string, a list of several
             values, a complex number...).
     """
+    if type(value) is float:  # the common case, checked first: this runs once per told result
+        return value if math.isfinite(value) else None
     if value is None:
         return None
     if isinstance(value, (bool, np.bool_)):

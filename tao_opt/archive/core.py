@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tao_opt.archive.evaluated import EvaluatedRows
 from tao_opt.archive.record import EVALUATED, FAILED, PENDING, STATUSES, Record
 from tao_opt.archive.storage import MemoryStorage, SQLiteStorage, Storage
 from tao_opt.space import SearchSpace
@@ -90,15 +91,22 @@ class Archive:
         self._by_status: dict[str, dict[int, None]] = {status: {} for status in STATUSES}
         for r in self._records:
             self._by_status[r.status][r.id] = None
+        self._dim_from_state(state)
+        self._evaluated = EvaluatedRows(self._dim)
+        for r in self._records:
+            if r.status == EVALUATED:
+                self._evaluated.add(r.id, r.x, r.value)
         self._meta: dict[str, str] = state.meta
         self._history: list[str] = state.history
-        self._space = None if state.space is None else SearchSpace.from_dict(json.loads(state.space))
-        self._dim = self._space.dim if self._space is not None else (self._records[0].x.size if self._records else None)
         if self._records:
             logger.info(
                 "resumed archive %s: %d records (%d evaluated, %d failed, %d pending)",
                 self.path, len(self._records), self.n_evaluated, self.n_failed, self.n_pending,
             )  # fmt: skip
+
+    def _dim_from_state(self, state: Any) -> None:
+        self._space = None if state.space is None else SearchSpace.from_dict(json.loads(state.space))
+        self._dim = self._space.dim if self._space is not None else (self._records[0].x.size if self._records else None)
 
     # ------------------------------------------------------------------ context, transactions
 
@@ -307,12 +315,16 @@ class Archive:
         old_dim = self._dim
         self._records.append(record)
         self._by_status[record.status][record.id] = None
+        if record.status == EVALUATED:
+            self._evaluated.add(record.id, record.x, record.value)
         self._dim = record.x.size
         self._changed(lambda: self._pop(old_dim), data=record.status == EVALUATED)
 
     def _pop(self, dim: int | None) -> None:
         record = self._records.pop()
         del self._by_status[record.status][record.id]
+        if record.status == EVALUATED:
+            self._evaluated.remove(record.id)
         self._dim = dim
 
     def _replace(self, old: Record, **changes: Any) -> None:
@@ -326,6 +338,10 @@ class Archive:
         del self._by_status[previous.status][record.id]
         self._by_status[record.status][record.id] = None
         self._records[record.id] = record
+        if previous.status == EVALUATED:
+            self._evaluated.remove(record.id)
+        if record.status == EVALUATED:
+            self._evaluated.add(record.id, record.x, record.value)
 
     def _pending(self, id: Any, action: str) -> Record:
         record = self.record(id)
@@ -438,6 +454,8 @@ class Archive:
         Raises:
             KeyError: no record has this id.
         """
+        if type(id) is int and 0 <= id < len(self._records):  # fast path for the common case
+            return self._records[id]
         if (
             isinstance(id, (bool, np.bool_))
             or not isinstance(id, (int, np.integer))
@@ -501,12 +519,7 @@ class Archive:
             return value
 
     def _build_evaluated(self) -> tuple[np.ndarray, np.ndarray]:
-        rows = [self._records[i] for i in sorted(self._by_status[EVALUATED])]
-        X = np.array([r.x for r in rows], dtype=float).reshape(len(rows), self._dim or 0)
-        y = np.array([r.value for r in rows], dtype=float)
-        X.setflags(write=False)
-        y.setflags(write=False)
-        return X, y
+        return self._evaluated.arrays(self._dim)
 
     def _build_cleaned(self) -> MergedPoints:
         X, y = self.evaluated_arrays()
@@ -603,6 +616,8 @@ def _check_source(source: Any) -> str:
 
 
 def _check_value(value: Any) -> float:
+    if type(value) is float and math.isfinite(value):
+        return value
     if isinstance(value, (bool, np.bool_)):
         raise ValueError(f"value must be a finite number, got {value!r}")  # noqa: TRY004  (one error type for bad values)
     try:
@@ -617,6 +632,8 @@ def _check_value(value: Any) -> float:
 def _check_time(when: Any) -> float:
     if when is None:
         return time.time()
+    if type(when) is float and math.isfinite(when):
+        return when
     try:
         number = float(when)
     except (TypeError, ValueError):

@@ -168,6 +168,7 @@ class TAOptimizer:
         duplicate_tol: float | None = None,
     ) -> None:
         self.space = as_space(bounds, names)
+        self._box_lists = (self.space.lower.tolist(), self.space.upper.tolist())  # DEAP operators take lists
         self.maximize = bool(maximize)
         self.population_size = _check_int("population_size", population_size, minimum=2)
         self.offspring_size = _check_int("offspring_size", offspring_size, minimum=1) if offspring_size is not None else self.population_size
@@ -656,7 +657,7 @@ class TAOptimizer:
         """
         children = ops.vary(parents, n, mate=self._mate, mutate=self._mutate, crossover_prob=self.crossover_prob, rand=rand)
         known = self.space.normalize(self.archive.cleaned().X)
-        low, up = self.space.lower.tolist(), self.space.upper.tolist()
+        low, up = self._box_lists
         for _ in range(_DEDUP_TRIES):
             xs = self.space.clip(np.array(children, dtype=float))
             copies = ops.copies_of_known(self.space.normalize(xs), known, self.archive.duplicate_tol)
@@ -673,13 +674,13 @@ class TAOptimizer:
     def _mate(self, first: ops.Individual, second: ops.Individual) -> Any:
         if self._user_ops["mate"] is not None:
             return self._user_ops["mate"](first, second)
-        return tools.cxSimulatedBinaryBounded(first, second, self.crossover_eta, self.space.lower.tolist(), self.space.upper.tolist())
+        return tools.cxSimulatedBinaryBounded(first, second, self.crossover_eta, *self._box_lists)
 
     def _mutate(self, individual: ops.Individual) -> Any:
         if self._user_ops["mutate"] is not None:
             return self._user_ops["mutate"](individual)
         return tools.mutPolynomialBounded(
-            individual, self.mutation_eta, self.space.lower.tolist(), self.space.upper.tolist(), self.mutation_prob
+            individual, self.mutation_eta, *self._box_lists, self.mutation_prob
         )
 
     def _select(self, pool: list[ops.Individual], k: int) -> list[ops.Individual]:
