@@ -13,6 +13,7 @@ import numpy as np
 from tao_opt.archive import Archive
 from tao_opt.evaluation import EvalResult, evaluate_safely
 from tao_opt.ga.optimizer import TAOptimizer, default_stop_rules
+from tao_opt.progress import progress_bar
 from tao_opt.space import SearchSpace
 from tao_opt.stopping import MaxEvaluations, StopReason, StopRule
 
@@ -52,7 +53,8 @@ class OptimizeResult:
         return self.optimizer.recommendation
 
 
-def run_optimizer(optimizer: Any, func: Callable[[np.ndarray], Any], *, executor: Executor | None = None) -> None:
+def run_optimizer(optimizer: Any, func: Callable[[np.ndarray], Any], *, executor: Executor | None = None,
+                  progress: Any = None) -> None:
     """Drive any ask/tell optimizer until its ``stop()`` is truthy.
 
     Each candidate is evaluated with :func:`~tao_opt.evaluation.evaluate_safely`:
@@ -62,9 +64,13 @@ def run_optimizer(optimizer: Any, func: Callable[[np.ndarray], Any], *, executor
     parallel and results are told as they complete. On ``KeyboardInterrupt`` the
     outstanding futures are cancelled, the results already told stay in the
     archive, and the interrupt propagates; a resume asks the rest again.
+    ``progress`` (a :class:`~tao_opt.progress.ProgressBar`) is moved after
+    every batch.
     """
     evaluate = partial(evaluate_safely, func)
     while not optimizer.stop():
+        if progress is not None:
+            progress.track(optimizer)
         candidates = optimizer.ask()
         if not candidates:
             if not optimizer.pending:
@@ -114,6 +120,7 @@ def _optimize(
     max_evaluations: int | None,
     stop_rules: Iterable[StopRule] | None,
     executor: Executor | None,
+    progress: bool | None,
     optimizer_options: dict[str, Any],
 ) -> OptimizeResult:
     if not callable(func):
@@ -121,10 +128,14 @@ def _optimize(
     rules = list(stop_rules) if stop_rules is not None else default_stop_rules()
     if max_evaluations is not None:
         rules.append(MaxEvaluations(max_evaluations))
+    if progress is not None and not isinstance(progress, bool):
+        raise ValueError(f"progress must be True, False or None, got {progress!r}")
     if executor is not None and not isinstance(executor, Executor):
         raise ValueError(f"executor must be a concurrent.futures.Executor, got {executor!r}")
     opt = TAOptimizer(bounds, maximize=maximize, stop_rules=rules, **optimizer_options)
-    run_optimizer(opt, func, executor=executor)
+    with progress_bar(total=max_evaluations, enabled=progress) as bar:
+        run_optimizer(opt, func, executor=executor, progress=bar)
+        bar.track(opt)
     best = opt.best
     if best is None:
         raise RuntimeError(f"no evaluation succeeded in {opt.n_evaluations} attempts; see the archive's failure reasons")
@@ -138,6 +149,7 @@ def maximize(
     max_evaluations: int | None = None,
     stop_rules: Iterable[StopRule] | None = None,
     executor: Executor | None = None,
+    progress: bool | None = None,
     **optimizer_options: Any,
 ) -> OptimizeResult:
     """Maximise ``func`` over the box ``bounds`` with a :class:`TAOptimizer`.
@@ -151,6 +163,10 @@ def maximize(
         stop_rules: the rules (default :func:`~tao_opt.ga.optimizer.default_stop_rules`).
         executor: evaluate each generation in parallel with this executor
             (``func`` must then be picklable, e.g. a module-level function).
+        progress: a progress bar over evaluations on standard error: None
+            (default) shows it when tqdm is installed (the ``progress`` extra)
+            and standard error is a terminal, True always (ImportError without
+            tqdm), False never.
         **optimizer_options: passed to :class:`TAOptimizer` (``population_size``,
             ``seed``, ``archive``...).
 
@@ -161,7 +177,7 @@ def maximize(
         ValueError: invalid arguments. RuntimeError: no evaluation succeeded.
     """
     return _optimize(func, bounds, maximize=True, max_evaluations=max_evaluations, stop_rules=stop_rules,
-                     executor=executor, optimizer_options=optimizer_options)
+                     executor=executor, progress=progress, optimizer_options=optimizer_options)
 
 
 def minimize(
@@ -171,8 +187,9 @@ def minimize(
     max_evaluations: int | None = None,
     stop_rules: Iterable[StopRule] | None = None,
     executor: Executor | None = None,
+    progress: bool | None = None,
     **optimizer_options: Any,
 ) -> OptimizeResult:
     """Minimise ``func`` over the box ``bounds``; as :func:`maximize` otherwise."""
     return _optimize(func, bounds, maximize=False, max_evaluations=max_evaluations, stop_rules=stop_rules,
-                     executor=executor, optimizer_options=optimizer_options)
+                     executor=executor, progress=progress, optimizer_options=optimizer_options)

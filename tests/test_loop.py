@@ -58,3 +58,21 @@ def test_bad_arguments_are_named():
         tao_opt.maximize(3, [(0, 1)])
     with pytest.raises(ValueError, match="executor must be a concurrent.futures.Executor"):
         tao_opt.maximize(paraboloid, [(0, 1)], executor="pool")
+
+
+def test_progress_bar_counts_the_evaluations_on_stderr(capsys):
+    pytest.importorskip("tqdm")
+    tao_opt.maximize(paraboloid, [(-1, 1)] * 2, max_evaluations=60, seed=0, monitor=None, population_size=20,
+                     progress=True)
+    err = capsys.readouterr().err
+    assert "60/60" in err and "best" in err
+
+
+def test_progress_bar_is_off_when_stderr_is_not_a_terminal(capsys):
+    tao_opt.maximize(paraboloid, [(-1, 1)] * 2, max_evaluations=40, seed=0, monitor=None, population_size=20)
+    assert capsys.readouterr().err == ""
+
+
+def test_bad_progress_argument_is_named():
+    with pytest.raises(ValueError, match="progress must be"):
+        tao_opt.maximize(paraboloid, [(-1, 1)] * 2, max_evaluations=40, progress="yes")
