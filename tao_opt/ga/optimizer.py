@@ -45,22 +45,14 @@ def default_stop_rules() -> list[StopRule]:
     Compose your own list to change them, for example
     ``default_stop_rules() + [MaxEvaluations(500)]``.
     """
-    rules: list[StopRule] = []
-    try:
-        from tao_opt.stopping.topology import TopologyConvergence
-    except ImportError:  # pragma: no cover - only while the stopping layer is absent
-        logger.debug("topology stop rule not available")
-    else:
-        rules.append(TopologyConvergence())
-    rules += [Stagnation(tol=0.0, generations=30), MaxGenerations(1000)]
-    return rules
+    from tao_opt.stopping.topology import TopologyConvergence  # imported here: it reads the analysis layer
+
+    return [TopologyConvergence(), Stagnation(tol=0.0, generations=30), MaxGenerations(1000)]
 
 
 def _default_monitor() -> Any:
-    try:
-        from tao_opt.monitor import TopologyMonitor
-    except ImportError:  # pragma: no cover - only while the analysis layer is absent
-        return None
+    from tao_opt.monitor import TopologyMonitor  # imported here: the GA module stays light to import
+
     return TopologyMonitor()
 
 
