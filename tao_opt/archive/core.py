@@ -8,7 +8,6 @@ import math
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -125,35 +124,20 @@ class Archive:
             self._closed = True
             self._storage.close()
 
-    @contextmanager
-    def transaction(self) -> Iterator[Archive]:
+    def transaction(self) -> _Transaction:
         """All writes inside are one commit; on an exception they are all undone.
 
-        Nestable: an inner transaction joins the outer one (a savepoint), so
-        nothing is committed before the outermost block ends. An exception
-        escaping a block undoes that block's writes, in the file and in memory,
-        and is re-raised; the enclosing block may catch it and go on.
-        The lock is held for the whole block: other threads wait.
+        Use as ``with archive.transaction(): ...``. Nestable: an inner
+        transaction joins the outer one (a savepoint), so nothing is committed
+        before the outermost block ends. An exception escaping a block undoes
+        that block's writes, in the file and in memory, and is re-raised; the
+        enclosing block may catch it and go on. The lock is held for the whole
+        block: other threads wait.
+
+        Raises:
+            RuntimeError: the archive is closed.
         """
-        with self._lock:
-            if self._closed:
-                raise RuntimeError(f"archive {self.path or '(in memory)'} is closed; writing needs an open archive")
-            level = self._depth
-            mark = len(self._undo)
-            self._storage.begin(level)
-            self._depth += 1
-            try:
-                yield self
-                self._depth -= 1
-                self._storage.commit(level)
-            except BaseException:
-                self._depth = level
-                self._storage.rollback(level)
-                self._undo_to(mark)
-                raise
-            finally:
-                if level == 0:
-                    self._undo.clear()
+        return _Transaction(self)
 
     def _undo_to(self, mark: int) -> None:
         while len(self._undo) > mark:
@@ -613,6 +597,54 @@ def _check_source(source: Any) -> str:
     if not isinstance(source, str) or not source:
         raise ValueError(f"source must be a non-empty string, got {source!r}")
     return source
+
+
+class _Transaction:
+    """The context manager of :meth:`Archive.transaction` (a class, not a generator:
+    it wraps every single write, so its cost counts)."""
+
+    __slots__ = ("_archive", "_level", "_mark")
+
+    def __init__(self, archive: Archive) -> None:
+        self._archive = archive
+
+    def __enter__(self) -> Archive:
+        archive = self._archive
+        archive._lock.acquire()
+        if archive._closed:
+            archive._lock.release()
+            raise RuntimeError(f"archive {archive.path or '(in memory)'} is closed; writing needs an open archive")
+        self._level, self._mark = archive._depth, len(archive._undo)
+        try:
+            archive._storage.begin(self._level)
+        except BaseException:
+            archive._lock.release()
+            raise
+        archive._depth += 1
+        return archive
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        archive, level = self._archive, self._level
+        try:
+            if exc_type is None:
+                archive._depth -= 1
+                try:
+                    archive._storage.commit(level)
+                except BaseException:
+                    self._roll_back()
+                    raise
+            else:
+                self._roll_back()
+        finally:
+            if level == 0:
+                archive._undo.clear()
+            archive._lock.release()
+
+    def _roll_back(self) -> None:
+        archive = self._archive
+        archive._depth = self._level
+        archive._storage.rollback(self._level)
+        archive._undo_to(self._mark)
 
 
 def _check_value(value: Any) -> float:

@@ -74,10 +74,11 @@ class Record:
         tell, and dataclasses.replace (which re-runs ``__init__``) costs several
         times more.
         """
-        unknown = changes.keys() - self.__dataclass_fields__.keys()
-        if unknown or "x" in changes:
+        if "x" in changes or not changes.keys() <= _FIELDS:
             return replace(self, **changes)
         twin = object.__new__(Record)
-        twin.__dict__.update(self.__dict__)
-        twin.__dict__.update(changes)
+        object.__setattr__(twin, "__dict__", {**self.__dict__, **changes})
         return twin
+
+
+_FIELDS = frozenset(Record.__dataclass_fields__)
