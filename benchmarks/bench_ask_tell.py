@@ -5,11 +5,11 @@ cost per candidate: variation, selection, bookkeeping and (for SQLite) the
 commit of each told result. The per-generation topological analysis is off
 (``monitor=None``); its cost is measured by ``bench_monitor.py``.
 
-    python benchmarks/bench_ask_tell.py [--generations 40] [--repeats 5]
+    python benchmarks/bench_ask_tell.py [--generations 40] [--repeats 7]
 
 Targets (issue 2): in memory at most 2x the plain DEAP loop; with SQLite at most
-1 ms per told result. Medians over the repeats; ratios are against the DEAP loop
-measured in the same run.
+1 ms per told result. The variants are interleaved in every repeat; the table
+gives median times and the median of the per-repeat ratios to the DEAP loop.
 """
 
 from __future__ import annotations
@@ -92,32 +92,49 @@ def pycma(dim: int, generations: int, seed: int) -> int:
     return n
 
 
-def per_candidate(run, repeats: int) -> float:
-    times = []
+def seconds_per_candidate(run) -> float:
+    start = time.perf_counter()
+    n = run()
+    return (time.perf_counter() - start) / n
+
+
+def interleaved(runs: dict, repeats: int) -> dict[str, list[float]]:
+    """Per-candidate times of each run, the runs interleaved in every repeat.
+
+    On a shared, noisy machine the load changes between seconds; running the
+    baseline next to each measured variant and taking the median of the
+    per-repeat ratios keeps the ratio honest when absolute times are not.
+    """
+    times: dict[str, list[float]] = {name: [] for name in runs}
     for r in range(repeats):
-        start = time.perf_counter()
-        n = run(r)
-        times.append((time.perf_counter() - start) / n)
-    return statistics.median(times)
+        for name, run in runs.items():
+            times[name].append(seconds_per_candidate(lambda: run(r)))
+    return times
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--generations", type=int, default=40)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
     g, reps = args.generations, args.repeats
-    print(f"population {POPULATION}, {g} generations after the first, median of {reps} repeats; microseconds per candidate")
-    print(f"| N | plain DEAP loop | tao-opt in memory | ratio | tao-opt SQLite | ratio | pycma ask/tell |")
-    print(f"|---|---|---|---|---|---|---|")
+    print(f"population {POPULATION}, {g} generations after the first, {reps} interleaved repeats; "
+          "median microseconds per candidate, and the median of the per-repeat ratios to the DEAP loop")
+    print("| N | plain DEAP loop | tao-opt in memory | ratio | tao-opt SQLite | ratio | pycma ask/tell | ratio |")
+    print("|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         for dim in (4, 20):
-            deap_t = per_candidate(lambda r: plain_deap(dim, g, r), reps)
-            mem_t = per_candidate(lambda r: tao(dim, g, r), reps)
-            sql_t = per_candidate(lambda r: tao(dim, g, r, archive=Path(tmp) / f"b{dim}_{r}_{time.time_ns()}.sqlite"), reps)
-            cma_t = per_candidate(lambda r: pycma(dim, g, r), reps)
-            print(f"| {dim} | {deap_t * 1e6:.1f} | {mem_t * 1e6:.1f} | {mem_t / deap_t:.2f}x | {sql_t * 1e6:.1f} | "
-                  f"{sql_t / deap_t:.2f}x | {cma_t * 1e6:.1f} |")
+            runs = {
+                "deap": lambda r, dim=dim: plain_deap(dim, g, r),
+                "memory": lambda r, dim=dim: tao(dim, g, r),
+                "sqlite": lambda r, dim=dim: tao(dim, g, r, archive=Path(tmp) / f"b{dim}_{r}_{time.time_ns()}.sqlite"),
+                "cma": lambda r, dim=dim: pycma(dim, g, r),
+            }
+            t = interleaved(runs, reps)
+            med = {k: statistics.median(v) * 1e6 for k, v in t.items()}
+            ratio = {k: statistics.median(a / b for a, b in zip(t[k], t["deap"])) for k in t}
+            print(f"| {dim} | {med['deap']:.1f} | {med['memory']:.1f} | {ratio['memory']:.2f}x | {med['sqlite']:.1f} | "
+                  f"{ratio['sqlite']:.2f}x | {med['cma']:.1f} | {ratio['cma']:.2f}x |")
 
 
 if __name__ == "__main__":
