@@ -32,3 +32,16 @@ def testclose_pairs_equal_brute_force(seed, dim, tol):
     D = np.linalg.norm(X[:, None] - X[None], axis=2)
     expected = {(i, j) for i in range(60) for j in range(i + 1, 60) if D[i, j] <= tol}
     assert found == expected
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 6), st.sampled_from([1e-9, 1e-2, 0.1, 0.6]))
+def test_near_rows_equal_brute_force(seed, dim, tol):
+    from tao_opt.topology.duplicates import near_rows
+
+    rng = np.random.default_rng(seed)
+    X = rng.random((50, dim))
+    Q = rng.random((20, dim))
+    Q[:6] = X[:6] + rng.normal(0, tol / 3, (6, dim))  # some within tol, some just beyond
+    D = np.linalg.norm(Q[:, None] - X[None], axis=2)
+    np.testing.assert_array_equal(near_rows(Q, X, tol), (D <= tol).any(axis=1))

@@ -190,7 +190,7 @@ class Archive:
 
     # ------------------------------------------------------------------ writing records
 
-    def add_candidates(self, xs: Any, generation: int, source: str = "ga") -> list[int]:
+    def add_candidates(self, xs: Any, generation: int, source: str = "ga", *, asked: int = 0) -> list[int]:
         """Add candidates (status pending) and return their ids.
 
         Args:
@@ -199,16 +199,24 @@ class Archive:
                 what was evaluated; keeping points in bounds is the optimizer's job).
             generation: the generation that produced them.
             source: who produced them.
+            asked: the first ``asked`` candidates are handed out at once: their
+                ask time is set now, as :meth:`mark_asked` would (one write
+                instead of two).
 
         Raises:
-            ValueError: wrong number of coordinates or non-finite coordinates.
+            ValueError: wrong number of coordinates or non-finite coordinates,
+                ``asked`` not an integer in ``[0, len(xs)]``.
         """
         X = self._check_xs(xs)
         generation, source = _check_int(generation, "generation"), _check_source(source)
+        asked = _check_int(asked, "asked")
+        if not 0 <= asked <= X.shape[0]:
+            raise ValueError(f"asked must be between 0 and the number of candidates {X.shape[0]}, got {asked}")
         now = time.time()
         return self._append([
-            {"x": x, "generation": generation, "status": PENDING, "source": source, "created_time": now}
-            for x in X
+            {"x": x, "generation": generation, "status": PENDING, "source": source, "created_time": now,
+             "ask_time": now if i < asked else None}
+            for i, x in enumerate(X)
         ])  # fmt: skip
 
     def add_evaluated(self, xs: Any, values: Any, generation: int = -1, source: str = "prior") -> list[int]:

@@ -21,7 +21,7 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 from deap import base, tools
 
-from tao_opt.topology.duplicates import close_pairs
+from tao_opt.topology.duplicates import close_pairs, near_rows
 from scipy.stats import qmc
 
 __all__ = [
@@ -176,10 +176,8 @@ def copies_of_known(U: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
 
     Coordinates are normalised; returns a boolean array of length ``len(U)``.
     """
-    pairs = close_pairs(np.vstack([known, U]), tol)
-    later = pairs[:, 1]
-    copies = np.zeros(len(U), dtype=bool)
-    copies[later[later >= len(known)] - len(known)] = True
+    copies = near_rows(U, known, tol)
+    copies[close_pairs(U, tol)[:, 1]] = True  # the later of two children that coincide
     return copies
 
 

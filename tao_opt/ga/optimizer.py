@@ -249,11 +249,12 @@ class TAOptimizer:
             n = _check_int("n", n, minimum=1)
         if self.mode == "steady-state":
             return self._ask_steady(n if n is not None else 1)
+        asked_at_creation: list[int] = []
         if not self._state.created:
-            self._create_generation()
+            asked_at_creation = self._create_generation(hand_out=n)
         take = self._queue if n is None else self._queue[:n]
         self._queue = self._queue[len(take):]
-        return self._hand_out(take)
+        return self._hand_out(take, already_asked=asked_at_creation)
 
     def tell(self, candidate: Candidate | int | Sequence[Candidate | int], value: Any = None) -> None:
         """Record the result of one candidate, or of several: ``tell(candidates, values)``.
@@ -440,20 +441,27 @@ class TAOptimizer:
 
     # ------------------------------------------------------------------ generations
 
-    def _create_generation(self) -> None:
-        """Make the candidates of the current generation (lazily, at the first ask)."""
+    def _create_generation(self, hand_out: int | None = 0) -> list[int]:
+        """Make the candidates of the current generation (lazily, at the first ask).
+
+        ``hand_out`` of them (None: all) are about to be handed out: when nothing
+        else waits in the queue they are recorded as asked in the same write.
+        Returns the ids recorded as asked.
+        """
         g = self._state.generation
         with self._rng.active() as rand:
             if g == 0:
                 xs = self._initial_points(self.population_size)
             else:
                 xs = self._offspring(self._population, self.offspring_size, rand)
+        asked = 0 if self._queue else (len(xs) if hand_out is None else min(hand_out, len(xs)))
         with self.archive.transaction():
-            ids = self.archive.add_candidates(xs, g, source=GA_SOURCE)
+            ids = self.archive.add_candidates(xs, g, source=GA_SOURCE, asked=asked)
             self._state.created = True
             self._save_state()
         self._queue.extend(ids)
         self._open.update(ids)
+        return ids[:asked]
 
     def _initial_points(self, n: int) -> np.ndarray:
         rng = self._rng.numpy_generator()
@@ -631,10 +639,13 @@ class TAOptimizer:
         self._queue.append(new_id)
         self._open.add(new_id)
 
-    def _hand_out(self, ids: list[int]) -> list[Candidate]:
+    def _hand_out(self, ids: list[int], already_asked: Sequence[int] = ()) -> list[Candidate]:
         if not ids:
             return []
-        self.archive.mark_asked(ids)
+        skip = set(already_asked)
+        to_mark = [i for i in ids if i not in skip]
+        if to_mark:
+            self.archive.mark_asked(to_mark)
         return [_candidate(self.archive.record(i)) for i in ids]
 
     # ------------------------------------------------------------------ operators

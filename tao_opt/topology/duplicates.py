@@ -9,7 +9,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-__all__ = ["MergedPoints", "merge_duplicates", "close_pairs", "DEFAULT_DUPLICATE_TOL"]
+__all__ = ["MergedPoints", "merge_duplicates", "close_pairs", "near_rows", "DEFAULT_DUPLICATE_TOL"]
 
 #: Two points closer than this (Euclidean, normalised coordinates) are one point.
 DEFAULT_DUPLICATE_TOL = 1e-9
@@ -67,6 +67,34 @@ def close_pairs(X: np.ndarray, tol: float) -> np.ndarray:
     a, b = order[first], order[second]
     close = np.linalg.norm(X[a] - X[b], axis=1) <= tol
     return np.stack([np.minimum(a, b), np.maximum(a, b)], axis=1)[close]
+
+
+def near_rows(Q: np.ndarray, X: np.ndarray, tol: float) -> np.ndarray:
+    """For each row of ``Q``: does some row of ``X`` lie within ``tol`` of it (Euclidean)?
+
+    The sweep of :func:`close_pairs` with ``X`` sorted once and each query row
+    located by bisection: O((M + n) log M) for M rows of ``X`` and n queries,
+    without re-sorting ``X`` together with the queries. Returns a boolean array
+    of length ``len(Q)``.
+    """
+    found = np.zeros(len(Q), dtype=bool)
+    if tol < 0 or len(Q) == 0 or len(X) == 0:
+        return found
+    w = _sweep_direction(X.shape[1])
+    key_all = X @ w
+    order = np.argsort(key_all, kind="stable")
+    key, q = key_all[order], Q @ w
+    lo = np.searchsorted(key, q - tol, side="left")
+    span = np.searchsorted(key, q + tol, side="right") - lo
+    if span.sum() > 50 * len(Q):  # a coarse tolerance: a tree is the better tool
+        distance, _ = cKDTree(X).query(Q, k=1, distance_upper_bound=tol * (1 + 1e-12) + 1e-300)
+        return np.isfinite(distance) & (distance <= tol)
+    rows = np.repeat(np.arange(len(Q)), span)
+    offsets = np.arange(rows.size) - np.repeat(np.cumsum(span) - span, span)
+    partners = order[lo[rows] + offsets]
+    close = np.linalg.norm(Q[rows] - X[partners], axis=1) <= tol
+    found[rows[close]] = True
+    return found
 
 
 def _sweep_direction(dim: int) -> np.ndarray:
