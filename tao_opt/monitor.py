@@ -53,7 +53,8 @@ ROW_FIELDS = (
     "n_points", "min_points", "verdict", "best_value", "noise_level", "noise_source", "noise_multiple", "eps",
     "curve", "persistent_exact", "persistent_erm", "persistent_one_sided_exact", "erm_converged", "best_location",
     "best_is_interior", "best_on_bounds", "best_is_persistent_maximum", "depth", "L", "eps_single_maximum",
-    "box_distance", "spacing", "interior_prominences", "recommendation", "analysis_seconds",
+    "box_distance", "spacing", "interior_prominences", "elite_mean", "elite_size", "recommendation",
+    "analysis_seconds",
 )
 
 
@@ -193,7 +194,10 @@ class TopologyMonitor:
             ``eps_single_maximum`` (smallest eps leaving one interior maximum,
             exact curve); ``interior_prominences`` (largest first, at most 20, so a
             stop rule can recount at another eps); ``recommendation`` (the
-            :class:`~tao_opt.decisions.Recommendation` value); ``verdict``
+            :class:`~tao_opt.decisions.Recommendation` value); ``elite_mean``, the
+            mean value of the ``elite_size`` best cleaned points (``min_points``,
+            at most M; user's sign), which the stop rule reads as a noise-averaged
+            measure of progress; ``verdict``
             (``"too-sparse"``, ``"no-noise-level"`` or ``"analysed"``);
             ``analysis_seconds``.
 
@@ -241,6 +245,7 @@ class TopologyMonitor:
         self.last_facts = facts
         self.last_advice = advice
         row = _row(facts, advice, verdict, self.last_report)
+        row["elite_size"], row["elite_mean"] = _elite(y_arr, maximize, min_points)
         row["analysis_seconds"] = time.perf_counter() - t0
         logger.debug("generation %s diagnostics: %s", generation, row)
         return row
@@ -260,6 +265,15 @@ class TopologyMonitor:
         else:
             Xn = X
         return int(halfspace_depth(Xn, int(report.best_index), rng=np.random.default_rng(self.seed)).depth)
+
+
+def _elite(y: np.ndarray, maximize: bool, size: int) -> tuple[int, float | None]:
+    """Size and mean value of the ``size`` best values (at most all of them)."""
+    k = min(int(size), y.size)
+    if k == 0:
+        return 0, None
+    best = np.sort(y)[-k:] if maximize else np.sort(y)[:k]
+    return k, float(best.mean())
 
 
 def _sparse_facts(X: np.ndarray, y: np.ndarray, maximize: bool, min_points: int, c: float, curve: str,

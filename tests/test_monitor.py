@@ -135,3 +135,15 @@ def test_depth_skipped_on_continue_ga_rows_unless_always():
 def test_rejects_an_unknown_depth_mode():
     with pytest.raises(ValueError, match="depth"):
         TopologyMonitor(depth="sometimes")
+
+
+def test_elite_mean_is_the_mean_of_the_min_points_best_values():
+    rng = np.random.default_rng(8)
+    X, y = bowl_data(rng)
+    row = TopologyMonitor().diagnose(X, y, space=SPACE2, maximize=True, generation=0)
+    merged_y = np.asarray(TopologyMonitor().analyze(X, y, space=SPACE2, maximize=True).y)
+    assert row["elite_size"] == 15
+    assert row["elite_mean"] == pytest.approx(np.sort(y)[-15:].mean(), rel=1e-9)
+    assert row["elite_mean"] < row["best_value"] and merged_y.size == y.size
+    low = TopologyMonitor().diagnose(X[:10], y[:10], space=SPACE2, maximize=False, generation=0)
+    assert low["elite_size"] == 10 and low["elite_mean"] == pytest.approx(y[:10].mean())

@@ -133,3 +133,45 @@ def test_decides_from_history_alone_like_a_resumed_run():
 def test_rejects_bad_arguments(kw, word):
     with pytest.raises(ValueError, match=word):
         TopologyConvergence(**kw)
+
+
+def test_elite_mean_stall_is_required_only_with_elite_true():
+    rows = [row(0, best=1.0), row(1, best=1.0), row(2, best=1.0)]
+    for r, elite in zip(rows, (0.90, 0.93, 0.95)):  # the elite mean still climbs by 0.05 > N_L
+        r["elite_mean"], r["elite_size"] = elite, 15
+    assert TopologyConvergence().check(run(rows)) is not None
+    assert TopologyConvergence(elite=True).check(run(rows)) is None
+    rows[0]["elite_mean"] = 0.945  # +0.005 < N_L over the window
+    reason = TopologyConvergence(elite=True).check(run(rows))
+    assert reason is not None and reason.figures["elite_improvement"] == pytest.approx(0.005)
+    assert "15 best values" in reason.message
+    for r in rows:  # minimisation: the elite mean must fall by less than N_L
+        r["best_value"] = 1.0
+    rows[0]["elite_mean"], rows[2]["elite_mean"] = 1.02, 1.0
+    assert TopologyConvergence(elite=True).check(run(rows, maximize=False, best_values=[1.0] * 3)) is None
+
+
+def test_history_survives_a_resume_and_the_resumed_run_decides_alike(tmp_path):
+    import numpy as np
+
+    from tao_opt.ga.optimizer import TAOptimizer
+
+    rng = np.random.default_rng(7)
+    path = tmp_path / "run.sqlite"
+
+    def f(x):
+        return 1.0 - float(np.sum((np.asarray(x) - 0.6) ** 2)) + 0.01 * rng.standard_normal()
+
+    opt = TAOptimizer([(0, 1)] * 2, population_size=20, seed=3, archive=path)
+    while not opt.stop():
+        cs = opt.ask()
+        opt.tell(cs, [f(c.x) for c in cs])
+    decision = opt.stop()
+    assert decision.rules == ["topology-convergence"] and opt.n_evaluations < 1000
+    history = opt.history
+    opt.archive.close()
+    again = TAOptimizer([(0, 1)] * 2, population_size=20, seed=3, archive=path)
+    strip = lambda rows: [{k: v for k, v in r.items() if not k.endswith("_seconds")} for r in rows]
+    assert strip(again.history) == strip(history) and len(history) == opt.generation
+    assert again.stop().rules == ["topology-convergence"]
+    assert again.stop().reasons[0].figures == decision.reasons[0].figures

@@ -38,7 +38,20 @@ class TopologyConvergence(StopRule):
     The rule says stop when the last ``generations`` rows all agree and the best
     value improved by less than N_L (the last row's) across them, i.e. from the
     generation before the window to the last one (so ``generations + 1``
-    completed generations are needed).
+    completed generations are needed). With ``elite=True`` the *elite mean*
+    (the mean value of the ``5 (N + 1)`` best cleaned points, the rows'
+    ``elite_mean``) must also have improved by less than N_L.
+
+    The default stops as soon as the data shows one maximum beyond the noise
+    and the best value stalls: the GA has found the basin, and the recommended
+    local stage (``opt.next_stage()``, a gradient ascent) finishes the job far
+    more cheaply than more generations. Under noise, though, the best value is
+    a record of lucky evaluations that can stall for two or three generations
+    while the population still climbs, so the GA's own best point may then be
+    many N_L below the optimum (``benchmarks/bench_stopping.py``). Use
+    ``elite=True`` when the GA's point is the answer (no follow-up stage): the
+    mean of the best ``5 (N + 1)`` values averages the noise down and keeps
+    rising until the population no longer climbs.
 
     Args:
         generations: k, consecutive agreeing generations (integer >= 1, default 2).
@@ -47,6 +60,8 @@ class TopologyConvergence(StopRule):
             paper's elastic response model; it leaves more maxima, so it stops later).
         min_points: fewest cleaned points before a verdict (default ``5 (N + 1)``
             from ``run.space``, else the row's own ``min_points``).
+        elite: also require the elite mean to improve by less than N_L (default
+            False; rows without ``elite_mean`` skip this test).
         noise_level: a known N_L (objective units, > 0) used instead of the rows'
             estimate. With the exact curve the count is recomputed from the
             prominences stored in the row; with ``"erm"`` the monitor must use
@@ -71,6 +86,7 @@ class TopologyConvergence(StopRule):
         curve: str = "exact",
         min_points: int | None = None,
         noise_level: float | None = None,
+        elite: bool = False,
     ) -> None:
         if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
@@ -92,6 +108,7 @@ class TopologyConvergence(StopRule):
         self.curve = curve
         self.min_points = min_points
         self.noise_level = None if noise_level is None else float(noise_level)
+        self.elite = bool(elite)
         self._logged: set[tuple[str, int]] = set()
 
     # ------------------------------------------------------------------ one row
@@ -170,6 +187,13 @@ class TopologyConvergence(StopRule):
             return False, "the best point is not interior"
         return True, "one persistent interior maximum at the best point"
 
+    def _elite_improvement(self, first: Mapping[str, Any], last: Mapping[str, Any], maximize: bool) -> float | None:
+        """Improvement of the rows' elite mean from ``first`` to ``last`` (None: off or not in the rows)."""
+        a, b = first.get("elite_mean"), last.get("elite_mean")
+        if not self.elite or a is None or b is None:
+            return None
+        return (float(b) - float(a)) if maximize else (float(a) - float(b))
+
     # ------------------------------------------------------------------ the rule
 
     def check(self, run: RunView) -> StopReason | None:
@@ -197,6 +221,9 @@ class TopologyConvergence(StopRule):
         improvement = (now - before) if run.maximize else (before - now)
         if not improvement < noise:
             return None
+        elite_improvement = self._elite_improvement(rows[-1 - k], last, run.maximize)
+        if elite_improvement is not None and not elite_improvement < noise:
+            return None
         eps = self.noise_multiple * noise
         figures = {
             "generations": k,
@@ -207,6 +234,8 @@ class TopologyConvergence(StopRule):
             "n_points": last.get("n_points"),
             "best_value": now,
             "improvement": improvement,
+            "elite_improvement": elite_improvement,
+            "elite_size": last.get("elite_size"),
             "depth": last.get("depth"),
             "L": last.get("L"),
             "eps_single_maximum": last.get("eps_single_maximum"),
@@ -220,5 +249,7 @@ class TopologyConvergence(StopRule):
             f"{self.noise_multiple:g} N_L = {eps:.3g} (N_L = {noise:.3g}, {self.curve} curve) and it is the best point "
             f"(value {now:.6g}, depth {depth if depth is not None else 'unknown'}, {last.get('n_points')} points); "
             f"the best value improved by {improvement:.3g} < N_L over those generations"
+            + ("" if elite_improvement is None else
+               f", the mean of the {last.get('elite_size')} best values by {elite_improvement:.3g}")
         )
         return StopReason(self.name, message, figures)
