@@ -278,3 +278,15 @@ def test_analyze_runs_the_real_analysis(space):
     a.add_evaluated(X, y)
     report = a.analyze(maximize=True)
     assert max(m.value for m in report.maxima) == y.max()
+
+
+def test_candidates_handed_out_at_creation_carry_their_ask_time(space):
+    archive = Archive(space=space)
+    ids = archive.add_candidates(np.full((3, 2), 0.5) + np.arange(3)[:, None] * 0.1, generation=0, asked=2)
+    times = [archive.record(i).ask_time for i in ids]
+    assert times[0] is not None and times[0] == times[1] and times[2] is None
+    archive.mark_asked(ids[2])
+    assert archive.record(ids[2]).ask_time >= times[0]
+    with pytest.raises(ValueError, match="asked must be between 0 and the number of candidates 1, got 2"):
+        archive.add_candidates([[0.1, 0.1]], generation=0, asked=2)
+    assert len(archive) == 3
