@@ -61,8 +61,9 @@ def test_sigint_leaves_archive_consistent_and_resume_asks_again(tmp_path):
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
     )
     try:
-        # three results told, and two more evaluations running (both pool workers busy)
-        wait_until(lambda: len(list(work.glob("told-*"))) == 3 and len(list(work.glob("slot-*"))) == 5)
+        # three results told, and every pool worker (one per CPU, the default) busy with a slow one
+        started = 3 + min(3, os.cpu_count() or 1)
+        wait_until(lambda: len(list(work.glob("told-*"))) == 3 and len(list(work.glob("slot-*"))) == started)
         os.kill(proc.pid, signal.SIGINT)  # only the driver: it must stop its own workers
         _, stderr = proc.communicate(timeout=60)
     finally:
