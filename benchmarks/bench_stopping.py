@@ -1,0 +1,324 @@
+"""Topology-aware stopping against a fixed budget, pycma and pymoo on seeded noisy test functions.
+
+Every run maximises ``f(x) = f0(x) + e`` (``e`` Gaussian with standard
+deviation ``sigma``, drawn from a generator seeded by the run) in the box
+``[-1, 1]^N``; what is reported is the number of evaluations used and the
+noise-free value ``f0`` of the point each method returns (its best evaluated
+point: ``opt.best`` for tao-opt, ``result.xbest`` for pycma, ``res.X`` for pymoo).
+
+Methods:
+
+* ``tao-opt``: ``TAOptimizer`` with its default stop rules (topology
+  convergence, stagnation, a generation cap) and default monitor, plus a
+  safety cap at the fixed budget (``MaxEvaluations(B)``);
+* ``tao-opt+stage``: the same run followed by ``opt.next_stage()`` (the
+  recommended local method, run to its own stop) when the recommendation names
+  one; its evaluations are added;
+* ``tao-opt-elite``: as ``tao-opt`` with ``TopologyConvergence(elite=True)``
+  (the stall must also show in the mean of the ``5 (N + 1)`` best values);
+* ``fixed``: the same GA (same seed, so the same trajectory up to tao-opt's
+  stop) without the monitor, to the fixed budget ``B = 250 (N + 1)``
+  evaluations (15 generations of 50 in 2-D, 55 in 10-D: a GA budget that
+  brings the noisy bowls to within a few noise levels of their optimum);
+* ``cma``: pycma from the box centre, sigma0 = 0.5, box bounds, default termination;
+* ``pymoo-ga``: pymoo's ``GA(pop_size=50)`` with its default single-objective termination.
+
+Functions (f0, maximised; noise sigma; N_L = 2 sigma / sqrt(pi), the mean
+absolute difference of two noisy evaluations of one point, which is what the
+analysis estimates):
+
+* ``bowl`` (unimodal): ``-sum (x_i - c_i)^2``, ``c_i = 0.3 (-1)^i``; sigma 0.01.
+* ``ellipsoid`` (unimodal): ``-sum w_i (x_i - c_i)^2``, weights log-spaced 1..10; sigma 0.01.
+* ``peaks`` (multimodal): ``max_k h_k exp(-|x - p_k|^2 / (2 w^2))`` with four
+  peaks of heights 1, 0.95, 0.9, 0.85, centres at least ``0.9 sqrt(N / 2)`` apart
+  in ``[-0.7, 0.7]^N`` (fixed per N), ``w = 0.2 sqrt(N)``; sigma 0.01. The
+  global peak's basin: the points where its term is the largest.
+* ``rastrigin`` (multimodal): ``-sum z_i^2 + A cos(2 pi z_i / p)`` with
+  ``z = x - 0.2``, A = 0.25, p = 0.5 (cells of width 0.5); sigma 0.01. The
+  global basin: ``|z_i| < p / 2`` for every i.
+
+Targets (issue 4): on the unimodal functions tao-opt stops within 50% of the
+fixed budget, losing at most one N_L of noise-free value (median over seeds)
+against the fixed-budget run; on the multimodal ones it stops with a
+single-maximum verdict (rule ``topology-convergence``) while the global
+basin holds no evaluated point in at most 5% of the runs.
+
+    python benchmarks/bench_stopping.py [--seeds 20] [--dims 2,5,10] [--functions ...] [--workers 2] [--quick]
+
+The seeds are 1000 + i (the unit tests use seeds below 1000).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import time
+import warnings
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+SIGMA = 0.01
+BUDGET_PER_DIM = 250
+POPULATION = 50
+METHODS = ("tao-opt", "tao-opt+stage", "tao-opt-elite", "fixed", "cma", "pymoo-ga")
+
+
+# ---------------------------------------------------------------------- test functions
+
+
+@dataclass(frozen=True)
+class TestFunction:
+    name: str
+    dim: int
+    f0: Callable[[np.ndarray], float]
+    optimum: float
+    multimodal: bool
+    in_global_basin: Callable[[np.ndarray], np.ndarray] | None = None  # (M, N) -> (M,) bool
+
+
+def _bowl(dim: int) -> TestFunction:
+    c = 0.3 * (-1.0) ** np.arange(dim)
+    return TestFunction("bowl", dim, lambda x: -float(np.sum((np.asarray(x) - c) ** 2)), 0.0, False)
+
+
+def _ellipsoid(dim: int) -> TestFunction:
+    c = 0.3 * (-1.0) ** np.arange(dim)
+    w = np.logspace(0, 1, dim)
+    return TestFunction("ellipsoid", dim, lambda x: -float(np.sum(w * (np.asarray(x) - c) ** 2)), 0.0, False)
+
+
+def _peak_centres(dim: int, n: int = 4) -> np.ndarray:
+    rng = np.random.default_rng(7000 + dim)
+    min_sep = 0.9 * math.sqrt(dim / 2)
+    while True:
+        C = rng.uniform(-0.7, 0.7, (n, dim))
+        d = np.sqrt(((C[:, None] - C[None]) ** 2).sum(-1))
+        if d[np.triu_indices(n, 1)].min() >= min_sep:
+            return C
+
+
+def _peaks(dim: int) -> TestFunction:
+    C = _peak_centres(dim)
+    h = np.array([1.0, 0.95, 0.9, 0.85])
+    w2 = 2 * (0.2 * math.sqrt(dim)) ** 2
+
+    def terms(X: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(X)
+        return h * np.exp(-((X[:, None, :] - C[None]) ** 2).sum(-1) / w2)
+
+    return TestFunction("peaks", dim, lambda x: float(terms(x).max()), 1.0, True,
+                        lambda X: terms(X).argmax(axis=1) == 0)
+
+
+def _rastrigin(dim: int) -> TestFunction:
+    A, p, c = 0.25, 0.5, 0.2
+
+    def f0(x: np.ndarray) -> float:
+        z = np.asarray(x) - c
+        return float(np.sum(-(z**2) + A * np.cos(2 * np.pi * z / p)))
+
+    return TestFunction("rastrigin", dim, f0, A * dim, True,
+                        lambda X: (np.abs(np.atleast_2d(X) - c) < p / 2).all(axis=1))
+
+
+FUNCTIONS = {"bowl": _bowl, "ellipsoid": _ellipsoid, "peaks": _peaks, "rastrigin": _rastrigin}
+
+
+def budget(dim: int) -> int:
+    return BUDGET_PER_DIM * (dim + 1)
+
+
+# ---------------------------------------------------------------------- one run
+
+
+def _noisy(tf: TestFunction, seed: int, salt: int) -> Callable[[np.ndarray], float]:
+    rng = np.random.default_rng([seed, tf.dim, salt])
+    return lambda x: tf.f0(x) + SIGMA * float(rng.standard_normal())
+
+
+def _loop(opt, f) -> None:
+    while not opt.stop():
+        cands = opt.ask()
+        if not cands:
+            break
+        opt.tell(cands, [f(c.x) for c in cands])
+
+
+def run_tao(tf: TestFunction, seed: int, monitor: bool, elite: bool = False) -> dict:
+    from tao_opt import TAOptimizer
+    from tao_opt.ga.optimizer import default_stop_rules
+    from tao_opt.stopping import MaxEvaluations
+    from tao_opt.stopping.topology import TopologyConvergence
+
+    f = _noisy(tf, seed, 1)
+    kw = {} if monitor else {"monitor": None}
+    rules = [TopologyConvergence(elite=True) if isinstance(r, TopologyConvergence) and elite else r
+             for r in default_stop_rules()]
+    rules = rules + [MaxEvaluations(budget(tf.dim))] if monitor else [MaxEvaluations(budget(tf.dim))]
+    opt = TAOptimizer([(-1.0, 1.0)] * tf.dim, population_size=POPULATION, seed=seed, stop_rules=rules, **kw)
+    _loop(opt, f)
+    X, _ = opt.archive.evaluated_arrays()
+    out = {
+        "evaluations": opt.n_evaluations,
+        "value": tf.f0(opt.best.x),
+        "best_in_basin": bool(tf.in_global_basin(opt.best.x[None])[0]) if tf.in_global_basin else None,
+        "basin_visited": bool(tf.in_global_basin(X).any()) if tf.in_global_basin else None,
+        "rules": opt.stop().rules,
+        "recommendation": None,
+    }
+    if not monitor:
+        return out
+    out["recommendation"] = opt.recommendation.recommendation.value
+    if elite:
+        return out
+    out["stage_evaluations"] = out["evaluations"]
+    out["stage_value"] = out["value"]
+    try:
+        stage = opt.next_stage()
+    except ValueError:
+        return out
+    _loop(stage, f)
+    if stage.best is not None:
+        out["stage_value"] = tf.f0(stage.best.x)
+    out["stage_evaluations"] = out["evaluations"] + stage.n_evaluations
+    return out
+
+
+def run_cma(tf: TestFunction, seed: int) -> dict:
+    import cma
+
+    f = _noisy(tf, seed, 2)
+    opts = {"bounds": [-1.0, 1.0], "seed": seed, "verbose": -9}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        es = cma.CMAEvolutionStrategy(np.zeros(tf.dim), 0.5, opts)
+        es.optimize(lambda x: -f(x))
+    x = es.result.xbest
+    return {"evaluations": int(es.result.evaluations), "value": tf.f0(x),
+            "best_in_basin": bool(tf.in_global_basin(np.asarray(x)[None])[0]) if tf.in_global_basin else None}
+
+
+def run_pymoo(tf: TestFunction, seed: int) -> dict:
+    from pymoo.algorithms.soo.nonconvex.ga import GA
+    from pymoo.core.problem import ElementwiseProblem
+    from pymoo.optimize import minimize
+
+    f = _noisy(tf, seed, 3)
+
+    class Problem(ElementwiseProblem):
+        def __init__(self) -> None:
+            super().__init__(n_var=tf.dim, n_obj=1, xl=-1.0, xu=1.0)
+
+        def _evaluate(self, x, out, *args, **kwargs):
+            out["F"] = -f(x)
+
+    res = minimize(Problem(), GA(pop_size=POPULATION), seed=seed, verbose=False)
+    x = np.asarray(res.X, dtype=float)
+    return {"evaluations": int(res.algorithm.evaluator.n_eval), "value": tf.f0(x),
+            "best_in_basin": bool(tf.in_global_basin(x[None])[0]) if tf.in_global_basin else None}
+
+
+def run_one(task: tuple[str, str, int, int]) -> tuple[tuple[str, str, int, int], dict]:
+    method, name, dim, seed = task
+    tf = FUNCTIONS[name](dim)
+    t0 = time.perf_counter()
+    if method == "tao-opt":
+        out = run_tao(tf, seed, monitor=True)
+    elif method == "tao-opt-elite":
+        out = run_tao(tf, seed, monitor=True, elite=True)
+    elif method == "fixed":
+        out = run_tao(tf, seed, monitor=False)
+    elif method == "cma":
+        out = run_cma(tf, seed)
+    else:
+        out = run_pymoo(tf, seed)
+    out["seconds"] = time.perf_counter() - t0
+    return task, out
+
+
+# ---------------------------------------------------------------------- tables
+
+
+def _median(xs: list[float]) -> float:
+    return statistics.median(xs) if xs else math.nan
+
+
+def summarise(results: dict, functions: list[str], dims: list[int], seeds: list[int]) -> None:
+    noise_level = 2 * SIGMA / math.sqrt(math.pi)
+    print(f"\nsigma = {SIGMA}, N_L = 2 sigma / sqrt(pi) = {noise_level:.4f}; fixed budget B = {BUDGET_PER_DIM} (N + 1); "
+          f"{len(seeds)} seeds; medians over seeds (value: noise-free f0 of the returned point, optimum in brackets)\n")
+    print("| function | N | B | method | evaluations | f0 | f0 gap to optimum | returned point in global basin |")
+    print("| --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |")
+    for name in functions:
+        for dim in dims:
+            tf = FUNCTIONS[name](dim)
+            for method in METHODS:
+                src = "tao-opt" if method == "tao-opt+stage" else method
+                rows = [results[(src, name, dim, s)] for s in seeds if (src, name, dim, s) in results]
+                if not rows:
+                    continue
+                ev_key, v_key = ("stage_evaluations", "stage_value") if method == "tao-opt+stage" else ("evaluations", "value")
+                ev = _median([r[ev_key] for r in rows])
+                val = _median([r[v_key] for r in rows])
+                basin = ("" if not tf.multimodal or method == "tao-opt+stage"
+                         else f"{sum(bool(r['best_in_basin']) for r in rows)}/{len(rows)}")
+                print(f"| {name} | {dim} | {budget(dim)} | {method} | {ev:.0f} | {val:.4f} | {tf.optimum - val:.4f} | {basin} |")
+    print("\nTargets (each tao-opt variant against the fixed-budget GA, same seeds; loss in units of N_L, "
+          "positive = worse than fixed):\n")
+    print("| function | N | variant | stopped by topology | median evaluations / B | median f0 loss vs fixed (N_L) | "
+          "single-maximum stop with global basin unvisited | recommendation counts |")
+    print("| --- | ---: | --- | ---: | ---: | ---: | ---: | --- |")
+    for name in functions:
+        for dim in dims:
+            tf = FUNCTIONS[name](dim)
+            for variant in ("tao-opt", "tao-opt+stage", "tao-opt-elite"):
+                src = "tao-opt" if variant == "tao-opt+stage" else variant
+                ev_key, v_key = ("stage_evaluations", "stage_value") if variant == "tao-opt+stage" else ("evaluations", "value")
+                pairs = [(results[(src, name, dim, s)], results[("fixed", name, dim, s)]) for s in seeds
+                         if (src, name, dim, s) in results and ("fixed", name, dim, s) in results]
+                if not pairs:
+                    continue
+                topo = [t for t, _ in pairs if "topology-convergence" in t["rules"]]
+                frac = _median([t[ev_key] / budget(dim) for t, _ in pairs])
+                loss = _median([(fx["value"] - t[v_key]) / noise_level for t, fx in pairs])
+                missed = sum(1 for t in topo if tf.multimodal and not t["basin_visited"])
+                recs: dict[str, int] = {}
+                for t, _ in pairs:
+                    recs[str(t["recommendation"])] = recs.get(str(t["recommendation"]), 0) + 1
+                rec_text = ", ".join(f"{k} {v}" for k, v in sorted(recs.items()))
+                miss_text = f"{missed}/{len(pairs)}" if tf.multimodal else ""
+                print(f"| {name} | {dim} | {variant} | {len(topo)}/{len(pairs)} | {frac:.2f} | {loss:.2f} | {miss_text} "
+                      f"| {rec_text} |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--dims", default="2,5,10")
+    ap.add_argument("--functions", default=",".join(FUNCTIONS))
+    ap.add_argument("--methods", default="tao-opt,tao-opt-elite,fixed,cma,pymoo-ga")
+    ap.add_argument("--workers", type=int, default=2, help="process pool size")
+    ap.add_argument("--quick", action="store_true", help="3 seeds, N = 2 and 5")
+    args = ap.parse_args()
+    if args.quick:
+        args.seeds, args.dims = 3, "2,5"
+    dims = [int(d) for d in args.dims.split(",")]
+    functions = args.functions.split(",")
+    seeds = [1000 + i for i in range(args.seeds)]
+    tasks = [(m, f, d, s) for d in sorted(dims, reverse=True) for f in functions for m in args.methods.split(",")
+             for s in seeds]
+    t0 = time.perf_counter()
+    results: dict = {}
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        for task, out in pool.map(run_one, tasks, chunksize=1):
+            results[task] = out
+    print(f"{len(tasks)} runs in {time.perf_counter() - t0:.0f} s with {args.workers} worker processes")
+    summarise(results, functions, dims, seeds)
+
+
+if __name__ == "__main__":
+    main()
