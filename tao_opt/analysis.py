@@ -26,7 +26,9 @@ from tao_opt.topology.erm import (
     erm_persistence,
     erm_solve,
 )
+from tao_opt.topology.depth import halfspace_depth, project_on
 from tao_opt.topology.maxima import HullCache, MaximaResult, classify_maxima
+from tao_opt.topology.mds import classical_mds
 from tao_opt.topology.neighbors import Neighborhoods
 from tao_opt.topology.noise import close_pair_discrepancy, data_diameter, repeat_noise
 from tao_opt.topology.persistence import PersistenceDiagram, default_graph_k, knn_graph_edges, superlevel_persistence
@@ -62,6 +64,7 @@ def analyze(
     compute_depth: bool = True,
     compute_mds: bool = True,
     seed: int | np.random.Generator | None = 0,
+    hull_cache: HullCache | None = None,
 ) -> TopologyReport:
     """Analyse evaluated points: maxima, noise, anti-noise persistence, optimum location.
 
@@ -98,7 +101,11 @@ def analyze(
         compute_depth: compute the halfspace depth and barrier vector of the best point.
         compute_mds: compute the 2-D classical MDS proximity map.
         seed: seed or ``numpy.random.Generator`` for the randomised searches
-            (diameter sweeps, depth search, landmark MDS).
+            (diameter sweeps, depth search).
+        hull_cache: a :class:`~tao_opt.topology.maxima.HullCache` to reuse the
+            convexity/rank tests across calls (a monitor analysing a growing
+            archive every generation); a test depends only on the coordinates,
+            so reuse never changes the result. Default: a fresh cache.
 
     Returns:
         A :class:`~tao_opt.report.TopologyReport`.
@@ -121,6 +128,8 @@ def analyze(
         raise ValueError(f"graph_k must be an integer >= N + 1 = {n_dims + 1}, got {graph_k!r}")
     if noise_level is not None:
         _check_nonneg("noise_level", noise_level)
+    if hull_cache is not None and not isinstance(hull_cache, HullCache):
+        raise ValueError(f"hull_cache must be a tao_opt.topology.maxima.HullCache or None, got {type(hull_cache).__name__}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
     to_unit, from_unit = _transform(X_arr, space, normalize)
@@ -134,7 +143,7 @@ def analyze(
         merged, from_unit, space, maximize=maximize, normalize=normalize, eps_request=eps_request,
         multiples=multiples, tie_tol=float(tie_tol), erm=dict(step=erm_step, alpha=erm_alpha, beta=erm_beta,
         max_iter=int(erm_max_iter)), graph_k=graph_k, noise_level=noise_level, compute_depth=compute_depth,
-        compute_mds=compute_mds, rng=rng,
+        compute_mds=compute_mds, rng=rng, cache=HullCache() if hull_cache is None else hull_cache,
     )
 
 
@@ -238,7 +247,7 @@ def _transform(X: np.ndarray, space: SearchSpace | None, normalize: bool):
 
 
 def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request, multiples, tie_tol, erm,
-                   graph_k, noise_level, compute_depth, compute_mds, rng) -> TopologyReport:
+                   graph_k, noise_level, compute_depth, compute_mds, rng, cache) -> TopologyReport:
     Xn, J = merged.X, merged.y
     n_points, n_dims = Xn.shape
     sign = 1.0 if maximize else -1.0
@@ -249,7 +258,6 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
         notes.append("the objective is constant: no maxima, noise level 0")
 
     nb = Neighborhoods(Xn)
-    cache = HullCache()
     base = classify_maxima(Xn, J, tie=tie, neighborhoods=nb, cache=cache)
     X_user = from_unit(Xn)
     maxima = [
@@ -269,7 +277,7 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
     best = int(np.argmax(J))
     best_kind = next((m.kind for m in maxima if m.index == best), None)
     depth_fields = _depth(Xn, best, rng) if compute_depth else (None, None, None, None)
-    mds = _mds(Xn, rng) if compute_mds else None
+    mds = classical_mds(Xn, 2) if compute_mds else None
     if noise.note:
         logger.info("noise: %s", noise.note)
 
@@ -377,19 +385,5 @@ def _on_bounds(x_best: np.ndarray, space: SearchSpace | None) -> bool | None:
 
 
 def _depth(Xn: np.ndarray, best: int, rng: np.random.Generator):
-    try:
-        from tao_opt.topology.depth import halfspace_depth, project_on
-    except ImportError:  # pragma: no cover - until tao_opt.topology.depth lands
-        logger.warning("tao_opt.topology.depth is not available: depth not computed")
-        return None, None, None, None
     res = halfspace_depth(Xn, best, rng=rng)
     return int(res.depth), bool(res.exact), np.asarray(res.normal), project_on(Xn, best, res.normal)
-
-
-def _mds(Xn: np.ndarray, rng: np.random.Generator):
-    try:
-        from tao_opt.topology.mds import classical_mds
-    except ImportError:  # pragma: no cover - until tao_opt.topology.mds lands
-        logger.warning("tao_opt.topology.mds is not available: MDS not computed")
-        return None
-    return classical_mds(Xn, 2, rng=rng)

@@ -53,7 +53,8 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
+from scipy.sparse import csr_matrix, diags
+from scipy.sparse.linalg import cg, splu
 
 from tao_opt.topology.maxima import HullCache, MaximaResult, classify_maxima
 from tao_opt.topology.neighbors import Neighborhoods
@@ -68,6 +69,7 @@ __all__ = [
     "erm_persistence",
     "default_beta",
     "STEP_RULES",
+    "SOLVERS",
     "DEFAULT_ALPHA",
     "DEFAULT_MAX_ITER",
 ]
@@ -75,6 +77,13 @@ __all__ = [
 logger = logging.getLogger("tao_opt.topology.erm")
 
 STEP_RULES = ("normalized", "paper")
+#: ``"active-set"``: the fixed point of the normalised rule by an active-set
+#: solver, then the paper's stopping test; ``"iterate"``: plain iteration from ``j_0 = J``.
+SOLVERS = ("active-set", "iterate")
+_MAX_ROUNDS = 60
+_CG_RTOL = 1e-10
+_CG_MAXITER = 5000
+_DIRECT_MAX_DIMS = 2
 DEFAULT_ALPHA = 0.5
 DEFAULT_MAX_ITER = 5000
 #: Default beta = this times (max J - min J) times sqrt(M): a mean change per point of
@@ -99,12 +108,17 @@ class ERMOperator:
         row_sum: per-row sum of ``weights``.
         step: the step rule.
         alpha: the step parameter.
+        adjacency: ``"normalized"`` only: the symmetric inverse-distance
+            matrix ``A`` with ``weights = D^-1 A`` (``D`` its row sums), from
+            which the active-set solver builds the graph Laplacian ``D - A``.
     """
 
     weights: csr_matrix
     row_sum: np.ndarray
     step: str
     alpha: float
+    adjacency: csr_matrix | None = None
+    n_dims: int = 0
 
 
 def erm_operator(X: np.ndarray, dist: np.ndarray, idx: np.ndarray, *, step: str = "normalized",
@@ -125,9 +139,10 @@ def erm_operator(X: np.ndarray, dist: np.ndarray, idx: np.ndarray, *, step: str 
         rows = np.concatenate([edges[:, 0], edges[:, 1]])
         cols = np.concatenate([edges[:, 1], edges[:, 0]])
         inv = np.concatenate([1.0 / d, 1.0 / d])
-        w = csr_matrix((inv, (rows, cols)), shape=(m, m))
-        w = csr_matrix(w.multiply(1.0 / np.asarray(w.sum(axis=1)).ravel()[:, None]))
-        return ERMOperator(w, np.ones(m), step, DEFAULT_ALPHA if alpha is None else float(alpha))
+        adjacency = csr_matrix((inv, (rows, cols)), shape=(m, m))
+        w = csr_matrix(adjacency.multiply(1.0 / np.asarray(adjacency.sum(axis=1)).ravel()[:, None]))
+        return ERMOperator(w, np.ones(m), step, DEFAULT_ALPHA if alpha is None else float(alpha), adjacency,
+                           X.shape[1])
     inv = 1.0 / dist
     if alpha is None:
         alpha = n_nb / (2.0 * float(inv.sum(axis=1).max()))
@@ -155,24 +170,124 @@ class ERMSolution:
     residual: float
 
 
-def erm_solve(J: np.ndarray, eps: float, op: ERMOperator, *, beta: float, max_iter: int = DEFAULT_MAX_ITER) -> ERMSolution:
-    """Run the ERM iteration from ``j_0 = J`` in the band ``[J - eps, J + eps]``."""
+def erm_solve(
+    J: np.ndarray,
+    eps: float,
+    op: ERMOperator,
+    *,
+    beta: float,
+    max_iter: int = DEFAULT_MAX_ITER,
+    solver: str = "active-set",
+    start: np.ndarray | None = None,
+) -> ERMSolution:
+    """Solve the ERM in the band ``[J - eps, J + eps]``.
+
+    Args:
+        J: the data values, shape ``(M,)``.
+        eps: band half-width, objective units, >= 0.
+        op: the operator from :func:`erm_operator`.
+        beta: stop when one step changes ``j`` by ``sum |j_n - j_{n-1}| <= beta``.
+        max_iter: cap on the iteration steps; hitting it sets ``converged=False``.
+        solver: ``"active-set"`` (default; ``"normalized"`` operators only,
+            others iterate) or ``"iterate"`` (the paper's plain iteration from
+            ``j_0 = J``). See :data:`SOLVERS`.
+        start: initial guess for the active-set solver (e.g. the solution at
+            a neighbouring eps); it changes the work, not the fixed point.
+
+    Returns:
+        An :class:`ERMSolution`. ``converged`` always means the paper's test
+        ``sum |j_n - j_{n-1}| <= beta`` held at the returned ``j``.
+    """
     if eps == 0:
         return ERMSolution(J.copy(), 0.0, 0, True, 0.0)
     lo, hi = J - eps, J + eps
-    j = J.copy()
+    j, done = J.copy(), 0
+    if solver == "active-set" and op.adjacency is not None:
+        j, done = _active_set(J, lo, hi, op, J if start is None else start, op.n_dims)
+    return _iterate(j, float(eps), lo, hi, op, beta=beta, max_iter=max_iter, done=done)
+
+
+def _iterate(j: np.ndarray, eps: float, lo: np.ndarray, hi: np.ndarray, op: ERMOperator, *, beta: float,
+             max_iter: int, done: int) -> ERMSolution:
+    """The paper's iteration from ``j`` until one step moves ``j`` by at most beta (or the cap)."""
     residual = np.inf
-    for it in range(1, max_iter + 1):
+    for it in range(done + 1, max_iter + 1):
         j_new = _step(j, lo, hi, op)
         residual = float(np.abs(j_new - j).sum())
         j = j_new
         if residual <= beta:
-            return ERMSolution(j, float(eps), it, True, residual)
+            return ERMSolution(j, eps, it, True, residual)
     logger.warning(
         "ERM at eps=%.6g hit the iteration cap (%d) with sum|dj|=%.3g > beta=%.3g; "
         "this level is flagged as not converged", eps, max_iter, residual, beta,
     )
-    return ERMSolution(j, float(eps), max_iter, False, residual)
+    return ERMSolution(j, eps, max_iter, False, residual)
+
+
+def _active_set(J: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator,
+                start: np.ndarray, n_dims: int) -> tuple[np.ndarray, int]:
+    """Fixed point of ``j = clip(W j)`` by a primal-dual active-set method.
+
+    With ``W = D^-1 A`` (``A`` symmetric) the fixed points of ``clip(W j)``
+    are exactly the KKT points of ``min 1/2 j^T (D - A) j`` over the band:
+    a free point has ``j = (W j)``, a point on its upper (lower) edge has
+    ``W j`` above (below) it. The problem is a convex QP whose minimiser is
+    unique up to a constant shift (and a shift is possible only for a
+    constant ``j``), so this is the limit of the Mann iteration from any
+    start, in particular from the paper's ``j_0 = J``. Each round fixes the
+    points with ``W j`` beyond their band at that edge and solves the
+    Laplace equation on the others (sparse LU for N <= 2, else CG with a
+    Jacobi preconditioner); rounds stop
+    when the sets repeat (Hintermueller, Ito & Kunisch, SIAM J. Optim. 13,
+    2003). Returns the solution and the rounds made; when the rounds do not
+    settle within the cap the last iterate is returned for the plain
+    iteration to finish.
+    """
+    if float(lo.max()) <= float(hi.min()):  # eps >= range / 2: a constant fits every band
+        return np.full(J.size, (float(lo.max()) + float(hi.min())) / 2), 0
+    lap = _laplacian(op.adjacency)
+    j = np.clip(start, lo, hi)
+    up = down = None
+    for rounds in range(1, _MAX_ROUNDS + 1):
+        wj = op.weights @ j
+        new_up, new_down = wj > hi, wj < lo
+        if up is not None and np.array_equal(new_up, up) and np.array_equal(new_down, down):
+            return j, rounds
+        up, down = new_up, new_down
+        j = _solve_free(lap, j, lo, hi, up, down, n_dims)
+    logger.debug("ERM active set did not settle in %d rounds; iterating from there", _MAX_ROUNDS)
+    return np.clip(j, lo, hi), _MAX_ROUNDS
+
+
+def _laplacian(adjacency: csr_matrix) -> csr_matrix:
+    degree = np.asarray(adjacency.sum(axis=1)).ravel()
+    return csr_matrix(diags(degree) - adjacency)
+
+
+def _solve_free(lap: csr_matrix, j: np.ndarray, lo: np.ndarray, hi: np.ndarray, up: np.ndarray,
+                down: np.ndarray, n_dims: int) -> np.ndarray:
+    """Pin ``up``/``down`` at their edges and solve ``(L j)_free = 0`` for the rest."""
+    j = np.where(up, hi, np.where(down, lo, j))
+    free = ~(up | down)
+    if not free.any():
+        return j
+    if free.all():  # nothing pinned: no unique harmonic solution; restart from the mid-range
+        return np.clip(np.full(j.size, (float(lo.max()) + float(hi.min())) / 2), lo, hi)
+    f = np.flatnonzero(free)
+    lff = lap[f][:, f]
+    rhs = -(lap[f] @ np.where(free, 0.0, j))
+    j[f] = _solve_spd(lff, rhs, j[f], direct=n_dims <= _DIRECT_MAX_DIMS)
+    return j
+
+
+def _solve_spd(a: csr_matrix, rhs: np.ndarray, guess: np.ndarray, *, direct: bool) -> np.ndarray:
+    """Sparse LU for low-dimensional graphs (little fill-in, CG needs many steps), else Jacobi-CG."""
+    if direct:
+        return splu(a.tocsc(), permc_spec="COLAMD").solve(rhs)
+    sol, info = cg(a, rhs, x0=guess, rtol=_CG_RTOL, atol=0.0, maxiter=_CG_MAXITER, M=diags(1.0 / a.diagonal()))
+    if info != 0:
+        logger.debug("ERM active-set CG stopped with info=%d", info)
+    return sol
 
 
 def _step(j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator) -> np.ndarray:
@@ -228,21 +343,27 @@ def erm_persistence(
     step: str = "normalized",
     alpha: float | None = None,
     cache: HullCache | None = None,
+    solver: str = "active-set",
 ) -> ERMCurve:
     """Solve the ERM at every eps of ``eps_grid`` and count the maxima of ``j``.
 
-    Each level starts from ``j_0 = J`` (the paper's rule). The neighbour lists
-    and the hull tests are shared across levels (``neighborhoods``, ``cache``).
-    ``tie`` is the absolute tie tolerance of the maxima test (tao-opt: relative
-    to the range of ``J``, not of ``j``).
+    With ``solver="iterate"`` each level iterates from ``j_0 = J`` (the
+    paper's rule). The active-set solver finds the same fixed point (it does
+    not depend on the start, see :func:`_active_set`) and is started from the
+    previous level's solution, which saves rounds. The neighbour lists and the
+    hull tests are shared across levels (``neighborhoods``, ``cache``).
+    ``tie`` is the absolute tie tolerance of the maxima test (tao-opt:
+    relative to the range of ``J``, not of ``j``).
     """
     nb = neighborhoods
     n_nb = nb.n_dims + 1
     op = erm_operator(nb.X, nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb], step=step, alpha=alpha)
     cache = HullCache() if cache is None else cache
     levels, conv, iters = [], [], []
+    previous = J
     for eps in np.asarray(eps_grid, dtype=float):
-        sol = erm_solve(J, float(eps), op, beta=beta, max_iter=max_iter)
+        sol = erm_solve(J, float(eps), op, beta=beta, max_iter=max_iter, solver=solver, start=previous)
+        previous = sol.j
         levels.append(classify_maxima(nb.X, sol.j, tie=tie, neighborhoods=nb, cache=cache))
         conv.append(sol.converged)
         iters.append(sol.n_iter)
