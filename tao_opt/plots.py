@@ -418,7 +418,7 @@ def plot_diagnostics(
         raise ValueError("history holds no diagnostics row (a run records one per completed generation)")
     mpl = _matplotlib()
     g = np.array([r.get("generation", i) for i, r in enumerate(rows)], dtype=float)
-    plural = _words(bool(maximize))[0]
+    plural, singular = _words(bool(maximize))
     fig = mpl.figure.Figure(figsize=(9.0, 7.5), layout="constrained")
     axes = fig.subplots(3, 1, sharex=True)
     no_verdict = np.array([r.get("verdict", "analysed") != "analysed" for r in rows])
@@ -437,7 +437,7 @@ def plot_diagnostics(
               ("persistent_one_sided_exact", "one-sided, exact", "0.5", ":")]
     for key, label, color, style in series:
         axes[2].plot(g, _column(rows, key), drawstyle="steps-mid", color=color, ls=style, lw=1.8, label=label)
-    axes[2].axhline(1, color="k", lw=0.8, ls="--")
+    axes[2].axhline(1, color="k", lw=0.8, ls="--", label=f"one {singular}")
     axes[2].set_ylabel(f"persistent {plural} at " + r"$\varepsilon$")
     axes[2].set_xlabel("generation")
     axes[2].yaxis.set_major_locator(mpl.ticker.MaxNLocator(integer=True))
