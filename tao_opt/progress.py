@@ -1,8 +1,9 @@
 """An optional progress bar (tqdm, the ``progress`` extra) for long runs.
 
 ``progress_bar(total=None, enabled=None)`` returns a small object with
-``update(n_evaluations, best=None)``, ``track(run)`` and ``close()`` (also a
-context manager). It is a no-op unless shown:
+``update(n_evaluations, best=None)``, ``track(run)``, ``tracker(run)`` (a
+per-result callback, e.g. for ``tao_opt.adapters.run(..., progress=...)``) and
+``close()`` (also a context manager). It is a no-op unless shown:
 
 * ``enabled=None`` (default): shown when tqdm is installed and standard error
   is a terminal (``sys.stderr.isatty()``); otherwise silently off, so logs and
@@ -21,8 +22,9 @@ import logging
 import math
 import numbers
 import sys
+import time
 from types import TracebackType
-from typing import Any
+from typing import Any, Callable
 
 __all__ = ["ProgressBar", "progress_bar", "tqdm_available"]
 
@@ -69,6 +71,7 @@ class ProgressBar:
         self.n = 0
         self.best: float | None = None
         self._bar: Any = None
+        self._final: Any = None
         if shown:
             tqdm = _import_tqdm()
             self._bar = tqdm(total=total, desc=desc, unit=unit, file=stream, dynamic_ncols=True, leave=True)
@@ -102,8 +105,38 @@ class ProgressBar:
             best = run.best_values[-1]
         self.update(int(run.n_evaluations), best)
 
+    def tracker(self, run: Any, *, best_interval: float = 0.5) -> Callable[..., None]:
+        """A callback that moves the bar after each result of ``run`` (its arguments are ignored).
+
+        Pass it where a per-result hook is taken, e.g.
+        ``tao_opt.adapters.run(opt, f, progress=bar.tracker(opt))``. The count is read
+        at every call; the best value (``run.best``, which cleans the archive) at most
+        once per ``best_interval`` seconds and at :meth:`close`, so that a long run
+        does not pay for it per evaluation. When the bar is not shown the callback
+        only records the count.
+
+        Raises:
+            ValueError: ``best_interval`` is negative or not a number.
+        """
+        if not isinstance(best_interval, numbers.Real) or not best_interval >= 0:
+            raise ValueError(f"best_interval must be a number of seconds >= 0, got {best_interval!r}")
+        last = [-math.inf]
+
+        def callback(*_: Any, **__: Any) -> None:
+            now = time.monotonic()
+            if self.shown and now - last[0] >= best_interval:
+                last[0] = now
+                self.track(run)
+            else:
+                self.update(int(run.n_evaluations))
+
+        self._final = run
+        return callback
+
     def close(self) -> None:
-        """Close the bar (idempotent)."""
+        """Close the bar (idempotent); a tracked run's final count and best value are shown first."""
+        if self._bar is not None and self._final is not None:
+            self.track(self._final)
         if self._bar is not None:
             self._bar.close()
             self._bar = None
