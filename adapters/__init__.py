@@ -13,6 +13,9 @@ Running (any ask/tell optimizer, any ``concurrent.futures.Executor``):
 
 DEAP: :func:`analyze_population`, :func:`population_arrays`, :func:`toolbox_operators`.
 
+Stopping other optimizers: :class:`TopologyStopper`, with the hooks
+:class:`PycmaCallback`, :class:`OptunaCallback` and :class:`PymooTermination`.
+
 Names are imported lazily: ``import tao_opt.adapters`` imports neither dask nor the
 analysis.
 """
@@ -38,6 +41,10 @@ _LAZY = {
     "analyze_population": "tao_opt.adapters.deap_bridge",
     "population_arrays": "tao_opt.adapters.deap_bridge",
     "toolbox_operators": "tao_opt.adapters.deap_bridge",
+    "TopologyStopper": "tao_opt.adapters.stoppers",
+    "PycmaCallback": "tao_opt.adapters.stoppers",
+    "OptunaCallback": "tao_opt.adapters.stoppers",
+    "PymooTermination": "tao_opt.adapters.stoppers",
 }
 
 __all__ = sorted(_LAZY)
@@ -55,6 +62,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.adapters.executors import evaluate_task
     from tao_opt.adapters.external import SubprocessEvaluator, parse_float
     from tao_opt.adapters.runner import RunEvent, RunStats, run
+    from tao_opt.adapters.stoppers import OptunaCallback, PycmaCallback, PymooTermination, TopologyStopper
 
 
 def __getattr__(name: str) -> Any:

@@ -80,7 +80,9 @@ def test_subprocess_evaluator_with_taoptimizer(tmp_path):
 
 
 def test_lazy_imports():
-    code = "import sys, tao_opt.adapters as a; a.run; a.SubprocessEvaluator; print('distributed' in sys.modules)"
+    code = ("import sys, tao_opt.adapters as a; a.run; a.SubprocessEvaluator; a.TopologyStopper; a.OptunaCallback; "
+            "print([m in sys.modules for m in ('distributed', 'cma', 'optuna', 'pymoo')]); "
+            "a.PymooTermination; print('pymoo' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "False"
+    assert out.stdout.split("\n")[:2] == ["[False, False, False, False]", "True"]
     assert isinstance(FunctionEvaluator(bowl).evaluate(np.zeros(2)).value, float)
