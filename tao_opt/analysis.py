@@ -360,6 +360,7 @@ def _persistence(base: MaximaResult, curve: ERMCurve, diagram: PersistenceDiagra
         eps_last_interior_dies_exact=_first_zero_after_some(eps, exact_interior), at_noise=at_noise,
         peaks=diagram.peaks, death_eps_exact=death_exact, erm_iterations=curve.n_iter, graph_k=graph_k,
         erm_step=erm["step"], erm_alpha=erm["alpha"], erm_beta=erm_kw["beta"], erm_max_iter=erm["max_iter"],
+        death_eps_interior=curve.death_eps(base.index, interior_only=True),
     )
 
 

@@ -190,7 +190,10 @@ class PersistenceCurve:
         peaks: rows of the graph maxima, by decreasing prominence.
         death_eps_exact: per eps = 0 maximum, ``p / 2`` when it is a graph
             maximum (NaN otherwise): where it leaves the exact count.
-        erm_iterations: iterations per eps.
+        erm_iterations: iterations per eps (active-set rounds plus iteration steps).
+        death_eps_interior: per eps = 0 maximum, the first grid eps at which
+            it is no longer an *interior* ERM maximum (gone or one-sided; NaN:
+            interior over the whole grid; the eps itself for one-sided ones).
         graph_k, erm_step, erm_alpha, erm_beta, erm_max_iter: the settings used.
     """
 
@@ -215,6 +218,7 @@ class PersistenceCurve:
     erm_alpha: float | None = None
     erm_beta: float | None = None
     erm_max_iter: int | None = None
+    death_eps_interior: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def erm_total(self) -> np.ndarray:

@@ -17,7 +17,7 @@ the arcs between the 2M critical angles (directions orthogonal to some
 z - x) in O(M log M) ("angular-sweep"); both are exact. For N >= 3 the exact
 value needs O(M^N) candidate normals (O(M^3) work already for N = 3, too slow
 for the data sizes of interest), so a search is used ("search", not exact):
-see :func:`halfspace_depth`.
+see :func:`halfspace_depth`; depth 0 is always decided exactly there (LP).
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 from scipy.special import expit
+
+from tao_opt.topology.maxima import hull_test
 
 __all__ = ["DepthResult", "halfspace_depth", "project_on", "DEFAULT_DIRECTIONS"]
 
@@ -174,7 +176,13 @@ def _depth_search(D: np.ndarray, rng: np.random.Generator, n_directions: int) ->
     for s in starts:
         _refine(D, s, best)
     logger.debug("halfspace depth search: %d candidates, best count %d", len(U), best[0])
-    return DepthResult(best[0], best[1], best[0] == 0, "search")
+    if best[0] == 0:
+        return DepthResult(0, best[1], True, "search")
+    # decide depth 0 exactly: x outside the hull of the others <=> a strictly separating normal (LP)
+    hull = hull_test(D)
+    if not hull.convex:
+        return DepthResult(_count(D, hull.direction), hull.direction, True, "search")
+    return DepthResult(best[0], best[1], best[0] == 1, "search")
 
 
 def halfspace_depth(
@@ -200,8 +208,12 @@ def halfspace_depth(
         directions), plus x - mean, x minus each of its 2N + 2 nearest
         neighbours, the coordinate axes and principal axes (both signs); then
         a downhill simplex (the paper's method) on a smoothed count from the
-        2 best distinct candidates (3 stages of at most 20 N evaluations). ``exact`` is then True only for depth 0
-        (which is a proof: the normal separates the point from all others).
+        2 best distinct candidates (3 stages of at most 20 N evaluations).
+        When that count is not 0, a linear program (the convexity test of
+        :func:`~tao_opt.topology.maxima.hull_test`) decides exactly whether
+        the point lies outside the hull of the others (depth 0, with its
+        separating normal). ``exact`` is True for depth 0 and for depth 1
+        (the LP proved depth >= 1 and the search found 1).
         Cost O(M N (n_directions + 120 N)).
     """
     Xn = np.asarray(Xn, dtype=float)

@@ -316,12 +316,16 @@ class ERMCurve:
     n_iter: np.ndarray
     maxima: tuple[MaximaResult, ...]
 
-    def death_eps(self, rows: np.ndarray) -> np.ndarray:
-        """First grid eps at which each of ``rows`` is no longer a maximum (NaN: never)."""
+    def death_eps(self, rows: np.ndarray, *, interior_only: bool = False) -> np.ndarray:
+        """First grid eps at which each of ``rows`` is no longer a maximum (NaN: never).
+
+        ``interior_only``: no longer an *interior* (global or local) maximum
+        (a row that turns one-sided counts as gone).
+        """
         out = np.full(len(rows), np.nan)
         for i, r in enumerate(rows):
             for e, level in zip(self.eps, self.maxima):
-                if r not in level.index:
+                if not _is_maximum(level, int(r), interior_only):
                     out[i] = e
                     break
         return out
@@ -330,6 +334,13 @@ class ERMCurve:
         """Smallest grid eps at which ``counts == value`` (None: never)."""
         hit = np.flatnonzero(counts == value)
         return float(self.eps[hit[0]]) if hit.size else None
+
+
+def _is_maximum(level: MaximaResult, row: int, interior_only: bool) -> bool:
+    hit = np.flatnonzero(level.index == row)
+    if hit.size == 0:
+        return False
+    return not interior_only or level.kind[int(hit[0])] != "one-sided"
 
 
 def erm_persistence(
