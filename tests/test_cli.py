@@ -310,3 +310,26 @@ def test_other_data_and_usage_errors(tmp_path, table, capsys):
     assert "the bounds do not contain the data" in one_error_line(capsys.readouterr().err)
     assert main(["analyze", str(table[0])]) == 2  # --objective is required (argparse's usage error)
     assert "the following arguments are required: --objective" in capsys.readouterr().err
+
+
+def test_report_of_a_live_run_sees_its_committed_results(tmp_path):
+    path = tmp_path / "live.sqlite"
+    opt = TAOptimizer([(-1, 1), (-1, 1)], population_size=10, seed=9, archive=str(path), monitor=None,
+                      stop_rules=[MaxEvaluations(100)])
+    try:
+        for generation in range(2):
+            for cand in opt.ask():
+                opt.tell(cand, bumps_point(cand.x))
+        opt.ask()  # the third generation is handed out and not told: pending in the archive
+        assert (path.parent / (path.name + "-wal")).exists()  # the writer still holds the file
+        out = tmp_path / "live.json"
+        code, stdout, stderr = cli("report", path, "--json", out)
+        assert code == 0, stderr
+        source = json.loads(out.read_text())["source"]
+        assert (source["evaluated"], source["pending"], source["records"]) == (20, 10, 30)
+        assert "30 records, 20 evaluated, 0 failed, 10 pending" in stdout
+        for cand in opt.ask() or opt.pending:  # the writer goes on undisturbed
+            opt.tell(cand, bumps_point(cand.x))
+        assert opt.archive.n_evaluated == 30
+    finally:
+        opt.archive.close()
