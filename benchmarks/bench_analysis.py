@@ -10,9 +10,12 @@ Data: M uniform random points of the unit box in N dimensions, objective
 ripples) plus Gaussian noise of standard deviation 0.01, seeded.
 
 Part 1, the target case M = 10,000, N = 10 (targets: <= 3 s and <= 30 s):
-  * core = k-d tree neighbourhoods + maxima classification + diameter and
-    noise level + exact persistence (kNN graph + union-find);
-  * ERM = the ERM persistence curve with 50 levels (hull tests shared);
+  * core = ``analyze(..., levels=0, compute_depth=False, compute_mds=False)``:
+    validation, duplicate merging, k-d tree neighbourhoods, maxima
+    classification, diameter and noise level, exact persistence (kNN graph +
+    union-find);
+  * ERM = ``erm_persistence`` with 50 levels on prepared neighbourhoods
+    (fresh hull-test cache: every level's hull tests are included);
   * analyze = the whole ``tao_opt.analyze`` call (adds depth and MDS).
 Part 2, a table of the same three times over M x N, and the growth exponent
 ``log(t(M2) / t(M1)) / log(M2 / M1)`` between the two largest M.
@@ -30,10 +33,9 @@ import numpy as np
 
 from tao_opt.analysis import analyze
 from tao_opt.topology.erm import default_beta, erm_persistence
-from tao_opt.topology.maxima import HullCache, classify_maxima
+from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.neighbors import Neighborhoods
-from tao_opt.topology.noise import close_pair_discrepancy, data_diameter
-from tao_opt.topology.persistence import default_graph_k, knn_graph_edges, superlevel_persistence
+from tao_opt.topology.persistence import default_graph_k
 
 
 def sample(m: int, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -45,24 +47,21 @@ def sample(m: int, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 def time_parts(X: np.ndarray, y: np.ndarray, levels: int) -> dict[str, float]:
     """Seconds of the core analysis, of the ERM curve and of a full analyze() call."""
-    value_range = float(np.ptp(y))
-    tie = 1e-9 * value_range
+    bounds = [(0.0, 1.0)] * X.shape[1]
     t0 = time.perf_counter()
-    nb = Neighborhoods(X)
-    cache = HullCache()
-    classify_maxima(X, y, tie=tie, neighborhoods=nb, cache=cache)
-    diameter = data_diameter(X, rng=np.random.default_rng(0))
-    close_pair_discrepancy(X, y, diameter.value, tree=nb.tree)
-    superlevel_persistence(y, knn_graph_edges(X, default_graph_k(X.shape[1])))
+    analyze(X, y, bounds=bounds, levels=0, compute_depth=False, compute_mds=False)
     t1 = time.perf_counter()
-    curve = erm_persistence(y, np.linspace(0, value_range / 2, levels), nb, tie=tie,
-                            beta=default_beta(value_range, X.shape[0]), cache=cache)
+    value_range = float(np.ptp(y))
+    nb = Neighborhoods(X, base_k=default_graph_k(X.shape[1]))  # as analyze builds it (core time)
     t2 = time.perf_counter()
-    analyze(X, y, bounds=[(0.0, 1.0)] * X.shape[1], levels=levels)
+    curve = erm_persistence(y, np.linspace(0, value_range / 2, levels), nb, tie=1e-9 * value_range,
+                            beta=default_beta(value_range, X.shape[0]), cache=HullCache())
     t3 = time.perf_counter()
+    analyze(X, y, bounds=bounds, levels=levels)
+    t4 = time.perf_counter()
     if not curve.converged.all():
         print(f"  note: ERM not converged at {(~curve.converged).sum()} levels")
-    return {"core": t1 - t0, "erm": t2 - t1, "analyze": t3 - t2}
+    return {"core": t1 - t0, "erm": t3 - t2, "analyze": t4 - t3}
 
 
 def medians(m: int, n: int, repeats: int, levels: int) -> dict[str, float]:
@@ -77,6 +76,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--levels", type=int, default=50)
     parser.add_argument("--quick", action="store_true", help="M <= 2,000, 1 repeat, no target case")
+    parser.add_argument("--target-only", action="store_true", help="only the M = 10,000, N = 10 case")
     args = parser.parse_args()
     sizes = [m for m in args.sizes if m <= 2000] if args.quick else args.sizes
     repeats = 1 if args.quick else args.repeats
@@ -88,6 +88,8 @@ def main() -> None:
         print(f"  ERM persistence curve: {t['erm']:.2f} s (target <= 30 s)")
         print(f"  whole analyze() (with depth and MDS): {t['analyze']:.2f} s")
         print()
+    if args.target_only:
+        return
 
     print(f"median of {repeats} runs, seconds, {args.levels} levels")
     print("| N | M | core | ERM curve | analyze() |")

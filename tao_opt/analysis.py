@@ -257,7 +257,8 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
     if value_range == 0:
         notes.append("the objective is constant: no maxima, noise level 0")
 
-    nb = Neighborhoods(Xn)
+    k = default_graph_k(n_dims) if graph_k is None else int(graph_k)
+    nb = Neighborhoods(Xn, base_k=max(n_dims + 1, k))  # one k-d tree query serves all users
     base = classify_maxima(Xn, J, tie=tie, neighborhoods=nb, cache=cache)
     X_user = from_unit(Xn)
     maxima = [
@@ -270,8 +271,7 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
     eps_grid = (np.linspace(0.0, value_range / 2, eps_request) if _is_int(eps_request) else eps_request)
     erm_kw = dict(tie=tie, beta=beta, max_iter=erm["max_iter"], step=erm["step"], alpha=erm["alpha"], cache=cache)
     curve = erm_persistence(J, eps_grid, nb, **erm_kw)
-    k = default_graph_k(n_dims) if graph_k is None else int(graph_k)
-    diagram = superlevel_persistence(J, knn_graph_edges(Xn, k))
+    diagram = superlevel_persistence(J, knn_graph_edges(Xn, k, tree=nb.tree, neighbors=nb.base_idx))
     persistence = _persistence(base, curve, diagram, J, nb, noise.level, multiples, erm_kw, k, erm)
 
     best = int(np.argmax(J))
@@ -282,8 +282,10 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
         logger.info("noise: %s", noise.note)
 
     def erm_at(eps: float) -> np.ndarray:
-        sol = erm_solve(J, eps, erm_operator(Xn, nb.base_dist, nb.base_idx, step=erm["step"], alpha=erm["alpha"]),
-                        beta=beta, max_iter=erm["max_iter"])
+        n_nb = n_dims + 1
+        op = erm_operator(Xn, nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb], step=erm["step"], alpha=erm["alpha"],
+                          tree=nb.tree)
+        sol = erm_solve(J, eps, op, beta=beta, max_iter=erm["max_iter"])
         return classify_maxima(Xn, sol.j, tie=tie, neighborhoods=nb, cache=cache).index
 
     return TopologyReport(
@@ -299,7 +301,8 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
 
 def _noise(Xn, J, merged, nb, value_range, noise_level, rng) -> NoiseEstimate:
     diameter = data_diameter(Xn, rng=rng)
-    close = close_pair_discrepancy(Xn, J, diameter.value, tree=nb.tree)
+    close = close_pair_discrepancy(Xn, J, diameter.value, tree=nb.tree,
+                                   nearest=(nb.base_dist[:, 0], nb.base_idx[:, 0]))
     repeats = repeat_noise(merged.counts, merged.spread)
     notes = []
     if close.method == "nearest pairs":

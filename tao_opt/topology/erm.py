@@ -55,6 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse import csr_matrix, diags
 from scipy.sparse.linalg import cg, splu
+from scipy.spatial import cKDTree
 
 from tao_opt.topology.maxima import HullCache, MaximaResult, classify_maxima
 from tao_opt.topology.neighbors import Neighborhoods
@@ -122,7 +123,7 @@ class ERMOperator:
 
 
 def erm_operator(X: np.ndarray, dist: np.ndarray, idx: np.ndarray, *, step: str = "normalized",
-                 alpha: float | None = None) -> ERMOperator:
+                 alpha: float | None = None, tree: cKDTree | None = None) -> ERMOperator:
     """Build the ERM weights.
 
     Args:
@@ -131,10 +132,11 @@ def erm_operator(X: np.ndarray, dist: np.ndarray, idx: np.ndarray, *, step: str 
             indices, shape ``(M, N + 1)``, nearest first).
         step: ``"normalized"`` or ``"paper"`` (see the module docstring).
         alpha: step parameter (defaults in the module docstring).
+        tree: a ``cKDTree`` of ``X`` to reuse when joining graph components.
     """
     m, n_nb = idx.shape
     if step == "normalized":
-        edges = knn_graph_edges(X, n_nb)
+        edges = knn_graph_edges(X, n_nb, tree=tree, neighbors=idx)
         d = np.linalg.norm(X[edges[:, 0]] - X[edges[:, 1]], axis=1)
         rows = np.concatenate([edges[:, 0], edges[:, 1]])
         cols = np.concatenate([edges[:, 1], edges[:, 0]])
@@ -368,7 +370,7 @@ def erm_persistence(
     """
     nb = neighborhoods
     n_nb = nb.n_dims + 1
-    op = erm_operator(nb.X, nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb], step=step, alpha=alpha)
+    op = erm_operator(nb.X, nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb], step=step, alpha=alpha, tree=nb.tree)
     cache = HullCache() if cache is None else cache
     levels, conv, iters = [], [], []
     previous = J

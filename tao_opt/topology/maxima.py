@@ -6,7 +6,9 @@ maximum* when some L-neighbourhood has
 
 1. maximality: every neighbour's value is below ``J^m``, with ``L >= N + 1``;
 2. convexity: ``b^m = sum_k w_k b^k`` with ``w >= 0`` and ``sum w = 1``
-   (a linear-programming feasibility problem, solved with HiGHS);
+   (a linear-programming feasibility problem, solved with HiGHS; in 1-D
+   and 2-D the same question is answered exactly without an LP: rows on
+   both sides, resp. no angular gap between row directions above pi);
 3. non-degeneracy: the differences ``b^k - b^m`` have rank ``N``.
 
 Convexity and rank can only improve when ``L`` grows, so the test is made on
@@ -29,6 +31,8 @@ from tao_opt.topology.neighbors import Neighborhoods
 
 __all__ = ["HullTest", "HullCache", "MaximaResult", "hull_test", "classify_maxima", "KINDS"]
 
+#: Relative slack on the angle pi in the 2-D convexity test (rounding of arctan2).
+_GAP_RTOL = 1e-12
 #: The kinds of maxima, in the report's spelling.
 KINDS = ("global", "local", "one-sided")
 
@@ -199,11 +203,34 @@ def hull_test(D: np.ndarray) -> HullTest:
     outward = _mean_outward(D)
     if outward is not None:
         return _one_sided(D, rank, outward, convex=False)
+    if n_dims == 1:  # no outward direction: rows on both sides of the point
+        return HullTest(True, rank, True, None, 0.0)
+    if n_dims == 2:
+        return _hull_test_2d(D, rank)
     if _is_convex_combination(D):
         if rank == n_dims:
             return HullTest(True, rank, True, None, 0.0)
         return _one_sided(D, rank, _normal_of_span(D), convex=True)
     return _one_sided(D, rank, _max_margin_direction(D), convex=False)
+
+
+def _hull_test_2d(D: np.ndarray, rank: int) -> HullTest:
+    """The same test in the plane without an LP: the angular gaps of the rows.
+
+    The origin is a convex combination of the rows exactly when no open
+    half-plane through it holds them all, i.e. when no angular gap between
+    consecutive row directions exceeds pi; otherwise the bisector of the gap
+    is a strict ``e*``.
+    """
+    phi = np.sort(np.arctan2(D[:, 1], D[:, 0]))
+    gaps = np.diff(np.append(phi, phi[0] + 2 * np.pi))
+    widest = int(np.argmax(gaps))
+    if gaps[widest] <= np.pi * (1 + _GAP_RTOL):
+        if rank == 2:
+            return HullTest(True, rank, True, None, 0.0)
+        return _one_sided(D, rank, _normal_of_span(D), convex=True)
+    t = phi[widest] + gaps[widest] / 2
+    return _one_sided(D, rank, np.array([np.cos(t), np.sin(t)]), convex=False)
 
 
 def _one_sided(D: np.ndarray, rank: int, e: np.ndarray, *, convex: bool) -> HullTest:

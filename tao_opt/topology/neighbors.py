@@ -26,7 +26,7 @@ def query_neighbors(tree: cKDTree, X: np.ndarray, rows: np.ndarray, k: int) -> t
     """
     m_total = X.shape[0]
     k = min(k, m_total - 1)
-    dist, idx = tree.query(X[rows], k=k + 1)
+    dist, idx = tree.query(X[rows], k=k + 1, workers=-1)
     dist = np.atleast_2d(dist).reshape(len(rows), k + 1)
     idx = np.atleast_2d(idx).reshape(len(rows), k + 1)
     not_self = idx != rows[:, None]

@@ -135,31 +135,38 @@ class CloseDiscrepancy:
 
 
 def close_pair_discrepancy(
-    X: np.ndarray, values: np.ndarray, diameter: float, *, tree: cKDTree | None = None
+    X: np.ndarray, values: np.ndarray, diameter: float, *, tree: cKDTree | None = None,
+    nearest: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> CloseDiscrepancy:
     """The paper's noise level from the pairs closer than ``CLOSE_FRACTION * diameter``.
 
     Fallback when no pair is that close: each point's nearest-neighbour pair
     (deduplicated), the ``max(FALLBACK_MIN_PAIRS, ceil(FALLBACK_FRACTION * M))``
     shortest of them -- the closest pairs the data has, which keeps the
-    estimate local while averaging over more than one pair.
+    estimate local while averaging over more than one pair. ``nearest``: each
+    point's nearest other point as ``(distance, index)`` arrays of shape
+    ``(M,)``, to skip that query.
     """
     tree = cKDTree(X) if tree is None else tree
     threshold = CLOSE_FRACTION * diameter
     pairs = tree.query_pairs(r=threshold, output_type="ndarray") if threshold > 0 else np.zeros((0, 2), int)
     method = "close pairs"
     if len(pairs) == 0:
-        pairs, threshold = _nearest_pairs(X, tree)
+        pairs, threshold = _nearest_pairs(X, tree, nearest)
         method = "nearest pairs"
     diffs = np.abs(values[pairs[:, 0]] - values[pairs[:, 1]])
     return CloseDiscrepancy(float(diffs.mean()), float(diffs.max()), int(len(pairs)), float(threshold), method)
 
 
-def _nearest_pairs(X: np.ndarray, tree: cKDTree) -> tuple[np.ndarray, float]:
-    dist, idx = tree.query(X, k=2)
+def _nearest_pairs(X: np.ndarray, tree: cKDTree,
+                   nearest: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, float]:
     own = np.arange(X.shape[0])
-    other = np.where(idx[:, 0] == own, idx[:, 1], idx[:, 0])
-    d = dist[:, 1]
+    if nearest is None:
+        dist, idx = tree.query(X, k=2)
+        other = np.where(idx[:, 0] == own, idx[:, 1], idx[:, 0])
+        d = dist[:, 1]
+    else:
+        d, other = np.asarray(nearest[0], dtype=float), np.asarray(nearest[1])
     pairs = np.sort(np.column_stack([own, other]), axis=1)
     pairs, first = np.unique(pairs, axis=0, return_index=True)
     d = d[first]

@@ -109,14 +109,17 @@ def _unique_pairs(pairs: np.ndarray, m: int) -> np.ndarray:
     return np.stack([code // m, code % m], axis=1).astype(np.intp)
 
 
-def _knn_edges(Xn: np.ndarray, tree: cKDTree, k: int) -> np.ndarray:
+def _knn_edges(Xn: np.ndarray, tree: cKDTree, k: int, neighbors: np.ndarray | None = None) -> np.ndarray:
     """Unique (i < j) edges of the symmetrised k-nearest-neighbour graph."""
     m = Xn.shape[0]
     k = min(k, m - 1)
     if k < 1:
         return np.zeros((0, 2), dtype=np.intp)
-    _, nbr = tree.query(Xn, k=k + 1, workers=-1)
-    rows = np.repeat(np.arange(m), k + 1)
+    if neighbors is not None:
+        nbr = np.asarray(neighbors)[:, :k]
+    else:
+        _, nbr = tree.query(Xn, k=k + 1, workers=-1)
+    rows = np.repeat(np.arange(m), nbr.shape[1])
     cols = nbr.reshape(-1)
     # the point itself is normally in column 0; dropping self-pairs by value
     # copes with distance ties (a point then keeps k + 1 neighbours)
@@ -179,13 +182,18 @@ def _join_components(Xn: np.ndarray, tree: cKDTree, edges: np.ndarray) -> np.nda
     return edges
 
 
-def knn_graph_edges(Xn: np.ndarray, k: int) -> np.ndarray:
+def knn_graph_edges(Xn: np.ndarray, k: int, *, tree: cKDTree | None = None,
+                    neighbors: np.ndarray | None = None) -> np.ndarray:
     """Edges of the connected, symmetrised k-nearest-neighbour graph of the points.
 
     Args:
         Xn: (M, N) points, normalised coordinates (Euclidean distances).
         k: neighbours per point (capped at M - 1). For the maxima bound of this
             module use ``k >= N + 1`` (see :func:`default_graph_k`).
+        tree: a ``cKDTree`` of ``Xn`` to reuse (built when omitted).
+        neighbors: the nearest neighbours of every point, other than itself,
+            nearest first, shape ``(M, >= min(k, M - 1))`` (for example
+            ``Neighborhoods.base_idx``), to skip the k-d tree query.
 
     Returns:
         (E, 2) integer array of unique edges ``i < j``, sorted; ``i -- j`` is an
@@ -203,8 +211,10 @@ def knn_graph_edges(Xn: np.ndarray, k: int) -> np.ndarray:
     Xn = np.asarray(Xn, dtype=float)
     if Xn.shape[0] < 2:
         return np.zeros((0, 2), dtype=np.intp)
-    tree = cKDTree(Xn)
-    return _join_components(Xn, tree, _knn_edges(Xn, tree, k))
+    if neighbors is not None and np.shape(neighbors)[1] < min(k, Xn.shape[0] - 1):
+        raise ValueError(f"neighbors must have at least k = {k} columns, got shape {np.shape(neighbors)}")
+    tree = cKDTree(Xn) if tree is None else tree
+    return _join_components(Xn, tree, _knn_edges(Xn, tree, k, neighbors))
 
 
 def _descending_rank(values: np.ndarray) -> np.ndarray:
