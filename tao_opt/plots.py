@@ -267,13 +267,26 @@ def plot_proximity_map(
         rows = [m.index for m in report.maxima if m.kind == kind]
         if rows:
             ax.scatter(coords[rows, 0], coords[rows, 1], label=f"{kind} {single} ({len(rows)})", zorder=3, **style)
+    _mark_best_if_not_global(ax, report, coords)
     ax.set_xlabel("MDS coordinate 1 (normalised units)")
     ax.set_ylabel("MDS coordinate 2 (normalised units)")
     ax.set_title(f"Proximity map ({report.n_points} points, {report.n_dims}-D)")
     ax.set_aspect("equal", adjustable="datalim")
-    if report.maxima:
+    if ax.get_legend_handles_labels()[1]:
         ax.legend(fontsize=8, loc="best", framealpha=0.9)
     return _finish(fig, path, dpi)
+
+
+def _mark_best_if_not_global(ax: Axes, report: TopologyReport, coords: np.ndarray) -> None:
+    """Ring the best point when it is not the global (interior) maximum, e.g. one-sided on the box's edge."""
+    best = report.best_index
+    if best is None:
+        return
+    kind = next((m.kind for m in report.maxima if m.index == best), None)
+    if kind == "global":
+        return
+    ax.scatter(coords[best, 0], coords[best, 1], marker="o", s=180, facecolors="none", edgecolors=_COLORS["best"],
+               linewidths=1.8, zorder=4, label=f"best point ({kind or 'no maximum kind'})")
 
 
 # ---------------------------------------------------------------------- cliff plot

@@ -118,6 +118,25 @@ def test_proximity_map_marks_each_kind_of_maximum(run, tmp_path):
         n = sum(m.kind == kind for m in report.maxima)
         assert f"{kind} maximum ({n})" in labels
     assert fig.axes[1].get_ylabel() == "objective"  # the colour bar
+    best_kind = next(m.kind for m in report.maxima if m.index == report.best_index)
+    assert (best_kind == "global") == ("best point" not in " ".join(labels))
+
+
+def test_proximity_map_rings_a_best_point_on_the_edge(tmp_path):
+    from tao_opt import analyze
+
+    rng = np.random.default_rng(4)
+    X = rng.uniform(0, 1, size=(40, 2))
+    report = analyze(X, X[:, 0] + 0.3 * X[:, 1], bounds=[(0, 1), (0, 1)], levels=0)
+    best = next(m for m in report.maxima if m.index == report.best_index)
+    assert best.kind == "one-sided" and not any(m.kind == "global" for m in report.maxima)
+    fig = plots.plot_proximity_map(report, path=tmp_path / "edge.png")
+    check_png(tmp_path / "edge.png")
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "best point (one-sided)" in labels
+    ring = next(c for c in ax.collections if c.get_label() == "best point (one-sided)")
+    np.testing.assert_allclose(ring.get_offsets()[0], plots._mds_coordinates(report)[report.best_index])
 
 
 def test_classical_mds_keeps_distances_of_planar_data():
