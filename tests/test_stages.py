@@ -128,6 +128,33 @@ def test_gradient_ascent_climbs_a_noisy_bowl_and_writes_into_the_archive():
     assert isinstance(st.best, BestPoint)
 
 
+def test_newton_finish_improves_a_start_within_one_noise_level_of_the_optimum():
+    # start 0.57 N_L below the optimum (N_L = 0.0113): the gradient there is barely resolvable, the curvature still
+    # locates the optimum, so the Newton finishing point takes the stage to it
+    gaps = {0: [], 4: []}
+    kept = []
+    for repeats in (0, 4):
+        for seed in range(6):
+            rng = np.random.default_rng(50 + seed)
+            space = SearchSpace.from_bounds([(0, 1)] * 4)
+            f0, f = noisy_bowl(rng, 4, 0.01)
+            arch = seeded_archive(rng, space, f, 40)
+            start = 0.6 + 0.04 * np.array([1, -1, 1, -1.0])  # f0 = 1 - 0.0064
+            st = GradientAscent(start, archive=arch, space=space, noise_level=0.0113, seed=seed,
+                                finish_repeats=repeats)
+            drive(st, f)
+            gaps[repeats].append(1.0 - f0(st.best.x))
+            finish = st.stop().reasons[0].figures["newton_finish"]
+            if repeats:
+                kept.append(finish["kept"])
+                assert finish["tried"] and finish["distance"] <= 2 * finish["scale"]
+            else:
+                assert finish is None
+    assert all(kept)
+    assert max(gaps[4]) < 0.001  # within 0.1 N_L of the optimum on every seed
+    assert np.mean(gaps[4]) < 0.5 * np.mean(gaps[0])  # without the finish: about 0.0015 on average
+
+
 def test_gradient_ascent_minimises_when_asked():
     rng = np.random.default_rng(3)
     space = SearchSpace.from_bounds([(0, 1)] * 2)
@@ -197,7 +224,7 @@ def test_stage_budget_stops_it():
 
 @pytest.mark.parametrize("kw,word", [
     (dict(max_evaluations=0), "max_evaluations"), (dict(step=-1.0), "step"), (dict(noise_steps=0), "noise_steps"),
-    (dict(patience=0), "patience"), (dict(significance=1.0), "significance"), (dict(min_step=0.5), "min_step"),
+    (dict(patience=0), "patience"), (dict(finish_repeats=-1), "finish_repeats"), (dict(significance=1.0), "significance"), (dict(min_step=0.5), "min_step"),
 ])
 def test_gradient_ascent_rejects_bad_arguments(kw, word):
     space = SearchSpace.from_bounds([(0, 1)] * 2)

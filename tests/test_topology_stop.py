@@ -135,11 +135,13 @@ def test_rejects_bad_arguments(kw, word):
         TopologyConvergence(**kw)
 
 
-def test_elite_mean_stall_is_required_only_with_elite_true():
+def test_elite_mean_stall_is_required_by_default_and_not_with_elite_false():
     rows = [row(0, best=1.0), row(1, best=1.0), row(2, best=1.0)]
     for r, elite in zip(rows, (0.90, 0.93, 0.95)):  # the elite mean still climbs by 0.05 > N_L
         r["elite_mean"], r["elite_size"] = elite, 15
-    assert TopologyConvergence().check(run(rows)) is not None
+    assert TopologyConvergence().elite is True
+    assert TopologyConvergence(elite=False).check(run(rows)) is not None
+    assert TopologyConvergence().check(run(rows)) is None
     assert TopologyConvergence(elite=True).check(run(rows)) is None
     rows[0]["elite_mean"] = 0.945  # +0.005 < N_L over the window
     reason = TopologyConvergence(elite=True).check(run(rows))

@@ -32,6 +32,20 @@ the noise level, sigma = N_L sqrt(pi) / 2 the noise standard deviation it implie
    fitted center value is more than N_L below the old one was a noise fluke: it
    is undone and Delta divided by 4.
 
+5. **Newton finish.** Before stopping on (3a), (3b) or a trust radius below
+   ``min_step``, the stage fits the diagonal quadratic model around the center
+   (weight scale h, then 2 h when the first fit is not concave or fails) and,
+   when every curvature is negative (the model is concave there) and its
+   stationary point ``c - g_i / (2 q_i)`` lies within the fit's reach (at most
+   2 h of that fit from c, where the stencil has data) and inside the box, it
+   evaluates that point ``finish_repeats`` times (default 4, one batch). The
+   point becomes the center when the mean of those evaluations exceeds the
+   fitted value at c; then the stage stops with the original reason (the
+   figures say whether the finish was kept). A GA point already within about
+   one N_L of the optimum has a gradient the stencil cannot resolve, but its
+   curvature still locates the optimum; this step is what improves it.
+   ``finish_repeats=0`` switches it off.
+
 ``best`` is the current center (the archive's mean value there). The stage also
 stops at its evaluation budget (default ``40 (N + 1)``).
 """
@@ -83,6 +97,7 @@ class GradientAscent(Stage):
         noise_steps: the change ``|g| h`` aimed at, in noise levels (default 3).
         significance: level of the gradient test (default 0.95).
         patience: consecutive accepted steps improving by less than N_L before stopping (default 2).
+        finish_repeats: evaluations of the Newton finishing point (step 5; default 4, 0 switches it off).
         source: archive ``source`` of the stage's records.
 
     Raises:
@@ -108,6 +123,7 @@ class GradientAscent(Stage):
         noise_steps: float = 3.0,
         significance: float = 0.95,
         patience: int = 2,
+        finish_repeats: int = 4,
         source: str = "gradient-ascent",
     ) -> None:
         budget = default_budget(space.dim) if max_evaluations is None else max_evaluations
@@ -126,8 +142,13 @@ class GradientAscent(Stage):
             raise ValueError(f"significance must be in (0, 1), got {significance!r}")
         if isinstance(patience, bool) or not isinstance(patience, (int, np.integer)) or patience < 1:
             raise ValueError(f"patience must be a positive integer, got {patience!r}")
+        if isinstance(finish_repeats, bool) or not isinstance(finish_repeats, (int, np.integer)) or finish_repeats < 0:
+            raise ValueError(f"finish_repeats must be an integer >= 0, got {finish_repeats!r}")
         self.significance = float(significance)
         self.patience = int(patience)
+        self.finish_repeats = int(finish_repeats)
+        self._finish_pending: tuple[str, str, np.ndarray, float] | None = None
+        self._finish_figures: dict[str, Any] | None = None
         self.noise_level = float(noise_level) if noise_level else 0.0
         self._noise_sd = noise_sd_from_level(self.noise_level)
         self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
@@ -241,6 +262,8 @@ class GradientAscent(Stage):
     def _batch_done(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
         if self._phase == "probe":
             self._after_probe()
+        elif self._phase == "finish":
+            self._after_finish(results)
         else:
             self._after_line(results)
 
@@ -279,12 +302,11 @@ class GradientAscent(Stage):
                 self._widened = True
                 self._propose_probe()
                 return
-            self._finish(
+            self._stop_with_finish(
                 "gradient-within-uncertainty",
                 (f"gradient-ascent: the estimated gradient |g| = {np.linalg.norm(model.gradient):.3g} is within its "
                  f"uncertainty (Wald {model.wald:.3g} below the chi-square {self.significance:.0%} quantile, N = "
                  f"{self.space.dim}) at stencil spacing h = {self.h:.3g}; value there {self._sign * model.value:.6g}"),
-                self._figures(),
             )
             return
         gn = float(np.linalg.norm(model.gradient))
@@ -296,21 +318,90 @@ class GradientAscent(Stage):
 
     def _stop_small(self) -> bool:
         if self._small >= self.patience:
-            self._finish(
+            self._stop_with_finish(
                 "improvement-below-noise",
                 (f"gradient-ascent: the fitted value improved by less than N_L = {self.noise_level:.3g} over "
                  f"{self.patience} consecutive steps"),
-                self._figures(),
             )
             return True
         return False
 
     def _finish_resolution(self) -> None:
-        self._finish(
+        self._stop_with_finish(
             "step-below-resolution",
             f"gradient-ascent: no trial step improved; the trust radius {self.trust:.3g} fell below {self.min_step:.3g}",
-            self._figures(),
         )
+
+    # ------------------------------------------------------------------ Newton finish (step 5)
+
+    def _newton_point(self) -> tuple[np.ndarray, float, float] | None:
+        """The stationary point of a concave diagonal-quadratic fit near the center, or None.
+
+        Returns ``(point, predicted value there, fit scale)`` (normalised units, signed values).
+        """
+        U, v = self._data()
+        n = self.space.dim
+        for scale in dict.fromkeys((self.h, self._clip_h(2.0 * self.h))):
+            try:
+                model = local_regression(U, v, self.center, scale, quadratic=True, noise_sd=self._noise_sd,
+                                         radius=2.5 * scale, min_points=2 * n + 2)
+            except ValueError:
+                continue
+            q = model.curvature
+            if q is None or not np.all(q < 0):
+                continue
+            d = -model.gradient / (2.0 * q)
+            dist = float(np.linalg.norm(d))
+            if dist > 2.0 * scale or dist < 1e-9:
+                logger.debug("gradient-ascent: Newton point at %.3g from the center, beyond 2 h = %.3g", dist, 2 * scale)
+                continue
+            p = self.center + d
+            if np.any(p < 0.0) or np.any(p > 1.0):
+                continue
+            predicted = float(model.value + model.gradient @ d + q @ (d * d))
+            return p, predicted, scale
+        return None
+
+    def _stop_with_finish(self, rule: str, message: str) -> None:
+        """Stop with ``rule``; first try the Newton finishing point once when budget remains."""
+        room = self.max_evaluations - self.n_evaluations
+        if self._finish_figures is None and self.finish_repeats > 0 and room >= self.finish_repeats:
+            found = self._newton_point()
+            self._finish_figures = {"tried": found is not None}
+            if found is not None:
+                p, predicted, scale = found
+                self._finish_pending = (rule, message, p, predicted)
+                self._finish_figures.update({"distance": float(np.linalg.norm(p - self.center)), "scale": scale,
+                                             "predicted": float(self._sign * predicted)})
+                self._phase = "finish"
+                self._propose([p] * self.finish_repeats)
+                return
+        figures = self._figures()
+        figures["newton_finish"] = self._finish_figures
+        self._finish(rule, message, figures)
+
+    def _after_finish(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+        assert self._finish_pending is not None and self._finish_figures is not None
+        rule, message, p, _predicted = self._finish_pending
+        self._finish_pending = None
+        values = [val for _, _, val in results if val is not None]
+        reference = self.center_value if self.center_value is not None else -math.inf
+        mean = float(np.mean(values)) if values else -math.inf
+        kept = bool(values) and mean > reference
+        self._finish_figures.update({"kept": kept, "mean": float(self._sign * mean) if values else None,
+                                     "reference": None if self.center_value is None else float(self._sign * reference)})
+        if kept:
+            self.center = np.array(p, dtype=float)
+            self.center_value = mean
+            message += (f"; the Newton finishing point (mean of {len(values)} evaluations "
+                        f"{self._sign * mean:.6g} > fitted value {self._sign * reference:.6g} at the previous center) "
+                        "is the result")
+        else:
+            message += "; the Newton finishing point was not better and was dropped"
+        logger.debug("gradient-ascent: Newton finish %s", self._finish_figures)
+        figures = self._figures()
+        figures["newton_finish"] = self._finish_figures
+        self._finish(rule, message, figures)
 
     def _after_line(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
         assert self.model is not None and self.center_value is not None

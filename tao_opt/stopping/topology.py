@@ -42,16 +42,18 @@ class TopologyConvergence(StopRule):
     (the mean value of the ``5 (N + 1)`` best cleaned points, the rows'
     ``elite_mean``) must also have improved by less than N_L.
 
-    The default stops as soon as the data shows one maximum beyond the noise
-    and the best value stalls: the GA has found the basin, and the recommended
-    local stage (``opt.next_stage()``, a gradient ascent) finishes the job far
-    more cheaply than more generations. Under noise, though, the best value is
-    a record of lucky evaluations that can stall for two or three generations
-    while the population still climbs, so the GA's own best point may then be
-    many N_L below the optimum (``benchmarks/bench_stopping.py``). Use
-    ``elite=True`` when the GA's point is the answer (no follow-up stage): the
-    mean of the best ``5 (N + 1)`` values averages the noise down and keeps
-    rising until the population no longer climbs.
+    ``elite`` defaults to True. Under noise the best value is a record of
+    lucky evaluations that can stall for two or three generations while the
+    population still climbs; with the best value alone (``elite=False``) the
+    rule stopped the benchmark GA (``benchmarks/bench_stopping.py``) many N_L
+    below the optimum on unimodal functions, and, on the 10-D Rastrigin-like
+    function, with a single-maximum verdict while the global basin had never
+    been evaluated in 3 of 5 runs (the issue's target is at most 5%). The mean
+    of the best ``5 (N + 1)`` values averages the noise down and keeps rising
+    while the population still climbs or still spreads into new cells, which
+    removed those wrong stops (0 of 5). ``elite=False`` is the faster rule when
+    a local stage (``opt.next_stage()``) always follows and the landscape is
+    known to be unimodal.
 
     Args:
         generations: k, consecutive agreeing generations (integer >= 1, default 2).
@@ -61,7 +63,7 @@ class TopologyConvergence(StopRule):
         min_points: fewest cleaned points before a verdict (default ``5 (N + 1)``
             from ``run.space``, else the row's own ``min_points``).
         elite: also require the elite mean to improve by less than N_L (default
-            False; rows without ``elite_mean`` skip this test).
+            True, see above; rows without ``elite_mean`` skip this test).
         noise_level: a known N_L (objective units, > 0) used instead of the rows'
             estimate. With the exact curve the count is recomputed from the
             prominences stored in the row; with ``"erm"`` the monitor must use
@@ -86,7 +88,7 @@ class TopologyConvergence(StopRule):
         curve: str = "exact",
         min_points: int | None = None,
         noise_level: float | None = None,
-        elite: bool = False,
+        elite: bool = True,
     ) -> None:
         if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
