@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from tao_opt.evaluation import EvalResult
+from tao_opt.evaluation import EvalResult, check_picklable
 
 from .evaluators import Evaluator, as_evaluator
 from .executors import ExecutorHandle, evaluate_task
@@ -99,8 +99,10 @@ def run(
     A worker lost during an evaluation (a process-pool worker that died, a Dask
     ``KilledWorker``) costs its candidates one attempt: they are resubmitted up to
     ``retries`` times, then told as failures. Each candidate is told at most once.
-    Any other exception from the evaluation machinery (an unpicklable objective, an
-    ``OSError`` creating a working directory) aborts the run like Ctrl-C does.
+    Any other exception from the evaluation machinery (an ``OSError`` creating a
+    working directory...) aborts the run like Ctrl-C does. An objective that a
+    process pool cannot receive (a lambda, a closure) is refused before anything
+    is asked.
 
     On KeyboardInterrupt (or any such abort) outstanding evaluations are cancelled
     (an owned process pool is terminated), results already told stay in the archive,
@@ -126,7 +128,8 @@ def run(
         :class:`RunStats`.
 
     Raises:
-        TypeError: an argument of the wrong kind (the message names it).
+        TypeError: an argument of the wrong kind (the message names it), or an
+            objective that cannot be pickled for a process pool.
         ValueError: ``max_in_flight`` or ``retries`` out of range.
         RuntimeError: the optimizer returned no candidate while nothing was running
             and it did not want to stop (it would wait forever).
@@ -138,7 +141,10 @@ def run(
     retries = _check_count(retries, "retries", minimum=0)
     if progress is not None and not callable(progress):
         raise TypeError(f"progress must be callable or None, got {type(progress).__name__} {progress!r}")
-    handle = ExecutorHandle(_as_executor(executor))
+    executor = _as_executor(executor)
+    if executor is None or isinstance(executor, cf.ProcessPoolExecutor):
+        check_picklable(evaluator)
+    handle = ExecutorHandle(executor)
     if asynchronous and max_in_flight is None:
         max_in_flight = handle.workers
     if asynchronous and getattr(optimizer, "mode", None) == "generational":

@@ -10,7 +10,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["EvalResult", "evaluate_safely", "as_objective_value"]
+__all__ = ["EvalResult", "evaluate_safely", "as_objective_value", "check_picklable"]
 
 logger = logging.getLogger("tao_opt.evaluation")
 
@@ -88,3 +88,25 @@ def evaluate_safely(func: Callable[[np.ndarray], Any], x: np.ndarray) -> EvalRes
         return EvalResult.success(raw, elapsed)
     except TypeError as exc:
         return EvalResult.failed(str(exc), elapsed)
+
+
+def check_picklable(func: Any) -> None:
+    """Fail early when a process pool could not receive ``func``.
+
+    A process pool sends the objective to its workers by pickling it (transport
+    only: nothing is ever loaded from a file). Finding out from the first
+    submitted future would leave candidates asked and a pool half torn down.
+
+    Raises:
+        TypeError: ``func`` cannot be pickled (a lambda, a closure, a local class).
+    """
+    import pickle
+
+    try:
+        pickle.dumps(func)
+    except Exception as exc:  # PicklingError, AttributeError, TypeError: all mean the same here
+        raise TypeError(
+            f"the objective cannot be sent to a process pool ({type(exc).__name__}: {exc}); define it at module "
+            "level, or pass executor=concurrent.futures.ThreadPoolExecutor(...) for a lambda or closure"
+        ) from None
+

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from concurrent.futures import Executor, Future, wait, FIRST_COMPLETED
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from functools import partial
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -11,7 +11,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from tao_opt.archive import Archive
-from tao_opt.evaluation import EvalResult, evaluate_safely
+from tao_opt.evaluation import EvalResult, check_picklable, evaluate_safely
 from tao_opt.ga.optimizer import TAOptimizer, default_stop_rules
 from tao_opt.progress import progress_bar
 from tao_opt.space import SearchSpace
@@ -132,6 +132,8 @@ def _optimize(
         raise ValueError(f"progress must be True, False or None, got {progress!r}")
     if executor is not None and not isinstance(executor, Executor):
         raise ValueError(f"executor must be a concurrent.futures.Executor, got {executor!r}")
+    if isinstance(executor, ProcessPoolExecutor):
+        check_picklable(func)
     opt = TAOptimizer(bounds, maximize=maximize, stop_rules=rules, **optimizer_options)
     with progress_bar(total=max_evaluations, enabled=progress) as bar:
         run_optimizer(opt, func, executor=executor, progress=bar)
@@ -174,7 +176,8 @@ def maximize(
         An :class:`OptimizeResult`.
 
     Raises:
-        ValueError: invalid arguments. RuntimeError: no evaluation succeeded.
+        ValueError: invalid arguments. TypeError: ``func`` cannot be pickled for a
+        process-pool ``executor``. RuntimeError: no evaluation succeeded.
     """
     return _optimize(func, bounds, maximize=True, max_evaluations=max_evaluations, stop_rules=stop_rules,
                      executor=executor, progress=progress, optimizer_options=optimizer_options)

@@ -145,11 +145,14 @@ def test_optimizer_that_waits_forever_is_an_error():
             run(Starving(), neg_sum, executor=pool)
 
 
-def test_unpicklable_objective_aborts_with_the_error():
+def test_unpicklable_objective_is_refused_before_anything_is_asked():
     opt = FakeOptimizer(generations=1, size=2)
-    with pytest.raises(Exception, match="pickle|Pickl"):
+    with pytest.raises(TypeError, match="cannot be sent to a process pool.*ThreadPoolExecutor"):
         run(opt, lambda x: 1.0)
-    assert opt.n_told == 0 and len(opt.pending) == 2
+    assert opt.n_told == 0 and len(opt.pending) == 0
+    with cf.ThreadPoolExecutor(max_workers=2) as pool:  # a thread pool takes the same lambda
+        run(opt, lambda x: 1.0, executor=pool)
+    assert opt.n_told == 2
 
 
 def die_once(x, marker_dir):

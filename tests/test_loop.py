@@ -76,3 +76,9 @@ def test_progress_bar_is_off_when_stderr_is_not_a_terminal(capsys):
 def test_bad_progress_argument_is_named():
     with pytest.raises(ValueError, match="progress must be"):
         tao_opt.maximize(paraboloid, [(-1, 1)] * 2, max_evaluations=40, progress="yes")
+
+
+def test_a_lambda_for_a_process_pool_is_refused_with_advice():
+    with ProcessPoolExecutor(max_workers=1) as pool:
+        with pytest.raises(TypeError, match="cannot be sent to a process pool"):
+            tao_opt.maximize(lambda x: 1.0, [(-1, 1)] * 2, max_evaluations=20, executor=pool)
