@@ -368,7 +368,7 @@ def _fmt(v: float | None) -> str:
 def _summary(r: TopologyReport) -> str:
     sense = "maxima" if r.maximize else "minima (analysed as maxima of -y)"
     lines = [
-        f"Topology of {r.n_points} distinct points in {r.n_dims} dimensions ({sense}).",
+        f"Topology of {r.n_points} distinct points in {r.n_dims} dimension{'s' if r.n_dims != 1 else ''} ({sense}).",
     ]
     n_int = sum(m.interior for m in r.maxima)
     lines.append(f"{len(r.maxima)} {'maxima' if r.maximize else 'minima'} at eps = 0: "

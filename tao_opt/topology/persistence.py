@@ -89,7 +89,7 @@ def default_graph_k(n_dims: int) -> int:
     """Default number of nearest neighbours of the persistence graph in ``n_dims`` dimensions.
 
     Rule: ``k = 2 * n_dims + 2`` (always >= N + 1, as the bound requires).
-    Chosen by ``benchmarks/choose_graph_k.py`` (see docs/readme/persistence.md
+    Chosen by ``benchmarks/choose_graph_k.py`` (see docs/readme/analysis.md
     for the table): on sums of 1, 3 and 5 separated Gaussian bumps in N = 2, 4,
     8 with noise, k = N + 1 leaves spurious components and splits peaks through
     false valleys; 2N + 2 recovers the true count about as well as the denser
