@@ -19,6 +19,7 @@ from tao_opt.space import SearchSpace, as_space
 from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, merge_duplicates
 from tao_opt.topology.erm import (
     DEFAULT_MAX_ITER,
+    SOLVERS,
     STEP_RULES,
     ERMCurve,
     default_beta,
@@ -59,6 +60,7 @@ def analyze(
     erm_beta: float | None = None,
     erm_max_iter: int = DEFAULT_MAX_ITER,
     erm_step: str = "normalized",
+    erm_solver: str = "active-set",
     graph_k: int | None = None,
     noise_level: float | None = None,
     compute_depth: bool = True,
@@ -95,6 +97,10 @@ def analyze(
         erm_max_iter: iteration cap per ERM run; a run that hits it is flagged
             in ``persistence.erm_converged`` and logged as a warning.
         erm_step: ``"normalized"`` (provably convergent, default) or ``"paper"``.
+        erm_solver: ``"active-set"`` (default: the fixed point of the
+            normalised rule computed directly, then checked with the paper's
+            stopping test; the ``"paper"`` rule always iterates) or
+            ``"iterate"`` (the plain iteration from ``j_0 = J``).
         graph_k: neighbours per point of the exact-persistence graph, ``>= N + 1``
             (default ``default_graph_k(N)``).
         noise_level: give ``N_L`` (objective units) instead of estimating it.
@@ -124,6 +130,8 @@ def analyze(
     _check_nonneg("tie_tol", tie_tol)
     _check_nonneg("duplicate_tol", duplicate_tol)
     _check_erm(erm_step, erm_alpha, erm_beta, erm_max_iter)
+    if erm_solver not in SOLVERS:
+        raise ValueError(f"erm_solver must be one of {SOLVERS}, got {erm_solver!r}")
     if graph_k is not None and not (_is_int(graph_k) and graph_k >= n_dims + 1):
         raise ValueError(f"graph_k must be an integer >= N + 1 = {n_dims + 1}, got {graph_k!r}")
     if noise_level is not None:
@@ -142,7 +150,7 @@ def analyze(
     return _analyze_clean(
         merged, from_unit, space, maximize=maximize, normalize=normalize, eps_request=eps_request,
         multiples=multiples, tie_tol=float(tie_tol), erm=dict(step=erm_step, alpha=erm_alpha, beta=erm_beta,
-        max_iter=int(erm_max_iter)), graph_k=graph_k, noise_level=noise_level, compute_depth=compute_depth,
+        max_iter=int(erm_max_iter), solver=erm_solver), graph_k=graph_k, noise_level=noise_level, compute_depth=compute_depth,
         compute_mds=compute_mds, rng=rng, cache=HullCache() if hull_cache is None else hull_cache,
     )
 
@@ -269,7 +277,8 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
 
     beta = erm["beta"] if erm["beta"] is not None else default_beta(value_range, n_points)
     eps_grid = (np.linspace(0.0, value_range / 2, eps_request) if _is_int(eps_request) else eps_request)
-    erm_kw = dict(tie=tie, beta=beta, max_iter=erm["max_iter"], step=erm["step"], alpha=erm["alpha"], cache=cache)
+    erm_kw = dict(tie=tie, beta=beta, max_iter=erm["max_iter"], step=erm["step"], alpha=erm["alpha"], cache=cache,
+                  solver=erm["solver"])
     curve = erm_persistence(J, eps_grid, nb, **erm_kw)
     diagram = superlevel_persistence(J, knn_graph_edges(Xn, k, tree=nb.tree, neighbors=nb.base_idx))
     persistence = _persistence(base, curve, diagram, J, nb, noise.level, multiples, erm_kw, k, erm)
@@ -285,7 +294,7 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
         n_nb = n_dims + 1
         op = erm_operator(Xn, nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb], step=erm["step"], alpha=erm["alpha"],
                           tree=nb.tree)
-        sol = erm_solve(J, eps, op, beta=beta, max_iter=erm["max_iter"])
+        sol = erm_solve(J, eps, op, beta=beta, max_iter=erm["max_iter"], solver=erm["solver"])
         return classify_maxima(Xn, sol.j, tie=tie, neighborhoods=nb, cache=cache).index
 
     return TopologyReport(
@@ -363,7 +372,7 @@ def _persistence(base: MaximaResult, curve: ERMCurve, diagram: PersistenceDiagra
         eps_last_interior_dies_exact=_first_zero_after_some(eps, exact_interior), at_noise=at_noise,
         peaks=diagram.peaks, death_eps_exact=death_exact, erm_iterations=curve.n_iter, graph_k=graph_k,
         erm_step=erm["step"], erm_alpha=erm["alpha"], erm_beta=erm_kw["beta"], erm_max_iter=erm["max_iter"],
-        death_eps_interior=curve.death_eps(base.index, interior_only=True),
+        death_eps_interior=curve.death_eps(base.index, interior_only=True), erm_solver=erm["solver"],
     )
 
 

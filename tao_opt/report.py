@@ -194,7 +194,7 @@ class PersistenceCurve:
         death_eps_interior: per eps = 0 maximum, the first grid eps at which
             it is no longer an *interior* ERM maximum (gone or one-sided; NaN:
             interior over the whole grid; the eps itself for one-sided ones).
-        graph_k, erm_step, erm_alpha, erm_beta, erm_max_iter: the settings used.
+        graph_k, erm_step, erm_alpha, erm_beta, erm_max_iter, erm_solver: the settings used.
     """
 
     eps: np.ndarray
@@ -219,6 +219,7 @@ class PersistenceCurve:
     erm_beta: float | None = None
     erm_max_iter: int | None = None
     death_eps_interior: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    erm_solver: str = "active-set"
 
     @property
     def erm_total(self) -> np.ndarray:

@@ -261,6 +261,12 @@ def test_active_set_and_plain_iteration_reach_the_same_counts():
     np.testing.assert_array_equal(fast.n_interior, slow.n_interior)
     np.testing.assert_array_equal(fast.n_one_sided, slow.n_one_sided)
     assert fast.n_iter.max() < slow.n_iter[1:].min()
+    # the same choice through analyze()
+    kw = dict(normalize=False, levels=grid, erm_beta=1e-4 * default_beta(r, 150), erm_max_iter=200_000,
+              compute_depth=False, compute_mds=False)
+    via = analyze(X, y, erm_solver="iterate", **kw).persistence
+    assert via.erm_solver == "iterate" and via.erm_converged.all()
+    np.testing.assert_array_equal(via.erm_interior, analyze(X, y, **kw).persistence.erm_interior)
 
 
 @pytest.mark.parametrize("seed, n_dims", [(0, 1), (1, 2), (2, 3), (3, 5)])
@@ -352,6 +358,7 @@ def test_bad_options_name_the_option():
     X, y = rippled(np.random.default_rng(17), 20, 2)
     for kw, name in [({"levels": -1}, "levels"), ({"tie_tol": -1.0}, "tie_tol"), ({"erm_alpha": 2.0}, "erm_alpha"),
                      ({"graph_k": 2}, "graph_k"), ({"erm_step": "fast"}, "erm_step"),
+                     ({"erm_solver": "newton"}, "erm_solver"),
                      ({"bounds": [(0, 0.5), (0, 1)]}, "X"), ({"noise_multiples": (0,)}, "noise_multiples")]:
         with pytest.raises(ValueError, match=name):
             analyze(X, y, **kw)

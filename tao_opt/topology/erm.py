@@ -38,6 +38,13 @@ Step rules (``step=``):
     graph the maximum principle leaves flat regions only where a point is
     pinned at its band edge, and at ``eps >= (max J - min J) / 2`` the fixed
     point is unique and constant (the mid-range value): no maximum is left.
+    Solver: the fixed point is the minimiser of the graph Dirichlet energy
+    over the band (see :func:`_active_set`), so by default (``solver=
+    "active-set"``) it is computed directly by a primal-dual active-set
+    method and then checked with the paper's stopping test (one step of the
+    iteration moves ``j`` by at most beta); ``solver="iterate"`` runs the
+    plain iteration from ``j_0 = J``. Both reach the same fixed point; the
+    iteration needs thousands of steps where the solver needs 5 to 15 rounds.
 ``"paper"``
     Exactly as printed: the directed ``N + 1`` nearest neighbours and the raw
     weights; the step of point ``m`` is ``alpha / (N + 1) * sum_k 1/d_mk`` times
