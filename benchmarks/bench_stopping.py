@@ -8,18 +8,23 @@ point: ``opt.best`` for tao-opt, ``result.xbest`` for pycma, ``res.X`` for pymoo
 
 Methods:
 
-* ``tao-opt``: ``TAOptimizer`` with its default stop rules (topology
-  convergence, stagnation, a generation cap) and default monitor, plus a
-  safety cap at the fixed budget (``MaxEvaluations(B)``);
-* ``tao-opt+stage``: the same run followed by ``opt.next_stage()`` (the
-  recommended local method, run to its own stop) when the recommendation names
-  one; its evaluations are added;
-* ``tao-opt-elite``: as ``tao-opt`` with ``TopologyConvergence(elite=True)``
-  (the stall must also show in the mean of the ``5 (N + 1)`` best values);
+* ``tao-opt``: the product's pipeline, as ``examples/rotor_bemt.py`` runs it:
+  ``TAOptimizer`` with its default stop rules (topology convergence, now with
+  ``elite=True``; stagnation; a generation cap) and default monitor, plus a
+  safety cap at the fixed budget (``MaxEvaluations(B)``); then, when the
+  recommendation names a stage, ``opt.next_stage()`` run to its own stop. The
+  evaluations counted are the GA's plus the stage's; the point returned is the
+  stage's ``best`` (the GA's ``opt.best`` when no stage is recommended).
+* ``tao-opt GA only``: the same runs' figures at the GA's stop (``opt.best``),
+  reported beside the pipeline (not a separate run);
 * ``fixed``: the same GA (same seed, so the same trajectory up to tao-opt's
   stop) without the monitor, to the fixed budget ``B = 250 (N + 1)``
-  evaluations (15 generations of 50 in 2-D, 55 in 10-D: a GA budget that
-  brings the noisy bowls to within a few noise levels of their optimum);
+  evaluations (15 generations of 50 in 2-D, 55 in 10-D). The choice of B is
+  measured, on seeds the comparison does not use, by ``--budget-study``: the
+  fixed GA runs to ``4 B``, and the table gives, per unimodal function and N,
+  the median (over the study seeds) noise-free value of its best point at
+  each multiple of ``50 (N + 1)`` and the smallest budget after which the
+  median improves by less than N_L up to ``4 B`` (see docs/readme/stopping.md);
 * ``cma``: pycma from the box centre, sigma0 = 0.5, box bounds, default termination;
 * ``pymoo-ga``: pymoo's ``GA(pop_size=50)`` with its default single-objective termination.
 
@@ -44,13 +49,18 @@ single-maximum verdict (rule ``topology-convergence``) while the global
 basin holds no evaluated point in at most 5% of the runs.
 
     python benchmarks/bench_stopping.py [--seeds 20] [--dims 2,5,10] [--functions ...] [--workers 2] [--quick]
+        [--out results.json]
+    python benchmarks/bench_stopping.py --collect a.json b.json ...   # tables from saved runs
+    python benchmarks/bench_stopping.py --budget-study [--seeds 10] [--dims 2,5,10]
 
-The seeds are 1000 + i (the unit tests use seeds below 1000).
+The seeds are 1000 + i (the unit tests use seeds below 1000); the budget study
+uses 2000 + i.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import statistics
 import time
@@ -64,7 +74,7 @@ import numpy as np
 SIGMA = 0.01
 BUDGET_PER_DIM = 250
 POPULATION = 50
-METHODS = ("tao-opt", "tao-opt+stage", "tao-opt-elite", "fixed", "cma", "pymoo-ga")
+METHODS = ("tao-opt", "tao-opt GA only", "fixed", "cma", "pymoo-ga")
 
 
 # ---------------------------------------------------------------------- test functions
@@ -148,17 +158,15 @@ def _loop(opt, f) -> None:
         opt.tell(cands, [f(c.x) for c in cands])
 
 
-def run_tao(tf: TestFunction, seed: int, monitor: bool, elite: bool = False) -> dict:
+def run_tao(tf: TestFunction, seed: int, monitor: bool) -> dict:
+    """One GA run; with the monitor, the pipeline (GA with topology stopping, then the recommended stage)."""
     from tao_opt import TAOptimizer
     from tao_opt.ga.optimizer import default_stop_rules
     from tao_opt.stopping import MaxEvaluations
-    from tao_opt.stopping.topology import TopologyConvergence
 
     f = _noisy(tf, seed, 1)
     kw = {} if monitor else {"monitor": None}
-    rules = [TopologyConvergence(elite=True) if isinstance(r, TopologyConvergence) and elite else r
-             for r in default_stop_rules()]
-    rules = rules + [MaxEvaluations(budget(tf.dim))] if monitor else [MaxEvaluations(budget(tf.dim))]
+    rules = default_stop_rules() + [MaxEvaluations(budget(tf.dim))] if monitor else [MaxEvaluations(budget(tf.dim))]
     opt = TAOptimizer([(-1.0, 1.0)] * tf.dim, population_size=POPULATION, seed=seed, stop_rules=rules, **kw)
     _loop(opt, f)
     X, _ = opt.archive.evaluated_arrays()
@@ -173,18 +181,19 @@ def run_tao(tf: TestFunction, seed: int, monitor: bool, elite: bool = False) -> 
     if not monitor:
         return out
     out["recommendation"] = opt.recommendation.recommendation.value
-    if elite:
-        return out
-    out["stage_evaluations"] = out["evaluations"]
-    out["stage_value"] = out["value"]
+    out["ga_evaluations"], out["ga_value"], out["ga_best_in_basin"] = out["evaluations"], out["value"], out["best_in_basin"]
+    out["stage"] = None
     try:
         stage = opt.next_stage()
     except ValueError:
         return out
     _loop(stage, f)
+    out["stage"] = stage.name
     if stage.best is not None:
-        out["stage_value"] = tf.f0(stage.best.x)
-    out["stage_evaluations"] = out["evaluations"] + stage.n_evaluations
+        out["value"] = tf.f0(stage.best.x)
+        if tf.in_global_basin:
+            out["best_in_basin"] = bool(tf.in_global_basin(np.asarray(stage.best.x)[None])[0])
+    out["evaluations"] = opt.n_evaluations + stage.n_evaluations
     return out
 
 
@@ -228,8 +237,6 @@ def run_one(task: tuple[str, str, int, int]) -> tuple[tuple[str, str, int, int],
     t0 = time.perf_counter()
     if method == "tao-opt":
         out = run_tao(tf, seed, monitor=True)
-    elif method == "tao-opt-elite":
-        out = run_tao(tf, seed, monitor=True, elite=True)
     elif method == "fixed":
         out = run_tao(tf, seed, monitor=False)
     elif method == "cma":
@@ -247,6 +254,16 @@ def _median(xs: list[float]) -> float:
     return statistics.median(xs) if xs else math.nan
 
 
+def _view(results: dict, method: str, name: str, dim: int, seed: int) -> dict | None:
+    """One run's figures as ``method`` reports them (``tao-opt GA only`` reads the tao-opt run at the GA's stop)."""
+    if method == "tao-opt GA only":
+        r = results.get(("tao-opt", name, dim, seed))
+        if r is None:
+            return None
+        return {**r, "evaluations": r["ga_evaluations"], "value": r["ga_value"], "best_in_basin": r["ga_best_in_basin"]}
+    return results.get((method, name, dim, seed))
+
+
 def summarise(results: dict, functions: list[str], dims: list[int], seeds: list[int]) -> None:
     noise_level = 2 * SIGMA / math.sqrt(math.pi)
     print(f"\nsigma = {SIGMA}, N_L = 2 sigma / sqrt(pi) = {noise_level:.4f}; fixed budget B = {BUDGET_PER_DIM} (N + 1); "
@@ -257,42 +274,101 @@ def summarise(results: dict, functions: list[str], dims: list[int], seeds: list[
         for dim in dims:
             tf = FUNCTIONS[name](dim)
             for method in METHODS:
-                src = "tao-opt" if method == "tao-opt+stage" else method
-                rows = [results[(src, name, dim, s)] for s in seeds if (src, name, dim, s) in results]
+                rows = [r for s in seeds if (r := _view(results, method, name, dim, s)) is not None]
                 if not rows:
                     continue
-                ev_key, v_key = ("stage_evaluations", "stage_value") if method == "tao-opt+stage" else ("evaluations", "value")
-                ev = _median([r[ev_key] for r in rows])
-                val = _median([r[v_key] for r in rows])
-                basin = ("" if not tf.multimodal or method == "tao-opt+stage"
-                         else f"{sum(bool(r['best_in_basin']) for r in rows)}/{len(rows)}")
+                ev = _median([r["evaluations"] for r in rows])
+                val = _median([r["value"] for r in rows])
+                basin = "" if not tf.multimodal else f"{sum(bool(r['best_in_basin']) for r in rows)}/{len(rows)}"
                 print(f"| {name} | {dim} | {budget(dim)} | {method} | {ev:.0f} | {val:.4f} | {tf.optimum - val:.4f} | {basin} |")
-    print("\nTargets (each tao-opt variant against the fixed-budget GA, same seeds; loss in units of N_L, "
-          "positive = worse than fixed):\n")
+    print("\nTargets (tao-opt against the fixed-budget GA, same seeds; loss in units of N_L, positive = worse than "
+          "fixed; evaluations of the pipeline = GA + stage):\n")
     print("| function | N | variant | stopped by topology | median evaluations / B | median f0 loss vs fixed (N_L) | "
-          "single-maximum stop with global basin unvisited | recommendation counts |")
-    print("| --- | ---: | --- | ---: | ---: | ---: | ---: | --- |")
+          "runs within 0.5 B and 1 N_L | single-maximum stop with global basin unvisited | recommendation counts |")
+    print("| --- | ---: | --- | ---: | ---: | ---: | ---: | ---: | --- |")
     for name in functions:
         for dim in dims:
             tf = FUNCTIONS[name](dim)
-            for variant in ("tao-opt", "tao-opt+stage", "tao-opt-elite"):
-                src = "tao-opt" if variant == "tao-opt+stage" else variant
-                ev_key, v_key = ("stage_evaluations", "stage_value") if variant == "tao-opt+stage" else ("evaluations", "value")
-                pairs = [(results[(src, name, dim, s)], results[("fixed", name, dim, s)]) for s in seeds
-                         if (src, name, dim, s) in results and ("fixed", name, dim, s) in results]
+            for variant in ("tao-opt", "tao-opt GA only"):
+                pairs = [(t, fx) for s in seeds if (t := _view(results, variant, name, dim, s)) is not None
+                         and (fx := results.get(("fixed", name, dim, s))) is not None]
                 if not pairs:
                     continue
                 topo = [t for t, _ in pairs if "topology-convergence" in t["rules"]]
-                frac = _median([t[ev_key] / budget(dim) for t, _ in pairs])
-                loss = _median([(fx["value"] - t[v_key]) / noise_level for t, fx in pairs])
+                frac = _median([t["evaluations"] / budget(dim) for t, _ in pairs])
+                losses = [(fx["value"] - t["value"]) / noise_level for t, fx in pairs]
+                both = sum(1 for (t, _), loss in zip(pairs, losses) if t["evaluations"] <= 0.5 * budget(dim) and loss <= 1)
                 missed = sum(1 for t in topo if tf.multimodal and not t["basin_visited"])
                 recs: dict[str, int] = {}
                 for t, _ in pairs:
                     recs[str(t["recommendation"])] = recs.get(str(t["recommendation"]), 0) + 1
                 rec_text = ", ".join(f"{k} {v}" for k, v in sorted(recs.items()))
                 miss_text = f"{missed}/{len(pairs)}" if tf.multimodal else ""
-                print(f"| {name} | {dim} | {variant} | {len(topo)}/{len(pairs)} | {frac:.2f} | {loss:.2f} | {miss_text} "
-                      f"| {rec_text} |")
+                print(f"| {name} | {dim} | {variant} | {len(topo)}/{len(pairs)} | {frac:.2f} | {_median(losses):.2f} | "
+                      f"{both}/{len(pairs)} | {miss_text} | {rec_text} |")
+
+
+# ---------------------------------------------------------------------- the budget study
+
+
+def budget_trajectory(task: tuple[str, int, int]) -> tuple[tuple[str, int, int], list[float]]:
+    """Noise-free value of the fixed GA's best point after every multiple of 50 (N + 1) evaluations, up to 4 B."""
+    from tao_opt import TAOptimizer
+    from tao_opt.stopping import MaxEvaluations
+
+    name, dim, seed = task
+    tf = FUNCTIONS[name](dim)
+    f = _noisy(tf, seed, 1)
+    step = 50 * (dim + 1)
+    cap = 4 * budget(dim)
+    opt = TAOptimizer([(-1.0, 1.0)] * tf.dim, population_size=POPULATION, seed=seed, monitor=None,
+                      stop_rules=[MaxEvaluations(cap)])
+    values: list[float] = []
+    while not opt.stop():
+        cands = opt.ask()
+        if not cands:
+            break
+        opt.tell(cands, [f(c.x) for c in cands])
+        while opt.n_evaluations >= step * (len(values) + 1) and not opt.pending:
+            values.append(tf.f0(opt.best.x))
+    return task, values
+
+
+def budget_study(functions: list[str], dims: list[int], seeds: list[int], workers: int) -> None:
+    noise_level = 2 * SIGMA / math.sqrt(math.pi)
+    tasks = [(f, d, s) for d in dims for f in functions if not FUNCTIONS[f](d).multimodal for s in seeds]
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        traj = dict(pool.map(budget_trajectory, tasks, chunksize=1))
+    print(f"\nFixed GA (population {POPULATION}, no monitor) to 4 x {BUDGET_PER_DIM} (N + 1) evaluations, seeds "
+          f"{seeds[0]}..{seeds[-1]}; median noise-free value of the best point after k x 50 (N + 1) evaluations; "
+          f"N_L = {noise_level:.4f}\n")
+    ks = list(range(1, 21))
+    print("| function | N | " + " | ".join(f"{50 * k}(N+1)" for k in ks) + " | smallest budget within N_L of 4 B |")
+    print("| --- | ---: | " + " | ".join("---:" for _ in ks) + " | ---: |")
+    for name in functions:
+        for dim in dims:
+            if FUNCTIONS[name](dim).multimodal:
+                continue
+            rows = [traj[(name, dim, s)] for s in seeds]
+            n = min(len(r) for r in rows)
+            med = [statistics.median(r[i] for r in rows) for i in range(n)]
+            final = med[-1]
+            enough = next(i for i, m in enumerate(med) if final - m < noise_level)
+            print(f"| {name} | {dim} | " + " | ".join(f"{m:.4f}" for m in med) + f" | {50 * (enough + 1)} (N + 1) |")
+
+
+def _save(results: dict, path: str) -> None:
+    with open(path, "w") as fh:
+        json.dump([[list(k), v] for k, v in results.items()], fh)
+
+
+def _load(paths: list[str]) -> dict:
+    results: dict = {}
+    for path in paths:
+        with open(path) as fh:
+            for k, v in json.load(fh):
+                results[(k[0], k[1], int(k[2]), int(k[3]))] = v
+    return results
 
 
 def main() -> None:
@@ -300,14 +376,29 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--dims", default="2,5,10")
     ap.add_argument("--functions", default=",".join(FUNCTIONS))
-    ap.add_argument("--methods", default="tao-opt,tao-opt-elite,fixed,cma,pymoo-ga")
+    ap.add_argument("--methods", default="tao-opt,fixed,cma,pymoo-ga")
     ap.add_argument("--workers", type=int, default=2, help="process pool size")
     ap.add_argument("--quick", action="store_true", help="3 seeds, N = 2 and 5")
+    ap.add_argument("--out", help="save the runs' figures to this JSON file")
+    ap.add_argument("--collect", nargs="+", help="print the tables from saved JSON files instead of running")
+    ap.add_argument("--budget-study", action="store_true", help="the fixed GA's value against its budget")
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.dims = 3, "2,5"
     dims = [int(d) for d in args.dims.split(",")]
     functions = args.functions.split(",")
+    if args.budget_study:
+        t0 = time.perf_counter()
+        budget_study(functions, dims, [2000 + i for i in range(args.seeds)], args.workers)
+        print(f"\nbudget study in {time.perf_counter() - t0:.0f} s")
+        return
+    if args.collect:
+        results = _load(args.collect)
+        dims = sorted({k[2] for k in results})
+        functions = [f for f in FUNCTIONS if any(k[1] == f for k in results)]
+        seeds = sorted({k[3] for k in results})
+        summarise(results, functions, dims, seeds)
+        return
     seeds = [1000 + i for i in range(args.seeds)]
     tasks = [(m, f, d, s) for d in sorted(dims, reverse=True) for f in functions for m in args.methods.split(",")
              for s in seeds]
@@ -317,6 +408,8 @@ def main() -> None:
         for task, out in pool.map(run_one, tasks, chunksize=1):
             results[task] = out
     print(f"{len(tasks)} runs in {time.perf_counter() - t0:.0f} s with {args.workers} worker processes")
+    if args.out:
+        _save(results, args.out)
     summarise(results, functions, dims, seeds)
 
 
