@@ -33,6 +33,9 @@ RULES = {
     "2N+2": lambda n: 2 * n + 2,
     "3N": lambda n: 3 * n,
     "4N": lambda n: 4 * n,
+    "4N+8": lambda n: 4 * n + 8,
+    "max(2N+2,16)": lambda n: max(2 * n + 2, 16),
+    "max(2N+2,24)": lambda n: max(2 * n + 2, 24),
     "6N": lambda n: 6 * n,
     "8N": lambda n: 8 * n,
 }

@@ -272,11 +272,13 @@ def test_active_set_and_plain_iteration_reach_the_same_counts():
 @pytest.mark.parametrize("seed, n_dims", [(0, 1), (1, 2), (2, 3), (3, 5)])
 def test_erm_count_of_all_maxima_is_at_least_exact_everywhere(seed, n_dims):
     X, y = rippled(np.random.default_rng(seed), 150, n_dims, noise=0.1)
-    p = analyze(X, y, levels=25, compute_depth=False, compute_mds=False).persistence
-    assert (p.erm_interior + p.erm_one_sided >= p.exact).all()
-    assert (p.exact_interior <= p.exact).all()
-    assert p.exact[0] >= 2 and p.exact[-1] == 0
-    assert (np.diff(p.exact) <= 0).all()
+    # the sparsest allowed graph (most graph maxima: the hardest bound) and the default one
+    for graph_k in (n_dims + 1, None):
+        p = analyze(X, y, levels=25, graph_k=graph_k, compute_depth=False, compute_mds=False).persistence
+        assert (p.erm_interior + p.erm_one_sided >= p.exact).all()
+        assert (p.exact_interior <= p.exact).all()
+        assert p.exact[-1] == 0 and (np.diff(p.exact) <= 0).all()
+        assert graph_k is None or p.exact[0] >= 3
 
 
 def test_persistence_fields_are_consistent_with_the_curves():

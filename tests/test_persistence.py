@@ -151,7 +151,9 @@ def test_exact_count_monotone_and_zero_at_half_range():
     rng = np.random.default_rng(6)
     X = rng.random((500, 2))
     y = np.sin(9 * X[:, 0]) + np.sin(8 * X[:, 1]) + 0.1 * rng.standard_normal(500)
-    d = superlevel_persistence(y, knn_graph_edges(X, default_graph_k(2)))
+    # the default graph sees exactly the 4 peaks of sin(9x) + sin(8y) on the unit square
+    assert len(superlevel_persistence(y, knn_graph_edges(X, default_graph_k(2)))) == 4
+    d = superlevel_persistence(y, knn_graph_edges(X, 6))  # a sparse graph: many noise peaks
     half = (y.max() - y.min()) / 2
     eps = np.linspace(0, half, 60)
     counts = exact_count(d.prominence, eps)
@@ -187,5 +189,7 @@ def test_known_landscape_count():
 def test_default_graph_k_at_least_n_plus_one():
     for n in range(1, 30):
         assert default_graph_k(n) >= n + 1
+    # the rule chosen by benchmarks/choose_graph_k.py: max(2N + 2, 24)
+    assert [default_graph_k(n) for n in (1, 2, 4, 10, 11, 12, 20)] == [24, 24, 24, 24, 24, 26, 42]
     with pytest.raises(ValueError):
         default_graph_k(0)
