@@ -362,6 +362,13 @@ def _mds_dict(mds: Any, include_data: bool) -> dict[str, Any]:
     return data if isinstance(data, dict) else {"value": data}
 
 
+def _single_and_last(single: float | None, last: float | None) -> str:
+    """The summary's phrase for the smallest eps with one interior maximum and the eps where none is left."""
+    first = ("no level leaves exactly one interior maximum" if single is None
+             else f"one interior maximum left from eps = {_fmt(single)}")
+    return first + ("." if last is None else f", none from {_fmt(last)}.")
+
+
 def _fmt(v: float | None) -> str:
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.4g}"
 
@@ -399,10 +406,8 @@ def _summary(r: TopologyReport) -> str:
     p = r.persistence
     if p.eps.size:
         lines.append(f"Persistence over {p.eps.size} levels of eps from 0 to {_fmt(float(p.eps[-1]))}:")
-        lines.append(f"  ERM: one interior maximum left from eps = {_fmt(p.eps_single_interior_erm)}, "
-                     f"none from {_fmt(p.eps_last_interior_dies_erm)}.")
-        lines.append(f"  exact: one interior maximum left from eps = {_fmt(p.eps_single_interior_exact)}, "
-                     f"none from {_fmt(p.eps_last_interior_dies_exact)}.")
+        lines.append(f"  ERM: {_single_and_last(p.eps_single_interior_erm, p.eps_last_interior_dies_erm)}")
+        lines.append(f"  exact: {_single_and_last(p.eps_single_interior_exact, p.eps_last_interior_dies_exact)}")
         if not p.erm_converged.all():
             lines.append(f"  WARNING: the ERM hit the iteration cap at {int((~p.erm_converged).sum())} levels.")
     for c, row in p.at_noise.items():
