@@ -48,6 +48,9 @@ DEPTH_MODES = ("decisive", "always", "never")
 
 logger = logging.getLogger("tao_opt.monitor")
 
+#: Random directions of the monitor's warm-started depth search (see TopologyMonitor._depth_of_best).
+_MONITOR_DIRECTIONS = 200
+
 #: The fields of a diagnostics row (all JSON-serialisable; None when unknown).
 ROW_FIELDS = (
     "n_points", "min_points", "verdict", "best_value", "noise_level", "noise_source", "noise_multiple", "eps",
@@ -126,6 +129,7 @@ class TopologyMonitor:
         self.depth = depth
         self.seed = seed
         self.last_report: Any = None
+        self._last_barrier: np.ndarray | None = None
         self.last_advice: Advice | None = None
         self.last_facts: LandscapeFacts | None = None
         self._hull_cache: Any = None
@@ -251,11 +255,17 @@ class TopologyMonitor:
         return row
 
     def _depth_of_best(self, report: Any) -> int | None:
-        """Halfspace depth of the report's best point (normalised coordinates), or None."""
-        try:
-            from tao_opt.topology.depth import halfspace_depth
-        except ImportError:  # pragma: no cover - part of the package
-            return None
+        """Halfspace depth of the report's best point (normalised coordinates).
+
+        Warm-started: the previous row's barrier vector joins the search's
+        candidates, only :data:`_MONITOR_DIRECTIONS` random directions are
+        drawn and one candidate is refined (the full analysis draws 1,000 and
+        refines two). Between two generations the
+        best point and its barrier move little, and the row's depth is a
+        diagnostic (no rule decides on it), so the cheaper search serves.
+        """
+        from tao_opt.topology.depth import halfspace_depth
+
         X = np.asarray(report.X, dtype=float)
         if report.bounds is not None and report.normalized:
             Xn = report.bounds.normalize(X)
@@ -264,7 +274,10 @@ class TopologyMonitor:
             Xn = (X - lo) / np.where(width > 0, width, 1.0)
         else:
             Xn = X
-        return int(halfspace_depth(Xn, int(report.best_index), rng=np.random.default_rng(self.seed)).depth)
+        result = halfspace_depth(Xn, int(report.best_index), rng=np.random.default_rng(self.seed),
+                                 n_directions=_MONITOR_DIRECTIONS, hints=self._last_barrier, n_refine=1)
+        self._last_barrier = result.normal
+        return int(result.depth)
 
 
 def _elite(y: np.ndarray, maximize: bool, size: int) -> tuple[int, float | None]:

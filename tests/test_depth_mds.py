@@ -150,3 +150,15 @@ def test_mds_rejects_bad_arguments():
         mds_from_distances(np.array([[0.0, 1.0], [2.0, 0.0]]), 2)
     with pytest.raises(ValueError, match="square"):
         mds_from_distances(np.ones((2, 3)), 2)
+
+
+def test_a_hint_direction_bounds_the_search_result():
+    from tao_opt.topology.depth import halfspace_depth
+
+    rng = np.random.default_rng(5)
+    X = rng.random((400, 6))
+    full = halfspace_depth(X, 0, rng=np.random.default_rng(1))
+    warm = halfspace_depth(X, 0, rng=np.random.default_rng(2), n_directions=20, hints=full.normal, n_refine=0)
+    assert warm.depth <= full.depth  # the hint is one of the candidates: never worse than it
+    cold = halfspace_depth(X, 0, rng=np.random.default_rng(2), n_directions=20, n_refine=0)
+    assert cold.depth >= warm.depth

@@ -106,8 +106,8 @@ def _unit_rows(U: np.ndarray) -> np.ndarray:
     return U[keep] / norms[keep, None]
 
 
-def _candidates(D: np.ndarray, rng: np.random.Generator, n_directions: int) -> np.ndarray:
-    """Random directions (drawn first, so the same rng gives the same set) and data-driven ones."""
+def _candidates(D: np.ndarray, rng: np.random.Generator, n_directions: int, hints: np.ndarray) -> np.ndarray:
+    """Random directions (drawn first, so the same rng gives the same set), data-driven ones and hints."""
     n = D.shape[1]
     random = rng.standard_normal((n_directions, n))
     nearest = np.argsort(np.einsum("ij,ij->i", D, D))[: 2 * n + 2]
@@ -117,6 +117,7 @@ def _candidates(D: np.ndarray, rng: np.random.Generator, n_directions: int) -> n
         -D.mean(axis=0, keepdims=True),  # x - mean: away from the bulk
         -D[nearest],  # x - neighbour: away from each near neighbour
         np.eye(n), -np.eye(n), axes, -axes,
+        hints,
     ])
     return np.concatenate([_unit_rows(random), _unit_rows(guided)])
 
@@ -162,14 +163,15 @@ def _simplex(dim: int, step: float) -> np.ndarray:
     return np.vstack([np.zeros(dim), step * np.eye(dim)])
 
 
-def _depth_search(D: np.ndarray, rng: np.random.Generator, n_directions: int) -> DepthResult:
-    U = _candidates(D, rng, n_directions)
+def _depth_search(D: np.ndarray, rng: np.random.Generator, n_directions: int, hints: np.ndarray,
+                  n_refine: int) -> DepthResult:
+    U = _candidates(D, rng, n_directions, hints)
     counts = _count_many(D, U)
     order = np.argsort(counts, kind="stable")
     best = [int(counts[order[0]]), U[order[0]]]
     starts: list[np.ndarray] = []
     for i in order:
-        if len(starts) == _N_REFINE or best[0] == 0:
+        if len(starts) == n_refine or best[0] == 0:
             break
         if all(abs(float(U[i] @ s)) < 0.99 for s in starts):
             starts.append(U[i])
@@ -191,6 +193,8 @@ def halfspace_depth(
     *,
     rng: np.random.Generator | None = None,
     n_directions: int = DEFAULT_DIRECTIONS,
+    hints: np.ndarray | None = None,
+    n_refine: int = _N_REFINE,
 ) -> DepthResult:
     """Halfspace (Tukey) depth of ``Xn[index]`` among the other rows of ``Xn``.
 
@@ -200,6 +204,11 @@ def halfspace_depth(
         rng: generator for the random directions of the search (N >= 3);
             None uses a fixed seed (:data:`DEFAULT_SEED`), so results repeat.
         n_directions: random directions tried by the search (N >= 3).
+        hints: (K, N) more candidate normals for the search (N >= 3), e.g. the
+            barrier vector of the same point in the previous generation: with
+            a good hint, far fewer random directions are needed.
+        n_refine: how many of the best distinct candidates the downhill
+            simplex refines (N >= 3; default 2; 0 skips the refinement).
 
     Returns:
         DepthResult. For N = 1, 2 the depth is exact. For N >= 3 it is the best
@@ -225,4 +234,5 @@ def halfspace_depth(
         return _depth_2d(D)
     if rng is None:
         rng = np.random.default_rng(DEFAULT_SEED)
-    return _depth_search(D, rng, n_directions)
+    hint_rows = np.zeros((0, n)) if hints is None else np.asarray(hints, dtype=float).reshape(-1, n)
+    return _depth_search(D, rng, n_directions, hint_rows, n_refine)
