@@ -123,10 +123,7 @@ def main() -> None:
     if args.quick:
         args.points, args.generations = 1000, 5
     sizes = [args.points - POPULATION * (args.generations - 1 - i) for i in range(args.generations)]
-    probe = TopologyMonitor()
-    probe._analyzer()
-    print(f"archive {sizes[0]}..{sizes[-1]} points, {args.dim}-D, {args.generations} generations of {POPULATION}; "
-          f"analyze accepts hull_cache=: {probe._accepts_cache}")
+    print(f"archive {sizes[0]}..{sizes[-1]} points, {args.dim}-D, {args.generations} generations of {POPULATION}")
     print("| function | configuration | median s / generation | ratio to fresh | recommendation at the end |")
     print("| --- | --- | ---: | ---: | --- |")
     for name in args.functions.split(","):

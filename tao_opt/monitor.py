@@ -13,13 +13,12 @@ JSON-serialisable row that the stop rule
 Caching across generations: the archive only grows, so the hull tests (the
 linear programs of the maxima test) of points whose neighbourhood did not
 change are reused through one :class:`tao_opt.topology.maxima.HullCache` kept by
-the monitor, when ``analyze`` accepts it (``hull_cache=``); below
-``min_points`` no analysis runs at all.
+the monitor (``analyze(..., hull_cache=)``), and the depth search starts from the
+previous barrier vector; below ``min_points`` no analysis runs at all.
 """
 
 from __future__ import annotations
 
-import inspect
 import logging
 import math
 import time
@@ -40,6 +39,7 @@ from tao_opt.decisions import (
     landscape_facts,
 )
 from tao_opt.space import SearchSpace, as_space
+from tao_opt.topology.maxima import HullCache
 
 __all__ = ["TopologyMonitor", "ROW_FIELDS", "DEPTH_MODES"]
 
@@ -132,9 +132,7 @@ class TopologyMonitor:
         self._last_barrier: np.ndarray | None = None
         self.last_advice: Advice | None = None
         self.last_facts: LandscapeFacts | None = None
-        self._hull_cache: Any = None
-        self._analyze: Any = None
-        self._accepts_cache = False
+        self._hull_cache = HullCache()
 
     def __repr__(self) -> str:
         return (f"TopologyMonitor(noise_multiple={self.noise_multiple!r}, min_points={self.min_points!r}, "
@@ -142,31 +140,15 @@ class TopologyMonitor:
 
     # ------------------------------------------------------------------ analysis
 
-    def _analyzer(self) -> Any:
-        if self._analyze is None:
-            from tao_opt.analysis import analyze
-
-            self._analyze = analyze
-            try:
-                self._accepts_cache = "hull_cache" in inspect.signature(analyze).parameters
-            except (TypeError, ValueError):  # pragma: no cover
-                self._accepts_cache = False
-            if self._accepts_cache:
-                from tao_opt.topology.maxima import HullCache
-
-                self._hull_cache = HullCache()
-        return self._analyze
-
     def analyze(self, X: np.ndarray, y: np.ndarray, *, space: SearchSpace | None, maximize: bool) -> Any:
         """The light analysis the rows are made of (a :class:`~tao_opt.report.TopologyReport`)."""
-        analyze = self._analyzer()
-        kw: dict[str, Any] = dict(
-            maximize=maximize, bounds=space, levels=0, noise_multiples=(self.noise_multiple,), compute_mds=False,
-            compute_depth=self.depth == "always", noise_level=self.noise_level, seed=self.seed,
+        from tao_opt.analysis import analyze  # imported here: the GA imports this module
+
+        return analyze(
+            X, y, maximize=maximize, bounds=space, levels=0, noise_multiples=(self.noise_multiple,),
+            compute_mds=False, compute_depth=self.depth == "always", noise_level=self.noise_level, seed=self.seed,
+            hull_cache=self._hull_cache,
         )
-        if self._accepts_cache:
-            kw["hull_cache"] = self._hull_cache
-        return analyze(X, y, **kw)
 
     def diagnose(
         self,

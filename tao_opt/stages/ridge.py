@@ -5,12 +5,14 @@ All inputs are normalised coordinates and signed values (larger is better).
 
 from __future__ import annotations
 
-import inspect
 import logging
 import math
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+from tao_opt.topology.erm import default_beta, erm_operator, erm_solve
+from tao_opt.topology.neighbors import Neighborhoods
 
 logger = logging.getLogger("tao_opt.stages.ridge")
 
@@ -33,28 +35,16 @@ def erm_smooth(U: np.ndarray, v: np.ndarray, eps: float) -> np.ndarray:
     """The elastic-response-model solution at ``eps`` (the anti-noise-smoothed values, ``|j - v| <= eps``).
 
     Uses :mod:`tao_opt.topology.erm` (normalised step rule, N + 1 nearest
-    neighbours); falls back to :func:`knn_smooth` when ``eps`` is not > 0 or
-    the ERM is unavailable.
+    neighbours); falls back to :func:`knn_smooth` when ``eps`` is not > 0.
     """
     if not (math.isfinite(eps) and eps > 0):
-        return knn_smooth(U, v)
-    try:
-        from tao_opt.topology.erm import default_beta, erm_operator, erm_solve
-        from tao_opt.topology.neighbors import Neighborhoods
-    except ImportError:  # pragma: no cover - the ERM module is part of the package
         return knn_smooth(U, v)
     U = np.asarray(U, dtype=float)
     v = np.asarray(v, dtype=float)
     nb = Neighborhoods(U)
     n_nb = U.shape[1] + 1
-    dist, idx = nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb]
-    try:
-        params = list(inspect.signature(erm_operator).parameters)
-        op = erm_operator(U, dist, idx) if params and params[0] == "X" else erm_operator(dist, idx)
-        sol = erm_solve(v, float(eps), op, beta=default_beta(float(v.max() - v.min()), v.size))
-    except (TypeError, ValueError) as exc:  # pragma: no cover - an ERM API this code does not know
-        logger.debug("ERM smoothing unavailable (%s); using the kNN mean", exc)
-        return knn_smooth(U, v)
+    op = erm_operator(U, nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb])
+    sol = erm_solve(v, float(eps), op, beta=default_beta(float(v.max() - v.min()), v.size))
     return np.asarray(sol.j, dtype=float)
 
 
