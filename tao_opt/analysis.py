@@ -30,7 +30,7 @@ from tao_opt.topology.erm import (
 from tao_opt.topology.depth import halfspace_depth, project_on
 from tao_opt.topology.maxima import HullCache, MaximaResult, classify_maxima
 from tao_opt.topology.mds import classical_mds
-from tao_opt.topology.neighbors import Neighborhoods
+from tao_opt.topology.neighbors import NeighborCache, Neighborhoods
 from tao_opt.topology.noise import close_pair_discrepancy, data_diameter, repeat_noise
 from tao_opt.topology.persistence import PersistenceDiagram, default_graph_k, knn_graph_edges, superlevel_persistence
 
@@ -67,6 +67,7 @@ def analyze(
     compute_mds: bool = True,
     seed: int | np.random.Generator | None = 0,
     hull_cache: HullCache | None = None,
+    neighbor_cache: NeighborCache | None = None,
 ) -> TopologyReport:
     """Analyse evaluated points: maxima, noise, anti-noise persistence, optimum location.
 
@@ -112,6 +113,10 @@ def analyze(
             convexity/rank tests across calls (a monitor analysing a growing
             archive every generation); a test depends only on the coordinates,
             so reuse never changes the result. Default: a fresh cache.
+        neighbor_cache: a :class:`~tao_opt.topology.neighbors.NeighborCache`
+            keeping the last call's neighbour lists: when the (cleaned,
+            normalised) points extend the last call's, only the new points are
+            queried. Default: none.
 
     Returns:
         A :class:`~tao_opt.report.TopologyReport`.
@@ -138,6 +143,9 @@ def analyze(
         _check_nonneg("noise_level", noise_level)
     if hull_cache is not None and not isinstance(hull_cache, HullCache):
         raise ValueError(f"hull_cache must be a tao_opt.topology.maxima.HullCache or None, got {type(hull_cache).__name__}")
+    if neighbor_cache is not None and not isinstance(neighbor_cache, NeighborCache):
+        raise ValueError("neighbor_cache must be a tao_opt.topology.neighbors.NeighborCache or None, "
+                         f"got {type(neighbor_cache).__name__}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
     to_unit, from_unit = _transform(X_arr, space, normalize)
@@ -152,6 +160,7 @@ def analyze(
         multiples=multiples, tie_tol=float(tie_tol), erm=dict(step=erm_step, alpha=erm_alpha, beta=erm_beta,
         max_iter=int(erm_max_iter), solver=erm_solver), graph_k=graph_k, noise_level=noise_level, compute_depth=compute_depth,
         compute_mds=compute_mds, rng=rng, cache=HullCache() if hull_cache is None else hull_cache,
+        neighbor_cache=neighbor_cache,
     )
 
 
@@ -255,7 +264,7 @@ def _transform(X: np.ndarray, space: SearchSpace | None, normalize: bool):
 
 
 def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request, multiples, tie_tol, erm,
-                   graph_k, noise_level, compute_depth, compute_mds, rng, cache) -> TopologyReport:
+                   graph_k, noise_level, compute_depth, compute_mds, rng, cache, neighbor_cache) -> TopologyReport:
     Xn, J = merged.X, merged.y
     n_points, n_dims = Xn.shape
     sign = 1.0 if maximize else -1.0
@@ -266,7 +275,8 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
         notes.append("the objective is constant: no maxima, noise level 0")
 
     k = default_graph_k(n_dims) if graph_k is None else int(graph_k)
-    nb = Neighborhoods(Xn, base_k=max(n_dims + 1, k))  # one k-d tree query serves all users
+    base_k = max(n_dims + 1, k)  # one k-d tree query serves all users
+    nb = Neighborhoods(Xn, base_k=base_k) if neighbor_cache is None else neighbor_cache.neighborhoods(Xn, base_k)
     base = classify_maxima(Xn, J, tie=tie, neighborhoods=nb, cache=cache)
     X_user = from_unit(Xn)
     maxima = [

@@ -13,8 +13,9 @@ JSON-serialisable row that the stop rule
 Caching across generations: the archive only grows, so the hull tests (the
 linear programs of the maxima test) of points whose neighbourhood did not
 change are reused through one :class:`tao_opt.topology.maxima.HullCache` kept by
-the monitor (``analyze(..., hull_cache=)``), and the depth search starts from the
-previous barrier vector; below ``min_points`` no analysis runs at all.
+the monitor (``analyze(..., hull_cache=)``), the neighbour lists of the old
+points are extended with the new points only (``neighbor_cache=``), and the
+depth search starts from the previous barrier vector; below ``min_points`` no analysis runs at all.
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from tao_opt.decisions import (
 )
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.topology.maxima import HullCache
+from tao_opt.topology.neighbors import NeighborCache
 
 __all__ = ["TopologyMonitor", "ROW_FIELDS", "DEPTH_MODES"]
 
@@ -133,6 +135,7 @@ class TopologyMonitor:
         self.last_advice: Advice | None = None
         self.last_facts: LandscapeFacts | None = None
         self._hull_cache = HullCache()
+        self._neighbor_cache = NeighborCache()
 
     def __repr__(self) -> str:
         return (f"TopologyMonitor(noise_multiple={self.noise_multiple!r}, min_points={self.min_points!r}, "
@@ -147,7 +150,7 @@ class TopologyMonitor:
         return analyze(
             X, y, maximize=maximize, bounds=space, levels=0, noise_multiples=(self.noise_multiple,),
             compute_mds=False, compute_depth=self.depth == "always", noise_level=self.noise_level, seed=self.seed,
-            hull_cache=self._hull_cache,
+            hull_cache=self._hull_cache, neighbor_cache=self._neighbor_cache,
         )
 
     def diagnose(

@@ -318,6 +318,22 @@ def test_hull_cache_is_reused_across_analyses():
         analyze(X, y, hull_cache={}, **kw)
 
 
+def test_neighbor_cache_extends_a_growing_point_set_with_the_same_report():
+    from tao_opt.topology.neighbors import NeighborCache
+
+    X, y = rippled(np.random.default_rng(17), 400, 4)
+    cache = NeighborCache()
+    kw = dict(bounds=[(0, 1)] * 4, levels=0, noise_multiples=(2.0,), compute_mds=False, compute_depth=False)
+    analyze(X[:350], y[:350], neighbor_cache=cache, **kw)
+    grown = analyze(X, y, neighbor_cache=cache, **kw)
+    assert (cache.rebuilt, cache.extended) == (1, 1)
+    assert json.dumps(grown.to_dict()) == json.dumps(analyze(X, y, **kw).to_dict())
+    analyze(X[::-1], y[::-1], neighbor_cache=cache, **kw)  # not an extension: built afresh
+    assert cache.rebuilt == 2
+    with pytest.raises(ValueError, match="neighbor_cache"):
+        analyze(X, y, neighbor_cache={}, **kw)
+
+
 # --------------------------------------------------------------------------- report
 
 

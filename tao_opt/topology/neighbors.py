@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["Neighborhoods", "query_neighbors", "leading_lower_count"]
+__all__ = ["Neighborhoods", "NeighborCache", "query_neighbors", "leading_lower_count"]
 
 
 def query_neighbors(tree: cKDTree, X: np.ndarray, rows: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -74,6 +74,38 @@ class Neighborhoods:
         rows = np.arange(self.n_points)
         self.base_dist, self.base_idx = query_neighbors(self.tree, self.X, rows, self.base_k)
         self._long: dict[int, np.ndarray] = {}
+        self.was_extended = False  # built from an earlier point set by :meth:`extended`
+
+    def extended(self, X: np.ndarray, *, base_k: int | None = None) -> Neighborhoods:
+        """Neighbourhoods of ``X`` when ``X`` starts with this object's points, in the same order.
+
+        Only the new rows are queried; the base lists of the old rows are merged
+        with their distances to the new rows (an old point's new neighbours can
+        only be new points). Otherwise (other leading rows, another ``base_k``,
+        more new rows than old ones) the lists are built afresh. Either way the
+        result equals ``Neighborhoods(X, base_k=base_k)`` up to the order of
+        neighbours at exactly equal distances. Grown lists are not carried over.
+        """
+        X = np.asarray(X, dtype=float)
+        k = X.shape[1] + 1 if base_k is None else base_k
+        m_old, m = self.n_points, X.shape[0]
+        reusable = (
+            X.ndim == 2 and X.shape[1] == self.n_dims and m_old < m <= 2 * m_old
+            and k == self.base_k and k <= m_old - 1 and np.array_equal(X[:m_old], self.X)
+        )
+        if not reusable:
+            return Neighborhoods(X, base_k=base_k)
+        grown = object.__new__(Neighborhoods)
+        grown.X, (grown.n_points, grown.n_dims), grown.base_k = X, X.shape, k
+        grown.tree = cKDTree(X)
+        grown._long = {}
+        grown.was_extended = True
+        new_rows = np.arange(m_old, m)
+        new_dist, new_idx = query_neighbors(grown.tree, X, new_rows, k)
+        old_dist, old_idx = _merge_new_points(self.base_dist, self.base_idx, X, m_old, k)
+        grown.base_dist = np.concatenate([old_dist, new_dist])
+        grown.base_idx = np.concatenate([old_idx, new_idx])
+        return grown
 
     def neighbors(self, row: int) -> np.ndarray:
         """The longest neighbour list known for ``row`` (indices, nearest first)."""
@@ -123,3 +155,49 @@ class Neighborhoods:
                     self._long[int(r)] = nb
             pending = still_arr
         return out
+
+
+def _merge_new_points(dist: np.ndarray, idx: np.ndarray, X: np.ndarray, m_old: int, k: int,
+                      chunk: int = 2048) -> tuple[np.ndarray, np.ndarray]:
+    """The ``k`` nearest of (old list + rows ``m_old:`` of ``X``) for each old row, nearest first."""
+    new = X[m_old:]
+    new_ids = np.arange(m_old, X.shape[0])
+    out_d, out_i = np.empty((m_old, k)), np.empty((m_old, k), dtype=idx.dtype)
+    for s in range(0, m_old, chunk):
+        rows = slice(s, min(s + chunk, m_old))
+        d_new = np.sqrt(((X[rows, None, :] - new[None, :, :]) ** 2).sum(axis=2))
+        cand_d = np.concatenate([dist[rows], d_new], axis=1)
+        cand_i = np.concatenate([idx[rows], np.broadcast_to(new_ids, d_new.shape)], axis=1)
+        order = np.argsort(cand_d, axis=1, kind="stable")[:, :k]
+        out_d[rows] = np.take_along_axis(cand_d, order, 1)
+        out_i[rows] = np.take_along_axis(cand_i, order, 1)
+    return out_d, out_i
+
+
+class NeighborCache:
+    """The last :class:`Neighborhoods` built, reused when the next point set extends it.
+
+    For a monitor analysing a growing archive every generation: cleaned archive
+    rows keep their order and new points come last, so only the new rows need
+    a k-d tree query (a repeated evaluation that moves an old row's mean, or a
+    data-range normalisation that changes, makes the lists be built afresh).
+
+    Attributes:
+        extended, rebuilt: counters, for diagnostics.
+    """
+
+    def __init__(self) -> None:
+        self.last: Neighborhoods | None = None
+        self.extended = 0
+        self.rebuilt = 0
+
+    def neighborhoods(self, X: np.ndarray, base_k: int) -> Neighborhoods:
+        """Neighbourhoods of ``X`` with base lists of ``base_k``, from the last ones when possible."""
+        nb = Neighborhoods(X, base_k=base_k) if self.last is None else self.last.extended(X, base_k=base_k)
+        if nb.was_extended:
+            self.extended += 1
+        else:
+            self.rebuilt += 1
+        self.last = nb
+        return nb
+
