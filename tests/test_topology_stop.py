@@ -129,28 +129,74 @@ def test_decides_from_history_alone_like_a_resumed_run():
     (dict(generations=0), "generations"), (dict(generations=1.5), "generations"),
     (dict(noise_multiple=0.0), "noise_multiple"), (dict(noise_multiple=float("inf")), "noise_multiple"),
     (dict(curve="tight"), "curve"), (dict(min_points=0), "min_points"), (dict(noise_level=0), "noise_level"),
+    (dict(elite="always"), "elite"), (dict(elite_tolerance=0.0), "elite_tolerance"),
+    (dict(elite_tolerance=float("nan")), "elite_tolerance"), (dict(elite_generations=0), "elite_generations"),
+    (dict(sparse_points=0), "sparse_points"),
 ])
 def test_rejects_bad_arguments(kw, word):
     with pytest.raises(ValueError, match=word):
         TopologyConvergence(**kw)
 
 
+def elite_rows(elites, *, n_points=100, best=1.0):
+    rows = [row(i, n_points=n_points, best=best) for i in range(len(elites))]
+    for r, e in zip(rows, elites):
+        r["elite_mean"], r["elite_size"] = e, 15
+    return rows
+
+
 def test_elite_mean_stall_is_required_by_default_and_not_with_elite_false():
-    rows = [row(0, best=1.0), row(1, best=1.0), row(2, best=1.0)]
-    for r, elite in zip(rows, (0.90, 0.93, 0.95)):  # the elite mean still climbs by 0.05 > N_L
-        r["elite_mean"], r["elite_size"] = elite, 15
-    assert TopologyConvergence().elite is True
+    rows = elite_rows((0.90, 0.93, 0.955))  # the elite mean still climbs: +0.055 over the window, 5.5 N_L
+    rule = TopologyConvergence()
+    assert rule.elite is True and rule.elite_tolerance == 1.0 and rule.elite_generations is None
     assert TopologyConvergence(elite=False).check(run(rows)) is not None
-    assert TopologyConvergence().check(run(rows)) is None
-    assert TopologyConvergence(elite=True).check(run(rows)) is None
-    rows[0]["elite_mean"] = 0.945  # +0.005 < N_L over the window
-    reason = TopologyConvergence(elite=True).check(run(rows))
+    assert rule.check(run(rows)) is None
+    rows[0]["elite_mean"] = 0.95  # +0.005 < N_L over the window
+    reason = rule.check(run(rows))
     assert reason is not None and reason.figures["elite_improvement"] == pytest.approx(0.005)
-    assert "15 best values" in reason.message
+    assert reason.figures["generations"] == 2 and reason.figures["elite_condition"] is True
+    assert "15 best values" in reason.message and "< 1 N_L" in reason.message
     for r in rows:  # minimisation: the elite mean must fall by less than N_L
         r["best_value"] = 1.0
     rows[0]["elite_mean"], rows[2]["elite_mean"] = 1.02, 1.0
-    assert TopologyConvergence(elite=True).check(run(rows, maximize=False, best_values=[1.0] * 3)) is None
+    assert rule.check(run(rows, maximize=False, best_values=[1.0] * 3)) is None
+    rows[0]["elite_mean"] = 1.005
+    assert rule.check(run(rows, maximize=False, best_values=[1.0] * 3)) is not None
+
+
+def test_elite_tolerance_and_elite_generations():
+    rows = elite_rows((0.90, 0.93, 0.955))  # +0.055 over two generations, +0.025 in the last one
+    assert TopologyConvergence(elite_tolerance=5.0).check(run(rows)) is None
+    assert TopologyConvergence(elite_tolerance=6.0).check(run(rows)) is not None
+    one = TopologyConvergence(elite_generations=1, elite_tolerance=2.0)
+    assert one.check(run(rows)) is None  # +0.025 >= 2 N_L
+    reason = TopologyConvergence(elite_generations=1, elite_tolerance=3.0).check(run(rows))
+    assert reason is not None and reason.figures["generations"] == 1
+    assert reason.figures["elite_improvement"] == pytest.approx(0.025)
+    assert "consecutive generation exactly" in reason.message
+    # one agreeing generation is enough with elite_generations=1: the row before may disagree
+    rows[1]["persistent_exact"], rows[1]["interior_prominences"] = 2, [0.5, 0.4]
+    assert TopologyConvergence(elite_tolerance=6.0).check(run(rows)) is None
+    assert TopologyConvergence(elite_generations=1, elite_tolerance=3.0).check(run(rows)) is not None
+    # without the elite condition, elite_generations plays no part: generations decides
+    assert TopologyConvergence(elite=False, elite_generations=1).check(run(rows)) is None
+
+
+def test_sparse_elite_is_required_only_below_n_plus_1_times_2_to_the_n_points():
+    rule = TopologyConvergence(elite="sparse")
+    climbing = (0.90, 0.93, 0.96)  # +0.03 = 3 N_L per generation
+    # 4-D: (N + 1) 2^N = 80 points. Below it the elite must stall; at 80 and above the plain rule decides.
+    assert rule.check(run(elite_rows(climbing, n_points=79), dim=4)) is None
+    reason = rule.check(run(elite_rows(climbing, n_points=80), dim=4))
+    assert reason is not None and reason.figures["elite_condition"] is False
+    assert reason.figures["elite_improvement"] is None
+    # 10-D: 11 * 1024 = 11264 points, so 2,000 points are sparse
+    assert rule.check(run(elite_rows(climbing, n_points=2000), dim=10)) is None
+    reason = rule.check(run(elite_rows((0.950, 0.952, 0.954), n_points=2000), dim=10))
+    assert reason is not None and "11264" in reason.message
+    # an explicit limit
+    assert TopologyConvergence(elite="sparse", sparse_points=50).check(
+        run(elite_rows(climbing, n_points=60), dim=10)) is not None
 
 
 def test_history_survives_a_resume_and_the_resumed_run_decides_alike(tmp_path):

@@ -38,22 +38,44 @@ class TopologyConvergence(StopRule):
     The rule says stop when the last ``generations`` rows all agree and the best
     value improved by less than N_L (the last row's) across them, i.e. from the
     generation before the window to the last one (so ``generations + 1``
-    completed generations are needed). With ``elite=True`` the *elite mean*
-    (the mean value of the ``5 (N + 1)`` best cleaned points, the rows'
-    ``elite_mean``) must also have improved by less than N_L.
+    completed generations are needed). When the *elite condition* applies, the
+    *elite mean* (the mean value of the ``5 (N + 1)`` best cleaned points, the
+    rows' ``elite_mean``) must also have improved by less than
+    ``elite_tolerance * N_L`` across the window, and the window is
+    ``elite_generations`` long (default: ``generations``).
 
-    ``elite`` defaults to True. Under noise the best value is a record of
-    lucky evaluations that can stall for two or three generations while the
-    population still climbs; with the best value alone (``elite=False``) the
+    ``elite=True`` (the default: the elite condition always applies, with
+    ``elite_tolerance = 1`` over 2 generations). Under noise the best value is a
+    record of lucky evaluations that can stall for two or three generations while
+    the population still climbs; with the best value alone (``elite=False``) the
     rule stopped the benchmark GA (``benchmarks/bench_stopping.py``) many N_L
-    below the optimum on unimodal functions, and, on the 10-D Rastrigin-like
+    below the optimum on unimodal functions and, on the 10-D Rastrigin-like
     function, with a single-maximum verdict while the global basin had never
-    been evaluated in 3 of 5 runs (the issue's target is at most 5%). The mean
-    of the best ``5 (N + 1)`` values averages the noise down and keeps rising
-    while the population still climbs or still spreads into new cells, which
-    removed those wrong stops (0 of 5). ``elite=False`` is the faster rule when
-    a local stage (``opt.next_stage()``) always follows and the landscape is
-    known to be unimodal.
+    been evaluated (3 of 5 benchmark runs; 5 of 20 runs on the tuning seeds
+    100..119 of ``--trace``/``--replay``). The mean of the best ``5 (N + 1)``
+    values averages the noise down (its standard error is about
+    ``0.9 N_L / sqrt(5 (N + 1))``, at most 0.23 N_L) and keeps rising while the
+    population still climbs or still spreads into new cells, which removed
+    those wrong stops (0 of 20 in the 20-seed benchmark, 0 of 20 tuning runs).
+
+    Faster settings were measured and are *not* the default, because each stops
+    multimodal runs that the default does not (figures in docs/readme/stopping.md):
+    a one-generation window with ``elite_tolerance = 2`` (``elite_generations=1,
+    elite_tolerance=2``), and ``elite="sparse"``, which applies the elite
+    condition only while the data is sparse for the dimension, fewer than
+    ``sparse_points`` (default ``(N + 1) 2^N``) points: ``N + 1`` points (a
+    maximum's least lower neighbourhood) in each of the ``2^N`` cells of one
+    bisection of every axis, the coarsest grid on which the data could show
+    two maxima along every axis; on denser data the plain rule decides. Both
+    meet the 50%-of-budget target on the benchmark's tuning seeds, but on the
+    noisy 2-D Rastrigin of ``tests/test_validation_topology.py`` (sigma 0.1,
+    population 30) the noise level estimated from 90 points is about 10 times
+    the true one, every improvement looks like noise, and each stops 4 of 8
+    seeds with a single-maximum verdict after 90 to 210 evaluations, one of
+    them before the global basin had any point (the default: 1 of 8, after the
+    basin was visited; the test's seeds 0 and 1 never). ``elite=False`` is the fastest rule, for when a local stage
+    (``opt.next_stage()``) always follows and the landscape is known to have one
+    basin.
 
     Args:
         generations: k, consecutive agreeing generations (integer >= 1, default 2).
@@ -62,8 +84,15 @@ class TopologyConvergence(StopRule):
             paper's elastic response model; it leaves more maxima, so it stops later).
         min_points: fewest cleaned points before a verdict (default ``5 (N + 1)``
             from ``run.space``, else the row's own ``min_points``).
-        elite: also require the elite mean to improve by less than N_L (default
-            True, see above; rows without ``elite_mean`` skip this test).
+        elite: ``True`` (default: the elite condition always applies), ``False``
+            (never) or ``"sparse"`` (only below ``sparse_points`` points); rows
+            without ``elite_mean`` skip the test.
+        elite_tolerance: c_e > 0, the elite mean must improve by less than
+            ``c_e * N_L`` (default 1.0).
+        elite_generations: the window k while the elite condition applies
+            (integer >= 1; default None: ``generations``).
+        sparse_points: with ``elite="sparse"``, the data size below which the
+            elite condition applies (default ``(N + 1) 2^N`` from ``run.space``).
         noise_level: a known N_L (objective units, > 0) used instead of the rows'
             estimate. With the exact curve the count is recomputed from the
             prominences stored in the row; with ``"erm"`` the monitor must use
@@ -88,7 +117,10 @@ class TopologyConvergence(StopRule):
         curve: str = "exact",
         min_points: int | None = None,
         noise_level: float | None = None,
-        elite: bool = True,
+        elite: bool | str = True,
+        elite_tolerance: float = 1.0,
+        elite_generations: int | None = None,
+        sparse_points: int | None = None,
     ) -> None:
         if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
@@ -105,12 +137,29 @@ class TopologyConvergence(StopRule):
             or not (math.isfinite(noise_level) and noise_level > 0)
         ):
             raise ValueError(f"noise_level must be a finite number > 0 or None, got {noise_level!r}")
+        if isinstance(elite_tolerance, bool) or not isinstance(elite_tolerance, (int, float)) or not (
+            math.isfinite(elite_tolerance) and elite_tolerance > 0
+        ):
+            raise ValueError(f"elite_tolerance must be a finite number > 0, got {elite_tolerance!r}")
+        if elite_generations is not None and (
+            isinstance(elite_generations, bool) or not isinstance(elite_generations, int) or elite_generations < 1
+        ):
+            raise ValueError(f"elite_generations must be an integer >= 1 or None, got {elite_generations!r}")
+        if elite not in (True, False, "sparse"):
+            raise ValueError(f"elite must be True, False or 'sparse', got {elite!r}")
+        if sparse_points is not None and (
+            isinstance(sparse_points, bool) or not isinstance(sparse_points, int) or sparse_points < 1
+        ):
+            raise ValueError(f"sparse_points must be a positive integer or None, got {sparse_points!r}")
         self.generations = generations
+        self.elite_tolerance = float(elite_tolerance)
+        self.elite_generations = elite_generations
+        self.sparse_points = sparse_points
         self.noise_multiple = float(noise_multiple)
         self.curve = curve
         self.min_points = min_points
         self.noise_level = None if noise_level is None else float(noise_level)
-        self.elite = bool(elite)
+        self.elite: bool | str = elite
         self._logged: set[tuple[str, int]] = set()
 
     # ------------------------------------------------------------------ one row
@@ -189,10 +238,26 @@ class TopologyConvergence(StopRule):
             return False, "the best point is not interior"
         return True, "one persistent interior maximum at the best point"
 
+    def _sparse_points(self, run: RunView, row: Mapping[str, Any]) -> int | None:
+        """The data size below which the elite condition applies with ``elite="sparse"`` (None: N unknown)."""
+        if self.sparse_points is not None:
+            return self.sparse_points
+        space = getattr(run, "space", None)
+        dim = space.dim if space is not None else row.get("n_dims")
+        return None if dim is None else (int(dim) + 1) * 2 ** int(dim)
+
+    def elite_applies(self, run: RunView, row: Mapping[str, Any]) -> bool:
+        """Whether the elite condition is required for the data of ``row`` (see the class docstring)."""
+        if self.elite != "sparse":
+            return bool(self.elite)
+        limit = self._sparse_points(run, row)
+        n_points = row.get("n_points")
+        return limit is None or n_points is None or int(n_points) < limit
+
     def _elite_improvement(self, first: Mapping[str, Any], last: Mapping[str, Any], maximize: bool) -> float | None:
-        """Improvement of the rows' elite mean from ``first`` to ``last`` (None: off or not in the rows)."""
+        """Improvement of the rows' elite mean from ``first`` to ``last`` (None: not in the rows)."""
         a, b = first.get("elite_mean"), last.get("elite_mean")
-        if not self.elite or a is None or b is None:
+        if a is None or b is None:
             return None
         return (float(b) - float(a)) if maximize else (float(a) - float(b))
 
@@ -201,7 +266,10 @@ class TopologyConvergence(StopRule):
     def check(self, run: RunView) -> StopReason | None:
         """Stop reason when the last ``generations`` rows agree and the best value stalled (< N_L)."""
         rows: Sequence[Mapping[str, Any]] = run.history
-        k = self.generations
+        if not rows:
+            return None
+        with_elite = self.elite_applies(run, rows[-1])
+        k = self.elite_generations if with_elite and self.elite_generations is not None else self.generations
         if len(rows) < k + 1:
             return None
         window = rows[-k:]
@@ -223,8 +291,8 @@ class TopologyConvergence(StopRule):
         improvement = (now - before) if run.maximize else (before - now)
         if not improvement < noise:
             return None
-        elite_improvement = self._elite_improvement(rows[-1 - k], last, run.maximize)
-        if elite_improvement is not None and not elite_improvement < noise:
+        elite_improvement = self._elite_improvement(rows[-1 - k], last, run.maximize) if with_elite else None
+        if elite_improvement is not None and not elite_improvement < self.elite_tolerance * noise:
             return None
         eps = self.noise_multiple * noise
         figures = {
@@ -236,6 +304,8 @@ class TopologyConvergence(StopRule):
             "n_points": last.get("n_points"),
             "best_value": now,
             "improvement": improvement,
+            "elite_condition": with_elite,
+            "elite_tolerance": self.elite_tolerance if with_elite else None,
             "elite_improvement": elite_improvement,
             "elite_size": last.get("elite_size"),
             "depth": last.get("depth"),
@@ -247,11 +317,14 @@ class TopologyConvergence(StopRule):
         }
         depth = last.get("depth")
         message = (
-            f"for {k} consecutive generations exactly one interior maximum persisted at eps = "
+            f"for {k} consecutive generation{'s' if k > 1 else ''} exactly one interior maximum persisted at eps = "
             f"{self.noise_multiple:g} N_L = {eps:.3g} (N_L = {noise:.3g}, {self.curve} curve) and it is the best point "
             f"(value {now:.6g}, depth {depth if depth is not None else 'unknown'}, {last.get('n_points')} points); "
             f"the best value improved by {improvement:.3g} < N_L over those generations"
             + ("" if elite_improvement is None else
-               f", the mean of the {last.get('elite_size')} best values by {elite_improvement:.3g}")
+               f", the mean of the {last.get('elite_size')} best values by {elite_improvement:.3g} < "
+               f"{self.elite_tolerance:g} N_L"
+               + ("" if self.elite != "sparse" else
+                  f" (required on sparse data: {last.get('n_points')} points < {self._sparse_points(run, last)})"))
         )
         return StopReason(self.name, message, figures)
