@@ -158,7 +158,22 @@ def _loop(opt, f) -> None:
         opt.tell(cands, [f(c.x) for c in cands])
 
 
-def run_tao(tf: TestFunction, seed: int, monitor: bool) -> dict:
+#: Keyword arguments of the pipeline's TopologyConvergence (``--topology``; empty: the library default).
+TOPOLOGY_KWARGS: dict = {}
+
+
+def _stop_rules(tf: TestFunction, topology: dict) -> list:
+    from tao_opt.ga.optimizer import default_stop_rules
+    from tao_opt.stopping import MaxEvaluations
+    from tao_opt.stopping.topology import TopologyConvergence
+
+    rules = default_stop_rules()
+    if topology:
+        rules = [TopologyConvergence(**topology) if isinstance(r, TopologyConvergence) else r for r in rules]
+    return rules + [MaxEvaluations(budget(tf.dim))]
+
+
+def run_tao(tf: TestFunction, seed: int, monitor: bool, topology: dict | None = None) -> dict:
     """One GA run; with the monitor, the pipeline (GA with topology stopping, then the recommended stage)."""
     from tao_opt import TAOptimizer
     from tao_opt.ga.optimizer import default_stop_rules
@@ -166,7 +181,7 @@ def run_tao(tf: TestFunction, seed: int, monitor: bool) -> dict:
 
     f = _noisy(tf, seed, 1)
     kw = {} if monitor else {"monitor": None}
-    rules = default_stop_rules() + [MaxEvaluations(budget(tf.dim))] if monitor else [MaxEvaluations(budget(tf.dim))]
+    rules = _stop_rules(tf, topology or {}) if monitor else [MaxEvaluations(budget(tf.dim))]
     opt = TAOptimizer([(-1.0, 1.0)] * tf.dim, population_size=POPULATION, seed=seed, stop_rules=rules, **kw)
     _loop(opt, f)
     X, _ = opt.archive.evaluated_arrays()
@@ -231,12 +246,13 @@ def run_pymoo(tf: TestFunction, seed: int) -> dict:
             "best_in_basin": bool(tf.in_global_basin(x[None])[0]) if tf.in_global_basin else None}
 
 
-def run_one(task: tuple[str, str, int, int]) -> tuple[tuple[str, str, int, int], dict]:
-    method, name, dim, seed = task
+def run_one(task: tuple) -> tuple[tuple[str, str, int, int], dict]:
+    method, name, dim, seed = task[:4]
+    topology = task[4] if len(task) > 4 else {}
     tf = FUNCTIONS[name](dim)
     t0 = time.perf_counter()
     if method == "tao-opt":
-        out = run_tao(tf, seed, monitor=True)
+        out = run_tao(tf, seed, monitor=True, topology=topology)
     elif method == "fixed":
         out = run_tao(tf, seed, monitor=False)
     elif method == "cma":
@@ -244,7 +260,7 @@ def run_one(task: tuple[str, str, int, int]) -> tuple[tuple[str, str, int, int],
     else:
         out = run_pymoo(tf, seed)
     out["seconds"] = time.perf_counter() - t0
-    return task, out
+    return (method, name, dim, seed), out
 
 
 # ---------------------------------------------------------------------- tables
@@ -357,6 +373,157 @@ def budget_study(functions: list[str], dims: list[int], seeds: list[int], worker
             print(f"| {name} | {dim} | " + " | ".join(f"{m:.4f}" for m in med) + f" | {50 * (enough + 1)} (N + 1) |")
 
 
+def trace_run(task: tuple[str, int, int, float]) -> tuple[tuple[str, int, int], dict]:
+    """One monitored GA run without a topology stop, to ``cap`` x B: every generation's row and figures.
+
+    The GA's trajectory does not depend on its stop rules, so a stop rule replayed on these rows
+    (``--replay``) stops where it would have stopped in the pipeline. Per generation: the monitor's row,
+    the noise-free value of the best point, whether the global basin has been visited, and the
+    ``5 (N + 1)`` best cleaned values (for elite variants). Also the fixed GA's noise-free value at B.
+    """
+    from tao_opt import TAOptimizer
+    from tao_opt.stopping import MaxEvaluations
+
+    name, dim, seed, cap = task
+    tf = FUNCTIONS[name](dim)
+    f = _noisy(tf, seed, 1)
+    opt = TAOptimizer([(-1.0, 1.0)] * dim, population_size=POPULATION, seed=seed,
+                      stop_rules=[MaxEvaluations(int(cap * budget(dim)))])
+    gens: list[dict] = []
+    while not opt.stop():
+        cands = opt.ask()
+        if not cands:
+            break
+        opt.tell(cands, [f(c.x) for c in cands])
+        if len(opt.history) > len(gens):
+            X, _ = opt.archive.evaluated_arrays()
+            top = np.sort(opt.archive.cleaned().y)[-5 * (dim + 1):][::-1]
+            gens.append({"row": opt.history[-1], "value": tf.f0(opt.best.x),
+                         "basin_visited": bool(tf.in_global_basin(X).any()) if tf.in_global_basin else None,
+                         "top": [float(v) for v in top]})
+    fixed = run_tao(tf, seed, monitor=False)
+    return (name, dim, seed), {"generations": gens, "fixed_value": fixed["value"]}
+
+
+#: Candidate stop rules replayed by ``--replay``: name -> (k, elite size factor (0: no elite condition), elite
+#: threshold in N_L, gate). With a gate g(N) the elite condition (with that k) is required only while the
+#: data is sparse, M < g(N); on denser data the rule is the plain one (k = 2, no elite condition).
+CANDIDATES: dict[str, tuple] = {
+    "k2 no elite": (2, 0, 1.0, None),
+    "k2 elite5 1.0 (default)": (2, 5, 1.0, None),
+    "k2 elite5 1.5": (2, 5, 1.5, None),
+    "k2 elite5 2.0": (2, 5, 2.0, None),
+    "k2 elite2 1.0": (2, 2, 1.0, None),
+    "k2 elite2 2.0": (2, 2, 2.0, None),
+    "k1 elite5 1.0": (1, 5, 1.0, None),
+    "k1 elite5 1.5": (1, 5, 1.5, None),
+    "k1 elite5 2.0": (1, 5, 2.0, None),
+    "k1 elite2 1.0": (1, 2, 1.0, None),
+    "k1 elite2 2.0": (1, 2, 2.0, None),
+    "k2 elite5 1.0 if M < 2^N": (2, 5, 1.0, lambda n: 2.0**n),
+    "k2 elite5 1.0 if M < 2 2^N": (2, 5, 1.0, lambda n: 2 * 2.0**n),
+    "k2 elite5 1.0 if M < (N+1) 2^N": (2, 5, 1.0, lambda n: (n + 1) * 2.0**n),
+    "k2 elite5 1.0 if M < 5 (N+1)^2": (2, 5, 1.0, lambda n: 5 * (n + 1.0) ** 2),
+    "k2 elite5 1.0 if M < 10 (N+1)^2": (2, 5, 1.0, lambda n: 10 * (n + 1.0) ** 2),
+    "k1 elite5 1.0 if M < 2^N": (1, 5, 1.0, lambda n: 2.0**n),
+    "k1 elite5 1.0 if M < 2 2^N": (1, 5, 1.0, lambda n: 2 * 2.0**n),
+    "k1 elite5 1.0 if M < (N+1) 2^N": (1, 5, 1.0, lambda n: (n + 1) * 2.0**n),
+    "k1 elite5 1.0 if M < 10 (N+1)^2": (1, 5, 1.0, lambda n: 10 * (n + 1.0) ** 2),
+    "k1 elite5 1.5 if M < (N+1) 2^N": (1, 5, 1.5, lambda n: (n + 1) * 2.0**n),
+    "k1 elite5 2.0 if M < (N+1) 2^N": (1, 5, 2.0, lambda n: (n + 1) * 2.0**n),
+    "k1 elite5 2.0 if M < 10 (N+1)^2": (1, 5, 2.0, lambda n: 10 * (n + 1.0) ** 2),
+    "k2 elite5 (last gen) 1.0": (2, 5, 1.0, None, 1),
+    "k2 elite5 (last gen) 2.0": (2, 5, 2.0, None, 1),
+    "k2 elite5 (last gen) 2.0 if M < (N+1) 2^N": (2, 5, 2.0, lambda n: (n + 1) * 2.0**n, 1),
+    "library default": {},
+    "library elite=True, k = 2, c_e = 1 (the previous default)": {"elite": True, "elite_tolerance": 1.0,
+                                                                  "elite_generations": 2},
+}
+
+
+def _replay_library(gens: list[dict], dim: int, **kwargs) -> int | None:
+    """Index of the generation at which ``TopologyConvergence(**kwargs)`` stops the traced run (None: not within it)."""
+    from types import SimpleNamespace
+
+    from tao_opt.stopping.topology import TopologyConvergence
+
+    rule = TopologyConvergence(**kwargs)
+    space = SimpleNamespace(dim=dim)
+    for i in range(len(gens)):
+        rows = [g["row"] for g in gens[:i + 1]]
+        run = SimpleNamespace(space=space, maximize=True, history=rows, best_values=[r["best_value"] for r in rows])
+        if rule.check(run) is not None:
+            return i
+    return None
+
+
+def _replay_stop(gens: list[dict], dim: int, k: int, factor: int, c_e: float, gate, window: int = 0) -> int | None:
+    """Index of the generation at which a candidate rule stops the traced run (None: not within the trace)."""
+    from types import SimpleNamespace
+
+    from tao_opt.stopping.topology import TopologyConvergence
+
+    rule = TopologyConvergence(generations=k, elite=False)
+    run = SimpleNamespace(space=SimpleNamespace(dim=dim), maximize=True)
+    agree = [rule.agrees(run, g["row"])[0] for g in gens]
+    for i in range(1, len(gens)):
+        last = gens[i]
+        sparse = bool(factor) and (gate is None or last["row"]["n_points"] < gate(dim))
+        kk = k if sparse else 2
+        if i < kk or not all(agree[i - kk + 1:i + 1]):
+            continue
+        first = gens[i - kk]
+        noise = float(last["row"]["noise_level"])
+        if not last["row"]["best_value"] - first["row"]["best_value"] < noise:
+            continue
+        if sparse:
+            m = factor * (dim + 1)
+            e0_gen = gens[i - window] if window else first
+            e1, e0 = float(np.mean(last["top"][:m])), float(np.mean(e0_gen["top"][:m]))
+            if not e1 - e0 < c_e * noise:
+                continue
+        return i
+    return None
+
+
+def replay(paths: list[str]) -> None:
+    """Replay every rule of CANDIDATES on the traces (``--trace``) and print the targets' figures (GA only)."""
+    noise_level = 2 * SIGMA / math.sqrt(math.pi)
+    traces: dict = {}
+    for path in paths:
+        with open(path) as fh:
+            for k, v in json.load(fh):
+                traces[(k[0], int(k[1]), int(k[2]))] = v
+    keys = sorted({(k[0], k[1]) for k in traces}, key=lambda t: (t[1], list(FUNCTIONS).index(t[0])))
+    print(f"traces: {len(traces)} runs, seeds {sorted({k[2] for k in traces})}; GA-only figures; "
+          "evaluations / B (runs not stopped within the trace count as 1.0); loss vs fixed in N_L\n")
+    print("| rule | " + " | ".join(f"{n} {d}" for n, d in keys) + " |")
+    print("| --- | " + " | ".join("---" for _ in keys) + " |")
+    for cname, spec in CANDIDATES.items():
+        cells = []
+        for name, dim in keys:
+            tf = FUNCTIONS[name](dim)
+            runs = [v for key, v in traces.items() if key[:2] == (name, dim)]
+            fr, losses, wrong, stopped = [], [], 0, 0
+            for v in runs:
+                i = (_replay_library(v["generations"], dim, **spec) if isinstance(spec, dict)
+                     else _replay_stop(v["generations"], dim, *spec))
+                if i is None:
+                    fr.append(1.0)
+                    losses.append(0.0)
+                    continue
+                g = v["generations"][i]
+                stopped += 1
+                fr.append(g["row"]["n_evaluations"] / budget(dim))
+                losses.append((v["fixed_value"] - g["value"]) / noise_level)
+                wrong += bool(tf.multimodal and not g["basin_visited"])
+            if tf.multimodal:
+                cells.append(f"{stopped}/{len(runs)} stop, {wrong} wrong")
+            else:
+                cells.append(f"{_median(fr):.2f} B, {_median(losses):+.1f}, {sum(f <= 0.46 for f in fr)}/{len(runs)}")
+        print(f"| {cname} | " + " | ".join(cells) + " |")
+
+
 def _save(results: dict, path: str) -> None:
     with open(path, "w") as fh:
         json.dump([[list(k), v] for k, v in results.items()], fh)
@@ -382,6 +549,14 @@ def main() -> None:
     ap.add_argument("--out", help="save the runs' figures to this JSON file")
     ap.add_argument("--collect", nargs="+", help="print the tables from saved JSON files instead of running")
     ap.add_argument("--budget-study", action="store_true", help="the fixed GA's value against its budget")
+    ap.add_argument("--seed-offset", type=int, default=1000,
+                    help="first seed (default 1000, the comparison's; tuning uses other seeds, e.g. 100)")
+    ap.add_argument("--trace", action="store_true",
+                    help="record monitored GA runs without a topology stop (to --cap x B) for --replay")
+    ap.add_argument("--cap", type=float, default=0.6, help="--trace: run to this multiple of B")
+    ap.add_argument("--topology", default="",
+                    help="TopologyConvergence keywords for the pipeline, e.g. 'generations=1,elite_tolerance=1.5'")
+    ap.add_argument("--replay", nargs="+", help="replay candidate stop rules on saved --trace files")
     args = ap.parse_args()
     if args.quick:
         args.seeds, args.dims = 3, "2,5"
@@ -392,6 +567,19 @@ def main() -> None:
         budget_study(functions, dims, [2000 + i for i in range(args.seeds)], args.workers)
         print(f"\nbudget study in {time.perf_counter() - t0:.0f} s")
         return
+    if args.trace:
+        tasks = [(f, d, args.seed_offset + i, args.cap) for d in sorted(dims, reverse=True) for f in functions
+                 for i in range(args.seeds)]
+        t0 = time.perf_counter()
+        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+            traces = dict(pool.map(trace_run, tasks, chunksize=1))
+        print(f"{len(tasks)} traces in {time.perf_counter() - t0:.0f} s")
+        if args.out:
+            _save(traces, args.out)
+        return
+    if args.replay:
+        replay(args.replay)
+        return
     if args.collect:
         results = _load(args.collect)
         dims = sorted({k[2] for k in results})
@@ -399,9 +587,10 @@ def main() -> None:
         seeds = sorted({k[3] for k in results})
         summarise(results, functions, dims, seeds)
         return
-    seeds = [1000 + i for i in range(args.seeds)]
-    tasks = [(m, f, d, s) for d in sorted(dims, reverse=True) for f in functions for m in args.methods.split(",")
-             for s in seeds]
+    seeds = [args.seed_offset + i for i in range(args.seeds)]
+    topology = {k: json.loads(v) for k, v in (kv.split("=") for kv in args.topology.split(",") if kv)}
+    tasks = [(m, f, d, s, topology) for d in sorted(dims, reverse=True) for f in functions
+             for m in args.methods.split(",") for s in seeds]
     t0 = time.perf_counter()
     results: dict = {}
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
