@@ -52,6 +52,15 @@ basin holds no evaluated point in at most 5% of the runs.
         [--out results.json]
     python benchmarks/bench_stopping.py --collect a.json b.json ...   # tables from saved runs
     python benchmarks/bench_stopping.py --budget-study [--seeds 10] [--dims 2,5,10]
+    python benchmarks/bench_stopping.py ... --topology 'elite=\"sparse\",elite_generations=1'  # another pipeline rule
+    python benchmarks/bench_stopping.py --trace --seed-offset 100 --seeds 10 --dims 2 --out t2.json  # tuning traces
+    python benchmarks/bench_stopping.py --replay t2.json t5.json ...   # candidate stop rules on the traces
+
+``--trace`` runs the monitored GA without a topology stop (to ``--cap`` x B) and
+keeps every generation's row; since the GA's trajectory does not depend on its
+stop rules, ``--replay`` finds where each rule of ``CANDIDATES`` would have
+stopped (GA only, no stage), without rerunning anything. Tune on seeds other
+than the comparison's (``--seed-offset 100``).
 
 The seeds are 1000 + i (the unit tests use seeds below 1000); the budget study
 uses 2000 + i.
@@ -408,36 +417,21 @@ def trace_run(task: tuple[str, int, int, float]) -> tuple[tuple[str, int, int], 
 #: Candidate stop rules replayed by ``--replay``: name -> (k, elite size factor (0: no elite condition), elite
 #: threshold in N_L, gate). With a gate g(N) the elite condition (with that k) is required only while the
 #: data is sparse, M < g(N); on denser data the rule is the plain one (k = 2, no elite condition).
-CANDIDATES: dict[str, tuple] = {
-    "k2 no elite": (2, 0, 1.0, None),
-    "k2 elite5 1.0 (default)": (2, 5, 1.0, None),
-    "k2 elite5 1.5": (2, 5, 1.5, None),
-    "k2 elite5 2.0": (2, 5, 2.0, None),
-    "k2 elite2 1.0": (2, 2, 1.0, None),
-    "k2 elite2 2.0": (2, 2, 2.0, None),
-    "k1 elite5 1.0": (1, 5, 1.0, None),
-    "k1 elite5 1.5": (1, 5, 1.5, None),
-    "k1 elite5 2.0": (1, 5, 2.0, None),
-    "k1 elite2 1.0": (1, 2, 1.0, None),
-    "k1 elite2 2.0": (1, 2, 2.0, None),
-    "k2 elite5 1.0 if M < 2^N": (2, 5, 1.0, lambda n: 2.0**n),
-    "k2 elite5 1.0 if M < 2 2^N": (2, 5, 1.0, lambda n: 2 * 2.0**n),
-    "k2 elite5 1.0 if M < (N+1) 2^N": (2, 5, 1.0, lambda n: (n + 1) * 2.0**n),
-    "k2 elite5 1.0 if M < 5 (N+1)^2": (2, 5, 1.0, lambda n: 5 * (n + 1.0) ** 2),
-    "k2 elite5 1.0 if M < 10 (N+1)^2": (2, 5, 1.0, lambda n: 10 * (n + 1.0) ** 2),
-    "k1 elite5 1.0 if M < 2^N": (1, 5, 1.0, lambda n: 2.0**n),
-    "k1 elite5 1.0 if M < 2 2^N": (1, 5, 1.0, lambda n: 2 * 2.0**n),
-    "k1 elite5 1.0 if M < (N+1) 2^N": (1, 5, 1.0, lambda n: (n + 1) * 2.0**n),
-    "k1 elite5 1.0 if M < 10 (N+1)^2": (1, 5, 1.0, lambda n: 10 * (n + 1.0) ** 2),
-    "k1 elite5 1.5 if M < (N+1) 2^N": (1, 5, 1.5, lambda n: (n + 1) * 2.0**n),
-    "k1 elite5 2.0 if M < (N+1) 2^N": (1, 5, 2.0, lambda n: (n + 1) * 2.0**n),
-    "k1 elite5 2.0 if M < 10 (N+1)^2": (1, 5, 2.0, lambda n: 10 * (n + 1.0) ** 2),
-    "k2 elite5 (last gen) 1.0": (2, 5, 1.0, None, 1),
-    "k2 elite5 (last gen) 2.0": (2, 5, 2.0, None, 1),
-    "k2 elite5 (last gen) 2.0 if M < (N+1) 2^N": (2, 5, 2.0, lambda n: (n + 1) * 2.0**n, 1),
-    "library default": {},
-    "library elite=True, k = 2, c_e = 1 (the previous default)": {"elite": True, "elite_tolerance": 1.0,
-                                                                  "elite_generations": 2},
+CANDIDATES: dict[str, tuple | dict] = {
+    "no elite condition (elite=False)": (2, 0, 1.0, None),
+    "default: elite, 1 N_L over 2 generations": {},
+    "elite, 1.5 N_L over 2 generations": (2, 5, 1.5, None),
+    "elite, 2 N_L over 2 generations": (2, 5, 2.0, None),
+    "elite of 2 (N+1), 2 N_L over 2 generations": (2, 2, 2.0, None),
+    "elite, 1 N_L over 1 generation": (1, 5, 1.0, None),
+    "elite, 1.5 N_L over 1 generation": (1, 5, 1.5, None),
+    "elite, 2 N_L over 1 generation": {"elite_generations": 1, "elite_tolerance": 2.0},
+    "elite of 2 (N+1), 1 N_L over 1 generation": (1, 2, 1.0, None),
+    "agreement over 2, elite 2 N_L in the last generation": (2, 5, 2.0, None, 1),
+    "elite only if M < 2^N (1 N_L, 2 generations)": (2, 5, 1.0, lambda n: 2.0**n),
+    "elite only if M < 10 (N+1)^2 (1 N_L, 2 generations)": (2, 5, 1.0, lambda n: 10 * (n + 1.0) ** 2),
+    "elite='sparse': only if M < (N+1) 2^N (1 N_L, 2 generations)": {"elite": "sparse"},
+    "elite='sparse', 2 N_L over 1 generation": {"elite": "sparse", "elite_generations": 1, "elite_tolerance": 2.0},
 }
 
 
@@ -524,6 +518,63 @@ def replay(paths: list[str]) -> None:
         print(f"| {cname} | " + " | ".join(cells) + " |")
 
 
+#: Library settings checked by ``--validation-check`` (the default and the faster alternatives).
+VALIDATION_SETTINGS = {
+    "default": {},
+    "elite_generations=1, elite_tolerance=2": {"elite_generations": 1, "elite_tolerance": 2.0},
+    "elite='sparse'": {"elite": "sparse"},
+    "elite='sparse', elite_generations=1, elite_tolerance=2": {"elite": "sparse", "elite_generations": 1,
+                                                               "elite_tolerance": 2.0},
+    "elite=False": {"elite": False},
+}
+
+
+def validation_check(seeds: int) -> None:
+    """The multimodal scenarios of tests/test_validation_topology.py (2-D Rastrigin in [-5.12, 5.12]^2 with
+    sigma 0.1, five peaks with sigma 0.005; population 30, budget 600) for more seeds and each setting of
+    VALIDATION_SETTINGS: which runs stop by topology, after how many evaluations, and whether the global
+    basin held a point then (``!`` when not)."""
+    from tao_opt import TAOptimizer
+    from tao_opt.monitor import TopologyMonitor
+    from tao_opt.stopping import MaxEvaluations
+    from tao_opt.stopping.topology import TopologyConvergence
+
+    def rastrigin(x):
+        x = np.asarray(x)
+        return -float(20 + np.sum(x**2 - 10 * np.cos(2 * np.pi * x)))
+
+    centres = np.array([[0.2, 0.2], [0.8, 0.2], [0.5, 0.5], [0.2, 0.8], [0.8, 0.8]])
+    heights = np.array([1.0, 0.98, 0.99, 0.97, 0.985])
+
+    def five_peaks(x):
+        return float(np.max(heights * np.exp(-np.sum((np.asarray(x) - centres) ** 2, axis=1) / 0.01)))
+
+    cases = [("rastrigin", rastrigin, [(-5.12, 5.12)] * 2, 0.1, lambda X: (np.abs(X) < 0.5).all(axis=1)),
+             ("five-peaks", five_peaks, [(0, 1)] * 2, 0.005, lambda X: ((X - centres[0]) ** 2).sum(axis=1) < 0.01)]
+    print(f"seeds 0..{seeds - 1}: T<evaluations> = stopped by topology ('!': global basin without a point), "
+          "'.' = ran to the budget\n")
+    print("| setting | " + " | ".join(c[0] for c in cases) + " |")
+    print("| --- | " + " | ".join("---" for _ in cases) + " |")
+    for label, kwargs in VALIDATION_SETTINGS.items():
+        cells = []
+        for name, f0, bounds, sigma, in_basin in cases:
+            marks = []
+            for seed in range(seeds):
+                rng = np.random.default_rng(300 + seed)
+                opt = TAOptimizer(bounds, population_size=30, seed=seed, monitor=TopologyMonitor(),
+                                  stop_rules=[TopologyConvergence(**kwargs), MaxEvaluations(600)])
+                while not opt.stop():
+                    cs = opt.ask()
+                    opt.tell(cs, [f0(c.x) + sigma * rng.standard_normal() for c in cs])
+                X, _ = opt.archive.evaluated_arrays()
+                if opt.stop().rules == ["topology-convergence"]:
+                    marks.append(f"T{opt.n_evaluations}" + ("" if in_basin(X).any() else "!"))
+                else:
+                    marks.append(".")
+            cells.append(" ".join(marks))
+        print(f"| {label} | " + " | ".join(cells) + " |")
+
+
 def _save(results: dict, path: str) -> None:
     with open(path, "w") as fh:
         json.dump([[list(k), v] for k, v in results.items()], fh)
@@ -556,6 +607,8 @@ def main() -> None:
     ap.add_argument("--cap", type=float, default=0.6, help="--trace: run to this multiple of B")
     ap.add_argument("--topology", default="",
                     help="TopologyConvergence keywords for the pipeline, e.g. 'generations=1,elite_tolerance=1.5'")
+    ap.add_argument("--validation-check", action="store_true",
+                    help="the test suite's multimodal scenarios for --seeds seeds under each VALIDATION_SETTINGS")
     ap.add_argument("--replay", nargs="+", help="replay candidate stop rules on saved --trace files")
     args = ap.parse_args()
     if args.quick:
@@ -579,6 +632,9 @@ def main() -> None:
         return
     if args.replay:
         replay(args.replay)
+        return
+    if args.validation_check:
+        validation_check(args.seeds)
         return
     if args.collect:
         results = _load(args.collect)
