@@ -125,8 +125,14 @@ def _optimize(
 ) -> OptimizeResult:
     if not callable(func):
         raise ValueError(f"func must be callable, got {func!r}")
+    if "maximize" in optimizer_options:
+        raise ValueError("maximize is set by the function called: use tao_opt.maximize or tao_opt.minimize")
+    if max_evaluations is not None and (isinstance(max_evaluations, (bool, np.bool_))
+                                        or not isinstance(max_evaluations, (int, np.integer)) or max_evaluations < 1):
+        raise ValueError(f"max_evaluations must be a positive integer or None, got {max_evaluations!r}")
     rules = list(stop_rules) if stop_rules is not None else default_stop_rules()
     if max_evaluations is not None:
+        max_evaluations = int(max_evaluations)
         rules.append(MaxEvaluations(max_evaluations))
     if progress is not None and not isinstance(progress, bool):
         raise ValueError(f"progress must be True, False or None, got {progress!r}")
@@ -161,7 +167,9 @@ def maximize(
             returns a real number (None, NaN or inf mark the candidate failed; an
             exception marks it failed with the exception text).
         bounds: ``[(lo, hi), ...]``, a mapping ``name -> (lo, hi)`` or a SearchSpace.
-        max_evaluations: an evaluation budget added to the stop rules.
+        max_evaluations: an evaluation budget added to the stop rules. The rule
+            is asked between generations, so the last generation is completed:
+            up to one generation more than the budget is evaluated.
         stop_rules: the rules (default :func:`~tao_opt.ga.optimizer.default_stop_rules`).
         executor: evaluate each generation in parallel with this executor
             (``func`` must then be picklable, e.g. a module-level function).

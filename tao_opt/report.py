@@ -9,7 +9,6 @@ are in the user's units and in the user's sign (for ``maximize=False`` the
 
 from __future__ import annotations
 
-import importlib
 import math
 from dataclasses import dataclass, field, fields
 from typing import Any, Callable, Mapping, Sequence
@@ -296,18 +295,10 @@ class TopologyReport:
 
     @property
     def recommendation(self) -> Any:
-        """``tao_opt.decisions.recommend(self)`` (imported on first use).
+        """``tao_opt.decisions.recommend(self)``: the :class:`~tao_opt.decisions.Advice` for this data."""
+        from tao_opt.decisions import recommend  # imported here: decisions reads this module
 
-        Raises:
-            RuntimeError: when ``tao_opt.decisions`` is not available.
-        """
-        try:
-            decisions = importlib.import_module("tao_opt.decisions")
-        except ImportError as exc:
-            raise RuntimeError(
-                "report.recommendation needs tao_opt.decisions, which could not be imported: " f"{exc}"
-            ) from exc
-        return decisions.recommend(self)
+        return recommend(self)
 
     def persistent_maxima(self, eps: float, curve: str = "exact") -> list[Maximum]:
         """The eps = 0 maxima that survive at ``eps`` (objective units).

@@ -264,9 +264,9 @@ def test_analyze_passes_raw_rows_bounds_and_options(space, monkeypatch):
     a.add_candidates([[3.0, 0.0]], 0)
     assert a.analyze(maximize=False, levels=7) == "report"
     assert seen["X"].tolist() == [[1.0, 0.0], [1.0, 0.0], [2.0, 0.5]] and seen["y"].tolist() == [1.0, 3.0, 2.0]
-    assert seen["kw"] == {"maximize": False, "levels": 7, "bounds": space}
-    a.analyze(bounds=None)
-    assert seen["kw"] == {"bounds": None}
+    assert seen["kw"] == {"maximize": False, "levels": 7, "bounds": space, "duplicate_tol": a.duplicate_tol}
+    a.analyze(bounds=None, duplicate_tol=0.1)
+    assert seen["kw"] == {"bounds": None, "duplicate_tol": 0.1}
 
 
 def test_analyze_runs_the_real_analysis(space):

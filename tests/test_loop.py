@@ -82,3 +82,17 @@ def test_a_lambda_for_a_process_pool_is_refused_with_advice():
     with ProcessPoolExecutor(max_workers=1) as pool:
         with pytest.raises(TypeError, match="cannot be sent to a process pool"):
             tao_opt.maximize(lambda x: 1.0, [(-1, 1)] * 2, max_evaluations=20, executor=pool)
+
+
+@pytest.mark.parametrize("budget", [0, 2.5, True])
+def test_bad_budget_is_named(budget):
+    with pytest.raises(ValueError, match="max_evaluations must be a positive integer"):
+        tao_opt.maximize(paraboloid, [(-1, 1)] * 2, max_evaluations=budget)
+
+
+def test_numpy_integer_budget_and_the_maximize_option_clash():
+    result = tao_opt.maximize(paraboloid, [(-1, 1)] * 2, max_evaluations=np.int64(40), seed=0, monitor=None,
+                              population_size=20)
+    assert result.n_evaluations == 40
+    with pytest.raises(ValueError, match="use tao_opt.maximize or tao_opt.minimize"):
+        tao_opt.maximize(paraboloid, [(-1, 1)] * 2, maximize=False)

@@ -259,3 +259,22 @@ def test_stop_rules_are_read_by_stop():
             opt.tell(c, sphere(c.x))
     decision = opt.stop()
     assert decision.rules == ["max-generations"] and opt.n_evaluations == 10
+
+
+def test_tell_prior_returns_one_id_per_point_in_order_failed_included():
+    opt = TAOptimizer([(0, 1)] * 2, seed=0, monitor=None)
+    ids = opt.tell_prior([[0.1, 0.1], [0.2, 0.2], [0.3, 0.3]], [1.0, float("nan"), 3.0])
+    assert [opt.archive.record(i).status for i in ids] == ["evaluated", "failed", "evaluated"]
+    np.testing.assert_array_equal(opt.archive.record(ids[1]).x, [0.2, 0.2])
+
+
+def test_resume_with_another_duplicate_tolerance_is_refused(tmp_path):
+    path = tmp_path / "run.sqlite"
+    TAOptimizer([(0, 1)] * 2, seed=0, monitor=None, archive=path).archive.close()
+    with pytest.raises(ValueError, match="duplicate_tol: stored 1e-09, given 0.001"):
+        TAOptimizer([(0, 1)] * 2, seed=0, monitor=None, archive=path, duplicate_tol=1e-3)
+
+
+def test_maximize_must_be_a_bool():
+    with pytest.raises(ValueError, match="maximize must be True or False, got 'no'"):
+        TAOptimizer([(0, 1)] * 2, maximize="no")

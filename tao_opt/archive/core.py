@@ -7,7 +7,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -543,9 +543,9 @@ class Archive:
     def analyze(self, **kw: Any) -> TopologyReport:
         """Run :func:`tao_opt.analysis.analyze` on :meth:`evaluated_arrays`.
 
-        The raw rows are passed (the analysis merges duplicates itself and so
-        sees the repeat spread), with ``bounds=archive.space`` unless ``bounds``
-        is given in ``kw``. Pass ``maximize=`` yourself: the archive does not know it.
+        The raw rows are passed (the analysis merges duplicates itself, with the
+        archive's ``duplicate_tol``, and so sees the repeat spread), with
+        ``bounds=archive.space`` unless ``bounds`` is given in ``kw``. Pass ``maximize=`` yourself: the archive does not know it.
 
         Raises:
             whatever ``analyze`` raises (e.g. too few points).
@@ -554,6 +554,7 @@ class Archive:
 
         X, y = self.evaluated_arrays()
         kw.setdefault("bounds", self._space)
+        kw.setdefault("duplicate_tol", self.duplicate_tol)  # clean as points() does
         return analyze(X, y, **kw)
 
     def to_csv(self, path: str | Path) -> None:

@@ -125,7 +125,7 @@ class TAOptimizer:
             ``mate(ind1, ind2)``, ``mutate(ind)``, ``select(individuals, k)``),
             used instead of the defaults. Individuals are lists of floats in user
             units with a DEAP ``fitness``; children are clipped to the bounds.
-        duplicate_tol: for a new in-memory archive, the distance in normalised
+        duplicate_tol: for a new archive (in memory or a new SQLite file), the distance in normalised
             coordinates below which two points are one (see :class:`Archive`).
 
     Raises:
@@ -161,6 +161,8 @@ class TAOptimizer:
     ) -> None:
         self.space = as_space(bounds, names)
         self._box_lists = (self.space.lower.tolist(), self.space.upper.tolist())  # DEAP operators take lists
+        if not isinstance(maximize, (bool, np.bool_)):
+            raise ValueError(f"maximize must be True or False, got {maximize!r}")
         self.maximize = bool(maximize)
         self.population_size = _check_int("population_size", population_size, minimum=2)
         self.offspring_size = _check_int("offspring_size", offspring_size, minimum=1) if offspring_size is not None else self.population_size
@@ -309,7 +311,7 @@ class TAOptimizer:
         recorded as failed.
 
         Returns:
-            The new record ids.
+            The new record ids, one per point in the order given (failed ones included).
 
         Raises:
             ValueError: wrong number of coordinates, points outside the bounds,
@@ -321,14 +323,16 @@ class TAOptimizer:
         if len(values) != len(points):
             raise ValueError(f"tell_prior needs one value per point: {len(points)} points, {len(values)} values")
         numbers = [as_objective_value(v) for v in values]
+        ids: list[int] = [0] * len(numbers)
         with self.archive.transaction():
             ok = [i for i, v in enumerate(numbers) if v is not None]
-            ids = self.archive.add_evaluated(points[ok], [numbers[i] for i in ok], generation=-1, source=source) if ok else []
-            failed = [i for i, v in enumerate(numbers) if v is None]
-            for i in failed:
-                (rid,) = self.archive.add_candidates(points[i : i + 1], -1, source=source)
-                self.archive.set_failed(rid, f"non-finite prior value {values[i]!r}")
-        return list(ids)
+            evaluated = self.archive.add_evaluated(points[ok], [numbers[i] for i in ok], generation=-1, source=source) if ok else []
+            for i, rid in zip(ok, evaluated):
+                ids[i] = rid
+            for i in (i for i, v in enumerate(numbers) if v is None):
+                (ids[i],) = self.archive.add_candidates(points[i : i + 1], -1, source=source)
+                self.archive.set_failed(ids[i], f"non-finite prior value {values[i]!r}")
+        return ids
 
     def stop(self) -> StopDecision:
         """Ask every stop rule; falsy while the run should go on.
@@ -398,6 +402,7 @@ class TAOptimizer:
             "selection": self.selection,
             "tournament_size": self.tournament_size,
             "max_replacements": self.max_replacements,
+            "duplicate_tol": self.archive.duplicate_tol,
             "operators": {k: _operator_name(op) for k, op in self._user_ops.items()},
         }
 
@@ -702,6 +707,9 @@ def _open_archive(archive: Archive | str | os.PathLike[str] | None, duplicate_to
     if archive is None:
         return Archive(**kwargs)
     if isinstance(archive, Archive):
+        if duplicate_tol is not None and float(duplicate_tol) != archive.duplicate_tol:
+            raise ValueError(f"duplicate_tol={duplicate_tol!r} differs from the given archive's "
+                             f"duplicate_tol={archive.duplicate_tol!r}; set it on the Archive")
         return archive
     if isinstance(archive, (str, os.PathLike)):
         return Archive(Path(archive), **kwargs)
