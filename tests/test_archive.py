@@ -290,3 +290,11 @@ def test_candidates_handed_out_at_creation_carry_their_ask_time(space):
     with pytest.raises(ValueError, match="asked must be between 0 and the number of candidates 1, got 2"):
         archive.add_candidates([[0.1, 0.1]], generation=0, asked=2)
     assert len(archive) == 3
+
+
+def test_repeats_flags_copies_of_evaluated_points_and_of_earlier_rows(space):
+    a = Archive(space=space)
+    a.add_evaluated([[1.0, 0.0], [2.0, 0.5]], [1.0, 2.0])
+    a.add_candidates([[3.0, 0.0]], 0)  # pending: not a known point
+    found = a.repeats([[1.0, 0.0], [3.0, 0.0], [1.0 + 1e-12, 0.5], [2.0, 0.5 + 1e-10], [1.0, 0.5]])
+    assert found.tolist() == [True, False, False, True, True]  # row 4 repeats row 2 within 1e-9

@@ -17,7 +17,7 @@ from tao_opt.archive.evaluated import EvaluatedRows
 from tao_opt.archive.record import EVALUATED, FAILED, PENDING, STATUSES, Record
 from tao_opt.archive.storage import MemoryStorage, SQLiteStorage, Storage
 from tao_opt.space import SearchSpace
-from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, MergedPoints, merge_duplicates
+from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, MergedPoints, close_pairs, merge_duplicates, near_rows
 
 if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.report import TopologyReport
@@ -495,6 +495,30 @@ class Archive:
         records never enter. Cached until the next write.
         """
         return self._cached("cleaned", self._build_cleaned)
+
+    def repeats(self, xs: Any) -> np.ndarray:
+        """For each row of ``xs`` (user units): would it repeat an evaluated point, or an earlier row?
+
+        "Repeat" is the cleaning's notion: within ``duplicate_tol`` in
+        normalised coordinates. The GA asks this before handing out children,
+        so that no expensive evaluation is spent on a copy. Returns a boolean
+        array of length ``len(xs)``.
+
+        Raises:
+            ValueError: wrong number of coordinates or non-finite coordinates.
+        """
+        U = self._normalize_like_cleaning(self._check_xs(xs))
+        known = self._normalize_like_cleaning(self.cleaned().X)
+        found = near_rows(U, known, self.duplicate_tol)
+        found[close_pairs(U, self.duplicate_tol)[:, 1]] = True  # the later of two rows that coincide
+        return found
+
+    def _normalize_like_cleaning(self, X: np.ndarray) -> np.ndarray:
+        if self._space is not None or X.shape[0] == 0:
+            return self._normalize(X)
+        Xe, _ = self.evaluated_arrays()  # no space: the evaluated data's range, as cleaned() uses
+        low, span = (Xe.min(axis=0), np.ptp(Xe, axis=0)) if Xe.shape[0] else (X.min(axis=0), np.ptp(X, axis=0))
+        return (X - low) / np.where(span > 0, span, 1.0)
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         """The cleaned ``(X, y)`` of :meth:`cleaned`, user units."""

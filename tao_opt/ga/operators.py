@@ -21,7 +21,6 @@ from typing import Any, Callable, Iterator, Sequence
 import numpy as np
 from deap import base, tools
 
-from tao_opt.topology.duplicates import close_pairs, near_rows
 from scipy.stats import qmc
 
 __all__ = [
@@ -31,7 +30,6 @@ __all__ = [
     "latin_hypercube",
     "uniform_random",
     "vary",
-    "copies_of_known",
     "select_best",
     "select_tournament",
 ]
@@ -169,16 +167,6 @@ def vary(
         child.record_id = None
         del child.fitness.values
     return children
-
-
-def copies_of_known(U: np.ndarray, known: np.ndarray, tol: float) -> np.ndarray:
-    """For each row of ``U``: is it within ``tol`` of a row of ``known`` or of an earlier row of ``U``?
-
-    Coordinates are normalised; returns a boolean array of length ``len(U)``.
-    """
-    copies = near_rows(U, known, tol)
-    copies[close_pairs(U, tol)[:, 1]] = True  # the later of two children that coincide
-    return copies
 
 
 def select_best(pool: Sequence[Individual], k: int) -> list[Individual]:

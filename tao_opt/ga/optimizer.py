@@ -664,11 +664,10 @@ class TAOptimizer:
         times. Must run inside the optimizer's random stream.
         """
         children = ops.vary(parents, n, mate=self._mate, mutate=self._mutate, crossover_prob=self.crossover_prob, rand=rand)
-        known = self.space.normalize(self.archive.cleaned().X)
         low, up = self._box_lists
         for _ in range(_DEDUP_TRIES):
             xs = self.space.clip(np.array(children, dtype=float))
-            copies = ops.copies_of_known(self.space.normalize(xs), known, self.archive.duplicate_tol)
+            copies = self.archive.repeats(xs)
             if not copies.any():
                 break
             for i in np.flatnonzero(copies):
