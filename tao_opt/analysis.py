@@ -146,6 +146,8 @@ def analyze(
     if neighbor_cache is not None and not isinstance(neighbor_cache, NeighborCache):
         raise ValueError("neighbor_cache must be a tao_opt.topology.neighbors.NeighborCache or None, "
                          f"got {type(neighbor_cache).__name__}")
+    if not (seed is None or isinstance(seed, np.random.Generator) or (_is_int(seed) and seed >= 0)):
+        raise ValueError(f"seed must be an integer >= 0, a numpy Generator or None, got {seed!r}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
     to_unit, from_unit = _transform(X_arr, space, normalize)
@@ -172,6 +174,10 @@ def _is_int(v: Any) -> bool:
 
 
 def _finite_array(value: Any, name: str) -> np.ndarray:
+    if np.iscomplexobj(value):
+        raise ValueError(f"{name} must be real numbers, got complex values")
+    if np.asarray(value).dtype == bool:
+        raise ValueError(f"{name} must be numbers, got booleans")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -194,6 +200,8 @@ def _check_data(X: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"y must be one-dimensional, shape (M,), got shape {np.shape(y)}")
     if y_arr.shape[0] != X_arr.shape[0]:
         raise ValueError(f"X and y must have the same number of rows, got X {X_arr.shape[0]} and y {y_arr.shape[0]}")
+    if X_arr.shape[0] == 0:
+        raise ValueError("X and y hold no point")
     return X_arr, y_arr
 
 

@@ -62,6 +62,8 @@ class SearchSpace:
             raise ValueError("bounds must hold at least one (lo, hi) pair, got none")
         if names is None:
             names = [f"x{i}" for i in range(len(pairs))]
+        if isinstance(names, (str, bytes)):
+            raise ValueError(f"names must be a sequence of strings, one per parameter, got the string {names!r}")
         names = [str(n) for n in names]
         if len(names) != len(pairs):
             raise ValueError(f"got {len(names)} parameter names for {len(pairs)} bounds")

@@ -366,6 +366,9 @@ def test_summary_and_json_round_trip():
     ([[0.0, 1], [1, 1], [2, 0]], [1, 2, 3], "at least N \\+ 2 = 4 distinct points"),
     ([[0.0, 1], [0, 1], [1, 1], [2, 0]], [1, 2, 3, 4], "after merging duplicates"),
     ([["a", "b"]], [1], "X must be numeric"),
+    (np.zeros((0, 2)), np.zeros(0), "hold no point"),
+    ([[0.0, 1], [1, 1], [2, 0], [0, 2]], np.array([1, 2, 3, 4]) + 1j, "y must be real numbers"),
+    ([[0.0, 1], [1, 1], [2, 0], [0, 2]], [True, False, True, False], "y must be numbers, got booleans"),
 ])
 def test_bad_input_raises_value_error_naming_the_argument(X, y, message):
     with pytest.raises(ValueError, match=message):
@@ -377,7 +380,8 @@ def test_bad_options_name_the_option():
     for kw, name in [({"levels": -1}, "levels"), ({"tie_tol": -1.0}, "tie_tol"), ({"erm_alpha": 2.0}, "erm_alpha"),
                      ({"graph_k": 2}, "graph_k"), ({"erm_step": "fast"}, "erm_step"),
                      ({"erm_solver": "newton"}, "erm_solver"),
-                     ({"bounds": [(0, 0.5), (0, 1)]}, "X"), ({"noise_multiples": (0,)}, "noise_multiples")]:
+                     ({"bounds": [(0, 0.5), (0, 1)]}, "X"), ({"noise_multiples": (0,)}, "noise_multiples"),
+                     ({"seed": "x"}, "seed")]:
         with pytest.raises(ValueError, match=name):
             analyze(X, y, **kw)
 

@@ -51,3 +51,8 @@ def test_dict_round_trip_and_equality():
     space = as_space([(0.1, 0.3), (-2, 7)], names=["a", "b"])
     assert SearchSpace.from_dict(space.to_dict()) == space
     assert as_space(space) is space
+
+
+def test_names_given_as_one_string_are_refused():
+    with pytest.raises(ValueError, match="names must be a sequence of strings.*'ab'"):
+        SearchSpace.from_bounds([(0, 1), (0, 1)], names="ab")
