@@ -50,7 +50,11 @@ class OwnRandom:
 
     @contextmanager
     def active(self) -> Iterator[random.Random]:
-        """Swap this stream into the global ``random`` module for the duration of the block."""
+        """Swap this stream into the global ``random`` module for the duration of the block.
+
+        The swap is process-wide (the lock only serialises optimizers): another
+        thread calling ``random.*`` inside the block would draw from this stream.
+        """
         with _GLOBAL_RANDOM_LOCK:
             saved = random.getstate()
             random.setstate(self._generator.getstate())
