@@ -194,15 +194,17 @@ def test_stage_tell_errors_and_failures():
     st = GradientAscent([0.5, 0.5], archive=arch, space=space, noise_level=0.001, seed=0)
     cs = st.ask(2)
     assert len(cs) == 2 and all(isinstance(c, Candidate) for c in cs)
-    with pytest.raises(ValueError, match="not a pending candidate"):
+    with pytest.raises(KeyError, match="candidate 10000 is unknown"):
         st.tell(10_000, 1.0)
     with pytest.raises(TypeError, match="must be a number"):
         st.tell(cs[0], "1.0")
     assert arch.record(cs[0].id).status == "pending"
     st.tell(cs[0], float("nan"))  # a non-finite value is a failure
     assert arch.record(cs[0].id).status == "failed"
-    with pytest.raises(ValueError, match="not a pending candidate"):
+    with pytest.raises(ValueError, match="already told: failed"):
         st.tell(cs[0], 1.0)  # told twice
+    with pytest.raises(TypeError, match="reason must be a string"):
+        st.tell_failure(cs[1], 5)
     st.tell_failure(cs[1], "solver diverged")
     assert arch.record(cs[1].id).reason == "solver diverged"
     with pytest.raises(ValueError, match="as many values"):
@@ -343,3 +345,16 @@ def test_make_stage_refuses_what_has_no_stage(rec, word):
         make_stage(advice(rec, x=[[0.5, 0.5]]), archive=Archive(space=space), space=space, maximize=True)
     with pytest.raises(TypeError, match="Advice"):
         make_stage("gradient-ascent", archive=Archive(space=space), space=space, maximize=True)
+
+
+def test_stage_takes_bounds_pairs_and_refuses_another_space_or_no_archive():
+    rng = np.random.default_rng(6)
+    space = SearchSpace.from_bounds([(0, 1)] * 2)
+    _, f = noisy_bowl(rng, 2, 0.001)
+    arch = seeded_archive(rng, space, f, 30)
+    st = GradientAscent([0.5, 0.5], archive=arch, space=[(0, 1), (0, 1)], noise_level=0.001, seed=0)
+    assert st.space == space
+    with pytest.raises(ValueError, match="differs from the archive's space"):
+        GradientAscent([0.5, 0.5], archive=arch, space=[(0, 2), (0, 1)], noise_level=0.001)
+    with pytest.raises(TypeError, match="archive must be a tao_opt Archive"):
+        GradientAscent([0.5, 0.5], archive=None, space=space, noise_level=0.001)

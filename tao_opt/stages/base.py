@@ -18,7 +18,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from tao_opt.candidate import BestPoint, Candidate
-from tao_opt.space import SearchSpace
+from tao_opt.archive import Archive
+from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopReason
 
 __all__ = ["Stage"]
@@ -31,13 +32,16 @@ class Stage(ABC):
 
     Args:
         archive: the run's :class:`~tao_opt.archive.Archive` (read for data, written with results).
-        space: the search space (its box is where candidates are clipped).
+        space: the search space (its box is where candidates are clipped): a
+            SearchSpace or ``[(lo, hi), ...]``; it must equal the archive's space when that is bound.
         maximize: the sense of the objective.
         source: the archive ``source`` of the records this stage creates.
         max_evaluations: the stage's own budget of told results (successes and failures).
 
     Raises:
-        ValueError: ``max_evaluations`` is not a positive integer.
+        ValueError: ``max_evaluations`` is not a positive integer, bad bounds, or a
+            space that differs from the archive's.
+        TypeError: ``archive`` is not an Archive.
     """
 
     name: str = "stage"
@@ -45,8 +49,11 @@ class Stage(ABC):
     def __init__(self, *, archive: Any, space: SearchSpace, maximize: bool, source: str, max_evaluations: int) -> None:
         if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, (int, np.integer)) or max_evaluations < 1:
             raise ValueError(f"max_evaluations must be a positive integer, got {max_evaluations!r}")
-        if not isinstance(space, SearchSpace):
-            raise TypeError(f"space must be a SearchSpace, got {type(space).__name__}")
+        if not isinstance(archive, Archive):
+            raise TypeError(f"archive must be a tao_opt Archive, got {type(archive).__name__}")
+        space = as_space(space)
+        if archive.space is not None and archive.space != space:
+            raise ValueError("space differs from the archive's space: a stage searches the box of its data")
         self.archive = archive
         self.space = space
         self.maximize = bool(maximize)
@@ -145,7 +152,12 @@ class Stage(ABC):
             raise TypeError(f"candidate must be a Candidate or an integer id, got {c!r}")
         cid = int(cid)
         if cid not in self._outstanding:
-            raise ValueError(f"candidate {cid} is not a pending candidate of this {self.name} stage")
+            try:
+                record = self.archive.record(cid)
+            except KeyError:
+                raise KeyError(f"candidate {cid} is unknown to this stage's archive") from None
+            told = f" (already told: {record.status})" if record.status != "pending" else ""
+            raise ValueError(f"candidate {cid} is not a pending candidate of this {self.name} stage{told}")
         return cid
 
     def tell(self, candidate_or_id: Any, value: Any) -> None:
@@ -154,7 +166,9 @@ class Stage(ABC):
         A None, NaN or infinite value marks the candidate failed.
 
         Raises:
-            ValueError: unknown id, a candidate told twice, lengths that differ.
+            KeyError: an id the archive does not hold.
+            ValueError: a candidate of another optimizer, a candidate told twice,
+                lengths that differ.
             TypeError: a value that is not a number (the archive is unchanged).
         """
         if isinstance(candidate_or_id, (list, tuple)):
@@ -167,8 +181,9 @@ class Stage(ABC):
             if len(set(ids)) != len(ids):
                 raise ValueError(f"candidates told twice in one call: {sorted(i for i in ids if ids.count(i) > 1)}")
             checked = [self._check_value(i, v) for i, v in zip(ids, values)]
-            for i, v in zip(ids, checked):
-                self._record(i, v, None if v is not None else "non-finite value")
+            with self.archive.transaction():  # one commit for the batch
+                for i, v in zip(ids, checked):
+                    self._record(i, v, None if v is not None else "non-finite value")
             return
         cid = self._resolve(candidate_or_id)
         v = self._check_value(cid, value)
@@ -178,10 +193,13 @@ class Stage(ABC):
         """Mark a candidate failed (it never enters the data).
 
         Raises:
-            ValueError: unknown id or a candidate told twice.
+            KeyError, ValueError: as :meth:`tell`.
+            TypeError: ``reason`` is not a string.
         """
+        if not isinstance(reason, str):
+            raise TypeError(f"reason must be a string, got {type(reason).__name__} {reason!r}")
         cid = self._resolve(candidate_or_id)
-        self._record(cid, None, str(reason))
+        self._record(cid, None, reason or "failed")
 
     @staticmethod
     def _check_value(cid: int, value: Any) -> float | None:

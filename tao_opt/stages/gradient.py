@@ -59,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from tao_opt.candidate import BestPoint
-from tao_opt.space import SearchSpace
+from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage
 from tao_opt.stages.regression import LocalModel, gradient_is_significant, local_regression, noise_sd_from_level
 
@@ -126,6 +126,7 @@ class GradientAscent(Stage):
         finish_repeats: int = 4,
         source: str = "gradient-ascent",
     ) -> None:
+        space = as_space(space)
         budget = default_budget(space.dim) if max_evaluations is None else max_evaluations
         super().__init__(archive=archive, space=space, maximize=maximize, source=source, max_evaluations=budget)
         x0 = space.check_points(start, argument="start", inside=True)

@@ -8,7 +8,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from tao_opt.candidate import BestPoint, Candidate
-from tao_opt.space import SearchSpace
+from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stopping.base import StopDecision, StopReason
 
@@ -58,6 +58,7 @@ class MultistartGradientAscent:
         if pts.shape[0] < 1:
             raise ValueError("starts must hold at least one point, got none")
         children = np.random.SeedSequence(seed).spawn(pts.shape[0])
+        space = as_space(space)
         budget = default_budget(space.dim) if max_evaluations is None else max_evaluations
         self.space = space
         self.maximize = bool(maximize)

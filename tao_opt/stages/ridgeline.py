@@ -51,7 +51,7 @@ import numpy as np
 
 from tao_opt.candidate import BestPoint
 from tao_opt.decisions import local_spacing
-from tao_opt.space import SearchSpace
+from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage
 from tao_opt.stages.ridge import erm_smooth, fit_ridgeline, ridge_points, ridgeline_at, ridgeline_tangent
 
@@ -106,6 +106,7 @@ class RidgelineExtrapolation(Stage):
         growth: float = 1.5,
         source: str = "ridgeline-extrapolation",
     ) -> None:
+        space = as_space(space)
         budget = 20 * (space.dim + 1) if max_evaluations is None else max_evaluations
         super().__init__(archive=archive, space=space, maximize=maximize, source=source, max_evaluations=budget)
         x0 = space.check_points(start, argument="start", inside=True)[0]
