@@ -6,7 +6,7 @@ import logging
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 from deap import tools
@@ -18,6 +18,11 @@ from tao_opt.ga import operators as ops
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping import MaxGenerations, Stagnation, StopDecision, StopRule
 from tao_opt.stopping.base import check_rules
+
+if TYPE_CHECKING:  # the GA does not import the analysis layer at run time
+    from tao_opt.decisions import Advice
+    from tao_opt.report import TopologyReport
+    from tao_opt.stages.base import Stage
 
 __all__ = ["TAOptimizer", "default_stop_rules", "GA_SOURCE"]
 
@@ -296,8 +301,11 @@ class TAOptimizer:
         """Mark a candidate failed (the solver crashed, did not converge...) with the reason.
 
         The candidate never enters selection or analysis; it is replaced as
-        :meth:`tell` describes. Raises as :meth:`tell`.
+        :meth:`tell` describes. Raises as :meth:`tell`; ``TypeError`` when
+        ``reason`` is not a string.
         """
+        if not isinstance(reason, str):
+            raise TypeError(f"reason must be a string, got {type(reason).__name__} {reason!r}")
         (record_id, _, _), = self._check_results([(candidate, None)])
         with self.archive.transaction():
             self._record_result(record_id, None, str(reason) or "failed")
@@ -343,7 +351,7 @@ class TAOptimizer:
         return check_rules(self.stop_rules, self)
 
     @property
-    def recommendation(self) -> Any:
+    def recommendation(self) -> Advice:
         """What to do next (a :class:`tao_opt.decisions.Advice`), from the latest analysis.
 
         Uses the monitor's last verdict when there is one, otherwise analyses
@@ -356,11 +364,11 @@ class TAOptimizer:
 
         return recommend(self.analyze(levels=0))
 
-    def analyze(self, **options: Any) -> Any:
+    def analyze(self, **options: Any) -> TopologyReport:
         """The topological report of the archive (``tao_opt.analyze`` with this run's bounds and sense)."""
         return self.archive.analyze(maximize=self.maximize, **options)
 
-    def next_stage(self, **options: Any) -> Any:
+    def next_stage(self, **options: Any) -> Stage:
         """The follow-up stage the recommendation names, as an ask/tell optimizer.
 
         It is seeded with this run's archive and writes into it. Options are
