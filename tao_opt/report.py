@@ -75,6 +75,7 @@ class Maximum:
         return self.kind != "one-sided"
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form (arrays as lists, non-finite numbers as None)."""
         return _dataclass_dict(self)
 
 
@@ -122,6 +123,7 @@ class NoiseEstimate:
     diameter_method: str = ""
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form (arrays as lists, non-finite numbers as None)."""
         return _dataclass_dict(self)
 
 
@@ -161,6 +163,7 @@ class NoiseMultiple:
         return list(self.__dataclass_fields__)
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form (arrays as lists, non-finite numbers as None)."""
         return _dataclass_dict(self)
 
 
@@ -226,6 +229,7 @@ class PersistenceCurve:
         return self.erm_interior + self.erm_one_sided
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form (arrays as lists, non-finite numbers as None)."""
         return _dataclass_dict(self)
 
 

@@ -44,6 +44,7 @@ class StopReason:
     figures: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form: rule, message, figures."""
         return {"rule": self.rule, "message": self.message, "figures": dict(self.figures)}
 
 
@@ -76,6 +77,7 @@ class StopDecision:
         return "; ".join(f"{r.rule}: {r.message}" for r in self.reasons)
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable form: ``stop`` (bool) and the reasons."""
         return {"stop": bool(self), "reasons": [r.to_dict() for r in self.reasons]}
 
 

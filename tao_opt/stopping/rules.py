@@ -31,6 +31,7 @@ class MaxEvaluations(StopRule):
         self.n = _positive_int("n", n)
 
     def check(self, run: RunView) -> StopReason | None:
+        """A :class:`StopReason` with the figures when the rule says stop, else None."""
         if run.n_evaluations >= self.n:
             return StopReason(
                 self.name,
@@ -49,6 +50,7 @@ class MaxGenerations(StopRule):
         self.n = _positive_int("n", n)
 
     def check(self, run: RunView) -> StopReason | None:
+        """A :class:`StopReason` with the figures when the rule says stop, else None."""
         if run.generation >= self.n:
             return StopReason(
                 self.name,
@@ -69,6 +71,7 @@ class TargetValue(StopRule):
         self.target = float(target)
 
     def check(self, run: RunView) -> StopReason | None:
+        """A :class:`StopReason` with the figures when the rule says stop, else None."""
         if not run.best_values:
             return None
         best = run.best_values[-1]
@@ -97,6 +100,7 @@ class Stagnation(StopRule):
         self.generations = _positive_int("generations", generations)
 
     def check(self, run: RunView) -> StopReason | None:
+        """A :class:`StopReason` with the figures when the rule says stop, else None."""
         values = run.best_values
         if len(values) <= self.generations:
             return None
