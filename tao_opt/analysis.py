@@ -201,7 +201,7 @@ def _check_data(X: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
     if y_arr.shape[0] != X_arr.shape[0]:
         raise ValueError(f"X and y must have the same number of rows, got X {X_arr.shape[0]} and y {y_arr.shape[0]}")
     if X_arr.shape[0] == 0:
-        raise ValueError("X and y hold no point")
+        raise ValueError(f"X and y hold no point: the analysis needs at least N + 2 = {X_arr.shape[1] + 2} distinct points")
     return X_arr, y_arr
 
 
