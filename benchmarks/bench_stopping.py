@@ -24,7 +24,7 @@ Methods:
   fixed GA runs to ``4 B``, and the table gives, per unimodal function and N,
   the median (over the study seeds) noise-free value of its best point at
   each multiple of ``50 (N + 1)`` and the smallest budget after which the
-  median improves by less than N_L up to ``4 B`` (see docs/readme/stopping.md);
+  median improves by less than N_L up to ``4 B`` (see README.md, "Topology-aware stopping");
 * ``cma``: pycma from the box centre, sigma0 = 0.5, box bounds, default termination;
 * ``pymoo-ga``: pymoo's ``GA(pop_size=50)`` with its default single-objective termination.
 

@@ -59,7 +59,7 @@ class TopologyConvergence(StopRule):
     those wrong stops (0 of 20 in the 20-seed benchmark, 0 of 20 tuning runs).
 
     Faster settings were measured and are *not* the default, because each stops
-    multimodal runs that the default does not (figures in docs/readme/stopping.md):
+    multimodal runs that the default does not (figures in README.md, "Topology-aware stopping"):
     a one-generation window with ``elite_tolerance = 2`` (``elite_generations=1,
     elite_tolerance=2``), and ``elite="sparse"``, which applies the elite
     condition only while the data is sparse for the dimension, fewer than

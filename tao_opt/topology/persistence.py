@@ -89,7 +89,7 @@ def default_graph_k(n_dims: int) -> int:
     """Default number of nearest neighbours of the persistence graph in ``n_dims`` dimensions.
 
     Rule: ``k = max(2 N + 2, 24)`` (always >= N + 1, as the bound requires).
-    Chosen by ``benchmarks/choose_graph_k.py`` (table in docs/readme/analysis.md):
+    Chosen by ``benchmarks/choose_graph_k.py`` (table in README.md, "Topological analysis of evaluated data"):
     on sums of 1, 3 and 5 separated Gaussian bumps in N = 2, 4, 8 with noise,
     k = N + 1 leaves spurious components and splits peaks through false
     valleys (over-counts); 24 neighbours give the right count in 100 % (2-D)
