@@ -214,6 +214,8 @@ def _check_bounds(bounds: Any, X: np.ndarray) -> SearchSpace:
 
 
 def _check_levels(levels: Any) -> int | np.ndarray:
+    if isinstance(levels, (bool, np.bool_, str, bytes)) or np.ndim(levels) == 0 and not _is_int(levels):
+        raise ValueError(f"levels must be an integer >= 0 or a sequence of eps values, got {levels!r}")
     if _is_int(levels):
         if levels < 0:
             raise ValueError(f"levels must be >= 0 (0 skips the persistence grid), got {levels!r}")
@@ -228,6 +230,8 @@ def _check_levels(levels: Any) -> int | np.ndarray:
 
 
 def _check_multiples(multiples: Any) -> tuple[float, ...]:
+    if isinstance(multiples, (str, bytes)):
+        raise ValueError(f"noise_multiples must be a sequence of numbers, got the string {multiples!r}")
     try:
         arr = np.asarray(multiples, dtype=float).ravel()
     except (TypeError, ValueError):

@@ -103,7 +103,10 @@ class SearchSpace:
                 (with ``inside=True``) a coordinate outside its bounds; the
                 message names the parameter.
         """
-        arr = np.asarray(x, dtype=float)
+        try:
+            arr = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"{argument} must be numbers of shape (M, {self.dim}), got {x!r}") from None
         if arr.ndim == 1:
             arr = arr[None, :]
         if arr.ndim != 2 or arr.shape[1] != self.dim:

@@ -381,7 +381,8 @@ def test_bad_options_name_the_option():
                      ({"graph_k": 2}, "graph_k"), ({"erm_step": "fast"}, "erm_step"),
                      ({"erm_solver": "newton"}, "erm_solver"),
                      ({"bounds": [(0, 0.5), (0, 1)]}, "X"), ({"noise_multiples": (0,)}, "noise_multiples"),
-                     ({"seed": "x"}, "seed")]:
+                     ({"seed": "x"}, "seed"), ({"levels": 2.5}, "levels"), ({"levels": True}, "levels"),
+                     ({"noise_multiples": "2"}, "noise_multiples")]:
         with pytest.raises(ValueError, match=name):
             analyze(X, y, **kw)
 

@@ -298,3 +298,15 @@ def test_repeats_flags_copies_of_evaluated_points_and_of_earlier_rows(space):
     a.add_candidates([[3.0, 0.0]], 0)  # pending: not a known point
     found = a.repeats([[1.0, 0.0], [3.0, 0.0], [1.0 + 1e-12, 0.5], [2.0, 0.5 + 1e-10], [1.0, 0.5]])
     assert found.tolist() == [True, False, False, True, True]  # row 4 repeats row 2 within 1e-9
+
+
+@pytest.mark.parametrize("make, error, words", [
+    (lambda: Archive(duplicate_tol="x"), ValueError, "duplicate_tol must be a finite number"),
+    (lambda: Archive(duplicate_tol=True), ValueError, "duplicate_tol must be a finite number"),
+    (lambda: Archive(5), TypeError, "path must be a file path"),
+    (lambda: Archive().add_candidates([[0.1], [0.1, 0.2]], 0), ValueError, "xs must be numbers"),
+    (lambda: Archive(space=SearchSpace.from_bounds([(0, 1)])).add_candidates([["a"]], 0), ValueError, "xs must be numbers"),
+])
+def test_bad_constructor_and_point_arguments_are_named(make, error, words):
+    with pytest.raises(error, match=words):
+        make()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -62,11 +63,16 @@ class Archive:
         duplicate_tol: float = DEFAULT_DUPLICATE_TOL,
         durable: bool = False,
     ) -> None:
-        tol = float(duplicate_tol)
-        if not (math.isfinite(tol) and tol >= 0):
+        try:
+            tol = float(duplicate_tol)
+        except (TypeError, ValueError):
+            raise ValueError(f"duplicate_tol must be a finite number >= 0, got {duplicate_tol!r}") from None
+        if isinstance(duplicate_tol, bool) or not (math.isfinite(tol) and tol >= 0):
             raise ValueError(f"duplicate_tol must be a finite number >= 0, got {duplicate_tol!r}")
         if space is not None and not isinstance(space, SearchSpace):
             raise TypeError(f"space must be a SearchSpace or None, got {type(space).__name__}")
+        if path is not None and not isinstance(path, (str, os.PathLike)):
+            raise TypeError(f"path must be a file path (str or os.PathLike) or None, got {type(path).__name__} {path!r}")
         self.duplicate_tol = tol
         self.path = None if path is None else Path(path)
         self._lock = threading.RLock()
@@ -344,7 +350,10 @@ class Archive:
     def _check_xs(self, xs: Any) -> np.ndarray:
         if self._space is not None:
             return self._space.check_points(xs, argument="xs")
-        X = np.asarray(xs, dtype=float)
+        try:
+            X = np.asarray(xs, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"xs must be numbers of shape (M, N), got {xs!r}") from None
         if X.ndim == 1:
             X = X[None, :]
         if X.ndim != 2 or X.shape[1] == 0 or (self._dim is not None and X.shape[1] != self._dim):
