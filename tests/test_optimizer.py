@@ -4,7 +4,7 @@ import deap.creator
 import numpy as np
 import pytest
 
-from tao_opt import Archive, TAOptimizer
+from tao_opt import Archive, SearchSpace, TAOptimizer
 from tao_opt.stopping import MaxEvaluations, MaxGenerations
 
 BOUNDS = [(-2.0, 2.0), (0.0, 10.0), (5.0, 6.0)]
@@ -278,3 +278,19 @@ def test_resume_with_another_duplicate_tolerance_is_refused(tmp_path):
 def test_maximize_must_be_a_bool():
     with pytest.raises(ValueError, match="maximize must be True or False, got 'no'"):
         TAOptimizer([(0, 1)] * 2, maximize="no")
+
+
+def test_a_design_of_experiments_table_seeds_the_run(tmp_path):
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 1, (30, 2))
+    X[0] = [0.3, 0.3]  # the table already holds the optimum
+    y = -np.sum((X - 0.3) ** 2, axis=1)
+    path = tmp_path / "doe.csv"
+    path.write_text("a,b,f\n" + "".join(f"{float(a)!r},{float(b)!r},{float(v)!r}\n" for (a, b), v in zip(X, y)))
+    space = SearchSpace.from_bounds([(0, 1), (0, 1)], names=["a", "b"])
+    opt = TAOptimizer(space, population_size=10, seed=0, monitor=None, archive=Archive.from_csv(path, objective="f", space=space))
+    for c in opt.ask():
+        opt.tell(c, -float(np.sum((c.x - 0.3) ** 2)))
+    assert opt.best.id == 0 and opt.best.value == 0.0  # the table's point is the best so far
+    assert 0 in [ind.record_id for ind in opt._population]  # and a parent of the next generation
+    assert opt.n_evaluations == 10  # the table does not count against the budget
