@@ -322,10 +322,10 @@ def plot_cliff(
     ax.scatter([t[b]], [y[b]], marker="*", s=260, color=_COLORS["best"], edgecolors="k", zorder=3,
                label=f"best point ({y[b]:.4g})")
     ax.axvline(float(t[b]), color="k", lw=0.8, ls="--")
-    depth = "" if report.depth is None else f", depth {report.depth}{'' if report.depth_exact else ' (upper bound)'}"
+    depth = "" if report.depth is None else f", depth {'' if report.depth_exact else '<= '}{report.depth}"
     ax.set_xlabel("coordinate along $e^H$ from the best point (normalised units)")
     ax.set_ylabel(_value_label(objective))
-    ax.set_title(f"Data projected on the barrier vector $e^H$ ({report.n_points} points{depth})")
+    ax.set_title(f"Projection on the barrier vector $e^H$ ({report.n_points} points{depth})")
     ax.legend(fontsize=8, loc="best")
     ax.grid(alpha=0.3)
     return _finish(fig, path, dpi)
