@@ -23,9 +23,9 @@ from tao_opt.topology.erm import (
     STEP_RULES,
     ERMCurve,
     default_beta,
-    erm_operator,
     erm_persistence,
     erm_solve,
+    neighborhood_operator,
 )
 from tao_opt.topology.depth import halfspace_depth, project_on
 from tao_opt.topology.maxima import HullCache, MaximaResult, classify_maxima
@@ -299,8 +299,8 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
 
     beta = erm["beta"] if erm["beta"] is not None else default_beta(value_range, n_points)
     eps_grid = (np.linspace(0.0, value_range / 2, eps_request) if _is_int(eps_request) else eps_request)
-    erm_kw = dict(tie=tie, beta=beta, max_iter=erm["max_iter"], step=erm["step"], alpha=erm["alpha"], cache=cache,
-                  solver=erm["solver"])
+    op = neighborhood_operator(nb, step=erm["step"], alpha=erm["alpha"])  # one operator for every ERM solve
+    erm_kw = dict(tie=tie, beta=beta, max_iter=erm["max_iter"], cache=cache, solver=erm["solver"], operator=op)
     curve = erm_persistence(J, eps_grid, nb, **erm_kw)
     diagram = superlevel_persistence(J, knn_graph_edges(Xn, k, tree=nb.tree, neighbors=nb.base_idx))
     persistence = _persistence(base, curve, diagram, J, nb, noise.level, multiples, erm_kw, k, erm)
@@ -313,9 +313,6 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
         logger.info("noise: %s", noise.note)
 
     def erm_at(eps: float) -> np.ndarray:
-        n_nb = n_dims + 1
-        op = erm_operator(Xn, nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb], step=erm["step"], alpha=erm["alpha"],
-                          tree=nb.tree)
         sol = erm_solve(J, eps, op, beta=beta, max_iter=erm["max_iter"], solver=erm["solver"])
         return classify_maxima(Xn, sol.j, tie=tie, neighborhoods=nb, cache=cache).index
 

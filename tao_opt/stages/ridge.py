@@ -11,7 +11,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from tao_opt.topology.erm import default_beta, erm_operator, erm_solve
+from tao_opt.topology.erm import default_beta, erm_solve, neighborhood_operator
 from tao_opt.topology.neighbors import Neighborhoods
 
 logger = logging.getLogger("tao_opt.stages.ridge")
@@ -41,9 +41,7 @@ def erm_smooth(U: np.ndarray, v: np.ndarray, eps: float) -> np.ndarray:
         return knn_smooth(U, v)
     U = np.asarray(U, dtype=float)
     v = np.asarray(v, dtype=float)
-    nb = Neighborhoods(U)
-    n_nb = U.shape[1] + 1
-    op = erm_operator(U, nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb])
+    op = neighborhood_operator(Neighborhoods(U))
     sol = erm_solve(v, float(eps), op, beta=default_beta(float(v.max() - v.min()), v.size))
     return np.asarray(sol.j, dtype=float)
 

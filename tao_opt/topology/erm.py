@@ -75,6 +75,7 @@ __all__ = [
     "erm_operator",
     "erm_solve",
     "erm_persistence",
+    "neighborhood_operator",
     "default_beta",
     "STEP_RULES",
     "SOLVERS",
@@ -212,7 +213,7 @@ def erm_solve(
     lo, hi = J - eps, J + eps
     j, done = J.copy(), 0
     if solver == "active-set" and op.adjacency is not None:
-        j, done = _active_set(J, lo, hi, op, J if start is None else start, op.n_dims)
+        j, done = _active_set(J, lo, hi, op, J if start is None else start)
     return _iterate(j, float(eps), lo, hi, op, beta=beta, max_iter=max_iter, done=done)
 
 
@@ -234,7 +235,7 @@ def _iterate(j: np.ndarray, eps: float, lo: np.ndarray, hi: np.ndarray, op: ERMO
 
 
 def _active_set(J: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator,
-                start: np.ndarray, n_dims: int) -> tuple[np.ndarray, int]:
+                start: np.ndarray) -> tuple[np.ndarray, int]:
     """Fixed point of ``j = clip(W j)`` by a primal-dual active-set method.
 
     With ``W = D^-1 A`` (``A`` symmetric) the fixed points of ``clip(W j)``
@@ -263,7 +264,7 @@ def _active_set(J: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator,
         if up is not None and np.array_equal(new_up, up) and np.array_equal(new_down, down):
             return j, rounds
         up, down = new_up, new_down
-        j = _solve_free(lap, j, lo, hi, up, down, n_dims)
+        j = _solve_free(lap, j, lo, hi, up, down, op.n_dims)
     logger.debug("ERM active set did not settle in %d rounds; iterating from there", _MAX_ROUNDS)
     return np.clip(j, lo, hi), _MAX_ROUNDS
 
@@ -352,6 +353,12 @@ def _is_maximum(level: MaximaResult, row: int, interior_only: bool) -> bool:
     return not interior_only or level.kind[int(hit[0])] != "one-sided"
 
 
+def neighborhood_operator(nb: Neighborhoods, *, step: str = "normalized", alpha: float | None = None) -> ERMOperator:
+    """:func:`erm_operator` on the ``N + 1`` nearest neighbours of ``nb`` (the paper's ERM neighbourhood)."""
+    n_nb = nb.n_dims + 1
+    return erm_operator(nb.X, nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb], step=step, alpha=alpha, tree=nb.tree)
+
+
 def erm_persistence(
     J: np.ndarray,
     eps_grid: np.ndarray,
@@ -364,6 +371,7 @@ def erm_persistence(
     alpha: float | None = None,
     cache: HullCache | None = None,
     solver: str = "active-set",
+    operator: ERMOperator | None = None,
 ) -> ERMCurve:
     """Solve the ERM at every eps of ``eps_grid`` and count the maxima of ``j``.
 
@@ -373,11 +381,12 @@ def erm_persistence(
     previous level's solution, which saves rounds. The neighbour lists and the
     hull tests are shared across levels (``neighborhoods``, ``cache``).
     ``tie`` is the absolute tie tolerance of the maxima test (tao-opt:
-    relative to the range of ``J``, not of ``j``).
+    relative to the range of ``J``, not of ``j``). ``operator``: the
+    :func:`erm_operator` of these neighbourhoods, when the caller already has
+    it (``step`` and ``alpha`` are then its own); built here otherwise.
     """
     nb = neighborhoods
-    n_nb = nb.n_dims + 1
-    op = erm_operator(nb.X, nb.base_dist[:, :n_nb], nb.base_idx[:, :n_nb], step=step, alpha=alpha, tree=nb.tree)
+    op = neighborhood_operator(nb, step=step, alpha=alpha) if operator is None else operator
     cache = HullCache() if cache is None else cache
     levels, conv, iters = [], [], []
     previous = J
