@@ -457,7 +457,7 @@ def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None
     space = getattr(report, "bounds", None)
     X = np.asarray(report.X, dtype=float)
     if getattr(report, "normalized", True) and space is not None:
-        U = space.normalize(X)
+        U = report.unit_coordinates()
         b = int(report.best_index)
         spacing = local_spacing(U, b)
         if direction is not None:

@@ -251,15 +251,7 @@ class TopologyMonitor:
         """
         from tao_opt.topology.depth import halfspace_depth
 
-        X = np.asarray(report.X, dtype=float)
-        if report.bounds is not None and report.normalized:
-            Xn = report.bounds.normalize(X)
-        elif report.normalized:
-            lo, width = X.min(axis=0), np.ptp(X, axis=0)
-            Xn = (X - lo) / np.where(width > 0, width, 1.0)
-        else:
-            Xn = X
-        result = halfspace_depth(Xn, int(report.best_index), rng=np.random.default_rng(self.seed),
+        result = halfspace_depth(report.unit_coordinates(), int(report.best_index), rng=np.random.default_rng(self.seed),
                                  n_directions=_MONITOR_DIRECTIONS, hints=self._last_barrier, n_refine=1)
         self._last_barrier = result.normal
         return int(result.depth)

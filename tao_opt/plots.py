@@ -197,39 +197,12 @@ def plot_persistence(
 # ---------------------------------------------------------------------- proximity map
 
 
-def _unit_coordinates(report: TopologyReport) -> np.ndarray:
-    X = np.asarray(report.X, dtype=float)
-    if getattr(report, "bounds", None) is not None and getattr(report, "normalized", True):
-        return np.asarray(report.bounds.normalize(X))
-    if not getattr(report, "normalized", True):
-        return X
-    lo, span = X.min(axis=0), np.ptp(X, axis=0)
-    return (X - lo) / np.where(span > 0, span, 1.0)
-
-
-def classical_mds_2d(U: np.ndarray) -> np.ndarray:
-    """Two classical-MDS coordinates of the rows of ``U`` (Torgerson scaling of Euclidean distances)."""
-    U = np.asarray(U, dtype=float)
-    if U.shape[1] <= 2:  # the map is the data itself, centred (MDS reproduces it up to rotation)
-        out = np.zeros((U.shape[0], 2))
-        out[:, : U.shape[1]] = U - U.mean(axis=0)
-        return out
-    C = U - U.mean(axis=0)
-    # the Gram matrix of centred data is the double-centred -D^2/2; its top eigenvectors
-    # are the left singular vectors of C, which the SVD gives without the M x M matrix
-    u, s, _ = np.linalg.svd(C, full_matrices=False)
-    coords = u[:, :2] * s[:2]
-    signs = np.sign(coords[np.abs(coords).argmax(axis=0), range(2)])  # deterministic orientation
-    return coords * np.where(signs == 0, 1, signs)
-
-
 def _mds_coordinates(report: TopologyReport) -> np.ndarray:
-    mds = getattr(report, "mds", None)
-    for candidate in (mds, getattr(mds, "coords", None), getattr(mds, "coordinates", None)):
-        if isinstance(candidate, np.ndarray) and candidate.ndim == 2 and candidate.shape[0] == report.n_points:
-            if candidate.shape[1] >= 2:
-                return candidate[:, :2]
-    return classical_mds_2d(_unit_coordinates(report))
+    if report.mds is not None:
+        return np.asarray(report.mds.coords)[:, :2]
+    from tao_opt.topology.mds import classical_mds
+
+    return classical_mds(report.unit_coordinates(), 2).coords
 
 
 def plot_proximity_map(

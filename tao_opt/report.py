@@ -289,6 +289,21 @@ class TopologyReport:
     notes: tuple[str, ...] = ()
     _erm_at: Callable[[float], Sequence[int]] | None = field(default=None, repr=False)
 
+    def unit_coordinates(self) -> np.ndarray:
+        """The cleaned points ``X`` in the coordinates the analysis measured distances in.
+
+        Scaled to the unit box by ``bounds`` when given, else by each
+        coordinate's data range (a zero range counts as 1); ``X`` itself when
+        the analysis kept raw units (``normalized=False``).
+        """
+        X = np.asarray(self.X, dtype=float)
+        if not self.normalized:
+            return X.copy()
+        if self.bounds is not None:
+            return np.asarray(self.bounds.normalize(X))
+        lo, span = X.min(axis=0), np.ptp(X, axis=0)
+        return (X - lo) / np.where(span > 0, span, 1.0)
+
     @property
     def best(self) -> Maximum | None:
         """The :class:`Maximum` of the best point (None when it is no maximum)."""

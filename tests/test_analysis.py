@@ -403,3 +403,16 @@ def test_one_dimensional_input_as_a_flat_array():
     assert report.n_dims == 1 and report.best.kind == "global"
     assert report.maxima[0].x[0] == pytest.approx(0.3)
     assert report.depth == 7 and report.depth_exact  # the 7 samples 0.4, ..., 1.0 above 0.3
+
+
+def test_unit_coordinates_are_the_coordinates_distances_were_taken_in():
+    X, y = rippled(np.random.default_rng(21), 40, 2)
+    X = 10.0 * X + 3.0
+    by_bounds = analyze(X, y, bounds=[(3, 13), (0, 20)], levels=0)
+    np.testing.assert_allclose(by_bounds.unit_coordinates(), (by_bounds.X - [3, 0]) / [10, 20])
+    by_range = analyze(X, y, levels=0)
+    U = by_range.unit_coordinates()
+    np.testing.assert_allclose(U.min(axis=0), 0.0, atol=1e-12)
+    np.testing.assert_allclose(U.max(axis=0), 1.0)
+    raw = analyze(X, y, normalize=False, levels=0)
+    np.testing.assert_array_equal(raw.unit_coordinates(), raw.X)

@@ -139,12 +139,17 @@ def test_proximity_map_rings_a_best_point_on_the_edge(tmp_path):
     np.testing.assert_allclose(ring.get_offsets()[0], plots._mds_coordinates(report)[report.best_index])
 
 
-def test_classical_mds_keeps_distances_of_planar_data():
+def test_proximity_map_without_report_mds_keeps_distances_of_planar_data():
+    from tao_opt import analyze
+
     rng = np.random.default_rng(2)
-    P = rng.normal(size=(30, 2))
-    basis = np.linalg.qr(rng.normal(size=(4, 2)))[0]  # a plane in 4-D
-    U = P @ basis.T + 3.0
-    coords = plots.classical_mds_2d(U)
+    P = rng.uniform(-1, 1, size=(30, 2))
+    basis = np.linalg.qr(rng.normal(size=(3, 2)))[0]  # a plane in 3-D
+    X = 0.5 + 0.25 * P @ basis.T
+    report = analyze(X, -np.sum(P**2, axis=1), bounds=[(0, 1)] * 3, levels=0, compute_mds=False)
+    assert report.mds is None
+    U = report.unit_coordinates()
+    coords = plots._mds_coordinates(report)
     d_in = np.linalg.norm(U[:, None] - U[None], axis=-1)
     d_out = np.linalg.norm(coords[:, None] - coords[None], axis=-1)
     assert np.allclose(d_in, d_out, atol=1e-9)
