@@ -16,6 +16,7 @@ from tao_opt.ga.optimizer import TAOptimizer, default_stop_rules
 from tao_opt.progress import progress_bar
 from tao_opt.space import SearchSpace
 from tao_opt.stopping import MaxEvaluations, StopReason, StopRule
+from tao_opt.stopping.rules import check_positive_int
 
 __all__ = ["OptimizeResult", "maximize", "minimize", "run_optimizer"]
 
@@ -127,12 +128,10 @@ def _optimize(
         raise ValueError(f"func must be callable, got {func!r}")
     if "maximize" in optimizer_options:
         raise ValueError("maximize is set by the function called: use tao_opt.maximize or tao_opt.minimize")
-    if max_evaluations is not None and (isinstance(max_evaluations, (bool, np.bool_))
-                                        or not isinstance(max_evaluations, (int, np.integer)) or max_evaluations < 1):
-        raise ValueError(f"max_evaluations must be a positive integer or None, got {max_evaluations!r}")
+    if max_evaluations is not None:
+        max_evaluations = check_positive_int("max_evaluations", max_evaluations)
     rules = list(stop_rules) if stop_rules is not None else default_stop_rules()
     if max_evaluations is not None:
-        max_evaluations = int(max_evaluations)
         rules.append(MaxEvaluations(max_evaluations))
     if progress is not None and not isinstance(progress, bool):
         raise ValueError(f"progress must be True, False or None, got {progress!r}")

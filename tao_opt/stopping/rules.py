@@ -11,7 +11,8 @@ from tao_opt.stopping.base import RunView, StopReason, StopRule
 __all__ = ["MaxEvaluations", "MaxGenerations", "TargetValue", "Stagnation"]
 
 
-def _positive_int(name: str, value: int) -> int:
+def check_positive_int(name: str, value: int) -> int:
+    """``value`` as an int; ValueError naming ``name`` unless it is an integer >= 1 (numpy ones too, not bools)."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
     return int(value)
@@ -28,7 +29,7 @@ class MaxEvaluations(StopRule):
     name = "max-evaluations"
 
     def __init__(self, n: int) -> None:
-        self.n = _positive_int("n", n)
+        self.n = check_positive_int("n", n)
 
     def check(self, run: RunView) -> StopReason | None:
         """A :class:`StopReason` with the figures when the rule says stop, else None."""
@@ -47,7 +48,7 @@ class MaxGenerations(StopRule):
     name = "max-generations"
 
     def __init__(self, n: int) -> None:
-        self.n = _positive_int("n", n)
+        self.n = check_positive_int("n", n)
 
     def check(self, run: RunView) -> StopReason | None:
         """A :class:`StopReason` with the figures when the rule says stop, else None."""
@@ -97,7 +98,7 @@ class Stagnation(StopRule):
         if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol >= 0 or not math.isfinite(tol):
             raise ValueError(f"tol must be a finite number >= 0, got {tol!r}")
         self.tol = float(tol)
-        self.generations = _positive_int("generations", generations)
+        self.generations = check_positive_int("generations", generations)
 
     def check(self, run: RunView) -> StopReason | None:
         """A :class:`StopReason` with the figures when the rule says stop, else None."""
