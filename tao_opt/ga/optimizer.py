@@ -256,12 +256,11 @@ class TAOptimizer:
             n = _check_int("n", n, minimum=1)
         if self.mode == "steady-state":
             return self._ask_steady(n if n is not None else 1)
-        asked_at_creation: list[int] = []
-        if not self._state.created:
-            asked_at_creation = self._create_generation(hand_out=n)
+        # candidates created now are recorded as asked in the creating write, and are exactly what is taken
+        marked = not self._state.created and self._create_generation(hand_out=n) > 0
         take = self._queue if n is None else self._queue[:n]
         self._queue = self._queue[len(take):]
-        return self._hand_out(take, already_asked=asked_at_creation)
+        return self._hand_out(take, mark=not marked)
 
     def tell(self, candidate: Candidate | int | Sequence[Candidate | int], value: Any = None) -> None:
         """Record the result of one candidate, or of several: ``tell(candidates, values)``.
@@ -454,12 +453,12 @@ class TAOptimizer:
 
     # ------------------------------------------------------------------ generations
 
-    def _create_generation(self, hand_out: int | None = 0) -> list[int]:
+    def _create_generation(self, hand_out: int | None = 0) -> int:
         """Make the candidates of the current generation (lazily, at the first ask).
 
         ``hand_out`` of them (None: all) are about to be handed out: when nothing
-        else waits in the queue they are recorded as asked in the same write.
-        Returns the ids recorded as asked.
+        else waits in the queue they are recorded as asked in the same write,
+        and they are the first of the queue. Returns how many were recorded as asked.
         """
         g = self._state.generation
         with self._rng.active() as rand:
@@ -474,7 +473,7 @@ class TAOptimizer:
             self._save_state()
         self._queue.extend(ids)
         self._open.update(ids)
-        return ids[:asked]
+        return asked
 
     def _initial_points(self, n: int) -> np.ndarray:
         rng = self._rng.numpy_generator()
@@ -652,13 +651,11 @@ class TAOptimizer:
         self._queue.append(new_id)
         self._open.add(new_id)
 
-    def _hand_out(self, ids: list[int], already_asked: Sequence[int] = ()) -> list[Candidate]:
+    def _hand_out(self, ids: list[int], mark: bool = True) -> list[Candidate]:
         if not ids:
             return []
-        skip = set(already_asked)
-        to_mark = [i for i in ids if i not in skip]
-        if to_mark:
-            self.archive.mark_asked(to_mark)
+        if mark:
+            self.archive.mark_asked(ids)
         return [_candidate(self.archive.record(i)) for i in ids]
 
     # ------------------------------------------------------------------ operators
