@@ -96,7 +96,8 @@ class Archive:
         self._by_status: dict[str, dict[int, None]] = {status: {} for status in STATUSES}
         for r in self._records:
             self._by_status[r.status][r.id] = None
-        self._dim_from_state(state)
+        self._space = None if state.space is None else SearchSpace.from_dict(json.loads(state.space))
+        self._dim = self._space.dim if self._space is not None else (self._records[0].x.size if self._records else None)
         self._evaluated = EvaluatedRows(self._dim)
         for r in self._records:
             if r.status == EVALUATED:
@@ -108,10 +109,6 @@ class Archive:
                 "resumed archive %s: %d records (%d evaluated, %d failed, %d pending)",
                 self.path, len(self._records), self.n_evaluated, self.n_failed, self.n_pending,
             )  # fmt: skip
-
-    def _dim_from_state(self, state: Any) -> None:
-        self._space = None if state.space is None else SearchSpace.from_dict(json.loads(state.space))
-        self._dim = self._space.dim if self._space is not None else (self._records[0].x.size if self._records else None)
 
     # ------------------------------------------------------------------ context, transactions
 
@@ -516,18 +513,12 @@ class Archive:
         Raises:
             ValueError: wrong number of coordinates or non-finite coordinates.
         """
-        U = self._normalize_like_cleaning(self._check_xs(xs))
-        known = self._normalize_like_cleaning(self.cleaned().X)
+        evaluated, _ = self.evaluated_arrays()  # without a space, cleaned() scales by their range
+        U = self._normalize(self._check_xs(xs), evaluated)
+        known = self._normalize(self.cleaned().X, evaluated)
         found = near_rows(U, known, self.duplicate_tol)
         found[close_pairs(U, self.duplicate_tol)[:, 1]] = True  # the later of two rows that coincide
         return found
-
-    def _normalize_like_cleaning(self, X: np.ndarray) -> np.ndarray:
-        if self._space is not None or X.shape[0] == 0:
-            return self._normalize(X)
-        Xe, _ = self.evaluated_arrays()  # no space: the evaluated data's range, as cleaned() uses
-        low, span = (Xe.min(axis=0), np.ptp(Xe, axis=0)) if Xe.shape[0] else (X.min(axis=0), np.ptp(X, axis=0))
-        return (X - low) / np.where(span > 0, span, 1.0)
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         """The cleaned ``(X, y)`` of :meth:`cleaned`, user units."""
@@ -562,13 +553,15 @@ class Archive:
             array.setflags(write=False)
         return result
 
-    def _normalize(self, X: np.ndarray) -> np.ndarray:
+    def _normalize(self, X: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+        """The space's unit box, else the data range of ``reference`` (default ``X``; a zero range counts as 1)."""
         if self._space is not None:
             return self._space.normalize(X)
-        if X.shape[0] == 0:
+        ref = X if reference is None or reference.shape[0] == 0 else reference
+        if ref.shape[0] == 0:
             return X.copy()
-        low = X.min(axis=0)
-        span = X.max(axis=0) - low
+        low = ref.min(axis=0)
+        span = ref.max(axis=0) - low
         return (X - low) / np.where(span > 0, span, 1.0)
 
     # ------------------------------------------------------------------ analysis and CSV
