@@ -377,9 +377,7 @@ class GradientAscent(Stage):
                 self._phase = "finish"
                 self._propose([p] * self.finish_repeats)
                 return
-        figures = self._figures()
-        figures["newton_finish"] = self._finish_figures
-        self._finish(rule, message, figures)
+        self._finish(rule, message, {**self._figures(), "newton_finish": self._finish_figures})
 
     def _after_finish(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
         assert self._finish_pending is not None and self._finish_figures is not None
@@ -400,9 +398,7 @@ class GradientAscent(Stage):
         else:
             message += "; the Newton finishing point was not better and was dropped"
         logger.debug("gradient-ascent: Newton finish %s", self._finish_figures)
-        figures = self._figures()
-        figures["newton_finish"] = self._finish_figures
-        self._finish(rule, message, figures)
+        self._finish(rule, message, {**self._figures(), "newton_finish": self._finish_figures})
 
     def _after_line(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
         assert self.model is not None and self.center_value is not None
