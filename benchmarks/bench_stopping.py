@@ -159,12 +159,15 @@ def _noisy(tf: TestFunction, seed: int, salt: int) -> Callable[[np.ndarray], flo
     return lambda x: tf.f0(x) + SIGMA * float(rng.standard_normal())
 
 
-def _loop(opt, f) -> None:
+def _loop(opt, f, after_batch: Callable[[], None] | None = None) -> None:
+    """Ask, evaluate with ``f`` and tell until ``opt`` stops; ``after_batch()`` after each told batch."""
     while not opt.stop():
         cands = opt.ask()
         if not cands:
             break
         opt.tell(cands, [f(c.x) for c in cands])
+        if after_batch is not None:
+            after_batch()
 
 
 #: Keyword arguments of the pipeline's TopologyConvergence (``--topology``; empty: the library default).
@@ -349,13 +352,12 @@ def budget_trajectory(task: tuple[str, int, int]) -> tuple[tuple[str, int, int],
     opt = TAOptimizer([(-1.0, 1.0)] * tf.dim, population_size=POPULATION, seed=seed, monitor=None,
                       stop_rules=[MaxEvaluations(cap)])
     values: list[float] = []
-    while not opt.stop():
-        cands = opt.ask()
-        if not cands:
-            break
-        opt.tell(cands, [f(c.x) for c in cands])
+
+    def record() -> None:
         while opt.n_evaluations >= step * (len(values) + 1) and not opt.pending:
             values.append(tf.f0(opt.best.x))
+
+    _loop(opt, f, record)
     return task, values
 
 
@@ -399,17 +401,16 @@ def trace_run(task: tuple[str, int, int, float]) -> tuple[tuple[str, int, int], 
     opt = TAOptimizer([(-1.0, 1.0)] * dim, population_size=POPULATION, seed=seed,
                       stop_rules=[MaxEvaluations(int(cap * budget(dim)))])
     gens: list[dict] = []
-    while not opt.stop():
-        cands = opt.ask()
-        if not cands:
-            break
-        opt.tell(cands, [f(c.x) for c in cands])
+
+    def record() -> None:
         if len(opt.history) > len(gens):
             X, _ = opt.archive.evaluated_arrays()
             top = np.sort(opt.archive.cleaned().y)[-5 * (dim + 1):][::-1]
             gens.append({"row": opt.history[-1], "value": tf.f0(opt.best.x),
                          "basin_visited": bool(tf.in_global_basin(X).any()) if tf.in_global_basin else None,
                          "top": [float(v) for v in top]})
+
+    _loop(opt, f, record)
     fixed = run_tao(tf, seed, monitor=False)
     return (name, dim, seed), {"generations": gens, "fixed_value": fixed["value"]}
 
@@ -563,9 +564,7 @@ def validation_check(seeds: int) -> None:
                 rng = np.random.default_rng(300 + seed)
                 opt = TAOptimizer(bounds, population_size=30, seed=seed, monitor=TopologyMonitor(),
                                   stop_rules=[TopologyConvergence(**kwargs), MaxEvaluations(600)])
-                while not opt.stop():
-                    cs = opt.ask()
-                    opt.tell(cs, [f0(c.x) + sigma * rng.standard_normal() for c in cs])
+                _loop(opt, lambda x: f0(x) + sigma * rng.standard_normal())
                 X, _ = opt.archive.evaluated_arrays()
                 if opt.stop().rules == ["topology-convergence"]:
                     marks.append(f"T{opt.n_evaluations}" + ("" if in_basin(X).any() else "!"))
