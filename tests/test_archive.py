@@ -4,6 +4,7 @@ import threading
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from tao_opt.archive import Archive, Record
 from tao_opt.space import SearchSpace
@@ -310,3 +311,43 @@ def test_repeats_flags_copies_of_evaluated_points_and_of_earlier_rows(space):
 def test_bad_constructor_and_point_arguments_are_named(make, error, words):
     with pytest.raises(error, match=words):
         make()
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000))
+def test_cleaned_kept_incrementally_equals_cleaning_everything(seed):
+    """cleaned() extends the previous result when it can; it must equal merge_duplicates on all rows."""
+    from tao_opt.topology.duplicates import merge_duplicates
+
+    rng = np.random.default_rng(seed)
+    space = SearchSpace.from_bounds([(-1.0, 1.0), (0.0, 10.0), (5.0, 6.0)])
+    archive = Archive(space=space)
+    pending: list[int] = []
+    for _ in range(40):
+        action = rng.integers(6)
+        if action == 0 or not pending:
+            pending += archive.add_candidates(space.denormalize(rng.random((int(rng.integers(1, 8)), 3))), 0)
+        elif action == 1:  # a result, in any order (sometimes an old candidate told late)
+            archive.set_value(pending.pop(int(rng.integers(len(pending)))), float(rng.normal()))
+        elif action == 2:  # a repeat of an evaluated point: merges
+            X, _ = archive.evaluated_arrays()
+            if len(X):
+                archive.add_evaluated(X[int(rng.integers(len(X)))][None] + 1e-12, [float(rng.normal())])
+        elif action == 3:
+            archive.set_failed(pending.pop(), "crashed")
+        elif action == 4 and len(pending) >= 2:  # a batch that fails half way: rolled back
+            try:
+                with archive.transaction():
+                    archive.set_value(pending[0], 1.0)
+                    raise RuntimeError
+            except RuntimeError:
+                pass
+        merged = archive.cleaned()
+        X, y = archive.evaluated_arrays()
+        full = merge_duplicates(space.normalize(X), y, archive.duplicate_tol)
+        np.testing.assert_array_equal(merged.groups, full.groups)
+        np.testing.assert_array_equal(merged.counts, full.counts)
+        np.testing.assert_allclose(merged.y, full.y, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(merged.spread, full.spread, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(space.normalize(merged.X), full.X, rtol=0, atol=1e-12)
+        assert (archive.repeats(X) if len(X) else np.zeros(0, bool)).all()  # every evaluated row is known

@@ -45,3 +45,27 @@ def test_near_rows_equal_brute_force(seed, dim, tol):
     Q[:6] = X[:6] + rng.normal(0, tol / 3, (6, dim))  # some within tol, some just beyond
     D = np.linalg.norm(Q[:, None] - X[None], axis=2)
     np.testing.assert_array_equal(near_rows(Q, X, tol), (D <= tol).any(axis=1))
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 20), st.sampled_from([0.0, 1e-9, 1e-2, 0.3]))
+def test_near_index_grown_in_batches_equals_brute_force(seed, dim, tol):
+    from tao_opt.topology.duplicates import NearIndex
+
+    rng = np.random.default_rng(seed)
+    X = rng.random((130, dim))
+    X[100:110] = X[:10]  # exact copies
+    X[110:120] = X[10:20] + rng.normal(0, tol / 3 + 1e-15, (10, dim))
+    index = NearIndex(dim, tol)
+    for start in range(0, 130, 50):  # a growing archive, one batch at a time (past the first capacity)
+        index.extend(X[start : start + 50])
+    held = X[: len(index)]
+    Q = np.concatenate([X[:5], rng.random((10, dim)), X[110:115] + 1e-13, rng.random((3, dim))])
+    Q[-1] = Q[-2]  # two queries that coincide
+    D = np.linalg.norm(Q[:, None] - held[None], axis=2)
+    expected = (D <= tol).any(axis=1)
+    np.testing.assert_array_equal(index.near(Q), expected)
+    DQ = np.linalg.norm(Q[:, None] - Q[None], axis=2)
+    earlier = np.array([(DQ[j, :j] <= tol).any() for j in range(len(Q))])
+    np.testing.assert_array_equal(index.near(Q, within=True), expected | earlier)
+    assert index.near(Q, within=True)[-1]  # the later of the coinciding pair

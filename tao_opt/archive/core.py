@@ -14,11 +14,12 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from tao_opt.archive.cleaning import IncrementalCleaning
 from tao_opt.archive.evaluated import EvaluatedRows
 from tao_opt.archive.record import EVALUATED, FAILED, PENDING, STATUSES, Record
 from tao_opt.archive.storage import MemoryStorage, SQLiteStorage, Storage
 from tao_opt.space import SearchSpace
-from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, MergedPoints, close_pairs, merge_duplicates, near_rows
+from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, MergedPoints
 
 if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.report import TopologyReport
@@ -82,6 +83,8 @@ class Archive:
         self._undo: list[Callable[[], object]] = []
         self._version = 0  # of the evaluated data: the key of the cached arrays
         self._cache: dict[str, tuple[int, Any]] = {}
+        self._cleaning: IncrementalCleaning | None = None
+        self._cleaning_space: SearchSpace | None = None
         try:
             self._load()
             if space is not None:
@@ -216,11 +219,11 @@ class Archive:
         if not 0 <= asked <= X.shape[0]:
             raise ValueError(f"asked must be between 0 and the number of candidates {X.shape[0]}, got {asked}")
         now = time.time()
-        return self._append([
-            {"x": x, "generation": generation, "status": PENDING, "source": source, "created_time": now,
-             "ask_time": now if i < asked else None}
-            for i, x in enumerate(X)
-        ])  # fmt: skip
+        with self._lock:
+            records = Record.batch(len(self._records), X, generation=generation, status=PENDING, source=source,
+                                   created_time=now, ask_time=[now] * asked + [None] * (X.shape[0] - asked))
+            self._insert_records(records)
+        return [r.id for r in records]
 
     def add_evaluated(self, xs: Any, values: Any, generation: int = -1, source: str = "prior") -> list[int]:
         """Add already evaluated points (prior data, a DOE, another method's results).
@@ -296,8 +299,17 @@ class Archive:
         """Append complete records (ids must continue the sequence); used by CSV import."""
         with self.transaction():
             self._storage.insert(records)
+            old_dim, count = self._dim, len(records)
+            evaluated = False
             for r in records:
-                self._push(r)
+                self._records.append(r)
+                self._by_status[r.status][r.id] = None
+                if r.status == EVALUATED:
+                    self._evaluated.add(r.id, r.x, r.value)
+                    evaluated = True
+            if records:
+                self._dim = records[-1].x.size
+                self._changed(lambda: self._pop(count, old_dim), data=evaluated)
 
     def _append(self, fields: list[dict[str, Any]]) -> list[int]:
         with self._lock:
@@ -306,20 +318,12 @@ class Archive:
             self._insert_records(records)
             return [r.id for r in records]
 
-    def _push(self, record: Record) -> None:
-        old_dim = self._dim
-        self._records.append(record)
-        self._by_status[record.status][record.id] = None
-        if record.status == EVALUATED:
-            self._evaluated.add(record.id, record.x, record.value)
-        self._dim = record.x.size
-        self._changed(lambda: self._pop(old_dim), data=record.status == EVALUATED)
-
-    def _pop(self, dim: int | None) -> None:
-        record = self._records.pop()
-        del self._by_status[record.status][record.id]
-        if record.status == EVALUATED:
-            self._evaluated.remove(record.id)
+    def _pop(self, count: int, dim: int | None) -> None:
+        for _ in range(count):
+            record = self._records.pop()
+            del self._by_status[record.status][record.id]
+            if record.status == EVALUATED:
+                self._evaluated.remove(record.id)
         self._dim = dim
 
     def _replace(self, old: Record, **changes: Any) -> None:
@@ -513,12 +517,11 @@ class Archive:
         Raises:
             ValueError: wrong number of coordinates or non-finite coordinates.
         """
-        evaluated, _ = self.evaluated_arrays()  # without a space, cleaned() scales by their range
-        U = self._normalize(self._check_xs(xs), evaluated)
-        known = self._normalize(self.cleaned().X, evaluated)
-        found = near_rows(U, known, self.duplicate_tol)
-        found[close_pairs(U, self.duplicate_tol)[:, 1]] = True  # the later of two rows that coincide
-        return found
+        U = self._check_xs(xs)
+        self.cleaned()  # brings the index of the cleaned points up to date
+        assert self._cleaning is not None  # noqa: S101
+        U = self._cleaning.normalize(U)
+        return self._cleaning.index().near(U, within=True)  # within: the later of two rows that coincide
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         """The cleaned ``(X, y)`` of :meth:`cleaned`, user units."""
@@ -539,19 +542,12 @@ class Archive:
 
     def _build_cleaned(self) -> MergedPoints:
         X, y = self.evaluated_arrays()
-        merged = merge_duplicates(self._normalize(X), y, self.duplicate_tol)
-        # mean of the user-unit rows of each group (normalisation is affine, so this equals
-        # denormalising the merged mean, without the rounding of a round trip)
-        if merged.counts.size == X.shape[0]:  # no repeats: the rows themselves
-            Xm = X.copy()
-        else:
-            Xm = np.zeros((merged.counts.size, X.shape[1]))
-            np.add.at(Xm, merged.groups, X)
-            Xm /= np.maximum(merged.counts, 1)[:, None]
-        result = MergedPoints(Xm, merged.y, merged.counts, merged.spread, merged.groups)
-        for array in (result.X, result.y, result.counts, result.spread, result.groups):
-            array.setflags(write=False)
-        return result
+        if self._space is None:  # normalised by the data range, which moves with every row: cleaned afresh
+            self._cleaning = IncrementalCleaning(self.duplicate_tol, lambda A: self._normalize(A, X))
+        elif self._cleaning is None or self._cleaning_space is not self._space:
+            self._cleaning = IncrementalCleaning(self.duplicate_tol, self._space.normalize)
+        self._cleaning_space = self._space
+        return self._cleaning.merged(X, y, self._evaluated.ids_since, self._evaluated.key)
 
     def _normalize(self, X: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
         """The space's unit box, else the data range of ``reference`` (default ``X``; a zero range counts as 1)."""

@@ -19,12 +19,22 @@ class EvaluatedRows:
     def __init__(self, dim: int | None) -> None:
         self._dim = dim
         self._n = 0
+        self._removals = 0
         self._ids = np.zeros(0, dtype=np.int64)
         self._X = np.zeros((0, dim or 0))
         self._y = np.zeros(0)
 
     def __len__(self) -> int:
         return self._n
+
+    @property
+    def key(self) -> tuple[int, int]:
+        """``(rows held, rows removed so far)``: unchanged removals mean the rows only grew by appends."""
+        return self._n, self._removals
+
+    def ids_since(self, n: int) -> np.ndarray:
+        """Ids of the rows appended after the first ``n`` held (valid while no row was removed since)."""
+        return self._ids[n : self._n]
 
     def add(self, record_id: int, x: np.ndarray, value: float) -> None:
         """Append one evaluated record."""
@@ -47,6 +57,7 @@ class EvaluatedRows:
         self._X[:n] = self._X[: self._n][keep]
         self._y[:n] = self._y[: self._n][keep]
         self._n = n
+        self._removals += 1
 
     def arrays(self, dim: int | None) -> tuple[np.ndarray, np.ndarray]:
         """Fresh read-only ``(X, y)`` in id order; ``X`` has shape ``(M, dim)``."""

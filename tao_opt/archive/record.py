@@ -81,4 +81,27 @@ class Record:
         return twin
 
 
+    @classmethod
+    def batch(cls, first_id: int, X: np.ndarray, **fields: Any) -> list[Record]:
+        """Records ``first_id, first_id + 1, ...`` at the rows of ``X``, sharing the other ``fields``.
+
+        ``fields`` may hold ``ask_time`` as a list (one per row). The rows are
+        read-only views of one read-only copy of ``X``: for a generation of
+        candidates this is several times cheaper than one ``Record(...)`` each
+        (the frozen dataclass ``__init__`` and a copy per row).
+        """
+        X = np.array(X, dtype=float)
+        X.setflags(write=False)
+        ask_times = fields.pop("ask_time", None)
+        common = {f: _DEFAULTS[f] for f in _FIELDS} | fields
+        records = []
+        for i, x in enumerate(X):
+            record = object.__new__(cls)
+            object.__setattr__(record, "__dict__", {**common, "id": first_id + i, "x": x,
+                                                    "ask_time": ask_times[i] if ask_times is not None else None})
+            records.append(record)
+        return records
+
+
 _FIELDS = frozenset(Record.__dataclass_fields__)
+_DEFAULTS = {name: f.default for name, f in Record.__dataclass_fields__.items()}

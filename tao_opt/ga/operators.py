@@ -83,12 +83,29 @@ class OwnRandom:
         self._generator.setstate((int(version), tuple(int(v) for v in internal), gauss_next))
 
 
-class _MaximizeFitness(base.Fitness):
+class _Fitness(base.Fitness):
+    """DEAP's Fitness without its per-instance check of the class's ``weights``.
+
+    DEAP validates ``weights`` (an ``isinstance(..., Sequence)`` ABC check) in
+    every ``__init__``, about half the cost of cloning an individual; the
+    weights here are fixed class constants, checked once below.
+    """
+
+    def __init__(self, values: Sequence[float] = ()) -> None:
+        if values:
+            self.values = values
+
+
+class _MaximizeFitness(_Fitness):
     weights = (1.0,)
 
 
-class _MinimizeFitness(base.Fitness):
+class _MinimizeFitness(_Fitness):
     weights = (-1.0,)
+
+
+for _cls in (_MaximizeFitness, _MinimizeFitness):
+    base.Fitness.__init__(_cls())  # DEAP's own check of the weights, once per class
 
 
 class Individual(list):
@@ -104,9 +121,8 @@ class Individual(list):
     def clone(self) -> "Individual":
         twin = Individual.__new__(Individual)
         list.__init__(twin, self)  # the values are floats already
-        twin.fitness = type(self.fitness)()
-        if self.fitness.valid:
-            twin.fitness.values = self.fitness.values
+        twin.fitness = fitness = type(self.fitness)()
+        fitness.wvalues = self.fitness.wvalues  # a tuple: shared, as DEAP's deepcopy-free clones do
         twin.record_id = self.record_id
         return twin
 
@@ -115,7 +131,7 @@ def make_individual(x: Sequence[float], value: float | None, maximize: bool, rec
     """An :class:`Individual` at ``x`` whose fitness is ``value`` (None leaves it invalid)."""
     ind = Individual(x, maximize, record_id)
     if value is not None:
-        ind.fitness.values = (float(value),)
+        ind.fitness.wvalues = (float(value) * ind.fitness.weights[0],)  # what DEAP's values setter stores
     return ind
 
 

@@ -9,7 +9,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-__all__ = ["MergedPoints", "merge_duplicates", "close_pairs", "near_rows", "DEFAULT_DUPLICATE_TOL"]
+__all__ = ["MergedPoints", "merge_duplicates", "close_pairs", "near_rows", "NearIndex", "DEFAULT_DUPLICATE_TOL"]
 
 #: Two points closer than this (Euclidean, normalised coordinates) are one point.
 DEFAULT_DUPLICATE_TOL = 1e-9
@@ -72,29 +72,99 @@ def close_pairs(X: np.ndarray, tol: float) -> np.ndarray:
 def near_rows(Q: np.ndarray, X: np.ndarray, tol: float) -> np.ndarray:
     """For each row of ``Q``: does some row of ``X`` lie within ``tol`` of it (Euclidean)?
 
-    The sweep of :func:`close_pairs` with ``X`` sorted once and each query row
-    located by bisection: O((M + n) log M) for M rows of ``X`` and n queries,
-    without re-sorting ``X`` together with the queries. Returns a boolean array
-    of length ``len(Q)``.
+    Returns a boolean array of length ``len(Q)``. To ask many times of a
+    growing ``X``, keep a :class:`NearIndex` instead.
     """
-    found = np.zeros(len(Q), dtype=bool)
-    if tol < 0 or len(Q) == 0 or len(X) == 0:
+    if len(X) == 0 or tol < 0:
+        return np.zeros(len(Q), dtype=bool)
+    return NearIndex(X.shape[1], tol, X).near(Q)
+
+
+class NearIndex:
+    """Rows bucketed by their position along the sweep direction of :func:`close_pairs`.
+
+    Two rows within ``tol`` have sweep keys within ``tol`` (Cauchy-Schwarz), so
+    a query only compares, in full, the rows of the one or two buckets (of
+    width ``2 tol``) its key interval touches. Appending is O(1) per row and a
+    query O(1) per row plus the rows compared, so an archive that grows by a
+    generation at a time is indexed once, not re-sorted per query. With a
+    coarse tolerance in dense data the buckets fill up: that is where
+    :func:`close_pairs` switches to a k-d tree, and where this index is slow.
+
+    Args:
+        dim: number of coordinates.
+        tol: the distance (>= 0) within which rows are "near".
+        X: initial rows, shape ``(M, dim)``.
+    """
+
+    def __init__(self, dim: int, tol: float, X: np.ndarray | None = None) -> None:
+        self._w = _sweep_direction(dim)
+        self._tol = float(tol)
+        self._width = max(2.0 * self._tol, 1e-12)
+        self._X = np.zeros((64, dim))
+        self._n = 0
+        self._buckets: dict[int, list[int]] = {}
+        if X is not None and len(X):
+            self.extend(X)
+
+    def __len__(self) -> int:
+        return self._n
+
+    def extend(self, rows: np.ndarray) -> None:
+        """Add ``rows`` (shape ``(n, dim)``); they get the next row numbers."""
+        rows = np.asarray(rows, dtype=float)
+        n, k = self._n, rows.shape[0]
+        if n + k > self._X.shape[0]:
+            grown = np.zeros((max(2 * self._X.shape[0], n + k), self._X.shape[1]))
+            grown[:n] = self._X[:n]
+            self._X = grown
+        self._X[n : n + k] = rows
+        buckets = self._buckets
+        for i, bucket in enumerate(np.floor(rows @ self._w / self._width).astype(np.int64).tolist(), start=n):
+            if bucket in buckets:
+                buckets[bucket].append(i)
+            else:
+                buckets[bucket] = [i]
+        self._n = n + k
+
+    def near(self, Q: np.ndarray, *, within: bool = False) -> np.ndarray:
+        """For each row of ``Q``: is some held row within ``tol``?
+
+        With ``within=True`` a row also counts when an earlier row of ``Q`` is
+        within ``tol`` of it (the later of two coinciding queries is flagged,
+        as the second index of :func:`close_pairs`).
+        """
+        found = np.zeros(len(Q), dtype=bool)
+        if len(Q) == 0 or (self._n == 0 and not within):
+            return found
+        key = Q @ self._w
+        reach = self._tol + 1e-12 * (1.0 + np.abs(key))  # rounding of the keys: exact copies are always compared
+        first = np.floor((key - reach) / self._width).astype(np.int64).tolist()
+        last = np.floor((key + reach) / self._width).astype(np.int64).tolist()
+        queries: list[int] = []
+        partners: list[int] = []  # held rows, or -1 - j for row j of Q
+        local: dict[int, list[int]] = {}
+        buckets = self._buckets
+        for i, (lo, hi) in enumerate(zip(first, last)):
+            for bucket in range(lo, hi + 1):
+                held = buckets.get(bucket)
+                if held:
+                    queries += [i] * len(held)
+                    partners += held
+                if within and bucket in local:
+                    earlier = local[bucket]
+                    queries += [i] * len(earlier)
+                    partners += [-1 - j for j in earlier]
+            if within:
+                for bucket in range(lo, hi + 1):
+                    local.setdefault(bucket, []).append(i)
+        if queries:
+            q = np.array(queries)
+            p = np.array(partners)
+            other = np.where(p[:, None] >= 0, self._X[np.maximum(p, 0)], Q[np.maximum(-1 - p, 0)])
+            close = np.linalg.norm(Q[q] - other, axis=1) <= self._tol
+            found[q[close]] = True
         return found
-    w = _sweep_direction(X.shape[1])
-    key_all = X @ w
-    order = np.argsort(key_all, kind="stable")
-    key, q = key_all[order], Q @ w
-    lo = np.searchsorted(key, q - tol, side="left")
-    span = np.searchsorted(key, q + tol, side="right") - lo
-    if span.sum() > 50 * len(Q):  # a coarse tolerance: a tree is the better tool
-        distance, _ = cKDTree(X).query(Q, k=1, distance_upper_bound=tol * (1 + 1e-12) + 1e-300)
-        return np.isfinite(distance) & (distance <= tol)
-    rows = np.repeat(np.arange(len(Q)), span)
-    offsets = np.arange(rows.size) - np.repeat(np.cumsum(span) - span, span)
-    partners = order[lo[rows] + offsets]
-    close = np.linalg.norm(Q[rows] - X[partners], axis=1) <= tol
-    found[rows[close]] = True
-    return found
 
 
 def _sweep_direction(dim: int) -> np.ndarray:
