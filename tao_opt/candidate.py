@@ -36,6 +36,13 @@ class Candidate:
         coords = ", ".join(f"{v:.6g}" for v in self.x)
         return f"Candidate(id={self.id}, generation={self.generation}, x=[{coords}])"
 
+    @classmethod
+    def _trusted(cls, id: int, x: np.ndarray, generation: int) -> Candidate:
+        """A candidate from archive fields, which are valid already (the frozen ``__init__`` costs several times more)."""
+        candidate = object.__new__(cls)
+        object.__setattr__(candidate, "__dict__", {"id": id, "x": x, "generation": generation})
+        return candidate
+
 
 @dataclass(frozen=True)
 class BestPoint:

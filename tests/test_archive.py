@@ -299,6 +299,12 @@ def test_repeats_flags_copies_of_evaluated_points_and_of_earlier_rows(space):
     a.add_candidates([[3.0, 0.0]], 0)  # pending: not a known point
     found = a.repeats([[1.0, 0.0], [3.0, 0.0], [1.0 + 1e-12, 0.5], [2.0, 0.5 + 1e-10], [1.0, 0.5]])
     assert found.tolist() == [True, False, False, True, True]  # row 4 repeats row 2 within 1e-9
+    # rows=: only those are compared with the evaluated points; every row still with the earlier rows
+    found = a.repeats([[1.0, 0.0], [2.0, 0.5], [1.0 + 1e-12, 0.5], [1.0, 0.5]], rows=[1])
+    assert found.tolist() == [False, True, False, True]
+    for bad in ([4], [-1], [[0]], [0.5]):
+        with pytest.raises(ValueError, match="rows must be indices of the 2 rows"):
+            a.repeats([[1.0, 0.0], [2.0, 0.5]], rows=bad)
 
 
 @pytest.mark.parametrize("make, error, words", [

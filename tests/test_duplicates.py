@@ -66,6 +66,6 @@ def test_near_index_grown_in_batches_equals_brute_force(seed, dim, tol):
     expected = (D <= tol).any(axis=1)
     np.testing.assert_array_equal(index.near(Q), expected)
     DQ = np.linalg.norm(Q[:, None] - Q[None], axis=2)
-    earlier = np.array([(DQ[j, :j] <= tol).any() for j in range(len(Q))])
+    earlier = np.array([tol > 0 and (DQ[j, :j] <= tol).any() for j in range(len(Q))])  # as close_pairs: none at 0
     np.testing.assert_array_equal(index.near(Q, within=True), expected | earlier)
-    assert index.near(Q, within=True)[-1]  # the later of the coinciding pair
+    assert index.near(Q, within=True)[-1] == (tol > 0)  # the later of the coinciding pair

@@ -19,7 +19,7 @@ from tao_opt.archive.evaluated import EvaluatedRows
 from tao_opt.archive.record import EVALUATED, FAILED, PENDING, STATUSES, Record
 from tao_opt.archive.storage import MemoryStorage, SQLiteStorage, Storage
 from tao_opt.space import SearchSpace
-from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, MergedPoints
+from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, MergedPoints, close_pairs
 
 if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.report import TopologyReport
@@ -506,7 +506,7 @@ class Archive:
         """
         return self._cached("cleaned", self._build_cleaned)
 
-    def repeats(self, xs: Any) -> np.ndarray:
+    def repeats(self, xs: Any, *, rows: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
         """For each row of ``xs`` (user units): would it repeat an evaluated point, or an earlier row?
 
         "Repeat" is the cleaning's notion: within ``duplicate_tol`` in
@@ -514,14 +514,28 @@ class Archive:
         so that no expensive evaluation is spent on a copy. Returns a boolean
         array of length ``len(xs)``.
 
+        Args:
+            xs: the points, shape ``(n, N)``.
+            rows: compare only these rows with the evaluated points (default
+                all); the others are taken to repeat none (the caller asked
+                before and changed only ``rows`` since). Every row is still
+                compared with the earlier rows of ``xs``.
+
         Raises:
-            ValueError: wrong number of coordinates or non-finite coordinates.
+            ValueError: wrong number of coordinates or non-finite coordinates;
+                ``rows`` not indices of ``xs``.
         """
         U = self._check_xs(xs)
+        check = np.arange(len(U)) if rows is None else np.asarray(rows)
+        if check.ndim != 1 or (check.size and (check.dtype.kind not in "iu" or check.min() < 0 or check.max() >= len(U))):
+            raise ValueError(f"rows must be indices of the {len(U)} rows of xs, got {rows!r}")
         self.cleaned()  # brings the index of the cleaned points up to date
         assert self._cleaning is not None  # noqa: S101
         U = self._cleaning.normalize(U)
-        return self._cleaning.index().near(U, within=True)  # within: the later of two rows that coincide
+        found = np.zeros(len(U), dtype=bool)
+        found[close_pairs(U, self.duplicate_tol)[:, 1]] = True  # the later of two rows that coincide
+        found[check] |= self._cleaning.index().near(U[check])
+        return found
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
         """The cleaned ``(X, y)`` of :meth:`cleaned`, user units."""

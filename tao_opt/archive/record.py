@@ -77,9 +77,10 @@ class Record:
         if "x" in changes or not changes.keys() <= _FIELDS:
             return replace(self, **changes)
         twin = object.__new__(Record)
-        object.__setattr__(twin, "__dict__", {**self.__dict__, **changes})
+        fields = twin.__dict__  # filled in place: a frozen dataclass only guards attribute assignment
+        fields.update(self.__dict__)
+        fields.update(changes)
         return twin
-
 
     @classmethod
     def batch(cls, first_id: int, X: np.ndarray, **fields: Any) -> list[Record]:

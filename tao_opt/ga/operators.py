@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import base64
 import random
+import struct
 import threading
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Sequence
@@ -27,6 +28,7 @@ __all__ = [
     "OwnRandom",
     "Individual",
     "make_individual",
+    "make_individuals",
     "latin_hypercube",
     "uniform_random",
     "vary",
@@ -47,6 +49,7 @@ class OwnRandom:
 
     def __init__(self, seed: int) -> None:
         self._generator = random.Random(seed)
+        self._saved: list[Any] | None = None  # to_json of the current state, until the stream moves
 
     @contextmanager
     def active(self) -> Iterator[random.Random]:
@@ -55,6 +58,7 @@ class OwnRandom:
         The swap is process-wide (the lock only serialises optimizers): another
         thread calling ``random.*`` inside the block would draw from this stream.
         """
+        self._saved = None
         with _GLOBAL_RANDOM_LOCK:
             saved = random.getstate()
             random.setstate(self._generator.getstate())
@@ -66,17 +70,21 @@ class OwnRandom:
 
     def numpy_generator(self) -> np.random.Generator:
         """A numpy Generator seeded from (and advancing) this stream."""
+        self._saved = None
         return np.random.default_rng(self._generator.getrandbits(64))
 
     def to_json(self) -> list[Any]:
         # the 625 words of the Mersenne-Twister state as base64 of little-endian uint32:
-        # saved twice per generation, it is ten times cheaper to encode than a JSON list
-        version, internal, gauss_next = self._generator.getstate()
-        words = base64.b64encode(np.asarray(internal, dtype="<u4").tobytes()).decode("ascii")
-        return [version, words, gauss_next]
+        # saved twice per generation, it is ten times cheaper to encode than a JSON list; cached until the stream moves
+        if self._saved is None:
+            version, internal, gauss_next = self._generator.getstate()
+            words = base64.b64encode(struct.pack(f"<{len(internal)}I", *internal)).decode("ascii")
+            self._saved = [version, words, gauss_next]
+        return list(self._saved)
 
     def load_json(self, state: Sequence[Any]) -> None:
         """Restore a state written by :meth:`to_json` (the word list may also be a plain JSON list)."""
+        self._saved = None
         version, internal, gauss_next = state
         if isinstance(internal, str):
             internal = np.frombuffer(base64.b64decode(internal), dtype="<u4").tolist()
@@ -133,6 +141,25 @@ def make_individual(x: Sequence[float], value: float | None, maximize: bool, rec
     if value is not None:
         ind.fitness.wvalues = (float(value) * ind.fitness.weights[0],)  # what DEAP's values setter stores
     return ind
+
+
+def make_individuals(X: np.ndarray, values: Sequence[float], maximize: bool, record_ids: Sequence[int]) -> list[Individual]:
+    """One :class:`Individual` per row of ``X`` (shape ``(n, N)``) with its value and record id.
+
+    The batch form of :func:`make_individual`: the rows are converted to
+    Python floats in one ``tolist()``, which is most of the cost of one by one.
+    """
+    fitness_type = _MaximizeFitness if maximize else _MinimizeFitness
+    weight = fitness_type.weights[0]
+    individuals = []
+    for row, value, record_id in zip(np.asarray(X, dtype=float).tolist(), values, record_ids):
+        ind = Individual.__new__(Individual)
+        list.__init__(ind, row)
+        ind.fitness = fitness_type()
+        ind.fitness.wvalues = (float(value) * weight,)
+        ind.record_id = record_id
+        individuals.append(ind)
+    return individuals
 
 
 def latin_hypercube(n: int, lower: np.ndarray, upper: np.ndarray, rng: np.random.Generator) -> np.ndarray:

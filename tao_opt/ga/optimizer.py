@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 from dataclasses import dataclass
@@ -285,15 +286,18 @@ class TAOptimizer:
                     f"{'no sequence' if values is None else len(values)} values"
                 )
             pairs = list(zip(candidate, values))
-        else:
+        else:  # one result, the common case: one write, one commit, no outer transaction
+            record = self._told_record(candidate)
+            number = _objective_value(record.id, value)
+            if number is not None:
+                self._record_result(record, number, None)
+                self._advance()
+                return
             pairs = [(candidate, value)]
         checked = self._check_results(pairs)
-        if len(checked) == 1 and checked[0][1] is not None:
-            self._record_result(*checked[0])  # one write, one commit: no outer transaction needed
-        else:
-            with self.archive.transaction():  # a batch, or a failure with its replacement: all or nothing
-                for record_id, number, reason in checked:
-                    self._record_result(record_id, number, reason)
+        with self.archive.transaction():  # a batch, or a failure with its replacement: all or nothing
+            for record_id, number, reason in checked:
+                self._record_result(self.archive.record(record_id), number, reason)
         self._advance()
 
     def tell_failure(self, candidate: Candidate | int, reason: str) -> None:
@@ -307,7 +311,7 @@ class TAOptimizer:
             raise TypeError(f"reason must be a string, got {type(reason).__name__} {reason!r}")
         (record_id, _, _), = self._check_results([(candidate, None)])
         with self.archive.transaction():
-            self._record_result(record_id, None, str(reason) or "failed")
+            self._record_result(self.archive.record(record_id), None, str(reason) or "failed")
         self._advance()
 
     def tell_prior(self, X: Any, values: Sequence[float], *, source: str = "prior") -> list[int]:
@@ -492,7 +496,8 @@ class TAOptimizer:
         row = self._diagnose()
         if self.mode == "generational":
             pool = self._population + self._individuals(self._new_evaluated_ids())
-            with self._rng.active():
+            draws = self.selection == "tournament" or self._user_ops["select"] is not None  # "best" draws nothing
+            with self._rng.active() if draws else contextlib.nullcontext():
                 survivors = self._select(pool, self.population_size) if pool else []
             self._population = survivors
             self._state.population = [ind.record_id for ind in survivors]
@@ -576,10 +581,7 @@ class TAOptimizer:
             if record.id in seen:
                 raise ValueError(f"candidate {record.id} appears twice in one tell")
             seen.add(record.id)
-            try:
-                number = as_objective_value(value)
-            except TypeError as exc:
-                raise TypeError(f"candidate {record.id}: {exc}") from None
+            number = _objective_value(record.id, value)
             reason = None if number is not None else f"objective value was {value!r}"
             checked.append((record.id, number, reason))
         return checked
@@ -604,8 +606,8 @@ class TAOptimizer:
             raise ValueError(f"candidate {record_id} was never asked")
         return record
 
-    def _record_result(self, record_id: int, value: float | None, reason: str | None) -> None:
-        generation = self.archive.record(record_id).generation
+    def _record_result(self, record: Record, value: float | None, reason: str | None) -> None:
+        record_id, generation = record.id, record.generation
         if value is not None:
             self.archive.set_value(record_id, value)
         else:
@@ -670,18 +672,24 @@ class TAOptimizer:
         """
         children = ops.vary(parents, n, mate=self._mate, mutate=self._mutate, crossover_prob=self.crossover_prob, rand=rand)
         low, up = self._box_lists
+        xs = self.space.clip(np.array(children, dtype=float))
+        copies = self.archive.repeats(xs)
         for _ in range(_DEDUP_TRIES):
-            xs = self.space.clip(np.array(children, dtype=float))
-            copies = self.archive.repeats(xs)
             if not copies.any():
                 break
-            for i in np.flatnonzero(copies):
+            changed = np.flatnonzero(copies)
+            for i in changed:
                 tools.mutPolynomialBounded(children[i], self.mutation_eta, low, up, 1.0)
+            xs = self.space.clip(np.array(children, dtype=float))
+            copies = self.archive.repeats(xs, rows=changed)  # the others were checked against the archive already
         return xs
 
     def _individuals(self, ids: Iterable[int]) -> list[ops.Individual]:
-        records = (self.archive.record(i) for i in ids)
-        return [ops.make_individual(r.x, r.value, self.maximize, r.id) for r in records if r.status == "evaluated"]
+        records = [r for r in map(self.archive.record, ids) if r.status == "evaluated"]
+        if not records:
+            return []
+        X = np.array([r.x for r in records])
+        return ops.make_individuals(X, [r.value for r in records], self.maximize, [r.id for r in records])
 
     def _mate(self, first: ops.Individual, second: ops.Individual) -> Any:
         if self._user_ops["mate"] is not None:
@@ -720,12 +728,19 @@ def _open_archive(archive: Archive | str | os.PathLike[str] | None, duplicate_to
     raise ValueError(f"archive must be an Archive, a path to a SQLite file, or None; got {archive!r}")
 
 
+def _objective_value(record_id: int, value: Any) -> float | None:
+    try:
+        return as_objective_value(value)
+    except TypeError as exc:
+        raise TypeError(f"candidate {record_id}: {exc}") from None
+
+
 def _derived_seed(seed: int, *keys: int) -> int:
     return int(np.random.SeedSequence([seed, *keys]).generate_state(2, dtype=np.uint64)[0])
 
 
 def _candidate(record: Record) -> Candidate:
-    return Candidate(record.id, record.x, record.generation)  # record.x is a read-only array
+    return Candidate._trusted(record.id, record.x, record.generation)  # record.x is a read-only array
 
 
 def _best_point(archive: Archive, maximize: bool) -> BestPoint | None:

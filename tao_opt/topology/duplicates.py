@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -131,46 +132,45 @@ class NearIndex:
         """For each row of ``Q``: is some held row within ``tol``?
 
         With ``within=True`` a row also counts when an earlier row of ``Q`` is
-        within ``tol`` of it (the later of two coinciding queries is flagged,
-        as the second index of :func:`close_pairs`).
+        within ``tol`` of it (the later of each pair :func:`close_pairs` finds
+        in ``Q``; like :func:`close_pairs`, a tolerance of 0 finds no pair).
         """
         found = np.zeros(len(Q), dtype=bool)
-        if len(Q) == 0 or (self._n == 0 and not within):
+        if within:
+            found[close_pairs(Q, self._tol)[:, 1]] = True
+        if len(Q) == 0 or self._n == 0:
             return found
         key = Q @ self._w
         reach = self._tol + 1e-12 * (1.0 + np.abs(key))  # rounding of the keys: exact copies are always compared
         first = np.floor((key - reach) / self._width).astype(np.int64).tolist()
         last = np.floor((key + reach) / self._width).astype(np.int64).tolist()
-        queries: list[int] = []
-        partners: list[int] = []  # held rows, or -1 - j for row j of Q
-        local: dict[int, list[int]] = {}
         buckets = self._buckets
-        for i, (lo, hi) in enumerate(zip(first, last)):
-            for bucket in range(lo, hi + 1):
-                held = buckets.get(bucket)
-                if held:
-                    queries += [i] * len(held)
-                    partners += held
-                if within and bucket in local:
-                    earlier = local[bucket]
-                    queries += [i] * len(earlier)
-                    partners += [-1 - j for j in earlier]
-            if within:
-                for bucket in range(lo, hi + 1):
-                    local.setdefault(bucket, []).append(i)
-        if queries:
-            q = np.array(queries)
-            p = np.array(partners)
-            other = np.where(p[:, None] >= 0, self._X[np.maximum(p, 0)], Q[np.maximum(-1 - p, 0)])
-            close = np.linalg.norm(Q[q] - other, axis=1) <= self._tol
-            found[q[close]] = True
+        hits = [
+            i for i, lo, hi in zip(range(len(first)), first, last)
+            if lo in buckets or hi in buckets or (hi - lo > 1 and any(b in buckets for b in range(lo + 1, hi)))
+        ]  # fmt: skip
+        if not hits:
+            return found
+        queries, partners = [], []
+        for i in hits:
+            for bucket in range(first[i], last[i] + 1):
+                held = buckets.get(bucket, ())
+                queries += [i] * len(held)
+                partners += held
+        q = np.array(queries)
+        close = np.linalg.norm(Q[q] - self._X[np.array(partners)], axis=1) <= self._tol
+        found[q[close]] = True
         return found
 
 
+@functools.lru_cache(maxsize=64)
 def _sweep_direction(dim: int) -> np.ndarray:
     # fractional parts of multiples of the golden ratio: fixed, and generic for any data
+    # (cached: the GA asks for it several times per generation, and computing it costs more than using it)
     w = (np.arange(1, dim + 1) * 0.6180339887498949) % 1.0 + 0.5
-    return w / np.linalg.norm(w)
+    w = w / np.linalg.norm(w)
+    w.setflags(write=False)
+    return w
 
 
 def merge_duplicates(X: np.ndarray, y: np.ndarray, tol: float = DEFAULT_DUPLICATE_TOL) -> MergedPoints:
