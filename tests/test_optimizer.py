@@ -132,6 +132,20 @@ def test_global_random_state_is_neither_disturbed_nor_used():
     np.testing.assert_array_equal(X1, X2)
 
 
+def test_own_stream_is_one_sequence_for_the_optimizer_and_deap():
+    """Inside active(), the yielded stream and DEAP's global draws continue each other (no repeated numbers)."""
+    from tao_opt.ga.operators import OwnRandom
+
+    reference = random.Random(42)
+    expected = [reference.random() for _ in range(4)]
+    stream = OwnRandom(42)
+    with stream.active() as rand:
+        drawn = [rand.random(), random.random(), rand.random(), random.random()]
+    assert drawn == expected
+    with stream.active() as rand:  # and the next block goes on from there
+        assert rand.random() == reference.random()
+
+
 def test_two_interleaved_optimizers_match_separate_runs_and_leave_creator_alone():
     names_before = set(vars(deap.creator))
     alone = make(seed=5)

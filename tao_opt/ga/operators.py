@@ -52,18 +52,23 @@ class OwnRandom:
         self._saved: list[Any] | None = None  # to_json of the current state, until the stream moves
 
     @contextmanager
-    def active(self) -> Iterator[random.Random]:
+    def active(self) -> Iterator[Any]:
         """Swap this stream into the global ``random`` module for the duration of the block.
 
-        The swap is process-wide (the lock only serialises optimizers): another
-        thread calling ``random.*`` inside the block would draw from this stream.
+        Yields the ``random`` module itself, now carrying this stream: draw from
+        it (``rand.shuffle``, ``rand.random``), so that your draws and DEAP's
+        follow each other in one stream. (Drawing from a second copy of the
+        state would repeat DEAP's numbers: pairing and crossover would be
+        correlated.) The swap is process-wide (the lock only serialises
+        optimizers): another thread calling ``random.*`` inside the block would
+        draw from this stream.
         """
         self._saved = None
         with _GLOBAL_RANDOM_LOCK:
             saved = random.getstate()
             random.setstate(self._generator.getstate())
             try:
-                yield self._generator
+                yield random
             finally:
                 self._generator.setstate(random.getstate())
                 random.setstate(saved)
@@ -189,14 +194,14 @@ def vary(
     mate: Operator,
     mutate: Operator,
     crossover_prob: float,
-    rand: random.Random,
+    rand: Any,
 ) -> list[Individual]:
     """Make ``n_offspring`` children: shuffle the parents, pair them, cross each
     pair with probability ``crossover_prob``, then mutate every child.
 
     This is DEAP's ``varAnd`` scheme on clones, so the parents are untouched.
     Must run inside :meth:`OwnRandom.active` (the operators draw from ``random``);
-    ``rand`` is that same stream, used for the shuffling.
+    ``rand`` is what :meth:`OwnRandom.active` yields (the same stream), used for the shuffling.
     """
     children: list[Individual] = []
     while len(children) < n_offspring:
