@@ -201,6 +201,7 @@ class TAOptimizer:
         self._queue: list[int] = []  # pending GA records not yet handed out, in id order
         self._open: set[int] = set()  # pending GA records of the current generation
         self._population: list[ops.Individual] = []
+        self._children: dict[int, ops.Individual] = {}  # record id -> child of the current generation
         self._n_evaluations = 0
         self._history: list[dict[str, Any]] = []
         self._load()
@@ -465,16 +466,19 @@ class TAOptimizer:
         and they are the first of the queue. Returns how many were recorded as asked.
         """
         g = self._state.generation
+        children: list[ops.Individual] = []
         with self._rng.active() as rand:
             if g == 0:
                 xs = self._initial_points(self.population_size)
             else:
-                xs = self._offspring(self._population, self.offspring_size, rand)
+                children, xs = self._offspring(self._population, self.offspring_size, rand)
         asked = 0 if self._queue else (len(xs) if hand_out is None else min(hand_out, len(xs)))
         with self.archive.transaction():
             ids = self.archive.add_candidates(xs, g, source=GA_SOURCE, asked=asked)
             self._state.created = True
             self._save_state()
+        if self._user_ops["mate"] is None and self._user_ops["mutate"] is None:  # lists of floats equal to xs
+            self._children = dict(zip(ids, children))
         self._queue.extend(ids)
         self._open.update(ids)
         return asked
@@ -495,7 +499,7 @@ class TAOptimizer:
     def _complete_generation(self) -> None:
         row = self._diagnose()
         if self.mode == "generational":
-            pool = self._population + self._individuals(self._new_evaluated_ids())
+            pool = self._population + self._new_individuals()
             draws = self.selection == "tournament" or self._user_ops["select"] is not None  # "best" draws nothing
             with self._rng.active() if draws else contextlib.nullcontext():
                 survivors = self._select(pool, self.population_size) if pool else []
@@ -531,9 +535,25 @@ class TAOptimizer:
             )
         return row
 
-    def _new_evaluated_ids(self) -> list[int]:
-        ids = range(self._state.watermark, len(self.archive))
-        return [i for i in ids if self.archive.record(i).status == "evaluated"]
+    def _new_individuals(self) -> list[ops.Individual]:
+        """The records evaluated since the last selection (the generation's children, replacements,
+        prior data told in between), in id order, as individuals: a child of this generation is
+        its own individual, given its value (making it again from its record costs more)."""
+        children, self._children = self._children, {}
+        weight = 1.0 if self.maximize else -1.0
+        fresh = []
+        for i in range(self._state.watermark, len(self.archive)):
+            record = self.archive.record(i)
+            if record.status != "evaluated":
+                continue
+            child = children.get(i)
+            if child is None:
+                child = ops.make_individual(record.x, record.value, self.maximize, i)
+            else:
+                child.fitness.wvalues = (record.value * weight,)  # what DEAP's values setter stores
+                child.record_id = i
+            fresh.append(child)
+        return fresh
 
     def _save_state(self) -> None:
         self.archive.set_meta(_STATE_KEY, self._state.to_json(self._rng))
@@ -561,7 +581,7 @@ class TAOptimizer:
                 xs = ops.uniform_random(n, self.space.lower, self.space.upper, self._rng.numpy_generator())
             else:
                 parents = tools.selTournament(self._population, max(2, n + n % 2), tournsize=self.tournament_size)
-                xs = self._offspring(parents, n, rand)
+                _, xs = self._offspring(parents, n, rand)
         with self.archive.transaction():
             ids = self.archive.add_candidates(xs, self._state.generation, source=GA_SOURCE)
             self._save_state()
@@ -646,7 +666,7 @@ class TAOptimizer:
             if self._state.generation == 0 or len(self._population) < 2:
                 xs = ops.uniform_random(1, self.space.lower, self.space.upper, stream.numpy_generator())
             else:
-                xs = self._offspring(self._population, 1, rand)
+                _, xs = self._offspring(self._population, 1, rand)
         (new_id,) = self.archive.add_candidates(xs, self._state.generation, source=GA_SOURCE)
         self._state.replacements += 1
         self._save_state()
@@ -662,13 +682,14 @@ class TAOptimizer:
 
     # ------------------------------------------------------------------ operators
 
-    def _offspring(self, parents: Sequence[ops.Individual], n: int, rand: Any) -> np.ndarray:
+    def _offspring(self, parents: Sequence[ops.Individual], n: int, rand: Any) -> tuple[list[ops.Individual], np.ndarray]:
         """``n`` children of ``parents``, clipped to the box, none a copy of an evaluated point.
 
         An expensive evaluation of an exact copy (a child that crossover and
         mutation left unchanged) would be wasted, so such children are mutated
         again (polynomial mutation of every parameter) up to ``_DEDUP_TRIES``
-        times. Must run inside the optimizer's random stream.
+        times. Returns the children (their values set to the clipped rows) and
+        their rows ``xs``. Must run inside the optimizer's random stream.
         """
         children = ops.vary(parents, n, mate=self._mate, mutate=self._mutate, crossover_prob=self.crossover_prob, rand=rand)
         low, up = self._box_lists
@@ -682,7 +703,9 @@ class TAOptimizer:
                 tools.mutPolynomialBounded(children[i], self.mutation_eta, low, up, 1.0)
             xs = self.space.clip(np.array(children, dtype=float))
             copies = self.archive.repeats(xs, rows=changed)  # the others were checked against the archive already
-        return xs
+        for i in np.flatnonzero((xs != np.array(children, dtype=float)).any(axis=1)):
+            children[i][:] = xs[i].tolist()
+        return children, xs
 
     def _individuals(self, ids: Iterable[int]) -> list[ops.Individual]:
         records = [r for r in map(self.archive.record, ids) if r.status == "evaluated"]
