@@ -38,12 +38,12 @@ class IncrementalCleaning:
         self.normalize = normalize
         self._merged: MergedPoints | None = None
         self._index: NearIndex | None = None  # the normalised rows of merged.X
-        self._key: tuple[int, int, int] = (-1, -1, -1)  # (rows appended, removals, largest id) when built
+        self._key: tuple[int, int, int] = (-1, -1, -1)  # (rows held, rows removed, largest id) when built
 
     def merged(self, X: np.ndarray, y: np.ndarray, ids_since: Callable[[int], np.ndarray], key: tuple[int, int]) -> MergedPoints:
         """The cleaned points of all evaluated rows ``(X, y)`` (id order, user units).
 
-        ``key`` is ``(rows appended so far, rows removed so far)`` of the
+        ``key`` is ``(rows held, rows removed so far)`` of the
         evaluated rows, and ``ids_since(n)`` the ids of the rows appended after
         the first ``n``: when nothing was removed and every new id is larger
         than any earlier one, the earlier rows are a prefix of ``X`` and only

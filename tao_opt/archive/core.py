@@ -529,12 +529,13 @@ class Archive:
         check = np.arange(len(U)) if rows is None else np.asarray(rows)
         if check.ndim != 1 or (check.size and (check.dtype.kind not in "iu" or check.min() < 0 or check.max() >= len(U))):
             raise ValueError(f"rows must be indices of the {len(U)} rows of xs, got {rows!r}")
-        self.cleaned()  # brings the index of the cleaned points up to date
-        assert self._cleaning is not None  # noqa: S101
-        U = self._cleaning.normalize(U)
-        found = np.zeros(len(U), dtype=bool)
-        found[close_pairs(U, self.duplicate_tol)[:, 1]] = True  # the later of two rows that coincide
-        found[check] |= self._cleaning.index().near(U[check])
+        with self._lock:  # the index must stay the one cleaned() brought up to date
+            self.cleaned()
+            assert self._cleaning is not None  # noqa: S101
+            U = self._cleaning.normalize(U)
+            found = np.zeros(len(U), dtype=bool)
+            found[close_pairs(U, self.duplicate_tol)[:, 1]] = True  # the later of two rows that coincide
+            found[check] |= self._cleaning.index().near(U[check])
         return found
 
     def points(self) -> tuple[np.ndarray, np.ndarray]:
