@@ -172,6 +172,23 @@ def _loop(opt, f, after_batch: Callable[[], None] | None = None) -> None:
 
 #: Keyword arguments of the pipeline's TopologyConvergence (``--topology``; empty: the library default).
 TOPOLOGY_KWARGS: dict = {}
+#: ``TopologyMonitor(noise_estimator=...)`` of the monitored runs (``--noise-estimator``; None: the library default).
+NOISE_ESTIMATOR: str | None = None
+
+
+def _monitor_kwargs() -> dict:
+    """``TAOptimizer`` keywords for the monitored runs: the default monitor, or one with ``NOISE_ESTIMATOR``."""
+    if NOISE_ESTIMATOR is None:
+        return {}
+    from tao_opt.monitor import TopologyMonitor
+
+    return {"monitor": TopologyMonitor(noise_estimator=NOISE_ESTIMATOR)}
+
+
+def _set_noise_estimator(name: str | None) -> None:
+    """Process-pool initializer: the workers use the parent's ``--noise-estimator``."""
+    global NOISE_ESTIMATOR
+    NOISE_ESTIMATOR = name
 
 
 def _stop_rules(tf: TestFunction, topology: dict) -> list:
@@ -192,7 +209,7 @@ def run_tao(tf: TestFunction, seed: int, monitor: bool, topology: dict | None = 
     from tao_opt.stopping import MaxEvaluations
 
     f = _noisy(tf, seed, 1)
-    kw = {} if monitor else {"monitor": None}
+    kw = _monitor_kwargs() if monitor else {"monitor": None}
     rules = _stop_rules(tf, topology or {}) if monitor else [MaxEvaluations(budget(tf.dim))]
     opt = TAOptimizer([(-1.0, 1.0)] * tf.dim, population_size=POPULATION, seed=seed, stop_rules=rules, **kw)
     _loop(opt, f)
@@ -399,7 +416,7 @@ def trace_run(task: tuple[str, int, int, float]) -> tuple[tuple[str, int, int], 
     tf = FUNCTIONS[name](dim)
     f = _noisy(tf, seed, 1)
     opt = TAOptimizer([(-1.0, 1.0)] * dim, population_size=POPULATION, seed=seed,
-                      stop_rules=[MaxEvaluations(int(cap * budget(dim)))])
+                      stop_rules=[MaxEvaluations(int(cap * budget(dim)))], **_monitor_kwargs())
     gens: list[dict] = []
 
     def record() -> None:
@@ -433,6 +450,10 @@ CANDIDATES: dict[str, tuple | dict] = {
     "elite only if M < 10 (N+1)^2 (1 N_L, 2 generations)": (2, 5, 1.0, lambda n: 10 * (n + 1.0) ** 2),
     "elite='sparse': only if M < (N+1) 2^N (1 N_L, 2 generations)": {"elite": "sparse"},
     "elite='sparse', 2 N_L over 1 generation": {"elite": "sparse", "elite_generations": 1, "elite_tolerance": 2.0},
+    "elite='sparse', 2.5 N_L over 1 generation": {"elite": "sparse", "elite_generations": 1, "elite_tolerance": 2.5},
+    "elite='sparse', 3 N_L over 1 generation": {"elite": "sparse", "elite_generations": 1, "elite_tolerance": 3.0},
+    "elite, 3 N_L over 1 generation": {"elite_generations": 1, "elite_tolerance": 3.0},
+    "elite, 4 N_L over 1 generation": {"elite_generations": 1, "elite_tolerance": 4.0},
 }
 
 
@@ -527,10 +548,12 @@ VALIDATION_SETTINGS = {
     "elite='sparse', elite_generations=1, elite_tolerance=2": {"elite": "sparse", "elite_generations": 1,
                                                                "elite_tolerance": 2.0},
     "elite=False": {"elite": False},
+    "elite='sparse', elite_generations=1, elite_tolerance=2.5": {"elite": "sparse", "elite_generations": 1,
+                                                                 "elite_tolerance": 2.5},
 }
 
 
-def validation_check(seeds: int) -> None:
+def validation_check(seeds: int, labels: list[str] | None = None) -> None:
     """The multimodal scenarios of tests/test_validation_topology.py (2-D Rastrigin in [-5.12, 5.12]^2 with
     sigma 0.1, five peaks with sigma 0.005; population 30, budget 600) for more seeds and each setting of
     VALIDATION_SETTINGS: which runs stop by topology, after how many evaluations, and whether the global
@@ -557,12 +580,15 @@ def validation_check(seeds: int) -> None:
     print("| setting | " + " | ".join(c[0] for c in cases) + " |")
     print("| --- | " + " | ".join("---" for _ in cases) + " |")
     for label, kwargs in VALIDATION_SETTINGS.items():
+        if labels and label not in labels:
+            continue
         cells = []
         for name, f0, bounds, sigma, in_basin in cases:
             marks = []
             for seed in range(seeds):
                 rng = np.random.default_rng(300 + seed)
-                opt = TAOptimizer(bounds, population_size=30, seed=seed, monitor=TopologyMonitor(),
+                monitor = _monitor_kwargs().get("monitor", TopologyMonitor())
+                opt = TAOptimizer(bounds, population_size=30, seed=seed, monitor=monitor,
                                   stop_rules=[TopologyConvergence(**kwargs), MaxEvaluations(600)])
                 _loop(opt, lambda x: f0(x) + sigma * rng.standard_normal())
                 X, _ = opt.archive.evaluated_arrays()
@@ -609,7 +635,13 @@ def main() -> None:
     ap.add_argument("--validation-check", action="store_true",
                     help="the test suite's multimodal scenarios for --seeds seeds under each VALIDATION_SETTINGS")
     ap.add_argument("--replay", nargs="+", help="replay candidate stop rules on saved --trace files")
+    ap.add_argument("--noise-estimator", choices=("close-pairs", "corrected"),
+                    help="TopologyMonitor(noise_estimator=...) of the monitored runs (default: the library's)")
+    ap.add_argument("--validation-settings", default="",
+                    help="--validation-check: only these VALIDATION_SETTINGS labels (';'-separated; default all)")
     args = ap.parse_args()
+    global NOISE_ESTIMATOR
+    NOISE_ESTIMATOR = args.noise_estimator
     if args.quick:
         args.seeds, args.dims = 3, "2,5"
     dims = [int(d) for d in args.dims.split(",")]
@@ -623,7 +655,8 @@ def main() -> None:
         tasks = [(f, d, args.seed_offset + i, args.cap) for d in sorted(dims, reverse=True) for f in functions
                  for i in range(args.seeds)]
         t0 = time.perf_counter()
-        with ProcessPoolExecutor(max_workers=args.workers) as pool:
+        with ProcessPoolExecutor(max_workers=args.workers, initializer=_set_noise_estimator,
+                                 initargs=(NOISE_ESTIMATOR,)) as pool:
             traces = dict(pool.map(trace_run, tasks, chunksize=1))
         print(f"{len(tasks)} traces in {time.perf_counter() - t0:.0f} s")
         if args.out:
@@ -633,7 +666,7 @@ def main() -> None:
         replay(args.replay)
         return
     if args.validation_check:
-        validation_check(args.seeds)
+        validation_check(args.seeds, [x for x in args.validation_settings.split(";") if x])
         return
     if args.collect:
         results = _load(args.collect)
@@ -648,7 +681,8 @@ def main() -> None:
              for m in args.methods.split(",") for s in seeds]
     t0 = time.perf_counter()
     results: dict = {}
-    with ProcessPoolExecutor(max_workers=args.workers) as pool:
+    with ProcessPoolExecutor(max_workers=args.workers, initializer=_set_noise_estimator,
+                             initargs=(NOISE_ESTIMATOR,)) as pool:
         for task, out in pool.map(run_one, tasks, chunksize=1):
             results[task] = out
     print(f"{len(tasks)} runs in {time.perf_counter() - t0:.0f} s with {args.workers} worker processes")

@@ -31,7 +31,13 @@ from tao_opt.topology.depth import halfspace_depth, project_on
 from tao_opt.topology.maxima import HullCache, MaximaResult, classify_maxima
 from tao_opt.topology.mds import classical_mds
 from tao_opt.topology.neighbors import NeighborCache, Neighborhoods
-from tao_opt.topology.noise import close_pair_discrepancy, data_diameter, repeat_noise
+from tao_opt.topology.noise import (
+    MIN_TREND_PAIRS,
+    close_pair_discrepancy,
+    corrected_close_pair_level,
+    data_diameter,
+    repeat_noise,
+)
 from tao_opt.topology.persistence import PersistenceDiagram, default_graph_k, knn_graph_edges, superlevel_persistence
 
 __all__ = ["analyze", "DEFAULT_TIE_TOL", "DEFAULT_LEVELS", "BOUND_TOL"]
@@ -43,6 +49,8 @@ DEFAULT_TIE_TOL = 1e-9
 DEFAULT_LEVELS = 50
 #: The best point is "on the bounds" when a normalised coordinate is within this of 0 or 1.
 BOUND_TOL = 1e-6
+#: Noise estimators of :func:`analyze` (``noise_estimator=``).
+NOISE_ESTIMATORS = ("close-pairs", "corrected")
 
 
 def analyze(
@@ -63,6 +71,7 @@ def analyze(
     erm_solver: str = "active-set",
     graph_k: int | None = None,
     noise_level: float | None = None,
+    noise_estimator: str = "close-pairs",
     compute_depth: bool = True,
     compute_mds: bool = True,
     seed: int | np.random.Generator | None = 0,
@@ -105,6 +114,19 @@ def analyze(
         graph_k: neighbours per point of the exact-persistence graph, ``>= N + 1``
             (default ``default_graph_k(N)``).
         noise_level: give ``N_L`` (objective units) instead of estimating it.
+        noise_estimator: how ``N_L`` is estimated from the data. ``"close-pairs"``
+            (default): the paper's mean ``|J^m - J^n|`` over the close pairs
+            (``method="close pairs"``). ``"corrected"``: the same pairs with the
+            landscape's slope removed
+            (:func:`tao_opt.topology.noise.corrected_close_pair_level`: each pair's
+            difference corrected by a local linear fit's slope, and the value at
+            distance 0 when what remains still grows with the distance):
+            ``method="corrected close pairs"``, or ``"few close pairs"`` with
+            fewer than 10 close pairs, when the data cannot tell noise from
+            slope (``level`` is then the paper's figure, which the
+            recommendation rules do not use). Without close pairs both fall back
+            to ``"nearest pairs"``. The paper's figure is always in
+            ``noise.close_pair_level``.
         compute_depth: compute the halfspace depth and barrier vector of the best point.
         compute_mds: compute the 2-D classical MDS proximity map.
         seed: seed or ``numpy.random.Generator`` for the randomised searches
@@ -141,6 +163,8 @@ def analyze(
         raise ValueError(f"graph_k must be an integer >= N + 1 = {n_dims + 1}, got {graph_k!r}")
     if noise_level is not None:
         _check_nonneg("noise_level", noise_level)
+    if noise_estimator not in NOISE_ESTIMATORS:
+        raise ValueError(f"noise_estimator must be one of {NOISE_ESTIMATORS}, got {noise_estimator!r}")
     if hull_cache is not None and not isinstance(hull_cache, HullCache):
         raise ValueError(f"hull_cache must be a tao_opt.topology.maxima.HullCache or None, got {type(hull_cache).__name__}")
     if neighbor_cache is not None and not isinstance(neighbor_cache, NeighborCache):
@@ -160,7 +184,8 @@ def analyze(
     return _analyze_clean(
         merged, from_unit, space, maximize=maximize, normalize=normalize, eps_request=eps_request,
         multiples=multiples, tie_tol=float(tie_tol), erm=dict(step=erm_step, alpha=erm_alpha, beta=erm_beta,
-        max_iter=int(erm_max_iter), solver=erm_solver), graph_k=graph_k, noise_level=noise_level, compute_depth=compute_depth,
+        max_iter=int(erm_max_iter), solver=erm_solver), graph_k=graph_k, noise_level=noise_level,
+        noise_estimator=noise_estimator, compute_depth=compute_depth,
         compute_mds=compute_mds, rng=rng, cache=HullCache() if hull_cache is None else hull_cache,
         neighbor_cache=neighbor_cache,
     )
@@ -276,7 +301,8 @@ def _transform(X: np.ndarray, space: SearchSpace | None, normalize: bool):
 
 
 def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request, multiples, tie_tol, erm,
-                   graph_k, noise_level, compute_depth, compute_mds, rng, cache, neighbor_cache) -> TopologyReport:
+                   graph_k, noise_level, noise_estimator, compute_depth, compute_mds, rng, cache,
+                   neighbor_cache) -> TopologyReport:
     Xn, J = merged.X, merged.y
     n_points, n_dims = Xn.shape
     sign = 1.0 if maximize else -1.0
@@ -295,7 +321,7 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
         Maximum(int(r), X_user[r].copy(), float(sign * J[r]), k, int(L), d)
         for r, k, L, d in zip(base.index, base.kind, base.L, base.direction)
     ]
-    noise = _noise(Xn, J, merged, nb, value_range, noise_level, rng)
+    noise = _noise(Xn, J, merged, nb, value_range, noise_level, noise_estimator, rng)
 
     beta = erm["beta"] if erm["beta"] is not None else default_beta(value_range, n_points)
     eps_grid = (np.linspace(0.0, value_range / 2, eps_request) if _is_int(eps_request) else eps_request)
@@ -327,7 +353,7 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
     )
 
 
-def _noise(Xn, J, merged, nb, value_range, noise_level, rng) -> NoiseEstimate:
+def _noise(Xn, J, merged, nb, value_range, noise_level, estimator, rng) -> NoiseEstimate:
     diameter = data_diameter(Xn, rng=rng)
     close = close_pair_discrepancy(Xn, J, diameter.value, tree=nb.tree,
                                    nearest=(nb.base_dist[:, 0], nb.base_idx[:, 0]))
@@ -343,6 +369,21 @@ def _noise(Xn, J, merged, nb, value_range, noise_level, rng) -> NoiseEstimate:
     if value_range == 0:
         notes.append("constant objective: noise level 0")
     level, method = close.level, close.method
+    trend_p = trend_slope = None
+    if estimator == "corrected" and close.method == "close pairs":
+        corr = corrected_close_pair_level(Xn, J, diameter.value, tree=nb.tree)
+        trend_p, trend_slope = corr.trend_p_value, corr.trend_slope
+        if corr.level is None:
+            method = "few close pairs"
+            notes.append(f"only {corr.n_pairs} close pairs (fewer than {MIN_TREND_PAIRS}): noise cannot be told from "
+                         "the landscape's slope over them; no noise level from the data")
+        else:
+            level, method = corr.level, "corrected close pairs"
+            if corr.trend:
+                notes.append(f"the slope-corrected |J^m - J^n| still rises with the pair distance (Kendall p = "
+                             f"{corr.trend_p_value:.2g}): N_L is its value at distance 0, {corr.level:.4g} (the mean "
+                             f"over the pairs: {corr.close_pair_level:.4g})")
+    estimated = level
     if noise_level is not None:
         level, method = float(noise_level), "user"
     percent = 100.0 * close.max_discrepancy / value_range if value_range > 0 else 0.0
@@ -350,8 +391,9 @@ def _noise(Xn, J, merged, nb, value_range, noise_level, rng) -> NoiseEstimate:
         level=level, max_discrepancy=close.max_discrepancy, max_discrepancy_percent=percent,
         n_pairs=close.n_pairs, threshold=close.threshold, diameter=diameter.value, method=method,
         repeat_level=repeats.std, note="; ".join(notes), repeat_mean_abs_difference=repeats.mean_abs_difference,
-        n_repeated=repeats.n_repeated, estimated_level=close.level, diameter_exact=diameter.exact,
-        diameter_upper=diameter.upper, diameter_method=diameter.method,
+        n_repeated=repeats.n_repeated, estimated_level=estimated, diameter_exact=diameter.exact,
+        diameter_upper=diameter.upper, diameter_method=diameter.method, estimator=estimator,
+        close_pair_level=close.level, trend_p_value=trend_p, trend_slope=trend_slope,
     )
 
 

@@ -397,7 +397,7 @@ def _noise_of(report: Any, noise_level: float | None) -> tuple[float | None, str
     level = _finite_or_none(getattr(noise, "level", None))
     if method == "user":
         return level, "user"
-    if method == "close pairs" and level is not None:
+    if method in ("close pairs", "corrected close pairs") and level is not None:
         return level, "data"
     repeat = _finite_or_none(getattr(noise, "repeat_mean_abs_difference", None))
     if repeat is not None and getattr(noise, "n_repeated", 0) > 0:

@@ -41,6 +41,7 @@ from tao_opt.decisions import (
 )
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.topology.maxima import HullCache
+from tao_opt.topology.noise import MIN_TREND_PAIRS
 from tao_opt.topology.neighbors import NeighborCache
 
 __all__ = ["TopologyMonitor", "ROW_FIELDS", "DEPTH_MODES"]
@@ -55,7 +56,8 @@ _MONITOR_DIRECTIONS = 200
 
 #: The fields of a diagnostics row (all JSON-serialisable; None when unknown).
 ROW_FIELDS = (
-    "n_points", "min_points", "verdict", "best_value", "noise_level", "noise_source", "noise_multiple", "eps",
+    "n_points", "min_points", "verdict", "best_value", "noise_level", "noise_source", "noise_method", "noise_pairs",
+    "noise_multiple", "eps",
     "curve", "persistent_exact", "persistent_erm", "persistent_one_sided_exact", "erm_converged", "best_location",
     "best_is_interior", "best_on_bounds", "best_is_persistent_maximum", "depth", "L", "eps_single_maximum",
     "box_distance", "spacing", "interior_prominences", "elite_mean", "elite_size", "recommendation",
@@ -91,6 +93,14 @@ class TopologyMonitor:
             recommendation is not ``continue-ga`` (the rows a user acts on and
             the stop rule stops on), ``"always"``, or ``"never"``.
         seed: seed of the analysis' randomised searches (default 0: rows are reproducible).
+        noise_estimator: how the analysis estimates N_L (see
+            :func:`tao_opt.analysis.analyze`): ``"close-pairs"`` (default: the
+            paper's mean) or ``"corrected"`` (the close pairs with the
+            landscape's slope over them removed, and no level from fewer than
+            10 close pairs).
+            On sparse data the paper's mean can be many times the noise (about
+            10x on a noisy 2-D Rastrigin function at 90 points), which makes
+            real maxima and real progress look like noise to the stop rule.
 
     Attributes:
         last_report: the latest :class:`~tao_opt.report.TopologyReport` (None before
@@ -112,6 +122,7 @@ class TopologyMonitor:
         max_multistart: int = DEFAULT_MAX_MULTISTART,
         depth: str = "decisive",
         seed: int = 0,
+        noise_estimator: str = "close-pairs",
     ) -> None:
         self.noise_multiple = _check_positive_number("noise_multiple", noise_multiple)
         if min_points is not None and (
@@ -129,6 +140,11 @@ class TopologyMonitor:
         if depth not in DEPTH_MODES:
             raise ValueError(f"depth must be one of {DEPTH_MODES}, got {depth!r}")
         self.depth = depth
+        from tao_opt.analysis import NOISE_ESTIMATORS  # imported here: the GA imports this module
+
+        if noise_estimator not in NOISE_ESTIMATORS:
+            raise ValueError(f"noise_estimator must be one of {NOISE_ESTIMATORS}, got {noise_estimator!r}")
+        self.noise_estimator = noise_estimator
         self.seed = seed
         self.last_report: Any = None
         self._last_barrier: np.ndarray | None = None
@@ -139,7 +155,8 @@ class TopologyMonitor:
 
     def __repr__(self) -> str:
         return (f"TopologyMonitor(noise_multiple={self.noise_multiple!r}, min_points={self.min_points!r}, "
-                f"noise_level={self.noise_level!r}, curve={self.curve!r}, max_multistart={self.max_multistart!r})")
+                f"noise_level={self.noise_level!r}, curve={self.curve!r}, max_multistart={self.max_multistart!r}, "
+                f"noise_estimator={self.noise_estimator!r})")
 
     # ------------------------------------------------------------------ analysis
 
@@ -149,7 +166,8 @@ class TopologyMonitor:
 
         return analyze(
             X, y, maximize=maximize, bounds=space, levels=0, noise_multiples=(self.noise_multiple,),
-            compute_mds=False, compute_depth=self.depth == "always", noise_level=self.noise_level, seed=self.seed,
+            compute_mds=False, compute_depth=self.depth == "always", noise_level=self.noise_level,
+            noise_estimator=self.noise_estimator, seed=self.seed,
             hull_cache=self._hull_cache, neighbor_cache=self._neighbor_cache,
         )
 
@@ -220,8 +238,13 @@ class TopologyMonitor:
                 verdict = "too-sparse"
             elif facts.noise_level is None:
                 verdict = "no-noise-level"
-                logger.info("generation %s: the noise level cannot be estimated (no pair closer than 0.5%% of the "
-                            "data diameter, no repeated evaluation); no topology verdict yet", generation)
+                if report.noise.method == "few close pairs":
+                    logger.info("generation %s: the noise level cannot be estimated (%d close pairs, fewer than the "
+                                "%d that tell noise from the landscape's slope); no topology verdict yet",
+                                generation, report.noise.n_pairs, MIN_TREND_PAIRS)
+                else:
+                    logger.info("generation %s: the noise level cannot be estimated (no pair closer than 0.5%% of "
+                                "the data diameter, no repeated evaluation); no topology verdict yet", generation)
             else:
                 verdict = "analysed"
         advice = decide(facts, max_multistart=self.max_multistart)
@@ -295,6 +318,8 @@ def _row(f: LandscapeFacts, advice: Advice, verdict: str, report: Any) -> dict[s
         "best_value": None if not math.isfinite(f.best_value) else float(f.best_value),
         "noise_level": f.noise_level,
         "noise_source": f.noise_source,
+        "noise_method": None if report is None else report.noise.method,
+        "noise_pairs": None if report is None else int(report.noise.n_pairs),
         "noise_multiple": f.noise_multiple,
         "eps": f.eps,
         "curve": f.curve,

@@ -94,16 +94,26 @@ class NoiseEstimate:
         threshold: distance (normalised units) below which pairs were used.
         diameter: data diameter ``D`` (normalised units).
         method: ``"close pairs"`` (closer than 0.5 % of D), ``"nearest pairs"``
-            (fallback: the shortest nearest-neighbour pairs), ``"user"``.
+            (fallback: the shortest nearest-neighbour pairs), ``"user"``; with
+            ``analyze(noise_estimator="corrected")`` also ``"corrected close
+            pairs"`` (the landscape's change over the pairs removed) and ``"few
+            close pairs"`` (fewer than 10: no level the recommendation rules use).
         repeat_level: pooled standard deviation of repeated evaluations of
             one point, objective units (``None`` without repeats).
         note: plain-text remarks (fallback used, constant objective, ...).
         repeat_mean_abs_difference: ``2 repeat_level / sqrt(pi)``, the mean
             ``|difference|`` of two repeats, comparable with ``level``.
         n_repeated: number of points evaluated more than once.
-        estimated_level: the close-pair estimate even when the user gave ``level``.
+        estimated_level: the data's estimate (by ``estimator``) even when the user gave ``level``.
         diameter_exact, diameter_upper, diameter_method: how ``D`` was found
             (an upper bound when it is not exact).
+        estimator: ``"close-pairs"`` (the paper's) or ``"corrected"``.
+        close_pair_level: the paper's mean ``|J^m - J^n|`` over the pairs
+            used, whatever the estimator (objective units).
+        trend_p_value, trend_slope: with the corrected estimator, the one-sided
+            Kendall p-value of the slope-corrected ``|J^m - J^n|`` rising with the
+            pair distance, and the Theil-Sen slope when that trend was significant
+            (objective units per normalised distance; None when not computed).
     """
 
     level: float
@@ -121,6 +131,10 @@ class NoiseEstimate:
     diameter_exact: bool = True
     diameter_upper: float = float("nan")
     diameter_method: str = ""
+    estimator: str = "close-pairs"
+    close_pair_level: float = float("nan")
+    trend_p_value: float | None = None
+    trend_slope: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable form (arrays as lists, non-finite numbers as None)."""

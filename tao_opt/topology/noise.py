@@ -4,27 +4,46 @@ The paper's noise level is ``N_L = mean |J^m - J^n|`` over the pairs of points
 closer than 0.5 % of the data diameter ``D``: close points should have close
 values, so what differs is noise (plus the slope of the landscape over that
 short distance, which makes ``N_L`` an upper estimate of the noise).
+
+On sparse data that slope term can dominate: the close pairs are close on the
+scale of the box, not on the scale of the landscape's ripples, and ``N_L``
+comes out many times the noise (about 10x on a noisy 2-D Rastrigin function
+sampled by 90 GA points). :func:`corrected_close_pair_level` removes it: each
+pair's difference is corrected by a local linear fit's slope over the pair,
+and when what remains still grows with the pair distance (the landscape varies
+below the data spacing) the value at distance 0 of a robust line through the
+pairs is taken; with fewer than :data:`MIN_TREND_PAIRS` pairs there is no
+estimate at all.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import stats
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
 __all__ = [
     "Diameter",
     "CloseDiscrepancy",
     "RepeatNoise",
+    "CorrectedDiscrepancy",
     "data_diameter",
     "close_pair_discrepancy",
+    "corrected_close_pair_level",
     "repeat_noise",
     "CLOSE_FRACTION",
     "FALLBACK_FRACTION",
     "FALLBACK_MIN_PAIRS",
+    "MIN_TREND_PAIRS",
+    "TREND_ALPHA",
+    "TREND_MAX_PAIRS",
 ]
+
+logger = logging.getLogger("tao_opt.topology.noise")
 
 #: Pairs closer than this fraction of the diameter count as "close" (the paper's 0.5 %).
 CLOSE_FRACTION = 0.005
@@ -35,6 +54,18 @@ FALLBACK_MIN_PAIRS = 3
 #: Up to this many points the diameter is computed exactly by blocks of pairwise distances.
 EXACT_DIAMETER_MAX_POINTS = 4000
 _BLOCK = 512
+#: Fewest close pairs for :func:`corrected_close_pair_level` to give a level: below it the
+#: trend test has no power (a landscape slope cannot be told from noise) and the mean of a few
+#: half-normal differences is uncertain by more than 24 % (relative standard error 0.76 / sqrt(n)).
+MIN_TREND_PAIRS = 10
+#: One-sided significance level of the trend test (|J^m - J^n| rising with the pair distance).
+TREND_ALPHA = 0.05
+#: The trend test and line use at most this many pairs, the closest (the Theil-Sen line costs
+#: the square of the count).
+TREND_MAX_PAIRS = 400
+#: Mean over median of a half-normal distribution, ``sqrt(2 / pi) / (sqrt(2) erfinv(1/2))``:
+#: turns a median ``|e1 - e2|`` into the mean that ``N_L`` is.
+HALF_NORMAL_MEAN_OVER_MEDIAN = 1.1829454
 
 
 @dataclass(frozen=True)
@@ -149,13 +180,162 @@ def close_pair_discrepancy(
     """
     tree = cKDTree(X) if tree is None else tree
     threshold = CLOSE_FRACTION * diameter
-    pairs = tree.query_pairs(r=threshold, output_type="ndarray") if threshold > 0 else np.zeros((0, 2), int)
+    pairs = _close_pairs(tree, threshold)
     method = "close pairs"
     if len(pairs) == 0:
         pairs, threshold = _nearest_pairs(X, tree, nearest)
         method = "nearest pairs"
     diffs = np.abs(values[pairs[:, 0]] - values[pairs[:, 1]])
     return CloseDiscrepancy(float(diffs.mean()), float(diffs.max()), int(len(pairs)), float(threshold), method)
+
+
+def _close_pairs(tree: cKDTree, threshold: float) -> np.ndarray:
+    """Index pairs ``(i, j)``, ``i < j``, closer than ``threshold`` (shape ``(P, 2)``)."""
+    if threshold <= 0:
+        return np.zeros((0, 2), dtype=int)
+    return tree.query_pairs(r=threshold, output_type="ndarray")
+
+
+@dataclass(frozen=True)
+class CorrectedDiscrepancy:
+    """Noise level of the close pairs with the landscape's contribution removed.
+
+    Attributes:
+        level: the estimate, objective units (a mean ``|e1 - e2|``, comparable
+            with the paper's ``N_L``); ``None`` with fewer than ``min_pairs``
+            close pairs (no estimate).
+        close_pair_level: the paper's ``N_L``, mean ``|J^m - J^n|`` over the
+            close pairs (NaN without any).
+        n_pairs: number of close pairs (closer than ``CLOSE_FRACTION * D``).
+        trend_p_value: one-sided p-value of Kendall's test that the
+            slope-corrected differences rise with the pair distance (None when
+            not tested).
+        trend_slope: Theil-Sen slope of the slope-corrected ``|difference|``
+            against the pair distance, objective units per unit of distance
+            (None unless the trend was significant).
+        trend: whether that trend was significant (``level`` is then the
+            Theil-Sen line's value at distance 0).
+        threshold: the close-pair distance (``CLOSE_FRACTION * D``).
+    """
+
+    level: float | None
+    close_pair_level: float
+    n_pairs: int
+    trend_p_value: float | None
+    trend_slope: float | None
+    trend: bool
+    threshold: float
+
+
+def corrected_close_pair_level(
+    X: np.ndarray, values: np.ndarray, diameter: float, *, tree: cKDTree | None = None,
+    min_pairs: int = MIN_TREND_PAIRS, alpha: float = TREND_ALPHA,
+) -> CorrectedDiscrepancy:
+    """The close-pair noise level without the landscape's change over the pairs.
+
+    For a pair ``(m, n)`` at distance ``d`` (the units of ``X``),
+    ``J^m - J^n`` is the difference of two noise draws plus the landscape's
+    change over the pair, ``g . (x^m - x^n)`` to second order for the
+    gradient ``g`` at the pair's midpoint (the curvature terms cancel there).
+    The estimate:
+
+    1. the close pairs (closer than ``CLOSE_FRACTION * diameter``; at most the
+       :data:`TREND_MAX_PAIRS` closest); fewer than ``min_pairs``: no estimate
+       (``level=None``): a few differences cannot tell noise from slope;
+    2. per pair, ``g`` from a least-squares linear fit over the ``2 (N + 1)``
+       points nearest to its midpoint (the pair itself left out), only along
+       the directions in which those points spread (root-mean-square) more than
+       the pair's own distance ``d`` (along the others the fitted slope would
+       carry more noise into the correction than it removes); the residual
+       ``r = J^m - J^n - g . (x^m - x^n)``;
+    3. ``level`` = mean ``|r|``;
+    4. when ``|r|`` still rises with ``d`` (Kendall's tau, one-sided, p-value
+       ``< alpha``: the landscape varies on a scale the neighbours do not
+       resolve, e.g. ripples narrower than the data spacing), ``level`` is
+       instead ``1.183 median(|r| - b d)`` with ``b >= 0`` the Theil-Sen slope,
+       the line's value at ``d = 0`` (1.183 turns the median of a half-normal
+       into its mean), clipped to ``[0, mean |r|]``.
+
+    On noise alone the estimate is close to the paper's mean (the fitted
+    slopes carry a little noise into ``r``); on a smooth landscape it removes
+    the slope term that makes the paper's mean an upper bound (on the
+    benchmark's 2-D ellipsoid at 100 to 200 GA points the paper's mean is 2 to
+    8 N_L); where the landscape varies below the data spacing (a Rastrigin
+    function sampled by a GA) step 4 removes what the fit cannot.
+
+    Args:
+        X: points, shape ``(M, N)`` (normalised coordinates, as the analysis uses).
+        values: their values, shape ``(M,)``, objective units.
+        diameter: data diameter ``D`` (units of ``X``).
+        tree: a k-d tree of ``X`` to reuse.
+        min_pairs: fewest close pairs for an estimate (integer >= 3).
+        alpha: significance level of the trend test, in (0, 1).
+
+    Raises:
+        ValueError: ``min_pairs`` or ``alpha`` out of range, or ``X`` and
+            ``values`` of mismatched shapes.
+    """
+    if isinstance(min_pairs, bool) or not isinstance(min_pairs, (int, np.integer)) or min_pairs < 3:
+        raise ValueError(f"min_pairs must be an integer >= 3, got {min_pairs!r}")
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0 < alpha < 1:
+        raise ValueError(f"alpha must be a number in (0, 1), got {alpha!r}")
+    X = np.asarray(X, dtype=float)
+    values = np.asarray(values, dtype=float)
+    if X.ndim != 2 or values.shape != (X.shape[0],):
+        raise ValueError(f"X must be (M, N) and values (M,), got shapes {X.shape} and {values.shape}")
+    tree = cKDTree(X) if tree is None else tree
+    threshold = float(CLOSE_FRACTION * diameter)
+    pairs = _close_pairs(tree, threshold)
+    n_pairs = int(len(pairs))
+    if n_pairs == 0:
+        return CorrectedDiscrepancy(None, math.nan, 0, None, None, False, threshold)
+    delta = X[pairs[:, 0]] - X[pairs[:, 1]]
+    d = np.sqrt((delta**2).sum(axis=1))
+    diff = values[pairs[:, 0]] - values[pairs[:, 1]]
+    mean = float(np.abs(diff).mean())
+    if n_pairs < min_pairs:
+        return CorrectedDiscrepancy(None, mean, n_pairs, None, None, False, threshold)
+    if n_pairs > TREND_MAX_PAIRS:
+        keep = np.argsort(d, kind="stable")[:TREND_MAX_PAIRS]
+        pairs, delta, d, diff = pairs[keep], delta[keep], d[keep], diff[keep]
+    r = diff - _midpoint_slopes(X, values, tree, pairs, d, delta)
+    a = np.abs(r)
+    level = float(a.mean())
+    if np.ptp(d) == 0 or np.ptp(a) == 0:
+        return CorrectedDiscrepancy(level, mean, n_pairs, None, None, False, threshold)
+    p_value = float(stats.kendalltau(d, a, alternative="greater").pvalue)
+    if not math.isfinite(p_value):
+        return CorrectedDiscrepancy(level, mean, n_pairs, None, None, False, threshold)
+    if p_value >= alpha:
+        return CorrectedDiscrepancy(level, mean, n_pairs, p_value, None, False, threshold)
+    slope = float(stats.theilslopes(a, d).slope)
+    at_zero = HALF_NORMAL_MEAN_OVER_MEDIAN * float(np.median(a - max(slope, 0.0) * d))
+    logger.debug("close pairs: slope-corrected |dJ| rises with distance (Kendall p = %.3g, Theil-Sen slope %.3g); "
+                 "N_L %.4g -> %.4g at distance 0", p_value, slope, level, min(max(at_zero, 0.0), level))
+    return CorrectedDiscrepancy(min(max(at_zero, 0.0), level), mean, n_pairs, p_value, slope, True, threshold)
+
+
+def _midpoint_slopes(X: np.ndarray, values: np.ndarray, tree: cKDTree, pairs: np.ndarray, d: np.ndarray,
+                     delta: np.ndarray) -> np.ndarray:
+    """``g . delta`` per pair, ``g`` the fitted gradient at its midpoint (see :func:`corrected_close_pair_level`)."""
+    m, n = X.shape
+    k = min(2 * (n + 1), m - 2)
+    out = np.zeros(len(pairs))
+    if k < 2:
+        return out
+    mid = 0.5 * (X[pairs[:, 0]] + X[pairs[:, 1]])
+    _, idx = tree.query(mid, k=min(m, k + 2))
+    for i, (p, q) in enumerate(pairs):
+        nb = idx[i][(idx[i] != p) & (idx[i] != q)][:k]
+        C = X[nb] - X[nb].mean(axis=0)
+        U, S, Vt = np.linalg.svd(C, full_matrices=False)
+        use = S / math.sqrt(len(nb)) > d[i]  # directions along which the neighbours spread more than the pair
+        if not use.any():
+            continue
+        v = values[nb] - values[nb].mean()
+        g = Vt[use].T @ ((U[:, use].T @ v) / S[use])
+        out[i] = float(g @ delta[i])
+    return out
 
 
 def _nearest_pairs(X: np.ndarray, tree: cKDTree,
