@@ -437,23 +437,26 @@ def trace_run(task: tuple[str, int, int, float]) -> tuple[tuple[str, int, int], 
 #: data is sparse, M < g(N); on denser data the rule is the plain one (k = 2, no elite condition).
 CANDIDATES: dict[str, tuple | dict] = {
     "no elite condition (elite=False)": (2, 0, 1.0, None),
-    "default: elite, 1 N_L over 2 generations": {},
+    "library default": {},
+    "elite, 1 N_L over 2 generations (the earlier default)": {"elite": True, "elite_tolerance": 1.0,
+                                                               "elite_generations": None},
     "elite, 1.5 N_L over 2 generations": (2, 5, 1.5, None),
     "elite, 2 N_L over 2 generations": (2, 5, 2.0, None),
     "elite of 2 (N+1), 2 N_L over 2 generations": (2, 2, 2.0, None),
     "elite, 1 N_L over 1 generation": (1, 5, 1.0, None),
     "elite, 1.5 N_L over 1 generation": (1, 5, 1.5, None),
-    "elite, 2 N_L over 1 generation": {"elite_generations": 1, "elite_tolerance": 2.0},
+    "elite, 2 N_L over 1 generation": {"elite": True, "elite_generations": 1, "elite_tolerance": 2.0},
+    "elite, 3 N_L over 1 generation": {"elite": True, "elite_generations": 1, "elite_tolerance": 3.0},
+    "elite, 4 N_L over 1 generation": {"elite": True, "elite_generations": 1, "elite_tolerance": 4.0},
     "elite of 2 (N+1), 1 N_L over 1 generation": (1, 2, 1.0, None),
     "agreement over 2, elite 2 N_L in the last generation": (2, 5, 2.0, None, 1),
     "elite only if M < 2^N (1 N_L, 2 generations)": (2, 5, 1.0, lambda n: 2.0**n),
     "elite only if M < 10 (N+1)^2 (1 N_L, 2 generations)": (2, 5, 1.0, lambda n: 10 * (n + 1.0) ** 2),
-    "elite='sparse': only if M < (N+1) 2^N (1 N_L, 2 generations)": {"elite": "sparse"},
+    "elite='sparse': only if M < (N+1) 2^N (1 N_L, 2 generations)": {"elite": "sparse", "elite_tolerance": 1.0,
+                                                                      "elite_generations": None},
     "elite='sparse', 2 N_L over 1 generation": {"elite": "sparse", "elite_generations": 1, "elite_tolerance": 2.0},
     "elite='sparse', 2.5 N_L over 1 generation": {"elite": "sparse", "elite_generations": 1, "elite_tolerance": 2.5},
     "elite='sparse', 3 N_L over 1 generation": {"elite": "sparse", "elite_generations": 1, "elite_tolerance": 3.0},
-    "elite, 3 N_L over 1 generation": {"elite_generations": 1, "elite_tolerance": 3.0},
-    "elite, 4 N_L over 1 generation": {"elite_generations": 1, "elite_tolerance": 4.0},
 }
 
 
@@ -543,13 +546,13 @@ def replay(paths: list[str]) -> None:
 #: Library settings checked by ``--validation-check`` (the default and the faster alternatives).
 VALIDATION_SETTINGS = {
     "default": {},
-    "elite_generations=1, elite_tolerance=2": {"elite_generations": 1, "elite_tolerance": 2.0},
-    "elite='sparse'": {"elite": "sparse"},
+    "elite=True (1 N_L over 2 generations, the earlier default)": {"elite": True, "elite_tolerance": 1.0,
+                                                                    "elite_generations": None},
+    "elite=True, elite_generations=1, elite_tolerance=2": {"elite": True, "elite_generations": 1,
+                                                           "elite_tolerance": 2.0},
     "elite='sparse', elite_generations=1, elite_tolerance=2": {"elite": "sparse", "elite_generations": 1,
                                                                "elite_tolerance": 2.0},
     "elite=False": {"elite": False},
-    "elite='sparse', elite_generations=1, elite_tolerance=2.5": {"elite": "sparse", "elite_generations": 1,
-                                                                 "elite_tolerance": 2.5},
 }
 
 

@@ -122,7 +122,7 @@ class TopologyMonitor:
         max_multistart: int = DEFAULT_MAX_MULTISTART,
         depth: str = "decisive",
         seed: int = 0,
-        noise_estimator: str = "close-pairs",
+        noise_estimator: str = "corrected",
     ) -> None:
         self.noise_multiple = _check_positive_number("noise_multiple", noise_multiple)
         if min_points is not None and (

@@ -145,10 +145,29 @@ def elite_rows(elites, *, n_points=100, best=1.0):
     return rows
 
 
-def test_elite_mean_stall_is_required_by_default_and_not_with_elite_false():
-    rows = elite_rows((0.90, 0.93, 0.955))  # the elite mean still climbs: +0.055 over the window, 5.5 N_L
+#: The elite condition always, 1 N_L over the two generations of the window (the default before the
+#: landscape-corrected noise level; README.md, "The stop-rule study").
+ALWAYS = dict(elite=True, elite_tolerance=1.0, elite_generations=None)
+
+
+def test_default_elite_condition_is_sparse_over_one_generation_at_2_5_noise_levels():
     rule = TopologyConvergence()
-    assert rule.elite is True and rule.elite_tolerance == 1.0 and rule.elite_generations is None
+    assert rule.elite == "sparse" and rule.elite_tolerance == 2.5 and rule.elite_generations == 1
+    # 5-D: (N + 1) 2^N = 192 points. Below it one agreeing generation whose elite mean rose by < 2.5 N_L stops
+    climbing = (0.90, 0.93, 0.96)  # +0.03 = 3 N_L per generation
+    assert rule.check(run(elite_rows(climbing, n_points=150), dim=5)) is None
+    slower = (0.90, 0.92, 0.944)  # +0.024 = 2.4 N_L in the last generation
+    reason = rule.check(run(elite_rows(slower, n_points=150), dim=5))
+    assert reason is not None and reason.figures["generations"] == 1 and reason.figures["elite_condition"] is True
+    assert reason.figures["elite_improvement"] == pytest.approx(0.024)
+    # at 192 points and above the plain rule decides: two agreeing generations, best value stalled
+    reason = rule.check(run(elite_rows(climbing, n_points=192), dim=5))
+    assert reason is not None and reason.figures["generations"] == 2 and reason.figures["elite_condition"] is False
+
+
+def test_elite_mean_stall_is_required_when_always_on_and_not_with_elite_false():
+    rows = elite_rows((0.90, 0.93, 0.955))  # the elite mean still climbs: +0.055 over the window, 5.5 N_L
+    rule = TopologyConvergence(**ALWAYS)
     assert TopologyConvergence(elite=False).check(run(rows)) is not None
     assert rule.check(run(rows)) is None
     rows[0]["elite_mean"] = 0.95  # +0.005 < N_L over the window
@@ -166,24 +185,24 @@ def test_elite_mean_stall_is_required_by_default_and_not_with_elite_false():
 
 def test_elite_tolerance_and_elite_generations():
     rows = elite_rows((0.90, 0.93, 0.955))  # +0.055 over two generations, +0.025 in the last one
-    assert TopologyConvergence(elite_tolerance=5.0).check(run(rows)) is None
-    assert TopologyConvergence(elite_tolerance=6.0).check(run(rows)) is not None
-    one = TopologyConvergence(elite_generations=1, elite_tolerance=2.0)
+    assert TopologyConvergence(elite=True, elite_generations=None, elite_tolerance=5.0).check(run(rows)) is None
+    assert TopologyConvergence(elite=True, elite_generations=None, elite_tolerance=6.0).check(run(rows)) is not None
+    one = TopologyConvergence(elite=True, elite_generations=1, elite_tolerance=2.0)
     assert one.check(run(rows)) is None  # +0.025 >= 2 N_L
-    reason = TopologyConvergence(elite_generations=1, elite_tolerance=3.0).check(run(rows))
+    reason = TopologyConvergence(elite=True, elite_generations=1, elite_tolerance=3.0).check(run(rows))
     assert reason is not None and reason.figures["generations"] == 1
     assert reason.figures["elite_improvement"] == pytest.approx(0.025)
     assert "consecutive generation exactly" in reason.message
     # one agreeing generation is enough with elite_generations=1: the row before may disagree
     rows[1]["persistent_exact"], rows[1]["interior_prominences"] = 2, [0.5, 0.4]
-    assert TopologyConvergence(elite_tolerance=6.0).check(run(rows)) is None
-    assert TopologyConvergence(elite_generations=1, elite_tolerance=3.0).check(run(rows)) is not None
+    assert TopologyConvergence(elite=True, elite_generations=None, elite_tolerance=6.0).check(run(rows)) is None
+    assert TopologyConvergence(elite=True, elite_generations=1, elite_tolerance=3.0).check(run(rows)) is not None
     # without the elite condition, elite_generations plays no part: generations decides
     assert TopologyConvergence(elite=False, elite_generations=1).check(run(rows)) is None
 
 
 def test_sparse_elite_is_required_only_below_n_plus_1_times_2_to_the_n_points():
-    rule = TopologyConvergence(elite="sparse")
+    rule = TopologyConvergence(elite="sparse", elite_tolerance=1.0, elite_generations=None)
     climbing = (0.90, 0.93, 0.96)  # +0.03 = 3 N_L per generation
     # 4-D: (N + 1) 2^N = 80 points. Below it the elite must stall; at 80 and above the plain rule decides.
     assert rule.check(run(elite_rows(climbing, n_points=79), dim=4)) is None

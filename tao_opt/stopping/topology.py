@@ -42,40 +42,46 @@ class TopologyConvergence(StopRule):
     *elite mean* (the mean value of the ``5 (N + 1)`` best cleaned points, the
     rows' ``elite_mean``) must also have improved by less than
     ``elite_tolerance * N_L`` across the window, and the window is
-    ``elite_generations`` long (default: ``generations``).
+    ``elite_generations`` long (default 1; None: ``generations``).
 
-    ``elite=True`` (the default: the elite condition always applies, with
-    ``elite_tolerance = 1`` over 2 generations). Under noise the best value is a
-    record of lucky evaluations that can stall for two or three generations while
-    the population still climbs; with the best value alone (``elite=False``) the
-    rule stopped the benchmark GA (``benchmarks/bench_stopping.py``) many N_L
-    below the optimum on unimodal functions and, on the 10-D Rastrigin-like
-    function, with a single-maximum verdict while the global basin had never
-    been evaluated (3 of 5 benchmark runs; 5 of 20 runs on the tuning seeds
-    100..119 of ``--trace``/``--replay``). The mean of the best ``5 (N + 1)``
-    values averages the noise down (its standard error is about
-    ``0.9 N_L / sqrt(5 (N + 1))``, at most 0.23 N_L) and keeps rising while the
-    population still climbs or still spreads into new cells, which removed
-    those wrong stops (0 of 20 in the 20-seed benchmark, 0 of 20 tuning runs).
+    The default, ``elite="sparse"`` with ``elite_generations=1`` and
+    ``elite_tolerance=2.5``: the elite condition applies while the data is
+    sparse for the dimension, fewer than ``sparse_points`` (default
+    ``(N + 1) 2^N``) points: ``N + 1`` points (a maximum's least lower
+    neighbourhood) in each of the ``2^N`` cells of one bisection of every
+    axis, the coarsest grid on which the data could show two maxima along
+    every axis; then one agreeing generation whose best value improved by less
+    than N_L and whose elite mean rose by less than 2.5 N_L stops the run. On
+    denser data the plain rule decides (two agreeing generations, best value
+    stalled). In 2-D the gate (12 points) lies below ``min_points`` (15), so
+    the plain rule always decides there; in 10-D (11,264 points) the elite
+    condition always applies within any practical budget.
 
-    Faster settings were measured and are *not* the default, because each stops
-    multimodal runs that the default does not (figures in README.md, "Topology-aware stopping"):
-    a one-generation window with ``elite_tolerance = 2`` (``elite_generations=1,
-    elite_tolerance=2``), and ``elite="sparse"``, which applies the elite
-    condition only while the data is sparse for the dimension, fewer than
-    ``sparse_points`` (default ``(N + 1) 2^N``) points: ``N + 1`` points (a
-    maximum's least lower neighbourhood) in each of the ``2^N`` cells of one
-    bisection of every axis, the coarsest grid on which the data could show
-    two maxima along every axis; on denser data the plain rule decides. Both
-    meet the 50%-of-budget target on the benchmark's tuning seeds, but on the
-    noisy 2-D Rastrigin of ``tests/test_validation_topology.py`` (sigma 0.1,
-    population 30) the noise level estimated from 90 points is about 10 times
-    the true one, every improvement looks like noise, and each stops 4 of 8
-    seeds with a single-maximum verdict after 90 to 210 evaluations, one of
-    them before the global basin had any point (the default: 1 of 8, after the
-    basin was visited; the test's seeds 0 and 1 never). ``elite=False`` is the fastest rule, for when a local stage
-    (``opt.next_stage()``) always follows and the landscape is known to have one
-    basin.
+    Why an elite condition at all: under noise the best value is a record of
+    lucky evaluations that can stall for two or three generations while the
+    population still climbs; with the best value alone (``elite=False``) the
+    rule stopped the 10-D Rastrigin-like function of
+    ``benchmarks/bench_stopping.py`` with a single-maximum verdict while the
+    global basin had never been evaluated (2 of 20 runs on the tuning seeds
+    100..119 of ``--trace``/``--replay``, 5 of 20 before the corrected noise
+    level). The mean of the best ``5 (N + 1)`` values averages the noise down
+    (its standard error is about ``0.9 N_L / sqrt(5 (N + 1))``, at most
+    0.23 N_L) and keeps rising while the population still climbs or still
+    spreads into new cells.
+
+    The default relies on the monitor's landscape-corrected noise level
+    (``TopologyMonitor(noise_estimator="corrected")``, the default). With the
+    paper's close-pair mean, which on a noisy 2-D Rastrigin at 90 GA points is
+    about 10 times the noise, the same settings stopped 4 of 8 seeds of the
+    test suite's 2-D Rastrigin with a single-maximum verdict, one before the
+    global basin had a point; with the corrected level none of 16 stops (figures
+    in README.md, "The stop-rule study"). The earlier default, the elite
+    condition always with 1 N_L over 2 generations (``elite=True,
+    elite_tolerance=1, elite_generations=None``), stops later (0.5 to 0.7 of
+    the benchmark's fixed budget on the unimodal functions, against 0.33 to
+    0.49 for the default). ``elite=False`` is the fastest rule, for when a
+    local stage (``opt.next_stage()``) always follows and the landscape is
+    known to have one basin.
 
     Args:
         generations: k, consecutive agreeing generations (integer >= 1, default 2).
@@ -84,13 +90,13 @@ class TopologyConvergence(StopRule):
             paper's elastic response model; it leaves more maxima, so it stops later).
         min_points: fewest cleaned points before a verdict (default ``5 (N + 1)``
             from ``run.space``, else the row's own ``min_points``).
-        elite: ``True`` (default: the elite condition always applies), ``False``
-            (never) or ``"sparse"`` (only below ``sparse_points`` points); rows
-            without ``elite_mean`` skip the test.
+        elite: ``"sparse"`` (default: the elite condition only below
+            ``sparse_points`` points), ``True`` (always) or ``False`` (never);
+            rows without ``elite_mean`` skip the test.
         elite_tolerance: c_e > 0, the elite mean must improve by less than
-            ``c_e * N_L`` (default 1.0).
+            ``c_e * N_L`` (default 2.5).
         elite_generations: the window k while the elite condition applies
-            (integer >= 1; default None: ``generations``).
+            (integer >= 1, default 1; None: ``generations``).
         sparse_points: with ``elite="sparse"``, the data size below which the
             elite condition applies (default ``(N + 1) 2^N`` from ``run.space``).
         noise_level: a known N_L (objective units, > 0) used instead of the rows'
@@ -117,9 +123,9 @@ class TopologyConvergence(StopRule):
         curve: str = "exact",
         min_points: int | None = None,
         noise_level: float | None = None,
-        elite: bool | str = True,
-        elite_tolerance: float = 1.0,
-        elite_generations: int | None = None,
+        elite: bool | str = "sparse",
+        elite_tolerance: float = 2.5,
+        elite_generations: int | None = 1,
         sparse_points: int | None = None,
     ) -> None:
         if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
