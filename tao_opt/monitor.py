@@ -192,8 +192,9 @@ class TopologyMonitor:
 
         Returns:
             A JSON-serialisable dict with the fields of :data:`ROW_FIELDS`:
-            ``n_points``; ``best_value`` (user's sign); ``noise_level`` N_L and
-            ``noise_source``; ``eps = noise_multiple * N_L``; ``persistent_exact`` and
+            ``n_points``; ``best_value`` (user's sign); ``noise_level`` N_L,
+            ``noise_source``, ``noise_method`` (the analysis' ``noise.method``) and
+            ``noise_pairs`` (its number of pairs); ``eps = noise_multiple * N_L``; ``persistent_exact`` and
             ``persistent_erm``, the interior maxima persisting at eps on each
             curve; ``best_location`` (``"interior"``, ``"one-sided"``, ``"bounds"``),
             ``best_is_interior``, ``best_on_bounds``, ``best_is_persistent_maximum``;
