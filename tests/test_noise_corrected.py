@@ -149,3 +149,23 @@ def test_monitor_row_names_the_method_and_the_pairs():
     assert row["noise_level"] == pytest.approx(level_of(0.01), rel=0.35)
     with pytest.raises(ValueError, match="noise_estimator"):
         TopologyMonitor(noise_estimator="paper")
+
+
+def test_more_pairs_than_the_cap_are_thinned_evenly_over_the_distances():
+    from tao_opt.topology.noise import TREND_MAX_PAIRS
+
+    rng = np.random.default_rng(11)
+    X = with_close_partners(rng, 700, 700, 3, 0.008)
+    sigma = 0.01
+    e = sigma * rng.standard_normal(len(X))
+    e[700:] += np.where(np.linalg.norm(X[700:] - X[:700], axis=1) < 0.002, 0.03, 0.0)  # the closest pairs: worse
+    y = -np.sum((X - 0.5) ** 2, axis=1) + e
+    est = corrected_close_pair_level(X, y, data_diameter(X).value)
+    assert est.n_pairs > TREND_MAX_PAIRS
+    # the closest pairs alone give more; evenly thinned pairs stay with the mean over all of them
+    d = np.linalg.norm(X[700:] - X[:700], axis=1)
+    closest = np.sort(d)[:TREND_MAX_PAIRS]
+    closest_mean = np.abs(y[700:] - y[:700])[np.argsort(d)[:TREND_MAX_PAIRS]].mean()
+    assert closest.max() < 0.0076  # those are close pairs too
+    assert closest_mean > 1.15 * est.close_pair_level
+    assert est.level == pytest.approx(est.close_pair_level, rel=0.1)

@@ -60,8 +60,11 @@ _BLOCK = 512
 MIN_TREND_PAIRS = 10
 #: One-sided significance level of the trend test (|J^m - J^n| rising with the pair distance).
 TREND_ALPHA = 0.05
-#: The trend test and line use at most this many pairs, the closest (the Theil-Sen line costs
-#: the square of the count).
+#: The slope correction, trend test and line use at most this many pairs, evenly spread over the
+#: pairs in order of distance (the Theil-Sen line costs the square of the count). Not the closest:
+#: in a GA archive those are mostly parent-child pairs, whose parent was selected for a lucky
+#: draw, and their mean |difference| runs above the noise (1.23 N_L in a 5,000-point 10-D archive
+#: of ``benchmarks/bench_monitor.py``, where the mean over all 3,214 close pairs is 1.11 N_L).
 TREND_MAX_PAIRS = 400
 #: Mean over median of a half-normal distribution, ``sqrt(2 / pi) / (sqrt(2) erfinv(1/2))``:
 #: turns a median ``|e1 - e2|`` into the mean that ``N_L`` is.
@@ -239,8 +242,9 @@ def corrected_close_pair_level(
     gradient ``g`` at the pair's midpoint (the curvature terms cancel there).
     The estimate:
 
-    1. the close pairs (closer than ``CLOSE_FRACTION * diameter``; at most the
-       :data:`TREND_MAX_PAIRS` closest); fewer than ``min_pairs``: no estimate
+    1. the close pairs (closer than ``CLOSE_FRACTION * diameter``; at most
+       :data:`TREND_MAX_PAIRS` of them, evenly spread in order of distance);
+       fewer than ``min_pairs``: no estimate
        (``level=None``): a few differences cannot tell noise from slope;
     2. per pair, ``g`` from a least-squares linear fit over the ``2 (N + 1)``
        points nearest to its midpoint (the pair itself left out), only along
@@ -295,8 +299,8 @@ def corrected_close_pair_level(
     mean = float(np.abs(diff).mean())
     if n_pairs < min_pairs:
         return CorrectedDiscrepancy(None, mean, n_pairs, None, None, False, threshold)
-    if n_pairs > TREND_MAX_PAIRS:
-        keep = np.argsort(d, kind="stable")[:TREND_MAX_PAIRS]
+    if n_pairs > TREND_MAX_PAIRS:  # every (P / TREND_MAX_PAIRS)-th pair in order of distance
+        keep = np.argsort(d, kind="stable")[np.linspace(0, n_pairs - 1, TREND_MAX_PAIRS).round().astype(int)]
         pairs, delta, d, diff = pairs[keep], delta[keep], d[keep], diff[keep]
     r = diff - _midpoint_slopes(X, values, tree, pairs, d, delta)
     a = np.abs(r)
