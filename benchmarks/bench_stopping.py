@@ -9,8 +9,9 @@ point: ``opt.best`` for tao-opt, ``result.xbest`` for pycma, ``res.X`` for pymoo
 Methods:
 
 * ``tao-opt``: the product's pipeline, as ``examples/rotor_bemt.py`` runs it:
-  ``TAOptimizer`` with its default stop rules (topology convergence, now with
-  ``elite=True``; stagnation; a generation cap) and default monitor, plus a
+  ``TAOptimizer`` with its default stop rules (topology convergence with its
+  defaults, ``elite="sparse"``, 2.5 N_L over one generation; stagnation; a
+  generation cap) and default monitor (landscape-corrected noise level), plus a
   safety cap at the fixed budget (``MaxEvaluations(B)``); then, when the
   recommendation names a stage, ``opt.next_stage()`` run to its own stop. The
   evaluations counted are the GA's plus the stage's; the point returned is the
@@ -55,6 +56,8 @@ basin holds no evaluated point in at most 5% of the runs.
     python benchmarks/bench_stopping.py ... --topology 'elite=\"sparse\",elite_generations=1'  # another pipeline rule
     python benchmarks/bench_stopping.py --trace --seed-offset 100 --seeds 10 --dims 2 --out t2.json  # tuning traces
     python benchmarks/bench_stopping.py --replay t2.json t5.json ...   # candidate stop rules on the traces
+    python benchmarks/bench_stopping.py --validation-check --seeds 8 [--validation-settings default]
+    python benchmarks/bench_stopping.py ... --noise-estimator close-pairs   # the monitor with the paper's N_L
 
 ``--trace`` runs the monitored GA without a topology stop (to ``--cap`` x B) and
 keeps every generation's row; since the GA's trajectory does not depend on its

@@ -63,8 +63,8 @@ TREND_ALPHA = 0.05
 #: The slope correction, trend test and line use at most this many pairs, evenly spread over the
 #: pairs in order of distance (the Theil-Sen line costs the square of the count). Not the closest:
 #: in a GA archive those are mostly parent-child pairs, whose parent was selected for a lucky
-#: draw, and their mean |difference| runs above the noise (1.23 N_L in a 5,000-point 10-D archive
-#: of ``benchmarks/bench_monitor.py``, where the mean over all 3,214 close pairs is 1.11 N_L).
+#: draw, and their mean |difference| runs above the noise (1.37 N_L in a 5,000-point 10-D archive
+#: of ``benchmarks/bench_monitor.py``, seed 0, where the mean over all 3,214 close pairs is 1.11 N_L).
 TREND_MAX_PAIRS = 400
 #: Mean over median of a half-normal distribution, ``sqrt(2 / pi) / (sqrt(2) erfinv(1/2))``:
 #: turns a median ``|e1 - e2|`` into the mean that ``N_L`` is.
