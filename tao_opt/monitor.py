@@ -94,13 +94,14 @@ class TopologyMonitor:
             the stop rule stops on), ``"always"``, or ``"never"``.
         seed: seed of the analysis' randomised searches (default 0: rows are reproducible).
         noise_estimator: how the analysis estimates N_L (see
-            :func:`tao_opt.analysis.analyze`): ``"close-pairs"`` (default: the
-            paper's mean) or ``"corrected"`` (the close pairs with the
-            landscape's slope over them removed, and no level from fewer than
-            10 close pairs).
-            On sparse data the paper's mean can be many times the noise (about
-            10x on a noisy 2-D Rastrigin function at 90 points), which makes
-            real maxima and real progress look like noise to the stop rule.
+            :func:`tao_opt.analysis.analyze`): ``"corrected"`` (default: the
+            close pairs with the landscape's change over them removed, and no
+            level from fewer than 10 close pairs) or ``"close-pairs"`` (the
+            paper's mean). On sparse data the paper's mean can be many times
+            the noise (about 10x on a noisy 2-D Rastrigin function at 90
+            points), which makes real maxima and real progress look like noise
+            to the stop rule; the default ``TopologyConvergence`` settings rely
+            on the corrected level.
 
     Attributes:
         last_report: the latest :class:`~tao_opt.report.TopologyReport` (None before
