@@ -2,7 +2,8 @@
 
 :class:`TopologyMonitor` is what :class:`~tao_opt.ga.optimizer.TAOptimizer` calls after each
 generation with the cleaned archive. It runs the light form of the analysis
-(``analyze(..., levels=0, noise_multiples=(c,), compute_mds=False)``: the maxima,
+(``analyze(..., levels=0, noise_multiples=(c,), compute_mds=False,
+noise_estimator="corrected")``: the maxima,
 the noise level, the exact persistence diagram, the ERM at the single eps
 ``c * N_L`` instead of the 50-level curve; the halfspace depth of the best point
 only for rows whose recommendation is not ``continue-ga``, by default), applies
