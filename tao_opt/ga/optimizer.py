@@ -44,7 +44,10 @@ def default_stop_rules() -> list[StopRule]:
     """The stop rules a :class:`TAOptimizer` uses when ``stop_rules`` is not given.
 
     - topology convergence (:class:`tao_opt.stopping.topology.TopologyConvergence`
-      with its defaults): one persistent interior maximum for 2 generations;
+      with its defaults): one persistent interior maximum that is the best point,
+      the best value stalled (< N_L); over 2 generations on dense data, over 1
+      generation with the elite mean stalled too (< 2.5 N_L) while the data is
+      sparse for the dimension (fewer than ``(N + 1) 2^N`` points);
     - stagnation: no improvement at all of the best value over 30 generations;
     - a safety net of 1,000 generations.
 
