@@ -371,7 +371,7 @@ def _noise(Xn, J, merged, nb, value_range, noise_level, estimator, rng) -> Noise
     level, method = close.level, close.method
     trend_p = trend_slope = None
     if estimator == "corrected" and close.method == "close pairs":
-        corr = corrected_close_pair_level(Xn, J, diameter.value, tree=nb.tree)
+        corr = corrected_close_pair_level(Xn, J, diameter.value, tree=nb.tree, pairs=close.pairs)
         trend_p, trend_slope = corr.trend_p_value, corr.trend_slope
         if corr.level is None:
             method = "few close pairs"

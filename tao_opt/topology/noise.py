@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import stats
@@ -159,6 +159,8 @@ class CloseDiscrepancy:
         threshold: the distance below which pairs were taken (0.5 % of D),
             or, for the fallback, the largest distance among the pairs used.
         method: ``"close pairs"`` or ``"nearest pairs"`` (fallback).
+        pairs: the index pairs used, shape ``(n_pairs, 2)`` (for
+            :func:`corrected_close_pair_level`, which need not query them again).
     """
 
     level: float
@@ -166,6 +168,7 @@ class CloseDiscrepancy:
     n_pairs: int
     threshold: float
     method: str
+    pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=int), repr=False, compare=False)
 
 
 def close_pair_discrepancy(
@@ -189,7 +192,7 @@ def close_pair_discrepancy(
         pairs, threshold = _nearest_pairs(X, tree, nearest)
         method = "nearest pairs"
     diffs = np.abs(values[pairs[:, 0]] - values[pairs[:, 1]])
-    return CloseDiscrepancy(float(diffs.mean()), float(diffs.max()), int(len(pairs)), float(threshold), method)
+    return CloseDiscrepancy(float(diffs.mean()), float(diffs.max()), int(len(pairs)), float(threshold), method, pairs)
 
 
 def _close_pairs(tree: cKDTree, threshold: float) -> np.ndarray:
@@ -232,7 +235,7 @@ class CorrectedDiscrepancy:
 
 def corrected_close_pair_level(
     X: np.ndarray, values: np.ndarray, diameter: float, *, tree: cKDTree | None = None,
-    min_pairs: int = MIN_TREND_PAIRS, alpha: float = TREND_ALPHA,
+    min_pairs: int = MIN_TREND_PAIRS, alpha: float = TREND_ALPHA, pairs: np.ndarray | None = None,
 ) -> CorrectedDiscrepancy:
     """The close-pair noise level without the landscape's change over the pairs.
 
@@ -274,6 +277,9 @@ def corrected_close_pair_level(
         tree: a k-d tree of ``X`` to reuse.
         min_pairs: fewest close pairs for an estimate (integer >= 3).
         alpha: significance level of the trend test, in (0, 1).
+        pairs: the close pairs of ``X`` when already known (the ``pairs`` of
+            :func:`close_pair_discrepancy` with method ``"close pairs"``), to
+            skip the query.
 
     Raises:
         ValueError: ``min_pairs`` or ``alpha`` out of range, or ``X`` and
@@ -289,7 +295,7 @@ def corrected_close_pair_level(
         raise ValueError(f"X must be (M, N) and values (M,), got shapes {X.shape} and {values.shape}")
     tree = cKDTree(X) if tree is None else tree
     threshold = float(CLOSE_FRACTION * diameter)
-    pairs = _close_pairs(tree, threshold)
+    pairs = _close_pairs(tree, threshold) if pairs is None else np.asarray(pairs)
     n_pairs = int(len(pairs))
     if n_pairs == 0:
         return CorrectedDiscrepancy(None, math.nan, 0, None, None, False, threshold)
