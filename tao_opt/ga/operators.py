@@ -29,6 +29,7 @@ __all__ = [
     "Individual",
     "make_individual",
     "make_individuals",
+    "assign_value",
     "latin_hypercube",
     "uniform_random",
     "vary",
@@ -144,8 +145,14 @@ def make_individual(x: Sequence[float], value: float | None, maximize: bool, rec
     """An :class:`Individual` at ``x`` whose fitness is ``value`` (None leaves it invalid)."""
     ind = Individual(x, maximize, record_id)
     if value is not None:
-        ind.fitness.wvalues = (float(value) * ind.fitness.weights[0],)  # what DEAP's values setter stores
+        assign_value(ind, value)
     return ind
+
+
+def assign_value(ind: Individual, value: float) -> None:
+    """Give ``ind`` the objective ``value`` (user's sign): what DEAP's ``fitness.values = (value,)``
+    stores, without its checks (the weights are this module's constants)."""
+    ind.fitness.wvalues = (float(value) * ind.fitness.weights[0],)
 
 
 def make_individuals(X: np.ndarray, values: Sequence[float], maximize: bool, record_ids: Sequence[int]) -> list[Individual]:
@@ -155,14 +162,13 @@ def make_individuals(X: np.ndarray, values: Sequence[float], maximize: bool, rec
     Python floats in one ``tolist()``, which is most of the cost of one by one.
     """
     fitness_type = _MaximizeFitness if maximize else _MinimizeFitness
-    weight = fitness_type.weights[0]
     individuals = []
     for row, value, record_id in zip(np.asarray(X, dtype=float).tolist(), values, record_ids):
         ind = Individual.__new__(Individual)
         list.__init__(ind, row)
         ind.fitness = fitness_type()
-        ind.fitness.wvalues = (float(value) * weight,)
         ind.record_id = record_id
+        assign_value(ind, value)
         individuals.append(ind)
     return individuals
 

@@ -543,7 +543,6 @@ class TAOptimizer:
         prior data told in between), in id order, as individuals: a child of this generation is
         its own individual, given its value (making it again from its record costs more)."""
         children, self._children = self._children, {}
-        weight = 1.0 if self.maximize else -1.0
         fresh = []
         for i in range(self._state.watermark, len(self.archive)):
             record = self.archive.record(i)
@@ -553,7 +552,7 @@ class TAOptimizer:
             if child is None:
                 child = ops.make_individual(record.x, record.value, self.maximize, i)
             else:
-                child.fitness.wvalues = (record.value * weight,)  # what DEAP's values setter stores
+                ops.assign_value(child, record.value)
                 child.record_id = i
             fresh.append(child)
         return fresh
