@@ -296,7 +296,7 @@ class Archive:
             self._replace(self._pending(id, "set_failed"), status=FAILED, reason=str(reason), tell_time=when)
 
     def _insert_records(self, records: Sequence[Record]) -> None:
-        """Append complete records (ids must continue the sequence); used by CSV import."""
+        """Append complete records (ids must continue the sequence): new candidates, prior data, CSV import."""
         with self.transaction():
             self._storage.insert(records)
             old_dim, count = self._dim, len(records)
