@@ -7,6 +7,7 @@ orchestrates the pure numerics of :mod:`tao_opt.topology` into a
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import numbers
@@ -27,6 +28,7 @@ from tao_opt.topology.erm import (
     erm_solve,
     neighborhood_operator,
 )
+from tao_opt.topology.basin import elite_indices, local_noise_level
 from tao_opt.topology.depth import halfspace_depth, project_on
 from tao_opt.topology.maxima import HullCache, MaximaResult, classify_maxima
 from tao_opt.topology.mds import classical_mds
@@ -51,6 +53,12 @@ DEFAULT_LEVELS = 50
 BOUND_TOL = 1e-6
 #: Noise estimators of :func:`analyze` (``noise_estimator=``).
 NOISE_ESTIMATORS = ("close-pairs", "corrected")
+#: Where the level decisions use is measured: near the best point (default) or over all the data (the paper's).
+NOISE_SCOPES = ("local", "global")
+#: The elite the local noise level is measured on: this many times N + 1 best points.
+ELITE_PER_DIMENSION = 5
+#: Noise-free objective: the level stands for rounding, this fraction of max(|best|, elite value range).
+DETERMINISTIC_RTOL = 1e-9
 
 
 def analyze(
@@ -71,7 +79,8 @@ def analyze(
     erm_solver: str = "active-set",
     graph_k: int | None = None,
     noise_level: float | None = None,
-    noise_estimator: str = "close-pairs",
+    noise_estimator: str = "corrected",
+    noise_scope: str = "local",
     compute_depth: bool = True,
     compute_mds: bool = True,
     seed: int | np.random.Generator | None = 0,
@@ -165,6 +174,8 @@ def analyze(
         _check_nonneg("noise_level", noise_level)
     if noise_estimator not in NOISE_ESTIMATORS:
         raise ValueError(f"noise_estimator must be one of {NOISE_ESTIMATORS}, got {noise_estimator!r}")
+    if noise_scope not in NOISE_SCOPES:
+        raise ValueError(f"noise_scope must be one of {NOISE_SCOPES}, got {noise_scope!r}")
     if hull_cache is not None and not isinstance(hull_cache, HullCache):
         raise ValueError(f"hull_cache must be a tao_opt.topology.maxima.HullCache or None, got {type(hull_cache).__name__}")
     if neighbor_cache is not None and not isinstance(neighbor_cache, NeighborCache):
@@ -185,7 +196,7 @@ def analyze(
         merged, from_unit, space, maximize=maximize, normalize=normalize, eps_request=eps_request,
         multiples=multiples, tie_tol=float(tie_tol), erm=dict(step=erm_step, alpha=erm_alpha, beta=erm_beta,
         max_iter=int(erm_max_iter), solver=erm_solver), graph_k=graph_k, noise_level=noise_level,
-        noise_estimator=noise_estimator, compute_depth=compute_depth,
+        noise_estimator=noise_estimator, noise_scope=noise_scope, compute_depth=compute_depth,
         compute_mds=compute_mds, rng=rng, cache=HullCache() if hull_cache is None else hull_cache,
         neighbor_cache=neighbor_cache,
     )
@@ -301,7 +312,7 @@ def _transform(X: np.ndarray, space: SearchSpace | None, normalize: bool):
 
 
 def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request, multiples, tie_tol, erm,
-                   graph_k, noise_level, noise_estimator, compute_depth, compute_mds, rng, cache,
+                   graph_k, noise_level, noise_estimator, noise_scope, compute_depth, compute_mds, rng, cache,
                    neighbor_cache) -> TopologyReport:
     Xn, J = merged.X, merged.y
     n_points, n_dims = Xn.shape
@@ -322,6 +333,7 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
         for r, k, L, d in zip(base.index, base.kind, base.L, base.direction)
     ]
     noise = _noise(Xn, J, merged, nb, value_range, noise_level, noise_estimator, rng)
+    noise = _local_noise(noise, Xn, J, merged, noise_level, noise_scope)
 
     beta = erm["beta"] if erm["beta"] is not None else default_beta(value_range, n_points)
     eps_grid = (np.linspace(0.0, value_range / 2, eps_request) if _is_int(eps_request) else eps_request)
@@ -353,6 +365,34 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
     )
 
 
+def _local_noise(noise: NoiseEstimate, Xn, J, merged, noise_level, scope: str) -> NoiseEstimate:
+    """Add the level near the best point and, with ``scope="local"``, decide with it.
+
+    The level decisions use (``level``, named by ``method``): the user's; else, with the
+    local scope, the noise-free tolerance when repeats agree exactly, the local level when
+    the data gives one, else the whole-data level.
+    """
+    local = local_noise_level(Xn, J, merged.counts, merged.spread,
+                              elite_indices(J, ELITE_PER_DIMENSION * (Xn.shape[1] + 1)))
+    fields: dict[str, Any] = dict(
+        global_level=noise.level, global_method=noise.method, local_level=local.level,
+        local_method=local.method, local_dof=local.dof, deterministic=local.deterministic and noise_level is None,
+    )
+    if noise_level is None and scope == "local":
+        if local.deterministic:
+            elite = J[elite_indices(J, ELITE_PER_DIMENSION * (Xn.shape[1] + 1))]
+            scale = max(abs(float(elite[0])), float(np.ptp(elite)), np.finfo(float).tiny)
+            fields.update(level=DETERMINISTIC_RTOL * scale, method="noise-free (exact repeats): relative tolerance")
+        elif local.level is not None and local.level > 0:
+            fields.update(level=float(local.level), method=local.method)
+    elif noise_level is not None and float(noise_level) == 0.0:
+        elite = J[elite_indices(J, ELITE_PER_DIMENSION * (Xn.shape[1] + 1))]
+        scale = max(abs(float(elite[0])), float(np.ptp(elite)), np.finfo(float).tiny)
+        fields.update(level=DETERMINISTIC_RTOL * scale, method="noise-free (user): relative tolerance",
+                      deterministic=True)
+    return dataclasses.replace(noise, **fields)
+
+
 def _noise(Xn, J, merged, nb, value_range, noise_level, estimator, rng) -> NoiseEstimate:
     diameter = data_diameter(Xn, rng=rng)
     close = close_pair_discrepancy(Xn, J, diameter.value, tree=nb.tree,
@@ -373,7 +413,7 @@ def _noise(Xn, J, merged, nb, value_range, noise_level, estimator, rng) -> Noise
     if estimator == "corrected" and close.method == "close pairs":
         corr = corrected_close_pair_level(Xn, J, diameter.value, tree=nb.tree, pairs=close.pairs)
         trend_p, trend_slope = corr.trend_p_value, corr.trend_slope
-        if corr.level is None:
+        if corr.level is None or not corr.level > 0:
             method = "few close pairs"
             notes.append(f"only {corr.n_pairs} close pairs (fewer than {MIN_TREND_PAIRS}): noise cannot be told from "
                          "the landscape's slope over them; no noise level from the data")

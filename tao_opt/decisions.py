@@ -90,7 +90,7 @@ MIN_POINTS_PER_DIMENSION = 5
 EXPAND_BOUNDS_SPACING_FACTOR = 1.0
 #: An interior best point at the box wall counts as "rising into the wall" when the
 #: local regression slope towards the wall exceeds this many standard errors.
-WALL_SLOPE_Z = 2.0
+WALL_SLOPE_Z = 3.0
 #: The persistence curves a decision can read.
 CURVES = ("exact", "erm")
 
@@ -121,6 +121,8 @@ class Advice:
             local method should start from, best first.
         direction: the outward direction e* (unit vector, normalised coordinates)
             for ``ridgeline-extrapolation`` and ``expand-bounds``, else None.
+        start_points: the points of ``starts`` in user units, shape ``(k, N)``,
+            best first (None when the advice was made without the data's coordinates).
 
     ``advice == Recommendation.GRADIENT_ASCENT`` and ``advice == "gradient-ascent"``
     compare the recommendation.
@@ -131,6 +133,7 @@ class Advice:
     figures: dict = field(default_factory=dict)
     starts: list[int] = field(default_factory=list)
     direction: np.ndarray | None = None
+    start_points: np.ndarray | None = None
 
     def __eq__(self, other: object) -> bool:
         if isinstance(other, Advice):
@@ -157,6 +160,7 @@ class Advice:
             "figures": dict(self.figures),
             "starts": list(self.starts),
             "direction": None if self.direction is None else [float(v) for v in self.direction],
+            "start_points": None if self.start_points is None else np.asarray(self.start_points, dtype=float).tolist(),
         }
 
 
@@ -370,6 +374,7 @@ def landscape_facts(
     curve: str = "exact",
     min_points: int | None = None,
     noise_level: float | None = None,
+    noise_source: str = "user",
 ) -> LandscapeFacts:
     """Read the decision figures from a topology report (see :class:`LandscapeFacts`).
 
@@ -380,23 +385,29 @@ def landscape_facts(
         min_points: minimum cleaned points for a verdict (default ``5 (N + 1)``).
         noise_level: N_L to use instead of the report's (objective units, > 0);
             when None, the report's estimate.
+        noise_source: what ``noise_level`` is, for the figures and messages
+            (``"user"``, ``"local"``: measured near the best point, ``"deterministic"``).
 
     Raises:
         ValueError: an option out of range (the message names it).
     """
     _check_options(noise_multiple, curve, 2, min_points, noise_level)
-    return _facts_from_report(report, float(noise_multiple), curve, min_points, noise_level)
+    return _facts_from_report(report, float(noise_multiple), curve, min_points, noise_level, noise_source)
 
 
-def _noise_of(report: Any, noise_level: float | None) -> tuple[float | None, str]:
+def _noise_of(report: Any, noise_level: float | None, noise_source: str = "user") -> tuple[float | None, str]:
     """N_L to decide with and where it comes from (see :func:`landscape_facts`)."""
     if noise_level is not None:
-        return float(noise_level), "user"
+        return float(noise_level), noise_source
     noise = report.noise
     method = getattr(noise, "method", "")
     level = _finite_or_none(getattr(noise, "level", None))
     if method == "user":
         return level, "user"
+    if method.startswith("noise-free") and level is not None:
+        return level, "deterministic"
+    if method in ("repeats near the best", "close pairs near the best") and level is not None:
+        return level, "local"
     if method in ("close pairs", "corrected close pairs") and level is not None:
         return level, "data"
     repeat = _finite_or_none(getattr(noise, "repeat_mean_abs_difference", None))
@@ -406,10 +417,10 @@ def _noise_of(report: Any, noise_level: float | None) -> tuple[float | None, str
 
 
 def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None,
-                       noise_level: float | None) -> LandscapeFacts:
+                       noise_level: float | None, noise_source: str = "user") -> LandscapeFacts:
     n_points, n_dims = int(report.n_points), int(report.n_dims)
     min_pts = default_min_points(n_dims) if min_points is None else int(min_points)
-    nl, source = _noise_of(report, noise_level)
+    nl, source = _noise_of(report, noise_level, noise_source)
     eps = None if nl is None else c * nl
     maxima = list(report.maxima)
     interior_rows = {int(m.index) for m in maxima if m.kind != "one-sided"}
@@ -469,7 +480,7 @@ def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None
         wall_normal[j % n_dims] = -1.0 if j < n_dims else 1.0
         k_wall = min(U.shape[0], 4 * (2 * n_dims + 1))
         wall_reach = float(np.sort(np.sqrt(((U - U[b]) ** 2).sum(axis=1)))[k_wall - 1])
-        if best_kind == "interior" and wall_distance <= max(EXPAND_BOUNDS_SPACING_FACTOR * spacing, wall_reach):
+        if best_kind != "none" and wall_distance <= max(EXPAND_BOUNDS_SPACING_FACTOR * spacing, wall_reach):
             wall_slope, wall_slope_se = _slope_towards(U, report, b, wall_normal, wall_distance, nl)
     depth = getattr(report, "depth", None)
     return LandscapeFacts(
@@ -614,17 +625,20 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
     if n is None:
         return advice(R.CONTINUE_GA, f"continue-ga: the persistence on the {f.curve} curve is not known; {base}.")
     e = f.direction
-    if f.best_kind == "one-sided" and (f.best_on_bounds or (
+    if f.best_kind == "one-sided" and f.rises_into_wall and (f.best_on_bounds or (
             f.box_distance is not None and f.spacing is not None
             and f.box_distance <= EXPAND_BOUNDS_SPACING_FACTOR * f.spacing
     )):
         return advice(R.EXPAND_BOUNDS, (
-                f"expand-bounds: {base}; {where}: it is one-sided, and the search box stops the data there "
+                f"expand-bounds: {base}; {where}: it is one-sided, the search box stops the data there "
                 f"(distance to the box along e* {_fmt(f.box_distance)} <= {EXPAND_BOUNDS_SPACING_FACTOR:g} x local "
-                f"spacing {_fmt(f.spacing)}, normalised units{', on the bounds' if f.best_on_bounds else ''}). "
-                "Better values probably lie outside the box: consider wider bounds."
+                f"spacing {_fmt(f.spacing)}, normalised units{', on the bounds' if f.best_on_bounds else ''}) and "
+                f"the data rises into the face (slope {_fmt(f.wall_slope)} > {WALL_SLOPE_Z:g} standard errors "
+                f"{_fmt(f.wall_slope_se)}). Better values probably lie outside the box: consider wider bounds."
             ), [f.best_index], e)
-    if f.best_kind == "interior" and f.rises_into_wall:
+    if f.best_kind == "interior" and f.rises_into_wall and f.spacing is not None and (
+            f.best_on_bounds or (f.wall_distance is not None
+                                 and f.wall_distance <= EXPAND_BOUNDS_SPACING_FACTOR * f.spacing)):
         return advice(R.EXPAND_BOUNDS, (
             f"expand-bounds: {base}; {where}: it lies {_fmt(f.wall_distance)} from a face of the search box "
             f"(normalised units; local spacing {_fmt(f.spacing)}) and the data rises towards that face (slope "

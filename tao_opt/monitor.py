@@ -41,6 +41,7 @@ from tao_opt.decisions import (
     landscape_facts,
 )
 from tao_opt.space import SearchSpace, as_space
+from tao_opt.topology.basin import BasinFit, elite_indices, quadratic_basin
 from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.noise import MIN_TREND_PAIRS
 from tao_opt.topology.neighbors import NeighborCache
@@ -62,8 +63,28 @@ ROW_FIELDS = (
     "curve", "persistent_exact", "persistent_erm", "persistent_one_sided_exact", "erm_converged", "best_location",
     "best_is_interior", "best_on_bounds", "best_is_persistent_maximum", "depth", "L", "eps_single_maximum",
     "box_distance", "spacing", "interior_prominences", "elite_mean", "elite_size", "recommendation",
-    "analysis_seconds",
+    "analysis_seconds", "noise_global", "noise_global_method", "noise_local", "noise_local_method",
+    "noise_local_dof", "deterministic", "basin_fits", "basin_ratio", "basin_model", "basin_points",
+    "replicate_x", "n_repeats",
 )
+
+def default_replicate_budget(n_dims: int) -> int:
+    """Repeated evaluations the monitor may ask for, in all: ``2 (N + 1)``.
+
+    Enough degrees of freedom (about ``N + 1`` after the first repeat) for the
+    local noise standard deviation within about 25 %, at less than 1 % of a
+    ``250 (N + 1)`` budget.
+    """
+    return 2 * (int(n_dims) + 1)
+
+
+def default_basin_size(n_dims: int) -> int:
+    """Best points the basin test fits: ``max((N + 1)(N + 2), 10 (N + 1))``.
+
+    Twice the coefficients of a full quadratic, and at least twice the elite of ``5 (N + 1)``.
+    """
+    n = int(n_dims)
+    return max((n + 1) * (n + 2), 10 * (n + 1))
 
 
 def _check_positive_number(name: str, value: Any, *, allow_none: bool = False) -> float | None:
@@ -125,6 +146,7 @@ class TopologyMonitor:
         depth: str = "decisive",
         seed: int = 0,
         noise_estimator: str = "corrected",
+        replicate_budget: int | None = None,
     ) -> None:
         self.noise_multiple = _check_positive_number("noise_multiple", noise_multiple)
         if min_points is not None and (
@@ -132,7 +154,18 @@ class TopologyMonitor:
         ):
             raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
         self.min_points = None if min_points is None else int(min_points)
-        self.noise_level = _check_positive_number("noise_level", noise_level, allow_none=True)
+        if noise_level is not None and (
+            isinstance(noise_level, bool) or not isinstance(noise_level, (int, float, np.integer, np.floating))
+            or not (math.isfinite(float(noise_level)) and noise_level >= 0)
+        ):
+            raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
+        self.noise_level = None if noise_level is None else float(noise_level)
+        if replicate_budget is not None and (
+            isinstance(replicate_budget, bool) or not isinstance(replicate_budget, (int, np.integer))
+            or replicate_budget < 0
+        ):
+            raise ValueError(f"replicate_budget must be an integer >= 0 or None, got {replicate_budget!r}")
+        self.replicate_budget = None if replicate_budget is None else int(replicate_budget)
         if curve not in CURVES:
             raise ValueError(f"curve must be one of {CURVES}, got {curve!r}")
         self.curve = curve
@@ -234,8 +267,9 @@ class TopologyMonitor:
                         generation, y_arr.size, min_points)
         else:
             report = self.analyze(X_arr, y_arr, space=space, maximize=maximize)
+            basin, replicate_x = self._near_the_best(report, min_points)
             facts = landscape_facts(report, noise_multiple=self.noise_multiple, curve=self.curve,
-                                    min_points=min_points, noise_level=self.noise_level)
+                                    min_points=min_points)
             self.last_report = report
             if facts.n_points < min_points:
                 verdict = "too-sparse"
@@ -256,14 +290,30 @@ class TopologyMonitor:
             facts = replace(facts, depth=self._depth_of_best(self.last_report))
             advice = decide(facts, max_multistart=self.max_multistart)
         if self.last_report is not None and advice.starts:
-            advice.figures["starts_x"] = [[float(v) for v in self.last_report.X[i]] for i in advice.starts]
+            advice = replace(advice, start_points=np.array([self.last_report.X[i] for i in advice.starts], dtype=float))
         self.last_facts = facts
         self.last_advice = advice
         row = _row(facts, advice, verdict, self.last_report)
         row["elite_size"], row["elite_mean"] = _elite(y_arr, maximize, min_points)
+        if self.last_report is not None:
+            row.update(_near_best_fields(self.last_report, basin, replicate_x))
         row["analysis_seconds"] = time.perf_counter() - t0
         logger.debug("generation %s diagnostics: %s", generation, row)
         return row
+
+    def _near_the_best(self, report: Any, min_points: int) -> tuple[BasinFit, list[list[float]]]:
+        """The basin test and the repeats to ask for, from the report's cleaned data and noise levels."""
+        J = np.asarray(report.y, dtype=float) * (1.0 if report.maximize else -1.0)
+        U = report.unit_coordinates()
+        n_dims = U.shape[1]
+        noise = report.noise
+        level = noise.level
+        fit_level = 0.0 if noise.deterministic else (
+            float(level) if level is not None and math.isfinite(level) and level > 0 else None)
+        basin = quadratic_basin(U, J, elite_indices(J, default_basin_size(n_dims)), fit_level)
+        budget = default_replicate_budget(n_dims) if self.replicate_budget is None else self.replicate_budget
+        return basin, _replicates(report, J, elite_indices(J, min_points), budget,
+                                  user_noise=self.noise_level is not None)
 
     def _depth_of_best(self, report: Any) -> int | None:
         """Halfspace depth of the report's best point (normalised coordinates).
@@ -281,6 +331,65 @@ class TopologyMonitor:
                                  n_directions=_MONITOR_DIRECTIONS, hints=self._last_barrier, n_refine=1)
         self._last_barrier = result.normal
         return int(result.depth)
+
+
+def _global_level(report: Any) -> float | None:
+    """The report's whole-data N_L when it is an estimate the rules use (close pairs or repeats), else None."""
+    noise = report.noise
+    level = noise.global_level
+    if noise.global_method in ("close pairs", "corrected close pairs", "user") and level is not None \
+            and math.isfinite(level) and level > 0:
+        return float(level)
+    rep = noise.repeat_mean_abs_difference
+    if rep is not None and noise.n_repeated > 0 and math.isfinite(rep) and rep > 0:
+        return float(rep)
+    return None
+
+
+def _replicates(report: Any, J: np.ndarray, elite: np.ndarray, budget: int, *,
+                user_noise: bool) -> list[list[float]]:
+    """Points to evaluate again (user units) so that the noise is measured where the decision is made.
+
+    None while the user gave the noise level or the budget of repeats is spent; the best point
+    once when nothing was repeated yet (a noise-free objective shows itself by an exact repeat);
+    then, while the elite's repeats give fewer than ``N + 1`` degrees of freedom, the best point
+    and the elite point with the fewest evaluations (at most two a generation).
+    """
+    counts = np.asarray(report.counts, dtype=int)
+    n_repeats = int((counts - 1).sum())
+    left = budget - n_repeats
+    noise = report.noise
+    if user_noise or left <= 0 or noise.deterministic or elite.size == 0:
+        return []
+    if n_repeats == 0:
+        picks = [int(elite[0])]
+    elif noise.local_method == "repeats near the best" and noise.local_dof >= int(report.n_dims) + 1:
+        return []
+    else:
+        picks = [int(elite[0])]
+        rest = [int(i) for i in elite[1:]]
+        if rest:
+            picks.append(min(rest, key=lambda i: (counts[i], -J[i])))
+    return [[float(v) for v in report.X[i]] for i in picks[:left]]
+
+
+def _near_best_fields(report: Any, basin: BasinFit, replicate_x: list[list[float]]) -> dict[str, Any]:
+    noise = report.noise
+    glob = _global_level(report)
+    return {
+        "noise_global": glob,
+        "noise_global_method": noise.global_method if glob is not None else None,
+        "noise_local": noise.local_level,
+        "noise_local_method": noise.local_method,
+        "noise_local_dof": noise.local_dof,
+        "deterministic": noise.deterministic,
+        "n_repeats": int((np.asarray(report.counts) - 1).sum()),
+        "basin_fits": basin.fits,
+        "basin_ratio": None if not math.isfinite(basin.ratio) else float(basin.ratio),
+        "basin_model": basin.model,
+        "basin_points": basin.n_points,
+        "replicate_x": replicate_x,
+    }
 
 
 def _elite(y: np.ndarray, maximize: bool, size: int) -> tuple[int, float | None]:

@@ -84,9 +84,11 @@ class NoiseEstimate:
     """Noise level of the data.
 
     Attributes:
-        level: ``N_L`` used by the analysis, objective units: mean
-            ``|J^m - J^n|`` over the close pairs (``method``), or the value
-            the user gave (``method == "user"``).
+        level: ``N_L`` used by the analysis and the decisions, objective units
+            (mean ``|difference|`` of two evaluations of one point), named by
+            ``method``: the user's; else, with ``analyze(noise_scope="local")``
+            (default), the level near the best point when the data gives one;
+            else the whole-data close-pair level.
         max_discrepancy: largest ``|J^m - J^n|`` over those pairs.
         max_discrepancy_percent: the same as a percentage of the data range
             ``max y - min y`` (0 for a constant objective).
@@ -110,6 +112,13 @@ class NoiseEstimate:
         estimator: ``"close-pairs"`` (the paper's) or ``"corrected"``.
         close_pair_level: the paper's mean ``|J^m - J^n|`` over the pairs
             used, whatever the estimator (objective units).
+        global_level, global_method: the whole-data estimate (close pairs over all the data) and its method.
+        local_level, local_method, local_dof: the level near the best point
+            (:func:`tao_opt.topology.basin.local_noise_level`: repeats among the
+            elite, or slope-corrected pairs around the best point), its method
+            and degrees of freedom; None / ``"none"`` when the data cannot tell.
+        deterministic: repeated evaluations agree exactly (or the user gave 0):
+            ``level`` is then a relative tolerance standing for rounding.
         trend_p_value, trend_slope: with the corrected estimator, the one-sided
             Kendall p-value of the slope-corrected ``|J^m - J^n|`` rising with the
             pair distance, and the Theil-Sen slope when that trend was significant
@@ -135,6 +144,12 @@ class NoiseEstimate:
     close_pair_level: float = float("nan")
     trend_p_value: float | None = None
     trend_slope: float | None = None
+    global_level: float = float("nan")
+    global_method: str = ""
+    local_level: float | None = None
+    local_method: str = "none"
+    local_dof: int = 0
+    deterministic: bool = False
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable form (arrays as lists, non-finite numbers as None)."""

@@ -38,7 +38,7 @@ def test_row_has_every_field_and_is_json():
     assert row["best_location"] == "interior" and row["best_is_interior"] and row["best_is_persistent_maximum"]
     assert row["recommendation"] == "gradient-ascent"
     assert isinstance(mon.last_advice, Advice) and mon.last_advice == Recommendation.GRADIENT_ASCENT
-    assert mon.last_advice.figures["starts_x"][0] == pytest.approx(list(mon.last_report.X[mon.last_report.best_index]))
+    assert mon.last_advice.start_points[0] == pytest.approx(list(mon.last_report.X[mon.last_report.best_index]))
     assert row["interior_prominences"][0] >= row["interior_prominences"][-1]
 
 

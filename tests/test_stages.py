@@ -220,7 +220,9 @@ def test_stage_budget_stops_it():
     arch = seeded_archive(rng, space, f, 40)
     st = GradientAscent([0.1, 0.1, 0.1], archive=arch, space=space, noise_level=0.001, seed=0, max_evaluations=12)
     drive(st, f)
-    assert st.n_evaluations == 12 and st.stop().rules == ["max-evaluations"]
+    # the budget ran out on a slope: the stage hands the run back to the GA instead of claiming an end
+    assert st.n_evaluations == 12 and st.stop().rules == ["hand-back"]
+    assert "budget of 12" in st.stop().reasons[0].message
     assert st.ask() == []
 
 

@@ -31,9 +31,8 @@ def _noise_level(advice: Advice, report: Any) -> float | None:
 
 def _starts(advice: Advice, report: Any) -> np.ndarray:
     """Start points in user units: the advice's stored coordinates, else the report's rows."""
-    xs = advice.figures.get("starts_x") if advice.figures else None
-    if xs:
-        return np.asarray(xs, dtype=float)
+    if advice.start_points is not None:
+        return np.asarray(advice.start_points, dtype=float)
     if report is None:
         raise ValueError(f"make_stage needs the report the advice {advice.recommendation.value!r} was made from "
                          "(its starts are rows of the report's data)")

@@ -63,7 +63,10 @@ from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage
 from tao_opt.stages.regression import LocalModel, gradient_is_significant, local_regression, noise_sd_from_level
 
-__all__ = ["GradientAscent", "default_budget"]
+__all__ = ["GradientAscent", "default_budget", "HAND_BACK"]
+
+#: The stop-reason rule of a stage that gives the run back to the GA (the pipeline reads it).
+HAND_BACK = "hand-back"
 
 logger = logging.getLogger("tao_opt.stages.gradient")
 
@@ -328,10 +331,28 @@ class GradientAscent(Stage):
         return False
 
     def _finish_resolution(self) -> None:
+        if self.n_accepted == 0 and self.model is not None and gradient_is_significant(self.model, self.significance):
+            self._finish(HAND_BACK, (
+                f"gradient-ascent: hands the run back to the GA: the local model's gradient is significant (Wald "
+                f"{self.model.wald:.3g}) but no step along it improved, down to a trust radius of {self.trust:.3g}; "
+                "the start is not in one smooth basin a local method can climb"), self._figures())
+            return
         self._stop_with_finish(
             "step-below-resolution",
             f"gradient-ascent: no trial step improved; the trust radius {self.trust:.3g} fell below {self.min_step:.3g}",
         )
+
+    def _finish(self, rule: str, message: str, figures: dict[str, Any]) -> None:
+        """Stop; a budget that runs out while the gradient is still significant hands the run back."""
+        if (rule == "max-evaluations" and self.model is not None
+                and gradient_is_significant(self.model, self.significance)):
+            rule = HAND_BACK
+            message = (f"gradient-ascent: hands the run back to the GA: its budget of {self.max_evaluations} "
+                       f"evaluations ran out while the gradient was still significant (Wald {self.model.wald:.3g}, "
+                       f"{self.n_accepted} steps accepted): a curved valley or a long climb the local method does "
+                       "not finish")
+            figures = {**self._figures(), **figures}
+        super()._finish(rule, message, figures)
 
     # ------------------------------------------------------------------ Newton finish (step 5)
 

@@ -127,6 +127,8 @@ class TopologyConvergence(StopRule):
         elite_tolerance: float = 2.5,
         elite_generations: int | None = 1,
         sparse_points: int | None = None,
+        basin: bool = True,
+        stall: bool = True,
     ) -> None:
         if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
@@ -166,6 +168,12 @@ class TopologyConvergence(StopRule):
         self.min_points = min_points
         self.noise_level = None if noise_level is None else float(noise_level)
         self.elite: bool | str = elite
+        if not isinstance(basin, bool):
+            raise ValueError(f"basin must be True or False, got {basin!r}")
+        if not isinstance(stall, bool):
+            raise ValueError(f"stall must be True or False, got {stall!r}")
+        self.basin = basin
+        self.stall = stall
         self._logged: set[tuple[str, int]] = set()
 
     # ------------------------------------------------------------------ one row
@@ -185,7 +193,7 @@ class TopologyConvergence(StopRule):
         return int(mp) if mp is not None else None
 
     def _noise(self, row: Mapping[str, Any]) -> float | None:
-        if self.noise_level is not None:
+        if self.noise_level is not None and not row.get("deterministic"):
             return self.noise_level
         nl = row.get("noise_level")
         if nl is None:
@@ -242,7 +250,9 @@ class TopologyConvergence(StopRule):
                 return False, "the best point is not the persistent maximum"
         elif not row.get("best_is_interior", False):
             return False, "the best point is not interior"
-        return True, "one persistent interior maximum at the best point"
+        if self.basin and not row.get("basin_fits"):
+            return False, "the best points do not lie in one smooth basin"
+        return True, "one persistent interior maximum at the best point, in one smooth basin"
 
     def _sparse_points(self, run: RunView, row: Mapping[str, Any]) -> int | None:
         """The data size below which the elite condition applies with ``elite="sparse"`` (None: N unknown)."""
@@ -295,9 +305,12 @@ class TopologyConvergence(StopRule):
                 return None
             before, now = float(b0), float(b1)
         improvement = (now - before) if run.maximize else (before - now)
-        if not improvement < noise:
+        noise_free = bool(last.get("deterministic")) or last.get("noise_source") == "deterministic"
+        stall = self.stall and not noise_free
+        if stall and not improvement < noise:
             return None
-        elite_improvement = self._elite_improvement(rows[-1 - k], last, run.maximize) if with_elite else None
+        elite_improvement = (self._elite_improvement(rows[-1 - k], last, run.maximize)
+                             if with_elite and stall else None)
         if elite_improvement is not None and not elite_improvement < self.elite_tolerance * noise:
             return None
         eps = self.noise_multiple * noise
@@ -320,13 +333,34 @@ class TopologyConvergence(StopRule):
             "persistent_exact": last.get("persistent_exact"),
             "persistent_erm": last.get("persistent_erm"),
             "recommendation": last.get("recommendation"),
+            "noise_source": last.get("noise_source"),
+            "noise_method": last.get("noise_method"),
+            "noise_global": last.get("noise_global"),
+            "noise_local": last.get("noise_local"),
+            "basin_fits": last.get("basin_fits"),
+            "basin_ratio": last.get("basin_ratio"),
+            "basin_points": last.get("basin_points"),
+            "basin_model": last.get("basin_model"),
+            "stall_required": stall,
         }
         depth = last.get("depth")
+        sense = "maximum" if run.maximize else "minimum"
+        level_words = (f"the noise-free tolerance {noise:.3g}" if noise_free else
+                       f"N_L = {noise:.3g}, {last.get('noise_source') or 'estimated'}"
+                       f"{', ' + str(last.get('noise_method')) if last.get('noise_method') else ''}")
+        basin_words = ""
+        if self.basin and last.get("basin_points") is not None:
+            ratio = last.get("basin_ratio")
+            basin_words = (f"; a {last.get('basin_model')} model of the {last.get('basin_points')} best points fits "
+                           f"them within the noise (residual {'' if ratio is None else f'{ratio:.2g} x '}noise sd) "
+                           f"with its {sense} inside them")
         message = (
-            f"for {k} consecutive generation{'s' if k > 1 else ''} exactly one interior maximum persisted at eps = "
-            f"{self.noise_multiple:g} N_L = {eps:.3g} (N_L = {noise:.3g}, {self.curve} curve) and it is the best point "
-            f"(value {now:.6g}, depth {depth if depth is not None else 'unknown'}, {last.get('n_points')} points); "
-            f"the best value improved by {improvement:.3g} < N_L over those generations"
+            f"for {k} consecutive generation{'s' if k > 1 else ''} exactly one interior {sense} persisted at eps = "
+            f"{self.noise_multiple:g} N_L = {eps:.3g} ({level_words}; count: {self.curve} curve, "
+            f"{last.get('persistent_exact') if self.curve == 'exact' else last.get('persistent_erm')} persistent) "
+            f"and it is the best point (value {now:.6g}, depth {depth if depth is not None else 'unknown'}, "
+            f"{last.get('n_points')} points){basin_words}"
+            + (f"; the best value improved by {improvement:.3g} < N_L over those generations" if stall else "")
             + ("" if elite_improvement is None else
                f", the mean of the {last.get('elite_size')} best values by {elite_improvement:.3g} < "
                f"{self.elite_tolerance:g} N_L"

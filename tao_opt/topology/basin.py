@@ -1,0 +1,251 @@
+"""Where the decision is made: the noise level near the best point and a single-basin test.
+
+Pure numerics on arrays (normalised coordinates, values ``J`` in the "higher is
+better" sense). Two questions about the elite, the best points of the data:
+
+* :func:`local_noise_level`: how noisy are the evaluations *there*? Real noise
+  is rarely constant (pre-converged CFD noise scales with the loads), so a
+  level averaged over the whole data can be orders of magnitude off where the
+  stop and the stage's stencil are decided. From repeated evaluations among the
+  elite when there are any, else from the slope-corrected differences of the
+  nearest pairs among the points around the best one.
+* :func:`quadratic_basin`: do the elite lie in one smooth basin? A quadratic
+  model fitted to them must explain their values within the local noise, be
+  concave, and have its maximum inside their bounding box. This is the evidence
+  a unimodal verdict needs on GA-concentrated data, where a neighbourhood-graph
+  count is trivially one. See ``docs/method.md`` ("Local noise" and "Basin test").
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+from scipy.spatial import cKDTree
+
+from tao_opt.topology.noise import CLOSE_FRACTION, MIN_TREND_PAIRS, corrected_close_pair_level
+
+__all__ = [
+    "LocalNoise",
+    "BasinFit",
+    "elite_indices",
+    "local_noise_level",
+    "quadratic_basin",
+    "MIN_REPEAT_DOF",
+    "BASIN_ALPHA",
+    "DETERMINISTIC_FIT_RTOL",
+]
+
+#: Fewest degrees of freedom (sum of repeats minus one per point) for a level from repeats.
+MIN_REPEAT_DOF = 2
+#: Significance level of the lack-of-fit test of the basin model against the local noise.
+BASIN_ALPHA = 0.01
+#: Noise-free data: the basin model fits when its residual rms is below this fraction of the fitted values' range.
+DETERMINISTIC_FIT_RTOL = 1e-3
+#: sqrt(pi) / 2: turns a mean |difference of two evaluations| (N_L) into the noise standard deviation.
+LEVEL_TO_SD = math.sqrt(math.pi) / 2.0
+
+
+@dataclass(frozen=True)
+class LocalNoise:
+    """The noise level near the best point.
+
+    Attributes:
+        level: N_L there (mean ``|difference|`` of two evaluations of one point,
+            objective units), 0 when repeats agree exactly, None when the data
+            cannot tell.
+        method: ``"repeats near the best"``, ``"exact repeats"``, ``"close pairs near the best"`` or ``"none"``.
+        dof: repeats: the sum over repeated points of (evaluations - 1); pairs: the number of pairs.
+        deterministic: repeated evaluations exist and all agree exactly.
+        n_repeats: evaluations beyond the first of a point, over all the data.
+    """
+
+    level: float | None
+    method: str
+    dof: int
+    deterministic: bool
+    n_repeats: int
+
+
+@dataclass(frozen=True)
+class BasinFit:
+    """A quadratic model of the elite and whether it shows one smooth basin.
+
+    Attributes:
+        n_points: points fitted (the best ones).
+        model: ``"full quadratic"`` or ``"diagonal quadratic"``.
+        rms: residual root-mean-square with the degrees of freedom removed (objective units).
+        noise_sd: the noise standard deviation it is compared with (None: unknown).
+        ratio: ``rms / noise_sd`` (inf when the noise is 0 and the fit is not exact).
+        concave: the model's Hessian is negative definite.
+        optimum_inside: the model's maximum lies in the bounding box of the fitted points.
+        optimum: that maximum (normalised coordinates), or None when not concave.
+        fits: all three hold and the residuals pass the lack-of-fit test.
+    """
+
+    n_points: int
+    model: str
+    rms: float
+    noise_sd: float | None
+    ratio: float
+    concave: bool
+    optimum_inside: bool
+    optimum: np.ndarray | None
+    fits: bool
+
+
+def elite_indices(J: np.ndarray, size: int) -> np.ndarray:
+    """Rows of the ``size`` largest values of ``J``, best first (ties by row order)."""
+    J = np.asarray(J, dtype=float)
+    k = max(0, min(int(size), J.size))
+    return np.argsort(-J, kind="stable")[:k]
+
+
+def local_noise_level(U: np.ndarray, J: np.ndarray, counts: np.ndarray, spread: np.ndarray,
+                      elite: np.ndarray) -> LocalNoise:
+    """N_L near the best point: from repeats among ``elite``, else from pairs around it.
+
+    Args:
+        U: (M, N) distinct points, normalised coordinates.
+        J: (M,) their mean values (higher is better).
+        counts, spread: (M,) evaluations merged into each point and their sample
+            standard deviation (as :func:`~tao_opt.topology.duplicates.merge_duplicates` gives).
+        elite: rows of the best points, best first.
+
+    Returns:
+        A :class:`LocalNoise`. Repeats: the pooled standard deviation s of the
+        elite's repeated points, ``N_L = 2 s / sqrt(pi)`` (at least
+        :data:`MIN_REPEAT_DOF` degrees of freedom). Pairs: each point of the
+        ``2 |elite|`` nearest to the best with its nearest neighbour among them
+        when closer than the paper's 0.5 % of the data's extent, slope-corrected as in :func:`~tao_opt.topology.noise.corrected_close_pair_level`
+        (at least :data:`~tao_opt.topology.noise.MIN_TREND_PAIRS` pairs).
+    """
+    U = np.asarray(U, dtype=float)
+    J = np.asarray(J, dtype=float)
+    counts = np.asarray(counts, dtype=int)
+    spread = np.asarray(spread, dtype=float)
+    elite = np.asarray(elite, dtype=int)
+    repeated = counts > 1
+    n_repeats = int((counts[repeated] - 1).sum())
+    if n_repeats and not (spread[repeated] > 0).any():
+        return LocalNoise(0.0, "exact repeats", n_repeats, True, n_repeats)
+    if elite.size:
+        e = elite[counts[elite] > 1]
+        dof = int((counts[e] - 1).sum())
+        if dof >= MIN_REPEAT_DOF:
+            sd = math.sqrt(float(((counts[e] - 1) * spread[e] ** 2).sum()) / dof)
+            return LocalNoise(sd / LEVEL_TO_SD, "repeats near the best", dof, False, n_repeats)
+    m = U.shape[0]
+    if elite.size == 0 or m < 3:
+        return LocalNoise(None, "none", 0, False, n_repeats)
+    k = min(m, max(2 * elite.size, 4 * (U.shape[1] + 1)))
+    _, near = cKDTree(U).query(U[elite[0]], k=k)
+    near = np.atleast_1d(near)
+    V, W = U[near], J[near]
+    tree = cKDTree(V)
+    _, nn = tree.query(V, k=2)
+    pairs = np.unique(np.sort(np.column_stack([np.arange(len(near)), nn[:, 1]]), axis=1), axis=0)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    # close on the scale of the data, as the paper's close pairs (0.5 % of the extent): farther
+    # pairs on sparse data differ by the landscape more than by the noise
+    extent = float(np.linalg.norm(np.ptp(U, axis=0)))
+    d = np.linalg.norm(V[pairs[:, 0]] - V[pairs[:, 1]], axis=1)
+    pairs = pairs[d <= CLOSE_FRACTION * extent]
+    if len(pairs) < MIN_TREND_PAIRS:
+        return LocalNoise(None, "none", int(len(pairs)), False, n_repeats)
+    corr = corrected_close_pair_level(V, W, math.inf, tree=tree, pairs=pairs)
+    if corr.level is None or not corr.level > 0:
+        return LocalNoise(None, "none", int(len(pairs)), False, n_repeats)
+    return LocalNoise(float(corr.level), "close pairs near the best", int(len(pairs)), False, n_repeats)
+
+
+def _design(D: np.ndarray, full: bool) -> np.ndarray:
+    m, n = D.shape
+    cols = [np.ones(m), *D.T]
+    if full:
+        cols.extend(D[:, i] * D[:, j] for i in range(n) for j in range(i, n))
+    else:
+        cols.extend((D * D).T)
+    return np.column_stack(cols)
+
+
+def _hessian(coef: np.ndarray, n: int, full: bool) -> np.ndarray:
+    H = np.zeros((n, n))
+    q = coef[1 + n:]
+    if not full:
+        return np.diag(2.0 * q)
+    t = 0
+    for i in range(n):
+        for j in range(i, n):
+            if i == j:
+                H[i, i] = 2.0 * q[t]
+            else:
+                H[i, j] = H[j, i] = q[t]
+            t += 1
+    return H
+
+
+def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level: float | None) -> BasinFit:
+    """Fit a quadratic to the elite and test whether it shows one smooth basin.
+
+    The full quadratic (``(N + 1)(N + 2) / 2`` coefficients) when the elite has
+    at least twice as many points, else the diagonal one (``2 N + 1``). The fit
+    passes when the model is concave, its maximum lies in the bounding box of
+    the elite, and its residual variance is not significantly above the noise's
+    (F test at :data:`BASIN_ALPHA`; noise-free data: residual rms at most
+    :data:`DETERMINISTIC_FIT_RTOL` of the elite's value range).
+
+    Args:
+        U: (M, N) points, normalised coordinates.
+        J: (M,) values (higher is better).
+        elite: rows of the points to fit, best first.
+        noise_level: N_L there (objective units), 0 for noise-free data, None when unknown.
+
+    Returns:
+        A :class:`BasinFit` (``fits`` False when there are too few points to fit).
+    """
+    U = np.asarray(U, dtype=float)
+    J = np.asarray(J, dtype=float)
+    elite = np.asarray(elite, dtype=int)
+    n = U.shape[1]
+    p_full = (n + 1) * (n + 2) // 2
+    full = elite.size >= 2 * p_full
+    p = p_full if full else 2 * n + 1
+    name = "full quadratic" if full else "diagonal quadratic"
+    noise_sd = None if noise_level is None else float(noise_level) * LEVEL_TO_SD
+    if elite.size < p + 2:
+        return BasinFit(int(elite.size), name, math.nan, noise_sd, math.nan, False, False, None, False)
+    P, v = U[elite], J[elite]
+    center = P[0]
+    scale = P.std(axis=0)
+    scale = np.where(scale > 0, scale, 1.0)
+    D = (P - center) / scale
+    A = _design(D, full)
+    coef, *_ = np.linalg.lstsq(A, v, rcond=None)
+    resid = v - A @ coef
+    dof = elite.size - p
+    rms = math.sqrt(float(resid @ resid) / dof)
+    H = _hessian(coef, n, full)
+    eig = np.linalg.eigvalsh(H)
+    concave = bool(np.all(eig < 0))
+    optimum = None
+    inside = False
+    if concave:
+        g = coef[1:1 + n]
+        d_opt = np.linalg.solve(H, -g)
+        optimum = center + d_opt * scale
+        lo, hi = P.min(axis=0), P.max(axis=0)
+        inside = bool(np.all(optimum >= lo) and np.all(optimum <= hi))
+    if noise_sd is None:
+        ratio, smooth = math.nan, False
+    elif noise_sd == 0:
+        span = float(np.ptp(v))
+        ratio = 0.0 if rms == 0 else math.inf
+        smooth = rms <= DETERMINISTIC_FIT_RTOL * span if span > 0 else True
+    else:
+        ratio = rms / noise_sd
+        smooth = ratio ** 2 <= float(stats.chi2.ppf(1.0 - BASIN_ALPHA, dof)) / dof
+    return BasinFit(int(elite.size), name, rms, noise_sd, ratio, concave, inside, optimum,
+                    bool(concave and inside and smooth))
