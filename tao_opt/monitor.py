@@ -64,7 +64,7 @@ ROW_FIELDS = (
     "best_is_interior", "best_on_bounds", "best_is_persistent_maximum", "depth", "L", "eps_single_maximum",
     "box_distance", "spacing", "interior_prominences", "elite_mean", "elite_size", "recommendation",
     "analysis_seconds", "noise_global", "noise_global_method", "noise_local", "noise_local_method",
-    "noise_local_dof", "deterministic", "basin_fits", "basin_ratio", "basin_model", "basin_points",
+    "noise_local_dof", "deterministic", "basin_fits", "basin_smooth", "basin_ratio", "basin_model", "basin_points",
     "replicate_x", "n_repeats",
 )
 
@@ -385,6 +385,7 @@ def _near_best_fields(report: Any, basin: BasinFit, replicate_x: list[list[float
         "deterministic": noise.deterministic,
         "n_repeats": int((np.asarray(report.counts) - 1).sum()),
         "basin_fits": basin.fits,
+        "basin_smooth": basin.smooth,
         "basin_ratio": None if not math.isfinite(basin.ratio) else float(basin.ratio),
         "basin_model": basin.model,
         "basin_points": basin.n_points,

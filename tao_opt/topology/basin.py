@@ -82,7 +82,9 @@ class BasinFit:
         concave: the model's Hessian is negative definite.
         optimum_inside: the model's maximum lies in the bounding box of the fitted points.
         optimum: that maximum (normalised coordinates), or None when not concave.
-        fits: all three hold and the residuals pass the lack-of-fit test.
+        smooth: the residuals pass the lack-of-fit test (the values are a smooth
+            function of the points there, within the noise).
+        fits: smooth, concave and the maximum inside: one smooth basin.
     """
 
     n_points: int
@@ -93,6 +95,7 @@ class BasinFit:
     concave: bool
     optimum_inside: bool
     optimum: np.ndarray | None
+    smooth: bool
     fits: bool
 
 
@@ -216,7 +219,7 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
     name = "full quadratic" if full else "diagonal quadratic"
     noise_sd = None if noise_level is None else float(noise_level) * LEVEL_TO_SD
     if elite.size < p + 2:
-        return BasinFit(int(elite.size), name, math.nan, noise_sd, math.nan, False, False, None, False)
+        return BasinFit(int(elite.size), name, math.nan, noise_sd, math.nan, False, False, None, False, False)
     P, v = U[elite], J[elite]
     center = P[0]
     scale = P.std(axis=0)
@@ -247,5 +250,5 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
     else:
         ratio = rms / noise_sd
         smooth = ratio ** 2 <= float(stats.chi2.ppf(1.0 - BASIN_ALPHA, dof)) / dof
-    return BasinFit(int(elite.size), name, rms, noise_sd, ratio, concave, inside, optimum,
+    return BasinFit(int(elite.size), name, rms, noise_sd, ratio, concave, inside, optimum, bool(smooth),
                     bool(concave and inside and smooth))
