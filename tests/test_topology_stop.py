@@ -13,8 +13,10 @@ from tao_opt.stopping.topology import TopologyConvergence
 
 
 def row(gen, *, n_points=100, noise=0.01, c=2.0, exact=1, erm=1, interior=True, best_is_max=True, best=1.0,
-        prominences=(0.5,)):
+        prominences=(0.5,), basin=True, deterministic=False):
     return {
+        "basin_fits": basin, "basin_smooth": basin, "basin_ratio": 1.0, "basin_points": 30,
+        "basin_model": "full quadratic", "deterministic": deterministic,
         "generation": gen, "n_points": n_points, "noise_level": noise, "noise_multiple": c,
         "eps": None if noise is None else c * noise, "persistent_exact": exact, "persistent_erm": erm,
         "best_is_interior": interior, "best_is_persistent_maximum": best_is_max, "best_value": best, "depth": 4,
@@ -242,3 +244,23 @@ def test_history_survives_a_resume_and_the_resumed_run_decides_alike(tmp_path):
     assert strip(again.history) == strip(history) and len(history) == opt.generation
     assert again.stop().rules == ["topology-convergence"]
     assert again.stop().reasons[0].figures == decision.reasons[0].figures
+
+
+def test_no_stop_without_one_smooth_basin_and_the_message_says_which_count_decided():
+    rule = TopologyConvergence()
+    rows = [row(g, basin=(g != 2)) for g in range(5)]
+    assert rule.check(run(rows[:4])) is None  # generation 2 in the window: its best points are not one smooth basin
+    reason = rule.check(run(rows))
+    assert reason is not None
+    assert "exact curve, 1 persistent" in reason.message and "full quadratic model of the 30 best points" in reason.message
+    assert reason.figures["basin_fits"] is True
+    assert TopologyConvergence(basin=False).check(run(rows[:4])) is not None
+
+
+def test_noise_free_rows_stop_without_the_stall_test():
+    rule = TopologyConvergence()
+    climbing = [row(g, best=float(g), noise=1e-9, deterministic=True) for g in range(3)]
+    reason = rule.check(run(climbing))
+    assert reason is not None and reason.figures["stall_required"] is False
+    noisy = [row(g, best=float(g), noise=1e-9) for g in range(3)]
+    assert rule.check(run(noisy)) is None  # noisy data: the best value still climbs by more than N_L
