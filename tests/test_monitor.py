@@ -92,7 +92,7 @@ def test_rows_are_reproducible():
 
 @pytest.mark.parametrize("kw,word", [
     (dict(noise_multiple=-1), "noise_multiple"), (dict(min_points=0), "min_points"),
-    (dict(noise_level=0.0), "noise_level"), (dict(curve="x"), "curve"), (dict(max_multistart=1), "max_multistart"),
+    (dict(noise_level=-1.0), "noise_level"), (dict(noise_level=float("nan")), "noise_level"), (dict(curve="x"), "curve"), (dict(max_multistart=1), "max_multistart"),
 ])
 def test_rejects_bad_arguments(kw, word):
     with pytest.raises(ValueError, match=word):
@@ -147,3 +147,34 @@ def test_elite_mean_is_the_mean_of_the_min_points_best_values():
     assert row["elite_mean"] < row["best_value"] and merged_y.size == y.size
     low = TopologyMonitor().diagnose(X[:10], y[:10], space=SPACE2, maximize=False, generation=0)
     assert low["elite_size"] == 10 and low["elite_mean"] == pytest.approx(y[:10].mean())
+
+
+def test_noise_free_objective_declared_or_shown_by_exact_repeats():
+    rng = np.random.default_rng(3)
+    X, _ = bowl_data(rng)
+    y = -np.sum((X - 0.4) ** 2, axis=1)
+    declared = TopologyMonitor(noise_level=0).diagnose(X, y, space=SPACE2, maximize=True, generation=1)
+    assert declared["deterministic"] is True and declared["noise_source"] == "deterministic"
+    assert declared["noise_level"] < 1e-8 and declared["replicate_x"] == []
+    # an exact repeat of the best point: the objective shows itself noise-free
+    b = int(np.argmax(y))
+    Xr, yr = np.vstack([X, X[b]]), np.append(y, y[b])
+    shown = TopologyMonitor().diagnose(Xr, yr, space=SPACE2, maximize=True, generation=1)
+    assert shown["deterministic"] is True and shown["noise_source"] == "deterministic"
+    assert 0 < shown["noise_level"] <= 1e-9 * max(abs(y.max()), np.ptp(y)) * 1.0001
+    assert shown["replicate_x"] == []
+
+
+def test_replicates_asked_for_the_best_point_first_then_until_the_local_level_has_dof():
+    rng = np.random.default_rng(4)
+    X, y = bowl_data(rng)
+    mon = TopologyMonitor()
+    row = mon.diagnose(X, y, space=SPACE2, maximize=True, generation=1)
+    b = mon.last_report.best_index
+    assert row["replicate_x"] == [pytest.approx(list(mon.last_report.X[b]))]
+    # after 2 (N + 1) = 6 repeats nothing more is asked for
+    Xr = np.vstack([X] + [X[np.argsort(-y)[:3]]] * 2)
+    yr = np.concatenate([y] + [y[np.argsort(-y)[:3]] + 0.001 * rng.standard_normal(3) for _ in range(2)])
+    row = mon.diagnose(Xr, yr, space=SPACE2, maximize=True, generation=2)
+    assert row["n_repeats"] == 6 and row["replicate_x"] == []
+    assert row["noise_local_method"] == "repeats near the best" and row["noise_source"] == "local"
