@@ -184,7 +184,8 @@ def test_noise_level_over_close_pairs_matches_brute_force():
     X = rng.random((200, 2))
     X[100:110] = X[:10] + 1e-3 * rng.standard_normal((10, 2))  # ten close pairs
     y = bowl(X) + 0.05 * rng.standard_normal(200)
-    report = analyze(X, y, normalize=False, levels=0, compute_depth=False, compute_mds=False)
+    report = analyze(X, y, normalize=False, levels=0, compute_depth=False, compute_mds=False,
+                     noise_estimator="close-pairs", noise_scope="global")  # the paper's N_L
     D = squareform(pdist(report.X))
     close = np.triu(D < 0.005 * D.max(), 1)
     diffs = np.abs(report.y[:, None] - report.y[None, :])[close]

@@ -107,13 +107,17 @@ def test_one_sided_with_room_is_ridgeline_and_close_box_is_expand_bounds():
     a = decide(room)
     assert a == R.RIDGELINE and np.allclose(a.direction, e) and a.starts == [7]
     assert "0.3" in a.text and "0.02" in a.text
-    # the threshold: box distance <= factor * spacing
-    at = replace(room, box_distance=EXPAND_BOUNDS_SPACING_FACTOR * 0.02)
+    # the threshold: box distance <= factor * spacing, and the data rises into the face
+    rising = dict(wall_distance=0.01, wall_normal=np.array([0.0, 1.0]), wall_slope=0.5, wall_slope_se=0.1)
+    at = replace(room, box_distance=EXPAND_BOUNDS_SPACING_FACTOR * 0.02, **rising)
     assert decide(at) == R.EXPAND_BOUNDS
-    above = replace(room, box_distance=EXPAND_BOUNDS_SPACING_FACTOR * 0.02 * 1.01)
+    above = replace(room, box_distance=EXPAND_BOUNDS_SPACING_FACTOR * 0.02 * 1.01, **rising)
     assert decide(above) == R.RIDGELINE
-    on = replace(room, best_on_bounds=True, box_distance=0.3)
+    on = replace(room, best_on_bounds=True, box_distance=0.3, **rising)
     assert decide(on) == R.EXPAND_BOUNDS
+    # close to the face but the data does not rise into it (slope within 3 standard errors): no expansion
+    flat = replace(at, wall_slope=0.25)
+    assert decide(flat) == R.RIDGELINE
 
 
 def test_interior_best_rising_into_the_wall_is_expand_bounds():
@@ -121,7 +125,8 @@ def test_interior_best_rising_into_the_wall_is_expand_bounds():
     f = facts(wall_distance=0.001, wall_normal=normal, wall_slope=0.5, wall_slope_se=0.1, spacing=0.002)
     a = decide(f)
     assert a == R.EXPAND_BOUNDS and np.allclose(a.direction, normal)
-    assert decide(replace(f, wall_slope=0.15)) == R.GRADIENT_ASCENT  # 1.5 se: not significant
+    assert decide(replace(f, wall_slope=0.25)) == R.GRADIENT_ASCENT  # 2.5 se: not significant
+    assert decide(replace(f, wall_distance=0.003)) == R.GRADIENT_ASCENT  # farther than one local spacing
     assert decide(replace(f, wall_slope=None, wall_slope_se=None)) == R.GRADIENT_ASCENT  # face out of reach
 
 

@@ -108,9 +108,10 @@ def test_analyze_reports_both_levels_and_the_decision_reads_the_corrected_one():
     X = with_close_partners(rng, 300, 60, 2, 0.007)
     sigma = 0.01
     y = 1 - np.sum((X - 0.5) ** 2, axis=1) + X @ np.array([20.0, 15.0]) + sigma * rng.standard_normal(len(X))
-    paper = analyze(X, y, bounds=[(0, 1)] * 2, levels=0, compute_depth=False, compute_mds=False)
+    paper = analyze(X, y, bounds=[(0, 1)] * 2, levels=0, compute_depth=False, compute_mds=False,
+                    noise_estimator="close-pairs", noise_scope="global")
     corr = analyze(X, y, bounds=[(0, 1)] * 2, levels=0, compute_depth=False, compute_mds=False,
-                   noise_estimator="corrected", noise_multiples=(2.0,))
+                   noise_estimator="corrected", noise_multiples=(2.0,), noise_scope="global")
     assert paper.noise.method == "close pairs" and paper.noise.estimator == "close-pairs"
     assert corr.noise.method == "corrected close pairs" and corr.noise.estimator == "corrected"
     assert corr.noise.close_pair_level == pytest.approx(paper.noise.level)
@@ -126,7 +127,7 @@ def test_analyze_with_few_close_pairs_has_no_noise_level_for_the_rules():
     X = grid_with_close_partners(rng, 4)
     y = 1 - np.sum((X - 0.5) ** 2, axis=1) + 0.01 * rng.standard_normal(len(X))
     report = analyze(X, y, bounds=[(0, 1)] * 2, levels=0, compute_depth=False, compute_mds=False,
-                     noise_estimator="corrected")
+                     noise_estimator="corrected", noise_scope="global")
     assert report.noise.method == "few close pairs" and report.noise.n_pairs == 4
     assert "fewer than 10" in report.noise.note
     advice = recommend(report)
@@ -169,3 +170,22 @@ def test_more_pairs_than_the_cap_are_thinned_evenly_over_the_distances():
     assert closest.max() < 0.0076  # those are close pairs too
     assert closest_mean > 1.15 * est.close_pair_level
     assert est.level == pytest.approx(est.close_pair_level, rel=0.1)
+
+
+def test_default_analysis_decides_with_the_level_near_the_best_and_reports_both():
+    """Heteroscedastic noise (growing with the distance from the optimum): the whole-data level
+    is many times the noise at the best point; the default analysis decides with the local one."""
+    rng = np.random.default_rng(11)
+    X = with_close_partners(rng, 600, 300, 2, 0.004)
+    d = np.sqrt(np.sum((X - 0.5) ** 2, axis=1))
+    y = 1 - d ** 2 + 0.05 * d * rng.standard_normal(len(X))
+    b = int(np.argmax(1 - d ** 2))
+    X = np.vstack([X, np.repeat(X[[b]], 4, axis=0)])
+    d = np.sqrt(np.sum((X - 0.5) ** 2, axis=1))
+    y = np.append(y, 1 - d[-4:] ** 2 + 0.05 * d[-4:] * rng.standard_normal(4))
+    report = analyze(X, y, bounds=[(0, 1)] * 2, levels=0, compute_depth=False, compute_mds=False)
+    truth = level_of(0.05 * float(d[b]))
+    assert report.noise.local_level is not None and report.noise.level == report.noise.local_level
+    assert report.noise.method in ("repeats near the best", "close pairs near the best")
+    assert report.noise.global_level > 3 * truth  # averaged over all the data
+    assert truth / 2 <= report.noise.level <= 2 * truth

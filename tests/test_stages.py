@@ -319,9 +319,8 @@ def test_ridgeline_rejects_a_zero_direction():
 
 def advice(rec, starts=(0,), direction=None, x=None):
     figures = {"noise_level": 0.001}
-    if x is not None:
-        figures["starts_x"] = x
-    return Advice(rec, f"{rec.value}: test", figures, list(starts), direction)
+    return Advice(rec, f"{rec.value}: test", figures, list(starts), direction,
+                  None if x is None else np.asarray(x, dtype=float))
 
 
 def test_make_stage_builds_the_named_stage():

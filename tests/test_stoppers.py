@@ -30,6 +30,18 @@ def _strip(rows):
     return [{k: v for k, v in r.items() if k != "analysis_seconds"} for r in rows]
 
 
+def _assert_same_rows(a, b):
+    """Rows equal field by field; floats to 1e-12 (summation order may differ in the last digit)."""
+    assert len(a) == len(b)
+    for ra, rb in zip(_strip(a), _strip(b)):
+        assert set(ra) == set(rb)
+        for key, value in ra.items():
+            if isinstance(value, float):
+                assert rb[key] == pytest.approx(value, rel=1e-12, abs=1e-300), key
+            else:
+                assert rb[key] == value, key
+
+
 def _ga_run(population: int = 12, seed: int = 3, max_generations: int = 30):
     f = noisy_bowl(1)
     opt = TAOptimizer(BOX, population_size=population, seed=seed, maximize=False,
@@ -149,6 +161,8 @@ def test_without_bounds_the_data_range_normalises():
     b.observe_batch(100.0 * X + 7.0, y)
     ra, rb = _strip([a.end_generation()])[0], _strip([b.end_generation()])[0]
     assert ra.pop("box_distance") is None and rb.pop("box_distance") is None  # no box: no expand-bounds
+    # the points to evaluate again are the same points, in each run's units
+    assert np.allclose(100.0 * np.asarray(ra.pop("replicate_x")) + 7.0, rb.pop("replicate_x"))
     assert ra["best_on_bounds"] is False and ra["noise_level"] > 0
     for key, value in ra.items():
         if isinstance(value, float):
@@ -242,11 +256,11 @@ def test_pycma_callback_stops_a_noisy_bowl_on_topology():
     for X, values in batches:
         twin.observe_batch(X, values)
         twin.end_generation()
-    assert _strip(twin.history) == _strip(stopper.history)
-    assert twin.stop().reasons[0].figures == stopper.stop().reasons[0].figures
+    _assert_same_rows(twin.history, stopper.history)
+    _assert_same_rows([twin.stop().reasons[0].figures], [stopper.stop().reasons[0].figures])
     # same advice; the start is the same point (its row differs: pycma feeds each iteration sorted by value)
     assert twin.recommendation.recommendation == stopper.recommendation.recommendation
-    assert twin.recommendation.figures["starts_x"] == stopper.recommendation.figures["starts_x"]
+    assert np.array_equal(twin.recommendation.start_points, stopper.recommendation.start_points)
     # the best value pycma reached lies within a few noise levels of the true minimum 0
     assert stopper.best.value < 10 * NOISE
 

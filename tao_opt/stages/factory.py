@@ -88,7 +88,7 @@ def make_stage(
     if rec == Recommendation.EXPAND_BOUNDS:
         raise ValueError("the advice is 'expand-bounds': no stage can carry it out inside this search box; widen the "
                          f"bounds in the outward direction and resume ({advice.text})")
-    if not advice.starts and not (advice.figures or {}).get("starts_x"):
+    if not advice.starts and advice.start_points is None:
         raise ValueError(f"the advice {rec.value!r} names no start point")
     noise = _noise_level(advice, report)
     starts = _starts(advice, report)
