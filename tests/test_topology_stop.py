@@ -130,7 +130,7 @@ def test_decides_from_history_alone_like_a_resumed_run():
 @pytest.mark.parametrize("kw,word", [
     (dict(generations=0), "generations"), (dict(generations=1.5), "generations"),
     (dict(noise_multiple=0.0), "noise_multiple"), (dict(noise_multiple=float("inf")), "noise_multiple"),
-    (dict(curve="tight"), "curve"), (dict(min_points=0), "min_points"), (dict(noise_level=0), "noise_level"),
+    (dict(curve="tight"), "curve"), (dict(min_points=0), "min_points"), (dict(noise_level=-0.1), "noise_level"), (dict(noise_level=float("inf")), "noise_level"),
     (dict(elite="always"), "elite"), (dict(elite_tolerance=0.0), "elite_tolerance"),
     (dict(elite_tolerance=float("nan")), "elite_tolerance"), (dict(elite_generations=0), "elite_generations"),
     (dict(sparse_points=0), "sparse_points"),
@@ -264,3 +264,11 @@ def test_noise_free_rows_stop_without_the_stall_test():
     assert reason is not None and reason.figures["stall_required"] is False
     noisy = [row(g, best=float(g), noise=1e-9) for g in range(3)]
     assert rule.check(run(noisy)) is None  # noisy data: the best value still climbs by more than N_L
+
+
+def test_user_declared_noise_free_objective_stops_on_topology_while_climbing():
+    rows = [row(g, best=float(g), noise=0.05) for g in range(3)]  # the rows' own estimate says noisy
+    assert TopologyConvergence().check(run(rows)) is None  # climbs by 1 > N_L per generation
+    reason = TopologyConvergence(noise_level=0).check(run(rows))
+    assert reason is not None and reason.figures["stall_required"] is False
+    assert reason.figures["noise_level"] == pytest.approx(1e-9 * 2.0)

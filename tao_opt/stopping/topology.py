@@ -15,6 +15,9 @@ from typing import Any, Mapping, Sequence
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 
+#: A noise-free objective (``noise_level=0``): differences below this fraction of the best value are rounding.
+DETERMINISTIC_RTOL = 1e-9
+
 __all__ = ["TopologyConvergence"]
 
 logger = logging.getLogger("tao_opt.stopping.topology")
@@ -23,94 +26,40 @@ _CURVES = ("exact", "erm")
 
 
 class TopologyConvergence(StopRule):
-    """Stop when, for ``generations`` consecutive generations, exactly one maximum persists.
+    """Stop the GA when, for ``generations`` consecutive generations, one basin holds the best points.
 
-    A generation *agrees* when its history row shows (all distances normalised,
-    values in objective units):
-
-    * at least ``min_points`` cleaned points (default ``5 (N + 1)``; a sparse
-      archive never stops a run);
-    * a noise level N_L (estimated from the data, or ``noise_level`` when given;
-      when neither is known the rule waits and logs it at INFO);
-    * exactly one interior maximum persisting at ``eps = noise_multiple * N_L``
-      on ``curve``, and the best point is that maximum (it is interior).
-
-    The rule says stop when the last ``generations`` rows all agree and the best
-    value improved by less than N_L (the last row's) across them, i.e. from the
-    generation before the window to the last one (so ``generations + 1``
-    completed generations are needed). When the *elite condition* applies, the
-    *elite mean* (the mean value of the ``5 (N + 1)`` best cleaned points, the
-    rows' ``elite_mean``) must also have improved by less than
-    ``elite_tolerance * N_L`` across the window, and the window is
-    ``elite_generations`` long (default 1; None: ``generations``).
-
-    The default, ``elite="sparse"`` with ``elite_generations=1`` and
-    ``elite_tolerance=2.5``: the elite condition applies while the data is
-    sparse for the dimension, fewer than ``sparse_points`` (default
-    ``(N + 1) 2^N``) points: ``N + 1`` points (a maximum's least lower
-    neighbourhood) in each of the ``2^N`` cells of one bisection of every
-    axis, the coarsest grid on which the data could show two maxima along
-    every axis; then one agreeing generation whose best value improved by less
-    than N_L and whose elite mean rose by less than 2.5 N_L stops the run. On
-    denser data the plain rule decides (two agreeing generations, best value
-    stalled). In 2-D the gate (12 points) lies below ``min_points`` (15), so
-    the plain rule always decides there; in 10-D (11,264 points) the elite
-    condition always applies within any practical budget.
-
-    Why an elite condition at all: under noise the best value is a record of
-    lucky evaluations that can stall for two or three generations while the
-    population still climbs; with the best value alone (``elite=False``) the
-    rule stopped the 10-D Rastrigin-like function of
-    ``benchmarks/bench_stopping.py`` with a single-maximum verdict while the
-    global basin had never been evaluated (2 of 20 runs on the tuning seeds
-    100..119 of ``--trace``/``--replay``, 5 of 20 before the corrected noise
-    level). The mean of the best ``5 (N + 1)`` values averages the noise down
-    (its standard error is about ``0.9 N_L / sqrt(5 (N + 1))``, at most
-    0.23 N_L) and keeps rising while the population still climbs or still
-    spreads into new cells.
-
-    The default relies on the monitor's landscape-corrected noise level
-    (``TopologyMonitor(noise_estimator="corrected")``, the default). With the
-    paper's close-pair mean, which on a noisy 2-D Rastrigin at 90 GA points is
-    about 10 times the noise, the same settings stopped 4 of 8 seeds of the
-    test suite's 2-D Rastrigin with a single-maximum verdict, one before the
-    global basin had a point; with the corrected level none of 16 stops (figures
-    in README.md, "The stop-rule study"). The earlier default, the elite
-    condition always with 1 N_L over 2 generations (``elite=True,
-    elite_tolerance=1, elite_generations=None``), stops later (0.5 to 0.7 of
-    the benchmark's fixed budget on the unimodal functions, against 0.33 to
-    0.49 for the default). ``elite=False`` is the fastest rule, for when a
-    local stage (``opt.next_stage()``) always follows and the landscape is
-    known to have one basin.
+    A generation *agrees* when its history row (from
+    :class:`~tao_opt.monitor.TopologyMonitor`) shows at least ``min_points``
+    cleaned points, a noise level N_L (the level near the best point when the
+    data gives one), exactly one interior maximum persisting at
+    ``eps = noise_multiple * N_L`` on ``curve`` and it is the best point
+    (the paper's anti-noise persistence), and, with ``basin=True``, a quadratic
+    model of the best points that fits them within the noise with its maximum
+    inside them (``basin_fits``): the evidence a single-basin verdict needs on
+    sparse or GA-concentrated data, where the neighbourhood-graph count is
+    trivially one. With ``stall=True`` the best value must also have improved
+    by less than N_L across the window (and, while the elite condition applies,
+    the mean of the ``5 (N + 1)`` best values by less than
+    ``elite_tolerance * N_L``); noise-free rows (exact repeats, or
+    ``noise_level=0``) skip that test and decide on topology alone. The stop
+    message names the count that decided, the noise level and its method, and
+    the basin figures. Tuning and measurements: ``docs/design/``.
 
     Args:
         generations: k, consecutive agreeing generations (integer >= 1, default 2).
-        noise_multiple: c > 0 (default 2.0; the paper's rotor data needed ~1.7).
-        curve: ``"exact"`` (default: exact persistence, tight) or ``"erm"`` (the
-            paper's elastic response model; it leaves more maxima, so it stops later).
-        min_points: fewest cleaned points before a verdict (default ``5 (N + 1)``
-            from ``run.space``, else the row's own ``min_points``).
-        elite: ``"sparse"`` (default: the elite condition only below
-            ``sparse_points`` points), ``True`` (always) or ``False`` (never);
-            rows without ``elite_mean`` skip the test.
-        elite_tolerance: c_e > 0, the elite mean must improve by less than
-            ``c_e * N_L`` (default 2.5).
-        elite_generations: the window k while the elite condition applies
-            (integer >= 1, default 1; None: ``generations``).
-        sparse_points: with ``elite="sparse"``, the data size below which the
-            elite condition applies (default ``(N + 1) 2^N`` from ``run.space``).
-        noise_level: a known N_L (objective units, > 0) used instead of the rows'
-            estimate. With the exact curve the count is recomputed from the
-            prominences stored in the row; with ``"erm"`` the monitor must use
-            the same noise level (give it to both).
+        noise_multiple: c > 0 (default 2.0).
+        curve: ``"exact"`` (the neighbourhood-graph count, default) or ``"erm"``.
+        min_points: fewest cleaned points before a verdict (default ``5 (N + 1)``).
+        noise_level: a known N_L (objective units, >= 0; 0 declares a noise-free
+            objective) used instead of the rows' estimate.
+        elite, elite_tolerance, elite_generations, sparse_points: the elite
+            condition (``"sparse"``: only below ``(N + 1) 2^N`` points, with a
+            window of ``elite_generations``).
+        basin: require the rows' basin test (default True).
+        stall: require the best value to have stalled below N_L (default True).
 
     Raises:
         ValueError: an argument out of range (the message names it).
-
-    The rows must come from a monitor with the same ``noise_multiple`` (or
-    carry ``interior_prominences``, which the default monitor stores, for the
-    exact curve); a row computed at another c on the ERM curve cannot be
-    recounted and does not agree (logged at WARNING).
     """
 
     name = "topology-convergence"
@@ -142,9 +91,9 @@ class TopologyConvergence(StopRule):
             raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
         if noise_level is not None and (
             isinstance(noise_level, bool) or not isinstance(noise_level, (int, float))
-            or not (math.isfinite(noise_level) and noise_level > 0)
+            or not (math.isfinite(noise_level) and noise_level >= 0)
         ):
-            raise ValueError(f"noise_level must be a finite number > 0 or None, got {noise_level!r}")
+            raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
         if isinstance(elite_tolerance, bool) or not isinstance(elite_tolerance, (int, float)) or not (
             math.isfinite(elite_tolerance) and elite_tolerance > 0
         ):
@@ -193,7 +142,10 @@ class TopologyConvergence(StopRule):
         return int(mp) if mp is not None else None
 
     def _noise(self, row: Mapping[str, Any]) -> float | None:
-        if self.noise_level is not None and not row.get("deterministic"):
+        if self.noise_level == 0 and not row.get("deterministic"):
+            best = row.get("best_value")
+            return DETERMINISTIC_RTOL * max(abs(float(best)) if best is not None else 0.0, 1e-300)
+        if self.noise_level is not None and self.noise_level > 0 and not row.get("deterministic"):
             return self.noise_level
         nl = row.get("noise_level")
         if nl is None:
@@ -305,7 +257,8 @@ class TopologyConvergence(StopRule):
                 return None
             before, now = float(b0), float(b1)
         improvement = (now - before) if run.maximize else (before - now)
-        noise_free = bool(last.get("deterministic")) or last.get("noise_source") == "deterministic"
+        noise_free = (bool(last.get("deterministic")) or last.get("noise_source") == "deterministic"
+                      or self.noise_level == 0)
         stall = self.stall and not noise_free
         if stall and not improvement < noise:
             return None
