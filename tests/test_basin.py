@@ -1,0 +1,104 @@
+"""The local noise level and the single-basin test (tao_opt.topology.basin)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tao_opt.topology.basin import elite_indices, local_noise_level, quadratic_basin
+from tao_opt.topology.duplicates import merge_duplicates
+
+
+def level_of(sd: float) -> float:
+    return 2.0 * sd / math.sqrt(math.pi)
+
+
+def bowl(U, centre=0.5):
+    return 1.0 - np.sum((U - centre) ** 2, axis=1)
+
+
+def two_peaks(U):
+    a = np.exp(-np.sum((U - 0.3) ** 2, axis=1) / 0.01)
+    b = 0.95 * np.exp(-np.sum((U - 0.7) ** 2, axis=1) / 0.01)
+    return np.maximum(a, b)
+
+
+def test_elite_is_the_best_rows_best_first():
+    J = np.array([0.1, 0.9, 0.5, 0.9, 0.7])
+    assert elite_indices(J, 3).tolist() == [1, 3, 4]
+    assert elite_indices(J, 10).size == 5
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_level_from_repeats_among_the_elite_is_the_local_noise(seed):
+    """Heteroscedastic noise: sd 0.002 at the optimum, 0.3 in the corners; the repeats at the
+    elite measure the noise there."""
+    rng = np.random.default_rng(seed)
+    U = np.vstack([rng.random((150, 3)), np.clip(0.5 + 0.05 * rng.standard_normal((150, 3)), 0, 1)])  # GA-like
+    sd = 0.002 + 0.4 * np.sum((U - 0.5) ** 2, axis=1)
+    elite_rows = np.argsort(-bowl(U))[:8]
+    U = np.vstack([U, np.repeat(U[elite_rows], 2, axis=0)])
+    sd = np.append(sd, np.repeat(sd[elite_rows], 2))
+    y = bowl(U) + sd * rng.standard_normal(len(U))
+    m = merge_duplicates(U, y)
+    local = local_noise_level(m.X, m.y, m.counts, m.spread, elite_indices(m.y, 20))
+    assert local.method == "repeats near the best" and local.dof >= 2
+    truth = level_of(float(np.median(sd[elite_rows])))
+    assert truth / 2 <= local.level <= 2 * truth
+
+
+def test_exact_repeats_mean_noise_free():
+    rng = np.random.default_rng(1)
+    U = rng.random((50, 2))
+    U = np.vstack([U, U[:3]])
+    y = bowl(U)
+    m = merge_duplicates(U, y)
+    local = local_noise_level(m.X, m.y, m.counts, m.spread, elite_indices(m.y, 15))
+    assert local.deterministic and local.level == 0.0 and local.method == "exact repeats"
+
+
+def test_no_close_pairs_and_no_repeats_give_no_local_level():
+    rng = np.random.default_rng(2)
+    U = rng.random((40, 2))  # sparse: no pair within 0.5 % of the extent
+    local = local_noise_level(U, bowl(U), np.ones(40, int), np.zeros(40), elite_indices(bowl(U), 15))
+    assert local.level is None and local.method == "none"
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_quadratic_basin_fits_a_noisy_bowl_and_not_two_peaks(seed):
+    rng = np.random.default_rng(seed)
+    U = rng.random((400, 2))
+    sd = 0.01
+    y = bowl(U) + sd * rng.standard_normal(400)
+    fit = quadratic_basin(U, y, elite_indices(y, 60), level_of(sd))
+    assert fit.fits and fit.concave and fit.optimum_inside and fit.model == "full quadratic"
+    assert np.allclose(fit.optimum, 0.5, atol=0.05)
+    assert 0.7 < fit.ratio < 1.4
+    z = two_peaks(U) + 0.001 * rng.standard_normal(400)
+    split = quadratic_basin(U, z, elite_indices(z, 60), level_of(0.001))
+    assert not split.fits and not split.smooth
+
+
+def test_quadratic_basin_on_noise_free_data_uses_a_relative_tolerance():
+    rng = np.random.default_rng(5)
+    U = rng.random((200, 3))
+    y = bowl(U)
+    assert quadratic_basin(U, y, elite_indices(y, 40), 0.0).fits
+    y4 = 1.0 - np.sum((U - 0.5) ** 4, axis=1) * 50  # quartic: not a quadratic within 1e-3 of its range
+    assert not quadratic_basin(U, y4, elite_indices(y4, 40), 0.0).smooth
+
+
+def test_optimum_outside_the_best_points_is_no_basin_but_can_be_smooth():
+    rng = np.random.default_rng(6)
+    U = rng.random((300, 2)) * 0.5  # the data stops short of the bowl's centre at 0.8
+    y = bowl(U, centre=0.8) + 0.001 * rng.standard_normal(300)
+    fit = quadratic_basin(U, y, elite_indices(y, 60), level_of(0.001))
+    assert fit.smooth and not fit.optimum_inside and not fit.fits
+
+
+def test_too_few_points_never_fit():
+    U = np.random.default_rng(7).random((5, 2))
+    fit = quadratic_basin(U, bowl(U), np.arange(5), 0.01)
+    assert not fit.fits and math.isnan(fit.rms)
