@@ -65,7 +65,7 @@ ROW_FIELDS = (
     "box_distance", "spacing", "interior_prominences", "elite_mean", "elite_size", "recommendation",
     "analysis_seconds", "noise_global", "noise_global_method", "noise_local", "noise_local_method",
     "noise_local_dof", "deterministic", "basin_fits", "basin_smooth", "basin_ratio", "basin_model", "basin_points",
-    "replicate_x", "n_repeats",
+    "replicate_x", "n_repeats", "best_x",
 )
 
 def default_replicate_budget(n_dims: int) -> int:
@@ -390,6 +390,7 @@ def _near_best_fields(report: Any, basin: BasinFit, replicate_x: list[list[float
         "basin_model": basin.model,
         "basin_points": basin.n_points,
         "replicate_x": replicate_x,
+        "best_x": [float(v) for v in report.X[int(report.best_index)]],
     }
 
 
