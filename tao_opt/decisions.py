@@ -1,7 +1,8 @@
 """What to do next, read from a topology report: the :class:`Recommendation` and its :class:`Advice`.
 
 The decision is taken on a few *facts* read from a :class:`~tao_opt.report.TopologyReport`
-(:func:`landscape_facts`): the noise level N_L, the interior maxima that persist at
+(:func:`landscape_facts`): the noise level N_L (the report's decision level: near the best
+point when the data gives one), the interior maxima that persist at
 ``eps = noise_multiple * N_L`` on the chosen persistence curve, and where the best
 point lies. The rules, in the order they are applied (first match wins):
 
@@ -10,26 +11,16 @@ point lies. The rules, in the order they are applied (first match wins):
 2. ``continue-ga`` when N_L cannot be estimated (no close pairs, no repeated
    evaluations) and no ``noise_level`` was given: nothing can be called
    "beyond the noise".
-3. ``expand-bounds`` when the search box stops the data at the best point:
-
-   * the best point is one-sided and lies on the box bounds, or the distance
-     from it to the box along its outward direction e* is at most
-     ``EXPAND_BOUNDS_SPACING_FACTOR`` (1.0) times the local spacing of the data
-     (the median nearest-neighbour distance among the ``2 (N + 1)`` data points
-     nearest to it): a step of one data spacing outward would leave the box;
-   * or the best point is interior (a GA clips its candidates to the box, so
-     points on the bound can surround it) but a box face is within reach of
-     the data near it (closer than the larger of the local spacing and the
-     distance to its ``4 (2N + 1)``-th nearest point) and the data rises
-     towards that face: the slope *at the face* along its outward normal,
-     extrapolated from a local regression with linear and diagonal quadratic
-     terms around the best point, exceeds ``WALL_SLOPE_Z`` (2) standard errors
-     (a maximum between the point and the face gives a negative slope there) (neighbourhoods of ``K = 4 (2N + 1)``,
-     ``4 K`` and ``16 K`` points are tried in turn; the first significant one
-     decides).
-
-   This comes before the multimodality rules: a GA packed against a box face
-   leaves clusters along it that look like separate maxima.
+3. ``expand-bounds`` when the data presses against the search box at the best
+   point: the best point lies on the box bounds or within one local data spacing
+   of a face (``EXPAND_BOUNDS_SPACING_FACTOR``; for a one-sided best point, along
+   its outward direction e*), and the data rises into that face: the slope at
+   the face along its outward normal, extrapolated from a local regression with
+   linear and diagonal quadratic terms around the best point, exceeds
+   ``WALL_SLOPE_Z`` (3) standard errors (a maximum between the point and the face
+   gives a negative slope there). This comes before the multimodality rules: a
+   GA packed against a box face leaves clusters along it that look like
+   separate maxima.
 4. ``continue-ga`` when more than ``max_multistart`` (default 5) interior maxima
    persist: a multimodal landscape the GA has not resolved.
 5. ``multistart-gradient-ascent`` when 2 to ``max_multistart`` interior maxima
