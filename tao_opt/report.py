@@ -435,7 +435,10 @@ def _summary(r: TopologyReport) -> str:
     if r.depth is not None:
         lines.append(f"  Halfspace depth {r.depth} ({'exact' if r.depth_exact else 'search: an upper bound'}).")
     n = r.noise
-    lines.append(f"Noise level N_L = {_fmt(n.level)} ({n.method}, {n.n_pairs} pairs); largest discrepancy "
+    lines.append(f"Noise level N_L = {_fmt(n.level)} ({n.method}); the decisions use it.")
+    lines.append(f"  Near the best point: {_fmt(n.local_level)} ({n.local_method}, {n.local_dof} "
+                 f"{'degrees of freedom' if n.local_method.startswith('repeats') else 'pairs'}); over all the data: "
+                 f"{_fmt(n.global_level)} ({n.global_method}, {n.n_pairs} pairs); largest discrepancy "
                  f"{_fmt(n.max_discrepancy)} = {_fmt(n.max_discrepancy_percent)} % of the range.")
     if n.repeat_level is not None:
         lines.append(f"  Repeated evaluations: pooled std {_fmt(n.repeat_level)} "
