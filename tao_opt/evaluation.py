@@ -49,24 +49,38 @@ class EvalResult:
         return cls(None, str(reason), wall_time)
 
 
-def as_objective_value(value: Any) -> float | None:
-    """Convert ``value`` to a float; None, NaN and infinities give None.
+def as_objective_value(value: Any, where: str = "objective value") -> float | None:
+    """Convert a told or returned ``value`` to a float; None, NaN and infinities give None (a failure).
+
+    The one value rule of tao-opt (the GA, the stages, the stoppers and the
+    evaluators apply it): accepted are Python ``int``/``float``, numpy integer
+    and floating scalars, and numpy arrays of those dtypes with exactly one
+    element (0-d or shape ``(1,)``).
 
     Raises:
-        TypeError: ``value`` is not a real number (a string, a list of several
-            values, a complex number...).
+        TypeError: a bool, a string, bytes, a complex number, a (numpy)
+            timedelta or datetime, an array of several values or of another
+            dtype, or any other object; the message starts with ``where``
+            (e.g. ``"candidate 12"``).
+        ValueError: an integer too large for a float (e.g. ``10**400``).
     """
     if type(value) is float:  # the common case, checked first: this runs once per told result
         return value if math.isfinite(value) else None
     if value is None:
         return None
-    if isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"objective value must be a real number, got a boolean {value!r}")
-    if isinstance(value, np.ndarray) and value.size == 1:
+    if isinstance(value, np.ndarray):
+        if value.size != 1 or value.dtype.kind not in "iuf":
+            raise TypeError(f"{where}: must be a real number, got an array of dtype {value.dtype} "
+                            f"and shape {value.shape}")
         value = value.reshape(()).item()
-    if isinstance(value, (str, bytes, complex)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"objective value must be a real number, got {type(value).__name__} {value!r}")
-    number = float(value)
+    if isinstance(value, (bool, np.bool_, np.timedelta64, np.datetime64)) or not isinstance(
+        value, (int, float, np.integer, np.floating)
+    ):
+        raise TypeError(f"{where}: must be a real number, got {type(value).__name__} {value!r}")
+    try:
+        number = float(value)
+    except OverflowError:
+        raise ValueError(f"{where}: {value!r} is too large for a float") from None
     return number if math.isfinite(number) else None
 
 
@@ -86,7 +100,7 @@ def evaluate_safely(func: Callable[[np.ndarray], Any], x: np.ndarray) -> EvalRes
     elapsed = time.perf_counter() - start
     try:
         return EvalResult.success(raw, elapsed)
-    except TypeError as exc:
+    except (TypeError, ValueError) as exc:
         return EvalResult.failed(str(exc), elapsed)
 
 

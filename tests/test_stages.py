@@ -12,8 +12,8 @@ from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.decisions import Advice, Recommendation
 from tao_opt.space import SearchSpace
 from tao_opt.stages import GradientAscent, MultistartGradientAscent, RidgelineExtrapolation, make_stage
-from tao_opt.stages.regression import gradient_is_significant, local_regression, noise_sd_from_level
-from tao_opt.stages.ridge import fit_ridgeline, knn_smooth, ridge_points, ridgeline_at, ridgeline_tangent
+from tao_opt.topology.regression import gradient_is_significant, local_regression, noise_sd_from_level
+from tao_opt.topology.ridge import fit_ridgeline, knn_smooth, ridge_points, ridgeline_at, ridgeline_tangent
 
 
 def drive(stage, f, limit=10_000):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import os
 from dataclasses import dataclass
@@ -14,18 +15,24 @@ from deap import tools
 
 from tao_opt.archive import Archive, Record
 from tao_opt.candidate import BestPoint, Candidate
+from tao_opt.decisions import Advice, Recommendation, recommend
 from tao_opt.evaluation import as_objective_value
 from tao_opt.ga import operators as ops
+from tao_opt.monitor import TopologyMonitor
+from tao_opt.pipeline import (
+    CONFIRM_SOURCE, REPLICATE_SOURCE, ExpandBounds, Phase, Pipeline, as_expand_bounds, start_points,
+)
+from tao_opt.runcore import batch_pairs, best_point, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.stopping import MaxGenerations, Stagnation, StopDecision, StopRule
-from tao_opt.stopping.base import check_rules
+from tao_opt.stages.factory import make_stage
+from tao_opt.stopping.base import StopDecision, StopRule, check_rules
+from tao_opt.stopping.defaults import default_stop_rules
+from tao_opt.stopping.few_maxima import row_value
 
-if TYPE_CHECKING:  # the GA does not import the analysis layer at run time
-    from tao_opt.decisions import Advice
+if TYPE_CHECKING:
     from tao_opt.report import TopologyReport
-    from tao_opt.stages.base import Stage
 
-__all__ = ["TAOptimizer", "default_stop_rules", "GA_SOURCE"]
+__all__ = ["TAOptimizer", "default_stop_rules", "GA_SOURCE", "STEADY_STATE_MAX_ASK"]
 
 logger = logging.getLogger("tao_opt.ga")
 
@@ -38,30 +45,15 @@ _SELECTIONS = ("best", "tournament")
 _INITIALS = ("lhs", "uniform")
 _DEFAULT = object()
 _DEDUP_TRIES = 10
-
-
-def default_stop_rules() -> list[StopRule]:
-    """The stop rules a :class:`TAOptimizer` uses when ``stop_rules`` is not given.
-
-    - topology convergence (:class:`tao_opt.stopping.topology.TopologyConvergence`
-      with its defaults): one persistent interior maximum that is the best point,
-      the best value stalled (< N_L); over 2 generations on dense data, over 1
-      generation with the elite mean stalled too (< 2.5 N_L) while the data is
-      sparse for the dimension (fewer than ``(N + 1) 2^N`` points);
-    - stagnation: no improvement at all of the best value over 30 generations;
-    - a safety net of 1,000 generations.
-
-    Compose your own list to change them, for example
-    ``default_stop_rules() + [MaxEvaluations(500)]``.
-    """
-    from tao_opt.stopping.topology import TopologyConvergence  # imported here: it reads the analysis layer
-
-    return [TopologyConvergence(), Stagnation(tol=0.0, generations=30), MaxGenerations(1000)]
+#: Sources whose records the GA tells: its own candidates and the monitor's replicate requests.
+_GA_TOLD = (GA_SOURCE, REPLICATE_SOURCE)
+#: Records that never join the GA's selection (re-evaluations of known points).
+_NOT_SELECTED = (REPLICATE_SOURCE, CONFIRM_SOURCE)
+#: The most candidates one steady-state ``ask(n)`` hands out.
+STEADY_STATE_MAX_ASK = 10_000
 
 
 def _default_monitor() -> Any:
-    from tao_opt.monitor import TopologyMonitor  # imported here: the GA module stays light to import
-
     return TopologyMonitor()
 
 
@@ -147,6 +139,8 @@ class TAOptimizer:
         bounds: SearchSpace | Sequence[Sequence[float]] | Mapping[str, Sequence[float]],
         *,
         names: Sequence[str] | None = None,
+        max_evaluations: int | None = None,
+        expand_bounds: bool | ExpandBounds | None = False,
         population_size: int = 50,
         offspring_size: int | None = None,
         seed: int | None = None,
@@ -169,6 +163,14 @@ class TAOptimizer:
         duplicate_tol: float | None = None,
     ) -> None:
         self.space = as_space(bounds, names)
+        self._width0 = self.space.width.copy()
+        if max_evaluations is not None and (
+            isinstance(max_evaluations, (bool, np.bool_)) or not isinstance(max_evaluations, (int, np.integer))
+            or max_evaluations < 1
+        ):
+            raise ValueError(f"max_evaluations must be a positive integer or None, got {max_evaluations!r}")
+        self.max_evaluations = None if max_evaluations is None else int(max_evaluations)
+        self.expand_bounds = as_expand_bounds(expand_bounds)
         self._box_lists = (self.space.lower.tolist(), self.space.upper.tolist())  # DEAP operators take lists
         if not isinstance(maximize, (bool, np.bool_)):
             raise ValueError(f"maximize must be True or False, got {maximize!r}")
@@ -205,21 +207,40 @@ class TAOptimizer:
         self._open: set[int] = set()  # pending GA records of the current generation
         self._population: list[ops.Individual] = []
         self._children: dict[int, ops.Individual] = {}  # record id -> child of the current generation
-        self._n_evaluations = 0
+        self._n_evaluations = 0  # results told for asked candidates, every source (GA, replicates, stages, confirmations)
         self._history: list[dict[str, Any]] = []
+        self._pipe = Pipeline(self, max_evaluations=self.max_evaluations, expand=self.expand_bounds)
         self._load()
+        self._pipe.load()
 
     # ------------------------------------------------------------------ public API
 
     @property
     def generation(self) -> int:
-        """Number of completed generations (= index of the generation being evaluated)."""
+        """Number of completed GA generations (= index of the generation being evaluated).
+
+        Generations are numbered from 0 everywhere (``Candidate.generation``,
+        the history rows' ``generation``, log messages): generation 0 is the
+        initial sample, and ``generation == 3`` means generations 0, 1, 2 are complete.
+        """
         return self._state.generation
 
     @property
     def n_evaluations(self) -> int:
-        """Results told (successful or failed) for candidates this optimizer asked."""
+        """Results told (successful or failed) for candidates this run asked, every phase included
+        (GA, replicates, stages, confirmations); prior data does not count."""
         return self._n_evaluations
+
+    @property
+    def phase(self) -> Phase:
+        """Where the run is: :class:`~tao_opt.pipeline.Phase` ``GA``, ``STAGE``, ``CONFIRM`` or ``DONE``
+        (as of the last :meth:`ask`, :meth:`tell` or :meth:`stop`)."""
+        return self._pipe.phase
+
+    @property
+    def stage(self) -> Any:
+        """The follow-up stage being carried out in phase ``STAGE`` (else None)."""
+        return self._pipe.stage
 
     @property
     def history(self) -> list[dict[str, Any]]:
@@ -229,36 +250,53 @@ class TAOptimizer:
     @property
     def best_values(self) -> list[float]:
         """Best cleaned value after each completed generation (user's sign)."""
-        return [row["best_value"] for row in self._history if row.get("best_value") is not None]
+        return [v for row in self._history if (v := row_value(row, "best_value")) is not None]
 
     @property
     def pending(self) -> list[Candidate]:
-        """Candidates handed out by :meth:`ask` that wait for a result."""
-        records = (self.archive.record(i) for i in sorted(self._open | self._steady_open()))
+        """Candidates handed out by :meth:`ask` that wait for a result (every phase)."""
+        records = (self.archive.record(i) for i in sorted(self._open | self._steady_open() | self._pipe.handed))
         return [_candidate(r) for r in records if r.ask_time is not None and r.status == "pending"]
 
     @property
     def best(self) -> BestPoint | None:
-        """The best cleaned point of the archive (mean of repeated evaluations), or None before any result."""
-        return _best_point(self.archive, self.maximize)
+        """The answer: in phase ``DONE`` the final answer of the whole run; before, the best cleaned
+        point of the archive (mean of repeated evaluations), or the stage's best during a stage.
+        None before any result."""
+        pipe = self._pipe
+        if pipe.phase == Phase.DONE:
+            return pipe.final
+        if pipe.phase == Phase.STAGE and pipe.stage is not None:
+            found = pipe.stage.best
+            if found is not None:
+                return found
+        return best_point(self.archive, self.maximize)
 
     def ask(self, n: int | None = None) -> list[Candidate]:
-        """Hand out candidates to evaluate.
+        """Hand out candidates to evaluate, in whatever phase the run is.
 
         Args:
-            n: how many at most (default: in generational mode, all that remain
-                of the current generation; in steady-state mode, one).
+            n: how many at most (default: in the GA's generational mode, all that
+                remain of the current generation; in steady-state mode, one; in a
+                stage, all its current batch). Never more than what
+                ``max_evaluations`` leaves.
 
         Returns:
             ``Candidate`` objects (``id``, ``x`` in user units, ``generation``).
-            In generational mode the list is empty while every candidate of the
-            current generation has been handed out and some wait for results.
+            The list is empty while every candidate of the current batch has
+            been handed out and some wait for results, and once the run is done.
 
         Raises:
-            ValueError: ``n`` is not a positive integer.
+            ValueError: ``n`` is not a positive integer, or above
+                :data:`STEADY_STATE_MAX_ASK` in steady-state mode (nothing is recorded).
         """
         if n is not None:
             n = _check_int("n", n, minimum=1)
+            if self.mode == "steady-state" and n > STEADY_STATE_MAX_ASK:
+                raise ValueError(f"n must be at most {STEADY_STATE_MAX_ASK} in steady-state mode, got {n}")
+        return self._pipe.ask(n)
+
+    def _ga_ask(self, n: int | None) -> list[Candidate]:
         if self.mode == "steady-state":
             return self._ask_steady(n if n is not None else 1)
         # candidates created now are recorded as asked in the creating write, and are exactly what is taken
@@ -267,77 +305,114 @@ class TAOptimizer:
         self._queue = self._queue[len(take):]
         return self._hand_out(take, mark=not marked)
 
-    def tell(self, candidate: Candidate | int | Sequence[Candidate | int], value: Any = None) -> None:
-        """Record the result of one candidate, or of several: ``tell(candidates, values)``.
+    def tell(self, candidate: Candidate | int | Iterable[Candidate | int], value: Any = None) -> None:
+        """Record the result of one candidate, or of a batch: ``tell(candidates, values)``.
 
-        A value that is None, NaN or infinite marks the candidate failed (it is
-        replaced by a fresh candidate, up to ``max_replacements`` per generation);
-        results may arrive in any order. Telling a pending candidate that was
-        asked before a resume is allowed.
+        A batch is any iterable of candidates (or ids) with an iterable of as
+        many values. Values follow :func:`tao_opt.evaluation.as_objective_value`
+        (Python or numpy real numbers, one-element arrays); None, NaN or
+        infinite mark the candidate failed (a GA candidate is then replaced by a
+        fresh one, up to ``max_replacements`` per generation). Results may
+        arrive in any order; telling a pending candidate that was asked before
+        a resume is allowed.
 
         Raises:
             KeyError: an unknown candidate id.
             ValueError: a candidate told twice, never asked, or created by another
-                optimizer or stage; mismatched batch lengths.
-            TypeError: a value that is not a real number.
+                optimizer; mismatched batch lengths; an integer value too large
+                for a float (the message names the candidate).
+            TypeError: a value that is not a real number (a bool, a string, a
+                timedelta...), or a candidate that is neither a Candidate nor an id.
             In every case the archive is left unchanged (a batch is all or nothing).
         """
-        if isinstance(candidate, (list, tuple)):
-            values = list(value) if isinstance(value, Iterable) and not isinstance(value, (str, bytes)) else None
-            if values is None or len(values) != len(candidate):
-                raise ValueError(
-                    f"tell(candidates, values) needs one value per candidate: got {len(candidate)} candidates and "
-                    f"{'no sequence' if values is None else len(values)} values"
-                )
-            pairs = list(zip(candidate, values))
-        else:  # one result, the common case: one write, one commit, no outer transaction
-            record = self._told_record(candidate)
-            number = _objective_value(record.id, value)
+        if not is_batch(candidate):  # one result, the common case: one write, one commit, no outer transaction
+            record = self._lookup(candidate_id(candidate))
+            if record.source not in _GA_TOLD:
+                self._tell_other([(record, value)])
+                return
+            record = self._check_told(record)
+            number = coerce_value(value, record.id)
             if number is not None:
                 self._record_result(record, number, None)
                 self._advance()
                 return
-            pairs = [(candidate, value)]
-        checked = self._check_results(pairs)
+            checked = [(record.id, None, f"objective value was {value!r}")]
+        else:
+            pairs = batch_pairs(candidate, value)
+            records = [self._lookup(i) for i, _ in pairs]
+            if any(r.source not in _GA_TOLD for r in records):
+                self._tell_other(list(zip(records, (v for _, v in pairs))))
+                return
+            checked = self._check_results(pairs)
         with self.archive.transaction():  # a batch, or a failure with its replacement: all or nothing
             for record_id, number, reason in checked:
                 self._record_result(self.archive.record(record_id), number, reason)
         self._advance()
 
+    def _tell_other(self, items: list[tuple[Record, Any]], failure: str | None = None) -> None:
+        """Results that involve a stage's or a confirmation's candidates (checked whole, then written)."""
+        checked = []
+        for record, value in items:
+            if record.source in _GA_TOLD:
+                record = self._check_told(record)
+            elif record.status != "pending" or not self._pipe.owns(record):
+                self._refuse(record)
+            number = None if failure is not None else coerce_value(value, record.id)
+            checked.append((record, number, failure or (None if number is not None else f"objective value was {value!r}")))
+        with self.archive.transaction():
+            for record, number, reason in checked:
+                if record.source in _GA_TOLD:
+                    self._record_result(record, number, reason)
+                else:
+                    self._pipe.tell(record, number, reason)
+        self._advance()
+
+    def _refuse(self, record: Record) -> None:
+        if record.status != "pending":
+            told = f"value {record.value!r}" if record.status == "evaluated" else f"failure {record.reason!r}"
+            raise ValueError(f"candidate {record.id} was already told ({record.status}, {told})")
+        raise ValueError(f"candidate {record.id} was created by {record.source!r}, and is not a candidate this "
+                         "optimizer waits for")
+
     def tell_failure(self, candidate: Candidate | int, reason: str) -> None:
         """Mark a candidate failed (the solver crashed, did not converge...) with the reason.
 
-        The candidate never enters selection or analysis; it is replaced as
-        :meth:`tell` describes. Raises as :meth:`tell`; ``TypeError`` when
-        ``reason`` is not a string.
+        The candidate never enters selection or analysis; a GA candidate is
+        replaced as :meth:`tell` describes. Raises as :meth:`tell`; ``TypeError``
+        when ``reason`` is not a string.
         """
         if not isinstance(reason, str):
             raise TypeError(f"reason must be a string, got {type(reason).__name__} {reason!r}")
-        (record_id, _, _), = self._check_results([(candidate, None)])
+        record = self._lookup(candidate_id(candidate))
+        if record.source not in _GA_TOLD:
+            self._tell_other([(record, None)], failure=str(reason) or "failed")
+            return
+        record = self._check_told(record)
         with self.archive.transaction():
-            self._record_result(self.archive.record(record_id), None, str(reason) or "failed")
+            self._record_result(record, None, str(reason) or "failed")
         self._advance()
 
-    def tell_prior(self, X: Any, values: Sequence[float], *, source: str = "prior") -> list[int]:
+    def tell_prior(self, X: Any, values: Iterable[Any], *, source: str = "prior") -> list[int]:
         """Add evaluations of points that were never asked (a DOE table, an earlier run).
 
         They join the archive (``source``), the analysis and the next selection;
-        they do not count against ``n_evaluations``. Non-finite values are
-        recorded as failed.
+        they do not count against ``n_evaluations`` or ``max_evaluations``.
+        Non-finite values are recorded as failed.
 
         Returns:
             The new record ids, one per point in the order given (failed ones included).
 
         Raises:
             ValueError: wrong number of coordinates, points outside the bounds,
-                or a number of values that does not match.
-            TypeError: a value that is not a real number.
+                a number of values that does not match, an integer value too
+                large for a float (the message names its index).
+            TypeError: a value that is not a real number (the message names its index).
         """
         points = self.space.check_points(X, argument="X", inside=True)
         values = list(values)
         if len(values) != len(points):
             raise ValueError(f"tell_prior needs one value per point: {len(points)} points, {len(values)} values")
-        numbers = [as_objective_value(v) for v in values]
+        numbers = [as_prior_value(v, i) for i, v in enumerate(values)]
         ids: list[int] = [0] * len(numbers)
         with self.archive.transaction():
             ok = [i for i, v in enumerate(numbers) if v is not None]
@@ -350,11 +425,16 @@ class TAOptimizer:
         return ids
 
     def stop(self) -> StopDecision:
-        """Ask every stop rule; falsy while the run should go on.
+        """Falsy while the run goes on (GA, stage or confirmation); truthy once it is done.
 
-        The decision carries each rule's reason with its figures, e.g.
-        ``[r.message for r in opt.stop().reasons]``.
+        The decision carries every phase's reasons with their figures (each
+        reason's ``figures["phase"]`` names the phase it ended), the last being
+        ``"final-answer"``, e.g. ``[r.message for r in opt.stop().reasons]``.
         """
+        return self._pipe.decision()
+
+    def _ga_decision(self) -> StopDecision:
+        """What the GA's own stop rules say (the GA phase ends when it is truthy)."""
         return check_rules(self.stop_rules, self)
 
     @property
@@ -367,37 +447,81 @@ class TAOptimizer:
         advice = getattr(self.monitor, "last_advice", None)
         if advice is not None:
             return advice
-        from tao_opt.decisions import recommend
-
         return recommend(self.analyze(levels=0))
 
     def analyze(self, **options: Any) -> TopologyReport:
         """The topological report of the archive (``tao_opt.analyze`` with this run's bounds and sense)."""
+        options.setdefault("bounds", self.space)
         return self.archive.analyze(maximize=self.maximize, **options)
 
-    def next_stage(self, **options: Any) -> Stage:
-        """The follow-up stage the recommendation names, as an ask/tell optimizer.
+    def next_stage(self, **options: Any) -> Any:
+        """The follow-up stage the recommendation names, as an ask/tell optimizer, for manual control.
 
         It is seeded with this run's archive and writes into it. Options are
-        passed to :func:`tao_opt.stages.make_stage`.
+        passed to :func:`tao_opt.stages.make_stage`. (A plain ``ask``/``tell``
+        loop needs no call: the run carries out the stage itself.)
 
-        Raises:
-            ValueError: the recommendation names nothing to carry out
-                (``continue-ga``, ``expand-bounds``).
+        Returns:
+            The stage, or None when the recommendation names nothing to carry
+            out in this box: ``continue-ga`` (keep running the GA) and
+            ``expand-bounds`` (widen the bounds, or give ``expand_bounds=``);
+            the reason is logged at INFO.
         """
-        from tao_opt.decisions import recommend
-        from tao_opt.stages import make_stage
-
         report = self.analyze(levels=0, noise_multiples=(getattr(self.monitor, "noise_multiple", 2.0),))
         advice = self.recommendation if self.monitor is not None and self.monitor.last_advice is not None else recommend(report)
+        if advice.recommendation in (Recommendation.CONTINUE_GA, Recommendation.EXPAND_BOUNDS):
+            logger.info("next_stage: no stage to carry out: %s", advice.text)
+            return None
         return make_stage(
             advice, archive=self.archive, space=self.space, maximize=self.maximize, report=report, seed=self.seed, **options
         )
 
+    def _advice(self) -> Advice | None:
+        """The verdict the GA phase ends on: the monitor's last advice (recomputed from the archive
+        after a resume, on the same data the last row was made from); None without a monitor."""
+        if self.monitor is None:
+            return None
+        advice = getattr(self.monitor, "last_advice", None)
+        if advice is None:
+            merged = self.archive.cleaned()
+            if merged.y.size == 0:
+                return None
+            self.monitor.diagnose(merged.X, merged.y, space=self.space, maximize=self.maximize,
+                                  generation=max(0, self.generation - 1))
+            advice = self.monitor.last_advice
+        if advice is not None and advice.recommendation.value != "continue-ga" and start_points(advice) is None:
+            advice = _with_starts(advice, self.archive, self.maximize)
+        return advice
+
+    def _set_box(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Widen the search box (an expansion of the bounds); the archive keeps its original space."""
+        self.space = SearchSpace.from_bounds(np.column_stack([lower, upper]).tolist(), names=list(self.space.names))
+        self._box_lists = (self.space.lower.tolist(), self.space.upper.tolist())
+
+    def _ga_idle(self) -> bool:
+        """The GA is between generations, with no candidate of its own out."""
+        if self.mode == "generational":
+            return not self._state.created
+        return not self._steady_open()
+
+    def _ga_partial(self) -> bool:
+        """The current generation has results but is not complete (the budget ended it)."""
+        if self.mode == "generational":
+            return self._state.created and any(self.archive.record(i).status != "pending"
+                                               for i in range(self._state.watermark, len(self.archive))
+                                               if self.archive.record(i).source in _GA_TOLD)
+        return self._state.told_in_generation > 0
+
+    def _ga_force_complete(self) -> None:
+        """Complete the current generation with what was told (the budget ends the run)."""
+        self._open.clear()
+        self._queue.clear()
+        self._complete_generation()
+
     def __repr__(self) -> str:
         return (
             f"TAOptimizer(dim={self.space.dim}, population_size={self.population_size}, mode={self.mode!r}, "
-            f"generation={self.generation}, n_evaluations={self.n_evaluations})"
+            f"phase={self.phase.value!r}, generation={self.generation}, n_evaluations={self.n_evaluations})"
         )
 
     # ------------------------------------------------------------------ settings and resume
@@ -440,8 +564,8 @@ class TAOptimizer:
 
     def _load(self) -> None:
         self._history = self.archive.history()
-        ga_records = self.archive.records(source=GA_SOURCE)
-        self._n_evaluations = sum(1 for r in ga_records if r.status != "pending")
+        ga_records = sorted((r for src in _GA_TOLD for r in self.archive.records(source=src)), key=lambda r: r.id)
+        self._n_evaluations = sum(1 for r in self.archive.records() if r.status != "pending" and r.ask_time is not None)
         stored = self.archive.get_meta(_STATE_KEY)
         if stored is None:
             return
@@ -473,13 +597,21 @@ class TAOptimizer:
         with self._rng.active() as rand:
             if g == 0:
                 xs = self._initial_points(self.population_size)
+            elif not self._population:  # every candidate so far failed: sample afresh rather than breed from nothing
+                xs = ops.uniform_random(self.offspring_size, self.space.lower, self.space.upper, self._rng.numpy_generator())
             else:
                 children, xs = self._offspring(self._population, self.offspring_size, rand)
-        asked = 0 if self._queue else (len(xs) if hand_out is None else min(hand_out, len(xs)))
+        replicates = self._replicates(g) if g > 0 and self._history else np.zeros((0, self.space.dim))
         with self.archive.transaction():
+            # the monitor's replicates are handed out first, outside the population; they never move the GA's stream
+            extra = self.archive.add_candidates(replicates, g, source=REPLICATE_SOURCE) if len(replicates) else []
+            asked = 0 if (self._queue or extra) else (len(xs) if hand_out is None else min(hand_out, len(xs)))
             ids = self.archive.add_candidates(xs, g, source=GA_SOURCE, asked=asked)
             self._state.created = True
             self._save_state()
+        if extra:
+            self._queue.extend(extra)
+            self._open.update(extra)
         if self._user_ops["mate"] is None and self._user_ops["mutate"] is None:  # lists of floats equal to xs
             self._children = dict(zip(ids, children))
         self._queue.extend(ids)
@@ -514,8 +646,11 @@ class TAOptimizer:
         else:
             self._state.told_in_generation -= self.population_size
         self._state.generation += 1
+        replicates = self._replicates(self._state.generation, row) if self.mode == "steady-state" else None
         with self.archive.transaction():
             self.archive.append_history(row)
+            if replicates is not None and len(replicates):
+                self._queue[:0] = self.archive.add_candidates(replicates, self._state.generation, source=REPLICATE_SOURCE)
             self._save_state()
         self._history.append(row)
         logger.info(
@@ -546,7 +681,7 @@ class TAOptimizer:
         fresh = []
         for i in range(self._state.watermark, len(self.archive)):
             record = self.archive.record(i)
-            if record.status != "evaluated":
+            if record.status != "evaluated" or record.source in _NOT_SELECTED:
                 continue
             child = children.get(i)
             if child is None:
@@ -565,7 +700,8 @@ class TAOptimizer:
     def _steady_open(self) -> set[int]:
         if self.mode != "steady-state":
             return set()
-        return {r.id for r in self.archive.records(status="pending", source=GA_SOURCE)}
+        return {r.id for src in _GA_TOLD for r in self.archive.records(status="pending", source=src)
+                if r.ask_time is not None}
 
     def _ask_steady(self, n: int) -> list[Candidate]:
         if not self._state.created:
@@ -590,42 +726,34 @@ class TAOptimizer:
         return ids
 
     def _best_evaluated(self) -> list[ops.Individual]:
-        ids = [r.id for r in self.archive.records(status="evaluated")]
+        ids = [r.id for r in self.archive.records(status="evaluated") if r.source not in _NOT_SELECTED]
         return ops.select_best(self._individuals(ids), self.population_size)
 
     # ------------------------------------------------------------------ results
 
-    def _check_results(self, pairs: Sequence[tuple[Any, Any]]) -> list[tuple[int, float | None, str | None]]:
+    def _check_results(self, pairs: Sequence[tuple[int, Any]]) -> list[tuple[int, float | None, str | None]]:
         checked = []
-        seen: set[int] = set()
-        for candidate, value in pairs:
-            record = self._told_record(candidate)
-            if record.id in seen:
-                raise ValueError(f"candidate {record.id} appears twice in one tell")
-            seen.add(record.id)
-            number = _objective_value(record.id, value)
+        for record_id, value in pairs:
+            record = self._check_told(self._lookup(record_id))
+            number = coerce_value(value, record.id)
             reason = None if number is not None else f"objective value was {value!r}"
             checked.append((record.id, number, reason))
         return checked
 
-    def _told_record(self, candidate: Any) -> Record:
-        if isinstance(candidate, Candidate):
-            record_id = candidate.id
-        elif isinstance(candidate, (int, np.integer)) and not isinstance(candidate, bool):
-            record_id = int(candidate)
-        else:
-            raise TypeError(f"tell takes a Candidate or its integer id, got {type(candidate).__name__} {candidate!r}")
+    def _lookup(self, record_id: int) -> Record:
         try:
-            record = self.archive.record(record_id)
+            return self.archive.record(record_id)
         except KeyError:
             raise KeyError(f"candidate {record_id} is unknown to this optimizer's archive") from None
-        if record.source != GA_SOURCE:
-            raise ValueError(f"candidate {record_id} was created by {record.source!r}, not by this optimizer")
+
+    def _check_told(self, record: Record) -> Record:
+        """``record`` when it is a GA (or replicate) candidate waiting for its result; else ValueError."""
+        if record.source not in _GA_TOLD:
+            raise ValueError(f"candidate {record.id} was created by {record.source!r}, not by this optimizer's GA")
         if record.status != "pending":
-            told = f"value {record.value!r}" if record.status == "evaluated" else f"failure {record.reason!r}"
-            raise ValueError(f"candidate {record_id} was already told ({record.status}, {told})")
+            self._refuse(record)
         if record.ask_time is None:
-            raise ValueError(f"candidate {record_id} was never asked")
+            raise ValueError(f"candidate {record.id} was never asked")
         return record
 
     def _record_result(self, record: Record, value: float | None, reason: str | None) -> None:
@@ -635,9 +763,14 @@ class TAOptimizer:
         else:
             self.archive.set_failed(record_id, reason or "failed")
         self._n_evaluations += 1
+        self._pipe.handed.discard(record_id)
         self._open.discard(record_id)
         if record_id in self._queue:
             self._queue.remove(record_id)
+        if record.source == REPLICATE_SOURCE:  # outside the population: no selection, no replacement
+            if self.mode == "steady-state":
+                self._save_state()
+            return
         if self.mode == "steady-state":
             self._state.told_in_generation += 1
             if value is not None:
@@ -681,6 +814,26 @@ class TAOptimizer:
         if mark:
             self.archive.mark_asked(ids)
         return [_candidate(self.archive.record(i)) for i in ids]
+
+    def _replicates(self, generation: int, row: Any = None) -> np.ndarray:
+        """The points a diagnostics row (default the last) asks to evaluate again (``replicate_x``), user units:
+        finite, of the right dimension, inside the box, and none at a point whose evaluation failed."""
+        if row is None:
+            row = self._history[-1] if self._history else None
+        xs = row_value(row, "replicate_x") if row is not None else None
+        if not xs:
+            return np.zeros((0, self.space.dim))
+        try:
+            X = self.space.check_points(xs, argument="replicate_x", inside=True)
+        except ValueError as exc:
+            logger.warning("generation %d: the monitor's replicate request is ignored (%s)", generation, exc)
+            return np.zeros((0, self.space.dim))
+        failed = [r.x for r in self.archive.records(status="failed")]
+        if failed:
+            F = np.array(failed)
+            tol = 1e-12 * float(np.max(self.space.width))
+            X = np.array([x for x in X if not np.any(np.all(np.abs(F - x) <= tol, axis=1))]).reshape(-1, self.space.dim)
+        return X
 
     # ------------------------------------------------------------------ operators
 
@@ -753,11 +906,9 @@ def _open_archive(archive: Archive | str | os.PathLike[str] | None, duplicate_to
     raise ValueError(f"archive must be an Archive, a path to a SQLite file, or None; got {archive!r}")
 
 
-def _objective_value(record_id: int, value: Any) -> float | None:
-    try:
-        return as_objective_value(value)
-    except TypeError as exc:
-        raise TypeError(f"candidate {record_id}: {exc}") from None
+def as_prior_value(value: Any, index: int) -> float | None:
+    """A prior value by the one value rule (:func:`~tao_opt.evaluation.as_objective_value`), errors naming its index."""
+    return as_objective_value(value, f"values[{index}]")
 
 
 def _derived_seed(seed: int, *keys: int) -> int:
@@ -768,16 +919,12 @@ def _candidate(record: Record) -> Candidate:
     return Candidate._trusted(record.id, record.x, record.generation)  # record.x is a read-only array
 
 
-def _best_point(archive: Archive, maximize: bool) -> BestPoint | None:
-    merged = archive.cleaned()
-    if merged.y.size == 0:
-        return None
-    best = int(np.argmax(merged.y) if maximize else np.argmin(merged.y))
-    evaluated_ids = [r.id for r in archive.records(status="evaluated")]
-    first_id = evaluated_ids[int(np.flatnonzero(merged.groups == best)[0])]
-    x = np.array(merged.X[best], dtype=float)
-    x.setflags(write=False)
-    return BestPoint(x, float(merged.y[best]), int(merged.counts[best]), first_id)
+def _with_starts(advice: Advice, archive: Archive, maximize: bool) -> Advice:
+    """``advice`` with the best cleaned point as its start when it carries no start coordinates."""
+    best = best_point(archive, maximize)
+    if best is None:
+        return advice
+    return dataclasses.replace(advice, figures={**advice.figures, "starts_x": [[float(v) for v in best.x]]})
 
 
 def _operator_name(op: Callable[..., Any] | None) -> str | None:

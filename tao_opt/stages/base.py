@@ -11,7 +11,6 @@ non-finite value) and, when the whole batch is in, calls the stage's
 from __future__ import annotations
 
 import logging
-import math
 from abc import ABC, abstractmethod
 from typing import Any, Sequence
 
@@ -19,6 +18,7 @@ import numpy as np
 
 from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.archive import Archive
+from tao_opt.runcore import batch_pairs, best_point_near, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopReason
 
@@ -52,8 +52,9 @@ class Stage(ABC):
         if not isinstance(archive, Archive):
             raise TypeError(f"archive must be a tao_opt Archive, got {type(archive).__name__}")
         space = as_space(space)
-        if archive.space is not None and archive.space != space:
-            raise ValueError("space differs from the archive's space: a stage searches the box of its data")
+        if archive.space is not None and archive.space != space and not _contains(space, archive.space):
+            raise ValueError("space differs from the archive's space: a stage searches the box of its data "
+                             "(or a wider one with the same parameters, after an expansion of the bounds)")
         self.archive = archive
         self.space = space
         self.maximize = bool(maximize)
@@ -147,10 +148,7 @@ class Stage(ABC):
         return out
 
     def _resolve(self, c: Any) -> int:
-        cid = c.id if isinstance(c, Candidate) else c
-        if isinstance(cid, bool) or not isinstance(cid, (int, np.integer)):
-            raise TypeError(f"candidate must be a Candidate or an integer id, got {c!r}")
-        cid = int(cid)
+        cid = candidate_id(c)
         if cid not in self._outstanding:
             try:
                 record = self.archive.record(cid)
@@ -161,26 +159,22 @@ class Stage(ABC):
         return cid
 
     def tell(self, candidate_or_id: Any, value: Any) -> None:
-        """Record the result of one candidate, or of a list of candidates with a list of values.
+        """Record the result of one candidate, or of a batch: any iterable of candidates with as many values.
 
-        A None, NaN or infinite value marks the candidate failed.
+        A None, NaN or infinite value marks the candidate failed. Values follow
+        :func:`tao_opt.evaluation.as_objective_value`.
 
         Raises:
             KeyError: an id the archive does not hold.
             ValueError: a candidate of another optimizer, a candidate told twice,
-                lengths that differ.
-            TypeError: a value that is not a number (the archive is unchanged).
+                lengths that differ, an integer value too large for a float.
+            TypeError: a value that is not a real number.
+            In every case the archive is unchanged (a batch is checked whole first).
         """
-        if isinstance(candidate_or_id, (list, tuple)):
-            values = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
-            if values is None or len(values) != len(candidate_or_id):
-                raise ValueError(
-                    f"tell with {len(candidate_or_id)} candidates needs as many values, got {value!r}"
-                )
-            ids = [self._resolve(c) for c in candidate_or_id]
-            if len(set(ids)) != len(ids):
-                raise ValueError(f"candidates told twice in one call: {sorted(i for i in ids if ids.count(i) > 1)}")
-            checked = [self._check_value(i, v) for i, v in zip(ids, values)]
+        if is_batch(candidate_or_id):
+            pairs = batch_pairs(candidate_or_id, value)
+            ids = [self._resolve(c) for c, _ in pairs]
+            checked = [self._check_value(i, v) for i, (_, v) in zip(ids, pairs)]
             with self.archive.transaction():  # one commit for the batch
                 for i, v in zip(ids, checked):
                     self._record(i, v, None if v is not None else "non-finite value")
@@ -203,12 +197,7 @@ class Stage(ABC):
 
     @staticmethod
     def _check_value(cid: int, value: Any) -> float | None:
-        if value is None:
-            return None
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            raise TypeError(f"value of candidate {cid} must be a number, got {type(value).__name__} {value!r}")
-        v = float(value)
-        return v if math.isfinite(v) else None
+        return coerce_value(value, cid)
 
     def _record(self, cid: int, value: float | None, reason: str | None) -> None:
         u = self._outstanding.pop(cid)
@@ -246,15 +235,11 @@ class Stage(ABC):
         """The stage's current best point (user units, user's sign)."""
 
     def _best_point_at(self, u: np.ndarray) -> BestPoint | None:
-        """The cleaned archive point nearest ``u`` as a BestPoint (mean of its evaluations)."""
-        merged = self.archive.cleaned()
-        if merged.y.size == 0:
-            return None
-        Un = self.space.normalize(merged.X)
-        i = int(np.argmin(np.sum((Un - u) ** 2, axis=1)))
-        x = np.array(merged.X[i], dtype=float)
-        x.setflags(write=False)
-        # the id of the first evaluated record at that point
-        recs = self.archive.records(status="evaluated")
-        rid = recs[int(np.flatnonzero(merged.groups == i)[0])].id if len(recs) == len(merged.groups) else -1
-        return BestPoint(x, float(merged.y[i]), int(merged.counts[i]), int(rid))
+        """The cleaned archive point nearest ``u`` (normalised) as a BestPoint (mean of its evaluations)."""
+        return best_point_near(self.archive, self.space.denormalize(np.asarray(u, dtype=float)))
+
+
+def _contains(wide: SearchSpace, narrow: SearchSpace) -> bool:
+    """Whether ``wide`` has the parameters of ``narrow`` and a box that contains its box."""
+    return (wide.names == narrow.names and bool(np.all(wide.lower <= narrow.lower))
+            and bool(np.all(wide.upper >= narrow.upper)))

@@ -29,11 +29,20 @@ def _noise_level(advice: Advice, report: Any) -> float | None:
     return nl if nl is not None and np.isfinite(nl) and nl >= 0 else None
 
 
+def _stored_starts(advice: Advice) -> np.ndarray | None:
+    """The advice's start coordinates (user units, best first): ``advice.start_points``, else the
+    monitor's ``figures["starts_x"]``; None when it carries neither."""
+    xs = getattr(advice, "start_points", None)
+    if xs is None:
+        xs = (advice.figures.get("starts_x") if advice.figures else None) or None
+    return None if xs is None else np.atleast_2d(np.asarray(xs, dtype=float))
+
+
 def _starts(advice: Advice, report: Any) -> np.ndarray:
     """Start points in user units: the advice's stored coordinates, else the report's rows."""
-    xs = advice.figures.get("starts_x") if advice.figures else None
-    if xs:
-        return np.asarray(xs, dtype=float)
+    xs = _stored_starts(advice)
+    if xs is not None and len(xs):
+        return xs
     if report is None:
         raise ValueError(f"make_stage needs the report the advice {advice.recommendation.value!r} was made from "
                          "(its starts are rows of the report's data)")
@@ -61,7 +70,9 @@ def make_stage(
     start; ``ridgeline-extrapolation`` a :class:`RidgelineExtrapolation` from
     ``advice.starts[0]`` along ``advice.direction``. The noise level is the one
     the advice was decided with (``advice.figures["noise_level"]``), else the
-    report's. New records get ``source`` = the recommendation's value.
+    report's. The start points are ``advice.start_points`` (user units) when set,
+    else the rows ``advice.starts`` of ``report``. New records get ``source`` = the
+    recommendation's value.
 
     Args:
         advice: from :func:`tao_opt.decisions.recommend` or ``TopologyMonitor.last_advice``.
@@ -89,7 +100,7 @@ def make_stage(
     if rec == Recommendation.EXPAND_BOUNDS:
         raise ValueError("the advice is 'expand-bounds': no stage can carry it out inside this search box; widen the "
                          f"bounds in the outward direction and resume ({advice.text})")
-    if not advice.starts and not (advice.figures or {}).get("starts_x"):
+    if not advice.starts and _stored_starts(advice) is None:
         raise ValueError(f"the advice {rec.value!r} names no start point")
     noise = _noise_level(advice, report)
     starts = _starts(advice, report)

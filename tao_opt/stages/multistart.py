@@ -8,6 +8,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from tao_opt.candidate import BestPoint, Candidate
+from tao_opt.runcore import batch_pairs, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stopping.base import StopDecision, StopReason
@@ -33,11 +34,14 @@ class MultistartGradientAscent:
         archive, space, maximize, noise_level: as for :class:`GradientAscent`.
         seed: seed of the stage's generator; each ascent gets an independent
             child generator (``numpy.random.SeedSequence.spawn``).
-        max_evaluations: the budget of each ascent (default ``40 (N + 1)``).
+        max_evaluations: the stage's total budget of told results, over all its
+            ascents (default ``40 (N + 1)`` per start); ``ask`` never hands out more.
+        ascent_budget: the most one ascent may use (default ``max_evaluations``).
+        source: the archive ``source`` of the records (default the stage's name).
         **options: further :class:`GradientAscent` options.
 
     Raises:
-        ValueError: no start, or an argument out of range.
+        ValueError: no start, bad bounds, or an argument out of range.
     """
 
     name = "multistart-gradient-ascent"
@@ -52,19 +56,28 @@ class MultistartGradientAscent:
         noise_level: float | None = None,
         seed: int | None = None,
         max_evaluations: int | None = None,
+        ascent_budget: int | None = None,
+        source: str = "multistart-gradient-ascent",
         **options: Any,
     ) -> None:
+        space = as_space(space)
         pts = space.check_points(starts, argument="starts", inside=True)
         if pts.shape[0] < 1:
             raise ValueError("starts must hold at least one point, got none")
         children = np.random.SeedSequence(seed).spawn(pts.shape[0])
-        space = as_space(space)
-        budget = default_budget(space.dim) if max_evaluations is None else max_evaluations
+        total = default_budget(space.dim) * pts.shape[0] if max_evaluations is None else max_evaluations
+        if isinstance(total, bool) or not isinstance(total, (int, np.integer)) or total < 1:
+            raise ValueError(f"max_evaluations must be a positive integer, got {max_evaluations!r}")
+        per = int(total) if ascent_budget is None else ascent_budget
+        if isinstance(per, bool) or not isinstance(per, (int, np.integer)) or per < 1:
+            raise ValueError(f"ascent_budget must be a positive integer, got {ascent_budget!r}")
         self.space = space
         self.maximize = bool(maximize)
+        self.source = source
+        self.max_evaluations = int(total)
         self.ascents = [
             GradientAscent(p, archive=archive, space=space, maximize=maximize, noise_level=noise_level,
-                           seed=np.random.default_rng(s), max_evaluations=budget, **options)
+                           seed=np.random.default_rng(s), max_evaluations=int(per), source=source, **options)
             for p, s in zip(pts, children)
         ]
         self._merged: dict[int, StopReason] = {}
@@ -99,11 +112,18 @@ class MultistartGradientAscent:
                                                {"into": win})
                     logger.info("multistart: ascent %d merged into ascent %d", lose, win)
 
+    def _room(self) -> int:
+        return self.max_evaluations - self.n_evaluations - len(self.pending)
+
     def ask(self, n: int | None = None) -> list[Candidate]:
-        """Up to ``n`` candidates (all available when None), dealt round-robin across the ascents."""
+        """Up to ``n`` candidates (all available when None, never past the total budget), dealt round-robin."""
         if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
             raise ValueError(f"n must be a positive integer or None, got {n!r}")
         self._merge_check()
+        room = self._room()
+        if room <= 0:
+            return []
+        n = room if n is None else min(int(n), room)
         out: list[Candidate] = []
         k = len(self.ascents)
         idle = 0
@@ -118,21 +138,31 @@ class MultistartGradientAscent:
                 idle += 1
         return out
 
+    def owns(self, id: int) -> bool:
+        """True when ``id`` is a candidate of one of the ascents waiting for a result."""
+        return any(a.owns(int(id)) for a in self.ascents)
+
     def _owner(self, c: Any) -> GradientAscent:
-        cid = c.id if isinstance(c, Candidate) else c
+        cid = candidate_id(c)
         for a in self.ascents:
-            if a.owns(int(cid)):
+            if a.owns(cid):
                 return a
-        raise ValueError(f"candidate {cid!r} is not a pending candidate of this multistart stage")
+        try:
+            self.ascents[0].archive.record(cid)
+        except KeyError:
+            raise KeyError(f"candidate {cid} is unknown to this stage's archive") from None
+        raise ValueError(f"candidate {cid} is not a pending candidate of this multistart stage")
 
     def tell(self, candidate_or_id: Any, value: Any) -> None:
-        """Record one result, or a list of candidates with a list of values (see :meth:`GradientAscent.tell`)."""
-        if isinstance(candidate_or_id, (list, tuple)):
-            values = list(value) if isinstance(value, (list, tuple, np.ndarray)) else None
-            if values is None or len(values) != len(candidate_or_id):
-                raise ValueError(f"tell with {len(candidate_or_id)} candidates needs as many values, got {value!r}")
-            owners = [self._owner(c) for c in candidate_or_id]
-            for a, c, v in zip(owners, candidate_or_id, values):
+        """Record one result, or a batch: any iterable of candidates with as many values (see :meth:`GradientAscent.tell`).
+
+        A batch is checked whole (owners, values) before anything is written.
+        """
+        if is_batch(candidate_or_id):
+            pairs = batch_pairs(candidate_or_id, value)
+            owners = [self._owner(c) for c, _ in pairs]
+            values = [coerce_value(v, c) for c, v in pairs]
+            for a, (c, _), v in zip(owners, pairs, values):
                 a.tell(c, v)
             return
         self._owner(candidate_or_id).tell(candidate_or_id, value)
@@ -147,10 +177,15 @@ class MultistartGradientAscent:
         return [c for a in self.ascents for c in a.pending]
 
     def stop(self) -> StopDecision:
-        """Falsy while some ascent goes on; then one reason per ascent."""
+        """Falsy while some ascent goes on and the total budget lasts; then one reason per ascent."""
         self._merge_check()
         decisions = [a.stop() for a in self.ascents]
         if not all(decisions):
+            if self.n_evaluations >= self.max_evaluations and not self.pending:
+                return StopDecision((StopReason(
+                    "max-evaluations", f"multistart: {self.n_evaluations} evaluations reached the stage's total budget "
+                    f"of {self.max_evaluations}", {"n_evaluations": self.n_evaluations,
+                                                    "max_evaluations": self.max_evaluations}),))
             return StopDecision(())
         reasons = []
         for i, d in enumerate(decisions):

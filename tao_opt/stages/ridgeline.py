@@ -53,7 +53,7 @@ from tao_opt.candidate import BestPoint
 from tao_opt.decisions import local_spacing
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage
-from tao_opt.stages.ridge import erm_smooth, fit_ridgeline, ridge_points, ridgeline_at, ridgeline_tangent
+from tao_opt.topology.ridge import erm_smooth, fit_ridgeline, ridge_points, ridgeline_at, ridgeline_tangent
 
 __all__ = ["RidgelineExtrapolation"]
 

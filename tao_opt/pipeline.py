@@ -1,0 +1,645 @@
+"""The run's phases, from the first generation to the final answer: a small state machine.
+
+:class:`~tao_opt.TAOptimizer` drives it; a user's ``while not opt.stop(): ...``
+loop goes through every phase without knowing them:
+
+``GA``
+    the genetic algorithm runs until its stop rules (``stopping/``) say it is
+    done; then the recommendation of the last generation's analysis decides:
+    ``gradient-ascent``, ``multistart-gradient-ascent`` or
+    ``ridgeline-extrapolation`` start that stage (phase ``STAGE``);
+    ``expand-bounds`` widens the box and the GA goes on when the optimizer was
+    given ``expand_bounds=``, else the run ends with that recommendation among
+    its reasons; ``continue-ga`` (no verdict: stagnation, generation limit)
+    ends the run with the GA's best point.
+``STAGE``
+    the stage runs until its own ``stop()``; a reason with rule
+    ``"hand-back"`` sends the run back to the GA (which continues from its
+    population, the stage's evaluations staying in the archive).
+``CONFIRM``
+    when the stage's best and the GA's incumbent differ by less than 2 noise
+    levels, both are evaluated ``CONFIRM_REPEATS`` times more (records with
+    source ``"confirm"``) and the better mean is the answer, so the final
+    answer is never worse than the GA's by a noise-aware comparison.
+``DONE``
+    the final answer is :attr:`TAOptimizer.best`; ``stop()`` carries every
+    phase's reasons (each reason's figures name its ``phase``).
+
+The total budget ``max_evaluations`` (stages and confirmations included) is
+never exceeded. Everything the machine needs to resume is one JSON value in
+the archive (meta key ``"pipeline"``), written in the same transaction as the
+records it refers to.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from tao_opt.archive import Archive
+from tao_opt.candidate import BestPoint, Candidate
+from tao_opt.runcore import best_point, best_point_near
+from tao_opt.stages.gradient import GradientAscent, default_budget
+from tao_opt.stages.multistart import MultistartGradientAscent
+from tao_opt.stages.ridgeline import RidgelineExtrapolation
+from tao_opt.stopping.base import StopDecision, StopReason
+
+__all__ = ["Phase", "ExpandBounds", "as_expand_bounds", "CONFIRM_REPEATS", "CONFIRM_SOURCE", "REPLICATE_SOURCE",
+           "STATE_KEY", "expanded_box", "noise_of_row", "reason_in_phase", "best_to_json", "best_from_json"]
+
+logger = logging.getLogger("tao_opt.pipeline")
+
+#: Evaluations of each of the two points compared at the end of a stage.
+CONFIRM_REPEATS = 2
+#: ``source`` of the confirmation records and of the monitor's replicate requests.
+CONFIRM_SOURCE = "confirm"
+REPLICATE_SOURCE = "replicate"
+#: Meta key of the pipeline's state in the archive.
+STATE_KEY = "pipeline"
+#: Most stages one run carries out (hand-backs and repeated verdicts cannot loop forever).
+MAX_STAGES = 8
+
+
+class Phase(str, enum.Enum):
+    """Where a run is (``TAOptimizer.phase``); a string enum (``Phase.GA == "ga"``)."""
+
+    GA = "ga"
+    STAGE = "stage"
+    CONFIRM = "confirm"
+    DONE = "done"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+@dataclass(frozen=True)
+class ExpandBounds:
+    """How the library carries out an ``expand-bounds`` recommendation.
+
+    Attributes:
+        factor: how far a face moves per expansion, as a fraction of that
+            parameter's width in the original box (> 0, default 0.5). The faces
+            moved are those the outward direction e* points to (components of
+            size > 0.3, else the largest one); without a direction every face
+            moves by half of it.
+        max_expansions: how many expansions at most (integer >= 1, default 2).
+
+    Raises:
+        ValueError: an argument out of range.
+    """
+
+    factor: float = 0.5
+    max_expansions: int = 2
+
+    def __post_init__(self) -> None:
+        if isinstance(self.factor, bool) or not isinstance(self.factor, (int, float)) or not (
+            math.isfinite(self.factor) and self.factor > 0
+        ):
+            raise ValueError(f"ExpandBounds factor must be a finite number > 0, got {self.factor!r}")
+        if isinstance(self.max_expansions, bool) or not isinstance(self.max_expansions, int) or self.max_expansions < 1:
+            raise ValueError(f"ExpandBounds max_expansions must be an integer >= 1, got {self.max_expansions!r}")
+
+
+def as_expand_bounds(value: Any) -> ExpandBounds | None:
+    """``expand_bounds=`` as settings: False/None (recommend only), True (defaults) or an :class:`ExpandBounds`.
+
+    Raises:
+        TypeError: any other value.
+    """
+    if value is None or value is False:
+        return None
+    if value is True:
+        return ExpandBounds()
+    if isinstance(value, ExpandBounds):
+        return value
+    raise TypeError(f"expand_bounds must be True, False, None or an ExpandBounds, got {type(value).__name__} {value!r}")
+
+
+def expanded_box(lower: np.ndarray, upper: np.ndarray, width0: np.ndarray, direction: Any,
+                 factor: float) -> tuple[np.ndarray, np.ndarray]:
+    """The box after one expansion (see :class:`ExpandBounds`), user units."""
+    low, up = np.array(lower, dtype=float), np.array(upper, dtype=float)
+    step = factor * np.asarray(width0, dtype=float)
+    if direction is None:
+        return low - step / 2, up + step / 2
+    e = np.asarray(direction, dtype=float).reshape(-1)
+    chosen = np.abs(e) > 0.3
+    if not chosen.any():
+        chosen[int(np.argmax(np.abs(e)))] = True
+    up = np.where(chosen & (e > 0), up + step, up)
+    low = np.where(chosen & (e < 0), low - step, low)
+    return low, up
+
+
+def noise_of_row(row: Any) -> float | None:
+    """The noise level a decision on ``row`` uses: ``noise_local`` when present, else ``noise_level`` (None: unknown)."""
+    if row is None:
+        return None
+    for key in ("noise_local", "noise_level"):
+        value = row.get(key) if isinstance(row, dict) else getattr(row, key, None)
+        if value is not None:
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                continue
+            if math.isfinite(value) and value >= 0:
+                return value
+    return None
+
+
+def reason_in_phase(reason: StopReason, phase: Phase | str) -> StopReason:
+    """``reason`` with ``figures["phase"]`` set (the phase whose end it explains)."""
+    return StopReason(reason.rule, reason.message, {**reason.figures, "phase": str(phase)})
+
+
+def best_to_json(best: BestPoint | None) -> dict[str, Any] | None:
+    """A BestPoint as JSON (floats round-trip exactly)."""
+    if best is None:
+        return None
+    return {"x": [float(v) for v in best.x], "value": float(best.value), "n_evaluations": int(best.n_evaluations),
+            "id": int(best.id)}
+
+
+def best_from_json(data: dict[str, Any] | None) -> BestPoint | None:
+    """The inverse of :func:`best_to_json`."""
+    if data is None:
+        return None
+    x = np.array(data["x"], dtype=float)
+    x.setflags(write=False)
+    return BestPoint(x, float(data["value"]), int(data["n_evaluations"]), int(data["id"]))
+
+
+# ---------------------------------------------------------------------- the state machine
+
+
+STAGE_KINDS = ("gradient-ascent", "multistart-gradient-ascent", "ridgeline-extrapolation")
+
+
+def default_stage_budget(kind: str, n_dims: int, n_starts: int) -> int:
+    """A stage's evaluation budget when the run's budget leaves room: ``40 (N + 1)`` per ascent
+    (in total over a multistart's ascents), ``20 (N + 1)`` for a ridgeline extrapolation."""
+    if kind == "ridgeline-extrapolation":
+        return 20 * (n_dims + 1)
+    return default_budget(n_dims) * (max(1, n_starts) if kind == "multistart-gradient-ascent" else 1)
+
+
+def build_stage(spec: dict[str, Any], *, archive: Any, space: Any, maximize: bool) -> Any:
+    """The stage a pipeline ``spec`` (JSON: kind, starts, direction, noise_level, seed, max_evaluations) names."""
+    kind = spec["kind"]
+    starts = np.asarray(spec["starts"], dtype=float)
+    common = dict(archive=archive, space=space, maximize=maximize, noise_level=spec.get("noise_level"),
+                  max_evaluations=int(spec["max_evaluations"]), source=kind)
+    if kind == "gradient-ascent":
+        return GradientAscent(starts[0], seed=spec.get("seed"), **common)
+    if kind == "multistart-gradient-ascent":
+        return MultistartGradientAscent(starts, seed=spec.get("seed"), **common)
+    if kind == "ridgeline-extrapolation":
+        return RidgelineExtrapolation(starts[0], np.asarray(spec["direction"], dtype=float), seed=spec.get("seed"),
+                                      **common)
+    raise ValueError(f"unknown stage kind {kind!r}")  # pragma: no cover
+
+
+class Pipeline:
+    """The phases of one run (module docstring); driven by its host, a :class:`~tao_opt.TAOptimizer`.
+
+    The host provides the GA: ``_ga_ask(n)``, ``_ga_idle()``, ``_ga_partial()``,
+    ``_ga_force_complete()``, ``_ga_decision()``, ``_set_box(lower, upper)``,
+    ``_advice()``, and ``archive``, ``space``, ``maximize``, ``history``,
+    ``generation``, ``seed``, ``_n_evaluations`` (results told for asked
+    candidates, every source).
+    """
+
+    def __init__(self, host: Any, *, max_evaluations: int | None, expand: ExpandBounds | None) -> None:
+        self.host = host
+        self.max_evaluations = max_evaluations
+        self.expand = expand
+        self.phase = Phase.GA
+        self.reasons: list[StopReason] = []
+        self.expansions = 0
+        self.hold = -1  # the GA's rules are asked once the generation count exceeds this
+        self.stage: Any = None
+        self.spec: dict[str, Any] | None = None
+        self.stage_runs = 0
+        self.confirm: dict[str, Any] | None = None
+        self.final: BestPoint | None = None
+        self.handed: set[int] = set()  # handed out in this session, not told yet (every source)
+        self._reissue: list[Any] = []  # a resumed stage's candidates asked before the resume
+
+    # ------------------------------------------------------------------ budget
+
+    def room(self) -> int | None:
+        """Evaluations that may still be handed out (None: no budget)."""
+        if self.max_evaluations is None:
+            return None
+        return max(0, self.max_evaluations - self.host._n_evaluations - len(self.handed))
+
+    # ------------------------------------------------------------------ persistence
+
+    def to_json(self) -> dict[str, Any]:
+        host = self.host
+        box = None
+        if self.expansions:
+            box = [host.space.lower.tolist(), host.space.upper.tolist()]
+        return {"phase": self.phase.value, "reasons": [r.to_dict() for r in self.reasons],
+                "expansions": self.expansions, "box": box, "hold": self.hold, "spec": self.spec,
+                "stage_runs": self.stage_runs, "confirm": self.confirm, "final": best_to_json(self.final)}
+
+    def save(self) -> None:
+        self.host.archive.set_meta(STATE_KEY, self.to_json())
+
+    def load(self) -> None:
+        state = self.host.archive.get_meta(STATE_KEY)
+        if state is None:
+            return
+        self.phase = Phase(state["phase"])
+        self.reasons = [StopReason(r["rule"], r["message"], dict(r["figures"])) for r in state["reasons"]]
+        self.expansions = int(state["expansions"])
+        if state.get("box") is not None:
+            self.host._set_box(np.array(state["box"][0], dtype=float), np.array(state["box"][1], dtype=float))
+        self.hold = int(state["hold"])
+        self.spec = state.get("spec")
+        self.stage_runs = int(state["stage_runs"])
+        self.confirm = state.get("confirm")
+        self.final = best_from_json(state.get("final"))
+        if self.phase == Phase.STAGE and self.spec is not None:
+            self.stage, self._reissue = replay_stage(self.spec, archive=self.host.archive, space=self.host.space,
+                                                     maximize=self.host.maximize)
+
+    # ------------------------------------------------------------------ ask
+
+    def ask(self, n: int | None) -> list[Any]:
+        """Candidates of the current phase, at most ``n`` and at most what the budget leaves."""
+        for _ in range(MAX_STAGES + 4):  # each pass either hands out, waits, or moves to a later phase
+            self.advance()
+            if self.phase == Phase.DONE:
+                return []
+            room = self.room()
+            if room is not None:
+                if room <= 0:
+                    return []
+                n = room if n is None else min(n, room)
+            if self.phase == Phase.GA:
+                out = self.host._ga_ask(n)
+            elif self.phase == Phase.STAGE:
+                out = self._reissue[:n] if n is not None else list(self._reissue)
+                self._reissue = self._reissue[len(out):]
+                if n is None or len(out) < n:
+                    out += self.stage.ask(None if n is None else n - len(out))
+            else:
+                out = self._ask_confirm(n)
+            self.handed.update(c.id for c in out)
+            if out or self.handed or self._waiting():
+                return out
+        return []  # pragma: no cover (a bounded loop: every pass above ends in a return)
+
+    def _waiting(self) -> bool:
+        """Some candidate of the current phase waits for a result (asked before a resume, perhaps)."""
+        if self.phase == Phase.GA:
+            return bool(self.host.pending)
+        if self.phase == Phase.STAGE:
+            return bool(self.stage.pending)
+        return False
+
+    def _ask_confirm(self, n: int | None) -> list[Any]:
+        archive = self.host.archive
+        assert self.confirm is not None
+        ids = [i for i in self.confirm["ids"] if i not in self.handed and archive.record(i).status == "pending"]
+        ids = ids if n is None else ids[:n]
+        if ids:
+            archive.mark_asked(ids)
+        return [Candidate._trusted(i, archive.record(i).x, archive.record(i).generation) for i in ids]
+
+    # ------------------------------------------------------------------ tell (stage and confirmation records)
+
+    def owns(self, record: Any) -> bool:
+        """Whether a pending record is a candidate of the current stage or confirmation."""
+        if self.stage is not None and self.stage.owns(record.id):
+            return True
+        return self.confirm is not None and record.source == CONFIRM_SOURCE and record.id in self.confirm["ids"]
+
+    def tell(self, record: Any, value: float | None, reason: str | None) -> None:
+        """Record a checked result of a stage or confirmation candidate (``value`` None: failed)."""
+        if self.stage is not None and self.stage.owns(record.id):
+            if value is None:
+                self.stage.tell_failure(record.id, reason or "failed")
+            else:
+                self.stage.tell(record.id, value)
+        else:
+            if value is None:
+                self.host.archive.set_failed(record.id, reason or "failed")
+            else:
+                self.host.archive.set_value(record.id, value)
+        self.host._n_evaluations += 1
+        self.handed.discard(record.id)
+
+    # ------------------------------------------------------------------ the transitions
+
+    def decision(self) -> Any:
+        self.advance()
+        return StopDecision(tuple(self.reasons)) if self.phase == Phase.DONE else StopDecision(())
+
+    def advance(self) -> None:
+        """Move to the next phase while the current one is over (bounded: each pass ends a phase)."""
+        for _ in range(2 * MAX_STAGES + 8):
+            before = (self.phase, self.stage_runs, self.expansions)
+            if self.phase == Phase.DONE:
+                return
+            if self.phase == Phase.GA:
+                self._advance_ga()
+            elif self.phase == Phase.STAGE:
+                self._advance_stage()
+            else:
+                self._advance_confirm()
+            if self.phase != Phase.DONE and self.room() == 0 and not self.handed and not self._waiting():
+                self._end_for_budget()
+            if (self.phase, self.stage_runs, self.expansions) == before:
+                return
+
+    def _advance_ga(self) -> None:
+        host = self.host
+        if not host._ga_idle():
+            return
+        if host.archive.n_evaluated == 0 and host.generation >= 2:
+            self._done(None, StopReason("no-success", f"no evaluation succeeded in {host._n_evaluations} attempts "
+                                        f"over {host.generation} generations", {"n_evaluations": host._n_evaluations}),
+                       Phase.GA)
+            return
+        if host.generation <= self.hold:
+            return
+        decision = host._ga_decision()
+        if not decision:
+            return
+        ga_reasons = [reason_in_phase(r, Phase.GA) for r in decision.reasons]
+        advice = host._advice() if self.stage_runs < MAX_STAGES else None
+        rec = None if advice is None else advice.recommendation.value
+        if rec in STAGE_KINDS and self._start_stage(advice, ga_reasons):
+            return
+        if rec == "expand-bounds":
+            if self.expand is not None and self.expansions < self.expand.max_expansions:
+                self._expand(advice, ga_reasons)
+                return
+            note = ("" if self.expand is None else
+                    f" (the {self.expand.max_expansions} expansion{'s' if self.expand.max_expansions > 1 else ''} "
+                    "allowed are used)")
+            self.reasons.extend(ga_reasons)
+            self._done(None, StopReason("expand-bounds", f"{advice.text}{note or ' (expand_bounds is off: recommend only)'}",
+                                        {"direction": None if advice.direction is None else
+                                         [float(v) for v in advice.direction]}), Phase.GA)
+            return
+        self.reasons.extend(ga_reasons)
+        self._done(None, None, Phase.GA)
+
+    def _start_stage(self, advice: Any, ga_reasons: list[StopReason]) -> bool:
+        host = self.host
+        kind = advice.recommendation.value
+        starts = start_points(advice)
+        if starts is None or len(starts) == 0:
+            return False
+        starts = host.space.clip(np.asarray(starts, dtype=float))
+        budget = default_stage_budget(kind, host.space.dim, len(starts))
+        room = self.room()
+        if room is not None:
+            budget = min(budget, room - 2 * CONFIRM_REPEATS)
+        if budget < 2 * host.space.dim + 2:  # not even one probe of the gradient: no stage
+            return False
+        if kind == "ridgeline-extrapolation" and advice.direction is None:
+            return False
+        noise = advice.figures.get("noise_level") if advice.figures else None
+        incumbent = best_point(host.archive, host.maximize)
+        spec = {"kind": kind, "starts": starts.tolist(),
+                "direction": None if advice.direction is None else [float(v) for v in advice.direction],
+                "noise_level": None if noise is None or not math.isfinite(float(noise)) else float(noise),
+                "seed": int(np.random.SeedSequence([host.seed, 7, self.stage_runs]).generate_state(1)[0]),
+                "max_evaluations": int(budget), "first_id": len(host.archive),
+                "incumbent": best_to_json(incumbent), "noise": noise_of_row(host.history[-1] if host.history else None)}
+        try:
+            stage = build_stage(spec, archive=host.archive, space=host.space, maximize=host.maximize)
+        except ValueError as exc:  # e.g. a ridgeline on too few points: the run ends with the GA's answer
+            logger.warning("the %s stage cannot start (%s); the GA's best point is the answer", kind, exc)
+            return False
+        self.reasons.extend(ga_reasons)
+        self.stage, self.spec, self.phase = stage, spec, Phase.STAGE
+        self.stage_runs += 1
+        self.save()
+        logger.info("phase stage: %s from %d start(s), budget %d evaluations", kind, len(starts), budget)
+        return True
+
+    def _expand(self, advice: Any, ga_reasons: list[StopReason]) -> None:
+        host = self.host
+        assert self.expand is not None
+        low, up = expanded_box(host.space.lower, host.space.upper, host._width0, advice.direction, self.expand.factor)
+        host._set_box(low, up)
+        self.expansions += 1
+        self.hold = host.generation
+        self.reasons.extend(ga_reasons)
+        box = ", ".join(f"{n} [{lo:.6g}, {hi:.6g}]" for n, lo, hi in zip(host.space.names, low, up))
+        self.reasons.append(StopReason(
+            "expand-bounds", f"expansion {self.expansions} of {self.expand.max_expansions}: the box is now {box}; "
+            "the GA goes on", {"phase": Phase.GA.value, "expansion": self.expansions,
+                                 "lower": low.tolist(), "upper": up.tolist()}))
+        self.save()
+        logger.info("expand-bounds carried out (%d/%d): %s", self.expansions, self.expand.max_expansions, box)
+
+    def _advance_stage(self) -> None:
+        stage = self.stage
+        decision = stage.stop()
+        if not decision or stage.pending or self._reissue:
+            return
+        stage_reasons = [reason_in_phase(r, Phase.STAGE) for r in decision.reasons]
+        self.reasons.extend(stage_reasons)
+        if any(r.rule == "hand-back" for r in decision.reasons):
+            self.stage, self.spec, self.phase = None, None, Phase.GA
+            self.hold = self.host.generation
+            self.save()
+            logger.info("the stage handed back: phase ga")
+            return
+        self._compare(stage.best)
+
+    def _compare(self, stage_best: BestPoint | None) -> None:
+        """The noise-aware comparison of the stage's best with the GA's incumbent (module docstring)."""
+        host = self.host
+        assert self.spec is not None
+        incumbent = best_from_json(self.spec["incumbent"])
+        inc = best_point_near(host.archive, incumbent.x) if incumbent is not None else None
+        sign = 1.0 if host.maximize else -1.0
+        if stage_best is None or inc is None or np.array_equal(stage_best.x, inc.x):
+            self._done(stage_best if inc is None else (inc if stage_best is None else stage_best), None, Phase.STAGE)
+            return
+        noise = self.spec.get("noise")
+        diff = sign * (stage_best.value - inc.value)
+        room = self.room()
+        close = noise is None or abs(diff) < 2.0 * noise
+        if close and (room is None or room >= 2 * CONFIRM_REPEATS):
+            xs = np.array([inc.x] * CONFIRM_REPEATS + [stage_best.x] * CONFIRM_REPEATS)
+            with host.archive.transaction():
+                ids = host.archive.add_candidates(xs, host.generation, source=CONFIRM_SOURCE)
+                self.confirm = {"ids": [int(i) for i in ids], "points": [list(map(float, inc.x)),
+                                                                          list(map(float, stage_best.x))]}
+                self.stage, self.phase = None, Phase.CONFIRM
+                self.save()
+            logger.info("phase confirm: the stage's best and the GA's incumbent differ by %.3g (< 2 N_L = %s); "
+                        "%d evaluations of each", diff, None if noise is None else 2 * noise, CONFIRM_REPEATS)
+            return
+        self._done(stage_best if diff > 0 else inc, None, Phase.STAGE)
+
+    def _advance_confirm(self) -> None:
+        archive = self.host.archive
+        assert self.confirm is not None
+        if any(archive.record(i).status == "pending" for i in self.confirm["ids"]):
+            return
+        self._finish_confirm()
+
+    def _finish_confirm(self) -> None:
+        archive = self.host.archive
+        assert self.confirm is not None
+        a, b = (best_point_near(archive, np.array(p)) for p in self.confirm["points"])
+        sign = 1.0 if self.host.maximize else -1.0
+        winner = b if a is None or (b is not None and sign * (b.value - a.value) > 0) else a
+        self._done(winner, None, Phase.CONFIRM)
+
+    def _end_for_budget(self) -> None:
+        host = self.host
+        phase = self.phase
+        reason = StopReason("max-evaluations", f"{host._n_evaluations} evaluations reached the budget of "
+                            f"{self.max_evaluations}", {"n_evaluations": host._n_evaluations,
+                                                         "max_evaluations": self.max_evaluations})
+        if phase == Phase.GA:
+            if host._ga_partial():
+                host._ga_force_complete()
+            self._done(None, reason, phase)
+        elif phase == Phase.STAGE:
+            self.reasons.append(reason_in_phase(reason, phase))
+            self._compare_without_confirm()
+        else:
+            self.reasons.append(reason_in_phase(reason, phase))
+            self._finish_confirm()
+
+    def _compare_without_confirm(self) -> None:
+        stage_best = self.stage.best if self.stage is not None else None
+        incumbent = best_from_json(self.spec["incumbent"]) if self.spec else None
+        inc = best_point_near(self.host.archive, incumbent.x) if incumbent is not None else None
+        sign = 1.0 if self.host.maximize else -1.0
+        if inc is None or (stage_best is not None and sign * (stage_best.value - inc.value) > 0):
+            self._done(stage_best, None, Phase.STAGE)
+        else:
+            self._done(inc, None, Phase.STAGE)
+
+    def _done(self, best: BestPoint | None, reason: StopReason | None, phase: Phase) -> None:
+        host = self.host
+        if reason is not None:
+            self.reasons.append(reason_in_phase(reason, phase))
+        final = best if best is not None else best_point(host.archive, host.maximize)
+        self.final = final
+        if final is not None:
+            word = "maximum" if host.maximize else "minimum"
+            self.reasons.append(StopReason(
+                "final-answer", f"final answer ({word} found): value {final.value:.6g} (mean of {final.n_evaluations} "
+                f"evaluation{'s' if final.n_evaluations != 1 else ''}) at record {final.id}, after {phase.value}",
+                {"phase": Phase.DONE.value, "value": final.value, "x": [float(v) for v in final.x], "id": final.id}))
+        self.phase, self.stage = Phase.DONE, None
+        self.save()
+        logger.info("phase done: %s", "; ".join(r.message for r in self.reasons[-2:]))
+
+
+def start_points(advice: Any) -> np.ndarray | None:
+    """An advice's start points in user units, best first: ``advice.start_points`` when set,
+    else the monitor's ``figures["starts_x"]`` (None: neither)."""
+    pts = getattr(advice, "start_points", None)
+    if pts is None:
+        pts = (advice.figures or {}).get("starts_x") or None
+    return None if pts is None else np.atleast_2d(np.asarray(pts, dtype=float))
+
+
+def replay_stage(spec: dict[str, Any], *, archive: Any, space: Any, maximize: bool) -> tuple[Any, list[Any]]:
+    """Rebuild a stage killed mid-run: build it on a copy of the archive as it was when it started,
+    then hand it the stage's records in the order they were asked and told (the stage reads the
+    archive, so it must see what it saw). Returns the stage (now on ``archive``) and its candidates
+    asked before the resume and not told (to hand out again).
+
+    Raises:
+        RuntimeError: the records do not match what the stage asks (a different version or settings).
+    """
+    first = int(spec["first_id"])
+    shadow = Archive(duplicate_tol=archive.duplicate_tol)
+    if archive.space is not None:
+        shadow.bind_space(archive.space)
+    records = archive.records()
+    before = [r for r in records if r.id < first]
+    if before:
+        _copy_records(shadow, before)
+    stage = build_stage(spec, archive=shadow, space=space, maximize=maximize)
+    mine = [r for r in records if r.id >= first and r.source == spec["kind"]]
+    tells = sorted((r for r in mine if r.status != "pending"), key=lambda r: (r.tell_time or 0.0, r.id))
+    told: set[int] = set()
+    asked: list[Any] = []
+    for record in mine:
+        if record.ask_time is None:
+            break
+        # results told before this record was asked come first (a stage's next batch follows its last results)
+        for t in tells:
+            if t.id not in told and t.id in {c.id for c in asked} and (t.tell_time or 0.0) <= record.ask_time:
+                _replay_tell(stage, t)
+                told.add(t.id)
+        got = _replay_ask(stage, record)
+        if got is None:
+            break
+        asked.append(got)
+    for t in tells:
+        if t.id not in told and t.id in {c.id for c in asked}:
+            _replay_tell(stage, t)
+            told.add(t.id)
+    _rebind(stage, archive)
+    reissue = [c for c in asked if c.id not in told]
+    logger.info("resumed the %s stage: %d evaluations replayed, %d asked again", spec["kind"], len(told), len(reissue))
+    return stage, reissue
+
+
+def _copy_records(shadow: Any, records: list[Any]) -> None:
+    with shadow.transaction():
+        for r in records:
+            (new,) = shadow.add_candidates(r.x[None, :], r.generation, source=r.source)
+            assert new == r.id, (new, r.id)
+            if r.status == "evaluated":
+                shadow.set_value(new, r.value)
+            elif r.status == "failed":
+                shadow.set_failed(new, r.reason or "failed")
+
+
+def _replay_ask(stage: Any, record: Any) -> Any:
+    ascents = getattr(stage, "ascents", None)
+    if ascents is not None:
+        stage._merge_check()
+        for ascent in ascents:
+            if not ascent.stopped and ascent._queue:
+                x = ascent.space.clip(ascent.space.denormalize(np.array(ascent._queue[:1])))[0]
+                if np.allclose(x, record.x, rtol=0, atol=1e-12 * float(np.max(ascent.space.width))):
+                    (c,) = ascent.ask(1)
+                    return c
+        raise RuntimeError(f"cannot resume the multistart stage: record {record.id} matches no ascent's next point")
+    got = stage.ask(1)
+    if not got:
+        raise RuntimeError(f"cannot resume the {stage.name} stage: it asks nothing where record {record.id} was asked")
+    if got[0].id != record.id or not np.allclose(got[0].x, record.x, rtol=0, atol=1e-9):
+        raise RuntimeError(f"cannot resume the {stage.name} stage: it asks {got[0].x.tolist()} where record "
+                           f"{record.id} holds {record.x.tolist()}")
+    return got[0]
+
+
+def _replay_tell(stage: Any, record: Any) -> None:
+    if record.status == "evaluated":
+        stage.tell(record.id, record.value)
+    else:
+        stage.tell_failure(record.id, record.reason or "failed")
+
+
+def _rebind(stage: Any, archive: Any) -> None:
+    for part in getattr(stage, "ascents", None) or [stage]:
+        part.archive = archive
+    if hasattr(stage, "archive"):
+        stage.archive = archive
+

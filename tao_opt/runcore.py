@@ -1,0 +1,97 @@
+"""The ask/tell bookkeeping every tao-opt optimizer shares (the GA, each stage, the stoppers).
+
+One rule for each of: what a told value may be (:func:`coerce_value`), how a
+candidate is named (:func:`candidate_id`), how a batch tell is paired
+(:func:`batch_pairs`), and which cleaned point is the best (:func:`best_point`).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Iterable
+
+import numpy as np
+
+from tao_opt.archive import Archive
+from tao_opt.candidate import BestPoint, Candidate
+from tao_opt.evaluation import as_objective_value
+
+__all__ = ["coerce_value", "candidate_id", "is_batch", "batch_pairs", "best_point", "best_point_near"]
+
+
+def coerce_value(value: Any, candidate: int | None = None) -> float | None:
+    """:func:`tao_opt.evaluation.as_objective_value` with the error message naming ``candidate``."""
+    return as_objective_value(value, "objective value" if candidate is None else f"candidate {candidate}: value")
+
+
+def candidate_id(candidate: Any) -> int:
+    """The record id a tell names: a :class:`Candidate` or a (numpy) integer.
+
+    Raises:
+        TypeError: anything else (bools included).
+    """
+    if isinstance(candidate, Candidate):
+        return int(candidate.id)
+    if isinstance(candidate, (int, np.integer)) and not isinstance(candidate, (bool, np.bool_)):
+        return int(candidate)
+    raise TypeError(f"tell takes a Candidate or its integer id, got {type(candidate).__name__} {candidate!r}")
+
+
+def is_batch(candidate: Any) -> bool:
+    """Whether a tell's first argument is a batch: any iterable that is not a Candidate, a number or a string."""
+    return not isinstance(candidate, (Candidate, int, np.integer, str, bytes)) and isinstance(candidate, Iterable)
+
+
+def batch_pairs(candidates: Iterable[Any], values: Any) -> list[tuple[int, Any]]:
+    """Pair a batch of candidates (any iterable) with its values (any iterable of the same length).
+
+    Raises:
+        ValueError: the lengths differ, ``values`` is not an iterable, or a
+            candidate appears twice.
+        TypeError: an element that is not a Candidate or an integer id.
+    """
+    ids = [candidate_id(c) for c in candidates]
+    if isinstance(values, np.ndarray):
+        vals = list(values.reshape(-1)) if values.ndim <= 1 else None
+    elif isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
+        vals = None
+    else:
+        vals = list(values)
+    if vals is None or len(vals) != len(ids):
+        got = "no sequence" if vals is None else f"{len(vals)} values"
+        raise ValueError(f"tell(candidates, values) needs one value per candidate: got {len(ids)} candidates and {got}")
+    seen: set[int] = set()
+    for i in ids:
+        if i in seen:
+            raise ValueError(f"candidate {i} appears twice in one tell")
+        seen.add(i)
+    return list(zip(ids, vals))
+
+
+def best_point(archive: Archive, maximize: bool) -> BestPoint | None:
+    """The best cleaned point of ``archive`` (mean of its repeats), or None before any result."""
+    merged = archive.cleaned()
+    if merged.y.size == 0:
+        return None
+    best = int(np.argmax(merged.y) if maximize else np.argmin(merged.y))
+    return _point(archive, merged, best)
+
+
+def best_point_near(archive: Archive, x: np.ndarray) -> BestPoint | None:
+    """The cleaned point of ``archive`` nearest ``x`` (user units, normalised distance), or None."""
+    merged = archive.cleaned()
+    if merged.y.size == 0:
+        return None
+    space = archive.space
+    X = merged.X if space is None else space.normalize(merged.X)
+    u = np.asarray(x, dtype=float) if space is None else space.normalize(np.asarray(x, dtype=float))
+    i = int(np.argmin(np.sum((X - u) ** 2, axis=1)))
+    return _point(archive, merged, i)
+
+
+def _point(archive: Archive, merged: Any, i: int) -> BestPoint:
+    evaluated_ids = [r.id for r in archive.records(status="evaluated")]
+    members = np.flatnonzero(merged.groups == i)
+    first_id = evaluated_ids[int(members[0])] if len(evaluated_ids) == len(merged.groups) and members.size else -1
+    x = np.array(merged.X[i], dtype=float)
+    x.setflags(write=False)
+    return BestPoint(x, float(merged.y[i]), int(merged.counts[i]), int(first_id))

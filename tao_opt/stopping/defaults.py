@@ -1,0 +1,28 @@
+"""The stop rules a :class:`~tao_opt.TAOptimizer` uses when ``stop_rules`` is not given."""
+
+from __future__ import annotations
+
+from tao_opt.stopping.base import StopRule
+from tao_opt.stopping.few_maxima import FewMaximaConvergence
+from tao_opt.stopping.rules import MaxGenerations, Stagnation
+from tao_opt.stopping.topology import TopologyConvergence
+
+__all__ = ["default_stop_rules"]
+
+
+def default_stop_rules() -> list[StopRule]:
+    """The GA's default stop rules (they end the GA phase; the pipeline then runs the recommended stage).
+
+    - topology convergence (:class:`~tao_opt.stopping.topology.TopologyConvergence`
+      with its defaults): one persistent interior maximum that is the best point,
+      the best value stalled (< N_L); hands over to the gradient ascent;
+    - few-maxima convergence (:class:`~tao_opt.stopping.few_maxima.FewMaximaConvergence`):
+      2 to 5 persistent interior maxima, the same count over 2 generations, the
+      best value stalled; hands over to the multistart ascent;
+    - stagnation: no improvement at all of the best value over 30 generations;
+    - a safety net of 1,000 generations.
+
+    Compose your own list to change them, for example
+    ``default_stop_rules() + [MaxEvaluations(500)]``.
+    """
+    return [TopologyConvergence(), FewMaximaConvergence(), Stagnation(tol=0.0, generations=30), MaxGenerations(1000)]

@@ -1,0 +1,107 @@
+"""Few-maxima convergence: stop the GA when a few separate maxima persist, stable over generations.
+
+The counterpart of :class:`~tao_opt.stopping.topology.TopologyConvergence` for
+the multistart hand-over: where that rule waits for exactly one persistent
+interior maximum (then one gradient ascent finishes the job), this one stops
+when between 2 and ``max_multistart`` interior maxima persist (the paper's
+multimodal case: one ascent from each).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from tao_opt.stopping.base import RunView, StopReason, StopRule
+
+__all__ = ["FewMaximaConvergence", "row_value"]
+
+
+def row_value(row: Any, key: str, default: Any = None) -> Any:
+    """Field ``key`` of a history row (a mapping or an object with attributes)."""
+    if isinstance(row, dict):
+        return row.get(key, default)
+    value = getattr(row, key, None)
+    if value is None:
+        extra = getattr(row, "extra", None) or {}
+        value = extra.get(key, default)
+    return value
+
+
+class FewMaximaConvergence(StopRule):
+    """Stop when, for ``generations`` consecutive generations, 2..``max_multistart`` maxima persist.
+
+    A generation *agrees* when its history row shows at least ``min_points``
+    cleaned points (default ``5 (N + 1)``), a noise level N_L, a count
+    ``persistent_exact`` of interior maxima persisting at ``eps = c N_L``
+    between 2 and ``max_multistart``, the same count in every row of the
+    window, and a best point that is interior (``best_is_interior``). The rule
+    says stop when the last ``generations`` rows agree and the best value
+    improved by less than N_L (the last row's) across them, so ``generations + 1``
+    completed generations are needed.
+
+    Args:
+        generations: k, consecutive agreeing generations (integer >= 1, default 2).
+        max_multistart: the most maxima that still get one ascent each (integer >= 2,
+            default 5, the monitor's default).
+        min_points: fewest cleaned points (default ``5 (N + 1)`` from ``run.space``).
+
+    Raises:
+        ValueError: an argument out of range (the message names it).
+    """
+
+    name = "few-maxima-convergence"
+
+    def __init__(self, *, generations: int = 2, max_multistart: int = 5, min_points: int | None = None) -> None:
+        for arg, value, low in (("generations", generations, 1), ("max_multistart", max_multistart, 2)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"{arg} must be an integer >= {low}, got {value!r}")
+        if min_points is not None and (isinstance(min_points, bool) or not isinstance(min_points, int) or min_points < 1):
+            raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
+        self.generations = generations
+        self.max_multistart = max_multistart
+        self.min_points = min_points
+
+    def _count(self, run: RunView, row: Any) -> int | None:
+        n_points = row_value(row, "n_points")
+        space = getattr(run, "space", None)
+        min_points = self.min_points if self.min_points is not None else (
+            5 * (space.dim + 1) if space is not None else row_value(row, "min_points"))
+        if n_points is None or (min_points is not None and int(n_points) < int(min_points)):
+            return None
+        noise = row_value(row, "noise_level")
+        if noise is None or not (math.isfinite(float(noise)) and float(noise) > 0):
+            return None
+        count = row_value(row, "persistent_exact")
+        if count is None or not 2 <= int(count) <= self.max_multistart:
+            return None
+        if not row_value(row, "best_is_interior", False):
+            return None
+        return int(count)
+
+    def check(self, run: RunView) -> StopReason | None:
+        """A reason when the last ``generations`` rows agree and the best value stalled (< N_L), else None."""
+        rows = list(run.history)
+        k = self.generations
+        if len(rows) < k + 1:
+            return None
+        counts = [self._count(run, row) for row in rows[-k:]]
+        if any(c is None for c in counts) or len(set(counts)) != 1:
+            return None
+        last, first = rows[-1], rows[-1 - k]
+        noise = float(row_value(last, "noise_level"))
+        b0, b1 = row_value(first, "best_value"), row_value(last, "best_value")
+        if b0 is None or b1 is None:
+            return None
+        improvement = (float(b1) - float(b0)) if run.maximize else (float(b0) - float(b1))
+        if not improvement < noise:
+            return None
+        count = counts[-1]
+        extremum = "maxima" if run.maximize else "minima"
+        message = (f"for {k} consecutive generation{'s' if k > 1 else ''} {count} interior {extremum} persisted "
+                   f"(N_L = {noise:.3g}, {row_value(last, 'n_points')} points) and the best point is interior; the best "
+                   f"value improved by {improvement:.3g} < N_L: one local search from each")
+        figures = {"generations": k, "persistent_exact": count, "noise_level": noise, "improvement": improvement,
+                   "n_points": row_value(last, "n_points"), "max_multistart": self.max_multistart,
+                   "best_value": float(b1)}
+        return StopReason(self.name, message, figures)
