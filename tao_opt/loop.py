@@ -12,36 +12,68 @@ import numpy as np
 
 from tao_opt.archive import Archive
 from tao_opt.evaluation import EvalResult, check_picklable, evaluate_safely
-from tao_opt.ga.optimizer import TAOptimizer, default_stop_rules
+from tao_opt.ga.optimizer import TAOptimizer
 from tao_opt.progress import progress_bar
 from tao_opt.space import SearchSpace
-from tao_opt.stopping import MaxEvaluations, StopReason, StopRule
+from tao_opt.stopping import StopReason, StopRule
 from tao_opt.stopping.rules import check_positive_int
 
-__all__ = ["OptimizeResult", "maximize", "minimize", "run_optimizer"]
+__all__ = ["OptimizeResult", "maximize", "minimize", "run_optimizer", "result_of"]
 
 logger = logging.getLogger("tao_opt.loop")
 
 
+#: ``OptimizeResult.status`` values.
+STATUS_CONVERGED = 0  # a topology verdict ended the GA, and its stage (if any) ended on its own test
+STATUS_BUDGET = 1  # max_evaluations ended the run
+STATUS_LIMIT = 2  # another limit of the GA (stagnation, generation limit) ended it without a verdict
+STATUS_ACT = 3  # the run ended on a recommendation the user must carry out (expand-bounds while expand_bounds is off)
+_LIMIT_RULES = ("stagnation", "max-generations", "max-evaluations", "target-value")
+
+
 @dataclass
 class OptimizeResult:
-    """What :func:`maximize` / :func:`minimize` return (in the manner of scipy.optimize).
+    """What :func:`maximize` / :func:`minimize` return: scipy.optimize's fields beside tao-opt's.
 
     Attributes:
-        x: the best point found (the best cleaned point of the archive), user units.
-        value: its value (mean of its evaluations), the user's sign.
-        n_evaluations: results told during the run (successful or failed).
-        stop_reasons: why the run stopped, each with its figures.
+        x: the final answer of the whole run (GA, stage, confirmation), user units.
+        fun: its objective value (the mean of its evaluations), the user's sign
+            (scipy's name); ``value`` is the same number.
+        nfev: results told during the run, every phase (successful or failed);
+            ``n_evaluations`` is the same number.
+        nit: completed GA generations (numbered from 0: the last one is ``nit - 1``).
+        success: True when the run ended on a convergence verdict (``status == 0``).
+        status: 0 converged, 1 the evaluation budget ended it, 2 another limit
+            (stagnation, generation limit) ended it, 3 it ended on a
+            recommendation to carry out (``expand-bounds`` with ``expand_bounds`` off).
+        message: one line saying why it ended.
+        stop_reasons: every phase's reasons, each with its figures (``figures["phase"]``).
+        phases: the phases the run went through, in order (``"ga"``, ``"stage"``, ``"confirm"``, ``"done"``).
         archive: every evaluation of the run.
-        optimizer: the optimizer, for its history, recommendation and next stage.
+        optimizer: the optimizer (its history, phase, archive).
     """
 
     x: np.ndarray
-    value: float
-    n_evaluations: int
+    fun: float
+    nfev: int
+    nit: int
+    success: bool
+    status: int
+    message: str
     stop_reasons: list[StopReason]
+    phases: list[str]
     archive: Archive
     optimizer: TAOptimizer = field(repr=False)
+
+    @property
+    def value(self) -> float:
+        """The final answer's value (= ``fun``)."""
+        return self.fun
+
+    @property
+    def n_evaluations(self) -> int:
+        """Results told during the run (= ``nfev``)."""
+        return self.nfev
 
     @property
     def history(self) -> list[dict[str, Any]]:
@@ -50,8 +82,40 @@ class OptimizeResult:
 
     @property
     def recommendation(self) -> Any:
-        """What to do next (see :attr:`TAOptimizer.recommendation`)."""
+        """The last analysis' recommendation (see :attr:`TAOptimizer.recommendation`)."""
         return self.optimizer.recommendation
+
+
+def result_of(opt: TAOptimizer) -> OptimizeResult:
+    """The :class:`OptimizeResult` of a finished optimizer.
+
+    Raises:
+        RuntimeError: no evaluation succeeded (the message gives the first failure's reason).
+    """
+    best = opt.best
+    reasons = list(opt.stop().reasons)
+    if best is None:
+        failed = opt.archive.records(status="failed")
+        first = f"; the first failure: {failed[0].reason}" if failed else ""
+        raise RuntimeError(f"no evaluation succeeded in {opt.n_evaluations} attempts{first}")
+    rules = [r.rule for r in reasons if r.rule != "final-answer"]
+    if "max-evaluations" in rules:
+        status = STATUS_BUDGET
+    elif rules and rules[-1] == "expand-bounds" and opt.expand_bounds is None:
+        status = STATUS_ACT
+    elif any(r not in _LIMIT_RULES for r in rules):
+        status = STATUS_CONVERGED
+    else:
+        status = STATUS_LIMIT
+    phases: list[str] = []
+    for r in reasons:
+        phase = r.figures.get("phase")
+        if phase and phase not in phases:
+            phases.append(str(phase))
+    ended = [r for r in reasons if r.rule != "final-answer"]
+    message = ended[-1].message if ended else "done"
+    return OptimizeResult(best.x, best.value, opt.n_evaluations, opt.generation, status == STATUS_CONVERGED, status,
+                          message, reasons, phases, opt.archive, opt)
 
 
 def run_optimizer(optimizer: Any, func: Callable[[np.ndarray], Any], *, executor: Executor | None = None,
@@ -130,23 +194,18 @@ def _optimize(
         raise ValueError("maximize is set by the function called: use tao_opt.maximize or tao_opt.minimize")
     if max_evaluations is not None:
         max_evaluations = check_positive_int("max_evaluations", max_evaluations)
-    rules = list(stop_rules) if stop_rules is not None else default_stop_rules()
-    if max_evaluations is not None:
-        rules.append(MaxEvaluations(max_evaluations))
     if progress is not None and not isinstance(progress, bool):
         raise ValueError(f"progress must be True, False or None, got {progress!r}")
     if executor is not None and not isinstance(executor, Executor):
         raise ValueError(f"executor must be a concurrent.futures.Executor, got {executor!r}")
     if isinstance(executor, ProcessPoolExecutor):
         check_picklable(func)
-    opt = TAOptimizer(bounds, maximize=maximize, stop_rules=rules, **optimizer_options)
+    rules = list(stop_rules) if stop_rules is not None else None
+    opt = TAOptimizer(bounds, maximize=maximize, stop_rules=rules, max_evaluations=max_evaluations, **optimizer_options)
     with progress_bar(total=max_evaluations, enabled=progress) as bar:
         run_optimizer(opt, func, executor=executor, progress=bar)
         bar.track(opt)
-    best = opt.best
-    if best is None:
-        raise RuntimeError(f"no evaluation succeeded in {opt.n_evaluations} attempts; see the archive's failure reasons")
-    return OptimizeResult(best.x, best.value, opt.n_evaluations, list(opt.stop().reasons), opt.archive, opt)
+    return result_of(opt)
 
 
 def maximize(
@@ -166,10 +225,11 @@ def maximize(
             returns a real number (None, NaN or inf mark the candidate failed; an
             exception marks it failed with the exception text).
         bounds: ``[(lo, hi), ...]``, a mapping ``name -> (lo, hi)`` or a SearchSpace.
-        max_evaluations: an evaluation budget added to the stop rules. The rule
-            is asked between generations, so the last generation is completed:
-            up to one generation more than the budget is evaluated.
-        stop_rules: the rules (default :func:`~tao_opt.ga.optimizer.default_stop_rules`).
+        max_evaluations: the total evaluation budget of the run (GA, stage and
+            confirmation together); never exceeded (a generation the budget
+            cuts short is completed with the results told).
+        stop_rules: the GA's rules (default :func:`~tao_opt.stopping.default_stop_rules`);
+            when they say the GA is done, the recommended stage runs.
         executor: evaluate each generation in parallel with this executor
             (``func`` must then be picklable, e.g. a module-level function).
         progress: a progress bar over evaluations on standard error: None
@@ -177,14 +237,17 @@ def maximize(
             and standard error is a terminal, True always (ImportError without
             tqdm), False never.
         **optimizer_options: passed to :class:`TAOptimizer` (``population_size``,
-            ``seed``, ``archive``...).
+            ``seed``, ``archive``, ``expand_bounds``...).
 
     Returns:
-        An :class:`OptimizeResult`.
+        An :class:`OptimizeResult` with the final answer of the whole run.
+        Run again with the same ``archive`` file, a finished run spends no
+        evaluation and returns the same answer.
 
     Raises:
         ValueError: invalid arguments. TypeError: ``func`` cannot be pickled for a
-        process-pool ``executor``. RuntimeError: no evaluation succeeded.
+        process-pool ``executor``. RuntimeError: no evaluation succeeded (an
+        objective that always fails ends after two generations of failures).
     """
     return _optimize(func, bounds, maximize=True, max_evaluations=max_evaluations, stop_rules=stop_rules,
                      executor=executor, progress=progress, optimizer_options=optimizer_options)

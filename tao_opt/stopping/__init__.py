@@ -1,6 +1,7 @@
 """Stop rules: small composable objects answering one question, "should the run stop?"."""
 
 from tao_opt.stopping.base import RunView, StopDecision, StopReason, StopRule
+from tao_opt.stopping.boundary import BoundaryConvergence
 from tao_opt.stopping.defaults import default_stop_rules
 from tao_opt.stopping.few_maxima import FewMaximaConvergence
 from tao_opt.stopping.rules import MaxEvaluations, MaxGenerations, Stagnation, TargetValue
@@ -9,6 +10,7 @@ from tao_opt.stopping.topology import TopologyConvergence
 __all__ = [
     "TopologyConvergence",
     "FewMaximaConvergence",
+    "BoundaryConvergence",
     "default_stop_rules",
     "RunView",
     "StopDecision",

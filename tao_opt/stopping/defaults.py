@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from tao_opt.stopping.base import StopRule
+from tao_opt.stopping.boundary import BoundaryConvergence
 from tao_opt.stopping.few_maxima import FewMaximaConvergence
 from tao_opt.stopping.rules import MaxGenerations, Stagnation
 from tao_opt.stopping.topology import TopologyConvergence
@@ -19,10 +20,13 @@ def default_stop_rules() -> list[StopRule]:
     - few-maxima convergence (:class:`~tao_opt.stopping.few_maxima.FewMaximaConvergence`):
       2 to 5 persistent interior maxima, the same count over 2 generations, the
       best value stalled; hands over to the multistart ascent;
+    - boundary convergence (:class:`~tao_opt.stopping.boundary.BoundaryConvergence`):
+      the verdict one-sided (ridgeline extrapolation or expand-bounds) over 2
+      generations, the best value stalled;
     - stagnation: no improvement at all of the best value over 30 generations;
     - a safety net of 1,000 generations.
 
     Compose your own list to change them, for example
     ``default_stop_rules() + [MaxEvaluations(500)]``.
     """
-    return [TopologyConvergence(), FewMaximaConvergence(), Stagnation(tol=0.0, generations=30), MaxGenerations(1000)]
+    return [TopologyConvergence(), FewMaximaConvergence(), BoundaryConvergence(), Stagnation(tol=0.0, generations=30), MaxGenerations(1000)]

@@ -37,7 +37,8 @@ class FewMaximaConvergence(StopRule):
     between 2 and ``max_multistart``, the same count in every row of the
     window, and a best point that is interior (``best_is_interior``). The rule
     says stop when the last ``generations`` rows agree and the best value
-    improved by less than N_L (the last row's) across them, so ``generations + 1``
+    improved by at most N_L (the last row's; 0 on noise-free data, where the
+    best value must then have stalled) across them, so ``generations + 1``
     completed generations are needed.
 
     Args:
@@ -70,7 +71,7 @@ class FewMaximaConvergence(StopRule):
         if n_points is None or (min_points is not None and int(n_points) < int(min_points)):
             return None
         noise = row_value(row, "noise_level")
-        if noise is None or not (math.isfinite(float(noise)) and float(noise) > 0):
+        if noise is None or not (math.isfinite(float(noise)) and float(noise) >= 0):
             return None
         count = row_value(row, "persistent_exact")
         if count is None or not 2 <= int(count) <= self.max_multistart:
@@ -94,13 +95,13 @@ class FewMaximaConvergence(StopRule):
         if b0 is None or b1 is None:
             return None
         improvement = (float(b1) - float(b0)) if run.maximize else (float(b0) - float(b1))
-        if not improvement < noise:
+        if not improvement <= noise:
             return None
         count = counts[-1]
         extremum = "maxima" if run.maximize else "minima"
         message = (f"for {k} consecutive generation{'s' if k > 1 else ''} {count} interior {extremum} persisted "
                    f"(N_L = {noise:.3g}, {row_value(last, 'n_points')} points) and the best point is interior; the best "
-                   f"value improved by {improvement:.3g} < N_L: one local search from each")
+                   f"value improved by {improvement:.3g} <= N_L: one local search from each")
         figures = {"generations": k, "persistent_exact": count, "noise_level": noise, "improvement": improvement,
                    "n_points": row_value(last, "n_points"), "max_multistart": self.max_multistart,
                    "best_value": float(b1)}

@@ -1,0 +1,69 @@
+"""Boundary convergence: stop the GA when the best point stays one-sided or on the bounds.
+
+A best point on the boundary of the sampled data (one-sided) or of the box
+is the paper's signal that better values lie outside: the GA cannot resolve a
+maximum there, and the run's next step is a ridgeline extrapolation (room in
+the box) or an expansion of the bounds (no room).
+"""
+
+from __future__ import annotations
+
+import math
+
+from tao_opt.stopping.base import RunView, StopReason, StopRule
+from tao_opt.stopping.few_maxima import row_value
+
+__all__ = ["BoundaryConvergence"]
+
+_VERDICTS = ("ridgeline-extrapolation", "expand-bounds")
+
+
+class BoundaryConvergence(StopRule):
+    """Stop when, for ``generations`` consecutive generations, the verdict is one-sided.
+
+    A generation *agrees* when its history row has a noise level N_L (>= 0)
+    and recommends ``ridgeline-extrapolation`` or ``expand-bounds`` (the best
+    point is one-sided, or the data rises into a face of the box). The rule
+    says stop when the last ``generations`` rows agree and the best value
+    improved by at most N_L (the last row's) across them.
+
+    Args:
+        generations: k, consecutive agreeing generations (integer >= 1, default 2).
+
+    Raises:
+        ValueError: ``generations`` out of range.
+    """
+
+    name = "boundary-convergence"
+
+    def __init__(self, *, generations: int = 2) -> None:
+        if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
+            raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
+        self.generations = generations
+
+    def check(self, run: RunView) -> StopReason | None:
+        """A reason when the last ``generations`` rows agree and the best value stalled (<= N_L), else None."""
+        rows = list(run.history)
+        k = self.generations
+        if len(rows) < k + 1:
+            return None
+        for row in rows[-k:]:
+            noise = row_value(row, "noise_level")
+            if noise is None or not (math.isfinite(float(noise)) and float(noise) >= 0):
+                return None
+            if row_value(row, "recommendation") not in _VERDICTS:
+                return None
+        last, first = rows[-1], rows[-1 - k]
+        noise = float(row_value(last, "noise_level"))
+        b0, b1 = row_value(first, "best_value"), row_value(last, "best_value")
+        if b0 is None or b1 is None:
+            return None
+        improvement = (float(b1) - float(b0)) if run.maximize else (float(b0) - float(b1))
+        if not improvement <= noise:
+            return None
+        verdict = row_value(last, "recommendation")
+        message = (f"for {k} consecutive generation{'s' if k > 1 else ''} the best point was one-sided "
+                   f"({row_value(last, 'best_location')}; verdict {verdict}) and the best value improved by "
+                   f"{improvement:.3g} <= N_L = {noise:.3g}")
+        return StopReason(self.name, message, {"generations": k, "recommendation": verdict, "noise_level": noise,
+                                               "improvement": improvement, "best_value": float(b1)})
