@@ -214,8 +214,10 @@ class Pipeline:
     candidates, every source).
     """
 
-    def __init__(self, host: Any, *, max_evaluations: int | None, expand: ExpandBounds | None) -> None:
+    def __init__(self, host: Any, *, max_evaluations: int | None, expand: ExpandBounds | None,
+                 follow_up: bool = True) -> None:
         self.host = host
+        self.follow_up = follow_up
         self.max_evaluations = max_evaluations
         self.expand = expand
         self.phase = Phase.GA
@@ -375,7 +377,7 @@ class Pipeline:
         if not decision:
             return
         ga_reasons = [reason_in_phase(r, Phase.GA) for r in decision.reasons]
-        advice = host._advice() if self.stage_runs < MAX_STAGES else None
+        advice = host._advice() if self.follow_up and self.stage_runs < MAX_STAGES else None
         rec = None if advice is None else advice.recommendation.value
         if rec in STAGE_KINDS and self._start_stage(advice, ga_reasons):
             return
@@ -499,8 +501,14 @@ class Pipeline:
         assert self.confirm is not None
         a, b = (best_point_near(archive, np.array(p)) for p in self.confirm["points"])
         sign = 1.0 if self.host.maximize else -1.0
-        winner = b if a is None or (b is not None and sign * (b.value - a.value) > 0) else a
-        self._done(winner, None, Phase.CONFIRM)
+        stage_wins = a is None or (b is not None and sign * (b.value - a.value) > 0)
+        winner = b if stage_wins else a
+        fmt = lambda p: "unknown" if p is None else f"{p.value:.6g} (mean of {p.n_evaluations})"  # noqa: E731
+        reason = StopReason("confirmed", f"confirmation: the GA's incumbent {fmt(a)} against the stage's best {fmt(b)}; "
+                            f"the {'stage' if stage_wins else 'GA'}'s point is the answer",
+                            {"incumbent": None if a is None else a.value, "stage_best": None if b is None else b.value,
+                             "winner": "stage" if stage_wins else "ga"})
+        self._done(winner, reason, Phase.CONFIRM)
 
     def _end_for_budget(self) -> None:
         host = self.host

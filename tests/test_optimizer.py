@@ -272,7 +272,7 @@ def test_stop_rules_are_read_by_stop():
         for c in opt.ask():
             opt.tell(c, sphere(c.x))
     decision = opt.stop()
-    assert decision.rules == ["max-generations"] and opt.n_evaluations == 10
+    assert decision.rules == ["max-generations", "final-answer"] and opt.n_evaluations == 10
 
 
 def test_tell_prior_returns_one_id_per_point_in_order_failed_included():

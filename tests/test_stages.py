@@ -196,7 +196,7 @@ def test_stage_tell_errors_and_failures():
     assert len(cs) == 2 and all(isinstance(c, Candidate) for c in cs)
     with pytest.raises(KeyError, match="candidate 10000 is unknown"):
         st.tell(10_000, 1.0)
-    with pytest.raises(TypeError, match="must be a number"):
+    with pytest.raises(TypeError, match="candidate .*must be a real number"):
         st.tell(cs[0], "1.0")
     assert arch.record(cs[0].id).status == "pending"
     st.tell(cs[0], float("nan"))  # a non-finite value is a failure
@@ -207,7 +207,7 @@ def test_stage_tell_errors_and_failures():
         st.tell_failure(cs[1], 5)
     st.tell_failure(cs[1], "solver diverged")
     assert arch.record(cs[1].id).reason == "solver diverged"
-    with pytest.raises(ValueError, match="as many values"):
+    with pytest.raises(ValueError, match="one value per candidate"):
         st.tell(st.ask(2), [1.0])
     with pytest.raises(ValueError, match="n must be"):
         st.ask(0)
@@ -355,6 +355,8 @@ def test_stage_takes_bounds_pairs_and_refuses_another_space_or_no_archive():
     st = GradientAscent([0.5, 0.5], archive=arch, space=[(0, 1), (0, 1)], noise_level=0.001, seed=0)
     assert st.space == space
     with pytest.raises(ValueError, match="differs from the archive's space"):
-        GradientAscent([0.5, 0.5], archive=arch, space=[(0, 2), (0, 1)], noise_level=0.001)
+        GradientAscent([0.25, 0.5], archive=arch, space=[(0, 0.5), (0, 1)], noise_level=0.001)
+    wide = GradientAscent([0.5, 0.5], archive=arch, space=[(0, 2), (0, 1)], noise_level=0.001)  # after an expansion
+    assert wide.space.upper[0] == 2
     with pytest.raises(TypeError, match="archive must be a tao_opt Archive"):
         GradientAscent([0.5, 0.5], archive=None, space=space, noise_level=0.001)

@@ -32,7 +32,7 @@ def _strip(rows):
 
 def _ga_run(population: int = 12, seed: int = 3, max_generations: int = 30):
     f = noisy_bowl(1)
-    opt = TAOptimizer(BOX, population_size=population, seed=seed, maximize=False,
+    opt = TAOptimizer(BOX, population_size=population, seed=seed, maximize=False, follow_up=False,
                       stop_rules=[TopologyConvergence(), MaxGenerations(max_generations)])
     decisions = []
     while not opt.stop():
@@ -58,7 +58,8 @@ def _batches(opt):
 
 def test_stopper_reproduces_taoptimizer_rows_and_decisions(ga_run):
     opt, decisions = ga_run
-    assert decisions[-1] == ["topology-convergence"]  # the GA stopped on topology, not on the limit
+    assert decisions[-1] == ["topology-convergence", "final-answer"]  # the GA stopped on topology, not on the limit
+    decisions = [[r for r in d if r != "final-answer"] for d in decisions]
     assert opt.generation < 30
     stopper = TopologyStopper(BOX, maximize=False, batch_size=opt.population_size)
     mine = []
@@ -79,7 +80,7 @@ def test_stopper_decision_equals_rule_on_taoptimizer_history(ga_run):
     opt, _ = ga_run
     rule_ga, rule_stopper = TopologyConvergence(generations=1), TopologyConvergence(generations=1)
     stopper = TopologyStopper(BOX, maximize=False, rule=rule_stopper)
-    replay = TAOptimizer(BOX, population_size=opt.population_size, seed=3, maximize=False, stop_rules=[rule_ga])
+    replay = TAOptimizer(BOX, population_size=opt.population_size, seed=3, maximize=False, stop_rules=[])
     f = noisy_bowl(1)
     stops = 0
     for _ in range(opt.generation):

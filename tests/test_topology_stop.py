@@ -234,11 +234,11 @@ def test_history_survives_a_resume_and_the_resumed_run_decides_alike(tmp_path):
         cs = opt.ask()
         opt.tell(cs, [f(c.x) for c in cs])
     decision = opt.stop()
-    assert decision.rules == ["topology-convergence"] and opt.n_evaluations < 1000
+    assert decision.rules[0] == "topology-convergence" and opt.n_evaluations < 1000
     history = opt.history
     opt.archive.close()
     again = TAOptimizer([(0, 1)] * 2, population_size=20, seed=3, archive=path)
     strip = lambda rows: [{k: v for k, v in r.items() if not k.endswith("_seconds")} for r in rows]
     assert strip(again.history) == strip(history) and len(history) == opt.generation
-    assert again.stop().rules == ["topology-convergence"]
+    assert again.stop().rules == decision.rules
     assert again.stop().reasons[0].figures == decision.reasons[0].figures

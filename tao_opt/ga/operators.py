@@ -205,10 +205,20 @@ def vary(
     """Make ``n_offspring`` children: shuffle the parents, pair them, cross each
     pair with probability ``crossover_prob``, then mutate every child.
 
-    This is DEAP's ``varAnd`` scheme on clones, so the parents are untouched.
-    Must run inside :meth:`OwnRandom.active` (the operators draw from ``random``);
-    ``rand`` is what :meth:`OwnRandom.active` yields (the same stream), used for the shuffling.
+    This is DEAP's ``varAnd`` scheme on clones, so the parents are untouched; as
+    in ``varAnd``, what the operators return is the result (``mate`` returns the
+    two children, ``mutate`` a one-element tuple), whether they changed their
+    arguments in place or made new individuals (a plain sequence of floats is
+    taken as the new coordinates). Must run inside :meth:`OwnRandom.active`
+    (the operators draw from ``random``); ``rand`` is what :meth:`OwnRandom.active`
+    yields (the same stream), used for the shuffling.
+
+    Raises:
+        ValueError: no parents (there is nothing to breed from), or an operator
+            that returns something other than individuals.
     """
+    if not parents:
+        raise ValueError("vary needs at least one parent, got none")
     children: list[Individual] = []
     while len(children) < n_offspring:
         pool = [p.clone() for p in parents]
@@ -217,14 +227,41 @@ def vary(
             pool.append(pool[0].clone())
         for first, second in zip(pool[::2], pool[1::2]):
             if rand.random() < crossover_prob:
-                mate(first, second)
+                first, second = _returned(mate(first, second), (first, second), "mate")
             children.extend((first, second))
     children = children[:n_offspring]
-    for child in children:
-        mutate(child)
+    for i, child in enumerate(children):
+        (child,) = _returned(mutate(child), (child,), "mutate")
+        children[i] = child
         child.record_id = None
         del child.fitness.values
     return children
+
+
+def _returned(out: Any, given: tuple[Individual, ...], name: str) -> tuple[Individual, ...]:
+    """The individuals a DEAP operator returned (its arguments when it returned None)."""
+    if out is None:
+        return given
+    try:
+        items = tuple(out)
+    except TypeError:
+        raise ValueError(f"{name} must return a tuple of {len(given)} individual(s) (DEAP's convention), got {out!r}") from None
+    if len(items) != len(given):
+        raise ValueError(f"{name} must return {len(given)} individual(s) (DEAP's convention), got {len(items)}")
+    result = []
+    for new, old in zip(items, given):
+        if isinstance(new, Individual):
+            result.append(new)
+            continue
+        twin = old.clone()
+        try:
+            twin[:] = [float(v) for v in new]
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} returned {new!r}, not an individual (a sequence of floats)") from None
+        if len(twin) != len(old):
+            raise ValueError(f"{name} returned an individual of {len(twin)} values, expected {len(old)}")
+        result.append(twin)
+    return tuple(result)
 
 
 def select_best(pool: Sequence[Individual], k: int) -> list[Individual]:

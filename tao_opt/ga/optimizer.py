@@ -141,6 +141,7 @@ class TAOptimizer:
         names: Sequence[str] | None = None,
         max_evaluations: int | None = None,
         expand_bounds: bool | ExpandBounds | None = False,
+        follow_up: bool = True,
         population_size: int = 50,
         offspring_size: int | None = None,
         seed: int | None = None,
@@ -171,6 +172,9 @@ class TAOptimizer:
             raise ValueError(f"max_evaluations must be a positive integer or None, got {max_evaluations!r}")
         self.max_evaluations = None if max_evaluations is None else int(max_evaluations)
         self.expand_bounds = as_expand_bounds(expand_bounds)
+        if not isinstance(follow_up, (bool, np.bool_)):
+            raise ValueError(f"follow_up must be True or False, got {follow_up!r}")
+        self.follow_up = bool(follow_up)
         self._box_lists = (self.space.lower.tolist(), self.space.upper.tolist())  # DEAP operators take lists
         if not isinstance(maximize, (bool, np.bool_)):
             raise ValueError(f"maximize must be True or False, got {maximize!r}")
@@ -209,7 +213,8 @@ class TAOptimizer:
         self._children: dict[int, ops.Individual] = {}  # record id -> child of the current generation
         self._n_evaluations = 0  # results told for asked candidates, every source (GA, replicates, stages, confirmations)
         self._history: list[dict[str, Any]] = []
-        self._pipe = Pipeline(self, max_evaluations=self.max_evaluations, expand=self.expand_bounds)
+        self._pipe = Pipeline(self, max_evaluations=self.max_evaluations, expand=self.expand_bounds,
+                              follow_up=self.follow_up)
         self._load()
         self._pipe.load()
 
