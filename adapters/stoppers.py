@@ -34,12 +34,15 @@ import numpy as np
 
 from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint
+from tao_opt.decisions import Advice, recommend
 from tao_opt.evaluation import as_objective_value
+from tao_opt.monitor import TopologyMonitor
+from tao_opt.runcore import best_point, generation_row
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
+from tao_opt.stopping.topology import TopologyConvergence
 
 if TYPE_CHECKING:  # pragma: no cover
-    from tao_opt.decisions import Advice
     from tao_opt.report import TopologyReport
 
 # PymooTermination is importable by name too (built on first access, see the end of the module);
@@ -55,14 +58,10 @@ SETTINGS_KEY = "stopper_settings"
 
 
 def _default_monitor() -> Any:
-    from tao_opt.monitor import TopologyMonitor
-
     return TopologyMonitor()
 
 
 def _default_rules() -> list[StopRule]:
-    from tao_opt.stopping.topology import TopologyConvergence
-
     return [TopologyConvergence()]
 
 
@@ -266,20 +265,13 @@ class TopologyStopper:
         advice = getattr(self.monitor, "last_advice", None)
         if advice is not None:
             return advice
-        from tao_opt.decisions import recommend
 
         return recommend(self.analyze(levels=0))
 
     @property
     def best(self) -> BestPoint | None:
         """The best cleaned point (mean of repeated evaluations), or None before any value."""
-        merged = self.archive.cleaned()
-        if merged.y.size == 0:
-            return None
-        best = int(np.argmax(merged.y) if self.maximize else np.argmin(merged.y))
-        ids = [r.id for r in self.archive.records(status="evaluated")]
-        first = ids[int(np.flatnonzero(merged.groups == best)[0])]
-        return BestPoint(np.array(merged.X[best]), float(merged.y[best]), int(merged.counts[best]), first)
+        return best_point(self.archive, self.maximize)
 
     def analyze(self, **options: Any) -> TopologyReport:
         """The full topological report of the data (``tao_opt.analyze`` with this run's bounds and sense).
@@ -322,7 +314,7 @@ class TopologyStopper:
         vals = list(np.asarray(values, dtype=object).ravel()) if not np.isscalar(values) else [values]
         if len(vals) != len(points):
             raise ValueError(f"values must hold one value per point: got {len(points)} points and {len(vals)} values")
-        return points, [as_objective_value(v) for v in vals]
+        return points, [as_objective_value(v, f"values[{i}]") for i, v in enumerate(vals)]
 
     def _record(self, points: np.ndarray, values: Sequence[float | None]) -> None:
         g = self.generation
@@ -349,18 +341,7 @@ class TopologyStopper:
 
 def _generation_row(archive: Archive, monitor: Any, space: SearchSpace | None, maximize: bool, generation: int,
                     n_evaluations: int) -> dict[str, Any]:
-    """The history row of one completed generation, built exactly as TAOptimizer builds its own."""
-    merged = archive.cleaned()
-    row: dict[str, Any] = {
-        "generation": generation,
-        "n_evaluations": n_evaluations,
-        "n_points": int(merged.y.size),
-        "best_value": None,
-    }
-    if merged.y.size:
-        row["best_value"] = float(merged.y.max() if maximize else merged.y.min())
-        row.update(monitor.diagnose(merged.X, merged.y, space=space, maximize=maximize, generation=generation))
-    return row
+    return generation_row(archive, monitor, space, maximize, generation, n_evaluations)
 
 
 def _open_archive(archive: Any, duplicate_tol: float | None) -> Archive:

@@ -15,7 +15,7 @@ from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.evaluation import as_objective_value
 
-__all__ = ["coerce_value", "candidate_id", "is_batch", "batch_pairs", "best_point", "best_point_near"]
+__all__ = ["generation_row", "coerce_value", "candidate_id", "is_batch", "batch_pairs", "best_point", "best_point_near"]
 
 
 def coerce_value(value: Any, candidate: int | None = None) -> float | None:
@@ -95,3 +95,21 @@ def _point(archive: Archive, merged: Any, i: int) -> BestPoint:
     x = np.array(merged.X[i], dtype=float)
     x.setflags(write=False)
     return BestPoint(x, float(merged.y[i]), int(merged.counts[i]), int(first_id))
+
+
+def generation_row(archive: Archive, monitor: Any, space: Any, maximize: bool, generation: int,
+                   n_evaluations: int) -> dict[str, Any]:
+    """The diagnostics row of a completed generation (the one row format: the GA's and the stoppers').
+
+    ``generation``, ``n_evaluations``, ``n_points`` (cleaned points), ``best_value`` (user's sign,
+    None before any result), then the monitor's fields (``monitor.diagnose``; none when
+    ``monitor`` is None or there is no data).
+    """
+    merged = archive.cleaned()
+    row: dict[str, Any] = {"generation": int(generation), "n_evaluations": int(n_evaluations),
+                           "n_points": int(merged.y.size), "best_value": None}
+    if merged.y.size:
+        row["best_value"] = float(merged.y.max() if maximize else merged.y.min())
+        if monitor is not None:
+            row.update(monitor.diagnose(merged.X, merged.y, space=space, maximize=maximize, generation=generation))
+    return row

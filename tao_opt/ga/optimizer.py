@@ -22,7 +22,7 @@ from tao_opt.monitor import TopologyMonitor
 from tao_opt.pipeline import (
     CONFIRM_SOURCE, REPLICATE_SOURCE, ExpandBounds, Phase, Pipeline, as_expand_bounds, start_points,
 )
-from tao_opt.runcore import batch_pairs, best_point, candidate_id, coerce_value, is_batch
+from tao_opt.runcore import batch_pairs, best_point, candidate_id, coerce_value, generation_row, is_batch
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.factory import make_stage
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
@@ -663,20 +663,8 @@ class TAOptimizer:
         )
 
     def _diagnose(self) -> dict[str, Any]:
-        merged = self.archive.cleaned()
-        row: dict[str, Any] = {
-            "generation": self._state.generation,
-            "n_evaluations": self._n_evaluations,
-            "n_points": int(merged.y.size),
-            "best_value": None,
-        }
-        if merged.y.size:
-            row["best_value"] = float(merged.y.max() if self.maximize else merged.y.min())
-        if self.monitor is not None and merged.y.size:
-            row.update(
-                self.monitor.diagnose(merged.X, merged.y, space=self.space, maximize=self.maximize, generation=self._state.generation)
-            )
-        return row
+        return generation_row(self.archive, self.monitor, self.space, self.maximize, self._state.generation,
+                              self._n_evaluations)
 
     def _new_individuals(self) -> list[ops.Individual]:
         """The records evaluated since the last selection (the generation's children, replacements,
@@ -798,8 +786,10 @@ class TAOptimizer:
         """
         k = self._state.replacements
         if k >= self.max_replacements:
-            logger.warning("generation %d: replacement limit %d reached; a failed candidate is not replaced",
-                           self.generation, self.max_replacements)
+            if getattr(self, "_warned_limit", None) != self.generation:  # once per generation
+                self._warned_limit = self.generation
+                logger.warning("generation %d: replacement limit %d reached; later failed candidates are not replaced",
+                               self.generation, self.max_replacements)
             return
         stream = ops.OwnRandom(_derived_seed(self.seed, self._state.generation, k))
         with stream.active() as rand:
