@@ -99,3 +99,95 @@ def test_killed_from_outside_at_random_moments_resumes_to_the_same_archive(refer
     assert kills >= 1
     finish(script, path)
     assert snapshot(path) == expected
+
+
+# ---------------------------------------------------------------------- every phase of the pipeline
+
+PIPELINE_SCRIPT = textwrap.dedent(
+    """
+    import os, signal, sys
+    import numpy as np
+    from tao_opt import TAOptimizer
+
+    path, kill_at, mode = sys.argv[1], int(sys.argv[2]), sys.argv[3]
+
+    def f(x):
+        x = np.asarray(x)
+        wobble = 0.01 * np.sin(1e4 * float(np.sum(x * [1.0, 1.618])))  # deterministic "noise"
+        if mode == "expand":  # the maximum lies beyond the box's right face
+            return float(-np.sum((x - [1.5, 0.2]) ** 2) + wobble)
+        return float(1.0 - np.sum((x - 0.3) ** 2) + wobble)
+
+    opt = TAOptimizer([(-1, 1)] * 2, population_size=12, seed=42, archive=path, max_evaluations=400,
+                      expand_bounds=(mode == "expand"))
+    told = 0
+    while not opt.stop():
+        for c in opt.ask():
+            value = f(c.x)
+            if c.id % 37 == 5:
+                value = float("nan")
+            opt.tell(c, value)
+            told += 1
+            if told == kill_at:
+                os.kill(os.getpid(), signal.SIGKILL)
+    best = opt.best
+    print("finished", opt.n_evaluations, told, opt.phase.value, best.x.tolist(), best.value,
+          [r.message for r in opt.stop().reasons])
+    """
+)
+
+
+def pipeline_snapshot(path):
+    rows, history, ga_state = snapshot(path)
+    with Archive(path) as archive:
+        return rows, history, ga_state, archive.get_meta("pipeline")
+
+
+@pytest.fixture(scope="module")
+def pipeline_reference(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("pipe")
+    script = folder / "pipe.py"
+    script.write_text(PIPELINE_SCRIPT)
+    refs = {}
+    for mode in ("plain", "expand"):
+        done = subprocess.run([sys.executable, str(script), str(folder / f"{mode}.sqlite"), "-1", mode],
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        refs[mode] = (done.stdout, pipeline_snapshot(folder / f"{mode}.sqlite"))
+    return script, refs
+
+
+# told results: plain: GA 1..124 (the GA's last generation completes at 124), the gradient ascent
+# 125..138, the confirmation 139..142; expand: the expansion follows the generation completed at 124,
+# the GA goes on in the wider box, the gradient ascent from 186.
+@pytest.mark.parametrize("mode,kill_at", [("plain", 124), ("plain", 126), ("plain", 140),
+                                          ("expand", 124), ("expand", 125), ("expand", 190)])
+def test_killed_in_any_phase_resumes_to_the_same_archive_and_answer(pipeline_reference, tmp_path, mode, kill_at):
+    script, refs = pipeline_reference
+    expected_out, expected = refs[mode]
+    path = tmp_path / "run.sqlite"
+    killed = subprocess.run([sys.executable, str(script), str(path), str(kill_at), mode],
+                            capture_output=True, text=True, timeout=300)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    done = subprocess.run([sys.executable, str(script), str(path), "-1", mode], capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    assert pipeline_snapshot(path) == expected
+    # the same final answer and reasons (this process told only what was left)
+    words = done.stdout.split()
+    assert words[1] == expected_out.split()[1] and int(words[2]) == int(expected_out.split()[1]) - kill_at
+    assert done.stdout.split(" ", 3)[3] == expected_out.split(" ", 3)[3]
+
+
+def test_a_finished_run_reopened_spends_nothing_and_says_the_same(pipeline_reference, tmp_path):
+    script, refs = pipeline_reference
+    expected_out, expected = refs["plain"]
+    path = tmp_path / "run.sqlite"
+    first = subprocess.run([sys.executable, str(script), str(path), "-1", "plain"], capture_output=True, text=True,
+                           timeout=300)
+    again = subprocess.run([sys.executable, str(script), str(path), "-1", "plain"], capture_output=True, text=True,
+                           timeout=300)
+    assert first.returncode == 0 and again.returncode == 0, again.stderr
+    assert again.stdout.split()[2] == "0"  # no evaluation told
+    assert again.stdout.split(" ", 3)[3] == first.stdout.split(" ", 3)[3] == expected_out.split(" ", 3)[3]
+    assert pipeline_snapshot(path) == expected
