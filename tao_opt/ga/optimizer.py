@@ -67,6 +67,7 @@ class _State:
     watermark: int = 0  # records with id >= watermark join the next selection
     replacements: int = 0  # failed candidates replaced in the current generation
     told_in_generation: int = 0  # steady-state: results told since the last generation mark
+    monitor: Any = None  # the monitor's warm start for the next analysis (see _monitor_state), JSON
 
     def to_json(self, rng: ops.OwnRandom) -> dict[str, Any]:
         return {**vars(self), "random": rng.to_json()}
@@ -104,7 +105,9 @@ class TAOptimizer:
             (created, or resumed when it exists), or None for an in-memory archive.
         mode: ``"generational"`` (default): ``ask`` hands out one generation at a
             time and returns ``[]`` while the generation waits for results.
-            ``"steady-state"``: ``ask`` always returns candidates; each told result
+            ``"steady-state"``: ``ask`` always returns candidates (those waiting in
+            its queue, the initial sample or candidates pending at a resume, go
+            out first and alone, so ``ask(n)`` may return fewer than n); each told result
             joins the population (the ``population_size`` best evaluated so far,
             i.e. replace-worst), new candidates are bred from parents picked by
             tournament of ``tournament_size``, and a "generation" is counted (and
@@ -491,8 +494,10 @@ class TAOptimizer:
             merged = self.archive.cleaned()
             if merged.y.size == 0:
                 return None
+            saved = _monitor_state(self.monitor)  # the analysis again must not move the monitor's warm start
             self.monitor.diagnose(merged.X, merged.y, space=self.space, maximize=self.maximize,
                                   generation=max(0, self.generation - 1))
+            _restore_monitor(self.monitor, saved)
             advice = self.monitor.last_advice
         if advice is not None and advice.recommendation.value != "continue-ga" and start_points(advice) is None:
             advice = _with_starts(advice, self.archive, self.maximize)
@@ -577,6 +582,7 @@ class TAOptimizer:
         stored = dict(stored)
         self._rng.load_json(stored.pop("random"))
         self._state = _State(**stored)
+        _restore_monitor(self.monitor, self._state.monitor)
         pending = [r.id for r in ga_records if r.status == "pending"]
         if self.mode == "generational":
             self._open = {i for i in pending if self.archive.record(i).generation == self._state.generation}
@@ -638,6 +644,7 @@ class TAOptimizer:
 
     def _complete_generation(self) -> None:
         row = self._diagnose()
+        self._state.monitor = _monitor_state(self.monitor)
         if self.mode == "generational":
             pool = self._population + self._new_individuals()
             draws = self.selection == "tournament" or self._user_ops["select"] is not None  # "best" draws nothing
@@ -699,11 +706,13 @@ class TAOptimizer:
     def _ask_steady(self, n: int) -> list[Candidate]:
         if not self._state.created:
             self._create_generation()
+        # candidates waiting in the queue (the initial sample, replicates, those pending at a resume) go out
+        # alone: breeding only when the queue is empty makes the run the same whatever the driver's n and
+        # wherever it was interrupted (new children see every result told before them)
         take = self._queue[:n]
         self._queue = self._queue[len(take):]
-        missing = n - len(take)
-        if missing:
-            take += self._breed(missing)
+        if not take:
+            take = self._breed(n)
         return self._hand_out(take)
 
     def _breed(self, n: int) -> list[int]:
@@ -904,6 +913,28 @@ def _open_archive(archive: Archive | str | os.PathLike[str] | None, duplicate_to
 def as_prior_value(value: Any, index: int) -> float | None:
     """A prior value by the one value rule (:func:`~tao_opt.evaluation.as_objective_value`), errors naming its index."""
     return as_objective_value(value, f"values[{index}]")
+
+
+def _monitor_state(monitor: Any) -> Any:
+    """What the monitor carries from one analysis to the next, as JSON (a resumed run must analyse
+    as the uninterrupted one): ``monitor.get_state()`` when it has one, else the default monitor's
+    warm start of the depth search (the last barrier vector)."""
+    if monitor is None:
+        return None
+    if callable(getattr(monitor, "get_state", None)):
+        return monitor.get_state()
+    barrier = getattr(monitor, "_last_barrier", None)
+    return None if barrier is None else {"last_barrier": [float(v) for v in np.asarray(barrier).ravel()]}
+
+
+def _restore_monitor(monitor: Any, state: Any) -> None:
+    """The inverse of :func:`_monitor_state`."""
+    if monitor is None or state is None:
+        return
+    if callable(getattr(monitor, "set_state", None)):
+        monitor.set_state(state)
+    elif isinstance(state, dict) and "last_barrier" in state and hasattr(monitor, "_last_barrier"):
+        monitor._last_barrier = np.array(state["last_barrier"], dtype=float)
 
 
 def _derived_seed(seed: int, *keys: int) -> int:

@@ -1,0 +1,49 @@
+"""A resumed run's records and history equal the uninterrupted run's, field by field, in both modes
+and whatever the driver's ``ask(n)`` (a new optimizer on the file stands for a kill: every write is committed)."""
+
+import numpy as np
+import pytest
+
+from tao_opt import Archive, TAOptimizer
+from tao_opt.stopping import MaxEvaluations, MaxGenerations
+
+
+def f(x):
+    return float(np.cos(3 * x).sum() - np.sum(x**2) + 0.01 * np.sin(1e4 * x.sum()))
+
+
+def run(path, *, mode, n, kills, reopen_each_ask=False, budget=120):
+    def make():
+        return TAOptimizer([(-1, 1)] * 3, population_size=8, seed=5, archive=path, mode=mode,
+                           stop_rules=[MaxEvaluations(budget), MaxGenerations(40)], follow_up=False)
+
+    opt, told = make(), 0
+    while not opt.stop():
+        if reopen_each_ask:
+            opt = make()
+        batch = opt.ask(n) if n else opt.ask()
+        for c in batch:
+            opt.tell(c, f(c.x))
+            told += 1
+            if told in kills:
+                opt = make()  # abandon this one mid-batch: what a kill leaves behind
+                break
+    with Archive(path) as archive:
+        records = [(r.id, tuple(r.x), r.generation, r.status, r.value, r.source) for r in archive.records()]
+        history = [{k: v for k, v in row.items() if not k.endswith("_seconds")} for row in archive.history()]
+    return records, history
+
+
+@pytest.mark.parametrize("mode,n", [("generational", None), ("generational", 3), ("steady-state", 1),
+                                    ("steady-state", 2), ("steady-state", 3)])
+def test_interrupted_runs_keep_records_and_history_field_by_field(tmp_path, mode, n):
+    expected = run(tmp_path / "a.sqlite", mode=mode, n=n, kills=set())
+    again = run(tmp_path / "b.sqlite", mode=mode, n=n, kills={3, 10, 17, 30, 31, 45, 60, 77, 90})
+    assert again[0] == expected[0]
+    assert again[1] == expected[1] and len(expected[1]) >= 10
+
+
+def test_reopened_before_every_generation_the_history_is_the_same(tmp_path):
+    expected = run(tmp_path / "a.sqlite", mode="generational", n=None, kills=set(), budget=200)
+    again = run(tmp_path / "b.sqlite", mode="generational", n=None, kills=set(), reopen_each_ask=True, budget=200)
+    assert again == expected  # the monitor's warm start (depth search) is resumed too
