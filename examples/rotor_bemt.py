@@ -6,19 +6,21 @@ Pipeline (issue 6, "The optimisation"):
    ``rotor_model.py`` over its four twist angles (degrees, at r/R = 0, 0.4, 0.7, 0.95), in a
    box of ``--bounds-width`` degrees around the baseline twist, with optional noise that
    imitates pre-converged CFD (``--noise``, relative, default 1 % of FM);
-2. the ask/tell GA (``tao_opt.TAOptimizer``) with its topology-aware stop rules plus a
-   budget (``--budget`` evaluations), one line per generation with the diagnostics of
-   ``opt.history[-1]`` (points, best FM, noise level, persistent maxima, interior or
-   boundary, recommendation);
-3. the final topological report (``opt.archive.analyze(maximize=True).summary()``) and the
-   recommendation (``opt.recommendation``); an ``expand-bounds`` recommendation (the data
-   rise into a face of the box) is carried out by moving the faces e* points to outward by
-   half the box width and resuming the GA with every evaluated point (``tell_prior``), at
-   most ``--max-expansions`` times;
-4. the recommended follow-up stage (``opt.next_stage()``, ask/tell/stop/best) when the
-   recommendation names one;
-5. the FM improvement over the baseline (noise-free re-evaluation of the best twist; the
-   paper reports about 9.5 % with CFD) and the best twist distribution;
+2. one ask/tell loop over ``tao_opt.TAOptimizer`` with a total budget (``--budget``
+   evaluations, every phase included), one line per generation with the diagnostics of
+   ``opt.history`` (points, best FM, noise level, persistent maxima, interior or
+   boundary, recommendation). The loop knows nothing of the phases: the GA runs until
+   its topology-aware stop rules say it is done; an ``expand-bounds`` recommendation
+   (the data rise into a face of the box) is carried out by the library
+   (``expand_bounds=ExpandBounds(factor=0.5, max_expansions=...)``: the faces e* points
+   to move outward by half the box width, at most ``--max-expansions`` times) and the GA
+   goes on with all its data; the recommended follow-up stage (gradient ascent,
+   multistart, ridgeline) runs; the final answer is ``opt.best``;
+3. the final topological report (``opt.archive.analyze(maximize=True).summary()``) and
+   every phase's stop reasons;
+5. the FM improvement over the baseline (noise-free re-evaluation of the GA's best and of
+   the final answer; the paper reports about 9.5 % with CFD) and the best twist
+   distribution;
 6. with matplotlib: the plots of ``tao_opt.plots.save_all`` (persistence curve, proximity
    map, cliff plot = projection on e^H, evaluation history, per-generation diagnostics) and
    this script's twist distributions of baseline and optimum (a best-FM history replaces
@@ -52,7 +54,8 @@ import rotor_model  # noqa: E402
 DEFAULT_OUT = Path(__file__).resolve().parent / "out" / "rotor_bemt"
 DEFAULT_BUDGET = 1200
 DEFAULT_POPULATION = 40
-DEFAULT_STAGE_BUDGET = 150
+#: The FM gain over the baseline the default run must reach (the paper reports about 9.5 % with CFD).
+TARGET_GAIN_PERCENT = 8.0
 
 
 # --------------------------------------------------------------------------- command line
@@ -61,9 +64,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description="Rotor twist optimisation for hover figure of merit "
                                 "with tao-opt on a hover BEMT model.")
     p.add_argument("--budget", type=int, default=DEFAULT_BUDGET,
-                   help=f"maximum GA evaluations (default {DEFAULT_BUDGET})")
-    p.add_argument("--stage-budget", type=int, default=DEFAULT_STAGE_BUDGET,
-                   help=f"maximum evaluations of the follow-up stage (default {DEFAULT_STAGE_BUDGET})")
+                   help=f"total evaluation budget, GA and follow-up stage (default {DEFAULT_BUDGET})")
     p.add_argument("--population", type=int, default=DEFAULT_POPULATION,
                    help=f"GA population size (default {DEFAULT_POPULATION})")
     p.add_argument("--seed", type=int, default=1, help="seed of the GA and of the noise (default 1)")
@@ -78,13 +79,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
                    help="eps levels of the final report's persistence curve (default 50, the "
                         "library's; fewer is faster)")
     p.add_argument("--max-expansions", type=int, default=1,
-                   help="how many times an 'expand-bounds' recommendation is carried out by "
-                        "widening the box and resuming the GA (default 1; 0 = never)")
+                   help="how many times the library carries out an 'expand-bounds' recommendation "
+                        "by widening the box and going on with the GA (default 1; 0 = never)")
     p.add_argument("--no-plots", action="store_true", help="do not write plots")
     p.add_argument("--validate", action="store_true",
                    help="print the DA4002 validation table of the BEMT solver and exit")
     args = p.parse_args(argv)
-    for name in ("budget", "stage_budget", "population", "report_levels"):
+    for name in ("budget", "population", "report_levels"):
         if getattr(args, name) < 1 or (name == "population" and args.population < 4):
             p.error(f"--{name.replace('_', '-')} is too small: {getattr(args, name)}")
     if args.max_expansions < 0:
@@ -145,123 +146,73 @@ def evaluate_batch(problem: rotor_model.RotorProblem, candidates: list[Any]
     return ok, values, failed
 
 
-def run_ask_tell(opt: Any, problem: rotor_model.RotorProblem, on_generation=None) -> Any:
-    """The ask/tell loop until ``opt.stop()``; returns the stop decision."""
-    seen = len(getattr(opt, "history", []))
-    while not (decision := opt.stop()):
+def run_pipeline(args: argparse.Namespace, problem: rotor_model.RotorProblem) -> tuple[Any, Any]:
+    """The whole run: one ask/tell loop to the final answer. Returns (optimizer, the GA's best point
+    when the GA phase ended, i.e. before any stage wrote into the archive)."""
+    from tao_opt import ExpandBounds, Phase, TAOptimizer
+    from tao_opt.runcore import best_point
+
+    expand = ExpandBounds(factor=0.5, max_expansions=args.max_expansions) if args.max_expansions else False
+    opt = TAOptimizer(problem.bounds, names=list(problem.names), population_size=args.population,
+                      seed=args.seed, maximize=True, max_evaluations=args.budget, expand_bounds=expand)
+    shown, ga_best, phase = 0, None, opt.phase
+    while not opt.stop():
         candidates = opt.ask()
-        if not candidates:       # every result is told at once here, so nothing is pending:
-            break                # an empty ask means the optimizer has nothing more to try
         ok, values, failed = evaluate_batch(problem, candidates)
         if ok:
             opt.tell(ok, values)
         for cand, reason in failed:
             opt.tell_failure(cand, reason)
-        history = getattr(opt, "history", [])
-        if on_generation is not None and len(history) > seen:
-            seen = len(history)
-            on_generation(history[-1])
-    return decision
+        for row in opt.history[shown:]:  # generations are numbered from 0, as in the library
+            print(generation_line(row, row["generation"], row["n_evaluations"]), flush=True)
+        shown = len(opt.history)
+        if opt.phase != phase:
+            if phase == Phase.GA and ga_best is None:
+                ga_best = best_point(opt.archive, True)
+            phase = opt.phase
+            print(f"--- phase {phase.value} ({opt.n_evaluations} evaluations)", flush=True)
+    if ga_best is None:
+        ga_best = opt.best
+    print("\n=== stop reasons, every phase ===")
+    for r in opt.stop().reasons:
+        print(f"[{r.figures.get('phase')}] {r.rule}: {r.message}")
+    return opt, ga_best
 
 
-# --------------------------------------------------------------------------- stages
-def run_ga(args: argparse.Namespace, problem: rotor_model.RotorProblem, bounds: np.ndarray,
-           budget: int, seed: int, prior: tuple[np.ndarray, np.ndarray] | None = None) -> Any:
-    """Build the GA (topology-aware stop rules plus ``budget`` evaluations) and run it.
-
-    ``bounds`` (4, 2) degrees; ``prior``: evaluated points (X, y) of an earlier box, told to
-    the new GA with ``tell_prior`` (they join its archive, analysis and selection)."""
-    from tao_opt import TAOptimizer
-    from tao_opt.ga.optimizer import default_stop_rules
-    from tao_opt.stopping import MaxEvaluations
-
-    opt = TAOptimizer(bounds, names=list(problem.names), population_size=args.population,
-                      seed=seed, maximize=True,
-                      stop_rules=default_stop_rules() + [MaxEvaluations(budget)])
-    if prior is not None and len(prior[1]):
-        opt.tell_prior(prior[0], prior[1].tolist(), source="previous-box")
-
-    def show(row: dict[str, Any]) -> None:
-        print(generation_line(row, opt.generation, opt.n_evaluations), flush=True)
-
-    decision = run_ask_tell(opt, problem, show)
-    print("GA stopped: " + "; ".join(f"[{r.rule}] {r.message}" for r in decision.reasons))
-    return opt
-
-
-def recommendation_value(advice: Any) -> str:
-    """The recommendation's name (e.g. ``"gradient-ascent"``)."""
-    rec = getattr(advice, "recommendation", advice)
-    return str(getattr(rec, "value", rec))
+def report(opt: Any, levels: int = 50) -> Any:
+    """Print the final topological report of the archive (in the final box); return it (None on failure)."""
+    print("\n=== topological report of the archive ===")
+    try:
+        rep = opt.analyze(levels=levels)
+        print(rep.summary())
+    except Exception as exc:  # the analysis layer may not be complete yet
+        print(f"(topological report not available: {type(exc).__name__}: {exc})")
+        rep = None
+    return rep
 
 
 def expanded_bounds(bounds: np.ndarray, advice: Any, grow_deg: float) -> np.ndarray:
-    """Carry out ``expand-bounds``: move the box faces the outward direction e* points to.
+    """What ``ExpandBounds`` does to a box, in degrees (kept for the tests and for manual use): the
+    faces the outward direction e* points to (components of size > 0.3, else the largest) move out
+    by ``grow_deg``; without a direction every face moves by ``grow_deg / 2``."""
+    from tao_opt.pipeline import expanded_box
 
-    Each parameter whose component of e* (normalised coordinates) exceeds 0.3 in size gets
-    its face on that side moved out by ``grow_deg`` degrees; when no component does, the
-    largest one's face is moved. Without a direction every face moves by ``grow_deg / 2``.
-    """
-    new = np.array(bounds, dtype=float)
-    direction = getattr(advice, "direction", None)
-    if direction is None:
-        return new + np.array([-0.5, 0.5]) * grow_deg
-    e = np.asarray(direction, dtype=float)
-    chosen = np.abs(e) > 0.3
-    if not chosen.any():
-        chosen[np.argmax(np.abs(e))] = True
-    new[chosen & (e > 0), 1] += grow_deg
-    new[chosen & (e < 0), 0] -= grow_deg
-    return new
-
-
-def report_and_recommendation(opt: Any, levels: int = 50) -> tuple[Any, Any]:
-    """Print the final topological report and the recommendation; return (advice, report)."""
-    print("\n=== topological report of the GA archive ===")
-    try:
-        report = opt.archive.analyze(maximize=True, levels=levels)
-        print(report.summary())
-    except Exception as exc:  # the analysis layer may not be complete yet
-        print(f"(topological report not available: {type(exc).__name__}: {exc})")
-        report = None
-    advice = opt.recommendation
-    rec = getattr(advice, "recommendation", advice)
-    print(f"\nrecommendation: {getattr(rec, 'value', rec)}")
-    text = getattr(advice, "text", None)
-    if text:
-        print(f"  {text}")
-    return advice, report
-
-
-def run_follow_up(opt: Any, problem: rotor_model.RotorProblem, budget: int) -> Any | None:
-    """Carry out the recommended stage (``opt.next_stage()``); None when there is none."""
-    try:
-        stage = opt.next_stage(max_evaluations=budget)
-    except ValueError as exc:   # continue-ga / expand-bounds: nothing to carry out in this box
-        print(f"\nno follow-up stage: {exc}")
-        return None
-    name = type(stage).__name__
-    print(f"\n=== follow-up stage: {name} (at most {budget} evaluations) ===")
-    decision = run_ask_tell(stage, problem)
-    reasons = getattr(decision, "reasons", [])
-    print(f"{name} stopped: " + "; ".join(f"[{r.rule}] {r.message}" for r in reasons))
-    best = stage.best
-    if best is not None:
-        print(f"{name} best FM (noisy mean) {best.value:.4f} at twist {np.round(best.x, 2).tolist()} deg")
-    return stage
+    b = np.asarray(bounds, dtype=float)
+    width = b[:, 1] - b[:, 0]
+    low, up = expanded_box(b[:, 0], b[:, 1], width, getattr(advice, "direction", None), 1.0)
+    scale = grow_deg / width
+    return np.column_stack([b[:, 0] - (b[:, 0] - low) * scale, b[:, 1] + (up - b[:, 1]) * scale])
 
 
 # --------------------------------------------------------------------------- results
-def summarise(problem: rotor_model.RotorProblem, ga_best: Any, stage: Any | None) -> dict[str, Any]:
-    """Noise-free re-evaluation of the GA's and the stage's best points and the FM improvement.
+def summarise(problem: rotor_model.RotorProblem, ga_best: Any, final: Any) -> dict[str, Any]:
+    """Noise-free re-evaluation of the GA's best point and of the final answer, and the FM improvement.
 
-    The final answer is the follow-up stage's best point when a stage ran, else the GA's
-    (chosen from the noisy data, as with CFD; the noise-free model only reports on it).
+    The final answer is the run's (``opt.best``: chosen from the noisy data, as with CFD;
+    the noise-free model only reports on it).
     """
     base = problem.model.performance(problem.baseline)
-    picks = [("GA", ga_best)]
-    if stage is not None and stage.best is not None:
-        picks.append((type(stage).__name__, stage.best))
+    picks = [("GA", ga_best), ("final", final)]
     print("\n=== result (noise-free re-evaluation of the best points) ===")
     print(f"baseline twist {np.round(problem.baseline, 2).tolist()} deg: T = {base.thrust:.3f} N, "
           f"P = {base.power:.2f} W, FM = {base.figure_of_merit:.4f}")
@@ -278,9 +229,10 @@ def summarise(problem: rotor_model.RotorProblem, ga_best: Any, stage: Any | None
         print(f"{label:>17s} best twist {np.round(perf.twist_deg, 2).tolist()} deg: T = {perf.thrust:.3f} N, "
               f"P = {perf.power:.2f} W, FM = {perf.figure_of_merit:.4f} (noisy mean {best.value:.4f}), "
               f"{gain:+.2f} %")
-    final = picks[-1][0] if picks[-1][0] in results else "GA"
+    final = "final" if "final" in results else "GA"
     gain = results[final]["fm_improvement_percent"]
     print(f"FM improvement over the baseline ({final}): {gain:+.2f} % (paper, CFD: about +9.5 %)")
+    print(f"check: FM improvement {gain:+.2f} % >= {TARGET_GAIN_PERCENT:g} %: {'yes' if gain >= TARGET_GAIN_PERCENT else 'NO'}")
     return {"baseline": vars(base), "results": results, "final": final,
             "fm_improvement_percent": gain, "best_twist_deg": results[final]["twist_deg"],
             "n_evaluations": problem.n_calls, "noise": problem.noise}
@@ -331,7 +283,7 @@ def plot_twist(plt: Any, path: Path, problem: rotor_model.RotorProblem, best: np
 def plot_history(plt: Any, path: Path, opt: Any) -> None:
     """Best FM and noise level per generation."""
     rows = opt.history
-    gens = np.arange(1, len(rows) + 1)
+    gens = np.arange(len(rows))  # numbered from 0, as everywhere in tao-opt
     best = [np.nan if r.get("best_value") is None else r["best_value"] for r in rows]
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(gens, best, "o-", label="best FM (cleaned archive)")
@@ -381,31 +333,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"rotor: {rotor_model.N_BLADES} blades, R = {rotor_model.RADIUS} m, {rotor_model.RPM:.0f} rpm, "
           f"hover, sea level; baseline T = {base.thrust:.3f} N, FM = {base.figure_of_merit:.4f}")
     print(f"search box: baseline +- {args.bounds_width / 2:g} deg; noise {100 * args.noise:g} % of FM; "
-          f"GA budget {args.budget}, population {args.population}, seed {args.seed}\n")
-    bounds = problem.bounds
-    opt = run_ga(args, problem, bounds, args.budget, args.seed)
-    ga_best = opt.best          # before the stage writes its points into the same archive
-    advice, report = report_and_recommendation(opt, args.report_levels)
-    expansions = 0
-    while recommendation_value(advice) == "expand-bounds" and expansions < args.max_expansions:
-        # the box stops the data: widen it where e* points and resume with all the data
-        expansions += 1
-        bounds = expanded_bounds(bounds, advice, args.bounds_width / 2)
-        print(f"\n=== expand-bounds carried out ({expansions}/{args.max_expansions}): new box "
-              f"{np.round(bounds, 2).tolist()} deg; the GA resumes with the "
-              f"{opt.archive.n_evaluated} evaluated points ===")
-        X, y = opt.archive.evaluated_arrays()
-        remaining = max(args.budget - problem.n_calls, 2 * args.population)
-        opt = run_ga(args, problem, bounds, remaining, args.seed + expansions, prior=(X, y))
-        ga_best = opt.best
-        advice, report = report_and_recommendation(opt, args.report_levels)
-    stage = run_follow_up(opt, problem, args.stage_budget)
-    summary = summarise(problem, ga_best, stage)
-    summary.update(bounds_deg=np.asarray(bounds).tolist(), expansions=expansions,
-                   recommendation=recommendation_value(advice),
+          f"budget {args.budget} evaluations, population {args.population}, seed {args.seed}, "
+          f"at most {args.max_expansions} expansion(s) of the box\n")
+    opt, ga_best = run_pipeline(args, problem)
+    topology = report(opt, args.report_levels)
+    summary = summarise(problem, ga_best, opt.best)
+    expansions = [r for r in opt.stop().reasons if r.rule == "expand-bounds" and "expansion" in r.figures]
+    summary.update(bounds_deg=np.column_stack([opt.space.lower, opt.space.upper]).tolist(),
+                   expansions=len(expansions), reasons=[r.to_dict() for r in opt.stop().reasons],
                    wall_seconds=time.perf_counter() - t0)
-    written, skipped = write_outputs(args.out, opt, report, summary, problem,
-                                     plots=not args.no_plots)
+    written, skipped = write_outputs(args.out, opt, topology, summary, problem, plots=not args.no_plots)
     for item in skipped:
         print(f"plot skipped: {item}")
     print("wrote " + ", ".join(p.name for p in written))

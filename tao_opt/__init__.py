@@ -37,6 +37,8 @@ _LAZY = {
     "StopDecision": "tao_opt.stopping",
     "StopReason": "tao_opt.stopping",
     "StopRule": "tao_opt.stopping",
+    "Phase": "tao_opt.pipeline",
+    "ExpandBounds": "tao_opt.pipeline",
 }
 
 __all__ = ["__version__", *_LAZY]
@@ -49,6 +51,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.candidate import BestPoint, Candidate
     from tao_opt.ga.optimizer import TAOptimizer
     from tao_opt.loop import OptimizeResult, maximize, minimize
+    from tao_opt.pipeline import ExpandBounds, Phase
     from tao_opt.report import Maximum, TopologyReport
     from tao_opt.space import SearchSpace
     from tao_opt.stopping import StopDecision, StopReason, StopRule

@@ -13,25 +13,25 @@ import rotor_model
 
 def test_pipeline_small_budget_writes_results_and_improves_fm(tmp_path, capsys):
     out = tmp_path / "run"
-    status = rotor_bemt.main(["--budget", "48", "--population", "12", "--stage-budget", "16",
+    status = rotor_bemt.main(["--budget", "48", "--population", "12",
                               "--seed", "3", "--report-levels", "8", "--out", str(out)])
     text = capsys.readouterr().out
     assert status == 0
-    assert "gen   1" in text and "best FM" in text and "N_L" in text
-    assert "GA stopped:" in text and "recommendation:" in text
-    assert "FM improvement over the baseline" in text
+    assert "gen   0" in text and "gen   1" in text and "best FM" in text and "N_L" in text
+    assert "stop reasons, every phase" in text and "[done] final-answer" in text
+    assert "FM improvement over the baseline" in text and "check: FM improvement" in text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["baseline"]["thrust"] == pytest.approx(2.15, abs=0.01)
     # any twist found in the box beats the baseline by a clear margin (noise-free re-evaluation)
     assert 2.0 < summary["fm_improvement_percent"] < 12.0
-    assert summary["n_evaluations"] >= 48
+    assert summary["n_evaluations"] == 48  # the budget covers every phase and is never exceeded
     assert (out / "archive.csv").read_text().count("\n") >= 48
     assert (out / "twist.png").stat().st_size > 1000
 
 
 def test_pipeline_noise_off_without_plots(tmp_path, capsys):
     out = tmp_path / "quiet"
-    status = rotor_bemt.main(["--budget", "36", "--population", "12", "--stage-budget", "8",
+    status = rotor_bemt.main(["--budget", "36", "--population", "12",
                               "--noise", "0", "--report-levels", "4", "--no-plots",
                               "--out", str(out)])
     assert status == 0
@@ -69,12 +69,10 @@ def test_expanded_bounds_moves_the_faces_e_star_points_to():
     np.testing.assert_allclose(new, [[-2, 12]] * 4)
 
 
-def test_resumed_ga_in_a_wider_box_keeps_the_earlier_data():
-    args = rotor_bemt.parse_args(["--population", "8"])
-    problem = rotor_model.RotorProblem(noise=0.01, seed=5)
-    first = rotor_bemt.run_ga(args, problem, problem.bounds, 16, seed=5)
-    X, y = first.archive.evaluated_arrays()
-    wider = problem.bounds + np.array([-2.0, 2.0])
-    second = rotor_bemt.run_ga(args, problem, wider, 16, seed=6, prior=(X, y))
-    assert second.archive.n_evaluated >= len(y) + 16
-    assert second.best.value >= first.best.value - 1e-12
+def test_default_run_lets_the_library_expand_and_gains_at_least_8_percent(tmp_path, capsys):
+    out = tmp_path / "default"
+    assert rotor_bemt.main(["--no-plots", "--report-levels", "4", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["fm_improvement_percent"] >= rotor_bemt.TARGET_GAIN_PERCENT
+    assert summary["expansions"] == 1 and summary["n_evaluations"] <= 1200
+    assert summary["reasons"][-1]["rule"] == "final-answer"
