@@ -35,6 +35,7 @@ import numpy as np
 from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint
 from tao_opt.decisions import Advice, recommend
+from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import as_objective_value
 from tao_opt.monitor import TopologyMonitor
 from tao_opt.runcore import best_point, generation_row
@@ -148,7 +149,7 @@ class TopologyStopper:
             self.space = self.archive.space
         self._check_settings()
         self._lock = threading.RLock()
-        self._history: list[dict[str, Any]] = self.archive.history()
+        self._history: list[GenerationDiagnostics] = [GenerationDiagnostics.from_dict(r) for r in self.archive.history()]
         observed = self.archive.records(source=OBSERVED_SOURCE)
         self._n_evaluations = sum(1 for r in observed if r.status != "pending")
         self._in_generation = sum(1 for r in observed if r.generation == self.generation)
@@ -166,7 +167,7 @@ class TopologyStopper:
         return self._n_evaluations
 
     @property
-    def history(self) -> list[dict[str, Any]]:
+    def history(self) -> list[GenerationDiagnostics]:
         """One diagnostics row per completed generation (the rows TAOptimizer writes)."""
         return list(self._history)
 
@@ -329,7 +330,7 @@ class TopologyStopper:
         self._n_evaluations += len(values)
         self._in_generation += len(values)
 
-    def _complete_generation(self) -> dict[str, Any]:
+    def _complete_generation(self) -> GenerationDiagnostics:
         row = _generation_row(self.archive, self.monitor, self.space, self.maximize, self.generation, self._n_evaluations)
         self.archive.append_history(row)
         self._history.append(row)
@@ -340,7 +341,7 @@ class TopologyStopper:
 
 
 def _generation_row(archive: Archive, monitor: Any, space: SearchSpace | None, maximize: bool, generation: int,
-                    n_evaluations: int) -> dict[str, Any]:
+                    n_evaluations: int) -> GenerationDiagnostics:
     return generation_row(archive, monitor, space, maximize, generation, n_evaluations)
 
 

@@ -13,6 +13,7 @@ import numpy as np
 
 from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint, Candidate
+from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import as_objective_value
 
 __all__ = ["generation_row", "coerce_value", "candidate_id", "is_batch", "batch_pairs", "best_point", "best_point_near"]
@@ -98,7 +99,7 @@ def _point(archive: Archive, merged: Any, i: int) -> BestPoint:
 
 
 def generation_row(archive: Archive, monitor: Any, space: Any, maximize: bool, generation: int,
-                   n_evaluations: int) -> dict[str, Any]:
+                   n_evaluations: int) -> GenerationDiagnostics:
     """The diagnostics row of a completed generation (the one row format: the GA's and the stoppers').
 
     ``generation``, ``n_evaluations``, ``n_points`` (cleaned points), ``best_value`` (user's sign,
@@ -112,4 +113,4 @@ def generation_row(archive: Archive, monitor: Any, space: Any, maximize: bool, g
         row["best_value"] = float(merged.y.max() if maximize else merged.y.min())
         if monitor is not None:
             row.update(monitor.diagnose(merged.X, merged.y, space=space, maximize=maximize, generation=generation))
-    return row
+    return GenerationDiagnostics.from_dict(row)

@@ -205,7 +205,7 @@ class ReplicateMonitor(TopologyMonitor):
         self.requests = 0
 
     def diagnose(self, X, y, **kw):
-        row = super().diagnose(X, y, **kw)
+        row = dict(super().diagnose(X, y, **kw))
         best = int(np.argmax(y))
         row["replicate_x"] = [list(map(float, X[best])), list(map(float, X[best]))]
         self.requests += 1

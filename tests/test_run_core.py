@@ -160,3 +160,23 @@ def test_minimising_speaks_of_a_minimum():
     final = result.stop_reasons[-1]
     assert final.rule == "final-answer" and "minimum" in final.message and "maximum" not in final.message
     assert result.fun == pytest.approx(-1.0, abs=1e-3)
+
+
+def test_diagnostics_rows_are_typed_and_round_trip_with_unknown_keys():
+    from tao_opt.diagnostics import GenerationDiagnostics
+
+    stored = {"generation": 2, "n_points": 40, "noise_level": 0.01, "noise_local": 0.004, "future_field": [1, 2]}
+    row = GenerationDiagnostics.from_dict(stored)
+    assert row.generation == 2 and row.noise_level == 0.01 and row.depth is None
+    assert dict(row.extra) == {"noise_local": 0.004, "future_field": [1, 2]}
+    assert row.to_dict() == stored and row == stored and row.get("noise_local") == 0.004
+    with pytest.raises(TypeError):
+        GenerationDiagnostics.from_dict([("generation", 1)])
+    opt = TAOptimizer([(-1, 1)] * 2, population_size=10, seed=1, stop_rules=[MaxGenerations(2)], follow_up=False)
+    while not opt.stop():
+        batch = opt.ask()
+        opt.tell(batch, [bowl(c.x) for c in batch])
+    assert all(isinstance(r, GenerationDiagnostics) for r in opt.history)
+    assert [r.generation for r in opt.history] == [0, 1] and opt.history[1].n_points == 20
+    assert [dict(r) for r in opt.history] == [
+        {k: v for k, v in r.items()} for r in opt.archive.history()]  # stored as JSON, as before

@@ -16,6 +16,7 @@ from deap import tools
 from tao_opt.archive import Archive, Record
 from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.decisions import Advice, Recommendation, recommend
+from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import as_objective_value
 from tao_opt.ga import operators as ops
 from tao_opt.monitor import TopologyMonitor
@@ -215,7 +216,7 @@ class TAOptimizer:
         self._population: list[ops.Individual] = []
         self._children: dict[int, ops.Individual] = {}  # record id -> child of the current generation
         self._n_evaluations = 0  # results told for asked candidates, every source (GA, replicates, stages, confirmations)
-        self._history: list[dict[str, Any]] = []
+        self._history: list[GenerationDiagnostics] = []
         self._pipe = Pipeline(self, max_evaluations=self.max_evaluations, expand=self.expand_bounds,
                               follow_up=self.follow_up)
         self._load()
@@ -251,8 +252,8 @@ class TAOptimizer:
         return self._pipe.stage
 
     @property
-    def history(self) -> list[dict[str, Any]]:
-        """One diagnostics row per completed generation (stored in the archive)."""
+    def history(self) -> list[GenerationDiagnostics]:
+        """One :class:`~tao_opt.diagnostics.GenerationDiagnostics` per completed generation (stored in the archive)."""
         return list(self._history)
 
     @property
@@ -573,7 +574,7 @@ class TAOptimizer:
         return int(stored["seed"])
 
     def _load(self) -> None:
-        self._history = self.archive.history()
+        self._history = [GenerationDiagnostics.from_dict(row) for row in self.archive.history()]
         ga_records = sorted((r for src in _GA_TOLD for r in self.archive.records(source=src)), key=lambda r: r.id)
         self._n_evaluations = sum(1 for r in self.archive.records() if r.status != "pending" and r.ask_time is not None)
         stored = self.archive.get_meta(_STATE_KEY)
@@ -669,7 +670,7 @@ class TAOptimizer:
             "generation %d complete: %d evaluations, best %s", row["generation"], row["n_evaluations"], row.get("best_value")
         )
 
-    def _diagnose(self) -> dict[str, Any]:
+    def _diagnose(self) -> GenerationDiagnostics:
         return generation_row(self.archive, self.monitor, self.space, self.maximize, self._state.generation,
                               self._n_evaluations)
 
