@@ -29,6 +29,7 @@ from tao_opt.evaluation import EvalResult
 from .evaluators import Evaluator
 
 __all__ = [
+    "InlineExecutor",
     "evaluate_task",
     "default_executor",
     "executor_workers",
@@ -48,6 +49,27 @@ def evaluate_task(evaluator: Evaluator, X: np.ndarray, ids: Sequence[int]) -> li
     if len(ids) == 1:
         return [evaluator.evaluate(X[0], candidate_id=ids[0])]
     return list(evaluator.evaluate_batch(X, candidate_ids=list(ids)))
+
+
+class InlineExecutor(cf.Executor):
+    """An executor that runs each task at once, in the calling thread (serial evaluation).
+
+    The driver of :func:`tao_opt.maximize` without an ``executor``: the same loop as a
+    parallel run, with nothing to pickle and no process to start.
+    """
+
+    n_workers = 1
+
+    def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> cf.Future:
+        future: cf.Future = cf.Future()
+        future.set_running_or_notify_cancel()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 (the future carries it, as a pool's would)
+            if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+                raise
+            future.set_exception(exc)
+        return future
 
 
 def default_executor(max_workers: int | None = None) -> cf.ProcessPoolExecutor:

@@ -207,7 +207,7 @@ class _Driver:
                     f"its pending candidates: {[c.id for c in getattr(self.optimizer, 'pending', [])]}"
                 )
             done, _ = cf.wait(list(self.in_flight), return_when=cf.FIRST_COMPLETED)
-            for future in done:
+            for future in sorted(done, key=lambda f: self.in_flight[f].ids[0]):  # one order for what completed together
                 self._complete(future)
         self.stats.decision = decision
         self.stats.wall_time = time.monotonic() - start

@@ -3,15 +3,16 @@
 from __future__ import annotations
 
 import logging
-from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
-from functools import partial
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
+from tao_opt.adapters.executors import InlineExecutor
+from tao_opt.adapters.runner import run
 from tao_opt.archive import Archive
-from tao_opt.evaluation import EvalResult, check_picklable, evaluate_safely
+from tao_opt.evaluation import check_picklable
 from tao_opt.ga.optimizer import TAOptimizer
 from tao_opt.progress import progress_bar
 from tao_opt.space import SearchSpace
@@ -120,61 +121,21 @@ def result_of(opt: TAOptimizer) -> OptimizeResult:
 
 def run_optimizer(optimizer: Any, func: Callable[[np.ndarray], Any], *, executor: Executor | None = None,
                   progress: Any = None) -> None:
-    """Drive any ask/tell optimizer until its ``stop()`` is truthy.
+    """Drive any ask/tell optimizer until its ``stop()`` is truthy (the one driver: :func:`tao_opt.adapters.run`).
 
     Each candidate is evaluated with :func:`~tao_opt.evaluation.evaluate_safely`:
     an exception raised by ``func`` marks that candidate failed with the
-    exception text as its reason, and the run goes on. With an ``executor``
-    (any :class:`concurrent.futures.Executor`), a whole batch is evaluated in
+    exception text as its reason, and the run goes on. Without an ``executor``
+    the candidates are evaluated one by one in this thread
+    (:class:`~tao_opt.adapters.executors.InlineExecutor`); with one (any
+    :class:`concurrent.futures.Executor`), a whole batch is evaluated in
     parallel and results are told as they complete. On ``KeyboardInterrupt`` the
     outstanding futures are cancelled, the results already told stay in the
     archive, and the interrupt propagates; a resume asks the rest again.
-    ``progress`` (a :class:`~tao_opt.progress.ProgressBar`) is moved after
-    every batch.
+    ``progress`` (a :class:`~tao_opt.progress.ProgressBar`) is moved after every result.
     """
-    evaluate = partial(evaluate_safely, func)
-    while not optimizer.stop():
-        if progress is not None:
-            progress.track(optimizer)
-        candidates = optimizer.ask()
-        if not candidates:
-            if not optimizer.pending:
-                logger.warning("the optimizer handed out no candidate and waits for none; stopping")
-                return
-            raise RuntimeError("the optimizer waits for results of candidates this loop never received")
-        if executor is None:
-            for candidate in candidates:
-                _tell(optimizer, candidate, evaluate(candidate.x))
-        else:
-            _evaluate_in_parallel(optimizer, candidates, evaluate, executor)
-
-
-def _evaluate_in_parallel(optimizer: Any, candidates: Sequence[Any], evaluate: Callable[[np.ndarray], EvalResult], executor: Executor) -> None:
-    futures: dict[Future[EvalResult], Any] = {executor.submit(evaluate, c.x): c for c in candidates}
-    try:
-        remaining = set(futures)
-        while remaining:
-            done, remaining = wait(remaining, return_when=FIRST_COMPLETED)
-            for future in sorted(done, key=lambda f: futures[f].id):
-                _tell(optimizer, futures[future], _result_of(future))
-    except BaseException:
-        for future in futures:
-            future.cancel()
-        raise
-
-
-def _result_of(future: Future[EvalResult]) -> EvalResult:
-    try:
-        return future.result()
-    except Exception as exc:  # the executor itself failed (a dead worker process...)
-        return EvalResult.failed(f"{type(exc).__name__}: {exc}")
-
-
-def _tell(optimizer: Any, candidate: Any, result: EvalResult) -> None:
-    if result.ok:
-        optimizer.tell(candidate, result.value)
-    else:
-        optimizer.tell_failure(candidate, result.failure or "failed")
+    run(optimizer, func, executor=InlineExecutor() if executor is None else executor,
+        progress=None if progress is None else progress.tracker(optimizer))
 
 
 def _optimize(
