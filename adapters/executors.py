@@ -124,12 +124,29 @@ class ExecutorHandle:
         return executor_workers(self.executor)
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> cf.Future:
-        """Submit ``fn(*args)``; an owned pool that is broken is rebuilt first."""
+        """Submit ``fn(*args)``; a broken pool is rebuilt first.
+
+        A user's ``ProcessPoolExecutor`` that is broken (a worker died) is replaced by a
+        pool of the same size, owned from then on (shut down at the end); the user's
+        executor is left as it is. Any other broken user executor is reported.
+
+        Raises:
+            RuntimeError: a user's executor other than a process pool is broken.
+        """
         try:
             return self.executor.submit(fn, *args)
-        except cf.BrokenExecutor:
+        except cf.BrokenExecutor as exc:
             if not self.owned:
-                raise
+                if not isinstance(self.executor, cf.ProcessPoolExecutor):
+                    raise RuntimeError(f"the executor {self.executor!r} is broken ({type(exc).__name__}: {exc}); "
+                                       "the candidates not told stay pending: resume with a working executor") from exc
+                workers = self.workers
+                logger.warning("your process pool is broken (a worker died): the run goes on in a new pool of %d "
+                               "workers, shut down at the end; your executor is left as it is", workers)
+                self._factory = lambda: cf.ProcessPoolExecutor(max_workers=workers)
+                self.executor = self._factory()
+                self.owned = True
+                return self.executor.submit(fn, *args)
             self.rebuild()
             return self.executor.submit(fn, *args)
 

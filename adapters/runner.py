@@ -68,6 +68,7 @@ class RunStats:
 @dataclass(frozen=True)
 class _Task:
     candidates: tuple[Any, ...]
+    alone: bool = False  # nothing else could run in its pool: a lost worker was its own doing
 
     @property
     def ids(self) -> list[int]:
@@ -185,6 +186,8 @@ class _Driver:
         self.progress = progress
         self.in_flight: dict[cf.Future, _Task] = {}
         self.attempts: dict[int, int] = {}
+        self.losses: dict[int, int] = {}  # lost workers while the candidate ran alone
+        self.quarantine: list[Any] = []  # candidates lost beside others: run again one at a time
         self.told: set[int] = set()
         self.stats = RunStats()
         self.batch_size = getattr(evaluator, "batch_size", 1)
@@ -195,11 +198,13 @@ class _Driver:
         start = time.monotonic()
         decision = None
         while True:
-            if not decision:
+            if self.quarantine:
+                self._fill()  # candidates of a lost worker first, whatever stop() says: they are pending
+            elif not decision:
                 decision = self.optimizer.stop()
                 if not decision:
                     self._fill()
-            if not self.in_flight:
+            if not self.in_flight and not self.quarantine:
                 if decision:
                     break
                 raise RuntimeError(
@@ -229,6 +234,10 @@ class _Driver:
         return sum(len(task.candidates) for task in self.in_flight.values())
 
     def _fill(self) -> None:
+        if self.quarantine:
+            if not self.in_flight:
+                self._submit(_Task((self.quarantine.pop(0),), alone=True))
+            return
         if self.max_in_flight is None:
             candidates = list(self.optimizer.ask())
         else:
@@ -237,8 +246,9 @@ class _Driver:
                 return
             candidates = list(self.optimizer.ask(free))
         size = self.batch_size or max(len(candidates), 1)
+        alone = self.max_in_flight == 1 and len(candidates) == 1 and size == 1 and not self.in_flight
         for i in range(0, len(candidates), size):
-            self._submit(_Task(tuple(candidates[i : i + size])))
+            self._submit(_Task(tuple(candidates[i : i + size]), alone=alone))
 
     def _submit(self, task: _Task) -> None:
         for cid in task.ids:
@@ -268,18 +278,24 @@ class _Driver:
 
     def _lost(self, task: _Task, exc: BaseException) -> None:
         why = f"{type(exc).__name__}: {exc}".strip()
-        # A broken process pool fails every evaluation running in it, not only the one that
-        # killed it: all pay one attempt; the resubmission rebuilds an owned pool (ExecutorHandle.submit).
-        again = [c for c in task.candidates if self.attempts[c.id] <= self.retries]
+        # A broken process pool fails every evaluation running in it, not only the one that killed
+        # it. Only a loss while the candidate ran alone (or a loss of its own task, as Dask's
+        # KilledWorker) costs it an attempt; the others are run again one at a time, so that a
+        # culprit beside them is found without failing them. The resubmission rebuilds the pool
+        # (ExecutorHandle.submit).
+        own = task.alone or (len(task.candidates) == 1 and not isinstance(exc, cf.BrokenExecutor))
         for candidate in task.candidates:
-            if self.attempts[candidate.id] > self.retries:
-                attempts = self.attempts[candidate.id]
-                reason = f"worker lost during evaluation ({attempts} attempt{'s' if attempts > 1 else ''}): {why}"
+            if own:
+                self.losses[candidate.id] = self.losses.get(candidate.id, 0) + 1
+            lost = self.losses.get(candidate.id, 0)
+            if lost > self.retries:
+                reason = f"worker lost during evaluation ({lost} attempt{'s' if lost > 1 else ''}): {why}"
                 self._tell(candidate, EvalResult.failed(reason))
-        for candidate in again:
-            logger.warning("worker lost while evaluating candidate %d (%s): resubmitting", candidate.id, why)
+                continue
+            logger.warning("worker lost while evaluating candidate %d (%s): evaluating it again%s", candidate.id, why,
+                           "" if own else ", alone")
             self.stats.n_resubmitted += 1
-            self._submit(_Task((candidate,)))
+            self.quarantine.append(candidate)
 
     def _tell(self, candidate: Any, result: EvalResult) -> None:
         if candidate.id in self.told:  # never tell twice (defensive: a stray duplicate completion)

@@ -214,3 +214,25 @@ def test_validation():
     with pytest.raises(TypeError, match="progress must be callable"):
         run(opt, neg_sum, progress=3)
     assert opt.ask_calls == []
+
+
+def die_for_the_last(x):
+    if x[0] > 0.25:  # only candidate 3 of FakeOptimizer(size=4): its worker dies on every attempt
+        os._exit(13)
+    return float(x[0])
+
+
+@pytest.mark.parametrize("users_pool", [False, True])
+def test_a_lost_worker_costs_only_its_own_candidate(users_pool):
+    opt = FakeOptimizer(generations=1, size=4)
+    if users_pool:
+        pool = cf.ProcessPoolExecutor(2)
+        try:
+            stats = run(opt, die_for_the_last, executor=pool, retries=1)
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+    else:
+        stats = run(opt, die_for_the_last, retries=1)
+    assert sorted(opt.values) == [0, 1, 2]  # the candidates beside the culprit were evaluated, not failed
+    assert list(opt.failures) == [3] and opt.failures[3].startswith("worker lost during evaluation (2 attempts)")
+    assert len(opt.tell_order) == 4 and stats.n_told == 4  # nothing left pending
