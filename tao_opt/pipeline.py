@@ -230,6 +230,7 @@ class Pipeline:
         self.confirm: dict[str, Any] | None = None
         self.final: BestPoint | None = None
         self.handed: set[int] = set()  # handed out in this session, not told yet (every source)
+        self.draining = False  # steady-state: the GA's rules said stop; no new GA candidate, the rest is awaited
         self._reissue: list[Any] = []  # a resumed stage's candidates asked before the resume
 
     # ------------------------------------------------------------------ budget
@@ -286,7 +287,7 @@ class Pipeline:
                     return []
                 n = room if n is None else min(n, room)
             if self.phase == Phase.GA:
-                out = self.host._ga_ask(n)
+                out = [] if self.draining else self.host._ga_ask(n)
             elif self.phase == Phase.STAGE:
                 out = self._reissue[:n] if n is not None else list(self._reissue)
                 self._reissue = self._reissue[len(out):]
@@ -364,7 +365,8 @@ class Pipeline:
 
     def _advance_ga(self) -> None:
         host = self.host
-        if not host._ga_idle():
+        idle = host._ga_idle()
+        if not idle and host.mode != "steady-state":  # generational: the rules decide between generations
             return
         if host.archive.n_evaluated == 0 and host.generation >= 2:
             self._done(None, StopReason("no-success", f"no evaluation succeeded in {host._n_evaluations} attempts "
@@ -374,7 +376,8 @@ class Pipeline:
         if host.generation <= self.hold:
             return
         decision = host._ga_decision()
-        if not decision:
+        self.draining = bool(decision) and not idle  # steady-state: wait for the candidates still out
+        if not decision or not idle:
             return
         ga_reasons = [reason_in_phase(r, Phase.GA) for r in decision.reasons]
         advice = host._advice() if self.follow_up and self.stage_runs < MAX_STAGES else None

@@ -258,3 +258,21 @@ def test_maximize_noisy_hill_final_value_within_two_noise_levels():
         assert result.nfev <= 2000 and result.fun == result.value and result.nfev == result.n_evaluations
         assert result.phases[0] == "ga" and result.phases[-1] == "done"
     assert sum(hits) >= 9, hits
+
+
+def test_steady_state_with_candidates_always_out_still_reaches_the_stage():
+    """An asynchronous driver keeps candidates out; when the GA is done, no new GA candidate goes out,
+    the last results come in, and the stage starts."""
+    rng = np.random.default_rng(0)
+    opt = TAOptimizer([(-1, 1)] * 2, population_size=20, seed=3, mode="steady-state", max_evaluations=1500)
+    out = list(opt.ask(4))
+    most_out = 0
+    while not opt.stop():
+        c = out.pop(0)
+        opt.tell(c, unimodal(c.x) + 0.01 * rng.standard_normal())
+        if len(out) < 4:
+            out += opt.ask(4 - len(out))
+        most_out = max(most_out, len(out))
+    phases = [r.figures["phase"] for r in opt.stop().reasons]
+    assert phases[0] == "ga" and "stage" in phases and opt.n_evaluations < 400 and most_out == 4
+    assert np.allclose(opt.best.x, 0.3, atol=0.05)

@@ -106,9 +106,8 @@ class TAOptimizer:
             (created, or resumed when it exists), or None for an in-memory archive.
         mode: ``"generational"`` (default): ``ask`` hands out one generation at a
             time and returns ``[]`` while the generation waits for results.
-            ``"steady-state"``: ``ask`` always returns candidates (those waiting in
-            its queue, the initial sample or candidates pending at a resume, go
-            out first and alone, so ``ask(n)`` may return fewer than n); each told result
+            ``"steady-state"``: ``ask`` always returns candidates (after a resume,
+            those asked before it and never told go out again first, alone); each told result
             joins the population (the ``population_size`` best evaluated so far,
             i.e. replace-worst), new candidates are bred from parents picked by
             tournament of ``tournament_size``, and a "generation" is counted (and
@@ -212,6 +211,7 @@ class TAOptimizer:
         self._rng = ops.OwnRandom(self.seed)
         self._state = _State()
         self._queue: list[int] = []  # pending GA records not yet handed out, in id order
+        self._reasked: set[int] = set()  # steady-state: asked before a resume, not told
         self._open: set[int] = set()  # pending GA records of the current generation
         self._population: list[ops.Individual] = []
         self._children: dict[int, ops.Individual] = {}  # record id -> child of the current generation
@@ -591,6 +591,8 @@ class TAOptimizer:
         else:
             self._population = self._best_evaluated()
         self._queue = sorted(pending)
+        if self.mode == "steady-state":
+            self._reasked = {r.id for r in ga_records if r.status == "pending" and r.ask_time is not None}
         if pending:
             logger.info("resuming at generation %d: %d pending candidates will be asked again", self.generation, len(pending))
         self._advance()
@@ -707,13 +709,18 @@ class TAOptimizer:
     def _ask_steady(self, n: int) -> list[Candidate]:
         if not self._state.created:
             self._create_generation()
-        # candidates waiting in the queue (the initial sample, replicates, those pending at a resume) go out
-        # alone: breeding only when the queue is empty makes the run the same whatever the driver's n and
-        # wherever it was interrupted (new children see every result told before them)
+        # candidates asked before a resume and never told go out again alone, before anything is bred:
+        # in the interrupted run they were out, not waiting, so children bred now must see their results
+        again = [i for i in self._queue if i in self._reasked][:n]
+        if again:
+            self._queue = [i for i in self._queue if i not in again]
+            self._reasked.difference_update(again)
+            return self._hand_out(again)
         take = self._queue[:n]
         self._queue = self._queue[len(take):]
-        if not take:
-            take = self._breed(n)
+        missing = n - len(take)
+        if missing:
+            take += self._breed(missing)
         return self._hand_out(take)
 
     def _breed(self, n: int) -> list[int]:
