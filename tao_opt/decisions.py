@@ -48,6 +48,8 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from tao_opt.topology.regression import local_regression, noise_sd_from_level
+
 __all__ = [
     "Recommendation",
     "Advice",
@@ -519,7 +521,6 @@ def _slope_towards(U: np.ndarray, report: Any, b: int, normal: np.ndarray, wall_
     neighbourhood whose slope differs from zero by more than ``WALL_SLOPE_Z``
     standard errors decides, else the largest one.
     """
-    from tao_opt.stages.regression import local_regression, noise_sd_from_level
 
     m, n = U.shape
     base = 4 * (2 * n + 1)

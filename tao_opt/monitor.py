@@ -40,7 +40,9 @@ from tao_opt.decisions import (
     default_min_points,
     landscape_facts,
 )
+from tao_opt.analysis import NOISE_ESTIMATORS, analyze
 from tao_opt.space import SearchSpace, as_space
+from tao_opt.topology.depth import halfspace_depth
 from tao_opt.topology.basin import BasinFit, elite_indices, quadratic_basin
 from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.noise import MIN_TREND_PAIRS
@@ -175,8 +177,6 @@ class TopologyMonitor:
         if depth not in DEPTH_MODES:
             raise ValueError(f"depth must be one of {DEPTH_MODES}, got {depth!r}")
         self.depth = depth
-        from tao_opt.analysis import NOISE_ESTIMATORS  # imported here: the GA imports this module
-
         if noise_estimator not in NOISE_ESTIMATORS:
             raise ValueError(f"noise_estimator must be one of {NOISE_ESTIMATORS}, got {noise_estimator!r}")
         self.noise_estimator = noise_estimator
@@ -197,8 +197,6 @@ class TopologyMonitor:
 
     def analyze(self, X: np.ndarray, y: np.ndarray, *, space: SearchSpace | None, maximize: bool) -> Any:
         """The light analysis the rows are made of (a :class:`~tao_opt.report.TopologyReport`)."""
-        from tao_opt.analysis import analyze  # imported here: the GA imports this module
-
         return analyze(
             X, y, maximize=maximize, bounds=space, levels=0, noise_multiples=(self.noise_multiple,),
             compute_mds=False, compute_depth=self.depth == "always", noise_level=self.noise_level,
@@ -325,8 +323,6 @@ class TopologyMonitor:
         best point and its barrier move little, and the row's depth is a
         diagnostic (no rule decides on it), so the cheaper search serves.
         """
-        from tao_opt.topology.depth import halfspace_depth
-
         result = halfspace_depth(report.unit_coordinates(), int(report.best_index), rng=np.random.default_rng(self.seed),
                                  n_directions=_MONITOR_DIRECTIONS, hints=self._last_barrier, n_refine=1)
         self._last_barrier = result.normal

@@ -60,7 +60,9 @@ def make_stage(
     start; ``ridgeline-extrapolation`` a :class:`RidgelineExtrapolation` from
     ``advice.starts[0]`` along ``advice.direction``. The noise level is the one
     the advice was decided with (``advice.figures["noise_level"]``), else the
-    report's. New records get ``source`` = the recommendation's value.
+    report's. The start points are ``advice.start_points`` (user units) when set,
+    else the rows ``advice.starts`` of ``report``. New records get ``source`` = the
+    recommendation's value.
 
     Args:
         advice: from :func:`tao_opt.decisions.recommend` or ``TopologyMonitor.last_advice``.

@@ -14,7 +14,7 @@ the noise level, sigma = N_L sqrt(pi) / 2 the noise standard deviation it implie
    all archive points near c (Gaussian weights of scale h, radius 2.5 h; the
    diagonal quadratic terms when enough points allow residual degrees of
    freedom), with the sandwich covariance of the coefficients, the noise floor
-   being sigma (:func:`tao_opt.stages.regression.local_regression`).
+   being sigma (:func:`tao_opt.topology.regression.local_regression`).
 3. **Stop tests.** (a) The gradient is within its own uncertainty: the Wald
    statistic ``g^T Cov^-1 g`` is below the 95% chi-square quantile with N degrees
    of freedom. The stencil is then widened once (h doubled, up to ``max_step``)
@@ -61,7 +61,7 @@ import numpy as np
 from tao_opt.candidate import BestPoint
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage
-from tao_opt.stages.regression import LocalModel, gradient_is_significant, local_regression, noise_sd_from_level
+from tao_opt.topology.regression import LocalModel, gradient_is_significant, local_regression, noise_sd_from_level
 
 __all__ = ["GradientAscent", "default_budget", "HAND_BACK"]
 

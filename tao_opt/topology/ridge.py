@@ -14,7 +14,7 @@ from scipy.spatial import cKDTree
 from tao_opt.topology.erm import default_beta, erm_solve, neighborhood_operator
 from tao_opt.topology.neighbors import Neighborhoods
 
-logger = logging.getLogger("tao_opt.stages.ridge")
+logger = logging.getLogger("tao_opt.topology.ridge")
 
 __all__ = ["knn_smooth", "erm_smooth", "ridge_points", "fit_ridgeline", "ridgeline_at", "ridgeline_tangent"]
 
