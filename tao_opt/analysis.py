@@ -7,6 +7,7 @@ orchestrates the pure numerics of :mod:`tao_opt.topology` into a
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import numbers
@@ -150,6 +151,17 @@ def analyze(
             and the bad value.
     """
     X_arr, y_arr = _check_data(X, y)
+    _check_flags(maximize=maximize, normalize=normalize, compute_depth=compute_depth, compute_mds=compute_mds)
+    y_shift, x_shift = _check_magnitudes(X_arr, y_arr, normalize)
+    if y_shift or x_shift:  # huge or tiny magnitudes: analyse exactly rescaled data, report in the user's units
+        return _analyze_rescaled(
+            X_arr, y_arr, y_shift, x_shift, maximize=maximize, bounds=bounds, normalize=normalize, levels=levels,
+            noise_multiples=noise_multiples, tie_tol=tie_tol, duplicate_tol=duplicate_tol, erm_alpha=erm_alpha,
+            erm_beta=erm_beta, erm_max_iter=erm_max_iter, erm_step=erm_step, erm_solver=erm_solver,
+            graph_k=graph_k, noise_level=noise_level, noise_estimator=noise_estimator,
+            compute_depth=compute_depth, compute_mds=compute_mds, seed=seed, hull_cache=hull_cache,
+            neighbor_cache=neighbor_cache,
+        )  # fmt: skip
     n_dims = X_arr.shape[1]
     space = None if bounds is None else _check_bounds(bounds, X_arr)
     eps_request = _check_levels(levels)
@@ -230,11 +242,127 @@ def _check_data(X: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
     return X_arr, y_arr
 
 
+def _check_flags(**flags: Any) -> None:
+    for name, value in flags.items():
+        if not isinstance(value, (bool, np.bool_)):
+            raise TypeError(f"{name} must be True or False, got {value!r}")
+
+
+#: Data whose largest magnitude lies outside ``[2**-RESCALE_EXPONENT, 2**RESCALE_EXPONENT]`` is
+#: analysed after an exact power-of-two rescaling (squares and sums of such values overflow or underflow).
+RESCALE_EXPONENT = 200
+
+
+def _power_of_two_shift(a: np.ndarray) -> int:
+    """``e`` such that ``max |a * 2**-e|`` lies in [0.5, 1), or 0 when ``max |a|`` is moderate (or 0)."""
+    top = float(np.max(np.abs(a))) if a.size else 0.0
+    if top == 0.0:
+        return 0
+    exponent = math.frexp(top)[1]
+    return exponent if abs(exponent) > RESCALE_EXPONENT else 0
+
+
+def _check_magnitudes(X: np.ndarray, y: np.ndarray, normalize: bool) -> tuple[int, int]:
+    """Refuse data whose ranges overflow float64; return the power-of-two shifts of ``y`` and raw ``X``."""
+    if float(y.max()) / 2 - float(y.min()) / 2 > np.finfo(float).max / 2:
+        raise ValueError(f"y spans more than float64 can hold: max(y) - min(y) overflows "
+                         f"(max {float(y.max())!r}, min {float(y.min())!r}); shift or scale y")
+    halves = X.max(axis=0) / 2 - X.min(axis=0) / 2
+    wide = np.flatnonzero(halves > np.finfo(float).max / 2 / math.sqrt(X.shape[1]))
+    if wide.size:
+        j = int(wide[0])
+        raise ValueError(f"X column {j} spans more than float64 can hold in distances: max - min = "
+                         f"{float(X[:, j].max())!r} - {float(X[:, j].min())!r}; shift or scale X")
+    return _power_of_two_shift(y), (0 if normalize else _power_of_two_shift(X))
+
+
+def _analyze_rescaled(X: np.ndarray, y: np.ndarray, y_shift: int, x_shift: int, **kw: Any) -> TopologyReport:
+    """:func:`analyze` of ``(X 2**-x_shift, y 2**-y_shift)``, figures scaled back to the user's units.
+
+    A power-of-two scaling is exact (no rounding), so maxima, counts and
+    neighbourhoods are those of the data; figures in objective units are
+    multiplied by ``2**y_shift``, distances (raw coordinates only) by ``2**x_shift``.
+    """
+    ys, xs = math.ldexp(1.0, -y_shift), math.ldexp(1.0, -x_shift)
+    levels = kw["levels"]
+    if not _is_int(levels) and not isinstance(levels, (bool, np.bool_, str, bytes)) and np.ndim(levels) == 1:
+        kw["levels"] = _check_levels(levels) * ys
+    for name in ("noise_level", "erm_beta"):
+        if isinstance(kw[name], numbers.Real) and not isinstance(kw[name], bool):
+            kw[name] = kw[name] * ys
+    user_bounds = kw["bounds"]
+    if x_shift:
+        if isinstance(kw["duplicate_tol"], numbers.Real) and not isinstance(kw["duplicate_tol"], bool):
+            kw["duplicate_tol"] = kw["duplicate_tol"] * xs
+        if user_bounds is not None:
+            user_bounds = _check_bounds(user_bounds, X)
+            kw["bounds"] = SearchSpace.from_bounds(
+                list(zip(np.ldexp(user_bounds.lower, -x_shift), np.ldexp(user_bounds.upper, -x_shift))),
+                names=user_bounds.names)
+    inner = analyze(np.ldexp(X, -x_shift), np.ldexp(y, -y_shift), **kw)
+    return _unscale_report(inner, y_shift, x_shift, inner.bounds if x_shift == 0 else user_bounds)
+
+
+def _unscale_report(r: TopologyReport, y_shift: int, x_shift: int, bounds: Any) -> TopologyReport:
+    def fy(v: Any) -> Any:
+        return None if v is None else np.ldexp(v, y_shift) if isinstance(v, np.ndarray) else math.ldexp(v, y_shift)
+
+    def fx(v: Any) -> Any:
+        return None if v is None else np.ldexp(v, x_shift) if isinstance(v, np.ndarray) else math.ldexp(v, x_shift)
+
+    n = r.noise
+    noise = dataclasses.replace(
+        n, level=fy(n.level), max_discrepancy=fy(n.max_discrepancy), threshold=fx(n.threshold),
+        diameter=fx(n.diameter), repeat_level=fy(n.repeat_level), diameter_upper=fx(n.diameter_upper),
+        repeat_mean_abs_difference=fy(n.repeat_mean_abs_difference), estimated_level=fy(n.estimated_level),
+        close_pair_level=fy(n.close_pair_level),
+        trend_slope=None if n.trend_slope is None else math.ldexp(n.trend_slope, y_shift - x_shift),
+    )  # fmt: skip
+    p = r.persistence
+    at_noise = {c: dataclasses.replace(m, eps=fy(m.eps)) for c, m in p.at_noise.items()}
+    persistence = dataclasses.replace(
+        p, eps=fy(p.eps), death_eps=fy(p.death_eps), prominence=fy(p.prominence),
+        eps_single_interior_erm=fy(p.eps_single_interior_erm), eps_last_interior_dies_erm=fy(p.eps_last_interior_dies_erm),
+        eps_single_interior_exact=fy(p.eps_single_interior_exact),
+        eps_last_interior_dies_exact=fy(p.eps_last_interior_dies_exact), at_noise=at_noise,
+        death_eps_exact=fy(p.death_eps_exact), erm_beta=fy(p.erm_beta), death_eps_interior=fy(p.death_eps_interior),
+    )  # fmt: skip
+    maxima = [dataclasses.replace(m, x=fx(m.x), value=fy(m.value)) for m in r.maxima]
+    mds, notes = r.mds, r.notes
+    if mds is not None and x_shift:
+        with np.errstate(over="ignore"):
+            eigenvalues = np.ldexp(mds.eigenvalues, 2 * x_shift)  # squared distances
+        if np.isfinite(eigenvalues).all():
+            mds = dataclasses.replace(mds, coords=fx(mds.coords), eigenvalues=eigenvalues)
+        else:
+            mds, notes = None, (*notes, "no MDS map: its eigenvalues (squared distances) overflow float64")
+    inner_at = r._erm_at
+    out = dataclasses.replace(
+        r, maxima=maxima, noise=noise, persistence=persistence, X=fx(r.X), y=fy(r.y), spread=fy(r.spread),
+        projection=fx(r.projection), mds=mds, bounds=bounds, notes=notes,
+        _erm_at=None if inner_at is None else (lambda eps: inner_at(math.ldexp(eps, -y_shift))),
+    )  # fmt: skip
+    _check_finite_figures(out)
+    return out
+
+
+def _check_finite_figures(r: TopologyReport) -> None:
+    checks = {"y": r.y, "spread": r.spread, "noise level": r.noise.level, "eps grid": r.persistence.eps,
+              "prominence": r.persistence.prominence, "diameter": r.noise.diameter}
+    for name, value in checks.items():
+        if not np.all(np.isfinite(value)):
+            raise ValueError(f"the analysis' {name} overflows float64 in the units of X and y; scale the data down")
+
+
 def _check_bounds(bounds: Any, X: np.ndarray) -> SearchSpace:
     space = as_space(bounds)
     if space.dim != X.shape[1]:
         raise ValueError(f"bounds has {space.dim} parameters but X has {X.shape[1]} columns")
     space.check_points(X, argument="X", inside=True)
+    wide = np.flatnonzero(~np.isfinite(space.width))
+    if wide.size:
+        raise ValueError(f"bounds of {space.names[int(wide[0])]!r} span more than float64 can hold "
+                         f"(upper - lower overflows); shift or scale the parameter")
     return space
 
 
@@ -257,6 +385,8 @@ def _check_levels(levels: Any) -> int | np.ndarray:
 def _check_multiples(multiples: Any) -> tuple[float, ...]:
     if isinstance(multiples, (str, bytes)):
         raise ValueError(f"noise_multiples must be a sequence of numbers, got the string {multiples!r}")
+    if np.ndim(multiples) != 1:
+        raise ValueError(f"noise_multiples must be a sequence of numbers (e.g. (2.0,)), got {multiples!r}")
     try:
         arr = np.asarray(multiples, dtype=float).ravel()
     except (TypeError, ValueError):

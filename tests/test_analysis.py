@@ -416,3 +416,69 @@ def test_unit_coordinates_are_the_coordinates_distances_were_taken_in():
     np.testing.assert_allclose(U.max(axis=0), 1.0)
     raw = analyze(X, y, normalize=False, levels=0)
     np.testing.assert_array_equal(raw.unit_coordinates(), raw.X)
+
+
+# --------------------------------------------------------------------------- hostile magnitudes and options
+
+
+def test_normalize_false_with_huge_coordinates_is_rescaled_not_an_index_error():
+    """Coordinates near 1e300 in raw units: the same maxima as the data scaled by an exact power of two."""
+    rng = np.random.default_rng(1)
+    X = rng.uniform(0, 1, (40, 3))
+    y = rng.uniform(-1, 1, 40)
+    report = analyze(X * 2.0**997, y, normalize=False, seed=0)
+    small = analyze(X, y, normalize=False, seed=0)
+    assert [m.index for m in report.maxima] == [m.index for m in small.maxima]
+    assert report.noise.diameter == pytest.approx(small.noise.diameter * 2.0**997)
+    assert np.array_equal(report.X, X * 2.0**997)
+    one_d = analyze(np.linspace(0, 1, 50) * 1e308, np.sin(np.linspace(0, 6, 50)), normalize=False)
+    assert np.isfinite(one_d.noise.diameter) and len(one_d.maxima) >= 1
+
+
+def test_repeats_of_huge_values_merge_without_overflow():
+    """Two repeats at y = 1e308 stay 1e308 (the mean of huge values does not overflow)."""
+    rng = np.random.default_rng(1)
+    X = rng.uniform(0, 1, (30, 2))
+    y = -((X - 0.5) ** 2).sum(axis=1) * 1e307 + 1e308
+    X = np.vstack([X, X[:1]])
+    y = np.r_[y, y[0]]
+    y[[0, -1]] = 1e308
+    report = analyze(X, y)
+    assert np.isfinite(report.y).all() and report.y.max() == 1e308
+    assert report.counts[0] == 2 and len(report.maxima) >= 1
+    assert np.isfinite(report.persistence.eps).all() and np.isfinite(report.noise.level)
+
+
+def test_huge_objective_values_give_figures_in_the_users_units():
+    rng = np.random.default_rng(3)
+    X = rng.uniform(0, 1, (40, 2))
+    y = np.sin(5 * X).sum(axis=1)
+    big = analyze(X, y * 2.0**1000, noise_multiples=(2.0,))
+    ref = analyze(X, y, noise_multiples=(2.0,))
+    assert [m.index for m in big.maxima] == [m.index for m in ref.maxima]
+    assert big.noise.level == ref.noise.level * 2.0**1000
+    assert np.array_equal(big.persistence.eps, ref.persistence.eps * 2.0**1000)
+    assert big.persistence.at_noise[2.0].exact == ref.persistence.at_noise[2.0].exact
+    eps = float(ref.persistence.eps[3])
+    assert [m.index for m in big.persistent_maxima(eps * 2.0**1000, "erm")] == [
+        m.index for m in ref.persistent_maxima(eps, "erm")]
+
+
+def test_values_whose_range_overflows_are_refused_naming_y():
+    X = np.random.default_rng(0).uniform(0, 1, (10, 2))
+    y = np.r_[-1.7e308, 1.7e308, np.zeros(8)]
+    with pytest.raises(ValueError, match="y spans more than float64"):
+        analyze(X, y)
+
+
+@pytest.mark.parametrize("option", [{"maximize": "yes"}, {"normalize": 1}, {"compute_depth": "no"}])
+def test_flags_must_be_booleans(option):
+    X = np.random.default_rng(0).uniform(0, 1, (10, 2))
+    with pytest.raises(TypeError, match=next(iter(option))):
+        analyze(X, X[:, 0], **option)
+
+
+def test_scalar_noise_multiples_is_refused():
+    X = np.random.default_rng(0).uniform(0, 1, (10, 2))
+    with pytest.raises(ValueError, match="noise_multiples must be a sequence"):
+        analyze(X, X[:, 0], noise_multiples=2.0)

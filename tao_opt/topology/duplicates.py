@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -200,11 +201,29 @@ def merge_duplicates(X: np.ndarray, y: np.ndarray, tol: float = DEFAULT_DUPLICAT
         groups = rank[labels]
     n = int(groups.max()) + 1
     counts = np.bincount(groups, minlength=n)
-    y_sum = np.bincount(groups, weights=y, minlength=n)
-    y_mean = y_sum / counts
-    sq = np.bincount(groups, weights=(y - y_mean[groups]) ** 2, minlength=n)
+    # sums and squares of huge (or tiny) values overflow (underflow): work on an exact power-of-two rescaling
+    ys = _shift(y, _SQUARE_SAFE)
+    y_scaled = np.ldexp(y, -ys)
+    y_mean_scaled = np.bincount(groups, weights=y_scaled, minlength=n) / counts
+    sq = np.bincount(groups, weights=(y_scaled - y_mean_scaled[groups]) ** 2, minlength=n)
     spread = np.where(counts > 1, np.sqrt(sq / np.maximum(counts - 1, 1)), 0.0)
+    with np.errstate(over="ignore"):  # a spread beyond float64 (values of both signs near the limit) stays inf
+        y_mean, spread = np.ldexp(y_mean_scaled, ys), np.ldexp(spread, ys)
+    xs = _shift(X, _SUM_SAFE)
     Xm = np.zeros((n, X.shape[1]))
-    np.add.at(Xm, groups, X)
-    Xm /= counts[:, None]
+    np.add.at(Xm, groups, np.ldexp(X, -xs))
+    Xm = np.ldexp(Xm / counts[:, None], xs)
     return MergedPoints(Xm, y_mean, counts, spread, groups)
+
+
+_SQUARE_SAFE = 400  # |v| in [2**-400, 2**400]: squares and sums of squares stay normal floats
+_SUM_SAFE = 900  # |v| below 2**900: sums of up to 2**100 of them stay finite
+
+
+def _shift(a: np.ndarray, safe: int) -> int:
+    """0 when ``max |a|`` is within ``[2**-safe, 2**safe]`` (or 0), else its binary exponent."""
+    top = float(np.max(np.abs(a))) if a.size else 0.0
+    if top == 0.0:
+        return 0
+    exponent = math.frexp(top)[1]
+    return exponent if abs(exponent) > safe else 0

@@ -29,6 +29,9 @@ def query_neighbors(tree: cKDTree, X: np.ndarray, rows: np.ndarray, k: int) -> t
     dist, idx = tree.query(X[rows], k=k + 1, workers=-1)
     dist = np.atleast_2d(dist).reshape(len(rows), k + 1)
     idx = np.atleast_2d(idx).reshape(len(rows), k + 1)
+    if k >= 0 and np.any(idx >= m_total):  # the tree's "no neighbour" marker: distances overflowed or are NaN
+        raise ValueError("point coordinates are too large (or not finite): their distances overflow float64; "
+                         "scale the coordinates down")
     not_self = idx != rows[:, None]
     # self is normally column 0; a stable sort keeps the order of the others
     order = np.argsort(~not_self, axis=1, kind="stable")[:, :k]
