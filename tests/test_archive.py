@@ -257,9 +257,10 @@ def test_invalid_duplicate_tol():
 
 
 def test_analyze_passes_raw_rows_bounds_and_options(space, monkeypatch):
-    analysis = pytest.importorskip("tao_opt.analysis")
+    import tao_opt.archive.core as core
+
     seen = {}
-    monkeypatch.setattr(analysis, "analyze", lambda X, y, **kw: seen.update(X=X, y=y, kw=kw) or "report")
+    monkeypatch.setattr(core, "_analyze", lambda X, y, **kw: seen.update(X=X, y=y, kw=kw) or "report")
     a = Archive(space=space)
     a.add_evaluated([[1.0, 0.0], [1.0, 0.0], [2.0, 0.5]], [1.0, 3.0, 2.0])  # a repeat: passed unmerged
     a.add_candidates([[3.0, 0.0]], 0)

@@ -97,7 +97,7 @@ def test_foreign_sqlite_file_is_refused_and_untouched(tmp_path):
 def test_non_sqlite_file_is_refused(tmp_path):
     path = tmp_path / "notes.sqlite"
     path.write_text("just some text, long enough to look like a header of a file " * 5)
-    with pytest.raises(ValueError, match="not a tao-opt archive"):
+    with pytest.raises(ValueError, match="not a valid tao-opt archive or is damaged"):
         Archive(path)
 
 

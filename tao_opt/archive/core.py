@@ -6,23 +6,23 @@ import json
 import logging
 import math
 import os
-import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
+from tao_opt.analysis import analyze as _analyze
 from tao_opt.archive.cleaning import IncrementalCleaning
+from tao_opt.archive.csvio import parse_csv, write_csv
 from tao_opt.archive.evaluated import EvaluatedRows
 from tao_opt.archive.record import EVALUATED, FAILED, PENDING, STATUSES, Record
-from tao_opt.archive.storage import MemoryStorage, SQLiteStorage, Storage
+from tao_opt.archive.storage import MemoryStorage, SQLiteStorage, Storage, loads_stored
+from tao_opt.archive.transaction import Transaction, TransactionLog
+from tao_opt.report import TopologyReport
 from tao_opt.space import SearchSpace
 from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, MergedPoints, close_pairs
-
-if TYPE_CHECKING:  # pragma: no cover
-    from tao_opt.report import TopologyReport
 
 __all__ = ["Archive"]
 
@@ -44,16 +44,27 @@ class Archive:
             a power loss may lose the last transactions. True:
             ``synchronous=FULL``, every commit survives power loss (slower).
 
+        read_only: SQLite only: open an existing file for reading (no lock is
+            taken, nothing is written; writes raise ``RuntimeError``).
+
     Every write (``add_candidates``, ``set_value``...) is committed on its own,
     unless inside :meth:`transaction`. All methods are thread-safe (one
-    re-entrant lock); a file should have one writing process at a time (a
-    second writer gets an error on the clashing ids, not silent corruption).
+    re-entrant lock). A file has one writer: the first write takes an
+    exclusive advisory lock (``flock``) on ``<file>.lock`` and a writer row
+    (pid, host, random token) in the file, checked at every write
+    transaction; a second Archive writing the file, in this process or
+    another, gets :class:`~tao_opt.archive.locking.ArchiveLockedError` at its
+    first write, as does an Archive whose file another writer changed since it
+    was opened. A killed writer's lock is free at once and its row is
+    reclaimed. Readers (``read_only=True``) never block a writer.
 
     Raises:
         ValueError: ``duplicate_tol`` negative or not finite; the file is not a
-            tao-opt archive or has an unknown schema version; ``space``
-            differs from the space stored in the file.
+            tao-opt archive, is damaged or holds a malformed row (named), or
+            has an unknown schema version; ``space`` differs from the space
+            stored in the file.
         FileNotFoundError: the folder of ``path`` does not exist.
+        ArchiveLockedError: (a RuntimeError) another writer holds the file.
     """
 
     def __init__(
@@ -63,6 +74,7 @@ class Archive:
         space: SearchSpace | None = None,
         duplicate_tol: float = DEFAULT_DUPLICATE_TOL,
         durable: bool = False,
+        read_only: bool = False,
     ) -> None:
         try:
             tol = float(duplicate_tol)
@@ -74,13 +86,15 @@ class Archive:
             raise TypeError(f"space must be a SearchSpace or None, got {type(space).__name__}")
         if path is not None and not isinstance(path, (str, os.PathLike)):
             raise TypeError(f"path must be a file path (str or os.PathLike) or None, got {type(path).__name__} {path!r}")
+        if not isinstance(read_only, bool) or (read_only and path is None):
+            raise ValueError(f"read_only must be True or False, and True needs a path; got {read_only!r}")
         self.duplicate_tol = tol
         self.path = None if path is None else Path(path)
-        self._lock = threading.RLock()
-        self._storage: Storage = MemoryStorage() if path is None else SQLiteStorage(path, durable=durable)
-        self._depth = 0
-        self._closed = False
-        self._undo: list[Callable[[], object]] = []
+        self._storage: Storage = (
+            MemoryStorage() if path is None else SQLiteStorage(path, durable=durable, read_only=read_only)
+        )
+        self._log = TransactionLog(self._storage, "(in memory)" if path is None else repr(str(path)), self._undone)
+        self._lock = self._log.lock
         self._version = 0  # of the evaluated data: the key of the cached arrays
         self._cache: dict[str, tuple[int, Any]] = {}
         self._cleaning: IncrementalCleaning | None = None
@@ -99,7 +113,7 @@ class Archive:
         self._by_status: dict[str, dict[int, None]] = {status: {} for status in STATUSES}
         for r in self._records:
             self._by_status[r.status][r.id] = None
-        self._space = None if state.space is None else SearchSpace.from_dict(json.loads(state.space))
+        self._space = None if state.space is None else _stored_space(state.space, self.path)
         self._dim = self._space.dim if self._space is not None else (self._records[0].x.size if self._records else None)
         self._evaluated = EvaluatedRows(self._dim)
         for r in self._records:
@@ -127,10 +141,10 @@ class Archive:
         Committed data is on disk already. Closing twice is harmless.
         """
         with self._lock:
-            self._closed = True
+            self._log.closed = True
             self._storage.close()
 
-    def transaction(self) -> _Transaction:
+    def transaction(self) -> Transaction:
         """All writes inside are one commit; on an exception they are all undone.
 
         Use as ``with archive.transaction(): ...``. Nestable: an inner
@@ -143,16 +157,14 @@ class Archive:
         Raises:
             RuntimeError: the archive is closed.
         """
-        return _Transaction(self)
+        return Transaction(self._log)
 
-    def _undo_to(self, mark: int) -> None:
-        while len(self._undo) > mark:
-            self._undo.pop()()
+    def _undone(self) -> None:
         self._version += 1
 
     def _changed(self, undo: Callable[[], object], *, data: bool) -> None:
         """Log ``undo`` for a rollback; ``data``: the evaluated points or the space changed."""
-        self._undo.append(undo)
+        self._log.undo.append(undo)
         if data:
             self._version += 1
 
@@ -236,7 +248,7 @@ class Archive:
                 finite number per point.
         """
         X = self._check_xs(xs)
-        y = np.asarray(values, dtype=float).reshape(-1)
+        y = _float_array(values, "values").reshape(-1)
         if y.size != X.shape[0]:
             raise ValueError(f"values must hold one number per point: got {y.size} values for {X.shape[0]} points")
         bad = np.flatnonzero(~np.isfinite(y))
@@ -295,8 +307,41 @@ class Archive:
         with self.transaction():
             self._replace(self._pending(id, "set_failed"), status=FAILED, reason=str(reason), tell_time=when)
 
+    def add_records(self, records: Sequence[Record]) -> None:
+        """Append complete records, e.g. parsed from a table (:func:`tao_opt.archive.csvio.parse_csv`).
+
+        Each must be a :class:`Record` whose id continues the sequence
+        (``len(archive)``, ``len(archive) + 1``, ...), with finite coordinates
+        of the archive's dimension, a finite value when evaluated and none
+        otherwise. All or none are added (one commit).
+
+        Raises:
+            TypeError: an element is not a Record.
+            ValueError: a record breaks one of the rules above (its id is named).
+        """
+        records = list(records)
+        with self._lock:
+            dim = self._dim
+            for i, r in enumerate(records, start=len(self._records)):
+                if not isinstance(r, Record):
+                    raise TypeError(f"records must be Record objects, got {type(r).__name__} at position {i}")
+                if type(r.id) is not int or r.id != i:
+                    raise ValueError(f"record ids must continue the archive's sequence: expected id {i}, got {r.id!r}")
+                if r.x.ndim != 1 or r.x.size == 0 or (dim is not None and r.x.size != dim):
+                    raise ValueError(f"record {r.id}: x has shape {r.x.shape}, expected ({dim or 'N >= 1'},)")
+                if not np.isfinite(r.x).all():
+                    raise ValueError(f"record {r.id}: x holds a non-finite coordinate {r.x.tolist()}")
+                if r.status not in STATUSES:
+                    raise ValueError(f"record {r.id}: unknown status {r.status!r}")
+                if (r.status == EVALUATED) != (r.value is not None) or (
+                    r.value is not None and not (isinstance(r.value, float) and math.isfinite(r.value))
+                ):
+                    raise ValueError(f"record {r.id}: a {r.status} record with value {r.value!r}")
+                dim = r.x.size
+            self._insert_records(records)
+
     def _insert_records(self, records: Sequence[Record]) -> None:
-        """Append complete records (ids must continue the sequence): new candidates, prior data, CSV import."""
+        """Append complete, checked records (ids continue the sequence): new candidates, prior data, imports."""
         with self.transaction():
             self._storage.insert(records)
             old_dim, count = self._dim, len(records)
@@ -394,7 +439,7 @@ class Archive:
     def get_meta(self, key: str, default: Any = None) -> Any:
         """The value stored under ``key`` (a fresh copy), or ``default``."""
         text = self._meta.get(key)
-        return default if text is None else json.loads(text)
+        return default if text is None else loads_stored(text, f"archive {self.path or '(in memory)'}: meta key {key!r}")
 
     def meta_keys(self) -> list[str]:
         """The keys set with :meth:`set_meta`."""
@@ -416,7 +461,8 @@ class Archive:
 
     def history(self) -> list[dict[str, Any]]:
         """The rows appended with :meth:`append_history`, oldest first (fresh copies)."""
-        return [json.loads(text) for text in self._history]
+        where = f"archive {self.path or '(in memory)'}: history row"
+        return [loads_stored(text, f"{where} {i}") for i, text in enumerate(self._history)]
 
     # ------------------------------------------------------------------ reading
 
@@ -587,19 +633,19 @@ class Archive:
         Raises:
             whatever ``analyze`` raises (e.g. too few points).
         """
-        from tao_opt.analysis import analyze
-
         X, y = self.evaluated_arrays()
         kw.setdefault("bounds", self._space)
         kw.setdefault("duplicate_tol", self.duplicate_tol)  # clean as points() does
-        return analyze(X, y, **kw)
+        return _analyze(X, y, **kw)
 
     def to_csv(self, path: str | Path) -> None:
-        """Write one row per record; see :func:`tao_opt.archive.csvio.write_csv`."""
-        from tao_opt.archive.csvio import write_csv
+        """Write one row per record; see :func:`tao_opt.archive.csvio.write_csv`.
 
+        Parameter names are the space's, or ``x0, x1, ...`` without a space.
+        """
         with self._lock:
-            write_csv(self, path)
+            names = list(self._space.names) if self._space is not None else [f"x{i}" for i in range(self._dim or 0)]
+            write_csv(path, self.records(), names)
 
     @classmethod
     def from_csv(
@@ -613,13 +659,47 @@ class Archive:
         status_column: str = "status",
         duplicate_tol: float = DEFAULT_DUPLICATE_TOL,
     ) -> Archive:
-        """Load a table of evaluations; see :func:`tao_opt.archive.csvio.read_csv`."""
-        from tao_opt.archive.csvio import read_csv
+        """Load a table of evaluations into a new archive; see :func:`tao_opt.archive.csvio.parse_csv`.
 
-        return read_csv(
-            cls, path, objective=objective, params=params, space=space, path_out=path_out,
-            status_column=status_column, duplicate_tol=duplicate_tol,
-        )  # fmt: skip
+        Args:
+            path_out: None for an in-memory archive, or a SQLite file (new or
+                empty) to hold the loaded records.
+            duplicate_tol: passed to the new archive.
+
+        Raises:
+            FileNotFoundError: ``path`` does not exist.
+            ValueError: see ``parse_csv`` (the file, line and column are
+                named); ``path_out`` already holds records.
+        """
+        records = parse_csv(path, objective=objective, params=params, space=space, status_column=status_column)
+        archive = cls(path_out, space=space, duplicate_tol=duplicate_tol)
+        try:
+            if len(archive):
+                raise ValueError(f"path_out {str(path_out)!r} already holds {len(archive)} records; give a new file")
+            archive.add_records(records)
+        except BaseException:
+            archive.close()
+            raise
+        logger.info("loaded %d records (%d evaluated) from %s", len(archive), archive.n_evaluated, path)
+        return archive
+
+
+def _stored_space(text: str, path: Path | None) -> SearchSpace:
+    where = f"archive {str(path)!r}: the stored space"
+    data = loads_stored(text, where)
+    try:
+        return SearchSpace.from_dict(data)
+    except (TypeError, ValueError, KeyError, AttributeError) as exc:
+        raise ValueError(f"{where} is not a valid search space ({exc})") from None
+
+
+def _float_array(values: Any, argument: str) -> np.ndarray:
+    if isinstance(values, (str, bytes)) or np.asarray(values).dtype.kind in "mMUSb":
+        raise ValueError(f"{argument} must be numbers, got {values!r}")
+    try:
+        return np.asarray(values, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{argument} must be finite numbers, got {values!r}") from None
 
 
 def _space_difference(old: SearchSpace, new: SearchSpace) -> str:
@@ -645,62 +725,16 @@ def _check_source(source: Any) -> str:
     return source
 
 
-class _Transaction:
-    """The context manager of :meth:`Archive.transaction` (a class, not a generator:
-    it wraps every single write, so its cost counts)."""
-
-    __slots__ = ("_archive", "_level", "_mark")
-
-    def __init__(self, archive: Archive) -> None:
-        self._archive = archive
-
-    def __enter__(self) -> Archive:
-        archive = self._archive
-        archive._lock.acquire()
-        if archive._closed:
-            archive._lock.release()
-            raise RuntimeError(f"archive {archive.path or '(in memory)'} is closed; writing needs an open archive")
-        self._level, self._mark = archive._depth, len(archive._undo)
-        try:
-            archive._storage.begin(self._level)
-        except BaseException:
-            archive._lock.release()
-            raise
-        archive._depth += 1
-        return archive
-
-    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        archive, level = self._archive, self._level
-        try:
-            if exc_type is None:
-                archive._depth -= 1
-                try:
-                    archive._storage.commit(level)
-                except BaseException:
-                    self._roll_back()
-                    raise
-            else:
-                self._roll_back()
-        finally:
-            if level == 0:
-                archive._undo.clear()
-            archive._lock.release()
-
-    def _roll_back(self) -> None:
-        archive = self._archive
-        archive._depth = self._level
-        archive._storage.rollback(self._level)
-        archive._undo_to(self._mark)
-
-
 def _check_value(value: Any) -> float:
     if type(value) is float and math.isfinite(value):
         return value
-    if isinstance(value, (bool, np.bool_)):
+    if isinstance(value, (bool, np.bool_, str, bytes, np.timedelta64, np.datetime64)) or (
+        isinstance(value, np.ndarray) and value.dtype.kind not in "iuf"
+    ):
         raise ValueError(f"value must be a finite number, got {value!r}")  # noqa: TRY004  (one error type for bad values)
     try:
         number = float(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"value must be a finite number, got {value!r}") from None
     if not math.isfinite(number):
         raise ValueError(f"value must be a finite number, got {number!r} (tell non-finite results as failures)")
@@ -712,9 +746,11 @@ def _check_time(when: Any) -> float:
         return time.time()
     if type(when) is float and math.isfinite(when):
         return when
+    if isinstance(when, (bool, np.bool_, str, bytes, np.timedelta64, np.datetime64)):
+        raise ValueError(f"when must be a time in seconds since the epoch, got {when!r}")
     try:
         number = float(when)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"when must be a time in seconds since the epoch, got {when!r}") from None
     if not math.isfinite(number):
         raise ValueError(f"when must be a finite time in seconds since the epoch, got {when!r}")

@@ -1,25 +1,30 @@
-"""CSV export and import of archives (stdlib ``csv``; comma-separated, UTF-8)."""
+"""CSV export and import of archive records (stdlib ``csv``; comma-separated, UTF-8).
+
+This module knows rows and cells, not archives: :func:`parse_csv` turns a
+table into :class:`~tao_opt.archive.record.Record` objects that
+:meth:`Archive.add_records <tao_opt.archive.Archive.add_records>` inserts, and
+:func:`write_csv` writes records to a table.
+"""
 
 from __future__ import annotations
 
 import csv
+import io
 import logging
 import math
 import os
-import tempfile
+import re
+import secrets
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, cast
+from typing import cast
 
 import numpy as np
 
 from tao_opt.archive.record import EVALUATED, FAILED, STATUSES, Record, Status
 from tao_opt.space import SearchSpace
 
-if TYPE_CHECKING:  # pragma: no cover
-    from tao_opt.archive.core import Archive
-
-__all__ = ["MISSING_VALUE_REASON", "read_csv", "write_csv"]
+__all__ = ["MISSING_VALUE_REASON", "parse_csv", "write_csv"]
 
 logger = logging.getLogger("tao_opt.archive")
 
@@ -31,45 +36,48 @@ CSV_SOURCE = "csv"
 _HEAD = ("id", "generation", "status", "source")
 _TAIL = ("value", "reason", "ask_time", "tell_time", "created_time")
 _BOOKKEEPING = frozenset(_HEAD + _TAIL) - {"value"}
+#: A number cell: ASCII digits, optional sign, fraction and exponent (no ``1_0``, no other scripts' digits).
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:inf|infinity|nan)", re.I)
+_INTEGER = re.compile(r"[+-]?[0-9]+")
+_BLANK = " \t"
 
 
-def write_csv(archive: Archive, path: str | Path) -> None:
-    """Write one row per record of ``archive`` to ``path``.
+def write_csv(path: str | Path, records: Sequence[Record], names: Sequence[str]) -> None:
+    """Write one row per record to ``path``.
 
-    Columns: ``id, generation, status, source, <parameter names...>, value,
-    reason, ask_time, tell_time, created_time``. Parameter names are the
-    space's, or ``x0, x1, ...`` without a space. Numbers are written with
-    ``repr`` (exact float64 round trip); None is an empty cell. The file is
-    written to a temporary file and renamed, so a crash never leaves half a table.
-    ``created_time`` is a column beyond the list in the issue: without it a
-    CSV round trip would lose a field of the records.
+    Columns: ``id, generation, status, source, <names...>, value, reason,
+    ask_time, tell_time, created_time``. Numbers are written with ``repr``
+    (exact float64 round trip); None is an empty cell. The table goes to a
+    temporary file in the same folder (created with the user's umask) that is
+    then renamed, so a crash never leaves half a table.
 
     Raises:
         ValueError: a parameter name equals a bookkeeping column name.
         FileNotFoundError: the folder of ``path`` does not exist.
     """
     path = Path(path)
-    names = list(archive.space.names) if archive.space is not None else [f"x{i}" for i in range(archive.dim or 0)]
+    names = [str(n) for n in names]
     clash = sorted(set(names) & set(_HEAD + _TAIL))
     if clash:
         raise ValueError(f"cannot write CSV: parameter names {clash} clash with the bookkeeping columns")
     if not path.parent.exists():
         raise FileNotFoundError(f"cannot write CSV {str(path)!r}: folder {str(path.parent)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=path.name, suffix=".tmp", dir=path.parent)
+    tmp = path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # mode 0o666 & ~umask, as open() gives
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
             writer = csv.writer(f)
             writer.writerow([*_HEAD, *names, *_TAIL])
-            for r in archive.records():
+            for r in records:
                 writer.writerow([
                     r.id, r.generation, r.status, r.source, *(repr(float(v)) for v in r.x),
                     _cell(r.value), _cell(r.reason), _cell(r.ask_time), _cell(r.tell_time), _cell(r.created_time),
                 ])  # fmt: skip
         os.replace(tmp, path)
     except BaseException:
-        os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
-    logger.info("wrote %d records to %s", len(archive), path)
+    logger.info("wrote %d records to %s", len(records), path)
 
 
 def _cell(value: float | str | None) -> str:
@@ -85,9 +93,19 @@ class _Table:
         self.path = path
         if not path.is_file():
             raise FileNotFoundError(f"CSV file {str(path)!r} not found")
-        # utf-8-sig: tables saved by spreadsheet programs often start with a byte-order mark
-        with open(path, encoding="utf-8-sig", newline="") as f:
-            reader = csv.reader(f)
+        data = path.read_bytes()
+        nul = data.find(b"\x00")
+        if nul >= 0:
+            line = data.count(b"\n", 0, nul) + 1
+            raise ValueError(f"{self.where(line)}: a NUL byte (a binary or damaged file?)")
+        try:  # utf-8-sig: tables saved by spreadsheet programs often start with a byte-order mark
+            text = data.decode("utf-8-sig")
+        except UnicodeDecodeError as exc:
+            line = data.count(b"\n", 0, exc.start) + 1
+            raise ValueError(f"{self.where(line)}: byte 0x{data[exc.start]:02x} is not UTF-8 (save the table as "
+                             "UTF-8; latin-1 and other encodings are not guessed)") from None
+        reader = csv.reader(io.StringIO(text, newline=""))
+        try:
             header = next(reader, None)
             if header is None:
                 raise ValueError(f"{str(path)!r}: the file is empty (no header line)")
@@ -101,6 +119,8 @@ class _Table:
                         f"{self.where(reader.line_num)}: {len(row)} fields, the header has {len(self.header)}"
                     )
                 self.rows.append((reader.line_num, row))  # raw: reasons keep their spaces
+        except csv.Error as exc:
+            raise ValueError(f"{self.where(reader.line_num)}: not a readable CSV row ({exc})") from None
         repeated = sorted({n for n in self.header if self.header.count(n) > 1})
         if repeated:
             raise ValueError(f"{self.where(1)}: repeated column names {repeated}")
@@ -118,54 +138,55 @@ class _Table:
         i = self.index.get(column)
         return "" if i is None else row[i]
 
-    def is_numeric(self, column: str) -> bool:
-        cells = [row[self.index[column]] for _, row in self.rows]
-        filled = [c for c in cells if c.strip()]
-        return bool(filled) and all(_is_float(c) for c in filled)
+    def kind(self, column: str) -> str:
+        """``"numeric"`` (every filled cell a number), ``"text"`` (none is) or ``"empty"``; mixed is refused."""
+        i = self.index[column]
+        filled = [(line, row[i]) for line, row in self.rows if row[i].strip(_BLANK)]
+        if not filled:
+            return "empty"
+        numeric = [_is_number(c) for _, c in filled]
+        if all(numeric):
+            return "numeric"
+        if not any(numeric):
+            return "text"
+        line, cell = filled[numeric.index(False)]
+        raise ValueError(f"{self.where(line, column)}: {cell[:40]!r} is not a number, though the column holds "
+                         "numbers elsewhere (fix the cell, or name the parameter columns with params=)")
 
     def number(self, line: int, row: list[str], column: str, *, finite: bool = True) -> float:
         text = self.cell(row, column)
-        try:
-            number = float(text)
-        except ValueError:
-            raise ValueError(f"{self.where(line, column)}: {text!r} is not a number") from None
+        if not _is_number(text):
+            raise ValueError(f"{self.where(line, column)}: {text[:40]!r} is not a number")
+        number = float(text)
         if finite and not math.isfinite(number):
             raise ValueError(f"{self.where(line, column)}: {text!r} is not a finite number")
         return number
 
     def optional_number(self, line: int, row: list[str], column: str) -> float | None:
-        return None if not self.cell(row, column).strip() else self.number(line, row, column)
+        return None if not self.cell(row, column).strip(_BLANK) else self.number(line, row, column)
 
     def integer(self, line: int, row: list[str], column: str, default: int) -> int:
-        text = self.cell(row, column)
-        if not text.strip():
+        text = self.cell(row, column).strip(_BLANK)
+        if not text:
             return default
-        try:
-            return int(text)
-        except ValueError:
-            raise ValueError(f"{self.where(line, column)}: {text!r} is not an integer") from None
+        if not _INTEGER.fullmatch(text) or len(text) > 18:
+            raise ValueError(f"{self.where(line, column)}: {text[:40]!r} is not an integer (at most 18 digits)")
+        return int(text)
 
 
-def _is_float(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
+def _is_number(text: str) -> bool:
+    return _NUMBER.fullmatch(text.strip(_BLANK)) is not None
 
 
-def read_csv(
-    cls: type[Archive],
+def parse_csv(
     path: str | Path,
     *,
     objective: str = "value",
     params: Sequence[str] | None = None,
     space: SearchSpace | None = None,
-    path_out: str | Path | None = None,
     status_column: str = "status",
-    duplicate_tol: float,
-) -> Archive:
-    """Load a table written by :meth:`Archive.to_csv`, or any table of evaluations.
+) -> list[Record]:
+    """The records of a table written by :meth:`Archive.to_csv`, or of any table of evaluations.
 
     A foreign table (a DOE, results of another tool) needs only parameter
     columns and an objective column. Decisions for such tables:
@@ -173,8 +194,11 @@ def read_csv(
     * ``params`` defaults to ``space.names`` when a space is given, else to
       every column other than the objective and the bookkeeping columns
       (``id, generation, status, source, reason, ask_time, tell_time,
-      created_time``) whose filled cells are all numbers; text columns
-      (comments, case names) are skipped and logged.
+      created_time``) whose filled cells are all numbers. A column of text
+      only (comments, case names) or of empty cells is skipped with a
+      warning; a column of numbers with one non-number cell is refused.
+    * A number is ASCII digits with an optional sign, fraction and exponent
+      (or inf / nan): ``1_0``, ``0x1A`` and other scripts' digits are not numbers.
     * Without a status column, a row whose objective is empty or NaN becomes
       a failed record with reason ``"missing value in CSV"`` (an infinite
       value: reason ``"non-finite value ... in CSV"``), all others are
@@ -187,23 +211,16 @@ def read_csv(
       numbered 0, 1, ... (ids of a table written by ``to_csv`` stay as they are).
     * Parameter cells must be finite numbers; points outside the space's
       bounds are kept (as by ``add_candidates``).
-
-    Args:
-        path: the CSV file (comma-separated, UTF-8, header line first).
-        objective: name of the objective column.
-        params: names of the parameter columns, in the space's order.
-        space: bound to the new archive; its dimension must match ``params``.
-        path_out: None for an in-memory archive, or a SQLite file (new or empty)
-            to hold the loaded records.
-        status_column: name of the status column.
-        duplicate_tol: passed to the new archive.
+    * The file must be UTF-8 (a byte-order mark is allowed) without NUL
+      bytes, with fields of at most 131,072 characters (the csv module's limit).
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        ValueError: an unknown column, a cell that is not a number, an unknown
-            status, a row with the wrong number of fields, repeated ids, no
-            parameter column, ``path_out`` already holding records. The
-            message names the file, the line and the column.
+        ValueError: an unknown column, the objective among ``params``, a cell
+            that is not a number, an unknown status, a row with the wrong
+            number of fields, repeated ids, no parameter column, bytes that
+            are not UTF-8, a NUL byte, an over-long field. The message names
+            the file, the line and the column.
     """
     table = _Table(Path(path))
     table.require(objective, "objective")
@@ -213,17 +230,7 @@ def read_csv(
     names = _param_columns(table, objective, status_column, params, space)
     records = [_parse_row(table, line, row, names, objective, status_column if has_status else None)
                for line, row in _ordered_rows(table)]  # fmt: skip
-    records = [r.evolve(id=i) for i, r in enumerate(records)]
-    archive = cls(path_out, space=space, duplicate_tol=duplicate_tol)
-    try:
-        if len(archive):
-            raise ValueError(f"path_out {str(path_out)!r} already holds {len(archive)} records; give a new file")
-        archive._insert_records(records)
-    except Exception:
-        archive.close()
-        raise
-    logger.info("loaded %d records (%d evaluated) from %s", len(archive), archive.n_evaluated, table.path)
-    return archive
+    return [r.evolve(id=i) for i, r in enumerate(records)]
 
 
 def _param_columns(
@@ -232,16 +239,27 @@ def _param_columns(
     if params is None and space is not None:
         params = list(space.names)
     if params is not None:
+        if isinstance(params, (str, bytes)):
+            raise ValueError(f"params must be a sequence of column names, got the string {params!r}")
         names = [str(p) for p in params]
         for name in names:
             table.require(name, "parameter")
+        if objective in names:
+            raise ValueError(f"{table.where(1, objective)}: the objective column is also listed in params {names}")
+        if status_column in names:
+            raise ValueError(f"{table.where(1, status_column)}: the status column is also listed in params {names}")
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"params names columns {repeated} more than once")
     else:
         reserved = _BOOKKEEPING | {objective, status_column}
         candidates = [c for c in table.header if c not in reserved]
-        names = [c for c in candidates if table.is_numeric(c)]
+        kinds = {c: table.kind(c) for c in candidates}
+        names = [c for c in candidates if kinds[c] == "numeric"]
         skipped = [c for c in candidates if c not in names]
         if skipped:
-            logger.info("%s: columns %s are not numeric; not taken as parameters", table.path, skipped)
+            logger.warning("%s: columns %s hold no number (text or empty); not taken as parameters",
+                           table.path, skipped)
     if not names:
         raise ValueError(f"{table.where(1)}: no parameter column found; the columns are {table.header}")
     if space is not None and len(names) != space.dim:
@@ -270,7 +288,7 @@ def _parse_row(
     table: _Table, line: int, row: list[str], names: list[str], objective: str, status_column: str | None
 ) -> Record:
     x = np.array([table.number(line, row, name) for name in names])
-    text = table.cell(row, objective).strip()
+    text = table.cell(row, objective).strip(_BLANK)
     value = table.number(line, row, objective, finite=False) if text else math.nan
     reason = table.cell(row, "reason")
     if status_column is None:
