@@ -195,6 +195,8 @@ def _header(path: Path) -> tuple[list[str], list[list[str]]]:
             rows = list(csv.reader(f))
     except UnicodeDecodeError as exc:
         raise CLIError(f"{str(path)!r} is not a UTF-8 text table ({exc.reason} at byte {exc.start})") from None
+    except csv.Error as exc:
+        raise CLIError(f"{str(path)!r}: not a readable CSV table ({exc})") from None
     except OSError as exc:
         raise CLIError(f"cannot read {str(path)!r}: {exc.strerror}") from None
     if not rows:
@@ -225,11 +227,14 @@ def _parameter_columns(path: Path, objective: str, params: Sequence[str] | None)
         if objective in params:
             raise CLIError(f"--params must not include the objective column {objective!r}", EXIT_USAGE)
         return list(params)
-    names = []
-    for i, name in enumerate(header):
-        cells = [row[i].strip() for row in rows if i < len(row) and row[i].strip()]
-        if name != objective and name not in _BOOKKEEPING and cells and all(_is_number(c) for c in cells):
-            names.append(name)
+    from tao_opt.archive.csvio import parameter_columns
+
+    try:  # the archive's rules: a column of numbers with a non-number cell is refused, not dropped
+        names = parameter_columns(path, objective=objective)
+    except ValueError as exc:
+        if "no parameter column" not in str(exc):
+            raise CLIError(str(exc)) from None
+        names = []
     if not names:
         raise CLIError(f"{str(path)!r}: no numeric parameter column besides {objective!r}; the columns are: "
                        f"{available}", EXIT_USAGE)

@@ -358,3 +358,29 @@ def test_cleaned_kept_incrementally_equals_cleaning_everything(seed):
         np.testing.assert_allclose(merged.spread, full.spread, rtol=0, atol=1e-12)
         np.testing.assert_allclose(space.normalize(merged.X), full.X, rtol=0, atol=1e-12)
         assert (archive.repeats(X) if len(X) else np.zeros(0, bool)).all()  # every evaluated row is known
+
+
+@pytest.mark.parametrize("value", [10**400, np.timedelta64(3), np.datetime64("2020-01-01"), "1.5", b"2", -(10**400)])
+def test_values_that_are_not_finite_numbers_are_refused_and_change_nothing(value):
+    a = Archive()
+    (rid,) = a.add_candidates([[0.1, 0.2]], 0)
+    with pytest.raises(ValueError, match="value must be a finite number"):
+        a.set_value(rid, value)
+    assert a.record(rid).status == "pending" and a.n_evaluated == 0
+    with pytest.raises(ValueError, match="values must be"):
+        a.add_evaluated([[0.1, 0.3]], [value])
+    assert len(a) == 1
+
+
+def test_add_records_checks_ids_and_fields():
+    from tao_opt.archive import Record
+
+    a = Archive()
+    a.add_records([Record(id=0, x=[0.1], generation=-1, status="evaluated", value=1.0, source="csv")])
+    with pytest.raises(ValueError, match="expected id 1, got 5"):
+        a.add_records([Record(id=5, x=[0.1], generation=-1, status="evaluated", value=1.0)])
+    with pytest.raises(ValueError, match="record 1: a evaluated record with value None"):
+        a.add_records([Record(id=1, x=[0.2], generation=-1, status="evaluated")])
+    with pytest.raises(ValueError, match="record 1: x has shape"):
+        a.add_records([Record(id=1, x=[0.2, 0.3], generation=-1, status="pending")])
+    assert len(a) == 1

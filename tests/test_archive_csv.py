@@ -194,3 +194,83 @@ def test_any_finite_floats_round_trip_exactly_through_csv_and_sqlite(rows):
         with Archive(Path(folder) / "t.sqlite") as c:
             assert c.records() == a.records()
             assert c.evaluated_arrays()[0].tobytes() == a.evaluated_arrays()[0].tobytes()
+
+
+# --------------------------------------------------------------------------- hostile tables
+
+
+def write_bytes(tmp_path, data: bytes, name="bad.csv"):
+    path = tmp_path / name
+    path.write_bytes(data)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("data", "kwargs", "pattern"),
+    [
+        (b"a,value\n1," + b"x" * 140_000 + b"\n", {}, r"bad.csv', line 2: not a readable CSV row \(field larger"),
+        ("a,value\n0.5,1\n0.7,caf\u00e9\n".encode("latin-1"), {}, r"bad.csv', line 3: byte 0xe9 is not UTF-8"),
+        (b"a,b,value\n0.1,0.2,1\n0.3,0\x00.4,2\n", {}, r"bad.csv', line 3: a NUL byte"),
+        (b"a,value\n0.1,1\n0.2,2\n", {"params": ["value"]}, r"the objective column is also listed in params"),
+        (b"a,b,value\n0.1,0.2,1\n0.3,n/a,2\n", {}, r"line 3, column 'b': 'n/a' is not a number, though the column"),
+        (b"a,value\n1_0,1\n2,2\n", {}, r"line 2, column 'a': '1_0' is not a number"),
+        (b"a,value\n1_0,1\n", {"params": ["a"]}, r"line 2, column 'a': '1_0' is not a number"),
+        (b"a,value\n\xd9\xa1,1\n", {"params": ["a"]}, r"line 2, column 'a': .* is not a number"),
+    ],
+)
+def test_hostile_tables_are_refused_with_file_line_and_column(tmp_path, data, kwargs, pattern):
+    path = write_bytes(tmp_path, data)
+    with pytest.raises(ValueError, match=pattern):
+        Archive.from_csv(path, **kwargs)
+
+
+def test_a_text_column_is_skipped_with_a_warning(tmp_path, caplog):
+    path = write_bytes(tmp_path, b"case,a,value\nfirst,0.1,1\nsecond,0.2,2\nthird,0.4,3\n")
+    with caplog.at_level("WARNING", logger="tao_opt.archive"):
+        a = Archive.from_csv(path)
+    assert a.dim == 1 and a.n_evaluated == 3
+    assert "['case'] hold no number" in caplog.text
+
+
+@pytest.mark.parametrize(
+    ("data", "pattern"),
+    [
+        (b"a,b,value\n0.1,0.2,1\n0.3,n/a,2\n0.5,0.6,3\n0.7,0.8,4\n", "column 'b': 'n/a' is not a number"),
+        (b"a,b,value\n0.1,0.2,1\n0.3,0.4," + b"9" * 140_000 + b"\n", "not a readable CSV"),
+        ("a,b,value\n0.1,0.2,1\n0.3,0.4,caf\u00e9\n".encode("latin-1"), "not a UTF-8 text table"),
+        (b"a,b,value\n0.1,0.2,1\n0.3,0\x00.4,2\n", "NUL byte"),
+    ],
+)
+def test_cli_analyze_prints_one_line_and_exits_non_zero(tmp_path, capsys, data, pattern):
+    from tao_opt.cli import main
+
+    path = write_bytes(tmp_path, data)
+    code = main(["analyze", str(path), "--objective", "value"])
+    err = capsys.readouterr().err
+    assert code != 0 and pattern in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_csv_export_follows_the_umask(tmp_path, space, umask):
+    a = Archive(space=space)
+    a.add_evaluated([[0.5, 0.0]], [1.0])
+    old = __import__("os").umask(umask)
+    try:
+        a.to_csv(tmp_path / "out.csv")
+    finally:
+        __import__("os").umask(old)
+    assert (tmp_path / "out.csv").stat().st_mode & 0o777 == 0o666 & ~umask
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_csvio_does_not_import_the_archive_class():
+    """No cycle archive.core <-> archive.csvio: the parser produces records, the archive inserts them."""
+    import ast
+    import tao_opt.archive.csvio as csvio
+
+    tree = ast.parse(Path(csvio.__file__).read_text())
+    imported = {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    assert not any(m and m.startswith("tao_opt.archive.core") for m in imported)
+    assert "_insert_records" not in Path(csvio.__file__).read_text()

@@ -24,7 +24,7 @@ import numpy as np
 from tao_opt.archive.record import EVALUATED, FAILED, STATUSES, Record, Status
 from tao_opt.space import SearchSpace
 
-__all__ = ["MISSING_VALUE_REASON", "parse_csv", "write_csv"]
+__all__ = ["MISSING_VALUE_REASON", "parameter_columns", "parse_csv", "write_csv"]
 
 logger = logging.getLogger("tao_opt.archive")
 
@@ -231,6 +231,20 @@ def parse_csv(
     records = [_parse_row(table, line, row, names, objective, status_column if has_status else None)
                for line, row in _ordered_rows(table)]  # fmt: skip
     return [r.evolve(id=i) for i, r in enumerate(records)]
+
+
+def parameter_columns(
+    path: str | Path,
+    *,
+    objective: str = "value",
+    params: Sequence[str] | None = None,
+    space: SearchSpace | None = None,
+    status_column: str = "status",
+) -> list[str]:
+    """The parameter columns :func:`parse_csv` would take from this table (same rules, same errors)."""
+    table = _Table(Path(path))
+    table.require(objective, "objective")
+    return _param_columns(table, objective, status_column, params, space)
 
 
 def _param_columns(
