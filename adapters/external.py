@@ -124,10 +124,16 @@ class SubprocessEvaluator(BaseEvaluator):
     The candidate fails (the working directory is always kept for debugging) when the
     command cannot start, exits non-zero or by a signal, exceeds ``timeout``, writes
     no output file, or the parser raises or returns a non-finite number. The reason
-    holds the tail of stderr. On a timeout the whole process group is sent SIGTERM,
-    then SIGKILL after ``kill_grace`` seconds (the solver runs in a new session so
-    that its own children, e.g. ``mpirun`` ranks, are killed with it); any process the
-    solver leaves behind in its group after a normal exit is terminated the same way.
+    holds the tail of stderr. On a timeout the solver's processes are sent SIGTERM,
+    then SIGKILL after ``kill_grace`` seconds; any process the solver leaves behind
+    after a normal exit is terminated the same way. "The solver's processes" are
+    its process group (it runs in a new session, so that its children, e.g.
+    ``mpirun`` ranks, are in it) and, on Linux, every process whose environment
+    carries this run's ``TAO_OPT_SOLVER_TOKEN`` (inherited by all descendants, so
+    a child that calls ``setsid()`` or double-forks is found too; only a
+    descendant started with a cleared environment escapes). The parser reads at
+    most the last ``output_tail`` bytes of the output, so a solver that prints
+    100 MB costs the parent about ``output_tail``, not the whole output.
 
     Args:
         command: the argument list, e.g. ``["simpleFoam", "-case", "{workdir}"]``;
@@ -150,6 +156,9 @@ class SubprocessEvaluator(BaseEvaluator):
             evaluation (default False: kept, CFD results are worth more than disk).
         env: extra environment variables for the solver (added to the current environment).
         stderr_tail: how many characters of the end of stderr go into a failure reason.
+        output_tail: bytes of the end of the output file (or stdout) handed to
+            ``parser`` (None: all of it). The default parser reads only back to
+            the last non-empty line, within this limit.
 
     Raises:
         TypeError: ``command`` is a string (give a list) or holds non-strings; ``parser`` is not callable.
@@ -175,6 +184,7 @@ class SubprocessEvaluator(BaseEvaluator):
         cleanup_on_success: bool = False,
         env: Mapping[str, str] | None = None,
         stderr_tail: int = 2000,
+        output_tail: int | None = 1 << 20,
     ) -> None:
         self.command = _check_command(command)
         self.workdir_root = Path(workdir_root)
@@ -192,6 +202,10 @@ class SubprocessEvaluator(BaseEvaluator):
         if isinstance(stderr_tail, bool) or not isinstance(stderr_tail, int) or stderr_tail < 0:
             raise ValueError(f"stderr_tail must be a non-negative integer, got {stderr_tail!r}")
         self.stderr_tail = stderr_tail
+        if output_tail is not None and (isinstance(output_tail, bool) or not isinstance(output_tail, int)
+                                        or output_tail < 1):
+            raise ValueError(f"output_tail must be a positive number of bytes or None, got {output_tail!r}")
+        self.output_tail = output_tail
         # Without names, {x0}, {x1}... are allowed now and checked against len(x) on use.
         used = placeholders(" ".join(self.command) + " " + (input_template or ""))
         self._check_placeholders(self.names if self.names is not None else sorted(k for k in used if _XN.fullmatch(k)))
@@ -290,7 +304,8 @@ class SubprocessEvaluator(BaseEvaluator):
         (workdir / self.input_file).write_text(text, encoding="utf-8")
 
     def _run(self, argv: list[str], workdir: Path) -> _Run:
-        env = None if self.env is None else {**os.environ, **self.env}
+        token = uuid.uuid4().hex
+        env = {**os.environ, **(self.env or {}), TOKEN_VARIABLE: token}
         with open(workdir / _STDOUT_FILE, "wb") as out, open(workdir / _STDERR_FILE, "wb") as err:
             try:
                 proc = subprocess.Popen(
@@ -307,17 +322,17 @@ class SubprocessEvaluator(BaseEvaluator):
                 return _Run(None, False, f"could not start {argv[0]!r}: {exc}")
             timed_out = False
             try:
-                with _kill_on_sigterm(proc, self.kill_grace):
+                with _kill_on_sigterm(proc, self.kill_grace, token):
                     proc.wait(timeout=self.timeout)
             except subprocess.TimeoutExpired:
                 timed_out = True
-                logger.warning("solver in %s exceeded %s s: killing its process group", workdir, self.timeout)
-                kill_group(proc, self.kill_grace)
+                logger.warning("solver in %s exceeded %s s: killing its processes", workdir, self.timeout)
+                kill_group(proc, self.kill_grace, token)
             except BaseException:  # Ctrl-C or cancellation: never leave a solver running
-                kill_group(proc, self.kill_grace)
+                kill_group(proc, self.kill_grace, token)
                 raise
             # Stragglers (daemons started by the solver) go with it.
-            kill_group(proc, self.kill_grace)
+            kill_group(proc, self.kill_grace, token)
         tail = _tail(workdir / _STDERR_FILE, self.stderr_tail)
         return _Run(None if timed_out else proc.returncode, timed_out, tail)
 
@@ -334,7 +349,7 @@ class SubprocessEvaluator(BaseEvaluator):
         source = workdir / (self.output_file or _STDOUT_FILE)
         label = f"output file {self.output_file!r}" if self.output_file else "stdout"
         try:
-            text = source.read_text(encoding="utf-8", errors="replace")
+            text = _read_output(source, self.output_tail, last_line_only=self.parser is parse_float)
         except FileNotFoundError:
             return EvalResult.failed(_with_tail(f"solver wrote no {label}", run.stderr_tail), elapsed)
         try:
@@ -350,8 +365,31 @@ class SubprocessEvaluator(BaseEvaluator):
 # --- process groups ----------------------------------------------------------------------
 
 
+#: Environment variable carrying a random token per solver run; its descendants inherit it.
+TOKEN_VARIABLE = "TAO_OPT_SOLVER_TOKEN"
+
+
+def _read_output(path: Path, limit: int | None, *, last_line_only: bool) -> str:
+    """The output's text, or only its last ``limit`` bytes; ``last_line_only``: back to the last non-empty line."""
+    with open(path, "rb") as f:
+        size = f.seek(0, os.SEEK_END)
+        cap = size if limit is None else min(size, limit)
+        if not last_line_only:
+            f.seek(size - cap)
+            return f.read(cap).decode("utf-8", errors="replace")
+        block = 4096
+        while True:  # grow the window until it holds a whole non-empty last line (or the cap)
+            take = min(cap, block)
+            f.seek(size - take)
+            data = f.read(take)
+            stripped = data.rstrip()
+            if take == cap or (stripped and b"\n" in stripped.lstrip()) or (stripped and take == size):
+                return data.decode("utf-8", errors="replace")
+            block *= 4
+
+
 @contextmanager
-def _kill_on_sigterm(proc: subprocess.Popen[bytes], grace: float) -> Iterator[None]:
+def _kill_on_sigterm(proc: subprocess.Popen[bytes], grace: float, token: str | None = None) -> Iterator[None]:
     """While the block runs, a SIGTERM to this process first kills the solver's group.
 
     The solver runs in its own session, so a process-pool worker terminated by the
@@ -369,8 +407,8 @@ def _kill_on_sigterm(proc: subprocess.Popen[bytes], grace: float) -> Iterator[No
         previous = signal.SIG_DFL
 
     def handler(signum: int, frame: object) -> None:
-        logger.warning("SIGTERM while solver %d runs: killing its process group first", proc.pid)
-        kill_group(proc, grace)
+        logger.warning("SIGTERM while solver %d runs: killing its processes first", proc.pid)
+        kill_group(proc, grace, token)
         signal.signal(signal.SIGTERM, previous)
         os.kill(os.getpid(), signum)
 
@@ -382,24 +420,67 @@ def _kill_on_sigterm(proc: subprocess.Popen[bytes], grace: float) -> Iterator[No
 
 
 
-def kill_group(proc: subprocess.Popen[bytes], grace: float) -> None:
-    """SIGTERM the process group led by ``proc``, then SIGKILL what is left after ``grace`` seconds.
+def kill_group(proc: subprocess.Popen[bytes], grace: float, token: str | None = None) -> None:
+    """SIGTERM the solver's processes, then SIGKILL what is left after ``grace`` seconds.
 
-    Reaps ``proc``. Does nothing for a group that has no live member any more.
+    The solver's processes: the process group led by ``proc`` and, with
+    ``token`` (on Linux), every process whose environment holds
+    ``TAO_OPT_SOLVER_TOKEN=token`` (descendants that left the group with
+    ``setsid()``). Reaps ``proc``. Does nothing when none is alive.
     """
     pgid = proc.pid  # start_new_session=True: the solver leads its own group
-    if _group_alive(pgid):
+    escaped = _token_members(token)
+    if _group_alive(pgid) or escaped:
         _signal_group(pgid, signal.SIGTERM)
+        _signal_pids(escaped, signal.SIGTERM)
         deadline = time.monotonic() + grace
-        while time.monotonic() < deadline and _group_alive(pgid):
+        while time.monotonic() < deadline and (_group_alive(pgid) or _token_members(token)):
             _reap(proc)
             time.sleep(0.05)
         if _group_alive(pgid):
             _signal_group(pgid, signal.SIGKILL)
+        _signal_pids(_token_members(token), signal.SIGKILL)
     try:
         proc.wait(timeout=max(grace, 1.0))
     except subprocess.TimeoutExpired:  # pragma: no cover - SIGKILL cannot be ignored
         logger.error("solver process %d did not exit after SIGKILL", proc.pid)
+
+
+def _token_members(token: str | None) -> list[int]:
+    """Live processes (not this one, not zombies) whose environment holds this solver run's token."""
+    proc_root = Path("/proc")
+    if token is None or not proc_root.is_dir():
+        return []
+    needle = f"{TOKEN_VARIABLE}={token}".encode()
+    me = os.getpid()
+    found = []
+    for entry in proc_root.iterdir():
+        if not entry.name.isdigit() or int(entry.name) == me:
+            continue
+        try:
+            environ = (entry / "environ").read_bytes()
+        except OSError:  # gone, or another user's process
+            continue
+        if needle in environ.split(b"\0") and _not_zombie(entry):
+            found.append(int(entry.name))
+    return found
+
+
+def _not_zombie(entry: Path) -> bool:
+    try:
+        stat = (entry / "stat").read_text()
+    except OSError:
+        return False
+    fields = stat[stat.rfind(")") + 2 :].split()
+    return bool(fields) and fields[0] not in ("Z", "X")
+
+
+def _signal_pids(pids: list[int], sig: signal.Signals) -> None:
+    for pid in pids:
+        try:
+            os.kill(pid, sig)
+        except (ProcessLookupError, PermissionError):
+            pass
 
 
 def _reap(proc: subprocess.Popen[bytes]) -> None:

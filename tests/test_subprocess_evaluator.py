@@ -223,3 +223,69 @@ def test_substitute_and_parse_float():
     assert parse_float("log\n\n 2.5 \n\n") == 2.5
     with pytest.raises(ValueError, match="empty"):
         parse_float("\n \n")
+
+
+ESCAPER = """
+import os, sys, time
+child = os.fork()
+if child == 0:
+    os.setsid()  # leaves the solver's process group
+    with open("escaped.pid", "w") as f:
+        f.write(str(os.getpid()))
+    time.sleep(300)
+    os._exit(0)
+if sys.argv[1] == "exit":
+    while not os.path.exists("escaped.pid"):
+        time.sleep(0.01)
+    with open("output.txt", "w") as f:
+        f.write("1.5\\n")
+    sys.exit(0)
+time.sleep(300)
+"""
+
+
+@pytest.mark.parametrize("mode", ["hang", "exit"])
+def test_a_child_that_calls_setsid_is_killed_too(tmp_path, mode):
+    """A descendant in its own session is found by the run's environment token and killed."""
+    ev = SubprocessEvaluator([sys.executable, "-c", ESCAPER, mode], workdir_root=tmp_path, timeout=3.0,
+                             kill_grace=0.5)
+    result = ev.evaluate(np.array([1.0]), candidate_id=1)
+    assert result.ok == (mode == "exit")
+    escaped = int(wait_for_file(tmp_path / "eval-000001" / "escaped.pid"))
+    deadline = time.monotonic() + 10
+    while pid_running(escaped) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not pid_running(escaped)
+
+
+MEASURE = """
+import resource, sys
+import numpy as np
+from tao_opt.adapters.external import SubprocessEvaluator
+solver = "import sys\\nblock = b'x' * 1023 + b'\\\\n'\\nfor _ in range(100 * 1024): sys.stdout.buffer.write(block)\\nprint(2.5)"
+ev = SubprocessEvaluator([sys.executable, "-c", solver], workdir_root=sys.argv[1], output_file=None)
+before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+result = ev.evaluate(np.array([1.0]), candidate_id=1)
+after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(result.value, (after - before) / 1024)
+"""
+
+
+def test_100_mb_on_stdout_is_not_read_whole(tmp_path):
+    out = subprocess.run([sys.executable, "-c", MEASURE, str(tmp_path)], capture_output=True, text=True, timeout=300,
+                         check=True).stdout.split()
+    value, grown_mb = float(out[0]), float(out[1])
+    assert value == 2.5
+    assert (tmp_path / "eval-000001" / "stdout.txt").stat().st_size > 100e6
+    assert grown_mb < 20  # the whole output would cost more than 100 MB (bytes) plus its text
+
+
+def test_output_tail_limits_what_a_custom_parser_sees(tmp_path):
+    seen = []
+    ev = SubprocessEvaluator([sys.executable, "-c", "print('a' * 5000); print(3.25)"], workdir_root=tmp_path,
+                             output_file=None, parser=lambda t: seen.append(len(t)) or float(t.split()[-1]),
+                             output_tail=100)
+    assert ev.evaluate(np.array([1.0]), candidate_id=1).value == 3.25
+    assert seen == [100]
+    with pytest.raises(ValueError, match="output_tail"):
+        SubprocessEvaluator(["x"], workdir_root=tmp_path, output_tail=0)
