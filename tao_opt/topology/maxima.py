@@ -1,22 +1,18 @@
-"""The paper's classification of maxima from data alone.
+"""The paper's classification of maxima from data alone (Properties 1 to 3).
 
-Definitions (issue 3, "Maxima"; the rotor-blade TAO paper). Let ``B_L(b^m)`` be
-the ``L`` nearest neighbours of ``b^m``, nearest first. ``b^m`` is a *local
-maximum* when some L-neighbourhood has
+``b^m`` is a *local maximum* when, for some ``L >= N + 1``, its ``L`` nearest
+neighbours are all lower (Property 1, strict: a tie is not lower), it is a
+convex combination of them (Property 2) and their differences ``b^k - b^m``
+have rank ``N`` (Property 3). Convexity and rank only improve as ``L`` grows,
+so the test is made on the largest maximal neighbourhood. ``L = M - 1`` makes
+it the *global* maximum; a point meeting Property 1 only is *one-sided*, with
+a unit direction ``e*`` that has every neighbour on its negative side.
 
-1. maximality: every neighbour's value is below ``J^m``, with ``L >= N + 1``;
-2. convexity: ``b^m = sum_k w_k b^k`` with ``w >= 0`` and ``sum w = 1``
-   (a linear-programming feasibility problem, solved with HiGHS; in 1-D
-   and 2-D the same question is answered exactly without an LP: rows on
-   both sides, resp. no angular gap between row directions above pi);
-3. non-degeneracy: the differences ``b^k - b^m`` have rank ``N``.
-
-Convexity and rank can only improve when ``L`` grows, so the test is made on
-the *largest* maximal neighbourhood ``L`` (the neighbours before the first
-one that is not lower). A local maximum with ``L = M - 1`` is the *global*
-maximum; a point meeting 1 but not 2 or 3 is *one-sided*, reported with a
-unit direction ``e*`` such that every neighbour lies on the negative side of
-the hyperplane through ``b^m`` with normal ``e*``.
+Near degeneracy one tolerance decides both the rank and the convexity, in
+every dimension: :func:`degeneracy_tol` (relative to the neighbourhood's
+size). Convexity is answered by counting sides in 1-D, by angular gaps in 2-D
+and by a max-margin LP (HiGHS) above. Definitions, proofs and deviations:
+``docs/method.md``.
 """
 
 from __future__ import annotations
@@ -29,10 +25,14 @@ from scipy.optimize import linprog
 
 from tao_opt.topology.neighbors import Neighborhoods
 
-__all__ = ["HullTest", "HullCache", "MaximaResult", "hull_test", "classify_maxima", "KINDS"]
+__all__ = ["HullTest", "HullCache", "MaximaResult", "hull_test", "classify_maxima", "degeneracy_tol", "KINDS",
+           "TOL_FACTOR"]
 
-#: Relative slack on the angle pi in the 2-D convexity test (rounding of arctan2).
-_GAP_RTOL = 1e-12
+#: Multiple of machine epsilon per row in :func:`degeneracy_tol` (2**24: about 1e-8 for
+#: three rows, above the resolution of the LP solver, far below any real spread of data).
+TOL_FACTOR = float(2**24)
+#: Feasibility tolerances passed to HiGHS, well below :func:`degeneracy_tol`.
+_HIGHS_OPTIONS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
 #: The kinds of maxima, in the report's spelling.
 KINDS = ("global", "local", "one-sided")
 
@@ -178,59 +178,93 @@ def classify_maxima(
     return MaximaResult(rows, tuple(kinds), run[rows], tuple(dirs), run)
 
 
+def degeneracy_tol(n_rows: int, n_dims: int) -> float:
+    """The one tolerance of the rank and convexity tests, relative to the neighbourhood's scale.
+
+    ``TOL_FACTOR * machine eps * max(n_rows, n_dims)`` (dimensionless). With the
+    differences ``D`` scaled to ``max |D| = 1``: a singular value below ``tol``
+    times the largest counts as zero (Property 3), and the point counts as
+    outside the hull (Property 2 fails) only when a unit direction ``e`` puts
+    every row at ``D_k . e < -tol``. Both tests and every dimension use it, so
+    they agree near degeneracy.
+    """
+    return TOL_FACTOR * float(np.finfo(float).eps) * max(int(n_rows), int(n_dims), 1)
+
+
 def _cached_hull_test(X: np.ndarray, row: int, neighbors: np.ndarray, cache: HullCache | None) -> HullTest:
     if cache is None:
-        return hull_test(X[neighbors] - X[row])
+        return hull_test(_differences(X, row, neighbors))
     key = HullCache.key(X, row, neighbors)
     found = cache.get(key)
     if found is None:
-        found = hull_test(X[neighbors] - X[row])
+        found = hull_test(_differences(X, row, neighbors))
         cache.put(key, found)
     return found
 
 
+def _differences(X: np.ndarray, row: int, neighbors: np.ndarray) -> np.ndarray:
+    """``X[neighbors] - X[row]``, pre-scaled so that huge coordinates cannot overflow."""
+    s = max(float(np.abs(X[neighbors]).max(initial=0.0)), float(np.abs(X[row]).max(initial=0.0)))
+    if not np.isfinite(s) or s == 0:
+        return X[neighbors] - X[row]
+    return X[neighbors] / s - X[row] / s
+
+
 def hull_test(D: np.ndarray) -> HullTest:
-    """Convexity (LP) and rank test of the origin against the rows of ``D``.
+    """Convexity (Property 2) and rank (Property 3) of the origin against the rows of ``D``.
 
     Args:
         D: differences ``b^k - b^m`` of the neighbours from the point, shape
-            ``(L, N)``, ``L >= 1``.
+            ``(L, N)``, ``L >= 1``; any units (the test is scale invariant).
+
+    Returns:
+        A :class:`HullTest`; near degeneracy both properties are decided with
+        :func:`degeneracy_tol`. A neighbourhood of exact duplicates only
+        (``D == 0``) is convex, of rank 0 and not interior.
     """
-    scale = float(np.abs(D).max())
+    D = np.asarray(D, dtype=float)
+    n_rows, n_dims = D.shape
+    scale = float(np.abs(D).max()) if D.size else 0.0
+    if not np.isfinite(scale) or scale == 0:
+        e = np.zeros(n_dims)
+        e[0] = 1.0
+        return HullTest(True, 0, False, e, 0.0)
     D = D / scale  # the tests are scale invariant; HiGHS tolerances are not
-    n_dims = D.shape[1]
-    rank = int(np.linalg.matrix_rank(D))
-    outward = _mean_outward(D)
+    tol = degeneracy_tol(n_rows, n_dims)
+    _, sv, vt = np.linalg.svd(D, full_matrices=False)
+    rank = int((sv > tol * sv[0]).sum())
+    outward = _mean_outward(D, tol)
     if outward is not None:
         return _one_sided(D, rank, outward, convex=False)
-    if n_dims == 1:  # no outward direction: rows on both sides of the point
+    if n_dims == 1:  # no row strictly beyond tol on one side only: rows on both sides
+        convex_e = None
+    elif n_dims == 2:
+        convex_e = _gap_direction(D, tol)
+    else:
+        convex_e = _max_margin_direction(D, tol, vt[: max(rank, 1)])
+    if convex_e is not None:
+        return _one_sided(D, rank, convex_e, convex=False)
+    if rank == n_dims:
         return HullTest(True, rank, True, None, 0.0)
-    if n_dims == 2:
-        return _hull_test_2d(D, rank)
-    if _is_convex_combination(D):
-        if rank == n_dims:
-            return HullTest(True, rank, True, None, 0.0)
-        return _one_sided(D, rank, _normal_of_span(D), convex=True)
-    return _one_sided(D, rank, _max_margin_direction(D), convex=False)
+    return _one_sided(D, rank, _normal_of_span(D), convex=True)
 
 
-def _hull_test_2d(D: np.ndarray, rank: int) -> HullTest:
-    """The same test in the plane without an LP: the angular gaps of the rows.
+def _gap_direction(D: np.ndarray, tol: float) -> np.ndarray | None:
+    """2-D convexity without an LP: the bisector of the widest angular gap, when it separates.
 
-    The origin is a convex combination of the rows exactly when no open
-    half-plane through it holds them all, i.e. when no angular gap between
-    consecutive row directions exceeds pi; otherwise the bisector of the gap
-    is a strict ``e*``.
+    The origin is outside the hull of the rows exactly when the row directions
+    leave an angular gap wider than pi; the bisector ``e`` of that gap is then
+    returned if every row has ``D_k . e < -tol`` (else None: convex within the
+    tolerance).
     """
     phi = np.sort(np.arctan2(D[:, 1], D[:, 0]))
     gaps = np.diff(np.append(phi, phi[0] + 2 * np.pi))
     widest = int(np.argmax(gaps))
-    if gaps[widest] <= np.pi * (1 + _GAP_RTOL):
-        if rank == 2:
-            return HullTest(True, rank, True, None, 0.0)
-        return _one_sided(D, rank, _normal_of_span(D), convex=True)
+    if gaps[widest] <= np.pi:
+        return None
     t = phi[widest] + gaps[widest] / 2
-    return _one_sided(D, rank, np.array([np.cos(t), np.sin(t)]), convex=False)
+    e = np.array([np.cos(t), np.sin(t)])
+    return e if float((D @ e).max()) < -tol else None
 
 
 def _one_sided(D: np.ndarray, rank: int, e: np.ndarray, *, convex: bool) -> HullTest:
@@ -238,40 +272,42 @@ def _one_sided(D: np.ndarray, rank: int, e: np.ndarray, *, convex: bool) -> Hull
     return HullTest(convex, rank, False, e, margin)
 
 
-def _mean_outward(D: np.ndarray) -> np.ndarray | None:
-    """``-mean(D)`` normalised, when every neighbour is strictly behind it."""
+def _mean_outward(D: np.ndarray, tol: float) -> np.ndarray | None:
+    """``-mean(D)`` normalised, when every row lies beyond ``tol`` behind it."""
     e = -D.mean(axis=0)
     norm = np.linalg.norm(e)
     if norm == 0:
         return None
     e = e / norm
-    return e if bool((D @ e < 0).all()) else None
+    return e if float((D @ e).max()) < -tol else None
 
 
-def _is_convex_combination(D: np.ndarray) -> bool:
-    """Feasibility of ``D.T w = 0, sum w = 1, w >= 0`` (HiGHS)."""
-    n_nb, n_dims = D.shape
-    A_eq = np.vstack([D.T, np.ones((1, n_nb))])
-    b_eq = np.zeros(n_dims + 1)
-    b_eq[-1] = 1.0
-    res = linprog(np.zeros(n_nb), A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs")
-    return res.status == 0
+def _max_margin_direction(D: np.ndarray, tol: float, row_space: np.ndarray) -> np.ndarray | None:
+    """Unit ``e`` with every ``D_k . e < -tol``, from the LP ``max t: D e + t <= 0, |e_i| <= 1`` (HiGHS).
 
-
-def _max_margin_direction(D: np.ndarray) -> np.ndarray:
-    """Unit ``e`` maximising ``t`` subject to ``D e + t <= 0``, ``|e_i| <= 1`` (HiGHS).
-
-    Only called when the origin is not a convex combination of the rows, so
-    by Farkas' lemma the optimum ``t`` is positive.
+    By Farkas' lemma the optimum ``t`` is positive exactly when the origin is
+    not a convex combination of the rows; the direction found is kept only
+    when its own margin, as a unit vector, exceeds ``tol`` (None otherwise:
+    convex within the tolerance, or the LP failed). The LP's ``e`` is first
+    projected on ``row_space`` (orthonormal rows spanning the rows of ``D``):
+    that leaves ``D e`` unchanged and removes the free components the box
+    constraint would otherwise set to +-1.
     """
     n_nb, n_dims = D.shape
     c = np.zeros(n_dims + 1)
     c[-1] = -1.0
     A_ub = np.hstack([D, np.ones((n_nb, 1))])
     bounds = [(-1.0, 1.0)] * n_dims + [(0.0, 1.0)]
-    res = linprog(c, A_ub=A_ub, b_ub=np.zeros(n_nb), bounds=bounds, method="highs")
-    e = res.x[:n_dims] if res.status == 0 else -D.mean(axis=0)
-    return e / np.linalg.norm(e)
+    res = linprog(c, A_ub=A_ub, b_ub=np.zeros(n_nb), bounds=bounds, method="highs", options=_HIGHS_OPTIONS)
+    if res.status != 0 or res.x is None:
+        return None
+    e = np.asarray(res.x[:n_dims], dtype=float)
+    e = row_space.T @ (row_space @ e)
+    norm = float(np.linalg.norm(e))
+    if not np.isfinite(norm) or norm == 0:
+        return None
+    e = e / norm
+    return e if float((D @ e).max()) < -tol else None
 
 
 def _normal_of_span(D: np.ndarray) -> np.ndarray:
