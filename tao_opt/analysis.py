@@ -328,7 +328,7 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
     op = neighborhood_operator(nb, step=erm["step"], alpha=erm["alpha"])  # one operator for every ERM solve
     erm_kw = dict(tie=tie, beta=beta, max_iter=erm["max_iter"], cache=cache, solver=erm["solver"], operator=op)
     curve = erm_persistence(J, eps_grid, nb, **erm_kw)
-    diagram = superlevel_persistence(J, knn_graph_edges(Xn, k, tree=nb.tree, neighbors=nb.base_idx))
+    diagram = superlevel_persistence(J, knn_graph_edges(Xn, k, tree=nb.tree, neighbors=nb.base_idx), tie=tie)
     persistence = _persistence(base, curve, diagram, J, nb, noise.level, multiples, erm_kw, k, erm)
 
     best = int(np.argmax(J))

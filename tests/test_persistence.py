@@ -10,6 +10,7 @@ from scipy.sparse.csgraph import connected_components
 from tao_opt.topology.persistence import (
     default_graph_k,
     exact_count,
+    graph_bound_count,
     knn_graph_edges,
     superlevel_persistence,
 )
@@ -51,12 +52,39 @@ def test_elder_rule_merges_into_highest_peak():
     assert d.merged_into.tolist() == [-1, 3, 3]
 
 
-def test_ties_broken_by_index():
-    # plateau 1, 2, 3 of value 2: one graph maximum, the smallest index
+def test_plateau_has_no_strict_peak():
+    # plateau 1, 2, 3 of value 2: ties are not lower, so no graph maximum at all
     values = np.array([0.0, 2.0, 2.0, 2.0, 0.0])
     d = superlevel_persistence(values, path_edges(5))
-    assert d.peaks.tolist() == [1]
+    assert d.peaks.tolist() == []
+    assert graph_bound_count(d.prominence, 0.0) == 0
+
+
+def test_tied_plateau_still_kills_a_lower_peak():
+    # the plateau 0-1 (value 3) is not counted, but the peak 3 (value 2) still merges
+    # into it at vertex 2 (value 0): its prominence is 2, not the range 3
+    values = np.array([3.0, 3.0, 0.0, 2.0, -0.5])
+    d = superlevel_persistence(values, path_edges(5))
+    assert d.peaks.tolist() == [3]
     assert d.prominence.tolist() == [2.0]
+
+
+def test_tie_tolerance_as_in_the_maximality_test():
+    values = np.array([0.0, 1.0, 1.0 - 1e-7, 0.0])
+    assert superlevel_persistence(values, path_edges(4)).peaks.tolist() == [1]
+    assert superlevel_persistence(values, path_edges(4), tie=1e-6).peaks.tolist() == []
+
+
+def test_ties_example_graph_bound_is_zero_like_the_erm():
+    # x = 0..9 with a plateau at the top: no maximum (ties are not lower)
+    from tao_opt import analyze
+
+    x = np.arange(10.0)
+    y = np.array([0, 1, 2, 3, 3, 3, 2, 1, 0, -1.0])
+    p = analyze(x, y, levels=20).persistence
+    assert (p.erm_interior + p.erm_one_sided == 0).all()
+    assert (p.exact == 0).all() and (p.exact_interior == 0).all()
+    assert (p.erm_interior + p.erm_one_sided >= p.exact).all()
 
 
 def test_two_equal_peaks_tie():

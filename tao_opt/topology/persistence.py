@@ -1,37 +1,17 @@
-"""Exact 0-dimensional persistence of the objective on a k-nearest-neighbour graph.
+"""0-dimensional persistence of the objective on a k-nearest-neighbour graph: the graph bound.
 
-Why this is a bound for the paper's maxima
-------------------------------------------
-Let every vertex of a graph be joined to (at least) its N + 1 nearest
-neighbours (``k >= N + 1``, the graph symmetrised and, if needed, joined into
-one component). A *graph maximum* (a vertex with no higher neighbour) is then
-higher than its N + 1 nearest neighbours, so it satisfies the paper's
-maximality condition with L >= N + 1: it is a paper maximum, interior or
-one-sided. Any data has at least as many paper maxima as graph maxima.
-
-The superlevel-set filtration of the values on the graph has 0-dimensional
-persistence pairs (birth = a peak's value, death = the value at which its
-component merges into one with a higher peak, elder rule); the prominence of
-a peak is birth - death. By the stability theorem of persistence diagrams
-(Cohen-Steiner, Edelsbrunner & Harer, "Stability of persistence diagrams",
-2007: the bottleneck distance between the diagrams of f and g is at most
-||f - g||_inf), an eps-bounded perturbation g of the values moves every
-diagram point by at most eps in each coordinate, so each pair with
-prominence p > 2 eps survives as a pair of g; every pair of g has its own
-graph maximum, hence g has at least #{p > 2 eps} graph maxima. The bound is
-attained: cancelling every pair with p <= 2 eps costs an eps-perturbation
-(cut each such peak's component down to the midpoint (birth + death) / 2 of
-its pair and lift its merge vertex to that level; persistence-sensitive
-simplification, Edelsbrunner, Morozov & Pascucci 2006; Attali et al. 2009).
-So ``exact_count(prominence, eps)`` is the least number of graph maxima, and
-a lower bound for the number of paper maxima, of any eps-perturbed data.
-
-Ties
-----
-Equal values are ordered by index: of two vertices with equal values the one
-with the smaller index counts as higher. This is a strict total order, so a
-flat plateau of equal values has exactly one graph maximum (its smallest
-index) and every other plateau vertex has a "higher" neighbour.
+On the symmetrised kNN graph (``k >= N + 1``, joined into one component) a
+*strict graph maximum* (every neighbour lower by more than the tie tolerance,
+as in Property 1) is a paper maximum: its ``N + 1`` nearest neighbours are
+lower. The superlevel-set persistence (union-find, elder rule, as GUDHI's
+ToMATo) gives each graph maximum a prominence ``p``; by the stability
+theorem (Cohen-Steiner, Edelsbrunner & Harer 2007) an eps-perturbation
+without ties leaves at least ``#{p > 2 eps}`` graph maxima. So
+:func:`graph_bound_count` is a lower bound on the paper's count *for that
+graph*, not the fewest maxima any perturbation can leave (another ``k``
+gives another, often larger, bound). Ties: a graph maximum with a neighbour
+that is not lower (within ``tie``) is not counted, so a plateau has none.
+Proofs and the choice of ``k``: ``docs/method.md``.
 """
 
 from __future__ import annotations
@@ -50,6 +30,7 @@ __all__ = [
     "knn_graph_edges",
     "superlevel_persistence",
     "exact_count",
+    "graph_bound_count",
 ]
 
 logger = logging.getLogger("tao_opt.topology")
@@ -241,25 +222,31 @@ def _spanning_tree_edges(rank: np.ndarray, edges: np.ndarray) -> np.ndarray:
     return np.stack([mst.row, mst.col], axis=1)
 
 
-def superlevel_persistence(values: np.ndarray, edges: np.ndarray) -> PersistenceDiagram:
+def superlevel_persistence(values: np.ndarray, edges: np.ndarray, *, tie: float = 0.0) -> PersistenceDiagram:
     """0-dimensional persistence of the superlevel-set filtration of ``values`` on a graph.
 
     Union-find over the vertices in decreasing value (GUDHI's ToMATo with no
-    merging threshold): a vertex with no higher neighbour is a graph maximum,
-    born at its value; when components meet at vertex v, all but the one with
-    the highest peak die at ``values[v]`` (elder rule) and are merged into it.
-    Ties are ordered by index (see the module docstring). The work is done on a
-    minimum spanning forest of the graph (same pairs, M - 1 edges).
+    merging threshold; equal values in index order): a vertex with no higher
+    neighbour is born at its value; when components meet at vertex v, all but
+    the one with the highest peak die at ``values[v]`` (elder rule). The work
+    is done on a minimum spanning forest of the graph (same pairs, M - 1
+    edges). Only *strict* peaks are kept in the diagram: a peak with a graph
+    neighbour ``u`` with ``values[u] >= values[peak] - tie`` (not lower, as in
+    the maximality test) is dropped, so a plateau contributes no peak while
+    the pairs of the others are unchanged.
 
     Args:
         values: (M,) objective values (maximisation sense).
         edges: (E, 2) integer vertex pairs (any order, duplicates allowed), for
             example from :func:`knn_graph_edges`.
+        tie: absolute tie tolerance, units of ``values``, >= 0 (tao-opt passes
+            ``tie_tol * (max - min)``, the same as :func:`~tao_opt.topology.maxima.classify_maxima`).
 
     Returns:
         PersistenceDiagram; its prominences are in the units of ``values``.
-        The global peak never dies and gets prominence ``max - min``; so does
+        The highest peak never dies and gets prominence ``max - min``; so does
         the top of every other connected component (pass a connected graph).
+        When the top is a plateau, no peak is immortal.
     """
     values = np.asarray(values, dtype=float)
     m = values.size
@@ -301,6 +288,13 @@ def superlevel_persistence(values: np.ndarray, edges: np.ndarray) -> Persistence
                 parent[p] = elder
         parent[v] = elder
 
+    if len(edges):
+        # a peak with a neighbour that is not lower is no strict graph maximum
+        a, b = edges[:, 0], edges[:, 1]
+        tied = np.zeros(m, dtype=bool)
+        np.logical_or.at(tied, a, values[b] >= values[a] - tie)
+        np.logical_or.at(tied, b, values[a] >= values[b] - tie)
+        is_peak &= ~tied
     peaks = np.flatnonzero(is_peak)
     vmin = float(values.min()) if m else 0.0
     immortal = np.isnan(death[peaks])
@@ -315,8 +309,11 @@ def superlevel_persistence(values: np.ndarray, edges: np.ndarray) -> Persistence
     )
 
 
-def exact_count(prominence: np.ndarray, eps: float | np.ndarray) -> int | np.ndarray:
-    """Least number of graph maxima left by any perturbation of size ``eps``: #{p > 2 eps}.
+def graph_bound_count(prominence: np.ndarray, eps: float | np.ndarray) -> int | np.ndarray:
+    """The graph bound ``#{p > 2 eps}``: strict graph maxima with prominence above ``2 eps``.
+
+    A lower bound on the paper's count of maxima of the data (eps = 0) and of
+    any eps-perturbation without ties, for the graph the prominences come from.
 
     Args:
         prominence: prominences from :func:`superlevel_persistence`.
@@ -332,3 +329,7 @@ def exact_count(prominence: np.ndarray, eps: float | np.ndarray) -> int | np.nda
     if e.ndim == 0:
         return int(counts)
     return counts.astype(int)
+
+
+#: Former name of :func:`graph_bound_count` (kept for compatibility: the count is a bound, not exact).
+exact_count = graph_bound_count
