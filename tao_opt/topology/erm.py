@@ -1,57 +1,19 @@
 """The elastic response model (ERM) and its persistence curve.
 
-The paper's iteration (issue 3, "Anti-noise"): start from ``j_0 = J``; each
-step moves ``j^m`` by ``alpha / (N + 1)`` times ``sum_k (j^k - j^m) / ||b^k - b^m||``
-over its ``N + 1`` nearest neighbours, then clips it to ``[J^m - eps, J^m + eps]``;
-stop when ``sum_m |j_n^m - j_{n-1}^m| <= beta``. Counting the maxima of the
-converged ``j`` over a grid of ``eps`` gives the persistence curve: maxima
-that survive a large ``eps`` are features, the others noise.
-
-Step rules (``step=``):
-
-``"normalized"`` (default)
-    Neighbours: the ``N + 1`` nearest, *symmetrised* (a point also feels the
-    points that count it among their ``N + 1`` nearest) and joined into one
-    component by the shortest edges (:func:`~tao_opt.topology.persistence.knn_graph_edges`
-    with ``k = N + 1``). Weights: the paper's inverse distances normalised per
-    point, ``w_mk = (1/d_mk) / sum_k' (1/d_mk')``, so ``W j`` is a weighted mean
-    of the neighbours. Step: the Krasnosel'skii-Mann relaxation
-    ``j <- (1 - alpha) j + alpha clip(W j)`` with ``0 < alpha <= 1`` (default 0.5).
-
-    Why it converges for every data set: ``T(j) = clip(W j)`` maps the box
-    ``[J - eps, J + eps]`` into itself and is non-expansive in the max norm
-    (``W`` is row-stochastic, the clip a coordinate-wise projection); for
-    ``alpha < 1`` the Mann iterates of a non-expansive map of a compact convex
-    set converge to a fixed point (Ishikawa 1976, Proc. AMS 59, 65-71). The
-    fixed points are those of the paper's rule for any positive step:
-    ``j^m`` is the weighted mean of its neighbours or sits on its band edge
-    with the mean beyond it. The clip is applied before the relaxation (that
-    is what the proof needs; the iterate stays in the band as a convex
-    combination of two points of it); ``alpha = 1`` is the paper's step with
-    normalised weights (no proof: guarded by the iteration cap).
-
-    Why symmetrised: with the directed ``N + 1`` nearest neighbours, a group
-    of mutual nearest neighbours feels nobody outside it and settles on its
-    own flat plateau; such floating plateaus are not maxima (ties), so the
-    count could drop below the proven lower bound ``#{p > 2 eps}``, and at
-    ``eps >= (max J - min J) / 2`` many would remain. On a connected symmetric
-    graph the maximum principle leaves flat regions only where a point is
-    pinned at its band edge, and at ``eps >= (max J - min J) / 2`` the fixed
-    point is unique and constant (the mid-range value): no maximum is left.
-    Solver: the fixed point is the minimiser of the graph Dirichlet energy
-    over the band (see :func:`_active_set`), so by default (``solver=
-    "active-set"``) it is computed directly by a primal-dual active-set
-    method and then checked with the paper's stopping test (one step of the
-    iteration moves ``j`` by at most beta); ``solver="iterate"`` runs the
-    plain iteration from ``j_0 = J``. Both reach the same fixed point; the
-    iteration needs thousands of steps where the solver needs 5 to 15 rounds.
-``"paper"``
-    Exactly as printed: the directed ``N + 1`` nearest neighbours and the raw
-    weights; the step of point ``m`` is ``alpha / (N + 1) * sum_k 1/d_mk`` times
-    a mean difference, which exceeds 1 (overshoot, divergence) when two points
-    are close. The default alpha, ``(N + 1) / (2 max_m sum_k 1/d_mk)``, keeps
-    every such factor at most 1/2. Use it to reproduce published numbers; a
-    run that hits the iteration cap is flagged, never silently used.
+The paper's iteration: from ``j_0 = J`` move each ``j^m`` by
+``alpha / (N + 1) * sum_k (j^k - j^m) / ||b^k - b^m||`` over its ``N + 1``
+nearest neighbours, clip to ``[J^m - eps, J^m + eps]``, stop when
+``sum_m |j_n^m - j_{n-1}^m| <= beta``; the maxima of ``j`` over a grid of eps
+give the persistence curve. ``step="paper"`` is that rule as printed;
+``step="normalized"`` (default) uses per-point normalised weights on the
+symmetrised neighbour graph and a Krasnosel'skii-Mann relaxation, which
+converges on every data set. The two rules have *different* fixed points
+(symmetrising the graph changes the equations). The normalised fixed point
+minimises a graph Dirichlet energy over the band and is computed by a
+primal-dual active-set solver. Every solve works on values rescaled to
+``[-1, 1]``, floors zero distances and bounds its work (rounds, CG steps,
+iterations), so it finishes on any finite input. Derivations and the
+measured behaviour: ``docs/method.md``.
 """
 
 from __future__ import annotations
@@ -60,8 +22,8 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix, diags
-from scipy.sparse.linalg import cg, splu
+from scipy.sparse import csc_matrix, csr_matrix, diags
+from scipy.sparse.linalg import cg, lsqr, splu
 from scipy.spatial import cKDTree
 
 from tao_opt.topology.maxima import HullCache, MaximaResult, classify_maxima
@@ -93,6 +55,11 @@ _MAX_ROUNDS = 60
 _CG_RTOL = 1e-10
 _CG_MAXITER = 5000
 _DIRECT_MAX_DIMS = 2
+#: Free systems up to this size are factorised directly in any dimension (cheap, no CG stall).
+_DIRECT_MAX_SIZE = 500
+#: Distances are floored at this fraction of the median positive neighbour distance
+#: (exact duplicates get a large finite weight: their j are tied together).
+_DISTANCE_FLOOR = 1e-9
 DEFAULT_ALPHA = 0.5
 DEFAULT_MAX_ITER = 5000
 #: Default beta = this times (max J - min J) times sqrt(M): a mean change per point of
@@ -145,7 +112,7 @@ def erm_operator(X: np.ndarray, dist: np.ndarray, idx: np.ndarray, *, step: str 
     m, n_nb = idx.shape
     if step == "normalized":
         edges = knn_graph_edges(X, n_nb, tree=tree, neighbors=idx)
-        d = np.linalg.norm(X[edges[:, 0]] - X[edges[:, 1]], axis=1)
+        d = _floored(np.linalg.norm(X[edges[:, 0]] - X[edges[:, 1]], axis=1))
         rows = np.concatenate([edges[:, 0], edges[:, 1]])
         cols = np.concatenate([edges[:, 1], edges[:, 0]])
         inv = np.concatenate([1.0 / d, 1.0 / d])
@@ -153,12 +120,21 @@ def erm_operator(X: np.ndarray, dist: np.ndarray, idx: np.ndarray, *, step: str 
         w = csr_matrix(adjacency.multiply(1.0 / np.asarray(adjacency.sum(axis=1)).ravel()[:, None]))
         return ERMOperator(w, np.ones(m), step, DEFAULT_ALPHA if alpha is None else float(alpha), adjacency,
                            X.shape[1])
-    inv = 1.0 / dist
+    inv = 1.0 / _floored(np.asarray(dist, dtype=float))
     if alpha is None:
         alpha = n_nb / (2.0 * float(inv.sum(axis=1).max()))
     coef = alpha / n_nb * inv
     w = csr_matrix((coef.ravel(), (np.repeat(np.arange(m), n_nb), idx.ravel())), shape=(m, m))
     return ERMOperator(w, coef.sum(axis=1), step, float(alpha))
+
+
+def _floored(d: np.ndarray) -> np.ndarray:
+    """Distances with zeros (exact duplicates) raised to a small positive floor and overflow capped."""
+    ok = np.isfinite(d) & (d > 0)
+    if not ok.any():
+        return np.ones_like(d)
+    floor = _DISTANCE_FLOOR * float(np.median(d[ok]))
+    return np.where(np.isfinite(d), np.maximum(d, floor), float(d[ok].max()))
 
 
 @dataclass(frozen=True)
@@ -193,70 +169,81 @@ def erm_solve(
     """Solve the ERM in the band ``[J - eps, J + eps]``.
 
     Args:
-        J: the data values, shape ``(M,)``.
+        J: the data values, shape ``(M,)``, finite.
         eps: band half-width, objective units, >= 0.
         op: the operator from :func:`erm_operator`.
-        beta: stop when one step changes ``j`` by ``sum |j_n - j_{n-1}| <= beta``.
+        beta: the paper's stopping test ``sum |j_n - j_{n-1}| <= beta`` (objective units).
         max_iter: cap on the iteration steps; hitting it sets ``converged=False``.
-        solver: ``"active-set"`` (default; ``"normalized"`` operators only,
-            others iterate) or ``"iterate"`` (the paper's plain iteration from
-            ``j_0 = J``). See :data:`SOLVERS`.
-        start: initial guess for the active-set solver (e.g. the solution at
-            a neighbouring eps); it changes the work, not the fixed point.
+        solver: ``"active-set"`` (default) or ``"iterate"``. For the normalised
+            rule both return its unique fixed point: the active-set solver
+            from ``start``; ``"iterate"`` runs the plain iteration from
+            ``j_0 = J`` until the paper's test holds (or the cap), then
+            finishes with active-set rounds started from that iterate (the
+            unfinished iterate stops far from the fixed point, see
+            ``docs/method.md``). The paper's rule always iterates from ``J``.
+        start: initial guess for the active-set solver; changes the work, not the result.
 
     Returns:
-        An :class:`ERMSolution`. ``converged`` always means the paper's test
-        ``sum |j_n - j_{n-1}| <= beta`` held at the returned ``j``.
+        An :class:`ERMSolution`; ``converged`` means the paper's test held at
+        the returned ``j`` before the cap (a non-finite step also ends the run,
+        unconverged). The values are rescaled to ``[-1, 1]`` inside, so huge
+        magnitudes do not overflow.
     """
-    if eps == 0:
-        return ERMSolution(J.copy(), 0.0, 0, True, 0.0)
-    lo, hi = J - eps, J + eps
-    j, done = J.copy(), 0
-    if solver == "active-set" and op.adjacency is not None:
-        j, done = _active_set(J, lo, hi, op, J if start is None else start)
-    return _iterate(j, float(eps), lo, hi, op, beta=beta, max_iter=max_iter, done=done)
+    J = np.asarray(J, dtype=float)
+    top, bottom = float(J.max()), float(J.min())
+    centre, half = top / 2 + bottom / 2, top / 2 - bottom / 2
+    if eps == 0 or half == 0 or not np.isfinite(half):
+        return ERMSolution(J.copy(), float(eps), 0, True, 0.0)
+    u = (J - centre) / half
+    e_s, b_s = float(eps) / half, float(beta) / half
+    lo, hi = u - e_s, u + e_s
+    if op.adjacency is not None and solver == "active-set":
+        guess = u if start is None else (np.asarray(start, dtype=float) - centre) / half
+        j, rounds = _active_set(u, lo, hi, op, guess)
+        sol = _iterate(j, lo, hi, op, beta=b_s, max_iter=max_iter, done=rounds)
+    else:
+        sol = _iterate(u.copy(), lo, hi, op, beta=b_s, max_iter=max_iter, done=0)
+        if op.adjacency is not None:  # finish the plain iteration at the fixed point
+            j, rounds = _active_set(u, lo, hi, op, sol.j)
+            check = _iterate(j, lo, hi, op, beta=b_s, max_iter=max_iter, done=0)
+            sol = ERMSolution(check.j, 0.0, sol.n_iter + rounds + check.n_iter, check.converged, check.residual)
+    if not sol.converged:
+        logger.warning("ERM at eps=%.6g stopped after %d steps with sum|dj|=%.3g > beta=%.3g; "
+                       "this level is flagged as not converged", eps, sol.n_iter, sol.residual * half, beta)
+    return ERMSolution(centre + half * sol.j, float(eps), sol.n_iter, sol.converged, sol.residual * half)
 
 
-def _iterate(j: np.ndarray, eps: float, lo: np.ndarray, hi: np.ndarray, op: ERMOperator, *, beta: float,
+def _iterate(j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator, *, beta: float,
              max_iter: int, done: int) -> ERMSolution:
-    """The paper's iteration from ``j`` until one step moves ``j`` by at most beta (or the cap)."""
+    """The paper's iteration from ``j`` until one step moves ``j`` by at most beta, the cap, or a non-finite step."""
     residual = np.inf
-    for it in range(done + 1, max_iter + 1):
+    for it in range(1, max_iter + 1):
         j_new = _step(j, lo, hi, op)
         residual = float(np.abs(j_new - j).sum())
+        if not np.isfinite(residual):
+            return ERMSolution(j, 0.0, done + it, False, residual)
         j = j_new
         if residual <= beta:
-            return ERMSolution(j, eps, it, True, residual)
-    logger.warning(
-        "ERM at eps=%.6g hit the iteration cap (%d) with sum|dj|=%.3g > beta=%.3g; "
-        "this level is flagged as not converged", eps, max_iter, residual, beta,
-    )
-    return ERMSolution(j, eps, max_iter, False, residual)
+            return ERMSolution(j, 0.0, done + it, True, residual)
+    return ERMSolution(j, 0.0, done + max_iter, False, residual)
 
 
 def _active_set(J: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator,
                 start: np.ndarray) -> tuple[np.ndarray, int]:
-    """Fixed point of ``j = clip(W j)`` by a primal-dual active-set method.
+    """Fixed point of ``j = clip(W j)`` (normalised rule) by a primal-dual active-set method.
 
-    With ``W = D^-1 A`` (``A`` symmetric) the fixed points of ``clip(W j)``
-    are exactly the KKT points of ``min 1/2 j^T (D - A) j`` over the band:
-    a free point has ``j = (W j)``, a point on its upper (lower) edge has
-    ``W j`` above (below) it. The problem is a convex QP whose minimiser is
-    unique up to a constant shift (and a shift is possible only for a
-    constant ``j``), so this is the limit of the Mann iteration from any
-    start, in particular from the paper's ``j_0 = J``. Each round fixes the
-    points with ``W j`` beyond their band at that edge and solves the
-    Laplace equation on the others (sparse LU for N <= 2, else CG with a
-    Jacobi preconditioner); rounds stop
-    when the sets repeat (Hintermueller, Ito & Kunisch, SIAM J. Optim. 13,
-    2003). Returns the solution and the rounds made; when the rounds do not
-    settle within the cap the last iterate is returned for the plain
-    iteration to finish.
+    The fixed points are the KKT points of ``min 1/2 j^T (D - A) j`` over the
+    band (``W = D^-1 A``, ``A`` symmetric): a convex QP whose minimiser is
+    unique up to a constant shift, so this is the limit of the Mann iteration
+    from any start. Each round pins the points whose ``W j`` lies beyond their
+    band and solves the Laplace equation on the others; rounds stop when the
+    sets repeat (Hintermueller, Ito & Kunisch, SIAM J. Optim. 13, 2003) or at
+    the cap, the last iterate then being returned for the iteration to finish.
     """
     if float(lo.max()) <= float(hi.min()):  # eps >= range / 2: a constant fits every band
         return np.full(J.size, (float(lo.max()) + float(hi.min())) / 2), 0
     lap = _laplacian(op.adjacency)
-    j = np.clip(start, lo, hi)
+    j = np.clip(np.where(np.isfinite(start), start, J), lo, hi)
     up = down = None
     for rounds in range(1, _MAX_ROUNDS + 1):
         wj = op.weights @ j
@@ -264,9 +251,9 @@ def _active_set(J: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator,
         if up is not None and np.array_equal(new_up, up) and np.array_equal(new_down, down):
             return j, rounds
         up, down = new_up, new_down
-        j = _solve_free(lap, j, lo, hi, up, down, op.n_dims)
+        j = np.clip(_solve_free(lap, j, lo, hi, up, down, op.n_dims), lo, hi)
     logger.debug("ERM active set did not settle in %d rounds; iterating from there", _MAX_ROUNDS)
-    return np.clip(j, lo, hi), _MAX_ROUNDS
+    return j, _MAX_ROUNDS
 
 
 def _laplacian(adjacency: csr_matrix) -> csr_matrix:
@@ -286,18 +273,51 @@ def _solve_free(lap: csr_matrix, j: np.ndarray, lo: np.ndarray, hi: np.ndarray, 
     f = np.flatnonzero(free)
     lff = lap[f][:, f]
     rhs = -(lap[f] @ np.where(free, 0.0, j))
-    j[f] = _solve_spd(lff, rhs, j[f], direct=n_dims <= _DIRECT_MAX_DIMS)
+    j[f] = _solve_spd(lff, rhs, j[f], direct=n_dims <= _DIRECT_MAX_DIMS or f.size <= _DIRECT_MAX_SIZE)
     return j
 
 
 def _solve_spd(a: csr_matrix, rhs: np.ndarray, guess: np.ndarray, *, direct: bool) -> np.ndarray:
-    """Sparse LU for low-dimensional graphs (little fill-in, CG needs many steps), else Jacobi-CG."""
+    """Solve a graph-Laplacian block: sparse LU or Jacobi-CG, each falling back on the other.
+
+    LU for small or low-dimensional systems (little fill-in), else CG; a
+    singular factor is retried with a diagonal shift of 1e-12 of the largest
+    degree, a stalled CG with LU, and what still fails with a bounded LSQR
+    (a least-squares, pseudo-inverse-like solution). The result is always
+    finite (the guess when nothing else is).
+    """
+    tried_lu = False
     if direct:
-        return splu(a.tocsc(), permc_spec="COLAMD").solve(rhs)
-    sol, info = cg(a, rhs, x0=guess, rtol=_CG_RTOL, atol=0.0, maxiter=_CG_MAXITER, M=diags(1.0 / a.diagonal()))
-    if info != 0:
-        logger.debug("ERM active-set CG stopped with info=%d", info)
-    return sol
+        sol, tried_lu = _lu_solve(a, rhs), True
+        if sol is not None:
+            return sol
+    with np.errstate(all="ignore"):
+        sol, info = cg(a, rhs, x0=guess, rtol=_CG_RTOL, atol=0.0, maxiter=_CG_MAXITER,
+                       M=diags(1.0 / np.maximum(a.diagonal(), np.finfo(float).tiny)))
+    if info == 0 and np.isfinite(sol).all():
+        return sol
+    logger.debug("ERM active-set CG stopped with info=%d; trying a direct solve", info)
+    if not tried_lu:
+        lu = _lu_solve(a, rhs)
+        if lu is not None:
+            return lu
+    with np.errstate(all="ignore"):
+        sol = lsqr(a, rhs, x0=guess, atol=1e-12, btol=1e-12, iter_lim=min(10 * a.shape[0] + 100, 20_000))[0]
+    return sol if np.isfinite(sol).all() else guess
+
+
+def _lu_solve(a: csr_matrix, rhs: np.ndarray) -> np.ndarray | None:
+    """Sparse LU solve, retried once with a small diagonal shift; None when both fail."""
+    shift = 1e-12 * float(np.abs(a.diagonal()).max(initial=1.0))
+    for m in (a, a + diags(np.full(a.shape[0], shift))):
+        try:
+            with np.errstate(all="ignore"):
+                sol = splu(csc_matrix(m), permc_spec="COLAMD").solve(rhs)
+        except RuntimeError:  # "Factor is exactly singular"
+            continue
+        if np.isfinite(sol).all():
+            return sol
+    return None
 
 
 def _step(j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator) -> np.ndarray:
