@@ -36,6 +36,7 @@ __all__ = [
     "ERMCurve",
     "erm_operator",
     "erm_solve",
+    "erm_solve_many",
     "erm_persistence",
     "neighborhood_operator",
     "default_beta",
@@ -165,6 +166,7 @@ def erm_solve(
     max_iter: int = DEFAULT_MAX_ITER,
     solver: str = "active-set",
     start: np.ndarray | None = None,
+    finish: bool = True,
 ) -> ERMSolution:
     """Solve the ERM in the band ``[J - eps, J + eps]``.
 
@@ -180,8 +182,15 @@ def erm_solve(
             ``j_0 = J`` until the paper's test holds (or the cap), then
             finishes with active-set rounds started from that iterate (the
             unfinished iterate stops far from the fixed point, see
-            ``docs/method.md``). The paper's rule always iterates from ``J``.
+            ``docs/method.md``). The paper's rule always iterates from ``J``
+            (it has no active-set solver), then is finished likewise.
         start: initial guess for the active-set solver; changes the work, not the result.
+        finish: finish a plain iteration at the fixed point (default). For the
+            paper's rule the finish solves the fixed-point equations with the
+            iterate's pinned points, keeping the solution nearest the iterate
+            (the rule's fixed points need not be unique), and is kept only
+            when one printed step then moves ``j`` less than before. ``False``:
+            the printed iteration and test alone.
 
     Returns:
         An :class:`ERMSolution`; ``converged`` means the paper's test held at
@@ -189,43 +198,155 @@ def erm_solve(
         unconverged). The values are rescaled to ``[-1, 1]`` inside, so huge
         magnitudes do not overflow.
     """
+    if solver == "active-set" and op.adjacency is not None and eps > 0:
+        scaled = _Scaled(J)
+        if scaled.constant:
+            return ERMSolution(np.asarray(J, dtype=float).copy(), float(eps), 0, True, 0.0)
+        u, e_s, b_s = scaled.u, float(eps) / scaled.half, float(beta) / scaled.half
+        guess = u if start is None else scaled.to_unit(np.asarray(start, dtype=float))
+        j, rounds = _active_set(u, u - e_s, u + e_s, op, guess)
+        j, n, ok, res = _iterate(j[:, None], (u - e_s)[:, None], (u + e_s)[:, None], op, beta=b_s, max_iter=max_iter)
+        return scaled.solution(j[:, 0], float(eps), rounds + int(n[0]), bool(ok[0]), float(res[0]), beta)
+    return erm_solve_many(J, np.array([eps], dtype=float), op, beta=beta, max_iter=max_iter, solver=solver,
+                          finish=finish)[0]
+
+
+def erm_solve_many(J: np.ndarray, eps: np.ndarray, op: ERMOperator, *, beta: float,
+                   max_iter: int = DEFAULT_MAX_ITER, solver: str = "active-set",
+                   finish: bool = True) -> list[ERMSolution]:
+    """:func:`erm_solve` at several eps at once (same arguments; ``eps`` a 1-D array).
+
+    The active-set solver goes through the levels in order, each started from
+    the previous solution. The plain iteration runs all levels together (one
+    sparse product per step for all of them, each level stopping at its own
+    test), which is what makes the paper's rule affordable run to its fixed
+    point.
+    """
     J = np.asarray(J, dtype=float)
-    top, bottom = float(J.max()), float(J.min())
-    centre, half = top / 2 + bottom / 2, top / 2 - bottom / 2
-    if eps == 0 or half == 0 or not np.isfinite(half):
-        return ERMSolution(J.copy(), float(eps), 0, True, 0.0)
-    u = (J - centre) / half
-    e_s, b_s = float(eps) / half, float(beta) / half
-    lo, hi = u - e_s, u + e_s
-    if op.adjacency is not None and solver == "active-set":
-        guess = u if start is None else (np.asarray(start, dtype=float) - centre) / half
-        j, rounds = _active_set(u, lo, hi, op, guess)
-        sol = _iterate(j, lo, hi, op, beta=b_s, max_iter=max_iter, done=rounds)
-    else:
-        sol = _iterate(u.copy(), lo, hi, op, beta=b_s, max_iter=max_iter, done=0)
-        if op.adjacency is not None:  # finish the plain iteration at the fixed point
-            j, rounds = _active_set(u, lo, hi, op, sol.j)
-            check = _iterate(j, lo, hi, op, beta=b_s, max_iter=max_iter, done=0)
-            sol = ERMSolution(check.j, 0.0, sol.n_iter + rounds + check.n_iter, check.converged, check.residual)
-    if not sol.converged:
-        logger.warning("ERM at eps=%.6g stopped after %d steps with sum|dj|=%.3g > beta=%.3g; "
-                       "this level is flagged as not converged", eps, sol.n_iter, sol.residual * half, beta)
-    return ERMSolution(centre + half * sol.j, float(eps), sol.n_iter, sol.converged, sol.residual * half)
+    eps = np.asarray(eps, dtype=float).ravel()
+    scaled = _Scaled(J)
+    out: list[ERMSolution | None] = [None] * eps.size
+    for i, e in enumerate(eps):
+        if e == 0 or scaled.constant:
+            out[i] = ERMSolution(J.copy(), float(e), 0, True, 0.0)
+    todo = [i for i in range(eps.size) if out[i] is None]
+    if not todo:
+        return out  # type: ignore[return-value]
+    u, b_s = scaled.u, float(beta) / scaled.half
+    e_s = eps[todo] / scaled.half
+    lo, hi = u[:, None] - e_s[None, :], u[:, None] + e_s[None, :]
+    if solver == "active-set" and op.adjacency is not None:
+        previous = u
+        for col, i in enumerate(todo):
+            j, rounds = _active_set(u, lo[:, col], hi[:, col], op, previous)
+            j, n, ok, res = _iterate(j[:, None], lo[:, [col]], hi[:, [col]], op, beta=b_s, max_iter=max_iter)
+            previous = j[:, 0]
+            out[i] = scaled.solution(j[:, 0], float(eps[i]), rounds + int(n[0]), bool(ok[0]), float(res[0]), beta)
+        return out  # type: ignore[return-value]
+    j, n, ok, res = _iterate(np.repeat(u[:, None], len(todo), axis=1), lo, hi, op, beta=b_s, max_iter=max_iter)
+    for col, i in enumerate(todo):
+        jc, nc, okc, rc = j[:, col], int(n[col]), bool(ok[col]), float(res[col])
+        if finish and op.adjacency is not None:  # finish the plain iteration at the (unique) fixed point
+            jc, rounds = _active_set(u, lo[:, col], hi[:, col], op, jc)
+            jv, nv, okv, rv = _iterate(jc[:, None], lo[:, [col]], hi[:, [col]], op, beta=b_s, max_iter=max_iter)
+            jc, nc, okc, rc = jv[:, 0], nc + rounds + int(nv[0]), bool(okv[0]), float(rv[0])
+        elif finish:  # the paper's rule: the fixed point nearest to where the iteration stopped
+            fixed = _finish_paper(jc, lo[:, col], hi[:, col], op, rc)
+            if fixed is not None:
+                jc, rc = fixed
+                nc += 1
+        out[i] = scaled.solution(jc, float(eps[i]), nc, okc, rc, beta)
+    return out  # type: ignore[return-value]
+
+
+def _finish_paper(j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator,
+                  residual: float) -> tuple[np.ndarray, float] | None:
+    """The fixed point of the printed rule with the pinned points of ``j``, nearest to ``j``.
+
+    With ``L = diag(row_sum) - weights`` a step is ``clip(j - L j)``. Points at
+    a band edge that the step pushes outwards stay pinned; the others solve
+    ``(L j)_free = 0``, by the least-squares solution closest to ``j`` (a
+    closed group of mutual neighbours with nobody pinned has a line of
+    solutions: the constant nearest its current values). Returns the new
+    ``j`` and its step residual, or None when that is not smaller than
+    ``residual`` or the correction is not small (the pins were not yet the
+    final ones).
+    """
+    lap = csr_matrix(diags(op.row_sum) - op.weights)
+    pull = -(lap @ j)
+    width = float(np.max(hi - lo))
+    edge = 1e-9 * width
+    up = (j >= hi - edge) & (pull > 0)
+    down = (j <= lo + edge) & (pull < 0)
+    jp = np.where(up, hi, np.where(down, lo, j))
+    free = np.flatnonzero(~(up | down))
+    if free.size:
+        lff = lap[free][:, free]
+        rhs = -(lap[free] @ jp)  # the correction of the free values: L_ff delta = -(L j)_free
+        if free.size <= _DIRECT_MAX_SIZE:
+            delta = np.linalg.lstsq(lff.toarray(), rhs, rcond=None)[0]
+        else:
+            delta = lsqr(lff, rhs, atol=1e-14, btol=1e-14, iter_lim=20_000)[0]
+        jp[free] = jp[free] + delta
+    jp = np.clip(jp, lo, hi)
+    if not np.isfinite(jp).all():
+        return None
+    new_res = float(np.abs(_step(jp[:, None], lo[:, None], hi[:, None], op)[:, 0] - jp).sum())
+    moved = float(np.abs(jp - j).sum())
+    if new_res < residual and moved <= 1e6 * max(residual, np.finfo(float).tiny):
+        return jp, new_res
+    return None
+
+
+class _Scaled:
+    """The values mapped to ``[-1, 1]`` (``u = (J - centre) / half``), computed without overflow."""
+
+    def __init__(self, J: np.ndarray) -> None:
+        top, bottom = float(J.max()), float(J.min())
+        self.centre, self.half = top / 2 + bottom / 2, top / 2 - bottom / 2
+        self.constant = not (self.half > 0 and np.isfinite(self.half))
+        self.u = (J - self.centre) / self.half if not self.constant else np.zeros_like(J)
+
+    def to_unit(self, v: np.ndarray) -> np.ndarray:
+        return (v - self.centre) / self.half
+
+    def solution(self, j: np.ndarray, eps: float, n_iter: int, converged: bool, residual: float,
+                 beta: float) -> ERMSolution:
+        if not converged:
+            logger.warning("ERM at eps=%.6g stopped after %d steps with sum|dj|=%.3g > beta=%.3g; "
+                           "this level is flagged as not converged", eps, n_iter, residual * self.half, beta)
+        return ERMSolution(self.centre + self.half * j, eps, n_iter, converged, residual * self.half)
 
 
 def _iterate(j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator, *, beta: float,
-             max_iter: int, done: int) -> ERMSolution:
-    """The paper's iteration from ``j`` until one step moves ``j`` by at most beta, the cap, or a non-finite step."""
-    residual = np.inf
+             max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The paper's iteration on the columns of ``j`` (one per eps), each until its own step moves it by <= beta.
+
+    Returns ``(j, n_iter, converged, residual)``; a column stops unconverged at
+    the cap or at a non-finite step (keeping its last finite iterate).
+    """
+    k = j.shape[1]
+    n_iter = np.full(k, max_iter, dtype=int)
+    converged = np.zeros(k, dtype=bool)
+    residual = np.full(k, np.inf)
+    active = np.arange(k)
+    j = j.copy()
     for it in range(1, max_iter + 1):
-        j_new = _step(j, lo, hi, op)
-        residual = float(np.abs(j_new - j).sum())
-        if not np.isfinite(residual):
-            return ERMSolution(j, 0.0, done + it, False, residual)
-        j = j_new
-        if residual <= beta:
-            return ERMSolution(j, 0.0, done + it, True, residual)
-    return ERMSolution(j, 0.0, done + max_iter, False, residual)
+        cur = j[:, active]
+        new = _step(cur, lo[:, active], hi[:, active], op)
+        r = np.abs(new - cur).sum(axis=0)
+        finite = np.isfinite(r)
+        j[:, active[finite]] = new[:, finite]
+        residual[active] = r
+        done = (r <= beta) | ~finite
+        if done.any():
+            stop = active[done]
+            n_iter[stop] = it
+            converged[stop] = finite[done]
+            active = active[~done]
+            if active.size == 0:
+                break
+    return j, n_iter, converged, residual
 
 
 def _active_set(J: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator,
@@ -321,10 +442,11 @@ def _lu_solve(a: csr_matrix, rhs: np.ndarray) -> np.ndarray | None:
 
 
 def _step(j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator) -> np.ndarray:
+    """One step of the rule on the columns of ``j``."""
     if op.step == "normalized":
         target = np.clip(op.weights @ j, lo, hi)
         return j + op.alpha * (target - j)
-    return np.clip(j + op.weights @ j - op.row_sum * j, lo, hi)
+    return np.clip(j + op.weights @ j - op.row_sum[:, None] * j, lo, hi)
 
 
 @dataclass(frozen=True)
@@ -409,10 +531,7 @@ def erm_persistence(
     op = neighborhood_operator(nb, step=step, alpha=alpha) if operator is None else operator
     cache = HullCache() if cache is None else cache
     levels, conv, iters = [], [], []
-    previous = J
-    for eps in np.asarray(eps_grid, dtype=float):
-        sol = erm_solve(J, float(eps), op, beta=beta, max_iter=max_iter, solver=solver, start=previous)
-        previous = sol.j
+    for sol in erm_solve_many(J, np.asarray(eps_grid, dtype=float), op, beta=beta, max_iter=max_iter, solver=solver):
         levels.append(classify_maxima(nb.X, sol.j, tie=tie, neighborhoods=nb, cache=cache))
         conv.append(sol.converged)
         iters.append(sol.n_iter)
