@@ -14,15 +14,14 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from tao_opt.profile import Profile, settings_for
 from tao_opt.report import Maximum, NoiseEstimate, NoiseMultiple, PersistenceCurve, TopologyReport
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, merge_duplicates
 from tao_opt.topology.erm import (
-    DEFAULT_MAX_ITER,
     SOLVERS,
     STEP_RULES,
     ERMCurve,
-    default_beta,
     erm_persistence,
     erm_solve,
     neighborhood_operator,
@@ -62,21 +61,22 @@ def analyze(
     normalize: bool = True,
     levels: int | Sequence[float] = DEFAULT_LEVELS,
     noise_multiples: Sequence[float] = (),
-    tie_tol: float = DEFAULT_TIE_TOL,
+    tie_tol: float | None = None,
     duplicate_tol: float = DEFAULT_DUPLICATE_TOL,
     erm_alpha: float | None = None,
     erm_beta: float | None = None,
-    erm_max_iter: int = DEFAULT_MAX_ITER,
-    erm_step: str = "normalized",
-    erm_solver: str = "active-set",
+    erm_max_iter: int | None = None,
+    erm_step: str | None = None,
+    erm_solver: str | None = None,
     graph_k: int | None = None,
     noise_level: float | None = None,
-    noise_estimator: str = "close-pairs",
+    noise_estimator: str | None = None,
     compute_depth: bool = True,
     compute_mds: bool = True,
     seed: int | np.random.Generator | None = 0,
     hull_cache: HullCache | None = None,
     neighbor_cache: NeighborCache | None = None,
+    profile: Profile | str = Profile.DEFAULT,
 ) -> TopologyReport:
     """Analyse evaluated points: maxima, noise, anti-noise persistence, optimum location.
 
@@ -103,16 +103,19 @@ def analyze(
             (must lie in (0, 1]); for ``"paper"`` a bound that keeps every
             point's step factor <= 1/2 (see :mod:`tao_opt.topology.erm`).
         erm_beta: stop the ERM when ``sum |j_n - j_{n-1}| <= erm_beta``
-            (objective units); default ``1e-5 * (max y - min y) * sqrt(M)``.
+            (objective units); default ``1e-5 * (max y - min y) * sqrt(M)``
+            (``"paper"`` profile: ``1e-6 * ...``).
         erm_max_iter: iteration cap per ERM run; a run that hits it is flagged
             in ``persistence.erm_converged`` and logged as a warning.
         erm_step: ``"normalized"`` (provably convergent, default) or ``"paper"``.
         erm_solver: ``"active-set"`` (default: the fixed point of the
             normalised rule computed directly, then checked with the paper's
-            stopping test; the ``"paper"`` rule always iterates) or
-            ``"iterate"`` (the plain iteration from ``j_0 = J``).
-        graph_k: neighbours per point of the exact-persistence graph, ``>= N + 1``
-            (default ``default_graph_k(N)``).
+            stopping test) or ``"iterate"`` (the plain iteration from
+            ``j_0 = J``, finished at the fixed point it approaches); the
+            ``"paper"`` rule always iterates and is finished likewise (see
+            :func:`tao_opt.topology.erm.erm_solve`).
+        graph_k: neighbours per point of the graph of the graph bound
+            (``persistence.exact``), ``>= N + 1`` (default ``default_graph_k(N)``).
         noise_level: give ``N_L`` (objective units) instead of estimating it.
         noise_estimator: how ``N_L`` is estimated from the data. ``"close-pairs"``
             (default): the paper's mean ``|J^m - J^n|`` over the close pairs
@@ -139,6 +142,11 @@ def analyze(
             keeping the last call's neighbour lists: when the (cleaned,
             normalised) points extend the last call's, only the new points are
             queried. Default: none.
+        profile: ``"default"`` or ``"paper"`` (:mod:`tao_opt.profile`): the
+            defaults of ``erm_step``, ``erm_solver``, ``erm_alpha``,
+            ``erm_beta``, ``erm_max_iter``, ``noise_estimator`` and
+            ``tie_tol`` (None: the profile's value; a value given overrides
+            it). The defaults quoted above are the ``"default"`` profile's.
 
     Returns:
         A :class:`~tao_opt.report.TopologyReport`.
@@ -149,6 +157,13 @@ def analyze(
             outside ``bounds``, or a bad option; the message names the argument
             and the bad value.
     """
+    settings = settings_for(profile)
+    tie_tol = settings.tie_tol if tie_tol is None else tie_tol
+    erm_step = settings.erm_step if erm_step is None else erm_step
+    erm_solver = settings.erm_solver if erm_solver is None else erm_solver
+    erm_alpha = settings.erm_alpha if erm_alpha is None else erm_alpha
+    erm_max_iter = settings.erm_max_iter if erm_max_iter is None else erm_max_iter
+    noise_estimator = settings.noise_estimator if noise_estimator is None else noise_estimator
     X_arr, y_arr = _check_data(X, y)
     n_dims = X_arr.shape[1]
     space = None if bounds is None else _check_bounds(bounds, X_arr)
@@ -184,7 +199,7 @@ def analyze(
     return _analyze_clean(
         merged, from_unit, space, maximize=maximize, normalize=normalize, eps_request=eps_request,
         multiples=multiples, tie_tol=float(tie_tol), erm=dict(step=erm_step, alpha=erm_alpha, beta=erm_beta,
-        max_iter=int(erm_max_iter), solver=erm_solver), graph_k=graph_k, noise_level=noise_level,
+        max_iter=int(erm_max_iter), solver=erm_solver, settings=settings), graph_k=graph_k, noise_level=noise_level,
         noise_estimator=noise_estimator, compute_depth=compute_depth,
         compute_mds=compute_mds, rng=rng, cache=HullCache() if hull_cache is None else hull_cache,
         neighbor_cache=neighbor_cache,
@@ -323,7 +338,7 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
     ]
     noise = _noise(Xn, J, merged, nb, value_range, noise_level, noise_estimator, rng)
 
-    beta = erm["beta"] if erm["beta"] is not None else default_beta(value_range, n_points)
+    beta = erm["beta"] if erm["beta"] is not None else erm["settings"].erm_beta(value_range, n_points)
     eps_grid = (np.linspace(0.0, value_range / 2, eps_request) if _is_int(eps_request) else eps_request)
     op = neighborhood_operator(nb, step=erm["step"], alpha=erm["alpha"])  # one operator for every ERM solve
     erm_kw = dict(tie=tie, beta=beta, max_iter=erm["max_iter"], cache=cache, solver=erm["solver"], operator=op)
@@ -434,6 +449,7 @@ def _persistence(base: MaximaResult, curve: ERMCurve, diagram: PersistenceDiagra
         peaks=diagram.peaks, death_eps_exact=death_exact, erm_iterations=curve.n_iter, graph_k=graph_k,
         erm_step=erm["step"], erm_alpha=erm["alpha"], erm_beta=erm_kw["beta"], erm_max_iter=erm["max_iter"],
         death_eps_interior=curve.death_eps(base.index, interior_only=True), erm_solver=erm["solver"],
+        profile=erm["settings"].profile.value,
     )
 
 

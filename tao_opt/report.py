@@ -151,8 +151,9 @@ class NoiseMultiple:
         multiple: the factor ``c``.
         eps: ``c * N_L``, objective units.
         erm_interior, erm_one_sided: maxima of the ERM at that eps.
-        exact, exact_interior: ``#{p > 2 eps}`` and how many of those are
-            interior at eps = 0.
+        exact: the graph bound ``#{p > 2 eps}`` (see :class:`PersistenceCurve`).
+        exact_interior: how many of those peaks were interior at eps = 0 (a
+            heuristic, not a bound).
         erm_converged: whether that ERM run converged.
         persistent_erm, persistent_exact: rows (cleaned data) of the eps = 0
             maxima that persist there, on each curve.
@@ -189,9 +190,17 @@ class PersistenceCurve:
         eps: the grid, objective units (default 50 levels from 0 to half the range).
         erm_interior, erm_one_sided: ERM counts of interior (global + local) and
             one-sided maxima per eps.
-        exact: ``#{p > 2 eps}``, the fewest maxima any eps-perturbation can
-            leave (stability theorem on the kNN graph).
-        exact_interior: how many of those are interior at eps = 0.
+        exact: the *graph bound* ``#{p > 2 eps}``: strict maxima of the kNN
+            graph (``graph_k`` neighbours) whose prominence ``p`` exceeds
+            ``2 eps``. A lower bound on the paper's count of maxima for that
+            graph (of the data at eps = 0, and of any eps-perturbation without
+            ties, by the stability theorem); not the fewest maxima every
+            perturbation can leave, and not tight (another ``k`` gives another
+            bound). The name is kept for compatibility; :attr:`graph_bound`
+            is the same array.
+        exact_interior: how many of those peaks were interior maxima at
+            eps = 0: a heuristic (a peak's kind can change under the
+            perturbation), not a bound.
         erm_converged: per eps, whether the ERM met ``beta`` before the cap.
         death_eps: per eps = 0 maximum (order of ``report.maxima``), the first
             grid eps at which the ERM no longer has it (NaN: survives the grid).
@@ -201,16 +210,17 @@ class PersistenceCurve:
             ERM maximum (None: never).
         eps_last_interior_dies_erm: smallest grid eps with none (None: never).
         eps_single_interior_exact, eps_last_interior_dies_exact: the same on
-            ``exact_interior``.
+            ``exact_interior`` (so heuristic too).
         at_noise: ``c -> NoiseMultiple`` for each requested noise multiple.
         peaks: rows of the graph maxima, by decreasing prominence.
-        death_eps_exact: per eps = 0 maximum, ``p / 2`` when it is a graph
-            maximum (NaN otherwise): where it leaves the exact count.
+        death_eps_exact: per eps = 0 maximum, ``p / 2`` when it is a strict
+            graph maximum (NaN otherwise): where it leaves the graph bound.
         erm_iterations: iterations per eps (active-set rounds plus iteration steps).
         death_eps_interior: per eps = 0 maximum, the first grid eps at which
             it is no longer an *interior* ERM maximum (gone or one-sided; NaN:
             interior over the whole grid; the eps itself for one-sided ones).
         graph_k, erm_step, erm_alpha, erm_beta, erm_max_iter, erm_solver: the settings used.
+        profile: the analysis profile (``"default"`` or ``"paper"``, see :mod:`tao_opt.profile`).
     """
 
     eps: np.ndarray
@@ -236,6 +246,12 @@ class PersistenceCurve:
     erm_max_iter: int | None = None
     death_eps_interior: np.ndarray = field(default_factory=lambda: np.zeros(0))
     erm_solver: str = "active-set"
+    profile: str = "default"
+
+    @property
+    def graph_bound(self) -> np.ndarray:
+        """The graph bound ``#{p > 2 eps}`` per eps (the field ``exact``, under its accurate name)."""
+        return self.exact
 
     @property
     def erm_total(self) -> np.ndarray:
@@ -336,7 +352,8 @@ class TopologyReport:
     def persistent_maxima(self, eps: float, curve: str = "exact") -> list[Maximum]:
         """The eps = 0 maxima that survive at ``eps`` (objective units).
 
-        ``curve="exact"``: the graph maxima with prominence ``> 2 eps``;
+        ``curve="exact"``: the strict graph maxima with prominence ``> 2 eps``
+        (the peaks counted by the graph bound);
         ``curve="erm"``: the eps = 0 maxima still maxima of the ERM solution at
         ``eps`` (computed on demand from the stored neighbour structure;
         maxima created by the perturbation are not listed).
@@ -431,12 +448,13 @@ def _summary(r: TopologyReport) -> str:
     if p.eps.size:
         lines.append(f"Persistence over {p.eps.size} levels of eps from 0 to {_fmt(float(p.eps[-1]))}:")
         lines.append(f"  ERM: {_single_and_last(p.eps_single_interior_erm, p.eps_last_interior_dies_erm)}")
-        lines.append(f"  exact: {_single_and_last(p.eps_single_interior_exact, p.eps_last_interior_dies_exact)}")
+        lines.append(f"  graph bound (interior heuristic): "
+                     f"{_single_and_last(p.eps_single_interior_exact, p.eps_last_interior_dies_exact)}")
         if not p.erm_converged.all():
             lines.append(f"  WARNING: the ERM hit the iteration cap at {int((~p.erm_converged).sum())} levels.")
     for c, row in p.at_noise.items():
         lines.append(f"  at eps = {c:g} N_L = {_fmt(row.eps)}: ERM {row.erm_interior} interior + "
-                     f"{row.erm_one_sided} one-sided; exact {row.exact} ({row.exact_interior} interior).")
+                     f"{row.erm_one_sided} one-sided; graph bound {row.exact} ({row.exact_interior} interior at eps = 0).")
     for note in r.notes:
         lines.append(f"Note: {note}")
     return "\n".join(lines)

@@ -254,7 +254,7 @@ def erm_solve_many(J: np.ndarray, eps: np.ndarray, op: ERMOperator, *, beta: flo
             fixed = _finish_paper(jc, lo[:, col], hi[:, col], op, rc)
             if fixed is not None:
                 jc, rc = fixed
-                nc += 1
+                nc, okc = nc + 1, okc or rc <= b_s
         out[i] = scaled.solution(jc, float(eps[i]), nc, okc, rc, beta)
     return out  # type: ignore[return-value]
 
@@ -313,8 +313,9 @@ class _Scaled:
     def solution(self, j: np.ndarray, eps: float, n_iter: int, converged: bool, residual: float,
                  beta: float) -> ERMSolution:
         if not converged:
-            logger.warning("ERM at eps=%.6g stopped after %d steps with sum|dj|=%.3g > beta=%.3g; "
-                           "this level is flagged as not converged", eps, n_iter, residual * self.half, beta)
+            logger.warning("ERM at eps=%.6g stopped at the iteration cap or a non-finite step (%d steps) with "
+                           "sum|dj|=%.3g > beta=%.3g; this level is flagged as not converged",
+                           eps, n_iter, residual * self.half, beta)
         return ERMSolution(self.centre + self.half * j, eps, n_iter, converged, residual * self.half)
 
 
