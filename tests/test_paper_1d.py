@@ -92,3 +92,20 @@ def test_at_half_the_range_exact_has_no_maximum_and_erm_at_most_one(seed):
     assert p.exact[-1] == 0
     assert p.erm_interior[-1] + p.erm_one_sided[-1] <= 1
     assert p.erm_converged.all()
+
+
+def test_paper_profile_reproduces_the_paper_figures_with_seed_1():
+    from paper_1d import erm_figures
+
+    report = _paper_report(1, profile="paper")
+    p = report.persistence
+    assert p.erm_step == "paper" and p.erm_converged.all()
+    best = report.X[report.best_index, 0]
+    assert best == pytest.approx(GLOBAL_MAXIMUM, abs=0.08)  # the sample nearest the global maximum
+    one, none = erm_figures(report)
+    assert one == pytest.approx(0.45, abs=0.02)  # the paper: one maximum from eps near 0.45
+    assert 0.5 <= none <= 0.65  # the paper: none from near 0.55 (grid step 0.016)
+    # the one maximum left is the global one
+    assert [m.index for m in report.persistent_maxima(one, curve="erm")] == [report.best_index]
+    assert p.erm_interior[p.eps == one] == 1 and p.erm_one_sided[p.eps == one] == 0
+
