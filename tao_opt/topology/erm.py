@@ -50,7 +50,8 @@ logger = logging.getLogger("tao_opt.topology.erm")
 
 STEP_RULES = ("normalized", "paper")
 #: ``"active-set"``: the fixed point of the normalised rule by an active-set
-#: solver, then the paper's stopping test; ``"iterate"``: plain iteration from ``j_0 = J``.
+#: solver, then the paper's stopping test; ``"iterate"``: plain iteration from ``j_0 = J``,
+#: finished at the fixed point it approaches (see :func:`erm_solve`).
 SOLVERS = ("active-set", "iterate")
 _MAX_ROUNDS = 60
 _CG_RTOL = 1e-10
@@ -518,11 +519,10 @@ def erm_persistence(
 ) -> ERMCurve:
     """Solve the ERM at every eps of ``eps_grid`` and count the maxima of ``j``.
 
-    With ``solver="iterate"`` each level iterates from ``j_0 = J`` (the
-    paper's rule). The active-set solver finds the same fixed point (it does
-    not depend on the start, see :func:`_active_set`) and is started from the
-    previous level's solution, which saves rounds. The neighbour lists and the
-    hull tests are shared across levels (``neighborhoods``, ``cache``).
+    The levels are solved by :func:`erm_solve_many` (active-set levels in
+    order, each started from the previous solution; plain iterations all
+    together, then finished at their fixed points). The neighbour lists and
+    the hull tests are shared across levels (``neighborhoods``, ``cache``).
     ``tie`` is the absolute tie tolerance of the maxima test (tao-opt:
     relative to the range of ``J``, not of ``j``). ``operator``: the
     :func:`erm_operator` of these neighbourhoods, when the caller already has

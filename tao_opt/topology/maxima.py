@@ -47,10 +47,11 @@ class HullTest:
         interior: ``convex`` and ``rank == N`` (conditions 2 and 3 of the paper).
         direction: for a non-interior point, a unit vector ``e*`` with
             ``(b^k - b^m) . e* < 0`` for every neighbour when ``convex`` is
-            False (strictly outside the hull: found by the mean outward
-            direction when it works, else by a max-margin LP), and ``<= 0``
-            (all on the hyperplane) for a convex but degenerate neighbourhood;
-            ``None`` for an interior point.
+            False (outside the hull by more than :func:`degeneracy_tol`: the
+            mean outward direction when it separates, else the gap bisector
+            in 2-D or the max-margin LP's direction), and the normal of the
+            span for a convex but degenerate neighbourhood; ``None`` for an
+            interior point.
         margin: ``max_k (b^k - b^m) . e*`` divided by the largest neighbour
             distance (negative when the separation is strict); 0 for interior.
     """

@@ -69,15 +69,11 @@ class PersistenceDiagram:
 def default_graph_k(n_dims: int) -> int:
     """Default number of nearest neighbours of the persistence graph in ``n_dims`` dimensions.
 
-    Rule: ``k = max(2 N + 2, 24)`` (always >= N + 1, as the bound requires).
-    Chosen by ``benchmarks/choose_graph_k.py`` (table in README.md, "Topological analysis of evaluated data"):
-    on sums of 1, 3 and 5 separated Gaussian bumps in N = 2, 4, 8 with noise,
-    k = N + 1 leaves spurious components and splits peaks through false
-    valleys (over-counts); 24 neighbours give the right count in 100 % (2-D)
-    and 93 % (4-D) of the landscapes, where 2N + 2 gave 30 % and 52 %; in
-    8-D every rule from 2N to 8N is within 0.48-0.56 and the denser graphs
-    start to merge peaks through shortcuts (under-count), so above N = 11
-    the rule stays at 2N + 2 (no extra cost at high N).
+    Rule: ``k = max(2 N + 2, 24)`` (always >= N + 1, as the bound requires),
+    chosen with ``benchmarks/choose_graph_k.py`` on landscapes of known peak
+    count: sparser graphs split peaks through false valleys, denser ones merge
+    peaks through shortcuts in high dimension (measurements: README.md,
+    "Topological analysis of evaluated data", and ``docs/method.md``).
 
     Raises:
         ValueError: if ``n_dims < 1``.
