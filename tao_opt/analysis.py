@@ -126,19 +126,19 @@ def analyze(
         graph_k: neighbours per point of the graph of the graph bound
             (``persistence.exact``), ``>= N + 1`` (default ``default_graph_k(N)``).
         noise_level: give ``N_L`` (objective units) instead of estimating it.
-        noise_estimator: how ``N_L`` is estimated from the data. ``"close-pairs"``
-            (default): the paper's mean ``|J^m - J^n|`` over the close pairs
-            (``method="close pairs"``). ``"corrected"``: the same pairs with the
-            landscape's slope removed
-            (:func:`tao_opt.topology.noise.corrected_close_pair_level`: each pair's
-            difference corrected by a local linear fit's slope, and the value at
-            distance 0 when what remains still grows with the distance):
-            ``method="corrected close pairs"``, or ``"few close pairs"`` with
-            fewer than 10 close pairs, when the data cannot tell noise from
-            slope (``level`` is then the paper's figure, which the
-            recommendation rules do not use). Without close pairs both fall back
-            to ``"nearest pairs"``. The paper's figure is always in
+        noise_estimator: how the whole-data ``N_L`` is estimated: ``"corrected"``
+            (the default profile: the close pairs with the landscape's slope
+            over them removed, :func:`tao_opt.topology.noise.corrected_close_pair_level`;
+            ``"few close pairs"`` below 10 pairs, a level the rules do not use) or
+            ``"close-pairs"`` (the paper's mean ``|J^m - J^n|`` over the pairs
+            closer than 0.5 % of the diameter). The paper's figure is always in
             ``noise.close_pair_level``.
+        noise_scope: which level decides (``noise.level``): ``"local"`` (the
+            default profile: the level near the best point,
+            :func:`tao_opt.topology.basin.local_noise_level`, when the data gives
+            one; exact repeats make it a noise-free relative tolerance) or
+            ``"global"`` (the whole-data level, the paper's). Both levels are in
+            ``noise.local_level`` and ``noise.global_level``.
         compute_depth: compute the halfspace depth and barrier vector of the best point.
         compute_mds: compute the 2-D classical MDS proximity map.
         seed: seed or ``numpy.random.Generator`` for the randomised searches
