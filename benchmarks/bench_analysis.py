@@ -25,6 +25,8 @@ Times are medians over ``--repeats`` runs (wall clock, seconds).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+import sys
 import math
 import statistics
 import time
@@ -36,6 +38,9 @@ from tao_opt.topology.erm import default_beta, erm_persistence
 from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.neighbors import Neighborhoods
 from tao_opt.topology.persistence import default_graph_k
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import markdown_report  # noqa: E402
 
 
 def sample(m: int, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -77,40 +82,42 @@ def main() -> None:
     parser.add_argument("--levels", type=int, default=50)
     parser.add_argument("--quick", action="store_true", help="M <= 2,000, 1 repeat, no target case")
     parser.add_argument("--target-only", action="store_true", help="only the M = 10,000, N = 10 case")
+    parser.add_argument("--markdown", metavar="PATH", help="also write the results as a Markdown report (docs/benchmarks/)")
     args = parser.parse_args()
-    sizes = [m for m in args.sizes if m <= 2000] if args.quick else args.sizes
-    repeats = 1 if args.quick else args.repeats
+    with markdown_report(args.markdown, 'Cost of the topological analysis', sys.argv):
+        sizes = [m for m in args.sizes if m <= 2000] if args.quick else args.sizes
+        repeats = 1 if args.quick else args.repeats
 
-    if not args.quick:
-        t = medians(10_000, 10, repeats, args.levels)
-        print(f"M = 10,000, N = 10, {args.levels} levels, median of {repeats}:")
-        print(f"  core (classification + noise + exact persistence): {t['core']:.2f} s (target <= 3 s)")
-        print(f"  ERM persistence curve: {t['erm']:.2f} s (target <= 30 s)")
-        print(f"  whole analyze() (with depth and MDS): {t['analyze']:.2f} s")
-        print()
-    if args.target_only:
-        return
+        if not args.quick:
+            t = medians(10_000, 10, repeats, args.levels)
+            print(f"M = 10,000, N = 10, {args.levels} levels, median of {repeats}:")
+            print(f"  core (classification + noise + exact persistence): {t['core']:.2f} s (target <= 3 s)")
+            print(f"  ERM persistence curve: {t['erm']:.2f} s (target <= 30 s)")
+            print(f"  whole analyze() (with depth and MDS): {t['analyze']:.2f} s")
+            print()
+        if args.target_only:
+            return
 
-    print(f"median of {repeats} runs, seconds, {args.levels} levels")
-    print("| N | M | core | ERM curve | analyze() |")
-    print("|---|---|------|-----------|-----------|")
-    growth = {}
-    for n in args.dims:
-        row = {}
-        for m in sizes:
-            row[m] = medians(m, n, repeats, args.levels)
-            t = row[m]
-            print(f"| {n} | {m:,} | {t['core']:.3f} | {t['erm']:.3f} | {t['analyze']:.3f} |", flush=True)
-        if len(sizes) >= 2:
-            m1, m2 = sizes[-2], sizes[-1]
-            growth[n] = {k: math.log(row[m2][k] / row[m1][k]) / math.log(m2 / m1) for k in row[m2]}
-    if growth:
-        print()
-        print(f"growth exponent between M = {sizes[-2]:,} and {sizes[-1]:,} (time ~ M^k)")
-        print("| N | core | ERM curve | analyze() |")
-        print("|---|------|-----------|-----------|")
-        for n, g in growth.items():
-            print(f"| {n} | {g['core']:.2f} | {g['erm']:.2f} | {g['analyze']:.2f} |")
+        print(f"median of {repeats} runs, seconds, {args.levels} levels")
+        print("| N | M | core | ERM curve | analyze() |")
+        print("|---|---|------|-----------|-----------|")
+        growth = {}
+        for n in args.dims:
+            row = {}
+            for m in sizes:
+                row[m] = medians(m, n, repeats, args.levels)
+                t = row[m]
+                print(f"| {n} | {m:,} | {t['core']:.3f} | {t['erm']:.3f} | {t['analyze']:.3f} |", flush=True)
+            if len(sizes) >= 2:
+                m1, m2 = sizes[-2], sizes[-1]
+                growth[n] = {k: math.log(row[m2][k] / row[m1][k]) / math.log(m2 / m1) for k in row[m2]}
+        if growth:
+            print()
+            print(f"growth exponent between M = {sizes[-2]:,} and {sizes[-1]:,} (time ~ M^k)")
+            print("| N | core | ERM curve | analyze() |")
+            print("|---|------|-----------|-----------|")
+            for n, g in growth.items():
+                print(f"| {n} | {g['core']:.2f} | {g['erm']:.2f} | {g['analyze']:.2f} |")
 
 
 if __name__ == "__main__":

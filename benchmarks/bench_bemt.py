@@ -25,6 +25,9 @@ import numpy as np  # noqa: E402
 import bemt  # noqa: E402
 import rotor_model  # noqa: E402
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import markdown_report  # noqa: E402
+
 TARGET_MS = 5.0
 
 
@@ -40,32 +43,34 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--number", type=int, default=50)
+    parser.add_argument("--markdown", metavar="PATH", help="also write the results as a Markdown report (docs/benchmarks/)")
     args = parser.parse_args(argv)
+    with markdown_report(args.markdown, 'Cost of one rotor (BEMT) evaluation', sys.argv):
 
-    problem = rotor_model.RotorProblem(noise=0.01, seed=0)
-    rng = np.random.default_rng(0)
-    lo, hi = problem.bounds.T
-    points = rng.uniform(lo, hi, size=(64, 4))
-    counter = iter(range(10**9))
+        problem = rotor_model.RotorProblem(noise=0.01, seed=0)
+        rng = np.random.default_rng(0)
+        lo, hi = problem.bounds.T
+        points = rng.uniform(lo, hi, size=(64, 4))
+        counter = iter(range(10**9))
 
-    def rotor() -> float:
-        return problem(points[next(counter) % len(points)])
+        def rotor() -> float:
+            return problem(points[next(counter) % len(points)])
 
-    blade = bemt.da4002_blade()
-    omega = bemt.rpm_to_omega(5000.0)
-    cases = {
-        "rotor evaluation (RotorProblem.__call__, 30 elements)": rotor,
-        "DA4002 solve_hover (40 elements)": lambda: bemt.solve_hover(blade, omega, nu=bemt.DA4002_NU),
-    }
-    results = {name: median_ms(f, args.repeats, args.number) for name, f in cases.items()}
-    results["DA4002 19-speed validation sweep (incl. reading polars)"] = median_ms(
-        bemt.da4002_validation, max(3, args.repeats // 3), 1)
-    for name, ms in results.items():
-        print(f"{name:60s} median {ms:8.3f} ms")
-    rotor_ms = next(iter(results.values()))
-    verdict = "OK" if rotor_ms <= TARGET_MS else "TOO SLOW"
-    print(f"target: rotor evaluation <= {TARGET_MS} ms -> {verdict}")
-    return 0 if rotor_ms <= TARGET_MS else 1
+        blade = bemt.da4002_blade()
+        omega = bemt.rpm_to_omega(5000.0)
+        cases = {
+            "rotor evaluation (RotorProblem.__call__, 30 elements)": rotor,
+            "DA4002 solve_hover (40 elements)": lambda: bemt.solve_hover(blade, omega, nu=bemt.DA4002_NU),
+        }
+        results = {name: median_ms(f, args.repeats, args.number) for name, f in cases.items()}
+        results["DA4002 19-speed validation sweep (incl. reading polars)"] = median_ms(
+            bemt.da4002_validation, max(3, args.repeats // 3), 1)
+        for name, ms in results.items():
+            print(f"{name:60s} median {ms:8.3f} ms")
+        rotor_ms = next(iter(results.values()))
+        verdict = "OK" if rotor_ms <= TARGET_MS else "TOO SLOW"
+        print(f"target: rotor evaluation <= {TARGET_MS} ms -> {verdict}")
+        return 0 if rotor_ms <= TARGET_MS else 1
 
 
 if __name__ == "__main__":

@@ -30,6 +30,8 @@ Target (issue 4): median per-generation analysis below 1 s at ~5,000 points in 1
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+import sys
 import statistics
 import time
 
@@ -41,6 +43,9 @@ from tao_opt.space import SearchSpace
 from tao_opt.stopping.rules import MaxEvaluations
 from tao_opt.topology.duplicates import merge_duplicates
 from tao_opt.topology.maxima import HullCache, classify_maxima
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import markdown_report  # noqa: E402
 
 POPULATION = 50
 NOISE_SD = 0.01
@@ -119,31 +124,33 @@ def main() -> None:
     ap.add_argument("--functions", default="sphere,rastrigin")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="1,000 points, 5 generations")
+    ap.add_argument("--markdown", metavar="PATH", help="also write the results as a Markdown report (docs/benchmarks/)")
     args = ap.parse_args()
-    if args.quick:
-        args.points, args.generations = 1000, 5
-    sizes = [args.points - POPULATION * (args.generations - 1 - i) for i in range(args.generations)]
-    print(f"archive {sizes[0]}..{sizes[-1]} points, {args.dim}-D, {args.generations} generations of {POPULATION}")
-    print("| function | configuration | median s / generation | ratio to fresh | recommendation at the end |")
-    print("| --- | --- | ---: | ---: | --- |")
-    for name in args.functions.split(","):
-        space, X, y = grow_archive(FUNCTIONS[name], args.dim, args.points, args.seed)
-        runs = time_monitors(space, X, y, sizes, {
-            "fresh": (TopologyMonitor, False),
-            "monitor": (TopologyMonitor, True),
-            "depth=always": (lambda: TopologyMonitor(depth="always"), True),
-        })
-        base = statistics.median(runs["fresh"][0])
-        for label, (times, row) in runs.items():
-            med = statistics.median(times)
-            print(f"| {name} | {label} | {med:.3f} | {med / base:.2f} | {row['recommendation']} "
-                  f"(N_L {row['noise_level']:.3g}, {row['persistent_exact']} persistent) |")
-        fresh, _ = time_maxima(space, X, y, sizes, keep=False)
-        kept, cache = time_maxima(space, X, y, sizes, keep=True)
-        mf, mk = statistics.median(fresh), statistics.median(kept)
-        print(f"| {name} | maxima only, fresh | {mf:.3f} | 1.00 | |")
-        print(f"| {name} | maxima only, cache | {mk:.3f} | {mk / mf:.2f} | hull tests reused {cache.hits}, "
-              f"new {cache.misses} |")
+    with markdown_report(args.markdown, 'Per-generation cost of the topology monitor', sys.argv):
+        if args.quick:
+            args.points, args.generations = 1000, 5
+        sizes = [args.points - POPULATION * (args.generations - 1 - i) for i in range(args.generations)]
+        print(f"archive {sizes[0]}..{sizes[-1]} points, {args.dim}-D, {args.generations} generations of {POPULATION}")
+        print("| function | configuration | median s / generation | ratio to fresh | recommendation at the end |")
+        print("| --- | --- | ---: | ---: | --- |")
+        for name in args.functions.split(","):
+            space, X, y = grow_archive(FUNCTIONS[name], args.dim, args.points, args.seed)
+            runs = time_monitors(space, X, y, sizes, {
+                "fresh": (TopologyMonitor, False),
+                "monitor": (TopologyMonitor, True),
+                "depth=always": (lambda: TopologyMonitor(depth="always"), True),
+            })
+            base = statistics.median(runs["fresh"][0])
+            for label, (times, row) in runs.items():
+                med = statistics.median(times)
+                print(f"| {name} | {label} | {med:.3f} | {med / base:.2f} | {row['recommendation']} "
+                      f"(N_L {row['noise_level']:.3g}, {row['persistent_exact']} persistent) |")
+            fresh, _ = time_maxima(space, X, y, sizes, keep=False)
+            kept, cache = time_maxima(space, X, y, sizes, keep=True)
+            mf, mk = statistics.median(fresh), statistics.median(kept)
+            print(f"| {name} | maxima only, fresh | {mf:.3f} | 1.00 | |")
+            print(f"| {name} | maxima only, cache | {mk:.3f} | {mk / mf:.2f} | hull tests reused {cache.hits}, "
+                  f"new {cache.misses} |")
 
 
 if __name__ == "__main__":

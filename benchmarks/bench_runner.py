@@ -23,6 +23,8 @@ median of the per-repeat ratios of wall times (asynchronous / generational).
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+import sys
 import concurrent.futures as cf
 import hashlib
 import statistics
@@ -33,6 +35,9 @@ import numpy as np
 from tao_opt import TAOptimizer
 from tao_opt.adapters import run
 from tao_opt.stopping.rules import MaxEvaluations
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import markdown_report  # noqa: E402
 
 
 class UnevenSleep:
@@ -71,21 +76,23 @@ def main() -> None:
     parser.add_argument("--fast", type=float, default=0.01, help="shortest evaluation, s")
     parser.add_argument("--slow", type=float, default=0.10, help="longest evaluation, s")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--markdown", metavar="PATH", help="also write the results as a Markdown report (docs/benchmarks/)")
     args = parser.parse_args()
-    objective = UnevenSleep(args.fast, args.slow)
-    results: dict[str, list[tuple[float, float]]] = {"generational": [], "steady-state": []}
-    for repeat in range(args.repeats):
-        for mode in results:
-            results[mode].append(one_run(mode, args, objective, seed=repeat))
-    ratios = [a[0] / g[0] for a, g in zip(results["steady-state"], results["generational"])]
-    print(f"{args.evaluations} evaluations of {args.fast:g}-{args.slow:g} s, {args.workers} workers, "
-          f"population {args.population}, {args.repeats} repeats (medians)")
-    print("| mode | wall time (s) | worker utilisation | wall time / generational |")
-    print("|---|---|---|---|")
-    for mode, label in (("generational", "generational"), ("steady-state", "asynchronous (steady-state)")):
-        walls, use = zip(*results[mode])
-        ratio = "1 (baseline)" if mode == "generational" else f"{statistics.median(ratios):.2f}"
-        print(f"| {label} | {statistics.median(walls):.2f} | {100 * statistics.median(use):.0f} % | {ratio} |")
+    with markdown_report(args.markdown, 'Generational against asynchronous evaluation', sys.argv):
+        objective = UnevenSleep(args.fast, args.slow)
+        results: dict[str, list[tuple[float, float]]] = {"generational": [], "steady-state": []}
+        for repeat in range(args.repeats):
+            for mode in results:
+                results[mode].append(one_run(mode, args, objective, seed=repeat))
+        ratios = [a[0] / g[0] for a, g in zip(results["steady-state"], results["generational"])]
+        print(f"{args.evaluations} evaluations of {args.fast:g}-{args.slow:g} s, {args.workers} workers, "
+              f"population {args.population}, {args.repeats} repeats (medians)")
+        print("| mode | wall time (s) | worker utilisation | wall time / generational |")
+        print("|---|---|---|---|")
+        for mode, label in (("generational", "generational"), ("steady-state", "asynchronous (steady-state)")):
+            walls, use = zip(*results[mode])
+            ratio = "1 (baseline)" if mode == "generational" else f"{statistics.median(ratios):.2f}"
+            print(f"| {label} | {statistics.median(walls):.2f} | {100 * statistics.median(use):.0f} % | {ratio} |")
 
 
 if __name__ == "__main__":

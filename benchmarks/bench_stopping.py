@@ -72,6 +72,8 @@ uses 2000 + i.
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+import sys
 import json
 import math
 import statistics
@@ -82,6 +84,9 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import markdown_report  # noqa: E402
 
 SIGMA = 0.01
 BUDGET_PER_DIM = 250
@@ -645,56 +650,58 @@ def main() -> None:
                     help="TopologyMonitor(noise_estimator=...) of the monitored runs (default: the library's)")
     ap.add_argument("--validation-settings", default="",
                     help="--validation-check: only these VALIDATION_SETTINGS labels (';'-separated; default all)")
+    ap.add_argument("--markdown", metavar="PATH", help="also write the results as a Markdown report (docs/benchmarks/)")
     args = ap.parse_args()
-    global NOISE_ESTIMATOR
-    NOISE_ESTIMATOR = args.noise_estimator
-    if args.quick:
-        args.seeds, args.dims = 3, "2,5"
-    dims = [int(d) for d in args.dims.split(",")]
-    functions = args.functions.split(",")
-    if args.budget_study:
+    with markdown_report(args.markdown, 'Topology-aware stopping against a fixed budget', sys.argv):
+        global NOISE_ESTIMATOR
+        NOISE_ESTIMATOR = args.noise_estimator
+        if args.quick:
+            args.seeds, args.dims = 3, "2,5"
+        dims = [int(d) for d in args.dims.split(",")]
+        functions = args.functions.split(",")
+        if args.budget_study:
+            t0 = time.perf_counter()
+            budget_study(functions, dims, [2000 + i for i in range(args.seeds)], args.workers)
+            print(f"\nbudget study in {time.perf_counter() - t0:.0f} s")
+            return
+        if args.trace:
+            tasks = [(f, d, args.seed_offset + i, args.cap) for d in sorted(dims, reverse=True) for f in functions
+                     for i in range(args.seeds)]
+            t0 = time.perf_counter()
+            with ProcessPoolExecutor(max_workers=args.workers, initializer=_set_noise_estimator,
+                                     initargs=(NOISE_ESTIMATOR,)) as pool:
+                traces = dict(pool.map(trace_run, tasks, chunksize=1))
+            print(f"{len(tasks)} traces in {time.perf_counter() - t0:.0f} s")
+            if args.out:
+                _save(traces, args.out)
+            return
+        if args.replay:
+            replay(args.replay)
+            return
+        if args.validation_check:
+            validation_check(args.seeds, [x for x in args.validation_settings.split(";") if x])
+            return
+        if args.collect:
+            results = _load(args.collect)
+            dims = sorted({k[2] for k in results})
+            functions = [f for f in FUNCTIONS if any(k[1] == f for k in results)]
+            seeds = sorted({k[3] for k in results})
+            summarise(results, functions, dims, seeds)
+            return
+        seeds = [args.seed_offset + i for i in range(args.seeds)]
+        topology = {k: json.loads(v) for k, v in (kv.split("=") for kv in args.topology.split(",") if kv)}
+        tasks = [(m, f, d, s, topology) for d in sorted(dims, reverse=True) for f in functions
+                 for m in args.methods.split(",") for s in seeds]
         t0 = time.perf_counter()
-        budget_study(functions, dims, [2000 + i for i in range(args.seeds)], args.workers)
-        print(f"\nbudget study in {time.perf_counter() - t0:.0f} s")
-        return
-    if args.trace:
-        tasks = [(f, d, args.seed_offset + i, args.cap) for d in sorted(dims, reverse=True) for f in functions
-                 for i in range(args.seeds)]
-        t0 = time.perf_counter()
+        results: dict = {}
         with ProcessPoolExecutor(max_workers=args.workers, initializer=_set_noise_estimator,
                                  initargs=(NOISE_ESTIMATOR,)) as pool:
-            traces = dict(pool.map(trace_run, tasks, chunksize=1))
-        print(f"{len(tasks)} traces in {time.perf_counter() - t0:.0f} s")
+            for task, out in pool.map(run_one, tasks, chunksize=1):
+                results[task] = out
+        print(f"{len(tasks)} runs in {time.perf_counter() - t0:.0f} s with {args.workers} worker processes")
         if args.out:
-            _save(traces, args.out)
-        return
-    if args.replay:
-        replay(args.replay)
-        return
-    if args.validation_check:
-        validation_check(args.seeds, [x for x in args.validation_settings.split(";") if x])
-        return
-    if args.collect:
-        results = _load(args.collect)
-        dims = sorted({k[2] for k in results})
-        functions = [f for f in FUNCTIONS if any(k[1] == f for k in results)]
-        seeds = sorted({k[3] for k in results})
+            _save(results, args.out)
         summarise(results, functions, dims, seeds)
-        return
-    seeds = [args.seed_offset + i for i in range(args.seeds)]
-    topology = {k: json.loads(v) for k, v in (kv.split("=") for kv in args.topology.split(",") if kv)}
-    tasks = [(m, f, d, s, topology) for d in sorted(dims, reverse=True) for f in functions
-             for m in args.methods.split(",") for s in seeds]
-    t0 = time.perf_counter()
-    results: dict = {}
-    with ProcessPoolExecutor(max_workers=args.workers, initializer=_set_noise_estimator,
-                             initargs=(NOISE_ESTIMATOR,)) as pool:
-        for task, out in pool.map(run_one, tasks, chunksize=1):
-            results[task] = out
-    print(f"{len(tasks)} runs in {time.perf_counter() - t0:.0f} s with {args.workers} worker processes")
-    if args.out:
-        _save(results, args.out)
-    summarise(results, functions, dims, seeds)
 
 
 if __name__ == "__main__":
