@@ -123,8 +123,13 @@ def machine_info() -> dict[str, str]:
         tao_version = tao_opt.__version__
     except ImportError:  # pragma: no cover
         tao_version = "not installed"
+    try:
+        load = "{:.2f} / {:.2f} / {:.2f} (1 / 5 / 15 min, when the report was written)".format(*os.getloadavg())
+    except (AttributeError, OSError):  # pragma: no cover - not on every platform
+        load = "unknown"
     return {
         "platform": platform.platform(),
+        "load average": load,
         "CPU count": str(os.cpu_count()),
         "Python": platform.python_version(),
         "numpy": numpy_version,

@@ -1,17 +1,18 @@
-"""The ``tao-opt`` command line: the topological report of a table of evaluations or of a run.
+"""The ``tao-opt`` command line: the topological report of a table or a run, and CSV export.
 
 ::
 
-    tao-opt analyze DATA.csv --objective COLUMN [--params COL ...] [--minimize]
-                    [--bounds LO HI ...] [--json OUT] [--plots DIR]
-    tao-opt report RUN.sqlite [--minimize | --maximize] [--json OUT] [--plots DIR]
+    tao-opt analyze DATA.csv [--objective COLUMN] [--params COL ...] [--minimize]
+                    [--bounds LO HI ...] [--profile default|paper] [--json OUT] [--plots DIR]
+    tao-opt report RUN.sqlite [--minimize | --maximize] [--profile ...] [--json OUT] [--plots DIR]
+    tao-opt export RUN.sqlite OUT.csv
 
-The report (``TopologyReport.summary()``) and the recommendation go to standard
-output, with the per-generation history for ``report``; errors are one line on
-standard error. Exit status: 0 success, 1 bad data (a missing or unreadable
-file, a cell that is not a number, too few points, not a tao-opt archive), 2 a
-bad command line (an unknown option or column, bounds that do not match the
-parameters).
+``analyze`` reads tao-opt's own CSV export without options (the objective is its
+``value`` column). The report and the recommendation go to standard output;
+errors are one line on standard error. Exit status: 0 success, 1 bad data (a
+missing or unreadable file, a cell that is not a number, too few points, not a
+tao-opt archive), 2 a bad command line (an unknown option or column, bounds that
+do not match the parameters). See the user guide, "Command line".
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import csv
+import inspect
 import json
 import logging
 import math
@@ -34,6 +36,10 @@ __all__ = ["main", "build_parser", "CLIError"]
 logger = logging.getLogger("tao_opt.cli")
 
 EXIT_OK, EXIT_DATA, EXIT_USAGE = 0, 1, 2
+#: The analysis profiles of ``--profile`` (passed to ``analyze(profile=...)`` when it accepts one).
+PROFILES = ("default", "paper")
+#: Columns that mark a CSV written by ``Archive.to_csv`` / ``tao-opt export`` (its objective is ``value``).
+_EXPORT_COLUMNS = ("id", "generation", "status", "source", "value")
 #: Bookkeeping columns of a CSV written by ``Archive.to_csv`` (never parameters).
 _BOOKKEEPING = ("id", "generation", "status", "source", "reason", "ask_time", "tell_time", "created_time")
 _HISTORY_COLUMNS = (
@@ -131,10 +137,12 @@ def _common(parser: argparse.ArgumentParser) -> None:
     ana.add_argument("--noise-level", type=_positive_float, default=None, metavar="N_L",
                      help="a known noise level (objective units) instead of the data's estimate")
     ana.add_argument("--seed", type=int, default=0, help="seed of the analysis' randomised searches (default 0)")
+    ana.add_argument("--profile", choices=PROFILES, default="default",
+                     help="analysis settings: the library's defaults, or the paper's (default: default)")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``tao-opt`` argument parser (subcommands ``analyze`` and ``report``)."""
+    """The ``tao-opt`` argument parser (subcommands ``analyze``, ``report`` and ``export``)."""
     from tao_opt import __version__
 
     parser = argparse.ArgumentParser(
@@ -156,7 +164,8 @@ def build_parser() -> argparse.ArgumentParser:
                "twist chord --bounds -10 10 --bounds 0.05 0.2 --plots figures",
     )
     a.add_argument("data", metavar="DATA.csv", type=Path, help="the table of evaluations")
-    a.add_argument("--objective", required=True, metavar="COLUMN", help="name of the objective column")
+    a.add_argument("--objective", metavar="COLUMN",
+                   help="name of the objective column (default for tao-opt's own CSV export: value)")
     a.add_argument("--params", nargs="+", metavar="COL",
                    help="parameter columns (default: every numeric column other than the objective and "
                         "bookkeeping columns such as id, generation, status)")
@@ -176,7 +185,45 @@ def build_parser() -> argparse.ArgumentParser:
                        help="analyse as minimised (default: the sense stored in the archive)")
     sense.add_argument("--maximize", dest="maximize", action="store_true", help="analyse as maximised")
     _common(r)
+
+    e = sub.add_parser(
+        "export", help="write every record of a run's SQLite archive to a CSV file",
+        description="Every record of a run's archive (evaluated, failed and pending) as one CSV row with its id, "
+                    "generation, status, source, parameters, value, failure reason and times, numbers in full "
+                    "precision. The file reads back with Archive.from_csv and 'tao-opt analyze' without options. "
+                    "The archive is read from a copy: it is never written.",
+        epilog="Example: tao-opt export rotor.sqlite rotor.csv && tao-opt analyze rotor.csv",
+    )
+    e.add_argument("archive", metavar="RUN.sqlite", type=Path, help="the run's archive file")
+    e.add_argument("out", metavar="OUT.csv", type=Path, help="the CSV file to write (replaced if it exists)")
+    e.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                   help="log INFO messages to stderr")
+    e.add_argument("--progress", dest="progress", action="store_true", default=None, help=argparse.SUPPRESS)
+    e.add_argument("--no-progress", dest="progress", action="store_false", help=argparse.SUPPRESS)
     return parser
+
+
+def _default_objective(path: Path) -> str:
+    """``value`` for a CSV that tao-opt wrote (its header holds the export's columns); else a usage error."""
+    _check_file(path, "data file")
+    header, _ = _header(path)
+    if all(name in header for name in _EXPORT_COLUMNS):
+        logger.info("%s is a tao-opt CSV export: objective 'value'", path)
+        return "value"
+    raise CLIError(f"--objective is required: {str(path)!r} is not a tao-opt CSV export (its header lacks "
+                   f"{', '.join(c for c in _EXPORT_COLUMNS if c not in header)}); the columns are: "
+                   f"{', '.join(header)}", EXIT_USAGE)
+
+
+def _profile_options(profile: str) -> dict[str, Any]:
+    """``{"profile": profile}`` when ``analyze`` accepts a profile; the default profile needs none."""
+    from tao_opt.analysis import analyze
+
+    if "profile" in inspect.signature(analyze).parameters:
+        return {"profile": profile}
+    if profile != "default":
+        raise CLIError(f"--profile {profile}: this version of tao_opt.analyze has no profile option", EXIT_USAGE)
+    return {}
 
 
 # ---------------------------------------------------------------------- loading
@@ -328,7 +375,8 @@ def _analyze(archive: Any, space: Any, maximize: bool, args: argparse.Namespace,
                        f"in {dim} dimensions ({archive.n_failed} failed rows are not counted)")
     try:
         report = analyze(X, y, maximize=maximize, bounds=space, levels=args.levels,
-                         noise_multiples=(args.noise_multiple,), noise_level=args.noise_level, seed=args.seed)
+                         noise_multiples=(args.noise_multiple,), noise_level=args.noise_level, seed=args.seed,
+                         **_profile_options(getattr(args, "profile", "default")))
         advice = recommend(report, noise_multiple=args.noise_multiple, noise_level=args.noise_level)
     except ValueError as exc:
         raise CLIError(f"{source}: {exc}") from None
@@ -410,6 +458,8 @@ def _finish(args: argparse.Namespace, command: str, source: dict[str, Any], repo
 
 
 def _cmd_analyze(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
+    if args.objective is None:
+        args.objective = _default_objective(args.data)
     archive, names, space = _load_csv(args)
     bar.update(1)
     maximize = not args.minimize
@@ -449,6 +499,23 @@ def _cmd_report(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
     return EXIT_OK
 
 
+def _cmd_export(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
+    if not args.out.parent.is_dir():
+        raise CLIError(f"OUT.csv: the folder {str(args.out.parent)!r} does not exist")
+    if args.out.exists() and args.archive.exists() and args.out.resolve() == args.archive.resolve():
+        raise CLIError("OUT.csv must not be the archive itself", EXIT_USAGE)
+    with _archive_copy(args.archive) as archive:
+        bar.update(2)
+        try:
+            archive.to_csv(args.out)
+        except OSError as exc:
+            raise CLIError(f"cannot write {str(args.out)!r}: {exc.strerror or exc}") from None
+        out.append(f"{args.archive}: {len(archive)} records ({archive.n_evaluated} evaluated, {archive.n_failed} "
+                   f"failed, {archive.n_pending} pending) written to {args.out}")
+    bar.update(2)
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``tao-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
 
@@ -462,7 +529,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(exc.code) if isinstance(exc.code, int) else EXIT_USAGE
     from tao_opt.progress import progress_bar
 
-    command = {"analyze": _cmd_analyze, "report": _cmd_report}[args.command]
+    command = {"analyze": _cmd_analyze, "report": _cmd_report, "export": _cmd_export}[args.command]
     out: list[str] = []  # printed once the progress bar is closed, so that the two never mix
     try:
         with _logging(args.verbose), progress_bar(total=4, enabled=args.progress, desc=f"tao-opt {args.command}",

@@ -98,9 +98,10 @@ def analyze_like_cli(X, y, **kw):
 
 
 @pytest.mark.parametrize("command, options", [
-    ((), ["analyze", "report", "--version"]),
+    ((), ["analyze", "report", "export", "--version"]),
     (("analyze",), ["--objective", "--params", "--minimize", "--bounds", "--json", "--plots", "--progress"]),
-    (("report",), ["--minimize", "--maximize", "--json", "--plots", "--no-progress"]),
+    (("report",), ["--minimize", "--maximize", "--json", "--plots", "--no-progress", "--profile"]),
+    (("export",), ["RUN.sqlite", "OUT.csv"]),
 ])
 def test_help_of_every_command(command, options, capsys):
     assert main([*command, "--help"]) == 0
@@ -308,8 +309,8 @@ def test_other_data_and_usage_errors(tmp_path, table, capsys):
     assert main(["analyze", str(table[0]), "--objective", "f", "--params", "a", "b",
                  "--bounds", "0", "1", "--bounds", "0", "1"]) == 2  # the data reach below 0
     assert "the bounds do not contain the data" in one_error_line(capsys.readouterr().err)
-    assert main(["analyze", str(table[0])]) == 2  # --objective is required (argparse's usage error)
-    assert "the following arguments are required: --objective" in capsys.readouterr().err
+    assert main(["analyze", str(table[0])]) == 2  # --objective is required for a table tao-opt did not write
+    assert "--objective is required" in capsys.readouterr().err
 
 
 def test_report_of_a_live_run_sees_its_committed_results(tmp_path):
@@ -333,3 +334,113 @@ def test_report_of_a_live_run_sees_its_committed_results(tmp_path):
         assert opt.archive.n_evaluated == 30
     finally:
         opt.archive.close()
+
+
+# ---------------------------------------------------------------------- export, tao-opt's own CSV, --profile
+
+
+@pytest.fixture()
+def mixed_archive(tmp_path):
+    """A closed SQLite run with evaluated, failed and pending records (12 + 12 candidates)."""
+    path = tmp_path / "mixed.sqlite"
+    opt = TAOptimizer([(-1, 1), (-1, 1)], names=["a", "b"], population_size=12, seed=3, archive=str(path))
+    first = opt.ask()
+    opt.tell(first[:-2], [bumps_point(c.x) for c in first[:-2]])
+    for cand in first[-2:]:
+        opt.tell_failure(cand, "mesh failed")
+    second = opt.ask()  # the replacements of the two failures, then the next generation
+    while len(second) < 10:
+        opt.tell(second, [bumps_point(c.x) for c in second])
+        second = opt.ask()
+    opt.tell(second[:9], [bumps_point(c.x) for c in second[:9]])
+    opt.tell_failure(second[9], "solver crashed")
+    records = opt.archive.records()
+    opt.archive.close()
+    return path, records
+
+
+def test_export_writes_every_record_readable_by_from_csv(mixed_archive, tmp_path, capsys):
+    path, records = mixed_archive
+    out = tmp_path / "run.csv"
+    assert main(["export", str(path), str(out)]) == 0
+    assert f"{len(records)} records" in capsys.readouterr().out
+    with open(out, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["id"]) for r in rows] == [r.id for r in records]
+    assert [r["status"] for r in rows] == [r.status for r in records]
+    assert [r["source"] for r in rows] == [r.source for r in records]
+    assert [int(r["generation"]) for r in rows] == [r.generation for r in records]
+    statuses = {r.status for r in records}
+    assert statuses == {"evaluated", "failed", "pending"}
+    back = Archive.from_csv(out)
+    assert len(back) == len(records)
+    for a, b in zip(back.records(), records):
+        assert (a.id, a.status, a.source, a.generation, a.value, a.reason) == (b.id, b.status, b.source,
+                                                                             b.generation, b.value, b.reason)
+        np.testing.assert_array_equal(a.x, b.x)  # full precision round trip
+
+
+def test_analyze_reads_tao_opts_own_export_without_options(mixed_archive, tmp_path):
+    path, records = mixed_archive
+    out = tmp_path / "run.csv"
+    assert main(["export", str(path), str(out)]) == 0
+    report_json = tmp_path / "r.json"
+    assert main(["analyze", str(out), "--json", str(report_json)]) == 0
+    document = json.loads(report_json.read_text())
+    assert document["source"]["objective"] == "value"
+    assert document["source"]["params"] == ["a", "b"]  # bookkeeping columns are not parameters
+    evaluated = [r for r in records if r.status == "evaluated"]
+    assert document["source"]["evaluated"] == len(evaluated)
+    assert document["source"]["failed"] == sum(r.status == "failed" for r in records)
+    X = np.array([r.x for r in evaluated])
+    y = np.array([r.value for r in evaluated])
+    expected, _ = analyze_like_cli(X, y)
+    assert_report_matches(document, expected)
+
+
+def test_analyze_of_a_foreign_table_still_needs_the_objective(table, capsys):
+    assert main(["analyze", str(table[0])]) == 2
+    err = capsys.readouterr().err
+    assert "--objective is required" in err and "not a tao-opt CSV export" in err and "f" in err
+
+
+def test_export_errors(mixed_archive, tmp_path, capsys):
+    path, _ = mixed_archive
+    assert main(["export", str(tmp_path / "absent.sqlite"), str(tmp_path / "x.csv")]) == 1
+    assert "not found" in capsys.readouterr().err
+    assert main(["export", str(path), str(tmp_path / "no" / "x.csv")]) == 1
+    assert "does not exist" in capsys.readouterr().err
+    assert main(["export", str(path), str(path)]) == 2
+    assert "must not be the archive" in capsys.readouterr().err
+    not_archive = tmp_path / "plain.sqlite"
+    not_archive.write_text("hello")
+    assert main(["export", str(not_archive), str(tmp_path / "y.csv")]) == 1
+    assert not (tmp_path / "y.csv").exists()
+
+
+def test_profile_is_passed_to_analyze_only_when_it_accepts_one(table, tmp_path, monkeypatch, capsys):
+    import tao_opt.analysis as analysis
+    from tao_opt import cli as cli_module
+
+    accepts = "profile" in __import__("inspect").signature(analysis.analyze).parameters
+    assert cli_module._profile_options("default") == ({"profile": "default"} if accepts else {})
+    seen = {}
+
+    def fake(X, y, *, profile="default", **kw):
+        seen["profile"] = profile
+        return analyze(X, y, **kw)
+
+    monkeypatch.setattr(analysis, "analyze", fake)
+    path = table[0]
+    assert main(["analyze", str(path), "--objective", "f", "--params", "a", "b", "--profile", "paper"]) == 0
+    assert seen["profile"] == "paper"
+
+    def without_profile(X, y, **kw):
+        assert "profile" not in kw
+        return analyze(X, y, **kw)
+
+    monkeypatch.setattr(analysis, "analyze", without_profile)
+    assert main(["analyze", str(path), "--objective", "f", "--params", "a", "b"]) == 0
+    assert main(["analyze", str(path), "--objective", "f", "--params", "a", "b", "--profile", "paper"]) == 2
+    assert "no profile option" in capsys.readouterr().err
+    assert main(["analyze", str(path), "--objective", "f", "--profile", "fast"]) == 2

@@ -91,7 +91,7 @@ def test_persistence_curves_and_single_maximum_band(run, tmp_path):
     assert np.array_equal(by_label["ERM: one-sided maxima"].get_ydata(), p.erm_one_sided)
     assert np.allclose(by_label["ERM: interior maxima"].get_xdata(), p.eps)
     # the band starts where exactly one interior maximum is first left on the exact curve
-    bands = [patch for patch in ax.patches if patch.get_label() == "one interior maximum (exact)"]
+    bands = [patch for patch in ax.patches if patch.get_label() == "one interior maximum left (exact)"]
     if p.eps_single_interior_exact is not None:
         assert bands and bands[0].get_x() == pytest.approx(p.eps_single_interior_exact)
     nl = report.noise.level
@@ -205,3 +205,129 @@ def test_missing_folder_and_missing_matplotlib(run, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     with pytest.raises(ImportError, match=r'pip install "tao-opt\[plot\]"'):
         plots.plot_history([1.0, 2.0])
+
+
+# ---------------------------------------------------------------------- what the plots promise
+
+
+def test_persistence_draws_c_nl_and_zooms_to_the_range_the_stop_rule_reads(run):
+    opt, _ = run
+    report = opt.analyze(levels=40)  # no noise_multiples: the plot draws the stop rule's c = 2
+    nl = report.noise.level
+    assert not report.persistence.at_noise and nl > 0
+    fig = plots.plot_persistence(report, noise_multiple=2.0)
+    ax = fig.axes[0]
+    c_lines = [line for line in ax.lines if line.get_label().startswith("2 $N_L$")]
+    assert len(c_lines) == 1 and np.allclose(c_lines[0].get_xdata(), 2 * nl)
+    right = ax.get_xlim()[1]
+    full = plots.plot_persistence(report, full_range=True).axes[0].get_xlim()[1]
+    assert full == pytest.approx(1.02 * report.persistence.eps[-1])
+    if 8 * nl < report.persistence.eps[-1]:
+        assert right == pytest.approx(max(4 * 2 * nl, 3 * report.persistence.eps[1]))
+        assert "zoomed" in ax.get_title()
+    # the two exact curves differ in line style and marker, so both show where they coincide
+    lines = {line.get_label(): line for line in ax.lines}
+    a, b = lines["exact: all maxima"], lines["exact: interior maxima"]
+    assert (a.get_linestyle(), a.get_marker()) != (b.get_linestyle(), b.get_marker())
+    assert ax.get_xlabel().startswith("perturbation size ($\\varepsilon$")
+    with pytest.raises(ValueError, match="zoom"):
+        plots.plot_persistence(report, zoom=0)
+
+
+def test_every_shaded_colour_has_a_legend_entry(run):
+    _, report = run
+    ax = plots.plot_persistence(report).axes[0]
+    labelled = {p.get_label() for p in ax.patches if not p.get_label().startswith("_")}
+    fills = {tuple(np.round(p.get_facecolor(), 3)) for p in ax.patches}
+    assert {"one interior maximum left (exact)", "one interior maximum left (ERM)"} >= labelled
+    # the ERM band is hatched only: its face is transparent, so overlapping bands make no third colour
+    erm = [p for p in ax.patches if p.get_hatch()]
+    assert all(p.get_facecolor()[3] == 0 for p in erm)
+    assert len({f for f in fills if f[3] > 0}) <= 1
+
+
+def test_smoothed_values_stay_in_the_band_and_colour_the_map(run):
+    _, report = run
+    eps = 2 * report.noise.level
+    j = plots.smoothed_values(report, eps)
+    y = np.asarray(report.y)
+    assert np.all(np.abs(j - y) <= eps + 1e-9)
+    assert np.ptp(j) < np.ptp(y)  # smoothing removes the spread the noise adds
+    np.testing.assert_array_equal(plots.smoothed_values(report, 0.0), y)
+    fig = plots.plot_proximity_map(report, smoothed_eps=eps)
+    colours = np.sort(fig.axes[0].collections[0].get_array())
+    np.testing.assert_allclose(colours, np.sort(j))
+    assert fig.axes[1].get_ylabel().startswith("smoothed objective (ERM")
+    with pytest.raises(ValueError, match="smoothed_eps"):
+        plots.smoothed_values(report, -1.0)
+
+
+def test_cliff_plot_with_smoothed_values(report_with_projection):
+    r = report_with_projection
+    eps = 2 * r.noise.level
+    ax = plots.plot_cliff(r, smoothed_eps=eps).axes[0]
+    by_label = {c.get_label(): c for c in ax.collections}
+    raw = by_label["evaluated values"].get_offsets()[:, 1]
+    smooth = next(c for label, c in by_label.items() if label.startswith("smoothed values")).get_offsets()[:, 1]
+    np.testing.assert_allclose(raw, r.y)
+    np.testing.assert_allclose(smooth, plots.smoothed_values(r, eps))
+    assert "barrier vector ($e^H$)" in ax.get_xlabel()
+
+
+def _expanded_run():
+    """A GA, a bounds expansion (a new GA told the earlier points as prior data) and a stage's records."""
+    f = bimodal(1)
+    first = TAOptimizer([(-1, 0.5), (-1, 0.5)], population_size=12, seed=2, stop_rules=[MaxGenerations(4)])
+    while not first.stop():
+        batch = first.ask()
+        first.tell(batch, [f(c.x) for c in batch])
+    X, y = first.archive.evaluated_arrays()
+    second = TAOptimizer([(-1, 1), (-1, 1)], population_size=12, seed=3, stop_rules=[MaxGenerations(3)])
+    second.tell_prior(X, list(y), source="previous-box")
+    while not second.stop():
+        batch = second.ask()
+        second.tell(batch, [f(c.x) for c in batch])
+    ids = second.archive.add_candidates([[0.4, 0.4], [0.41, 0.4]], generation=-1, source="gradient-ascent")
+    second.archive.mark_asked(ids)
+    for i in ids:
+        second.archive.set_value(i, 0.9)
+    return first, second
+
+
+def test_history_plot_marks_the_phases_and_the_expansion():
+    first, second = _expanded_run()
+    ax = plots.plot_history(second.archive).axes[0]
+    spans = [p for p in ax.patches]
+    labels = [p.get_label() for p in spans if not p.get_label().startswith("_")]
+    assert labels == ["GA before the bounds expansion", "GA in the expanded bounds", "stage: gradient ascent"]
+    n_prior = first.archive.n_evaluated
+    expansion = [line for line in ax.lines if line.get_label() == "bounds expanded"]
+    assert len(expansion) == 1 and expansion[0].get_xdata()[0] == pytest.approx(n_prior + 0.5)
+    # each phase spans its own evaluations, in order of results
+    assert spans[0].get_x() == pytest.approx(0.5)
+    n_ga = second.archive.n_evaluated - n_prior - 2
+    widths = [p.get_width() for p in spans]
+    np.testing.assert_allclose(widths, [n_prior, n_ga, 2])
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert set(labels) <= set(legend) and "bounds expanded" in legend
+    # a sequence of values has no phases
+    assert not plots.plot_history([1.0, 2.0, 3.0]).axes[0].patches
+
+
+def test_diagnostics_show_every_generation_across_an_expansion(tmp_path):
+    first, second = _expanded_run()
+    rows = list(first.history) + list(second.history)
+    fig = plots.plot_diagnostics(rows, path=tmp_path / "d.png")
+    check_png(tmp_path / "d.png")
+    best_axis = fig.axes[0]
+    x = next(line for line in best_axis.lines if line.get_label() == "best value").get_xdata()
+    assert len(x) == len(rows) == len(first.history) + len(second.history)
+    assert np.all(np.diff(x) > 0)  # one place per generation of the whole run
+    phase = [line for line in best_axis.lines if line.get_label() == "new GA phase (bounds expanded)"]
+    assert len(phase) == 1 and phase[0].get_xdata()[0] == pytest.approx(x[len(first.history)] - 0.5)
+    assert "whole run" in fig.axes[2].get_xlabel()
+    assert "noise level ($N_L$)" in fig.axes[1].get_ylabel()
+    # from an archive: all of its history rows
+    from_archive = plots.plot_diagnostics(second.archive)
+    x2 = next(line for line in from_archive.axes[0].lines if line.get_label() == "best value").get_xdata()
+    assert len(x2) == len(second.archive.history())

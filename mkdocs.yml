@@ -1,0 +1,125 @@
+site_name: tao-opt
+site_description: Topologically Assisted Optimization of expensive, noisy black-box objectives
+site_url: https://tao-opt.github.io/tao-opt/
+repo_url: https://github.com/tao-opt/tao-opt
+repo_name: tao-opt/tao-opt
+edit_uri: edit/main/docs/
+copyright: tao-opt developers, MIT licence
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.indexes
+    - navigation.top
+    - content.code.copy
+    - search.highlight
+
+hooks:
+  - docs/hooks/api_pages.py
+
+exclude_docs: |
+  hooks/
+  make_figures.py
+  ARCHITECTURE.md
+
+plugins:
+  - search
+  - autorefs
+  - mkdocstrings:
+      handlers:
+        python:
+          paths: [build/api-src]
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: true
+            members_order: source
+            filters: ["!^_"]
+            show_if_no_docstring: false
+            heading_level: 2
+            merge_init_into_class: true
+            separate_signature: true
+            show_signature_annotations: true
+            signature_crossrefs: false
+            # TODO(lead): set back to true once the docstrings of the files owned by others follow
+            # the Google style (one "name: description" per parameter); see the docs branch report.
+            docstring_options:
+              warnings: false
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - md_in_html
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.details
+  - pymdownx.superfences
+  - pymdownx.highlight:
+      anchor_linenums: true
+  - pymdownx.inlinehilite
+  - pymdownx.snippets:
+      base_path: ["."]
+      check_paths: true
+  - pymdownx.arithmatex:
+      generic: true
+
+extra_javascript:
+  - https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-mml-chtml.js
+
+validation:
+  nav:
+    omitted_files: warn
+    not_found: warn
+    absolute_links: warn
+  links:
+    not_found: warn
+    anchors: warn
+    absolute_links: warn
+    unrecognized_links: warn
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - User guide:
+      - guide/index.md
+      - The optimizer: guide/optimizer.md
+      - The archive: guide/archive.md
+      - Analysis: guide/analysis.md
+      - Stopping and stages: guide/stopping-and-stages.md
+      - Parallel and distributed runs: guide/parallel-and-distributed.md
+      - Integrations: guide/integrations.md
+      - Command line: guide/command-line.md
+      - Plots: guide/plots.md
+  - Method:
+      - method.md
+      - Method notes: method-notes.md
+  - Rotor study: rotor-study.md
+  - Benchmarks:
+      - benchmarks/index.md
+      - Stopping (recorded): benchmarks/stopping-recorded.md
+      - Monitor cost (recorded): benchmarks/monitor-recorded.md
+      - Monitor cost (script report): benchmarks/monitor.md
+      - Analysis cost (recorded): benchmarks/analysis-recorded.md
+      - Analysis cost (script report): benchmarks/analysis.md
+      - Ask/tell loop (recorded): benchmarks/ask-tell-recorded.md
+      - Asynchronous runs (recorded): benchmarks/runner-recorded.md
+  - Design records:
+      - design/index.md
+      - design/0001-ask-tell-baseline.md
+      - design/0002-stop-rule-window.md
+      - design/0003-elite-condition.md
+      - design/0004-corrected-noise-estimator.md
+      - design/0005-graph-k.md
+      - design/0006-erm-normalized-step.md
+      - design/0007-fixed-budget.md
+      - design/0008-bemt-smallest-inflow-root.md
+      - design/0009-depth-only-when-decisive.md
+      - design/0010-expand-bounds-first.md
+      - design/0011-documentation-site.md
+  - API reference:
+      - api/index.md
+  - Changelog: changelog.md
+  - Contributing: contributing.md
