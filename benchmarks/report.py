@@ -25,7 +25,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence, Union
 
-__all__ = ["Table", "Tee", "markdown_report", "printed_to_markdown", "machine_info", "git_info", "header", "write_markdown"]
+__all__ = [
+    "Table",
+    "Tee",
+    "markdown_report",
+    "printed_to_markdown",
+    "machine_info",
+    "git_info",
+    "header",
+    "write_markdown",
+]
 
 
 @dataclass
@@ -39,8 +48,10 @@ class Table:
         def cell(value: object) -> str:
             return str(value).replace("|", "\\|").replace("\n", " ")
 
-        lines = ["| " + " | ".join(cell(c) for c in self.columns) + " |",
-                 "| " + " | ".join("---" for _ in self.columns) + " |"]
+        lines = [
+            "| " + " | ".join(cell(c) for c in self.columns) + " |",
+            "| " + " | ".join("---" for _ in self.columns) + " |",
+        ]
         lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in self.rows]
         return "\n".join(lines)
 
@@ -100,10 +111,17 @@ def git_info(root: Path | None = None) -> str:
     """``<commit>`` or ``<commit> (dirty)``; ``unknown`` outside a git work tree."""
     cwd = root or Path(__file__).resolve().parent
     try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True,
-                                timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=cwd,
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=cwd,
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown (not a git work tree)"
     return f"{commit} (dirty)" if dirty else commit
@@ -141,8 +159,15 @@ def header(title: str, argv: Sequence[str]) -> str:
     """The report's title and provenance block."""
     command = "python " + " ".join(shlex.quote(a) for a in argv)
     date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    lines = [f"# {title}", "", "Written by the script; do not edit by hand (rerun it).", "",
-             f"- command: `{command}`", f"- commit: `{git_info()}`", f"- date: {date}"]
+    lines = [
+        f"# {title}",
+        "",
+        "Written by the script; do not edit by hand (rerun it).",
+        "",
+        f"- command: `{command}`",
+        f"- commit: `{git_info()}`",
+        f"- date: {date}",
+    ]
     lines += [f"- {k}: {v}" for k, v in machine_info().items()]
     return "\n".join(lines)
 
@@ -151,8 +176,7 @@ def _render(part: Union[str, Table]) -> str:
     return part.to_markdown() if isinstance(part, Table) else str(part).rstrip()
 
 
-def write_markdown(path: str | os.PathLike[str], title: str, sections: Sequence[Section],
-                   argv: Sequence[str]) -> Path:
+def write_markdown(path: str | os.PathLike[str], title: str, sections: Sequence[Section], argv: Sequence[str]) -> Path:
     """Write a report: the header, then one ``## heading`` per section.
 
     ``sections`` is a list of ``(heading, content)``; content is Markdown text, a

@@ -35,9 +35,8 @@ def idea_figure(path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    from matplotlib.figure import Figure
-
     import paper_1d
+    from matplotlib.figure import Figure
 
     from tao_opt import analyze
 
@@ -48,27 +47,57 @@ def idea_figure(path: Path) -> None:
     grid = np.linspace(*paper_1d.BOUNDS, 600)
     left.plot(grid, paper_1d.objective(grid), color="0.75", lw=1.2, label="objective J(b) (unknown to the method)")
     left.scatter(b, J, s=18, color="#1f77b4", zorder=3, label="30 evaluated points")
-    styles = {"global": ("*", 220, "#d62728", "global maximum"), "local": ("^", 80, "#ff7f0e", "local maxima"),
-              "one-sided": ("s", 60, "none", "one-sided maxima (data boundary)")}
+    styles = {
+        "global": ("*", 220, "#d62728", "global maximum"),
+        "local": ("^", 80, "#ff7f0e", "local maxima"),
+        "one-sided": ("s", 60, "none", "one-sided maxima (data boundary)"),
+    }
     for kind, (marker, size, face, label) in styles.items():
         rows = [m.index for m in report.maxima if m.kind == kind]
         if rows:
-            left.scatter(report.X[rows, 0], report.y[rows], marker=marker, s=size, facecolors=face, edgecolors="k",
-                         zorder=4, label=f"{label} ({len(rows)})")
+            left.scatter(
+                report.X[rows, 0],
+                report.y[rows],
+                marker=marker,
+                s=size,
+                facecolors=face,
+                edgecolors="k",
+                zorder=4,
+                label=f"{label} ({len(rows)})",
+            )
     left.set_xlabel("design parameter (b)")
     left.set_ylabel("objective (J)")
     left.set_title("1. Maxima from the data alone: lower neighbours all around")
     left.legend(fontsize=7.5, loc="lower left")
     left.grid(alpha=0.3)
     p = report.persistence
-    right.plot(p.eps, p.exact_interior, drawstyle="steps-post", color="#ff7f0e", lw=2,
-               label="interior maxima left (exact bound)")
-    right.plot(p.eps, p.erm_interior, drawstyle="steps-post", color="#1f77b4", ls="--", lw=1.5,
-               label="interior maxima left (ERM smoothing)")
+    right.plot(
+        p.eps,
+        p.exact_interior,
+        drawstyle="steps-post",
+        color="#ff7f0e",
+        lw=2,
+        label="interior maxima left (exact bound)",
+    )
+    right.plot(
+        p.eps,
+        p.erm_interior,
+        drawstyle="steps-post",
+        color="#1f77b4",
+        ls="--",
+        lw=1.5,
+        label="interior maxima left (ERM smoothing)",
+    )
     one = np.flatnonzero((np.asarray(p.exact_interior) == 1) & (np.asarray(p.erm_interior) == 1))
     if one.size:
-        right.axvspan(float(p.eps[one[0]]), float(p.eps[one[-1]]), color="#fdd0a2", lw=0, zorder=0,
-                      label="one maximum stands out (both curves): the optimum")
+        right.axvspan(
+            float(p.eps[one[0]]),
+            float(p.eps[one[-1]]),
+            color="#fdd0a2",
+            lw=0,
+            zorder=0,
+            label="one maximum stands out (both curves): the optimum",
+        )
     right.set_xlabel(r"perturbation size of the values ($\varepsilon$)")
     right.set_ylabel("number of interior maxima")
     right.set_title("2. Which survive a perturbation of the values")
@@ -126,8 +155,9 @@ def rotor_figures(folder: Path) -> None:
     full = opt.archive.analyze(maximize=True, levels=args.report_levels, noise_multiples=(2.0,))
     plots.save_all(full, rows, opt.archive, folder=folder, objective="figure of merit", maximize=True)
     eps = 2.0 * float(full.noise.level)
-    plots.plot_proximity_map(full, objective="figure of merit", smoothed_eps=eps,
-                             path=folder / "proximity_map_smoothed.png")
+    plots.plot_proximity_map(
+        full, objective="figure of merit", smoothed_eps=eps, path=folder / "proximity_map_smoothed.png"
+    )
     if full.projection is not None:
         plots.plot_cliff(full, objective="figure of merit", smoothed_eps=eps, path=folder / "cliff_smoothed.png")
     plots.plot_persistence(full, objective="figure of merit", full_range=True, path=folder / "persistence_full.png")

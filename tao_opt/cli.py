@@ -43,10 +43,17 @@ _EXPORT_COLUMNS = ("id", "generation", "status", "source", "value")
 #: Bookkeeping columns of a CSV written by ``Archive.to_csv`` (never parameters).
 _BOOKKEEPING = ("id", "generation", "status", "source", "reason", "ask_time", "tell_time", "created_time")
 _HISTORY_COLUMNS = (
-    ("generation", "gen", "d"), ("n_evaluations", "evals", "d"), ("n_points", "points", "d"),
-    ("best_value", "best", "g"), ("noise_level", "N_L", "g"), ("eps", "eps", "g"),
-    ("persistent_exact", "exact", "d"), ("persistent_erm", "erm", "d"), ("best_location", "best at", "s"),
-    ("depth", "depth", "d"), ("recommendation", "recommendation", "s"),
+    ("generation", "gen", "d"),
+    ("n_evaluations", "evals", "d"),
+    ("n_points", "points", "d"),
+    ("best_value", "best", "g"),
+    ("noise_level", "N_L", "g"),
+    ("eps", "eps", "g"),
+    ("persistent_exact", "exact", "d"),
+    ("persistent_erm", "erm", "d"),
+    ("best_location", "best at", "s"),
+    ("depth", "depth", "d"),
+    ("recommendation", "recommendation", "s"),
 )
 
 
@@ -122,23 +129,56 @@ def _levels(text: str) -> int:
 def _common(parser: argparse.ArgumentParser) -> None:
     out = parser.add_argument_group("output")
     out.add_argument("--json", metavar="OUT", type=Path, help="write the report (and history) as JSON to OUT")
-    out.add_argument("--plots", metavar="DIR", type=Path,
-                     help='write the PNG plots into DIR (created when missing; needs "tao-opt[plot]")')
-    out.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
-                     help="log progress of the analysis (INFO) to stderr")
-    out.add_argument("--progress", dest="progress", action="store_true", default=None,
-                     help='show a progress bar on stderr (default: when stderr is a terminal and tqdm is installed)')
+    out.add_argument(
+        "--plots",
+        metavar="DIR",
+        type=Path,
+        help='write the PNG plots into DIR (created when missing; needs "tao-opt[plot]")',
+    )
+    out.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="log progress of the analysis (INFO) to stderr",
+    )
+    out.add_argument(
+        "--progress",
+        dest="progress",
+        action="store_true",
+        default=None,
+        help="show a progress bar on stderr (default: when stderr is a terminal and tqdm is installed)",
+    )
     out.add_argument("--no-progress", dest="progress", action="store_false", help="never show a progress bar")
     ana = parser.add_argument_group("analysis")
-    ana.add_argument("--levels", type=_levels, default=50, metavar="K",
-                     help="eps levels of the persistence curve, 0 skips it (default 50)")
-    ana.add_argument("--noise-multiple", type=_positive_float, default=2.0, metavar="C",
-                     help="c in eps = c N_L for the persistence verdict (default 2)")
-    ana.add_argument("--noise-level", type=_positive_float, default=None, metavar="N_L",
-                     help="a known noise level (objective units) instead of the data's estimate")
+    ana.add_argument(
+        "--levels",
+        type=_levels,
+        default=50,
+        metavar="K",
+        help="eps levels of the persistence curve, 0 skips it (default 50)",
+    )
+    ana.add_argument(
+        "--noise-multiple",
+        type=_positive_float,
+        default=2.0,
+        metavar="C",
+        help="c in eps = c N_L for the persistence verdict (default 2)",
+    )
+    ana.add_argument(
+        "--noise-level",
+        type=_positive_float,
+        default=None,
+        metavar="N_L",
+        help="a known noise level (objective units) instead of the data's estimate",
+    )
     ana.add_argument("--seed", type=int, default=0, help="seed of the analysis' randomised searches (default 0)")
-    ana.add_argument("--profile", choices=PROFILES, default="default",
-                     help="analysis settings: the library's defaults, or the paper's (default: default)")
+    ana.add_argument(
+        "--profile",
+        choices=PROFILES,
+        default="default",
+        help="analysis settings: the library's defaults, or the paper's (default: default)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -148,7 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="tao-opt",
         description="Topologically Assisted Optimization: the topological report of evaluated data "
-                    "(maxima, noise level, anti-noise persistence, where the optimum lies) and what to run next.",
+        "(maxima, noise level, anti-noise persistence, where the optimum lies) and what to run next.",
         epilog="Exit status: 0 success, 1 bad data, 2 bad command line.",
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
@@ -156,48 +196,70 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     a = sub.add_parser(
-        "analyze", help="the topological report of a CSV table of evaluations",
+        "analyze",
+        help="the topological report of a CSV table of evaluations",
         description="The full topological report of any table of evaluations (one row per evaluation, a "
-                    "header line, comma-separated). Rows with an empty objective count as failed.",
+        "header line, comma-separated). Rows with an empty objective count as failed.",
         epilog="Without --bounds, coordinates are normalised by the data range and the box is unknown "
-               "(no expand-bounds advice). Example: tao-opt analyze doe.csv --objective thrust --params "
-               "twist chord --bounds -10 10 --bounds 0.05 0.2 --plots figures",
+        "(no expand-bounds advice). Example: tao-opt analyze doe.csv --objective thrust --params "
+        "twist chord --bounds -10 10 --bounds 0.05 0.2 --plots figures",
     )
     a.add_argument("data", metavar="DATA.csv", type=Path, help="the table of evaluations")
-    a.add_argument("--objective", metavar="COLUMN",
-                   help="name of the objective column (default for tao-opt's own CSV export: value)")
-    a.add_argument("--params", nargs="+", metavar="COL",
-                   help="parameter columns (default: every numeric column other than the objective and "
-                        "bookkeeping columns such as id, generation, status)")
+    a.add_argument(
+        "--objective",
+        metavar="COLUMN",
+        help="name of the objective column (default for tao-opt's own CSV export: value)",
+    )
+    a.add_argument(
+        "--params",
+        nargs="+",
+        metavar="COL",
+        help="parameter columns (default: every numeric column other than the objective and "
+        "bookkeeping columns such as id, generation, status)",
+    )
     a.add_argument("--minimize", action="store_true", help="smaller objective values are better (default: larger)")
-    a.add_argument("--bounds", nargs=2, action="append", type=float, metavar=("LO", "HI"),
-                   help="the search box of one parameter, once per parameter in the order of --params")
+    a.add_argument(
+        "--bounds",
+        nargs=2,
+        action="append",
+        type=float,
+        metavar=("LO", "HI"),
+        help="the search box of one parameter, once per parameter in the order of --params",
+    )
     _common(a)
 
     r = sub.add_parser(
-        "report", help="the topological report and history of a run's SQLite archive",
+        "report",
+        help="the topological report and history of a run's SQLite archive",
         description="The report of a run's archive (TAOptimizer, maximize/minimize, TopologyStopper) and its "
-                    "per-generation diagnostics. The archive is read from a copy: the file is never written.",
+        "per-generation diagnostics. The archive is read from a copy: the file is never written.",
     )
     r.add_argument("archive", metavar="RUN.sqlite", type=Path, help="the run's archive file")
     sense = r.add_mutually_exclusive_group()
-    sense.add_argument("--minimize", dest="maximize", action="store_false", default=None,
-                       help="analyse as minimised (default: the sense stored in the archive)")
+    sense.add_argument(
+        "--minimize",
+        dest="maximize",
+        action="store_false",
+        default=None,
+        help="analyse as minimised (default: the sense stored in the archive)",
+    )
     sense.add_argument("--maximize", dest="maximize", action="store_true", help="analyse as maximised")
     _common(r)
 
     e = sub.add_parser(
-        "export", help="write every record of a run's SQLite archive to a CSV file",
+        "export",
+        help="write every record of a run's SQLite archive to a CSV file",
         description="Every record of a run's archive (evaluated, failed and pending) as one CSV row with its id, "
-                    "generation, status, source, parameters, value, failure reason and times, numbers in full "
-                    "precision. The file reads back with Archive.from_csv and 'tao-opt analyze' without options. "
-                    "The archive is read from a copy: it is never written.",
+        "generation, status, source, parameters, value, failure reason and times, numbers in full "
+        "precision. The file reads back with Archive.from_csv and 'tao-opt analyze' without options. "
+        "The archive is read from a copy: it is never written.",
         epilog="Example: tao-opt export rotor.sqlite rotor.csv && tao-opt analyze rotor.csv",
     )
     e.add_argument("archive", metavar="RUN.sqlite", type=Path, help="the run's archive file")
     e.add_argument("out", metavar="OUT.csv", type=Path, help="the CSV file to write (replaced if it exists)")
-    e.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
-                   help="log INFO messages to stderr")
+    e.add_argument(
+        "-v", "--verbose", action="store_true", default=argparse.SUPPRESS, help="log INFO messages to stderr"
+    )
     e.add_argument("--progress", dest="progress", action="store_true", default=None, help=argparse.SUPPRESS)
     e.add_argument("--no-progress", dest="progress", action="store_false", help=argparse.SUPPRESS)
     return parser
@@ -210,9 +272,12 @@ def _default_objective(path: Path) -> str:
     if all(name in header for name in _EXPORT_COLUMNS):
         logger.info("%s is a tao-opt CSV export: objective 'value'", path)
         return "value"
-    raise CLIError(f"--objective is required: {str(path)!r} is not a tao-opt CSV export (its header lacks "
-                   f"{', '.join(c for c in _EXPORT_COLUMNS if c not in header)}); the columns are: "
-                   f"{', '.join(header)}", EXIT_USAGE)
+    raise CLIError(
+        f"--objective is required: {str(path)!r} is not a tao-opt CSV export (its header lacks "
+        f"{', '.join(c for c in _EXPORT_COLUMNS if c not in header)}); the columns are: "
+        f"{', '.join(header)}",
+        EXIT_USAGE,
+    )
 
 
 def _profile_options(profile: str) -> dict[str, Any]:
@@ -262,13 +327,16 @@ def _parameter_columns(path: Path, objective: str, params: Sequence[str] | None)
     header, rows = _header(path)
     available = ", ".join(header)
     if objective not in header:
-        raise CLIError(f"{str(path)!r} has no column {objective!r} (--objective); the columns are: {available}",
-                       EXIT_USAGE)
+        raise CLIError(
+            f"{str(path)!r} has no column {objective!r} (--objective); the columns are: {available}", EXIT_USAGE
+        )
     if params:
         unknown = [p for p in params if p not in header]
         if unknown:
-            raise CLIError(f"{str(path)!r} has no column {', '.join(map(repr, unknown))} (--params); "
-                           f"the columns are: {available}", EXIT_USAGE)
+            raise CLIError(
+                f"{str(path)!r} has no column {', '.join(map(repr, unknown))} (--params); the columns are: {available}",
+                EXIT_USAGE,
+            )
         if objective in params:
             raise CLIError(f"--params must not include the objective column {objective!r}", EXIT_USAGE)
         return list(params)
@@ -278,8 +346,10 @@ def _parameter_columns(path: Path, objective: str, params: Sequence[str] | None)
         if name != objective and name not in _BOOKKEEPING and cells and all(_is_number(c) for c in cells):
             names.append(name)
     if not names:
-        raise CLIError(f"{str(path)!r}: no numeric parameter column besides {objective!r}; the columns are: "
-                       f"{available}", EXIT_USAGE)
+        raise CLIError(
+            f"{str(path)!r}: no numeric parameter column besides {objective!r}; the columns are: {available}",
+            EXIT_USAGE,
+        )
     logger.info("parameters: %s", ", ".join(names))
     return names
 
@@ -290,8 +360,11 @@ def _space(bounds: Sequence[Sequence[float]] | None, names: Sequence[str]) -> An
     from tao_opt.space import SearchSpace
 
     if len(bounds) != len(names):
-        raise CLIError(f"--bounds given {len(bounds)} times for {len(names)} parameters ({', '.join(names)}); "
-                       "give one LO HI pair per parameter, in the order of --params", EXIT_USAGE)
+        raise CLIError(
+            f"--bounds given {len(bounds)} times for {len(names)} parameters ({', '.join(names)}); "
+            "give one LO HI pair per parameter, in the order of --params",
+            EXIT_USAGE,
+        )
     try:
         return SearchSpace.from_bounds([tuple(b) for b in bounds], names=list(names))
     except ValueError as exc:
@@ -371,12 +444,22 @@ def _analyze(archive: Any, space: Any, maximize: bool, args: argparse.Namespace,
         except ValueError as exc:  # rows count the evaluated points from 0, in file order
             raise CLIError(f"{source}: the bounds do not contain the data: {exc}", EXIT_USAGE) from None
     if y.size < dim + 2:
-        raise CLIError(f"{source}: {y.size} evaluated points; the analysis needs at least N + 2 = {dim + 2} "
-                       f"in {dim} dimensions ({archive.n_failed} failed rows are not counted)")
+        raise CLIError(
+            f"{source}: {y.size} evaluated points; the analysis needs at least N + 2 = {dim + 2} "
+            f"in {dim} dimensions ({archive.n_failed} failed rows are not counted)"
+        )
     try:
-        report = analyze(X, y, maximize=maximize, bounds=space, levels=args.levels,
-                         noise_multiples=(args.noise_multiple,), noise_level=args.noise_level, seed=args.seed,
-                         **_profile_options(getattr(args, "profile", "default")))
+        report = analyze(
+            X,
+            y,
+            maximize=maximize,
+            bounds=space,
+            levels=args.levels,
+            noise_multiples=(args.noise_multiple,),
+            noise_level=args.noise_level,
+            seed=args.seed,
+            **_profile_options(getattr(args, "profile", "default")),
+        )
         advice = recommend(report, noise_multiple=args.noise_multiple, noise_level=args.noise_level)
     except ValueError as exc:
         raise CLIError(f"{source}: {exc}") from None
@@ -399,8 +482,9 @@ def history_table(history: Sequence[dict[str, Any]]) -> str:
     cells += [[_fmt_cell(row.get(key), kind) for key, _, kind in _HISTORY_COLUMNS] for row in history]
     widths = [max(len(r[i]) for r in cells) for i in range(len(_HISTORY_COLUMNS))]
     kinds = [kind for _, _, kind in _HISTORY_COLUMNS]
-    return "\n".join("  ".join(c.ljust(w) if k == "s" else c.rjust(w) for c, w, k in zip(r, widths, kinds)).rstrip()
-                     for r in cells)
+    return "\n".join(
+        "  ".join(c.ljust(w) if k == "s" else c.rjust(w) for c, w, k in zip(r, widths, kinds)).rstrip() for r in cells
+    )
 
 
 def _write_json(path: Path, document: dict[str, Any]) -> None:
@@ -417,8 +501,9 @@ def _write_json(path: Path, document: dict[str, Any]) -> None:
         raise CLIError(f"--json: cannot write {str(path)!r}: {exc.strerror}") from None
 
 
-def _write_plots(folder: Path, report: Any, archive: Any, history: Sequence[dict[str, Any]] | None,
-                 objective: str | None) -> list[Path]:
+def _write_plots(
+    folder: Path, report: Any, archive: Any, history: Sequence[dict[str, Any]] | None, objective: str | None
+) -> list[Path]:
     try:
         from tao_opt.plots import save_all
 
@@ -429,19 +514,35 @@ def _write_plots(folder: Path, report: Any, archive: Any, history: Sequence[dict
         raise CLIError(f"--plots: cannot write into {str(folder)!r}: {exc.strerror or exc}") from None
 
 
-def _document(command: str, source: dict[str, Any], report: Any, advice: Any,
-              history: Sequence[dict[str, Any]] | None) -> dict[str, Any]:
+def _document(
+    command: str, source: dict[str, Any], report: Any, advice: Any, history: Sequence[dict[str, Any]] | None
+) -> dict[str, Any]:
     from tao_opt import __version__
 
-    doc: dict[str, Any] = {"tao_opt_version": __version__, "command": command, "source": source,
-                           "report": report.to_dict(), "recommendation": advice.to_dict()}
+    doc: dict[str, Any] = {
+        "tao_opt_version": __version__,
+        "command": command,
+        "source": source,
+        "report": report.to_dict(),
+        "recommendation": advice.to_dict(),
+    }
     if history is not None:
         doc["history"] = list(history)
     return doc
 
 
-def _finish(args: argparse.Namespace, command: str, source: dict[str, Any], report: Any, advice: Any, archive: Any,
-            history: Sequence[dict[str, Any]] | None, objective: str | None, bar: Any, out: list[str]) -> None:
+def _finish(
+    args: argparse.Namespace,
+    command: str,
+    source: dict[str, Any],
+    report: Any,
+    advice: Any,
+    archive: Any,
+    history: Sequence[dict[str, Any]] | None,
+    objective: str | None,
+    bar: Any,
+    out: list[str],
+) -> None:
     out += [report.summary(), "", f"Recommendation: {advice.text}"]
     if history is not None:
         out += ["", f"History ({len(history)} generations):" if history else "History: no generation recorded."]
@@ -463,14 +564,24 @@ def _cmd_analyze(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
     archive, names, space = _load_csv(args)
     bar.update(1)
     maximize = not args.minimize
-    out += [f"{args.data}: objective {args.objective!r} ({'maximised' if maximize else 'minimised'}), parameters "
-            f"{', '.join(names)}; {len(archive)} rows, {archive.n_evaluated} evaluated, {archive.n_failed} failed"
-            f"{'' if space is not None else '; no bounds: coordinates normalised by the data range'}.", ""]
+    out += [
+        f"{args.data}: objective {args.objective!r} ({'maximised' if maximize else 'minimised'}), parameters "
+        f"{', '.join(names)}; {len(archive)} rows, {archive.n_evaluated} evaluated, {archive.n_failed} failed"
+        f"{'' if space is not None else '; no bounds: coordinates normalised by the data range'}.",
+        "",
+    ]
     report, advice = _analyze(archive, space, maximize, args, str(args.data))
     bar.update(2)
-    source = {"path": str(args.data), "objective": args.objective, "params": names, "maximize": maximize,
-              "bounds": None if space is None else space.to_dict(), "rows": len(archive),
-              "evaluated": archive.n_evaluated, "failed": archive.n_failed}
+    source = {
+        "path": str(args.data),
+        "objective": args.objective,
+        "params": names,
+        "maximize": maximize,
+        "bounds": None if space is None else space.to_dict(),
+        "rows": len(archive),
+        "evaluated": archive.n_evaluated,
+        "failed": archive.n_failed,
+    }
     _finish(args, "analyze", source, report, advice, archive, None, args.objective, bar, out)
     return EXIT_OK
 
@@ -483,18 +594,29 @@ def _cmd_report(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
             maximize = _stored_sense(archive)
         if maximize is None:
             maximize = True
-            _err("warning: the archive does not record whether it was maximised; analysing as maximised "
-                 "(give --minimize otherwise)")
+            _err(
+                "warning: the archive does not record whether it was maximised; analysing as maximised "
+                "(give --minimize otherwise)"
+            )
         history = archive.history()
         space = archive.space
-        out += [f"{args.archive}: {len(archive)} records, {archive.n_evaluated} evaluated, {archive.n_failed} failed, "
-                f"{archive.n_pending} pending; {len(history)} generations; {'maximised' if maximize else 'minimised'}"
-                f"{'' if space is not None else '; no bounds stored: coordinates normalised by the data range'}.", ""]
+        out += [
+            f"{args.archive}: {len(archive)} records, {archive.n_evaluated} evaluated, {archive.n_failed} failed, "
+            f"{archive.n_pending} pending; {len(history)} generations; {'maximised' if maximize else 'minimised'}"
+            f"{'' if space is not None else '; no bounds stored: coordinates normalised by the data range'}.",
+            "",
+        ]
         report, advice = _analyze(archive, space, maximize, args, str(args.archive))
         bar.update(2)
-        source = {"path": str(args.archive), "maximize": maximize, "bounds": None if space is None else space.to_dict(),
-                  "records": len(archive), "evaluated": archive.n_evaluated, "failed": archive.n_failed,
-                  "pending": archive.n_pending}
+        source = {
+            "path": str(args.archive),
+            "maximize": maximize,
+            "bounds": None if space is None else space.to_dict(),
+            "records": len(archive),
+            "evaluated": archive.n_evaluated,
+            "failed": archive.n_failed,
+            "pending": archive.n_pending,
+        }
         _finish(args, "report", source, report, advice, archive, history, None, bar, out)
     return EXIT_OK
 
@@ -510,8 +632,10 @@ def _cmd_export(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
             archive.to_csv(args.out)
         except OSError as exc:
             raise CLIError(f"cannot write {str(args.out)!r}: {exc.strerror or exc}") from None
-        out.append(f"{args.archive}: {len(archive)} records ({archive.n_evaluated} evaluated, {archive.n_failed} "
-                   f"failed, {archive.n_pending} pending) written to {args.out}")
+        out.append(
+            f"{args.archive}: {len(archive)} records ({archive.n_evaluated} evaluated, {archive.n_failed} "
+            f"failed, {archive.n_pending} pending) written to {args.out}"
+        )
     bar.update(2)
     return EXIT_OK
 
@@ -532,8 +656,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     command = {"analyze": _cmd_analyze, "report": _cmd_report, "export": _cmd_export}[args.command]
     out: list[str] = []  # printed once the progress bar is closed, so that the two never mix
     try:
-        with _logging(args.verbose), progress_bar(total=4, enabled=args.progress, desc=f"tao-opt {args.command}",
-                                                  unit="step") as bar:
+        with (
+            _logging(args.verbose),
+            progress_bar(total=4, enabled=args.progress, desc=f"tao-opt {args.command}", unit="step") as bar,
+        ):
             code = command(args, bar, out)
         _print(out)
         return code

@@ -22,7 +22,7 @@ import logging
 import math
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence, cast
 
 import numpy as np
 
@@ -59,9 +59,18 @@ PLOT_FILES = {
 #: The eps range :func:`plot_persistence` shows by default: up to this many times c N_L.
 DEFAULT_ZOOM = 4.0
 
-_COLORS = {"erm_interior": "#1f77b4", "erm_one_sided": "#6baed6", "exact": "#d62728", "exact_interior": "#ff7f0e",
-           "band_exact": "#fdd0a2", "band_erm": "#1f77b4", "best": "#d62728", "envelope": "#d62728",
-           "points": "#1f77b4", "raw": "0.65"}
+_COLORS = {
+    "erm_interior": "#1f77b4",
+    "erm_one_sided": "#6baed6",
+    "exact": "#d62728",
+    "exact_interior": "#ff7f0e",
+    "band_exact": "#fdd0a2",
+    "band_erm": "#1f77b4",
+    "best": "#d62728",
+    "envelope": "#d62728",
+    "points": "#1f77b4",
+    "raw": "0.65",
+}
 
 #: Words for the archive's ``source`` values (the phase of a run that produced a record).
 _PHASE_WORDS = {
@@ -95,7 +104,7 @@ def _matplotlib() -> Any:
 def _axes(ax: Axes | None, size: tuple[float, float] = (7.0, 4.5)) -> tuple[Figure, Axes]:
     mpl = _matplotlib()
     if ax is not None:
-        return ax.figure, ax
+        return cast("Figure", ax.figure), ax
     fig = mpl.figure.Figure(figsize=size, layout="constrained")
     return fig, fig.add_subplot()
 
@@ -151,8 +160,11 @@ def _shade_single(ax: Axes, eps: np.ndarray, counts: np.ndarray, label: str, *, 
     step = float(eps[-1] - eps[-2]) if eps.size > 1 else 0.0
     for k, (a, b) in enumerate(_runs(np.asarray(counts) == 1)):
         right = float(eps[b + 1]) if b + 1 < eps.size else float(eps[b]) + step
-        style: dict[str, Any] = ({"facecolor": "none", "edgecolor": _COLORS["band_erm"], "hatch": "///", "lw": 0}
-                                 if hatched else {"facecolor": _COLORS["band_exact"], "alpha": 0.6, "lw": 0})
+        style: dict[str, Any] = (
+            {"facecolor": "none", "edgecolor": _COLORS["band_erm"], "hatch": "///", "lw": 0}
+            if hatched
+            else {"facecolor": _COLORS["band_exact"], "alpha": 0.6, "lw": 0}
+        )
         ax.axvspan(float(eps[a]), right, label=label if k == 0 else None, zorder=0, **style)
 
 
@@ -205,14 +217,26 @@ def plot_persistence(
     _shade_single(ax, eps, p.erm_interior, f"one interior {singular} left (ERM)", hatched=True)
     # (key, label, line style, marker, width): the exact count of all maxima is drawn wide and pale, the
     # interior count on top of it dashed with markers, so that both show where they coincide
-    curves = [("exact", f"exact: all {plural}", "-", None, 5.0),
-              ("exact_interior", f"exact: interior {plural}", "--", "s", 1.6),
-              ("erm_interior", f"ERM: interior {plural}", "-", "o", 1.6),
-              ("erm_one_sided", f"ERM: one-sided {plural}", ":", "^", 1.6)]
+    curves = [
+        ("exact", f"exact: all {plural}", "-", None, 5.0),
+        ("exact_interior", f"exact: interior {plural}", "--", "s", 1.6),
+        ("erm_interior", f"ERM: interior {plural}", "-", "o", 1.6),
+        ("erm_one_sided", f"ERM: one-sided {plural}", ":", "^", 1.6),
+    ]
     for key, label, style, marker, width in curves:
-        ax.plot(eps, np.asarray(getattr(p, key)), drawstyle="steps-post", ls=style, marker=marker, ms=4,
-                color=_COLORS[key], label=label, lw=width, alpha=0.45 if key == "exact" else 1.0,
-                zorder=2 if key == "exact" else 3)
+        ax.plot(
+            eps,
+            np.asarray(getattr(p, key)),
+            drawstyle="steps-post",
+            ls=style,
+            marker=marker,
+            ms=4,
+            color=_COLORS[key],
+            label=label,
+            lw=width,
+            alpha=0.45 if key == "exact" else 1.0,
+            zorder=2 if key == "exact" else 3,
+        )
     nl = report.noise.level
     c_lines: list[tuple[float, float]] = []
     if nl is not None and math.isfinite(nl) and nl > 0:
@@ -315,9 +339,11 @@ def plot_proximity_map(
     sc = ax.scatter(coords[order, 0], coords[order, 1], c=y[order], cmap=cmap, s=22, edgecolors="none")
     cbar = fig.colorbar(sc, ax=ax)
     cbar.set_label(value_label)
-    styles = {"global": dict(marker="*", s=260, facecolors="#d62728", edgecolors="k", linewidths=0.8),
-              "local": dict(marker="^", s=90, facecolors="#ff7f0e", edgecolors="k", linewidths=0.8),
-              "one-sided": dict(marker="s", s=70, facecolors="none", edgecolors="k", linewidths=1.2)}
+    styles: dict[str, dict[str, Any]] = {
+        "global": dict(marker="*", s=260, facecolors="#d62728", edgecolors="k", linewidths=0.8),
+        "local": dict(marker="^", s=90, facecolors="#ff7f0e", edgecolors="k", linewidths=0.8),
+        "one-sided": dict(marker="s", s=70, facecolors="none", edgecolors="k", linewidths=1.2),
+    }
     for kind, style in styles.items():
         rows = [m.index for m in report.maxima if m.kind == kind]
         if rows:
@@ -340,8 +366,17 @@ def _mark_best_if_not_global(ax: Axes, report: TopologyReport, coords: np.ndarra
     kind = next((m.kind for m in report.maxima if m.index == best), None)
     if kind == "global":
         return
-    ax.scatter(coords[best, 0], coords[best, 1], marker="o", s=180, facecolors="none", edgecolors=_COLORS["best"],
-               linewidths=1.8, zorder=4, label=f"best point ({kind or 'no maximum kind'})")
+    ax.scatter(
+        coords[best, 0],
+        coords[best, 1],
+        marker="o",
+        s=180,
+        facecolors="none",
+        edgecolors=_COLORS["best"],
+        linewidths=1.8,
+        zorder=4,
+        label=f"best point ({kind or 'no maximum kind'})",
+    )
 
 
 # ---------------------------------------------------------------------- cliff plot
@@ -376,13 +411,35 @@ def plot_cliff(
     if smoothed_eps is None:
         ax.scatter(t, y, s=18, color=_COLORS["points"], alpha=0.8, label="cleaned points")
     else:
-        ax.scatter(t, np.asarray(report.y, dtype=float), s=10, color=_COLORS["raw"], alpha=0.7, zorder=1,
-                   label="evaluated values")
-        ax.scatter(t, y, s=18, color=_COLORS["points"], alpha=0.9, zorder=2,
-                   label=f"smoothed values (ERM, $\\varepsilon$ = {smoothed_eps:.3g})")
+        ax.scatter(
+            t,
+            np.asarray(report.y, dtype=float),
+            s=10,
+            color=_COLORS["raw"],
+            alpha=0.7,
+            zorder=1,
+            label="evaluated values",
+        )
+        ax.scatter(
+            t,
+            y,
+            s=18,
+            color=_COLORS["points"],
+            alpha=0.9,
+            zorder=2,
+            label=f"smoothed values (ERM, $\\varepsilon$ = {smoothed_eps:.3g})",
+        )
     b = int(report.best_index)
-    ax.scatter([t[b]], [y[b]], marker="*", s=260, color=_COLORS["best"], edgecolors="k", zorder=3,
-               label=f"best point ({'smoothed ' if smoothed_eps is not None else ''}{y[b]:.4g})")
+    ax.scatter(
+        [t[b]],
+        [y[b]],
+        marker="*",
+        s=260,
+        color=_COLORS["best"],
+        edgecolors="k",
+        zorder=3,
+        label=f"best point ({'smoothed ' if smoothed_eps is not None else ''}{y[b]:.4g})",
+    )
     ax.axvline(float(t[b]), color="k", lw=0.8, ls="--")
     depth = "" if report.depth is None else f", depth {'' if report.depth_exact else '<= '}{report.depth}"
     ax.set_xlabel("distance along the barrier vector ($e^H$) from the best point (normalised units)")
@@ -434,8 +491,11 @@ def _phases(records: Sequence[Any]) -> tuple[list[tuple[str, int, int]], list[in
         src = str(r.source)
         restart = src == "ga" and last_ga_generation is not None and r.generation < last_ga_generation
         if not phases or phases[-1][0] != src or restart:
-            if src == "ga" and phases and (phases[-1][0] == "previous-box" or restart
-                                           or any(ph[0] == "ga" for ph in phases)):
+            if (
+                src == "ga"
+                and phases
+                and (phases[-1][0] == "previous-box" or restart or any(ph[0] == "ga" for ph in phases))
+            ):
                 expansions.append(i)
             phases.append((src, i, i))
         else:
@@ -485,8 +545,15 @@ def plot_history(
     fig, ax = _axes(ax, (9.0, 4.8))
     ax.scatter(n[ok], values[ok], s=10, color=_COLORS["points"], alpha=0.6, label="evaluation", zorder=2)
     first = int(np.argmax(ok))
-    ax.plot(n[first:], envelope[first:], drawstyle="steps-post", color=_COLORS["envelope"], lw=2, label="best so far",
-            zorder=3)
+    ax.plot(
+        n[first:],
+        envelope[first:],
+        drawstyle="steps-post",
+        color=_COLORS["envelope"],
+        lw=2,
+        label="best so far",
+        zorder=3,
+    )
     failed = int((~ok).sum())
     if failed:
         low = np.nanmin(values) if maximize else np.nanmax(values)
@@ -499,8 +566,9 @@ def plot_history(
             key = "ga-expanded" if src == "ga" and (a in starts or any(s < a for s in starts)) else src
             first_of_kind = key not in colors
             color = colors.setdefault(key, _PHASE_COLORS[len(colors) % len(_PHASE_COLORS)])
-            ax.axvspan(a + 0.5, b + 1.5, facecolor=color, lw=0, zorder=0,
-                       label=phase_label(key) if first_of_kind else None)
+            ax.axvspan(
+                a + 0.5, b + 1.5, facecolor=color, lw=0, zorder=0, label=phase_label(key) if first_of_kind else None
+            )
         for k, i in enumerate(expansions):
             ax.axvline(i + 0.5, color="k", lw=1.4, ls="--", label="bounds expanded" if k == 0 else None)
     ax.set_xlim(0.5, values.size + 0.5)
@@ -568,7 +636,7 @@ def plot_diagnostics(
     Raises:
         ValueError: no history row. ImportError: matplotlib is missing.
     """
-    source = history.history() if hasattr(history, "history") and callable(history.history) else history
+    source: Sequence[Any] = history.history() if callable(getattr(history, "history", None)) else history  # type: ignore[union-attr,assignment]
     rows = [r for r in source if isinstance(r, Mapping)]
     if not rows:
         raise ValueError("history holds no diagnostics row (a run records one per completed generation)")
@@ -580,23 +648,45 @@ def plot_diagnostics(
     no_verdict = np.array([r.get("verdict", "analysed") != "analysed" for r in rows])
     for ax in axes:
         for k, (a, b) in enumerate(_runs(no_verdict)):
-            ax.axvspan(g[a] - 0.5, g[b] + 0.5, color="0.85", lw=0, zorder=0,
-                       label="no verdict (too sparse or no $N_L$)" if k == 0 and ax is axes[0] else None)
+            ax.axvspan(
+                g[a] - 0.5,
+                g[b] + 0.5,
+                color="0.85",
+                lw=0,
+                zorder=0,
+                label="no verdict (too sparse or no $N_L$)" if k == 0 and ax is axes[0] else None,
+            )
         for k, i in enumerate(starts):
-            ax.axvline(g[i] - 0.5, color="k", lw=1.4, ls="--",
-                       label="new GA phase (bounds expanded)" if k == 0 and ax is axes[0] else None)
+            ax.axvline(
+                g[i] - 0.5,
+                color="k",
+                lw=1.4,
+                ls="--",
+                label="new GA phase (bounds expanded)" if k == 0 and ax is axes[0] else None,
+            )
     axes[0].plot(g, _column(rows, "best_value"), marker="o", ms=3, color=_COLORS["points"], label="best value")
     axes[0].set_ylabel(f"best {objective or 'value'}")
     axes[0].set_title(f"Per-generation topology diagnostics ({len(rows)} generations)")
     axes[1].plot(g, _column(rows, "noise_level"), marker="o", ms=3, color="k", label="noise level ($N_L$)")
     axes[1].plot(g, _column(rows, "eps"), ls=":", color="k", label=r"perturbation ($\varepsilon = c\,N_L$)")
     axes[1].set_ylabel(f"noise level ($N_L$)\n({_units(objective)})")
-    series = [("persistent_exact", "interior, exact", _COLORS["exact_interior"], "-", "s"),
-              ("persistent_erm", "interior, ERM", _COLORS["erm_interior"], "--", "o"),
-              ("persistent_one_sided_exact", "one-sided, exact", "0.45", ":", "^")]
+    series = [
+        ("persistent_exact", "interior, exact", _COLORS["exact_interior"], "-", "s"),
+        ("persistent_erm", "interior, ERM", _COLORS["erm_interior"], "--", "o"),
+        ("persistent_one_sided_exact", "one-sided, exact", "0.45", ":", "^"),
+    ]
     for key, label, color, style, marker in series:
-        axes[2].plot(g, _column(rows, key), drawstyle="steps-mid", color=color, ls=style, lw=1.8, marker=marker,
-                     ms=3, label=label)
+        axes[2].plot(
+            g,
+            _column(rows, key),
+            drawstyle="steps-mid",
+            color=color,
+            ls=style,
+            lw=1.8,
+            marker=marker,
+            ms=3,
+            label=label,
+        )
     axes[2].axhline(1, color="k", lw=0.8, ls="--", label=f"one {singular}")
     axes[2].set_ylabel(f"persistent {plural}\n" + r"at $\varepsilon$")
     axes[2].set_xlabel("generation (counted over the whole run)" if starts else "generation")
@@ -642,24 +732,28 @@ def save_all(
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     sense = maximize if maximize is not None else (bool(report.maximize) if report is not None else True)
-    rows = list(history or [])
+    rows: list[Mapping[str, Any]] = list(history or [])
     if archive is not None and hasattr(archive, "history"):
         stored = archive.history()
         if len(stored) > len(rows):
-            rows = stored
+            rows = list(stored)
     jobs: list[tuple[str, Any]] = []
     if report is not None:
         _check_report(report)
-        jobs += [("persistence", lambda p: plot_persistence(report, objective=objective, path=p, dpi=dpi)),
-                 ("proximity_map", lambda p: plot_proximity_map(report, objective=objective, path=p, dpi=dpi,
-                                                                smoothed_eps=smoothed_eps)),
-                 ("cliff", lambda p: plot_cliff(report, objective=objective, path=p, dpi=dpi,
-                                                smoothed_eps=smoothed_eps))]
+        jobs += [
+            ("persistence", lambda p: plot_persistence(report, objective=objective, path=p, dpi=dpi)),
+            (
+                "proximity_map",
+                lambda p: plot_proximity_map(report, objective=objective, path=p, dpi=dpi, smoothed_eps=smoothed_eps),
+            ),
+            ("cliff", lambda p: plot_cliff(report, objective=objective, path=p, dpi=dpi, smoothed_eps=smoothed_eps)),
+        ]
     if archive is not None:
         jobs.append(("history", lambda p: plot_history(archive, maximize=sense, objective=objective, path=p, dpi=dpi)))
     if rows:
-        jobs.append(("diagnostics", lambda p: plot_diagnostics(rows, objective=objective, maximize=sense, path=p,
-                                                               dpi=dpi)))
+        jobs.append(
+            ("diagnostics", lambda p: plot_diagnostics(rows, objective=objective, maximize=sense, path=p, dpi=dpi))
+        )
     written = []
     for name, draw in jobs:
         path = out / PLOT_FILES[name]

@@ -11,10 +11,14 @@ with a link to its definition.
 from __future__ import annotations
 
 import importlib
+import sys
 from pathlib import Path
 from typing import Any
 
 from mkdocs.structure.files import File, Files
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from source_tree import source_tree  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCES = (("tao_opt", ROOT / "tao_opt"), ("tao_opt.adapters", ROOT / "adapters"))
@@ -43,7 +47,7 @@ def public_modules() -> list[str]:
 def _module_file(dotted: str) -> Path | None:
     for package, folder in SOURCES:
         if dotted == package or dotted.startswith(package + "."):
-            rel = Path(*dotted[len(package):].lstrip(".").split(".")) if dotted != package else Path()
+            rel = Path(*dotted[len(package) :].lstrip(".").split(".")) if dotted != package else Path()
             for candidate in (folder / rel.with_suffix(".py"), folder / rel / "__init__.py"):
                 if str(rel) not in ("", ".") and candidate.is_file():
                     return candidate
@@ -58,8 +62,10 @@ def _defined_in(dotted: str, name: str) -> bool:
     if path is None:
         return False
     text = path.read_text(encoding="utf-8")
-    return any(line.startswith((f"class {name}(", f"class {name}:", f"def {name}(", f"{name} =", f"{name}:"))
-               for line in text.splitlines())
+    return any(
+        line.startswith((f"class {name}(", f"class {name}:", f"def {name}(", f"{name} =", f"{name}:"))
+        for line in text.splitlines()
+    )
 
 
 def _defining_module(module: Any, name: str, hint: str | None) -> str | None:
@@ -93,7 +99,7 @@ def _names_index(package: str) -> str:
 def is_package(name: str) -> bool:
     for package, folder in SOURCES:
         if name == package or name.startswith(package + "."):
-            rel = name[len(package):].lstrip(".").replace(".", "/")
+            rel = name[len(package) :].lstrip(".").replace(".", "/")
             if (folder / rel / "__init__.py").is_file():
                 return not (package == "tao_opt" and rel.startswith("adapters"))
     return False
@@ -102,35 +108,20 @@ def is_package(name: str) -> bool:
 def page_text(name: str) -> str:
     text = [f"# `{name}`", ""]
     if is_package(name):
-        text += ["::: " + name, "    options:", "      members: false", "      show_root_heading: false", "",
-                 "## Public names", "", _names_index(name), ""]
+        text += [
+            "::: " + name,
+            "    options:",
+            "      members: false",
+            "      show_root_heading: false",
+            "",
+            "## Public names",
+            "",
+            _names_index(name),
+            "",
+        ]
     else:
         text += ["::: " + name, ""]
     return "\n".join(text)
-
-
-#: Where :func:`source_tree` lays out the installed package for mkdocstrings (``paths:`` in mkdocs.yml).
-API_SRC = ROOT / "build" / "api-src"
-
-
-def source_tree() -> Path:
-    """Lay out the package as it is installed (``adapters/`` is ``tao_opt.adapters``) for griffe.
-
-    setup.cfg maps ``tao_opt.adapters`` to the top-level ``adapters/`` folder, which a static
-    reader of ``tao_opt/`` cannot see; a tree of symbolic links under ``build/api-src`` puts it
-    where the import system finds it."""
-    package = API_SRC / "tao_opt"
-    if package.is_symlink() or package.is_file():
-        package.unlink()
-    package.mkdir(parents=True, exist_ok=True)
-    for link in package.iterdir():
-        if link.is_symlink():
-            link.unlink()
-    for item in (ROOT / "tao_opt").iterdir():
-        if item.name != "adapters" and not item.name.startswith((".", "__pycache__")):
-            (package / item.name).symlink_to(item)
-    (package / "adapters").symlink_to(ROOT / "adapters")
-    return API_SRC
 
 
 source_tree()  # at import, before any plugin reads ``paths``
