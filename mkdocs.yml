@@ -104,6 +104,7 @@ nav:
       - Monitor cost (script report): benchmarks/monitor.md
       - Analysis cost (recorded): benchmarks/analysis-recorded.md
       - Analysis cost (script report): benchmarks/analysis.md
+      - Rotor evaluation (script report): benchmarks/bemt.md
       - Ask/tell loop (recorded): benchmarks/ask-tell-recorded.md
       - Asynchronous runs (recorded): benchmarks/runner-recorded.md
   - Design records:

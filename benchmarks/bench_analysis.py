@@ -1,4 +1,4 @@
-"""Benchmark of the topological analysis (issue 3, "Performance").
+"""Benchmark of the topological analysis: the cost of `analyze()` and of its parts.
 
 Run:
     python benchmarks/bench_analysis.py                  # target + full table

@@ -24,7 +24,7 @@ Configurations (same data, same run, medians over those generations):
 
     python benchmarks/bench_monitor.py [--points 5000] [--dim 10] [--generations 10] [--quick]
 
-Target (issue 4): median per-generation analysis below 1 s at ~5,000 points in 10-D.
+Target: median per-generation analysis below 1 s at ~5,000 points in 10-D (docs/benchmarks/).
 """
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ Methods:
   fixed GA runs to ``4 B``, and the table gives, per unimodal function and N,
   the median (over the study seeds) noise-free value of its best point at
   each multiple of ``50 (N + 1)`` and the smallest budget after which the
-  median improves by less than N_L up to ``4 B`` (see README.md, "Topology-aware stopping");
+  median improves by less than N_L up to ``4 B`` (design record 0007 in docs/design/);
 * ``cma``: pycma from the box centre, sigma0 = 0.5, box bounds, default termination;
 * ``pymoo-ga``: pymoo's ``GA(pop_size=50)`` with its default single-objective termination.
 
@@ -43,7 +43,7 @@ analysis estimates):
   ``z = x - 0.2``, A = 0.25, p = 0.5 (cells of width 0.5); sigma 0.01. The
   global basin: ``|z_i| < p / 2`` for every i.
 
-Targets (issue 4): on the unimodal functions tao-opt stops within 50% of the
+Targets: on the unimodal functions tao-opt stops within 50% of the
 fixed budget, losing at most one N_L of noise-free value (median over seeds)
 against the fixed-budget run; on the multimodal ones it stops with a
 single-maximum verdict (rule ``topology-convergence``) while the global

@@ -13,7 +13,8 @@ per-result callback, e.g. for ``tao_opt.adapters.run(..., progress=...)``) and
 * ``enabled=False``: off.
 
 The bar writes to standard error; it counts evaluations (of ``total`` when a
-budget is known) and shows the best value so far.
+budget is known) and shows the best value so far. See the user guide, "The
+optimizer: progress and logging" (docs/guide/optimizer.md).
 """
 
 from __future__ import annotations
