@@ -13,7 +13,8 @@ per-result callback, e.g. for ``tao_opt.adapters.run(..., progress=...)``) and
 * ``enabled=False``: off.
 
 The bar writes to standard error; it counts evaluations (of ``total`` when a
-budget is known) and shows the best value so far.
+budget is known) and shows the best value so far. See the user guide, "The
+optimizer: progress and logging" (docs/guide/optimizer.md).
 """
 
 from __future__ import annotations
@@ -144,7 +145,9 @@ class ProgressBar:
     def __enter__(self) -> ProgressBar:
         return self
 
-    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
         self.close()
 
     def __repr__(self) -> str:
