@@ -1,0 +1,408 @@
+"""Benchmark families for the stop-rule suite: seeded landscapes x noise models (pure numpy).
+
+Every problem is a minimisation of ``f(x) >= f*`` over the box ``[-5, 5]^N`` with
+a known optimum ``x*`` drawn per seed inside ``[-4, 4]^N``. Each landscape
+``g`` (``g(x*) = 0``) is normalised by ``S``, its mean excess over the cube
+``x* + [-1, 1]^N`` (a fixed 2,000-point sample per problem), and offset so that
+
+    f(x) = 1 + g(x) / S,    f* = 1,
+
+so that one noise level means the same thing on every landscape (the typical
+range near the optimum is 1) and multiplicative noise is defined everywhere
+(``f >= 1 > 0``) and does not vanish at the optimum, as for pre-converged CFD
+whose noise scales with the loads. Landscapes:
+
+* ``sphere``: ``|x - x*|^2`` (unimodal).
+* ``ellipsoid``: ``sum_i l_i (Q (x - x*))_i^2``, ``l`` log-spaced from 1 to a
+  condition number drawn log-uniformly in [1e3, 1e4], ``Q`` a random rotation (unimodal).
+* ``rosenbrock``: ``sum_i 100 (z_{i+1} - z_i^2)^2 + (1 - z_i)^2`` with
+  ``z = Q (x - x*) + 1`` (a rotated curved valley; tagged unimodal, though from
+  4-D on it has one shallow local minimum near ``z_1 = -1``).
+* ``peaks``: ``P* - sum_k h_k exp(-|x - c_k|^2 / (2 w_k^2))`` with 12 Gaussian
+  peaks, centres in ``[-4, 4]^N`` at least ``2.5 max(w_j, w_k)`` apart; the
+  global peak (height 1, width ``0.6 r``, centre ``x*`` before polishing) is not
+  the widest: a decoy of height 0.85 has width ``1.3 r``; the other ten have
+  heights U(0.3, 0.75) and widths U(0.35, 0.8) r, ``r = sqrt(N / 2)``.
+  ``P*`` and ``x*`` come from polishing (BFGS) from every centre (multimodal).
+* ``rugged``: shifted Rastrigin ``sum_i z_i^2 + A (1 - cos(2 pi z_i))``,
+  ``z = x - x*``, ``A = 1`` (cells of width 1, neighbour minima ``g ~ 1`` per
+  coordinate, barrier 2.25: the global basin is findable; multimodal).
+
+Noise models (``Z`` standard normal, one draw per evaluation; tag in brackets):
+
+* ``none`` [none]; ``additive``: ``f + 0.02 Z`` [moderate];
+* ``lognormal-moderate``: ``f exp(0.01 Z)``; ``lognormal-severe``: ``f exp(Z)`` [severe];
+* ``linear``: ``f (1 + 0.03 Z)`` [moderate];
+* ``distance``: ``f + 0.05 |x - x*| Z`` (growing with the distance, zero at x*) [moderate].
+
+``Problem.true_noise_level(x)`` is the mean absolute difference of two
+independent evaluations at ``x`` (what tao-opt's N_L estimates), exact for every
+model: ``2 s / sqrt(pi)`` for Gaussian noise of standard deviation ``s``, and
+``2 f exp(b^2 / 2) erf(b / 2)`` for ``f exp(b Z)`` (the lognormal's Gini mean difference).
+
+:class:`Objective` makes the noise reproducible: evaluation ``i`` of stream ``s``
+of a problem draws its ``Z`` from a generator seeded by (problem, seed, s, i // 1024).
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from scipy import optimize
+
+__all__ = [
+    "LANDSCAPES", "NOISE_MODELS", "FAMILIES", "TUNING_FAMILIES", "DIMS", "BOX", "NoiseModel", "Family",
+    "Problem", "Objective", "budget", "make_problem",
+]
+
+BOX = 5.0  # the box is [-BOX, BOX]^N
+INNER = 4.0  # optima are drawn in [-INNER, INNER]^N
+DIMS = (2, 5, 10)
+LANDSCAPES = ("sphere", "ellipsoid", "rosenbrock", "peaks", "rugged")
+_KIND = {"sphere": "unimodal", "ellipsoid": "unimodal", "rosenbrock": "unimodal", "peaks": "multimodal", "rugged": "multimodal"}
+_NORMALISATION_SAMPLE = 2000
+_BLOCK = 1024  # noise draws per seeded block of an Objective's stream
+
+
+def budget(dim: int) -> int:
+    """The evaluation budget B = 250 (N + 1)."""
+    return 250 * (int(dim) + 1)
+
+
+def _key(text: str) -> int:
+    return zlib.crc32(text.encode())
+
+
+# ---------------------------------------------------------------------------------------------- noise
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """One noise model: ``kind`` in none/additive/lognormal/linear/distance, its parameter, and its tag."""
+
+    name: str
+    kind: str
+    level: float
+    tag: str
+
+    def sd(self, f: np.ndarray, dist: np.ndarray) -> np.ndarray:
+        """Standard deviation of the Gaussian noise for the Gaussian kinds (not lognormal)."""
+        if self.kind == "none":
+            return np.zeros_like(f)
+        if self.kind == "additive":
+            return np.full_like(f, self.level)
+        if self.kind == "linear":
+            return np.abs(f) * self.level
+        if self.kind == "distance":
+            return self.level * dist
+        raise ValueError(f"sd is not defined for noise kind {self.kind!r}")
+
+    def apply(self, f: np.ndarray, dist: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """The noisy value(s) from the true value(s) ``f``, distance(s) to x*, and standard normal draw(s) ``z``."""
+        if self.kind == "lognormal":
+            return f * np.exp(self.level * z)
+        return f + self.sd(f, dist) * z
+
+    def value(self, f: float, dist: float, z: float) -> float:
+        """:meth:`apply` for one evaluation, in floats (the fast path of :class:`Objective`)."""
+        kind = self.kind
+        if kind == "none":
+            return f
+        if kind == "lognormal":
+            return f * math.exp(self.level * z)
+        if kind == "additive":
+            return f + self.level * z
+        if kind == "linear":
+            return f + abs(f) * self.level * z
+        return f + self.level * dist * z
+
+    def mean_sd(self, f: float, dist: float) -> tuple[float, float]:
+        """Exact mean and standard deviation of one noisy evaluation."""
+        if self.kind == "lognormal":
+            b2 = self.level**2
+            return f * math.exp(b2 / 2), abs(f) * math.sqrt((math.exp(b2) - 1) * math.exp(b2))
+        return f, float(self.sd(np.asarray(float(f)), np.asarray(float(dist))))
+
+    def mean_abs_difference(self, f: float, dist: float) -> float:
+        """E|Y1 - Y2| for two independent evaluations (tao-opt's N_L)."""
+        if self.kind == "lognormal":
+            b = self.level
+            return 2.0 * abs(f) * math.exp(b * b / 2) * math.erf(b / 2)
+        return 2.0 * float(self.sd(np.asarray(float(f)), np.asarray(float(dist)))) / math.sqrt(math.pi)
+
+
+NOISE_MODELS: dict[str, NoiseModel] = {
+    m.name: m
+    for m in (
+        NoiseModel("none", "none", 0.0, "none"),
+        NoiseModel("additive", "additive", 0.02, "moderate"),
+        NoiseModel("lognormal-moderate", "lognormal", 0.01, "moderate"),
+        NoiseModel("lognormal-severe", "lognormal", 1.0, "severe"),
+        NoiseModel("linear", "linear", 0.03, "moderate"),
+        NoiseModel("distance", "distance", 0.05, "moderate"),
+    )
+}
+
+
+@dataclass(frozen=True)
+class Family:
+    """A landscape under a noise model."""
+
+    name: str
+    landscape: str
+    noise: str
+
+    @property
+    def kind(self) -> str:
+        return _KIND[self.landscape]
+
+    @property
+    def noise_tag(self) -> str:
+        return NOISE_MODELS[self.noise].tag
+
+
+FAMILIES: dict[str, Family] = {
+    fam.name: fam
+    for fam in (
+        Family("sphere-none", "sphere", "none"),
+        Family("sphere-distance", "sphere", "distance"),
+        Family("sphere-lognormal-severe", "sphere", "lognormal-severe"),
+        Family("ellipsoid-linear", "ellipsoid", "linear"),
+        Family("rosenbrock-none", "rosenbrock", "none"),
+        Family("rosenbrock-lognormal", "rosenbrock", "lognormal-moderate"),
+        Family("peaks-additive", "peaks", "additive"),
+        Family("peaks-lognormal", "peaks", "lognormal-moderate"),
+        Family("rugged-additive", "rugged", "additive"),
+        Family("rugged-none", "rugged", "none"),
+    )
+}
+
+# the families a tuning may look at (about a third); the others are held out for reporting only
+TUNING_FAMILIES = ("sphere-distance", "rosenbrock-lognormal", "peaks-additive")
+
+
+# ---------------------------------------------------------------------------------------------- landscapes
+
+
+def _rotation(rng: np.random.Generator, n: int) -> np.ndarray:
+    q, r = np.linalg.qr(rng.standard_normal((n, n)))
+    return q * np.sign(np.diag(r))
+
+
+def _rows(x: np.ndarray) -> np.ndarray:
+    return np.atleast_2d(np.asarray(x, dtype=float))
+
+
+class _Peaks:
+    """``sum_k h_k exp(-|x - c_k|^2 / (2 w_k^2))`` and its gradient."""
+
+    def __init__(self, centres: np.ndarray, heights: np.ndarray, widths: np.ndarray) -> None:
+        self.centres, self.heights, self.widths = centres, heights, widths
+
+    def value(self, X: np.ndarray) -> np.ndarray:
+        d2 = ((X[:, None, :] - self.centres[None, :, :]) ** 2).sum(axis=2)
+        return (self.heights * np.exp(-d2 / (2 * self.widths**2))).sum(axis=1)
+
+    def neg_and_grad(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        diff = x[None, :] - self.centres
+        terms = self.heights * np.exp(-(diff**2).sum(axis=1) / (2 * self.widths**2))
+        grad = (terms[:, None] * diff / self.widths[:, None] ** 2).sum(axis=0)  # gradient of -sum
+        return -float(terms.sum()), grad
+
+
+def _make_peaks(rng: np.random.Generator, n: int) -> tuple[Callable[[np.ndarray], np.ndarray], np.ndarray, dict]:
+    r = math.sqrt(n / 2)
+    n_peaks = 12
+    for _attempt in range(200):
+        heights = np.concatenate([[1.0, 0.85], rng.uniform(0.3, 0.75, n_peaks - 2)])
+        widths = np.concatenate([[0.6 * r, 1.3 * r], rng.uniform(0.35, 0.8, n_peaks - 2) * r])
+        centres = np.empty((n_peaks, n))
+        ok = True
+        for k in range(n_peaks):  # sequential placement with the separation rule
+            for _try in range(500):
+                c = rng.uniform(-INNER, INNER, n)
+                if all(np.linalg.norm(c - centres[j]) >= 2.5 * max(widths[j], widths[k]) for j in range(k)):
+                    centres[k] = c
+                    break
+            else:
+                ok = False
+                break
+        if not ok:
+            continue
+        peaks = _Peaks(centres, heights, widths)
+        polished = []
+        for c in centres:
+            res = optimize.minimize(peaks.neg_and_grad, c, jac=True, method="BFGS", options={"gtol": 1e-10, "maxiter": 2000})
+            polished.append((res.fun, res.x))
+        values = np.array([p[0] for p in polished])
+        best = int(np.argmin(values))
+        second = np.partition(values, 1)[1]
+        x_opt = polished[best][1]
+        nearest = int(np.argmin(np.linalg.norm(centres - x_opt, axis=1)))
+        # the designated peak must hold the global minimum, clearly, inside the inner box
+        if nearest == 0 and second - values[best] >= 0.05 and np.all(np.abs(x_opt) <= INNER + 0.5):
+            p_star = -float(values[best])
+            info = {"centres": centres, "heights": heights, "widths": widths, "p_star": p_star}
+            return (lambda X: p_star - peaks.value(X)), x_opt, info
+    raise RuntimeError(f"no peaks landscape met the construction rules in 200 attempts (N={n})")
+
+
+@dataclass
+class Problem:
+    """One seeded problem: ``f_true``, ``f_noisy``, the optimum and the box (minimisation).
+
+    Attributes:
+        family, landscape, noise: names; ``kind`` unimodal/multimodal; ``noise_tag`` none/moderate/severe.
+        dim, seed: the dimension N and the seed that drew the landscape.
+        x_opt, f_opt: the global minimiser and the minimum (``f_opt`` = 1).
+        lower, upper: the box ``[-5, 5]^N``.
+        scale: ``S``, the normalisation of the raw landscape.
+        params: the drawn parameters (rotation, condition, peaks...), for inspection.
+    """
+
+    family: str
+    landscape: str
+    noise: str
+    kind: str
+    noise_tag: str
+    dim: int
+    seed: int
+    x_opt: np.ndarray
+    f_opt: float
+    lower: np.ndarray
+    upper: np.ndarray
+    scale: float
+    _raw: Callable[[np.ndarray], np.ndarray] = field(repr=False)
+    params: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def bounds(self) -> list[tuple[float, float]]:
+        return [(float(lo), float(hi)) for lo, hi in zip(self.lower, self.upper)]
+
+    @property
+    def noise_model(self) -> NoiseModel:
+        return self._model
+
+    def __post_init__(self) -> None:
+        self._model = NOISE_MODELS[self.noise]
+
+    def f_true(self, x: np.ndarray) -> float | np.ndarray:
+        """Noise-free value at one point (float) or at each row of a 2-D array."""
+        X = _rows(x)
+        values = 1.0 + self._raw(X) / self.scale
+        return float(values[0]) if np.ndim(x) == 1 else values
+
+    def _dist(self, x: np.ndarray) -> float:
+        d = np.asarray(x, dtype=float) - self.x_opt
+        return math.sqrt(float(d @ d))
+
+    def f_noisy(self, x: np.ndarray, rng: np.random.Generator) -> float:
+        """One noisy evaluation at ``x`` (a 1-D array), its standard normal draw taken from ``rng``."""
+        return self.noisy_from_z(x, float(rng.standard_normal()))
+
+    def noisy_from_z(self, x: np.ndarray, z: float) -> float:
+        """The noisy evaluation at ``x`` for a given standard normal draw ``z`` (what :class:`Objective` uses)."""
+        x = np.asarray(x, dtype=float)
+        f = 1.0 + float(self._raw(x[None, :])[0]) / self.scale
+        model = self.noise_model
+        dist = self._dist(x) if model.kind == "distance" else 0.0
+        return model.value(f, dist, z)
+
+    def true_noise_level(self, x: np.ndarray) -> float:
+        """Mean absolute difference of two independent noisy evaluations at ``x`` (exact)."""
+        return self.noise_model.mean_abs_difference(float(self.f_true(x)), self._dist(x))
+
+    def loss(self, x: np.ndarray) -> float:
+        """Noise-free loss ``f_true(x) - f_opt`` (>= 0; clipped at 0 against polishing round-off)."""
+        return max(0.0, float(self.f_true(x)) - self.f_opt)
+
+
+def make_problem(family: str, dim: int, seed: int) -> Problem:
+    """The problem of ``family`` (a key of :data:`FAMILIES`) in ``dim`` dimensions for ``seed``.
+
+    The landscape's parameters depend on (landscape, dim, seed) only, so the same
+    seed gives the same landscape under every noise model.
+
+    Raises:
+        KeyError: unknown family. ValueError: ``dim`` < 1.
+    """
+    if family not in FAMILIES:
+        raise KeyError(f"unknown family {family!r}; choose from {sorted(FAMILIES)}")
+    if int(dim) != dim or dim < 1:
+        raise ValueError(f"dim must be an integer >= 1, got {dim!r}")
+    fam = FAMILIES[family]
+    n = int(dim)
+    rng = np.random.default_rng([_key(fam.landscape), n, int(seed)])
+    params: dict = {}
+    if fam.landscape == "peaks":
+        raw, x_opt, params = _make_peaks(rng, n)
+    else:
+        x_opt = rng.uniform(-INNER, INNER, n)
+        if fam.landscape == "sphere":
+            raw = lambda X: ((X - x_opt) ** 2).sum(axis=1)  # noqa: E731
+        elif fam.landscape == "ellipsoid":
+            q = _rotation(rng, n)
+            condition = 10 ** rng.uniform(3.0, 4.0)
+            weights = condition ** (np.arange(n) / max(n - 1, 1))
+            params = {"rotation": q, "condition": condition, "weights": weights}
+            raw = lambda X: ((((X - x_opt) @ q.T) ** 2) * weights).sum(axis=1)  # noqa: E731
+        elif fam.landscape == "rosenbrock":
+            q = _rotation(rng, n)
+            params = {"rotation": q}
+
+            def raw(X: np.ndarray) -> np.ndarray:
+                z = (X - x_opt) @ q.T + 1.0
+                return (100.0 * (z[:, 1:] - z[:, :-1] ** 2) ** 2 + (1.0 - z[:, :-1]) ** 2).sum(axis=1)
+        elif fam.landscape == "rugged":
+            amplitude = 1.0
+            params = {"amplitude": amplitude, "period": 1.0}
+
+            def raw(X: np.ndarray) -> np.ndarray:
+                z = X - x_opt
+                return (z**2 + amplitude * (1.0 - np.cos(2 * np.pi * z))).sum(axis=1)
+        else:  # pragma: no cover - LANDSCAPES and the branches agree
+            raise KeyError(fam.landscape)
+    cube = x_opt + rng.uniform(-1.0, 1.0, (_NORMALISATION_SAMPLE, n))
+    scale = float(np.mean(raw(cube) - raw(x_opt[None, :])[0]))
+    problem = Problem(
+        family=family, landscape=fam.landscape, noise=fam.noise, kind=fam.kind, noise_tag=fam.noise_tag, dim=n,
+        seed=int(seed), x_opt=np.asarray(x_opt, dtype=float), f_opt=1.0, lower=np.full(n, -BOX), upper=np.full(n, BOX),
+        scale=scale, _raw=raw, params=params,
+    )
+    problem.f_opt = float(problem.f_true(problem.x_opt))  # exactly 1 up to round-off of g(x*) = 0
+    return problem
+
+
+class Objective:
+    """The noisy objective of one problem for one method's noise stream, counting its evaluations.
+
+    Evaluation ``i`` (0-based, in call order) uses the ``i``-th standard normal of
+    the stream ``(problem, seed, stream)``, drawn in seeded blocks of 1,024, so a
+    run is reproducible and two streams are independent.
+    """
+
+    def __init__(self, problem: Problem, stream: int) -> None:
+        self.problem = problem
+        self.stream = int(stream)
+        self.n_evaluations = 0
+        self._block_index = -1
+        self._block = np.empty(0)
+
+    def _z(self, i: int) -> float:
+        b = i // _BLOCK
+        if b != self._block_index:
+            p = self.problem
+            rng = np.random.default_rng([_key(p.family), p.dim, p.seed, self.stream, b])
+            self._block, self._block_index = rng.standard_normal(_BLOCK), b
+        return float(self._block[i % _BLOCK])
+
+    def __call__(self, x: np.ndarray) -> float:
+        i = self.n_evaluations
+        self.n_evaluations = i + 1
+        if i // _BLOCK != self._block_index:
+            self._z(i)
+        return self.problem.noisy_from_z(x, float(self._block[i % _BLOCK]))

@@ -1,0 +1,144 @@
+"""The benchmark suite's families (benchmarks/suite_families.py): optima, box, noise statistics, determinism."""
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+
+from suite_families import (  # noqa: E402
+    DIMS, FAMILIES, LANDSCAPES, NOISE_MODELS, TUNING_FAMILIES, Objective, budget, make_problem,
+)
+
+ONE_PER_LANDSCAPE = {fam.landscape: name for name, fam in reversed(list(FAMILIES.items()))}
+
+
+@pytest.mark.parametrize("landscape", LANDSCAPES)
+@pytest.mark.parametrize("dim", DIMS)
+def test_optimum_value_location_and_box(landscape, dim):
+    for seed in (3, 4):
+        p = make_problem(ONE_PER_LANDSCAPE[landscape], dim, seed)
+        assert p.f_opt == pytest.approx(1.0, abs=1e-12)
+        assert p.f_true(p.x_opt) == p.f_opt
+        assert p.loss(p.x_opt) == 0.0
+        assert np.array_equal(p.lower, np.full(dim, -5.0)) and np.array_equal(p.upper, np.full(dim, 5.0))
+        limit = 4.5 if landscape == "peaks" else 4.0  # a polished peak may sit a little off its drawn centre
+        assert np.all(np.abs(p.x_opt) <= limit)
+        rng = np.random.default_rng(seed)
+        far = rng.uniform(-5, 5, (400, dim))
+        near = p.x_opt + rng.normal(0, 1e-3, (50, dim))
+        assert np.all(p.f_true(far) > p.f_opt)
+        assert np.all(p.f_true(near) > p.f_opt)
+        # the normalisation: the mean excess over the cube x* + [-1, 1]^N is about 1
+        cube = p.x_opt + rng.uniform(-1, 1, (4000, dim))
+        assert np.mean(p.f_true(cube) - p.f_opt) == pytest.approx(1.0, rel=0.15)
+
+
+def test_peaks_global_peak_is_the_highest_not_the_widest():
+    for dim in DIMS:
+        for seed in range(2):
+            p = make_problem("peaks-additive", dim, seed)
+            c, h, w = p.params["centres"], p.params["heights"], p.params["widths"]
+            assert len(h) == 12
+            k = int(np.argmin(np.linalg.norm(c - p.x_opt, axis=1)))
+            assert h[k] == h.max() == 1.0
+            assert w[k] < 0.5 * w.max()
+            # no other centre is within 2.5 widths, so the decoys are separate peaks
+            d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=2)
+            assert np.all(d[np.triu_indices(12, 1)] >= 2.5 * np.maximum.outer(w, w)[np.triu_indices(12, 1)] - 1e-9)
+            # every other centre is a worse local minimum by at least 0.05 of the global height
+            assert np.all(p.f_true(np.delete(c, k, axis=0)) - p.f_opt >= 0.05 / p.scale)
+
+
+def test_ellipsoid_condition_and_rotation():
+    for seed in range(5):
+        p = make_problem("ellipsoid-linear", 5, seed)
+        w = p.params["weights"]
+        assert 1e3 <= w.max() / w.min() <= 1e4
+        q = p.params["rotation"]
+        assert np.allclose(q @ q.T, np.eye(5))
+        assert np.max(np.abs(q - np.diag(np.diag(q)))) > 0.1  # really rotated
+
+
+@pytest.mark.parametrize("name", [n for n in NOISE_MODELS if n != "none"])
+def test_noise_mean_sd_and_mean_abs_difference(name):
+    model = NOISE_MODELS[name]
+    f, dist, n = 3.0, 2.0, 400_000
+    z = np.random.default_rng(11).standard_normal((2, n))
+    y = model.apply(np.full(n, f), np.full(n, dist), z[0])
+    y2 = model.apply(np.full(n, f), np.full(n, dist), z[1])
+    mean, sd = model.mean_sd(f, dist)
+    assert abs(y.mean() - mean) < 5 * sd / math.sqrt(n)
+    kurtosis = np.mean((y - y.mean()) ** 4) / y.var() ** 2
+    assert y.std() == pytest.approx(sd, rel=5 * math.sqrt((kurtosis - 1) / (4 * n)))
+    assert np.mean(np.abs(y - y2)) == pytest.approx(model.mean_abs_difference(f, dist), rel=0.05)
+
+
+def test_noise_levels_in_objective_units():
+    assert NOISE_MODELS["additive"].mean_sd(5.0, 1.0) == (5.0, 0.02)
+    assert NOISE_MODELS["linear"].mean_sd(2.0, 1.0)[1] == pytest.approx(0.06)
+    assert NOISE_MODELS["distance"].mean_sd(2.0, 3.0)[1] == pytest.approx(0.15)
+    assert NOISE_MODELS["lognormal-moderate"].mean_sd(1.0, 0.0)[1] == pytest.approx(0.01, rel=1e-3)
+    assert NOISE_MODELS["lognormal-severe"].mean_sd(1.0, 0.0)[1] == pytest.approx(2.16, rel=1e-2)
+    assert NOISE_MODELS["additive"].mean_abs_difference(1.0, 0.0) == pytest.approx(2 * 0.02 / math.sqrt(math.pi))
+
+
+@pytest.mark.parametrize("family", list(FAMILIES))
+def test_true_noise_level_matches_repeated_evaluations(family):
+    p = make_problem(family, 2, 7)
+    x = p.x_opt + 0.3
+    rng = np.random.default_rng(5)
+    severe = p.noise == "lognormal-severe"
+    pairs = 10_000 if severe else 2_000  # relative standard error 1.5 % in both cases
+    diffs = [abs(p.f_noisy(x, rng) - p.f_noisy(x, rng)) for _ in range(pairs)]
+    truth = p.true_noise_level(x)
+    assert truth == p.noise_model.mean_abs_difference(p.f_true(x), float(np.linalg.norm(x - p.x_opt)))
+    if p.noise == "none":
+        assert truth == 0.0 and max(diffs) == 0.0
+    else:
+        assert np.mean(diffs) == pytest.approx(truth, rel=0.05)
+
+
+def test_distance_noise_vanishes_at_the_optimum_and_lognormal_does_not():
+    assert make_problem("sphere-distance", 5, 1).true_noise_level(make_problem("sphere-distance", 5, 1).x_opt) == 0.0
+    p = make_problem("rosenbrock-lognormal", 5, 1)
+    assert p.true_noise_level(p.x_opt) == pytest.approx(2 * 0.01 / math.sqrt(math.pi), rel=1e-3)
+
+
+def test_determinism_per_seed_and_stream():
+    for family in ONE_PER_LANDSCAPE.values():
+        a, b = make_problem(family, 3, 42), make_problem(family, 3, 42)
+        X = np.random.default_rng(0).uniform(-5, 5, (20, 3))
+        assert np.array_equal(a.x_opt, b.x_opt) and np.array_equal(a.f_true(X), b.f_true(X))
+        assert not np.array_equal(a.x_opt, make_problem(family, 3, 43).x_opt)
+    # the landscape depends on (landscape, N, seed), not on the noise model
+    assert np.array_equal(make_problem("sphere-none", 2, 9).x_opt, make_problem("sphere-distance", 2, 9).x_opt)
+    p = make_problem("sphere-lognormal-severe", 2, 3)
+    x = p.x_opt + 0.2
+    def run(stream):
+        obj = Objective(p, stream)
+        return [obj(x) for _ in range(2100)]  # more than one seeded block of 1,024 draws
+
+    first, again, other = run(1), run(1), run(2)
+    assert first == again  # same (seed, stream, evaluation index): same value
+    assert len(set(first)) == 2100 and len(set(first) & set(other)) == 0  # streams are independent
+    obj = Objective(p, 1)
+    [obj(x) for _ in range(5)]
+    assert obj.n_evaluations == 5
+
+
+def test_families_cover_the_suite_and_bad_input():
+    assert {f.landscape for f in FAMILIES.values()} == set(LANDSCAPES)
+    assert {f.noise for f in FAMILIES.values()} == set(NOISE_MODELS)
+    pairs = {(f.landscape, f.noise) for f in FAMILIES.values()}
+    assert {("sphere", "lognormal-severe"), ("sphere", "none"), ("rosenbrock", "none"), ("rosenbrock", "lognormal-moderate"),
+            ("peaks", "additive"), ("peaks", "lognormal-moderate"), ("rugged", "additive")} <= pairs
+    assert set(TUNING_FAMILIES) < set(FAMILIES) and 0.2 <= len(TUNING_FAMILIES) / len(FAMILIES) <= 0.4
+    assert [budget(n) for n in DIMS] == [750, 1500, 2750]
+    with pytest.raises(KeyError, match="nope"):
+        make_problem("nope", 2, 0)
+    with pytest.raises(ValueError, match="dim"):
+        make_problem("sphere-none", 0, 0)
