@@ -129,7 +129,9 @@ def run_pipeline(problem: Problem, seed: int) -> dict[str, Any]:
         noise_local_method=_jsonable(last.get("noise_local_method")),
     )
     if hasattr(result, "phases"):
-        out["phases"] = _jsonable(result.phases)
+        phases = _jsonable(result.phases)
+        text = json.dumps(phases)
+        out["phases"] = phases if len(text) <= 20_000 else text[:20_000] + " ...(truncated)"
     return out
 
 
@@ -210,13 +212,14 @@ def run_task(task: tuple[str, int, int, str, str]) -> dict[str, Any]:
         "noise_tag": problem.noise_tag, "dim": dim, "seed": seed, "split": split, "method": method,
         "budget": budget(dim),
     }
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         rec.update(RUNNERS[method](problem, seed))
     except Exception as exc:  # noqa: BLE001 - one failing run must not stop the suite
         rec["error"] = f"{type(exc).__name__}: {exc}"
         rec["traceback"] = traceback.format_exc(limit=8)
     rec["seconds"] = time.perf_counter() - t0
+    rec["cpu_seconds"] = time.process_time() - c0  # this process's CPU time: independent of the machine's load
     return rec
 
 
@@ -314,7 +317,6 @@ class Cell:
     n_pipeline: int
     noise_ratio: float | None
     local_ratio: float | None
-    pipeline_ga_best: float | None
     errors: int
 
 
@@ -349,7 +351,7 @@ def cells(runs: list[dict[str, Any]], tuning: Iterable[str]) -> list[Cell]:
             tuned=family in tuning, seeds=len(seeds), loss=loss, ratio_ga=paired("ga-full"), ratio_cma=paired("cma"),
             ratio_pymoo=paired("pymoo"), share=_median(p["nfev"] / p["budget"] for p in pipes), topo=len(topo),
             wrong=wrong, n_pipeline=len(pipes), noise_ratio=noise_ratio("noise_level"),
-            local_ratio=noise_ratio("noise_local"), pipeline_ga_best=None, errors=errors,
+            local_ratio=noise_ratio("noise_local"), errors=errors,
         ))
     return out
 
@@ -366,19 +368,25 @@ def targets(cs: list[Cell]) -> list[tuple[str, list[str], int]]:
         ("unimodal moderate-noise cells: pipeline median evaluations <= 0.5 B (and ratio <= 1)",
          [f"{name(c)} (share {_fmt(c.share)}, ratio {_fmt(c.ratio_ga)})" for c in t2
           if c.share > 0.5 or (c.ratio_ga is not None and c.ratio_ga > 1)], len(t2)),
-        (f"multimodal cells: topology stops with loss > {WRONG_FACTOR:g}x the ga-full median <= 1 in 20 runs",
+        (f"multimodal cells: topology stops with loss > {WRONG_FACTOR:g}x the ga-full median in at most 1 of 20 runs "
+         "(at most n/20 of n)",
          [f"{name(c)} ({c.wrong} of {c.n_pipeline})" for c in t3 if c.wrong > c.n_pipeline / 20], len(t3)),
     ]
 
 
 def cost_table(runs: list[dict[str, Any]]) -> list[str]:
-    lines = ["| method | N | runs | median s | max s | total s |", "|---|---|---|---|---|---|"]
-    groups: dict[tuple[str, int], list[float]] = {}
+    lines = ["| method | N | runs | median wall s | max wall s | total wall s | median CPU s | max CPU s | total CPU s |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    groups: dict[tuple[str, int], list[tuple[float, float]]] = {}
     for r in runs:
-        groups.setdefault((r["method"], int(r["dim"])), []).append(float(r.get("seconds", 0.0)))
+        groups.setdefault((r["method"], int(r["dim"])), []).append(
+            (float(r.get("seconds", 0.0)), float(r.get("cpu_seconds", float("nan")))))
     order = {m: i for i, m in enumerate(METHODS)}
-    for (m, d), secs in sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), kv[0][1])):
-        lines.append(f"| {m} | {d} | {len(secs)} | {statistics.median(secs):.2f} | {max(secs):.2f} | {sum(secs):.0f} |")
+    for (m, d), pairs in sorted(groups.items(), key=lambda kv: (order.get(kv[0][0], 9), kv[0][1])):
+        wall, cpu = [p[0] for p in pairs], [p[1] for p in pairs if math.isfinite(p[1])]
+        cpu_text = f"{statistics.median(cpu):.2f} | {max(cpu):.2f} | {sum(cpu):.0f}" if cpu else "– | – | –"
+        lines.append(f"| {m} | {d} | {len(pairs)} | {statistics.median(wall):.2f} | {max(wall):.2f} | {sum(wall):.0f} | "
+                     f"{cpu_text} |")
     return lines
 
 
@@ -400,7 +408,9 @@ def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str])
     produced = data.get("sessions", [])
     if produced:
         lines += ["- runs produced by:"] + [
-            f"  - `{s['command']}` at `{s['commit'][:12]}`{' (dirty)' if s.get('dirty') else ''}, {s['date']}" for s in produced]
+            f"  - `{s['command']}` at `{s['commit'][:12]}`{' (dirty)' if s.get('dirty') else ''}, {s['date']}"
+            + (f", {s['runs_done']} runs in {s['wall_seconds']:.0f} s wall with {s['workers']} worker(s)"
+               if "wall_seconds" in s else "") for s in produced]
     lines += ["", "## Targets", ""]
     for target, failing, checked in targets(cs):
         verdict = "met" if not failing else f"**not met in {len(failing)} of {checked} cells**"
@@ -457,7 +467,8 @@ def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str])
     if errors:
         lines += ["", "## Failed runs", ""] + [
             f"- {r['method']} {r['family']} N={r['dim']} seed {r['seed']}: {r['error']}" for r in errors[:30]]
-    lines += ["", "## Cost per run (seconds, wall, one worker each)", ""] + cost_table(runs) + [""]
+    lines += ["", "## Cost per run (seconds; wall depends on the machine's load, CPU is the run's own process time)", ""]
+    lines += cost_table(runs) + [""]
     return "\n".join(lines)
 
 
@@ -537,6 +548,8 @@ def main(argv: list[str] | None = None) -> int:
                 status = rec.get("error", f"loss {rec['loss']:.3g}, {rec['nfev']} evals")
                 print(f"[{i}/{len(tasks)} {time.perf_counter() - t0:7.0f}s] {rec['method']:8s} {rec['family']} "
                       f"N={rec['dim']} seed {rec['seed']}: {rec['seconds']:.2f}s, {status}", file=sys.stderr)
+                session.update(runs_done=i, wall_seconds=time.perf_counter() - t0, workers=args.workers)
+            save(args.out, data)
         finally:
             if pool:
                 pool.terminate()

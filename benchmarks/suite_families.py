@@ -20,7 +20,7 @@ whose noise scales with the loads. Landscapes:
   4-D on it has one shallow local minimum near ``z_1 = -1``).
 * ``peaks``: ``P* - sum_k h_k exp(-|x - c_k|^2 / (2 w_k^2))`` with 12 Gaussian
   peaks, centres in ``[-4, 4]^N`` at least ``2.5 max(w_j, w_k)`` apart; the
-  global peak (height 1, width ``0.6 r``, centre ``x*`` before polishing) is not
+  global peak (height 1, width ``r``, centre ``x*`` before polishing) is not
   the widest: a decoy of height 0.85 has width ``1.3 r``; the other ten have
   heights U(0.3, 0.75) and widths U(0.35, 0.8) r, ``r = sqrt(N / 2)``.
   ``P*`` and ``x*`` come from polishing (BFGS) from every centre (multimodal).
@@ -66,6 +66,7 @@ LANDSCAPES = ("sphere", "ellipsoid", "rosenbrock", "peaks", "rugged")
 _KIND = {"sphere": "unimodal", "ellipsoid": "unimodal", "rosenbrock": "unimodal", "peaks": "multimodal", "rugged": "multimodal"}
 _NORMALISATION_SAMPLE = 2000
 _BLOCK = 1024  # noise draws per seeded block of an Objective's stream
+PEAK_WIDTHS = (1.0, 1.3)  # widths of the global peak and of the widest (decoy) peak, in units of sqrt(N / 2)
 
 
 def budget(dim: int) -> int:
@@ -219,7 +220,7 @@ def _make_peaks(rng: np.random.Generator, n: int) -> tuple[Callable[[np.ndarray]
     n_peaks = 12
     for _attempt in range(200):
         heights = np.concatenate([[1.0, 0.85], rng.uniform(0.3, 0.75, n_peaks - 2)])
-        widths = np.concatenate([[0.6 * r, 1.3 * r], rng.uniform(0.35, 0.8, n_peaks - 2) * r])
+        widths = np.concatenate([[PEAK_WIDTHS[0] * r, PEAK_WIDTHS[1] * r], rng.uniform(0.35, 0.8, n_peaks - 2) * r])
         centres = np.empty((n_peaks, n))
         ok = True
         for k in range(n_peaks):  # sequential placement with the separation rule

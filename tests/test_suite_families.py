@@ -45,7 +45,7 @@ def test_peaks_global_peak_is_the_highest_not_the_widest():
             assert len(h) == 12
             k = int(np.argmin(np.linalg.norm(c - p.x_opt, axis=1)))
             assert h[k] == h.max() == 1.0
-            assert w[k] < 0.5 * w.max()
+            assert w[k] < w.max() and w[k] == pytest.approx(w.max() / 1.3)  # the decoy is 1.3x wider
             # no other centre is within 2.5 widths, so the decoys are separate peaks
             d = np.linalg.norm(c[:, None, :] - c[None, :, :], axis=2)
             assert np.all(d[np.triu_indices(12, 1)] >= 2.5 * np.maximum.outer(w, w)[np.triu_indices(12, 1)] - 1e-9)
