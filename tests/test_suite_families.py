@@ -142,3 +142,49 @@ def test_families_cover_the_suite_and_bad_input():
         make_problem("nope", 2, 0)
     with pytest.raises(ValueError, match="dim"):
         make_problem("sphere-none", 0, 0)
+
+
+# ---------------------------------------------------------------------------------------------- the runner's report
+
+import bench_suite  # noqa: E402
+
+
+def _rec(method, seed, loss, family="peaks-additive", dim=2, **extra):
+    p = FAMILIES[family]
+    return {"family": family, "landscape": p.landscape, "noise": p.noise, "kind": p.kind, "noise_tag": p.noise_tag,
+            "dim": dim, "seed": seed, "split": "tune", "method": method, "budget": budget(dim), "loss": loss,
+            "nfev": budget(dim), "seconds": 1.0, "cpu_seconds": 1.0, **extra}
+
+
+def test_report_cells_ratios_wrong_stops_and_targets():
+    runs = []
+    for seed, (pipe, ga, topo) in enumerate([(0.5, 0.01, True), (0.01, 0.01, True), (0.02, 0.01, False), (0.3, 0.02, True)]):
+        runs.append(_rec("pipeline", seed, pipe, nfev=300, topology_stop=topo, noise_level=0.04, true_noise=0.02))
+        runs.append(_rec("ga-full", seed, ga))
+        runs.append(_rec("cma", seed, ga / 10))
+    (cell,) = bench_suite.cells(runs, tuning=["peaks-additive"])
+    assert cell.tuned and cell.seeds == 4 and cell.n_pipeline == 4
+    assert cell.ratio_ga == pytest.approx((2 + 15) / 2)  # per-seed ratios 50, 1, 2, 15
+    assert cell.ratio_cma == pytest.approx((20 + 150) / 2)
+    assert cell.share == pytest.approx(300 / 750)
+    assert cell.topo == 3 and cell.wrong == 2  # losses 0.5 and 0.3 exceed 10x the ga-full median 0.01
+    assert cell.noise_ratio == pytest.approx(2.0) and cell.local_ratio is None
+    (t1, t2, t3) = bench_suite.targets([cell])
+    assert t1[1] and not t2[1] and t3[1] == ["peaks-additive N=2 (2 of 4)"]
+    text = bench_suite.report({"format": bench_suite.FORMAT, "sessions": [], "runs": runs}, bench_suite.session_info(),
+                              ["peaks-additive"])
+    assert "| peaks-additive | 2 | tuned | multimodal |" in text and "not met in 1 of 1 cells" in text
+
+
+def test_runner_resumes_and_skips_done_runs(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    args = ["--families", "sphere-none", "--dims", "2", "--seeds", "1", "--methods", "ga-full", "--out", str(out),
+            "--markdown", str(tmp_path / "r.md")]
+    bench_suite.main(args)
+    first = bench_suite.load(out)["runs"]
+    assert len(first) == 1 and first[0]["nfev"] == 750 and first[0]["loss"] >= 0
+    capsys.readouterr()
+    bench_suite.main(args)
+    data = bench_suite.load(out)
+    assert data["runs"] == first and len(data["sessions"]) == 2
+    assert "0 runs to do (1 already in" in capsys.readouterr().err
