@@ -23,7 +23,8 @@ whose noise scales with the loads. Landscapes:
   global peak (height 1, width ``r``, centre ``x*`` before polishing) is not
   the widest: a decoy of height 0.85 has width ``1.3 r``; the other ten have
   heights U(0.3, 0.75) and widths U(0.35, 0.8) r, ``r = sqrt(N / 2)``.
-  ``P*`` and ``x*`` come from polishing (BFGS) from every centre (multimodal).
+  ``P*`` and ``x*`` come from polishing (BFGS) from every centre; the draw is
+  repeated until the global peak's polished point is the lowest by >= 0.05 (multimodal).
 * ``rugged``: shifted Rastrigin ``sum_i z_i^2 + A (1 - cos(2 pi z_i))``,
   ``z = x - x*``, ``A = 1`` (cells of width 1, neighbour minima ``g ~ 1`` per
   coordinate, barrier 2.25: the global basin is findable; multimodal).
@@ -31,7 +32,7 @@ whose noise scales with the loads. Landscapes:
 Noise models (``Z`` standard normal, one draw per evaluation; tag in brackets):
 
 * ``none`` [none]; ``additive``: ``f + 0.02 Z`` [moderate];
-* ``lognormal-moderate``: ``f exp(0.01 Z)``; ``lognormal-severe``: ``f exp(Z)`` [severe];
+* ``lognormal-moderate``: ``f exp(0.01 Z)`` [moderate]; ``lognormal-severe``: ``f exp(Z)`` [severe];
 * ``linear``: ``f (1 + 0.03 Z)`` [moderate];
 * ``distance``: ``f + 0.05 |x - x*| Z`` (growing with the distance, zero at x*) [moderate].
 
@@ -39,6 +40,10 @@ Noise models (``Z`` standard normal, one draw per evaluation; tag in brackets):
 independent evaluations at ``x`` (what tao-opt's N_L estimates), exact for every
 model: ``2 s / sqrt(pi)`` for Gaussian noise of standard deviation ``s``, and
 ``2 f exp(b^2 / 2) erf(b / 2)`` for ``f exp(b Z)`` (the lognormal's Gini mean difference).
+
+Families (:data:`FAMILIES`, 10 landscape x noise pairs covering every landscape
+and every noise model) are run at N = 2, 5, 10 with B = 250 (N + 1);
+:data:`TUNING_FAMILIES` (3 of 10) are the only ones a tuning may look at.
 
 :class:`Objective` makes the noise reproducible: evaluation ``i`` of stream ``s``
 of a problem draws its ``Z`` from a generator seeded by (problem, seed, s, i // 1024).
