@@ -361,7 +361,8 @@ def targets(cs: list[Cell]) -> list[tuple[str, list[str], int]]:
     t1 = [c for c in cs if c.ratio_ga is not None]
     t2 = [c for c in cs if c.kind == "unimodal" and c.noise_tag == "moderate" and c.share is not None]
     t3 = [c for c in cs if c.kind == "multimodal" and c.n_pipeline]
-    name = lambda c: f"{c.family} N={c.dim}" + ("" if c.split == cs[0].split else f" ({c.split})")  # noqa: E731
+    name = lambda c: (f"{c.family} N={c.dim}" + ("" if c.split == cs[0].split else f" ({c.split})")  # noqa: E731
+                      + (" [tuned]" if c.tuned else ""))
     return [
         ("median per-seed loss ratio pipeline / ga-full <= 1 in every cell",
          [f"{name(c)} ({_fmt(c.ratio_ga)})" for c in t1 if c.ratio_ga > 1], len(t1)),

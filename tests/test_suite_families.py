@@ -170,7 +170,7 @@ def test_report_cells_ratios_wrong_stops_and_targets():
     assert cell.topo == 3 and cell.wrong == 2  # losses 0.5 and 0.3 exceed 10x the ga-full median 0.01
     assert cell.noise_ratio == pytest.approx(2.0) and cell.local_ratio is None
     (t1, t2, t3) = bench_suite.targets([cell])
-    assert t1[1] and not t2[1] and t3[1] == ["peaks-additive N=2 (2 of 4)"]
+    assert t1[1] and not t2[1] and t3[1] == ["peaks-additive N=2 [tuned] (2 of 4)"]
     text = bench_suite.report({"format": bench_suite.FORMAT, "sessions": [], "runs": runs}, bench_suite.session_info(),
                               ["peaks-additive"])
     assert "| peaks-additive | 2 | tuned | multimodal |" in text and "not met in 1 of 1 cells" in text
