@@ -535,7 +535,8 @@ def main(argv: list[str] | None = None) -> int:
         done = {run_key(r) for r in data["runs"]}
         tasks = [(f, d, s, m, args.split) for f in _families(args.families) for d in dims for s in seeds for m in methods
                  if (f, d, s, m) not in done]
-        tasks.sort(key=_expected_cost, reverse=True)  # longest first, for a balanced pool
+        # seed by seed (an interrupted run leaves whole seeds), the longest runs first within a seed (a balanced pool)
+        tasks.sort(key=lambda t: (seeds.index(t[2]), -_expected_cost(t)))
         print(f"{len(tasks)} runs to do ({len(done)} already in {args.out}), {args.workers} worker(s)", file=sys.stderr)
         save(args.out, data)
         t0 = time.perf_counter()
