@@ -24,7 +24,8 @@ Methods:
   ``DefaultSingleObjectiveTermination(n_max_evals=B)`` (its default tolerances
   plus the budget), seeded; answer ``res.X``.
 
-Noise streams: pipeline and ga-full use stream 1, cma 2, pymoo 3 (see
+Noise streams (common random numbers: the noise of an evaluation depends on the point and its repeat count):
+pipeline and ga-full use stream 1, cma 2, pymoo 3 (see
 ``suite_families.Objective``). Seeds: ``--split tune`` is 100..119, ``report``
 1000..1019. Tune only on the tuning seeds of ``TUNING_FAMILIES``; report on all.
 
@@ -71,6 +72,8 @@ SPLITS = {"tune": tuple(range(100, 120)), "report": tuple(range(1000, 1020))}
 FORMAT = "tao-opt-suite/1"
 FLOOR = 1e-12  # losses are floored here for ratios
 WRONG_FACTOR = 10.0  # a topology stop with loss > 10x the ga-full median is "wrong"
+#: The GA stop rules that decide on topology (the pipeline then runs a stage); the rest are budgets.
+TOPOLOGY_RULES = ("topology-convergence", "few-maxima-convergence", "boundary-convergence")
 POP = 50
 
 
@@ -121,12 +124,15 @@ def run_pipeline(problem: Problem, seed: int) -> dict[str, Any]:
         nfev=obj.n_evaluations,
         stop_rules=rules,
         stop_messages=[getattr(r, "message", "") for r in result.stop_reasons],
-        topology_stop=any(r != "max-evaluations" for r in rules),
+        topology_stop=any(r in TOPOLOGY_RULES for r in rules),
         generations=len(history),
         noise_level=_jsonable(last.get("noise_level")),
         noise_method=_jsonable(last.get("noise_method")),
         noise_local=_jsonable(last.get("noise_local")),
         noise_local_method=_jsonable(last.get("noise_local_method")),
+        # the truth where the monitor measured: the GA's best point of the last analysed generation
+        true_noise_at_best=(problem.true_noise_level(np.asarray(last.get("best_x"), dtype=float))
+                            if last.get("best_x") is not None else None),
     )
     if hasattr(result, "phases"):
         phases = _jsonable(result.phases)
@@ -343,8 +349,11 @@ def cells(runs: list[dict[str, Any]], tuning: Iterable[str]) -> list[Cell]:
         wrong = sum(1 for p in topo if ga_median is not None and p["loss"] > WRONG_FACTOR * max(ga_median, FLOOR))
 
         def noise_ratio(field: str) -> float | None:
-            return _median(p[field] / p["true_noise"] for p in pipes
-                           if isinstance(p.get(field), (int, float)) and p.get("true_noise", 0) > 0)
+            def truth(p: dict[str, Any]) -> float:
+                t = p.get("true_noise_at_best")
+                return float(t) if isinstance(t, (int, float)) else float(p.get("true_noise", 0) or 0)
+            return _median(p[field] / truth(p) for p in pipes
+                           if isinstance(p.get(field), (int, float)) and truth(p) > 0)
 
         out.append(Cell(
             split=split, family=family, dim=dim, kind=any_rec["kind"], noise_tag=any_rec["noise_tag"],
@@ -423,8 +432,8 @@ def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str])
         "Loss = f_true(answer) - f* (noise-free), median over seeds. Ratios are medians of per-seed ratios "
         f"(losses floored at {FLOOR:g}). share = pipeline evaluations / B (median). topo = pipeline runs stopped by a "
         f"rule other than max-evaluations; wrong = of those, loss > {WRONG_FACTOR:g}x the ga-full median. "
-        "N_L est/true = the last history row's noise_level (global) and noise_local, over the true noise level at the "
-        "pipeline's answer (median; noise-free cells have none).",
+        "N_L est/true = the last history row's decision noise_level and its noise_local, over the true noise level at "
+        "the GA's best point of that row, where the monitor measured (median; noise-free cells have none).",
         "",
         "| family | N | set | kind | noise | seeds | pipeline | ga-full | cma | pymoo | pipe/ga | share | topo | wrong "
         "| pipe/cma | pipe/pymoo | N_L est/true | local/true |",

@@ -45,8 +45,11 @@ Families (:data:`FAMILIES`, 10 landscape x noise pairs covering every landscape
 and every noise model) are run at N = 2, 5, 10 with B = 250 (N + 1);
 :data:`TUNING_FAMILIES` (3 of 10) are the only ones a tuning may look at.
 
-:class:`Objective` makes the noise reproducible: evaluation ``i`` of stream ``s``
-of a problem draws its ``Z`` from a generator seeded by (problem, seed, s, i // 1024).
+:class:`Objective` makes the noise reproducible with common random numbers: the ``k``-th
+evaluation of a point ``x`` in stream ``s`` draws its ``Z`` from a generator seeded by
+(problem, seed, s, crc32 of x's bytes, k), so two methods of one stream that evaluate the same
+points see the same noise whatever the order (``common=False``: evaluation ``i`` in call order
+draws from blocks seeded by (problem, seed, s, i // 1024)).
 """
 
 from __future__ import annotations
@@ -391,9 +394,11 @@ class Objective:
     run is reproducible and two streams are independent.
     """
 
-    def __init__(self, problem: Problem, stream: int) -> None:
+    def __init__(self, problem: Problem, stream: int, *, common: bool = True) -> None:
         self.problem = problem
         self.stream = int(stream)
+        self.common = bool(common)
+        self._seen: dict[bytes, int] = {}
         self.n_evaluations = 0
         self._block_index = -1
         self._block = np.empty(0)
@@ -409,6 +414,17 @@ class Objective:
     def __call__(self, x: np.ndarray) -> float:
         i = self.n_evaluations
         self.n_evaluations = i + 1
+        if self.common:
+            # common random numbers: the draw depends on the point and on how many times it was
+            # evaluated before, not on the call order, so two methods that evaluate the same points
+            # see the same noise (the pipeline and the same GA run to B follow one trajectory until
+            # the pipeline's first evaluation the GA did not ask for)
+            xb = np.ascontiguousarray(np.asarray(x, dtype=float)).tobytes()
+            k = self._seen.get(xb, 0)
+            self._seen[xb] = k + 1
+            p = self.problem
+            rng = np.random.default_rng([_key(p.family), p.dim, p.seed, self.stream, zlib.crc32(xb), k])
+            return self.problem.noisy_from_z(x, float(rng.standard_normal()))
         if i // _BLOCK != self._block_index:
             self._z(i)
         return self.problem.noisy_from_z(x, float(self._block[i % _BLOCK]))
