@@ -56,7 +56,8 @@ class TopologyConvergence(StopRule):
             condition (``"sparse"``: only below ``(N + 1) 2^N`` points, with a
             window of ``elite_generations``).
         basin: require the rows' basin test (default True).
-        stall: require the best value to have stalled below N_L (default True).
+        stall: also require the best value to have stalled below N_L (default False:
+            the basin test is the evidence; True adds the stall test on noisy data).
 
     Raises:
         ValueError: an argument out of range (the message names it).
@@ -77,7 +78,7 @@ class TopologyConvergence(StopRule):
         elite_generations: int | None = 1,
         sparse_points: int | None = None,
         basin: bool = True,
-        stall: bool = True,
+        stall: bool = False,
     ) -> None:
         if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
