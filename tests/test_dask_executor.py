@@ -183,7 +183,8 @@ def test_taoptimizer_worker_dies_twice_marks_failed(fresh_client):
     from tao_opt.stopping.rules import MaxEvaluations
 
     def optimizer():
-        return TAOptimizer([(0, 1)], population_size=4, seed=5, monitor=None, stop_rules=[MaxEvaluations(4)])
+        return TAOptimizer([(0, 1)], population_size=4, seed=5, monitor=None, stop_rules=[MaxEvaluations(4)],
+                           max_evaluations=4)  # the run's budget: the failed candidate's replacement is not asked
 
     # the twin asks the same seeded first generation: its largest point kills every worker it reaches
     target = max((c.x for c in optimizer().ask()), key=lambda x: x[0])

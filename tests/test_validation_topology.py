@@ -21,8 +21,8 @@ SINGLE_MAXIMUM = (R.GRADIENT_ASCENT,)
 
 
 def run_ga(bounds, f, *, budget, seed, population_size=20):
-    opt = TAOptimizer(bounds, population_size=population_size, seed=seed, monitor=TopologyMonitor(),
-                      stop_rules=[TopologyConvergence(), MaxEvaluations(budget)])
+    opt = TAOptimizer(bounds, population_size=population_size, seed=seed, monitor=TopologyMonitor(), follow_up=False,
+                      stop_rules=[TopologyConvergence(), MaxEvaluations(budget)])  # the GA phase only
     while not opt.stop():
         cs = opt.ask()
         opt.tell(cs, [f(c.x) for c in cs])
@@ -45,7 +45,7 @@ def test_noisy_bowl_4d_stops_early_with_gradient_ascent_and_the_stage_improves(s
     f = lambda x: f0(x) + 0.01 * rng.standard_normal()
     budget = 1000
     opt = run_ga([(0, 1)] * 4, f, budget=budget, seed=seed)
-    assert opt.stop().rules == ["topology-convergence"]
+    assert opt.stop().rules == ["topology-convergence", "final-answer"]
     assert opt.n_evaluations < budget / 2
     assert opt.recommendation == R.GRADIENT_ASCENT
     ga_best = opt.best
@@ -115,7 +115,7 @@ def test_multimodal_never_stops_with_a_single_maximum_verdict(name, f0, bounds, 
     rng = np.random.default_rng(300 + seed)
     f = lambda x: f0(x) + sigma * rng.standard_normal()
     opt = run_ga(bounds, f, budget=600, seed=seed, population_size=30)
-    assert opt.stop().rules == ["max-evaluations"]
+    assert opt.stop().rules == ["max-evaluations", "final-answer"]
     assert opt.recommendation in (R.CONTINUE_GA, R.MULTISTART)
     last = opt.history[-1]
     assert last["persistent_exact"] is not None and last["persistent_exact"] >= 2
@@ -133,8 +133,7 @@ def test_maximum_beyond_the_box_bound_gives_expand_bounds(seed):
         run_stage(opt.next_stage(), f)
         advice = recommend(opt.analyze(levels=0, noise_multiples=(2.0,), compute_mds=False))
     else:
-        with pytest.raises(ValueError, match="expand-bounds"):
-            opt.next_stage()
+        assert opt.next_stage() is None  # nothing to carry out inside this box
     assert advice == R.EXPAND_BOUNDS
     assert advice.direction[0] > 0.9  # outward through the x0 = 1 face
 

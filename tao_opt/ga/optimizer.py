@@ -75,11 +75,16 @@ class _State:
 
 
 class TAOptimizer:
-    """A DEAP-based single-objective genetic algorithm with an ask/tell interface.
+    """A DEAP-based single-objective genetic algorithm with an ask/tell interface, run to the final answer.
 
     The archive of every evaluation is analysed after each completed generation
     (when a monitor is set, the default), and the stop rules read those
-    diagnostics: a plain ``while not opt.stop(): ...`` loop stops on topology.
+    diagnostics. A plain ``while not opt.stop(): ...`` loop goes through every
+    phase (:mod:`tao_opt.pipeline`): the GA until its rules say it is done, the
+    recommended stage (gradient ascent, multistart, ridgeline extrapolation;
+    back to the GA when a stage hands back), a widening of the box when
+    ``expand_bounds`` allows it, a noise-aware confirmation, and the final
+    answer (:attr:`best`); :attr:`phase` tells where the run is.
 
     Variation uses DEAP's bounded simulated-binary crossover
     (``cxSimulatedBinaryBounded``) and bounded polynomial mutation
@@ -95,6 +100,18 @@ class TAOptimizer:
         bounds: ``[(lo, hi), ...]`` per parameter, a mapping ``name -> (lo, hi)``,
             or a :class:`~tao_opt.space.SearchSpace`.
         names: parameter names (default ``x0, x1, ...``).
+        max_evaluations: the run's total budget of told results (GA, replicates,
+            follow-up stage and confirmation together; prior data aside), or None.
+            Never exceeded: a generation it cuts short is completed with the
+            results told, and the run ends with the best answer so far.
+        expand_bounds: what to do with an ``expand-bounds`` verdict: False/None
+            (default) recommend only (the run ends with it among its reasons),
+            True or an :class:`~tao_opt.pipeline.ExpandBounds` (how far, how
+            often): widen the box and go on with the GA. The archive keeps the
+            box it was created with; ``space`` is the current box.
+        follow_up: True (default) to carry out the recommended stage when the
+            GA is done; False ends the run with the GA (for manual control with
+            :meth:`next_stage`).
         population_size: mu, the parents kept per generation (default 50).
         offspring_size: lambda, candidates per generation after the first
             (default ``population_size``). The first generation has
