@@ -305,6 +305,7 @@ class LandscapeFacts:
     wall_normal: np.ndarray | None = None
     wall_slope: float | None = None
     wall_slope_se: float | None = None
+    maximize: bool = True
 
     @property
     def rises_into_wall(self) -> bool:
@@ -503,6 +504,7 @@ def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None
         wall_normal=wall_normal,
         wall_slope=wall_slope,
         wall_slope_se=wall_slope_se,
+        maximize=bool(getattr(report, "maximize", True)),
     )
 
 
@@ -609,9 +611,11 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
             "(give noise_level= to decide with a known noise level)."
         ))
     n = f.n_persistent
+    one, many = ("maximum", "maxima") if f.maximize else ("minimum", "minima")
+    count = "an unknown number of interior " + many + " persist" if n is None else (
+        f"{n} interior {one if n == 1 else many} persist{'s' if n == 1 else ''}")
     base = (f"at eps = {f.noise_multiple:g} N_L = {_fmt(f.eps)} (N_L = {_fmt(f.noise_level)}, {f.noise_source}), "
-            f"{'unknown' if n is None else n} interior maxima persist on the {f.curve} curve "
-            f"({f.n_points} points)")
+            f"{count} on the {f.curve} curve ({f.n_points} points)")
     where = (f"the best point (value {f.best_value:.6g}) is {f.best_location}, depth {_fmt(f.depth, 'd') if f.depth is not None else 'unknown'}, "
              f"L = {f.best_L if f.best_L is not None else 'unknown'}")
     if n is None:
@@ -634,18 +638,18 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
         return advice(R.EXPAND_BOUNDS, (
             f"expand-bounds: {base}; {where}: it lies {_fmt(f.wall_distance)} from a face of the search box "
             f"(normalised units; local spacing {_fmt(f.spacing)}) and the data rises towards that face (slope "
-            f"{_fmt(f.wall_slope)} > {WALL_SLOPE_Z:g} standard errors {_fmt(f.wall_slope_se)}). The maximum is "
+            f"{_fmt(f.wall_slope)} > {WALL_SLOPE_Z:g} standard errors {_fmt(f.wall_slope_se)}). The {one} is "
             "probably beyond the bound: consider wider bounds."
         ), [f.best_index], f.wall_normal)
     if n > max_multistart:
         return advice(R.CONTINUE_GA, (
-            f"continue-ga: {base}: more than {max_multistart} maxima stand out of the noise, a multimodal landscape "
+            f"continue-ga: {base}: more than {max_multistart} {many} stand out of the noise, a multimodal landscape "
             f"the GA has not resolved; {where}."
         ))
     if n >= 2:
         starts = list(f.persistent)[:max_multistart]
         return advice(R.MULTISTART, (
-            f"multistart-gradient-ascent: {base}: a few separate maxima stand out of the noise (at most "
+            f"multistart-gradient-ascent: {base}: a few separate {many} stand out of the noise (at most "
             f"{max_multistart}); one local ascent from each; {where}."
         ), starts)
     if f.best_kind == "one-sided":
@@ -658,12 +662,12 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
         ), [f.best_index], e)
     if n == 1 and f.best_is_persistent_maximum:
         return advice(R.GRADIENT_ASCENT, (
-            f"gradient-ascent: {base}: one interior maximum stands out of the noise and it is the best point; "
-            f"{where}; the smallest eps leaving one maximum is {_fmt(f.eps_single_maximum)}. "
+            f"gradient-ascent: {base}: one interior {one} stands out of the noise and it is the best point; "
+            f"{where}; the smallest eps leaving one {one} is {_fmt(f.eps_single_maximum)}. "
             "The GA can stop; a local method finishes the job."
         ), [f.best_index])
     return advice(R.CONTINUE_GA, (
-        f"continue-ga: {base}: no maximum at the best point stands out of the noise; {where}."
+        f"continue-ga: {base}: no {one} at the best point stands out of the noise; {where}."
     ))
 
 
