@@ -102,3 +102,20 @@ def test_too_few_points_never_fit():
     U = np.random.default_rng(7).random((5, 2))
     fit = quadratic_basin(U, bowl(U), np.arange(5), 0.01)
     assert not fit.fits and math.isnan(fit.rms)
+
+
+def test_noise_that_drowns_the_basin_does_not_locate_its_maximum():
+    """Severe multiplicative noise (f exp(Z)): a quadratic 'fits within the noise' because the
+    noise is all there is; the location test refuses the single-basin verdict."""
+    rng = np.random.default_rng(8)
+    U = rng.random((120, 5))
+    f = 1.0 + 4.0 * np.sum((U - 0.5) ** 2, axis=1)
+    y = -(f * np.exp(rng.standard_normal(120)))  # maximise -f
+    e = elite_indices(y, 60)
+    sd = float(np.std(y[e]))
+    fit = quadratic_basin(U, y, e, level_of(sd))
+    assert not fit.located and not fit.fits
+    calm = -(f * np.exp(0.01 * rng.standard_normal(120)))
+    e = elite_indices(calm, 60)
+    fit = quadratic_basin(U, calm, e, level_of(0.01 * 1.5))
+    assert fit.located

@@ -44,6 +44,10 @@ MIN_REPEAT_DOF = 2
 BASIN_ALPHA = 0.01
 #: Noise-free data: the basin model fits when its residual rms is below this fraction of the fitted values' range.
 DETERMINISTIC_FIT_RTOL = 1e-3
+#: Coefficient draws of the location test, and the largest spread of the drawn maxima, as a
+#: fraction of the fitted points' spread, for the data to have located the maximum.
+LOCATE_DRAWS = 64
+LOCATE_FRACTION = 0.25
 #: sqrt(pi) / 2: turns a mean |difference of two evaluations| (N_L) into the noise standard deviation.
 LEVEL_TO_SD = math.sqrt(math.pi) / 2.0
 
@@ -84,7 +88,9 @@ class BasinFit:
         optimum: that maximum (normalised coordinates), or None when not concave.
         smooth: the residuals pass the lack-of-fit test (the values are a smooth
             function of the points there, within the noise).
-        fits: smooth, concave and the maximum inside: one smooth basin.
+        fits: smooth, concave, the maximum inside and located: one smooth basin.
+        located: the data pins the maximum down (its sampling spread is small
+            against the fitted points' spread; see :func:`quadratic_basin`).
     """
 
     n_points: int
@@ -97,6 +103,7 @@ class BasinFit:
     optimum: np.ndarray | None
     smooth: bool
     fits: bool
+    located: bool = False
 
 
 def elite_indices(J: np.ndarray, size: int) -> np.ndarray:
@@ -197,8 +204,12 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
     at least twice as many points, else the diagonal one (``2 N + 1``). The fit
     passes when the model is concave, its maximum lies in the bounding box of
     the elite, and its residual variance is not significantly above the noise's
-    (F test at :data:`BASIN_ALPHA`; noise-free data: residual rms at most
-    :data:`DETERMINISTIC_FIT_RTOL` of the elite's value range).
+    (chi-square test at :data:`BASIN_ALPHA`; noise-free data: residual rms at most
+    :data:`DETERMINISTIC_FIT_RTOL` of the elite's value range), and the data
+    locates it: drawn from the coefficients' sampling distribution, the model's
+    maxima spread by at most :data:`LOCATE_FRACTION` of the points' own spread
+    (under noise that drowns the basin's shape, a quadratic "fits within the
+    noise" only because the noise is all there is).
 
     Args:
         U: (M, N) points, normalised coordinates.
@@ -219,7 +230,7 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
     name = "full quadratic" if full else "diagonal quadratic"
     noise_sd = None if noise_level is None else float(noise_level) * LEVEL_TO_SD
     if elite.size < p + 2:
-        return BasinFit(int(elite.size), name, math.nan, noise_sd, math.nan, False, False, None, False, False)
+        return BasinFit(int(elite.size), name, math.nan, noise_sd, math.nan, False, False, None, False, False, False)
     P, v = U[elite], J[elite]
     center = P[0]
     scale = P.std(axis=0)
@@ -241,6 +252,7 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
         optimum = center + d_opt * scale
         lo, hi = P.min(axis=0), P.max(axis=0)
         inside = bool(np.all(optimum >= lo) and np.all(optimum <= hi))
+    located = concave and inside and _located(A, coef, resid, dof, n, full, center, scale, P, noise_sd)
     if noise_sd is None:
         ratio, smooth = math.nan, False
     elif noise_sd == 0:
@@ -251,4 +263,29 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
         ratio = rms / noise_sd
         smooth = ratio ** 2 <= float(stats.chi2.ppf(1.0 - BASIN_ALPHA, dof)) / dof
     return BasinFit(int(elite.size), name, rms, noise_sd, ratio, concave, inside, optimum, bool(smooth),
-                    bool(concave and inside and smooth))
+                    bool(concave and inside and smooth and located), bool(located))
+
+
+def _located(A: np.ndarray, coef: np.ndarray, resid: np.ndarray, dof: int, n: int, full: bool,
+             center: np.ndarray, scale: np.ndarray, P: np.ndarray, noise_sd: float | None) -> bool:
+    """Whether the data pins the model's maximum down: over ``LOCATE_DRAWS`` draws of the
+    coefficients from their sampling distribution (noise sd: the larger of the residuals' and the
+    given one), at least 90 % are concave and the maxima's rms spread is at most
+    ``LOCATE_FRACTION`` of the fitted points' rms spread. Under noise that drowns the basin's
+    shape (the fit is "within the noise" only because the noise is all there is), it is not."""
+    sd = max(math.sqrt(float(resid @ resid) / dof), noise_sd or 0.0)
+    if sd == 0.0:
+        return True
+    cov = sd * sd * np.linalg.pinv(A.T @ A)
+    draws = np.random.default_rng(0).multivariate_normal(coef, cov, size=LOCATE_DRAWS, method="svd")
+    optima = []
+    for c in draws:
+        H = _hessian(c, n, full)
+        if np.all(np.linalg.eigvalsh(H) < 0):
+            optima.append(center + np.linalg.solve(H, -c[1:1 + n]) * scale)
+    if len(optima) < 0.9 * LOCATE_DRAWS:
+        return False
+    O = np.asarray(optima)
+    spread = math.sqrt(float(np.mean(np.sum((O - O.mean(axis=0)) ** 2, axis=1))))
+    extent = math.sqrt(float(np.mean(np.sum((P - P.mean(axis=0)) ** 2, axis=1))))
+    return spread <= LOCATE_FRACTION * extent
