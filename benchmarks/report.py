@@ -155,8 +155,8 @@ def machine_info() -> dict[str, str]:
     }
 
 
-def header(title: str, argv: Sequence[str]) -> str:
-    """The report's title and provenance block."""
+def header(title: str, argv: Sequence[str], commit: str | None = None) -> str:
+    """The report's title and provenance block (``commit``: as read when the run started)."""
     command = "python " + " ".join(shlex.quote(a) for a in argv)
     date = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = [
@@ -165,7 +165,7 @@ def header(title: str, argv: Sequence[str]) -> str:
         "Written by the script; do not edit by hand (rerun it).",
         "",
         f"- command: `{command}`",
-        f"- commit: `{git_info()}`",
+        f"- commit: `{commit or git_info()}`",
         f"- date: {date}",
     ]
     lines += [f"- {k}: {v}" for k, v in machine_info().items()]
@@ -176,14 +176,22 @@ def _render(part: Union[str, Table]) -> str:
     return part.to_markdown() if isinstance(part, Table) else str(part).rstrip()
 
 
-def write_markdown(path: str | os.PathLike[str], title: str, sections: Sequence[Section], argv: Sequence[str]) -> Path:
+def write_markdown(
+    path: str | os.PathLike[str],
+    title: str,
+    sections: Sequence[Section],
+    argv: Sequence[str],
+    *,
+    commit: str | None = None,
+) -> Path:
     """Write a report: the header, then one ``## heading`` per section.
 
     ``sections`` is a list of ``(heading, content)``; content is Markdown text, a
-    :class:`Table`, or a list of both. ``argv`` is the command line (``sys.argv``).
-    The folder is created if needed; the file is replaced. Returns the path.
+    :class:`Table`, or a list of both. ``argv`` is the command line (``sys.argv``);
+    ``commit`` the git state read when the run started (default: read now). The
+    folder is created if needed; the file is replaced. Returns the path.
     """
-    out = [header(title, argv)]
+    out = [header(title, argv, commit)]
     for heading, content in sections:
         parts = [content] if isinstance(content, (str, Table)) else list(content)
         out.append(f"## {heading}")
@@ -208,10 +216,11 @@ class markdown_report:
         self.tee = Tee()
 
     def __enter__(self) -> Tee:
+        self.commit = git_info()  # the code that runs is the code of the start
         return self.tee.__enter__()
 
     def __exit__(self, exc_type: object, *rest: object) -> None:
         self.tee.__exit__(exc_type, *rest)
         if self.path and exc_type is None:
-            write_markdown(self.path, self.title, [("Results", self.tee.markdown)], self.argv)
+            write_markdown(self.path, self.title, [("Results", self.tee.markdown)], self.argv, commit=self.commit)
             print(f"report written to {self.path}")
