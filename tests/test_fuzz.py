@@ -70,19 +70,19 @@ def guard(seconds: float = GUARD):
         signal.signal(signal.SIGALRM, previous)
 
 
-def refused(prop: str, exc: BaseException) -> None:
-    """A refusal must be one of the allowed types and carry a message."""
-    OUTCOMES[prop][f"refused {type(exc).__name__}"] += 1
-    assert isinstance(exc, ALLOWED), f"{type(exc).__name__}: {exc}"
-    assert str(exc).strip(), f"{type(exc).__name__} without a message"
-
-
-@pytest.fixture(scope="module", autouse=True)
-def _report():
-    yield
+def count(prop: str, outcome: str) -> None:
+    """Count one case; with ``TAO_FUZZ_REPORT`` the counts are on disk after every case (a cut run keeps them)."""
+    OUTCOMES[prop][outcome] += 1
     target = os.environ.get("TAO_FUZZ_REPORT")
     if target:
         Path(target).write_text(json.dumps({k: dict(v) for k, v in OUTCOMES.items()}, indent=1))
+
+
+def refused(prop: str, exc: BaseException) -> None:
+    """A refusal must be one of the allowed types and carry a message."""
+    count(prop, f"refused {type(exc).__name__}")
+    assert isinstance(exc, ALLOWED), f"{type(exc).__name__}: {exc}"
+    assert str(exc).strip(), f"{type(exc).__name__} without a message"
 
 
 # --------------------------------------------------------------------------- analyze
@@ -158,13 +158,13 @@ def run_analyze(prop: str, X, y, kw, seconds: float = GUARD) -> None:
             with guard(seconds):
                 report = analyze(X, y, **kw)
         except Hang:
-            OUTCOMES[prop]["hang"] += 1
+            count(prop, "hang")
             raise
         except Exception as exc:
             refused(prop, exc)
             return
     check_report(report, y)
-    OUTCOMES[prop]["ok"] += 1
+    count(prop, "ok")
 
 
 @FUZZ
@@ -201,7 +201,7 @@ def test_analyze_refuses_bad_input_with_a_named_argument(bad):
     with guard():
         with pytest.raises(ALLOWED) as info:
             analyze(X, y, **bad.get("kw", {}))
-    OUTCOMES["analyze bad input"][f"refused {info.type.__name__}"] += 1
+    count("analyze bad input", f"refused {info.type.__name__}")
     assert str(info.value).strip()
 
 
@@ -288,13 +288,13 @@ def test_ask_tell_sequences(ops, sqlite, mode, pop):
                 with guard():
                     apply(opt, op, handed, prop)
             except Hang:
-                OUTCOMES[prop]["hang"] += 1
+                count(prop, "hang")
                 raise
             except Exception as exc:
                 refused(prop, exc)
                 assert snapshot(opt.archive) == before, f"a refused {op[0]} changed the archive"
                 continue
-            OUTCOMES[prop]["ok"] += 1
+            count(prop, "ok")
         X, y = opt.archive.evaluated_arrays()
         assert np.isfinite(X).all() and np.isfinite(y).all()
         assert opt.archive.n_pending + opt.archive.n_evaluated + opt.archive.n_failed == len(opt.archive)
@@ -322,7 +322,7 @@ def test_tell_refuses_values_that_are_not_real_numbers(value):
     with pytest.raises(ALLOWED):
         opt.tell_prior([[0.1, 0.1]], [value])
     assert snapshot(opt.archive) == before
-    OUTCOMES["tell hostile values"]["refused"] += 1
+    count("tell hostile values", "refused")
 
 
 # --------------------------------------------------------------------------- CSV import
@@ -338,6 +338,8 @@ cells = st.one_of(
 
 @st.composite
 def tables(draw):
+    if draw(st.booleans()):
+        return draw(numeric_tables())
     n_cols = draw(st.integers(1, 5))
     header = draw(st.lists(st.sampled_from(["a", "b", "c", "value", "status", "id", "generation", "reason", "x0",
                                             "note", " a", "\u00e9"]), min_size=n_cols, max_size=n_cols))
@@ -351,6 +353,25 @@ def tables(draw):
     if draw(st.integers(0, 9)) == 0:
         data = draw(st.binary(max_size=64)) + data
     return data
+
+
+@st.composite
+def numeric_tables(draw):
+    """Tables of evaluations (parameters a, b and a value), sometimes with one hostile cell or byte."""
+    rows = draw(st.lists(st.tuples(st.floats(-1e6, 1e6), st.floats(-1e300, 1e300), st.one_of(
+        st.floats(allow_nan=True, allow_infinity=True), st.none())), min_size=1, max_size=12))
+    header = draw(st.sampled_from([["a", "b", "value"], ["value", "a", "b"], ["id", "a", "b", "value"]]))
+    lines = [",".join(header)]
+    for i, (a, b, v) in enumerate(rows):
+        cell = {"a": repr(a), "b": repr(b), "value": "" if v is None else repr(v), "id": str(len(rows) - 1 - i)}
+        lines.append(",".join(cell[h] for h in header))
+    if draw(st.integers(0, 2)) == 0:  # one hostile cell
+        line = draw(st.integers(1, len(lines) - 1))
+        cells = lines[line].split(",")
+        cells[draw(st.integers(0, len(cells) - 1))] = draw(st.sampled_from(["1_0", "n/a", "\x00", "\u0661", "1e999",
+                                                                          " 2 ", "", "caf\u00e9", "0x10"]))
+        lines[line] = ",".join(cells)
+    return "\n".join(lines).encode(draw(st.sampled_from(["utf-8", "utf-8-sig", "latin-1"])), errors="replace")
 
 
 csv_options = st.fixed_dictionaries(
@@ -374,7 +395,7 @@ def test_csv_import_of_random_bytes(data, kw):
             with guard():
                 archive = Archive.from_csv(path, **kw)
         except Hang:
-            OUTCOMES[prop]["hang"] += 1
+            count(prop, "hang")
             raise
         except Exception as exc:
             refused(prop, exc)
@@ -384,27 +405,55 @@ def test_csv_import_of_random_bytes(data, kw):
         assert np.isfinite(X).all() and np.isfinite(y).all()
         for r in archive.records():
             assert np.isfinite(r.x).all() and r.x.size == archive.dim
-        OUTCOMES[prop]["ok"] += 1
+        count(prop, "ok")
+
+
+def archive_bytes() -> bytes:
+    with tempfile.TemporaryDirectory(prefix="tao-fuzz-") as tmp:
+        path = Path(tmp) / "good.sqlite"
+        with Archive(path) as a:
+            a.add_evaluated([[i * 0.1, 1.0 - i * 0.1] for i in range(30)], [float(i) for i in range(30)])
+            a.set_meta("ga_settings", {"seed": 1, "nested": [[1, 2], {"a": None}]})
+            a.append_history({"generation": 0, "best": 1.5})
+        return path.read_bytes()
+
+
+GOOD_ARCHIVE = archive_bytes()
+
+
+@st.composite
+def damaged_archives(draw):
+    data = bytearray(GOOD_ARCHIVE)
+    for _ in range(draw(st.integers(1, 8))):
+        at = draw(st.integers(0, len(data) - 1))
+        data[at] = draw(st.integers(0, 255))
+    if draw(st.booleans()):
+        data = data[: draw(st.integers(0, len(data)))]
+    return bytes(data)
 
 
 @FUZZ
-@given(data=tables())
+@given(data=st.one_of(tables(), damaged_archives()))
 def test_archive_open_of_random_bytes(data):
-    """Any file content: opened as an archive or refused naming the file; a foreign file is never changed."""
+    """Any file content (random, or a damaged archive): opened, or refused naming the file; never a raw error."""
     prop = "archive open"
     with tempfile.TemporaryDirectory(prefix="tao-fuzz-") as tmp:
         path = Path(tmp) / "run.sqlite"
         path.write_bytes(data)
         try:
             with guard():
-                Archive(path).close()
+                with Archive(path) as opened:
+                    X, y = opened.evaluated_arrays()
+                    assert np.isfinite(X).all() and np.isfinite(y).all()
+                    opened.history(), [opened.get_meta(k) for k in opened.meta_keys()]
         except Hang:
-            OUTCOMES[prop]["hang"] += 1
+            count(prop, "hang")
             raise
         except Exception as exc:
             refused(prop, exc)
             assert "run.sqlite" in str(exc)
-            assert path.read_bytes() == data
+            if not data.startswith(b"SQLite format 3"):
+                assert path.read_bytes() == data, "a foreign file was changed"
             return
-        OUTCOMES[prop]["ok"] += 1
+        count(prop, "ok")
         assert len(data) == 0 or sqlite3.connect(path).execute("SELECT 1").fetchone() == (1,)
