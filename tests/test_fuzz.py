@@ -157,9 +157,9 @@ def run_analyze(prop: str, X, y, kw, seconds: float = GUARD) -> None:
         try:
             with guard(seconds):
                 report = analyze(X, y, **kw)
-        except Hang:
+        except Hang as hang:  # re-raised without the interrupted frames (pytest cannot format them)
             count(prop, "hang")
-            raise
+            raise AssertionError(f"{prop}: {hang}") from None
         except Exception as exc:
             refused(prop, exc)
             return
@@ -287,9 +287,9 @@ def test_ask_tell_sequences(ops, sqlite, mode, pop):
             try:
                 with guard():
                     apply(opt, op, handed, prop)
-            except Hang:
+            except Hang as hang:
                 count(prop, "hang")
-                raise
+                raise AssertionError(f"{prop}: {hang} at {op!r}") from None
             except Exception as exc:
                 refused(prop, exc)
                 assert snapshot(opt.archive) == before, f"a refused {op[0]} changed the archive"
@@ -394,9 +394,9 @@ def test_csv_import_of_random_bytes(data, kw):
         try:
             with guard():
                 archive = Archive.from_csv(path, **kw)
-        except Hang:
+        except Hang as hang:  # re-raised without the interrupted frames (pytest cannot format them)
             count(prop, "hang")
-            raise
+            raise AssertionError(f"{prop}: {hang}") from None
         except Exception as exc:
             refused(prop, exc)
             assert str(path) in str(exc) or "params" in str(exc), f"the message names no file: {exc}"
@@ -446,9 +446,9 @@ def test_archive_open_of_random_bytes(data):
                     X, y = opened.evaluated_arrays()
                     assert np.isfinite(X).all() and np.isfinite(y).all()
                     opened.history(), [opened.get_meta(k) for k in opened.meta_keys()]
-        except Hang:
+        except Hang as hang:  # re-raised without the interrupted frames (pytest cannot format them)
             count(prop, "hang")
-            raise
+            raise AssertionError(f"{prop}: {hang}") from None
         except Exception as exc:
             refused(prop, exc)
             assert "run.sqlite" in str(exc)
