@@ -36,7 +36,9 @@ from tao_opt.archive import Archive
 PROFILE = os.environ.get("TAO_FUZZ_PROFILE", "small")
 _COMMON = dict(deadline=None, suppress_health_check=list(HealthCheck), database=None)
 settings.register_profile("tao-small", max_examples=10, derandomize=True, **_COMMON)
-settings.register_profile("tao-large", max_examples=int(os.environ.get("TAO_FUZZ_EXAMPLES", "150")), **_COMMON)
+_PHASES = [Phase.explicit, Phase.generate] if os.environ.get("TAO_FUZZ_NOSHRINK") else list(Phase)
+settings.register_profile("tao-large", max_examples=int(os.environ.get("TAO_FUZZ_EXAMPLES", "150")), phases=_PHASES,
+                          **_COMMON)
 FUZZ = settings.get_profile("tao-large" if PROFILE == "large" else "tao-small")
 #: For properties of items fixed on other branches: no shrinking (each shrink step of a hang costs a guard).
 KNOWN = settings(FUZZ, phases=[Phase.explicit, Phase.generate], max_examples=30 if PROFILE == "large" else 5)
