@@ -120,6 +120,7 @@ nav:
       - design/0009-depth-only-when-decisive.md
       - design/0010-expand-bounds-first.md
       - design/0011-documentation-site.md
+      - design/0012-local-noise-and-basin-test.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
