@@ -58,8 +58,8 @@ OBSERVED_SOURCE = "observed"
 SETTINGS_KEY = "stopper_settings"
 
 
-def _default_monitor() -> Any:
-    return TopologyMonitor()
+def _default_monitor(profile: str = "default") -> Any:
+    return TopologyMonitor(profile=profile)
 
 
 def _default_rules() -> list[StopRule]:
@@ -115,6 +115,10 @@ class TopologyStopper:
             or resumed: its history and counts are read back), or None (in memory).
         duplicate_tol: for a new archive, the distance in normalised coordinates
             below which two points are one (default: the archive's).
+        profile: ``"default"`` or ``"paper"``: the default monitor's analysis
+            settings (:mod:`tao_opt.profile`). A noise-free objective that the
+            watched optimizer never evaluates twice cannot show itself: give
+            ``TopologyStopper(monitor=TopologyMonitor(noise_level=0))``.
 
     Raises:
         ValueError: bad bounds, batch size, rules or archive (the message names
@@ -132,13 +136,17 @@ class TopologyStopper:
         rule: StopRule | Sequence[StopRule] | None = None,
         archive: Archive | str | os.PathLike[str] | None = None,
         duplicate_tol: float | None = None,
+        profile: str = "default",
     ) -> None:
         self.space: SearchSpace | None = None if bounds is None else as_space(bounds, names)
         if bounds is None and names is not None:
             raise ValueError("names= needs bounds=: without bounds the parameters stay unnamed (x0, x1, ...)")
         self.maximize = bool(maximize)
         self.batch_size = _check_batch_size(batch_size)
-        self.monitor = _default_monitor() if monitor is None else monitor
+        if monitor is not None and profile != "default":
+            raise ValueError("profile configures the default monitor; give it to your own monitor instead "
+                             f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}")
+        self.monitor = _default_monitor(profile) if monitor is None else monitor
         if not callable(getattr(self.monitor, "diagnose", None)):
             raise ValueError(f"monitor must have a diagnose(X, y, *, space, maximize, generation) method, got {monitor!r}")
         self.rules = _check_rules(rule)

@@ -41,6 +41,7 @@ from tao_opt.decisions import (
     landscape_facts,
 )
 from tao_opt.analysis import NOISE_ESTIMATORS, analyze
+from tao_opt.profile import settings_for
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.topology.depth import halfspace_depth
 from tao_opt.topology.basin import BasinFit, elite_indices, quadratic_basin
@@ -117,15 +118,13 @@ class TopologyMonitor:
             recommendation is not ``continue-ga`` (the rows a user acts on and
             the stop rule stops on), ``"always"``, or ``"never"``.
         seed: seed of the analysis' randomised searches (default 0: rows are reproducible).
-        noise_estimator: how the analysis estimates N_L (see
-            :func:`tao_opt.analysis.analyze`): ``"corrected"`` (default: the
-            close pairs with the landscape's change over them removed, and no
-            level from fewer than 10 close pairs) or ``"close-pairs"`` (the
-            paper's mean). On sparse data the paper's mean can be many times
-            the noise (about 10x on a noisy 2-D Rastrigin function at 90
-            points), which makes real maxima and real progress look like noise
-            to the stop rule; the default ``TopologyConvergence`` settings rely
-            on the corrected level.
+        noise_estimator: the whole-data estimator (``"corrected"`` or
+            ``"close-pairs"``; None, the default: the profile's).
+        replicate_budget: repeated evaluations the rows may ask for in all
+            (default :func:`default_replicate_budget`, ``2 (N + 1)``; 0: none).
+        profile: ``"default"`` or ``"paper"`` (:mod:`tao_opt.profile`): the
+            analysis settings; the paper's are its ERM rule and its whole-data
+            close-pair noise level.
 
     Attributes:
         last_report: the latest :class:`~tao_opt.report.TopologyReport` (None before
@@ -147,8 +146,9 @@ class TopologyMonitor:
         max_multistart: int = DEFAULT_MAX_MULTISTART,
         depth: str = "decisive",
         seed: int = 0,
-        noise_estimator: str = "corrected",
+        noise_estimator: str | None = None,
         replicate_budget: int | None = None,
+        profile: str = "default",
     ) -> None:
         self.noise_multiple = _check_positive_number("noise_multiple", noise_multiple)
         if min_points is not None and (
@@ -177,8 +177,9 @@ class TopologyMonitor:
         if depth not in DEPTH_MODES:
             raise ValueError(f"depth must be one of {DEPTH_MODES}, got {depth!r}")
         self.depth = depth
-        if noise_estimator not in NOISE_ESTIMATORS:
-            raise ValueError(f"noise_estimator must be one of {NOISE_ESTIMATORS}, got {noise_estimator!r}")
+        self.profile = settings_for(profile).profile.value  # ValueError naming profile
+        if noise_estimator is not None and noise_estimator not in NOISE_ESTIMATORS:
+            raise ValueError(f"noise_estimator must be one of {NOISE_ESTIMATORS} or None, got {noise_estimator!r}")
         self.noise_estimator = noise_estimator
         self.seed = seed
         self.last_report: Any = None
@@ -191,7 +192,7 @@ class TopologyMonitor:
     def __repr__(self) -> str:
         return (f"TopologyMonitor(noise_multiple={self.noise_multiple!r}, min_points={self.min_points!r}, "
                 f"noise_level={self.noise_level!r}, curve={self.curve!r}, max_multistart={self.max_multistart!r}, "
-                f"noise_estimator={self.noise_estimator!r})")
+                f"noise_estimator={self.noise_estimator!r}, profile={self.profile!r})")
 
     # ------------------------------------------------------------------ analysis
 
@@ -200,7 +201,7 @@ class TopologyMonitor:
         return analyze(
             X, y, maximize=maximize, bounds=space, levels=0, noise_multiples=(self.noise_multiple,),
             compute_mds=False, compute_depth=self.depth == "always", noise_level=self.noise_level,
-            noise_estimator=self.noise_estimator, seed=self.seed,
+            noise_estimator=self.noise_estimator, seed=self.seed, profile=self.profile,
             hull_cache=self._hull_cache, neighbor_cache=self._neighbor_cache,
         )
 

@@ -21,8 +21,9 @@ def test_profiles_and_their_settings():
     assert settings_for() is d and settings_for(Profile.DEFAULT) is d
     assert (d.erm_step, d.erm_solver, d.erm_beta_factor, d.erm_max_iter) == ("normalized", "active-set",
                                                                            BETA_FACTOR, DEFAULT_MAX_ITER)
-    assert d.tie_tol == DEFAULT_TIE_TOL and d.noise_estimator == "close-pairs"
+    assert d.tie_tol == DEFAULT_TIE_TOL and (d.noise_estimator, d.noise_scope) == ("corrected", "local")
     assert (p.erm_step, p.erm_solver, p.noise_estimator, p.maximality) == ("paper", "iterate", "close-pairs", "strict")
+    assert p.noise_scope == "global"
     assert p.erm_beta_factor < d.erm_beta_factor and p.erm_max_iter > d.erm_max_iter
     assert p.erm_beta(2.0, 100) == pytest.approx(p.erm_beta_factor * 2.0 * 10)
     assert Profile("paper") is Profile.PAPER and Profile.PAPER == "paper"
@@ -67,3 +68,33 @@ def test_paper_profile_uses_the_close_pair_noise_level():
     corrected = analyze(b, J, bounds=[(-3, 3)], levels=0, profile="paper", noise_estimator="corrected",
                         compute_mds=False)
     assert corrected.noise.estimator == "corrected"
+
+
+def test_profile_reaches_the_monitor_the_optimizer_and_the_stoppers(tmp_path):
+    from tao_opt import TAOptimizer
+    from tao_opt.adapters.stoppers import TopologyStopper
+    from tao_opt.monitor import TopologyMonitor
+
+    rng = np.random.default_rng(3)
+    X = rng.random((80, 2))
+    X = np.vstack([X, X[:20] + 1e-4])
+    y = -np.sum((X - 0.5) ** 2, axis=1) + 0.01 * rng.standard_normal(len(X))
+    paper = TopologyMonitor(profile="paper")
+    paper.diagnose(X, y, space=[(0, 1)] * 2, maximize=True, generation=1)
+    assert paper.last_report.persistence.profile == "paper"
+    assert paper.last_report.noise.estimator == "close-pairs" and paper.last_report.noise.method == "close pairs"
+    default = TopologyMonitor()
+    default.diagnose(X, y, space=[(0, 1)] * 2, maximize=True, generation=1)
+    assert default.last_report.persistence.profile == "default" and default.last_report.noise.estimator == "corrected"
+    opt = TAOptimizer([(0, 1)] * 2, seed=1, profile="paper", archive=tmp_path / "run.sqlite")
+    assert opt.monitor.profile == "paper" and "default TopologyMonitor" in repr(TAOptimizer.__init__.__kwdefaults__["monitor"])
+    opt.archive.close()
+    with pytest.raises(ValueError, match="profile"):
+        TAOptimizer([(0, 1)] * 2, seed=1, profile="default", archive=tmp_path / "run.sqlite")  # resumed with another profile
+    with pytest.raises(ValueError, match="profile"):
+        TAOptimizer([(0, 1)] * 2, profile="papers")
+    with pytest.raises(ValueError, match="profile"):
+        TAOptimizer([(0, 1)] * 2, profile="paper", monitor=TopologyMonitor())
+    assert TopologyStopper([(0, 1)] * 2, profile="paper").monitor.profile == "paper"
+    with pytest.raises(ValueError, match="profile"):
+        TopologyMonitor(profile="x")

@@ -20,6 +20,7 @@ from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import as_objective_value
 from tao_opt.ga import operators as ops
 from tao_opt.monitor import TopologyMonitor
+from tao_opt.profile import settings_for
 from tao_opt.pipeline import (
     CONFIRM_SOURCE, REPLICATE_SOURCE, ExpandBounds, Phase, Pipeline, as_expand_bounds, start_points,
 )
@@ -44,8 +45,17 @@ _SETTINGS_KEY = "ga_settings"
 _MODES = ("generational", "steady-state")
 _SELECTIONS = ("best", "tournament")
 _INITIALS = ("lhs", "uniform")
-_DEFAULT = object()
+class _DefaultMonitor:
+    """The ``monitor`` default: a :class:`~tao_opt.monitor.TopologyMonitor` with the run's profile."""
+
+    def __repr__(self) -> str:
+        return "<default TopologyMonitor>"
+
+
+_DEFAULT: Any = _DefaultMonitor()
 _DEDUP_TRIES = 10
+#: Settings added after archives were first written, with the value older archives had.
+_SETTINGS_BEFORE = {"profile": "default"}
 #: Sources whose records the GA tells: its own candidates and the monitor's replicate requests.
 _GA_TOLD = (GA_SOURCE, REPLICATE_SOURCE)
 #: Records that never join the GA's selection (re-evaluations of known points).
@@ -54,8 +64,8 @@ _NOT_SELECTED = (REPLICATE_SOURCE, CONFIRM_SOURCE)
 STEADY_STATE_MAX_ASK = 10_000
 
 
-def _default_monitor() -> Any:
-    return TopologyMonitor()
+def _default_monitor(profile: str = "default") -> Any:
+    return TopologyMonitor(profile=profile)
 
 
 @dataclass
@@ -142,6 +152,8 @@ class TAOptimizer:
         stop_rules: the rules :meth:`stop` asks (default :func:`default_stop_rules`).
         monitor: the per-generation analysis (default a
             :class:`tao_opt.monitor.TopologyMonitor`; None disables it).
+        profile: ``"default"`` or ``"paper"``: the default monitor's analysis
+            settings (:mod:`tao_opt.profile`); stored and checked on resume.
         mate, mutate, select: your own DEAP toolbox operators (DEAP signatures:
             ``mate(ind1, ind2)``, ``mutate(ind)``, ``select(individuals, k)``),
             used instead of the defaults. Individuals are lists of floats in user
@@ -178,6 +190,7 @@ class TAOptimizer:
         max_replacements: int | None = None,
         stop_rules: Iterable[StopRule] | None = None,
         monitor: Any = _DEFAULT,
+        profile: str = "default",
         mate: Callable[..., Any] | None = None,
         mutate: Callable[..., Any] | None = None,
         select: Callable[..., Any] | None = None,
@@ -220,7 +233,11 @@ class TAOptimizer:
         for rule in self.stop_rules:
             if not isinstance(rule, StopRule):
                 raise ValueError(f"stop_rules must hold StopRule objects, got {rule!r}")
-        self.monitor = _default_monitor() if monitor is _DEFAULT else monitor
+        self.profile = settings_for(profile).profile.value  # ValueError naming profile
+        if monitor is not _DEFAULT and monitor is not None and profile != "default":
+            raise ValueError("profile configures the default monitor; give it to your own monitor instead "
+                             f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}")
+        self.monitor = _default_monitor(self.profile) if monitor is _DEFAULT else monitor
 
         self.archive = _open_archive(archive, duplicate_tol)
         self.archive.bind_space(self.space)
@@ -568,6 +585,7 @@ class TAOptimizer:
             "mutation_prob": self.mutation_prob,
             "selection": self.selection,
             "tournament_size": self.tournament_size,
+            "profile": self.profile,
             "max_replacements": self.max_replacements,
             "duplicate_tol": self.archive.duplicate_tol,
             "operators": {k: _operator_name(op) for k, op in self._user_ops.items()},
@@ -584,7 +602,7 @@ class TAOptimizer:
             return seed
         if seed is not None and seed != stored["seed"]:
             raise ValueError(f"seed={seed} differs from the seed {stored['seed']} stored in the archive being resumed")
-        differ = sorted(k for k in settings if stored.get(k) != settings[k])
+        differ = sorted(k for k in settings if stored.get(k, _SETTINGS_BEFORE.get(k)) != settings[k])
         if differ:
             detail = "; ".join(f"{k}: stored {stored.get(k)!r}, given {settings[k]!r}" for k in differ)
             raise ValueError(f"settings differ from those of the archive being resumed ({detail})")
