@@ -1,6 +1,6 @@
 """The paper's rotor twist optimisation with tao-opt, on a validated hover BEMT model.
 
-Pipeline (issue 6, "The optimisation"):
+Pipeline:
 
 1. the problem: maximise the hover figure of merit of the two-blade rotor of
    ``rotor_model.py`` over its four twist angles (degrees, at r/R = 0, 0.4, 0.7, 0.95), in a

@@ -1,4 +1,4 @@
-"""``tao_opt.analyze``: the topological analysis of evaluated data (issue 3).
+"""``tao_opt.analyze``: the topological analysis of evaluated data.
 
 This module validates the input once, normalises and cleans the data, and
 orchestrates the pure numerics of :mod:`tao_opt.topology` into a

@@ -87,9 +87,8 @@ class Record:
         """Records ``first_id, first_id + 1, ...`` at the rows of ``X``, sharing the other ``fields``.
 
         ``fields`` may hold ``ask_time`` as a list (one per row). The rows are
-        read-only views of one read-only copy of ``X``: for a generation of
-        candidates this is several times cheaper than one ``Record(...)`` each
-        (the frozen dataclass ``__init__`` and a copy per row).
+        read-only views of one read-only copy of ``X`` (no frozen-dataclass
+        ``__init__`` and copy per row).
         """
         X = np.array(X, dtype=float)
         X.setflags(write=False)

@@ -81,7 +81,7 @@ class OwnRandom:
 
     def to_json(self) -> list[Any]:
         # the 625 words of the Mersenne-Twister state as base64 of little-endian uint32:
-        # saved twice per generation, it is ten times cheaper to encode than a JSON list; cached until the stream moves
+        # saved twice per generation, so the compact encoding and a cache until the stream moves
         if self._saved is None:
             version, internal, gauss_next = self._generator.getstate()
             words = base64.b64encode(struct.pack(f"<{len(internal)}I", *internal)).decode("ascii")

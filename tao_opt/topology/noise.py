@@ -1,4 +1,4 @@
-"""Data diameter and noise level (issue 3, "Noise").
+"""Data diameter and the whole-data noise level N_L (the paper's close pairs, and the slope-corrected variant).
 
 The paper's noise level is ``N_L = mean |J^m - J^n|`` over the pairs of points
 closer than 0.5 % of the data diameter ``D``: close points should have close
@@ -7,8 +7,8 @@ short distance, which makes ``N_L`` an upper estimate of the noise).
 
 On sparse data that slope term can dominate: the close pairs are close on the
 scale of the box, not on the scale of the landscape's ripples, and ``N_L``
-comes out many times the noise (about 10x on a noisy 2-D Rastrigin function
-sampled by 90 GA points). :func:`corrected_close_pair_level` removes it: each
+comes out many times the noise (figures in ``docs/design/0004``).
+:func:`corrected_close_pair_level` removes it: each
 pair's difference is corrected by a local linear fit's slope over the pair,
 and when what remains still grows with the pair distance (the landscape varies
 below the data spacing) the value at distance 0 of a robust line through the
@@ -63,8 +63,7 @@ TREND_ALPHA = 0.05
 #: The slope correction, trend test and line use at most this many pairs, evenly spread over the
 #: pairs in order of distance (the Theil-Sen line costs the square of the count). Not the closest:
 #: in a GA archive those are mostly parent-child pairs, whose parent was selected for a lucky
-#: draw, and their mean |difference| runs above the noise (1.37 N_L in a 5,000-point 10-D archive
-#: of ``benchmarks/bench_monitor.py``, seed 0, where the mean over all 3,214 close pairs is 1.11 N_L).
+#: draw, and their mean |difference| runs above the noise.
 TREND_MAX_PAIRS = 400
 #: Mean over median of a half-normal distribution, ``sqrt(2 / pi) / (sqrt(2) erfinv(1/2))``:
 #: turns a median ``|e1 - e2|`` into the mean that ``N_L`` is.

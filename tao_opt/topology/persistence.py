@@ -72,8 +72,7 @@ def default_graph_k(n_dims: int) -> int:
     Rule: ``k = max(2 N + 2, 24)`` (always >= N + 1, as the bound requires),
     chosen with ``benchmarks/choose_graph_k.py`` on landscapes of known peak
     count: sparser graphs split peaks through false valleys, denser ones merge
-    peaks through shortcuts in high dimension (measurements: README.md,
-    "Topological analysis of evaluated data", and ``docs/method.md``).
+    peaks through shortcuts in high dimension (measurements: ``docs/design/0005-graph-k.md``).
 
     Raises:
         ValueError: if ``n_dims < 1``.
