@@ -686,7 +686,7 @@ def recommend(
         report: a :class:`~tao_opt.report.TopologyReport` (from :func:`tao_opt.analyze`).
         noise_multiple: c > 0; a maximum persists when it survives at
             ``eps = c * N_L`` (objective units). Default 2.
-        curve: ``"exact"`` (default; the tight bound from exact persistence) or
+        curve: ``"exact"`` (default; the graph bound from persistence on the kNN graph) or
             ``"erm"`` (the paper's elastic response model: leaves more maxima).
         max_multistart: most persistent maxima that still get one ascent each
             (integer >= 2, default 5).
