@@ -99,6 +99,7 @@ nav:
   - Rotor study: rotor-study.md
   - Benchmarks:
       - benchmarks/index.md
+      - Stop-rule suite (script report): benchmarks/suite.md
       - Stopping (recorded): benchmarks/stopping-recorded.md
       - Monitor cost (recorded): benchmarks/monitor-recorded.md
       - Monitor cost (script report): benchmarks/monitor.md
