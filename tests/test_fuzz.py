@@ -177,7 +177,6 @@ def test_analyze_finishes_and_refuses_cleanly(data, kw):
     run_analyze("analyze", X, y, kw)
 
 
-@pytest.mark.xfail(strict=False, reason="item 3: fixed on another branch")
 @KNOWN
 @given(data=datasets())
 def test_analyze_with_duplicate_tol_zero(data):
@@ -311,9 +310,8 @@ def test_ask_tell_sequences(ops, sqlite, mode, pop):
             tmp.cleanup()
 
 
-@pytest.mark.xfail(strict=False, reason="item 6: fixed on another branch")
 @KNOWN
-@given(value=st.sampled_from([10**400, -(10**400), np.timedelta64(3), np.datetime64("2020-01-01")]))
+@given(value=st.sampled_from([10**400, -(10**400), np.timedelta64(3, "s"), np.datetime64("2020-01-01")]))
 def test_tell_refuses_values_that_are_not_real_numbers(value):
     opt = TAOptimizer([(-1, 1)] * 2, population_size=4, seed=1, monitor=None)
     (c, *_) = opt.ask()
