@@ -277,12 +277,14 @@ def test_cliff_plot_with_smoothed_values(report_with_projection):
 def _expanded_run():
     """A GA, a bounds expansion (a new GA told the earlier points as prior data) and a stage's records."""
     f = bimodal(1)
-    first = TAOptimizer([(-1, 0.5), (-1, 0.5)], population_size=12, seed=2, stop_rules=[MaxGenerations(4)])
+    first = TAOptimizer([(-1, 0.5), (-1, 0.5)], population_size=12, seed=2, stop_rules=[MaxGenerations(4)],
+                          follow_up=False)
     while not first.stop():
         batch = first.ask()
         first.tell(batch, [f(c.x) for c in batch])
     X, y = first.archive.evaluated_arrays()
-    second = TAOptimizer([(-1, 1), (-1, 1)], population_size=12, seed=3, stop_rules=[MaxGenerations(3)])
+    second = TAOptimizer([(-1, 1), (-1, 1)], population_size=12, seed=3, stop_rules=[MaxGenerations(3)],
+                          follow_up=False)
     second.tell_prior(X, list(y), source="previous-box")
     while not second.stop():
         batch = second.ask()
