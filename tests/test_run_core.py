@@ -168,7 +168,7 @@ def test_diagnostics_rows_are_typed_and_round_trip_with_unknown_keys():
     stored = {"generation": 2, "n_points": 40, "noise_level": 0.01, "noise_local": 0.004, "future_field": [1, 2]}
     row = GenerationDiagnostics.from_dict(stored)
     assert row.generation == 2 and row.noise_level == 0.01 and row.depth is None
-    assert dict(row.extra) == {"noise_local": 0.004, "future_field": [1, 2]}
+    assert row.noise_local == 0.004 and dict(row.extra) == {"future_field": [1, 2]}  # a typed field now
     assert row.to_dict() == stored and row == stored and row.get("noise_local") == 0.004
     with pytest.raises(TypeError):
         GenerationDiagnostics.from_dict([("generation", 1)])
