@@ -59,11 +59,15 @@ SETTINGS_KEY = "stopper_settings"
 
 
 def _default_monitor(profile: str = "default") -> Any:
-    return TopologyMonitor(profile=profile)
+    # a stopper only watches another optimizer's evaluations: it cannot ask for replicates
+    return TopologyMonitor(profile=profile, replicate_budget=0)
 
 
 def _default_rules() -> list[StopRule]:
-    return [TopologyConvergence()]
+    # the watched optimizer's own points are not concentrated by tao-opt's GA, and no replicates
+    # can measure the noise there: the count and the stall of the best value decide (the rule
+    # before the basin test), and the watched optimizer finishes the job itself
+    return [TopologyConvergence(basin=False, stall=True)]
 
 
 def _check_batch_size(batch_size: Any) -> int | None:

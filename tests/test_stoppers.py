@@ -44,7 +44,9 @@ def _assert_same_rows(a, b):
 
 def _ga_run(population: int = 12, seed: int = 3, max_generations: int = 30):
     f = noisy_bowl(1)
+    # no replicates: the stopper watching the same evaluations cannot ask for any
     opt = TAOptimizer(BOX, population_size=population, seed=seed, maximize=False, follow_up=False,
+                      monitor=TopologyMonitor(replicate_budget=0),
                       stop_rules=[TopologyConvergence(), MaxGenerations(max_generations)])
     decisions = []
     while not opt.stop():
@@ -73,7 +75,8 @@ def test_stopper_reproduces_taoptimizer_rows_and_decisions(ga_run):
     assert decisions[-1] == ["topology-convergence", "final-answer"]  # the GA stopped on topology, not on the limit
     decisions = [[r for r in d if r != "final-answer"] for d in decisions]
     assert opt.generation < 30
-    stopper = TopologyStopper(BOX, maximize=False, batch_size=opt.population_size)
+    stopper = TopologyStopper(BOX, maximize=False, batch_size=opt.population_size,
+                              monitor=TopologyMonitor(replicate_budget=0))
     mine = []
     for batch in _batches(opt):
         rows = stopper.observe_batch([r.x for r in batch], [r.value for r in batch])
@@ -92,7 +95,8 @@ def test_stopper_decision_equals_rule_on_taoptimizer_history(ga_run):
     opt, _ = ga_run
     rule_ga, rule_stopper = TopologyConvergence(generations=1), TopologyConvergence(generations=1)
     stopper = TopologyStopper(BOX, maximize=False, rule=rule_stopper)
-    replay = TAOptimizer(BOX, population_size=opt.population_size, seed=3, maximize=False, stop_rules=[])
+    replay = TAOptimizer(BOX, population_size=opt.population_size, seed=3, maximize=False, stop_rules=[],
+                         monitor=TopologyMonitor(replicate_budget=0))
     f = noisy_bowl(1)
     stops = 0
     for _ in range(opt.generation):
@@ -164,6 +168,7 @@ def test_without_bounds_the_data_range_normalises():
     assert ra.pop("box_distance") is None and rb.pop("box_distance") is None  # no box: no expand-bounds
     # the points to evaluate again are the same points, in each run's units
     assert np.allclose(100.0 * np.asarray(ra.pop("replicate_x")) + 7.0, rb.pop("replicate_x"))
+    assert np.allclose(100.0 * np.asarray(ra.pop("best_x")) + 7.0, rb.pop("best_x"))
     assert ra["best_on_bounds"] is False and ra["noise_level"] > 0
     for key, value in ra.items():
         if isinstance(value, float):
