@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
-from tao_opt.stopping.few_maxima import row_value
+from tao_opt.stopping.few_maxima import row_value, window_stall
 
 __all__ = ["BoundaryConvergence"]
 
@@ -55,14 +55,11 @@ class BoundaryConvergence(StopRule):
                 return None
             if not row_value(row, "basin_smooth", False):
                 return None  # the best points' values must be a smooth function there (the basin test's fit)
-        last, first = rows[-1], rows[-1 - k]
-        noise = float(row_value(last, "noise_level"))
-        b0, b1 = row_value(first, "best_value"), row_value(last, "best_value")
-        if b0 is None or b1 is None:
+        last = rows[-1]
+        stalled = window_stall(run, rows, k)
+        if stalled is None:
             return None
-        improvement = (float(b1) - float(b0)) if run.maximize else (float(b0) - float(b1))
-        if not improvement <= noise:
-            return None
+        noise, improvement, b1 = stalled
         verdict = row_value(last, "recommendation")
         message = (f"for {k} consecutive generation{'s' if k > 1 else ''} the best point was one-sided "
                    f"({row_value(last, 'best_location')}; verdict {verdict}) and the best value improved by "

@@ -14,7 +14,7 @@ from typing import Any
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 
-__all__ = ["FewMaximaConvergence", "row_value"]
+__all__ = ["FewMaximaConvergence", "row_value", "window_stall"]
 
 
 def row_value(row: Any, key: str, default: Any = None) -> Any:
@@ -26,6 +26,18 @@ def row_value(row: Any, key: str, default: Any = None) -> Any:
         extra = getattr(row, "extra", None) or {}
         value = extra.get(key, default)
     return value
+
+
+def window_stall(run: RunView, rows: Any, k: int) -> tuple[float, float, float] | None:
+    """``(N_L, improvement, best value)`` when the best value improved by at most the last row's
+    N_L from the row before the last ``k`` to the last one (the user's sense), else None."""
+    last, first = rows[-1], rows[-1 - k]
+    noise = float(row_value(last, "noise_level"))
+    b0, b1 = row_value(first, "best_value"), row_value(last, "best_value")
+    if b0 is None or b1 is None:
+        return None
+    improvement = (float(b1) - float(b0)) if run.maximize else (float(b0) - float(b1))
+    return (noise, improvement, float(b1)) if improvement <= noise else None
 
 
 class FewMaximaConvergence(StopRule):
@@ -91,14 +103,11 @@ class FewMaximaConvergence(StopRule):
         counts = [self._count(run, row) for row in rows[-k:]]
         if any(c is None for c in counts) or len(set(counts)) != 1:
             return None
-        last, first = rows[-1], rows[-1 - k]
-        noise = float(row_value(last, "noise_level"))
-        b0, b1 = row_value(first, "best_value"), row_value(last, "best_value")
-        if b0 is None or b1 is None:
+        last = rows[-1]
+        stalled = window_stall(run, rows, k)
+        if stalled is None:
             return None
-        improvement = (float(b1) - float(b0)) if run.maximize else (float(b0) - float(b1))
-        if not improvement <= noise:
-            return None
+        noise, improvement, b1 = stalled
         count = counts[-1]
         extremum = "maxima" if run.maximize else "minima"
         message = (f"for {k} consecutive generation{'s' if k > 1 else ''} {count} interior {extremum} persisted "
