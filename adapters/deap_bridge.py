@@ -21,7 +21,9 @@ __all__ = ["population_arrays", "analyze_population", "toolbox_operators"]
 logger = logging.getLogger("tao_opt.adapters")
 
 
-def population_arrays(individuals: Iterable[Any], *, maximize: bool | None = None) -> tuple[np.ndarray, np.ndarray, bool]:
+def population_arrays(
+    individuals: Iterable[Any], *, maximize: bool | None = None
+) -> tuple[np.ndarray, np.ndarray, bool]:
     """The points and values of evaluated DEAP individuals.
 
     Each individual is a sequence of numbers (user units) with a single-objective
@@ -68,7 +70,9 @@ def population_arrays(individuals: Iterable[Any], *, maximize: bool | None = Non
     if skipped:
         logger.info("left out %d individual(s) without a valid finite fitness", skipped)
     if not rows:
-        raise ValueError(f"individuals must hold at least one evaluated individual, got none ({skipped} without a valid fitness)")
+        raise ValueError(
+            f"individuals must hold at least one evaluated individual, got none ({skipped} without a valid fitness)"
+        )
     lengths = {len(r) for r in rows}
     if len(lengths) != 1:
         raise ValueError(f"individuals must all have the same number of parameters, got lengths {sorted(lengths)}")

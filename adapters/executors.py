@@ -138,11 +138,16 @@ class ExecutorHandle:
         except cf.BrokenExecutor as exc:
             if not self.owned:
                 if not isinstance(self.executor, cf.ProcessPoolExecutor):
-                    raise RuntimeError(f"the executor {self.executor!r} is broken ({type(exc).__name__}: {exc}); "
-                                       "the candidates not told stay pending: resume with a working executor") from exc
+                    raise RuntimeError(
+                        f"the executor {self.executor!r} is broken ({type(exc).__name__}: {exc}); "
+                        "the candidates not told stay pending: resume with a working executor"
+                    ) from exc
                 workers = self.workers
-                logger.warning("your process pool is broken (a worker died): the run goes on in a new pool of %d "
-                               "workers, shut down at the end; your executor is left as it is", workers)
+                logger.warning(
+                    "your process pool is broken (a worker died): the run goes on in a new pool of %d "
+                    "workers, shut down at the end; your executor is left as it is",
+                    workers,
+                )
                 self._factory = lambda: cf.ProcessPoolExecutor(max_workers=workers)
                 self.executor = self._factory()
                 self.owned = True

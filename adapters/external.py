@@ -202,8 +202,9 @@ class SubprocessEvaluator(BaseEvaluator):
         if isinstance(stderr_tail, bool) or not isinstance(stderr_tail, int) or stderr_tail < 0:
             raise ValueError(f"stderr_tail must be a non-negative integer, got {stderr_tail!r}")
         self.stderr_tail = stderr_tail
-        if output_tail is not None and (isinstance(output_tail, bool) or not isinstance(output_tail, int)
-                                        or output_tail < 1):
+        if output_tail is not None and (
+            isinstance(output_tail, bool) or not isinstance(output_tail, int) or output_tail < 1
+        ):
             raise ValueError(f"output_tail must be a positive number of bytes or None, got {output_tail!r}")
         self.output_tail = output_tail
         # Without names, {x0}, {x1}... are allowed now and checked against len(x) on use.
@@ -342,9 +343,7 @@ class SubprocessEvaluator(BaseEvaluator):
         if run.returncode is None:  # could not start
             return EvalResult.failed(run.stderr_tail, elapsed)
         if run.returncode != 0:
-            what = (
-                f"killed by signal {-run.returncode}" if run.returncode < 0 else f"exit code {run.returncode}"
-            )
+            what = f"killed by signal {-run.returncode}" if run.returncode < 0 else f"exit code {run.returncode}"
             return EvalResult.failed(_with_tail(f"solver failed ({what})", run.stderr_tail), elapsed)
         source = workdir / (self.output_file or _STDOUT_FILE)
         label = f"output file {self.output_file!r}" if self.output_file else "stdout"
@@ -358,7 +357,9 @@ class SubprocessEvaluator(BaseEvaluator):
             reason = f"could not parse the objective from {label}: {type(exc).__name__}: {exc}"
             return EvalResult.failed(_with_tail(reason, run.stderr_tail), elapsed)
         if value is None:
-            return EvalResult.failed(_with_tail(f"the objective read from {label} is not finite", run.stderr_tail), elapsed)
+            return EvalResult.failed(
+                _with_tail(f"the objective read from {label} is not finite", run.stderr_tail), elapsed
+            )
         return EvalResult(value, None, elapsed)
 
 
@@ -417,7 +418,6 @@ def _kill_on_sigterm(proc: subprocess.Popen[bytes], grace: float, token: str | N
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
-
 
 
 def kill_group(proc: subprocess.Popen[bytes], grace: float, token: str | None = None) -> None:
@@ -569,7 +569,9 @@ def _check_positive(value: float | None, argument: str, *, allow_none: bool = Fa
     if value is None and allow_none:
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{argument} must be a positive number of seconds{' or None' if allow_none else ''}, got {value!r}")
+        raise ValueError(
+            f"{argument} must be a positive number of seconds{' or None' if allow_none else ''}, got {value!r}"
+        )
     return float(value)
 
 

@@ -218,7 +218,10 @@ class _Driver:
         self.stats.wall_time = time.monotonic() - start
         logger.info(
             "run finished: %d results told (%d failed, %d resubmitted) in %.1f s",
-            self.stats.n_told, self.stats.n_failed, self.stats.n_resubmitted, self.stats.wall_time,
+            self.stats.n_told,
+            self.stats.n_failed,
+            self.stats.n_resubmitted,
+            self.stats.wall_time,
         )
         return self.stats
 
@@ -292,8 +295,12 @@ class _Driver:
                 reason = f"worker lost during evaluation ({lost} attempt{'s' if lost > 1 else ''}): {why}"
                 self._tell(candidate, EvalResult.failed(reason))
                 continue
-            logger.warning("worker lost while evaluating candidate %d (%s): evaluating it again%s", candidate.id, why,
-                           "" if own else ", alone")
+            logger.warning(
+                "worker lost while evaluating candidate %d (%s): evaluating it again%s",
+                candidate.id,
+                why,
+                "" if own else ", alone",
+            )
             self.stats.n_resubmitted += 1
             self.quarantine.append(candidate)
 
@@ -327,7 +334,11 @@ def _check_optimizer(optimizer: Any) -> None:
 
 def _as_executor(executor: Any) -> cf.Executor | None:
     """A ``dask.distributed.Client`` becomes a DaskExecutor; anything else is checked by ExecutorHandle."""
-    if executor is not None and type(executor).__module__.startswith("distributed") and hasattr(executor, "get_executor"):
+    if (
+        executor is not None
+        and type(executor).__module__.startswith("distributed")
+        and hasattr(executor, "get_executor")
+    ):
         from .dask import DaskExecutor
 
         return DaskExecutor(executor)

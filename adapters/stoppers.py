@@ -148,11 +148,15 @@ class TopologyStopper:
         self.maximize = bool(maximize)
         self.batch_size = _check_batch_size(batch_size)
         if monitor is not None and profile != "default":
-            raise ValueError("profile configures the default monitor; give it to your own monitor instead "
-                             f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}")
+            raise ValueError(
+                "profile configures the default monitor; give it to your own monitor instead "
+                f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}"
+            )
         self.monitor = _default_monitor(profile) if monitor is None else monitor
         if not callable(getattr(self.monitor, "diagnose", None)):
-            raise ValueError(f"monitor must have a diagnose(X, y, *, space, maximize, generation) method, got {monitor!r}")
+            raise ValueError(
+                f"monitor must have a diagnose(X, y, *, space, maximize, generation) method, got {monitor!r}"
+            )
         self.rules = _check_rules(rule)
         self.archive = _open_archive(archive, duplicate_tol)
         if self.space is not None:
@@ -161,7 +165,9 @@ class TopologyStopper:
             self.space = self.archive.space
         self._check_settings()
         self._lock = threading.RLock()
-        self._history: list[GenerationDiagnostics] = [GenerationDiagnostics.from_dict(r) for r in self.archive.history()]
+        self._history: list[GenerationDiagnostics] = [
+            GenerationDiagnostics.from_dict(r) for r in self.archive.history()
+        ]
         observed = self.archive.records(source=OBSERVED_SOURCE)
         self._n_evaluations = sum(1 for r in observed if r.status != "pending")
         self._in_generation = sum(1 for r in observed if r.generation == self.generation)
@@ -296,8 +302,10 @@ class TopologyStopper:
 
     def __repr__(self) -> str:
         dim = "?" if self.archive.dim is None else self.archive.dim
-        return (f"TopologyStopper(dim={dim}, maximize={self.maximize}, batch_size={self.batch_size}, "
-                f"generation={self.generation}, n_evaluations={self.n_evaluations})")
+        return (
+            f"TopologyStopper(dim={dim}, maximize={self.maximize}, batch_size={self.batch_size}, "
+            f"generation={self.generation}, n_evaluations={self.n_evaluations})"
+        )
 
     # ------------------------------------------------------------------ internals
 
@@ -307,7 +315,9 @@ class TopologyStopper:
         if stored is None:
             self.archive.set_meta(SETTINGS_KEY, {**settings, "batch_size": self.batch_size})
         elif stored.get("maximize") != self.maximize:
-            raise ValueError(f"maximize={self.maximize} differs from maximize={stored.get('maximize')} stored in the archive")
+            raise ValueError(
+                f"maximize={self.maximize} differs from maximize={stored.get('maximize')} stored in the archive"
+            )
 
     def _check_pairs(self, X: Any, values: Any) -> tuple[np.ndarray, list[float | None]]:
         if self.space is not None:
@@ -343,17 +353,25 @@ class TopologyStopper:
         self._in_generation += len(values)
 
     def _complete_generation(self) -> GenerationDiagnostics:
-        row = _generation_row(self.archive, self.monitor, self.space, self.maximize, self.generation, self._n_evaluations)
+        row = _generation_row(
+            self.archive, self.monitor, self.space, self.maximize, self.generation, self._n_evaluations
+        )
         self.archive.append_history(row)
         self._history.append(row)
         self._in_generation = 0
-        logger.info("generation %d complete: %d evaluations, best %s, recommendation %s",
-                    row["generation"], row["n_evaluations"], row.get("best_value"), row.get("recommendation"))
+        logger.info(
+            "generation %d complete: %d evaluations, best %s, recommendation %s",
+            row["generation"],
+            row["n_evaluations"],
+            row.get("best_value"),
+            row.get("recommendation"),
+        )
         return row
 
 
-def _generation_row(archive: Archive, monitor: Any, space: SearchSpace | None, maximize: bool, generation: int,
-                    n_evaluations: int) -> GenerationDiagnostics:
+def _generation_row(
+    archive: Archive, monitor: Any, space: SearchSpace | None, maximize: bool, generation: int, n_evaluations: int
+) -> GenerationDiagnostics:
     return generation_row(archive, monitor, space, maximize, generation, n_evaluations)
 
 
@@ -382,12 +400,21 @@ def _finite_box(lower: Any, upper: Any, dim: int) -> list[tuple[float, float]] |
     return [(float(a), float(b)) for a, b in zip(lo, hi)]
 
 
-def _make_stopper(stopper: TopologyStopper | None, options: dict[str, Any], *, hook: str, maximize: bool,
-                  bounds: Any = None, names: Sequence[str] | None = None) -> TopologyStopper:
+def _make_stopper(
+    stopper: TopologyStopper | None,
+    options: dict[str, Any],
+    *,
+    hook: str,
+    maximize: bool,
+    bounds: Any = None,
+    names: Sequence[str] | None = None,
+) -> TopologyStopper:
     if stopper is not None:
         if stopper.maximize != maximize:
             sense = "maximises" if maximize else "minimises"
-            raise ValueError(f"{hook} {sense}: give a TopologyStopper(maximize={maximize}), got maximize={stopper.maximize}")
+            raise ValueError(
+                f"{hook} {sense}: give a TopologyStopper(maximize={maximize}), got maximize={stopper.maximize}"
+            )
         return stopper
     options = dict(options)
     if "bounds" not in options and bounds is not None:
@@ -396,7 +423,9 @@ def _make_stopper(stopper: TopologyStopper | None, options: dict[str, Any], *, h
             options.setdefault("names", list(names))
     options.setdefault("maximize", maximize)
     if options["maximize"] != maximize:
-        raise ValueError(f"{hook} {'maximises' if maximize else 'minimises'}: maximize={options['maximize']!r} contradicts it")
+        raise ValueError(
+            f"{hook} {'maximises' if maximize else 'minimises'}: maximize={options['maximize']!r} contradicts it"
+        )
     return TopologyStopper(**options)
 
 
@@ -448,7 +477,7 @@ class PycmaCallback:
             box = _finite_box(*bounds, int(es.N)) if isinstance(bounds, (list, tuple)) and len(bounds) == 2 else None
             self.stopper = _make_stopper(None, self._options, hook="pycma", maximize=False, bounds=box)
         values = np.asarray(es.fit.fit, dtype=float)
-        genotypes = list(es.pop_sorted)[-len(values):]  # drop the prepended elitist, if any
+        genotypes = list(es.pop_sorted)[-len(values) :]  # drop the prepended elitist, if any
         X = np.array([es.to_phenotype(g) for g in genotypes], dtype=float)
         self.stopper.observe_batch(X, values)
         if self.stopper.batch_size is None:
@@ -526,8 +555,14 @@ class OptunaCallback:
         if self.stopper is not None and self.stopper.space is not None:
             names = list(self.stopper.space.names)
         bounds = [(float(trial.distributions[n].low), float(trial.distributions[n].high)) for n in names]
-        self.stopper = _make_stopper(self.stopper, self._options, hook=f"the study ({study.direction.name.lower()})",
-                                     maximize=maximize, bounds=bounds, names=names)
+        self.stopper = _make_stopper(
+            self.stopper,
+            self._options,
+            hook=f"the study ({study.direction.name.lower()})",
+            maximize=maximize,
+            bounds=bounds,
+            names=names,
+        )
         self._names = names
 
     def _feed(self, trial: Any) -> None:
@@ -573,8 +608,12 @@ def _pymoo_class() -> type:
             # pymoo's minimize() deep-copies the termination; the copies share this
             # state (the stopper holds an archive, which is not to be copied), so the
             # object you passed sees the stopper and the decision
-            self._state: dict[str, Any] = {"stopper": stopper, "decision": StopDecision(), "iteration": None,
-                                           "previous": {}}
+            self._state: dict[str, Any] = {
+                "stopper": stopper,
+                "decision": StopDecision(),
+                "iteration": None,
+                "previous": {},
+            }
             self._options = stopper_options
 
         def __deepcopy__(self, memo: dict[int, Any]) -> Any:

@@ -46,9 +46,9 @@ __all__ = ["__version__", *_LAZY]
 if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.analysis import analyze
     from tao_opt.archive import Archive, Record
+    from tao_opt.candidate import BestPoint, Candidate
     from tao_opt.decisions import Advice, Recommendation
     from tao_opt.evaluation import EvalResult
-    from tao_opt.candidate import BestPoint, Candidate
     from tao_opt.ga.optimizer import TAOptimizer
     from tao_opt.loop import OptimizeResult, maximize, minimize
     from tao_opt.pipeline import ExpandBounds, Phase

@@ -18,6 +18,8 @@ import numpy as np
 from tao_opt.profile import Profile, settings_for
 from tao_opt.report import Maximum, NoiseEstimate, NoiseMultiple, PersistenceCurve, TopologyReport
 from tao_opt.space import SearchSpace, as_space
+from tao_opt.topology.basin import elite_indices, local_noise_level
+from tao_opt.topology.depth import halfspace_depth, project_on
 from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, merge_duplicates
 from tao_opt.topology.erm import (
     SOLVERS,
@@ -27,8 +29,6 @@ from tao_opt.topology.erm import (
     erm_solve,
     neighborhood_operator,
 )
-from tao_opt.topology.basin import elite_indices, local_noise_level
-from tao_opt.topology.depth import halfspace_depth, project_on
 from tao_opt.topology.maxima import HullCache, MaximaResult, classify_maxima
 from tao_opt.topology.mds import classical_mds
 from tao_opt.topology.neighbors import NeighborCache, Neighborhoods
@@ -204,10 +204,14 @@ def analyze(
     if noise_scope not in NOISE_SCOPES:
         raise ValueError(f"noise_scope must be one of {NOISE_SCOPES}, got {noise_scope!r}")
     if hull_cache is not None and not isinstance(hull_cache, HullCache):
-        raise ValueError(f"hull_cache must be a tao_opt.topology.maxima.HullCache or None, got {type(hull_cache).__name__}")
+        raise ValueError(
+            f"hull_cache must be a tao_opt.topology.maxima.HullCache or None, got {type(hull_cache).__name__}"
+        )
     if neighbor_cache is not None and not isinstance(neighbor_cache, NeighborCache):
-        raise ValueError("neighbor_cache must be a tao_opt.topology.neighbors.NeighborCache or None, "
-                         f"got {type(neighbor_cache).__name__}")
+        raise ValueError(
+            "neighbor_cache must be a tao_opt.topology.neighbors.NeighborCache or None, "
+            f"got {type(neighbor_cache).__name__}"
+        )
     if not (seed is None or isinstance(seed, np.random.Generator) or (_is_int(seed) and seed >= 0)):
         raise ValueError(f"seed must be an integer >= 0, a numpy Generator or None, got {seed!r}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
@@ -220,11 +224,30 @@ def analyze(
             f"got {merged.X.shape[0]} (from {X_arr.shape[0]} rows after merging duplicates)"
         )
     return _analyze_clean(
-        merged, from_unit, space, maximize=maximize, normalize=normalize, eps_request=eps_request,
-        multiples=multiples, tie_tol=float(tie_tol), erm=dict(step=erm_step, alpha=erm_alpha, beta=erm_beta,
-        max_iter=int(erm_max_iter), solver=erm_solver, settings=settings), graph_k=graph_k, noise_level=noise_level,
-        noise_estimator=noise_estimator, noise_scope=noise_scope, compute_depth=compute_depth,
-        compute_mds=compute_mds, rng=rng, cache=HullCache() if hull_cache is None else hull_cache,
+        merged,
+        from_unit,
+        space,
+        maximize=maximize,
+        normalize=normalize,
+        eps_request=eps_request,
+        multiples=multiples,
+        tie_tol=float(tie_tol),
+        erm=dict(
+            step=erm_step,
+            alpha=erm_alpha,
+            beta=erm_beta,
+            max_iter=int(erm_max_iter),
+            solver=erm_solver,
+            settings=settings,
+        ),
+        graph_k=graph_k,
+        noise_level=noise_level,
+        noise_estimator=noise_estimator,
+        noise_scope=noise_scope,
+        compute_depth=compute_depth,
+        compute_mds=compute_mds,
+        rng=rng,
+        cache=HullCache() if hull_cache is None else hull_cache,
         neighbor_cache=neighbor_cache,
     )
 
@@ -244,7 +267,9 @@ def _finite_array(value: Any, name: str) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be numeric, got {type(value).__name__} that does not convert to floats") from None
+        raise ValueError(
+            f"{name} must be numeric, got {type(value).__name__} that does not convert to floats"
+        ) from None
     bad = ~np.isfinite(arr)
     if bad.any():
         where = tuple(int(i) for i in np.argwhere(bad)[0])
@@ -264,7 +289,9 @@ def _check_data(X: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
     if y_arr.shape[0] != X_arr.shape[0]:
         raise ValueError(f"X and y must have the same number of rows, got X {X_arr.shape[0]} and y {y_arr.shape[0]}")
     if X_arr.shape[0] == 0:
-        raise ValueError(f"X and y hold no point: the analysis needs at least N + 2 = {X_arr.shape[1] + 2} distinct points")
+        raise ValueError(
+            f"X and y hold no point: the analysis needs at least N + 2 = {X_arr.shape[1] + 2} distinct points"
+        )
     return X_arr, y_arr
 
 
@@ -291,14 +318,18 @@ def _power_of_two_shift(a: np.ndarray) -> int:
 def _check_magnitudes(X: np.ndarray, y: np.ndarray, normalize: bool) -> tuple[int, int]:
     """Refuse data whose ranges overflow float64; return the power-of-two shifts of ``y`` and raw ``X``."""
     if float(y.max()) / 2 - float(y.min()) / 2 > np.finfo(float).max / 2:
-        raise ValueError(f"y spans more than float64 can hold: max(y) - min(y) overflows "
-                         f"(max {float(y.max())!r}, min {float(y.min())!r}); shift or scale y")
+        raise ValueError(
+            f"y spans more than float64 can hold: max(y) - min(y) overflows "
+            f"(max {float(y.max())!r}, min {float(y.min())!r}); shift or scale y"
+        )
     halves = X.max(axis=0) / 2 - X.min(axis=0) / 2
     wide = np.flatnonzero(halves > np.finfo(float).max / 2 / math.sqrt(X.shape[1]))
     if wide.size:
         j = int(wide[0])
-        raise ValueError(f"X column {j} spans more than float64 can hold in distances: max - min = "
-                         f"{float(X[:, j].max())!r} - {float(X[:, j].min())!r}; shift or scale X")
+        raise ValueError(
+            f"X column {j} spans more than float64 can hold in distances: max - min = "
+            f"{float(X[:, j].max())!r} - {float(X[:, j].min())!r}; shift or scale X"
+        )
     return _power_of_two_shift(y), (0 if normalize else _power_of_two_shift(X))
 
 
@@ -324,7 +355,8 @@ def _analyze_rescaled(X: np.ndarray, y: np.ndarray, y_shift: int, x_shift: int, 
             user_bounds = _check_bounds(user_bounds, X)
             kw["bounds"] = SearchSpace.from_bounds(
                 list(zip(np.ldexp(user_bounds.lower, -x_shift), np.ldexp(user_bounds.upper, -x_shift))),
-                names=user_bounds.names)
+                names=user_bounds.names,
+            )
     inner = analyze(np.ldexp(X, -x_shift), np.ldexp(y, -y_shift), **kw)
     return _unscale_report(inner, y_shift, x_shift, inner.bounds if x_shift == 0 else user_bounds)
 
@@ -373,8 +405,14 @@ def _unscale_report(r: TopologyReport, y_shift: int, x_shift: int, bounds: Any) 
 
 
 def _check_finite_figures(r: TopologyReport) -> None:
-    checks = {"y": r.y, "spread": r.spread, "noise level": r.noise.level, "eps grid": r.persistence.eps,
-              "prominence": r.persistence.prominence, "diameter": r.noise.diameter}
+    checks = {
+        "y": r.y,
+        "spread": r.spread,
+        "noise level": r.noise.level,
+        "eps grid": r.persistence.eps,
+        "prominence": r.persistence.prominence,
+        "diameter": r.noise.diameter,
+    }
     for name, value in checks.items():
         if not np.all(np.isfinite(value)):
             raise ValueError(f"the analysis' {name} overflows float64 in the units of X and y; scale the data down")
@@ -387,8 +425,10 @@ def _check_bounds(bounds: Any, X: np.ndarray) -> SearchSpace:
     space.check_points(X, argument="X", inside=True)
     wide = np.flatnonzero(~np.isfinite(space.width))
     if wide.size:
-        raise ValueError(f"bounds of {space.names[int(wide[0])]!r} span more than float64 can hold "
-                         f"(upper - lower overflows); shift or scale the parameter")
+        raise ValueError(
+            f"bounds of {space.names[int(wide[0])]!r} span more than float64 can hold "
+            f"(upper - lower overflows); shift or scale the parameter"
+        )
     return space
 
 
@@ -456,9 +496,27 @@ def _transform(X: np.ndarray, space: SearchSpace | None, normalize: bool):
 # --------------------------------------------------------------------------- orchestration
 
 
-def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request, multiples, tie_tol, erm,
-                   graph_k, noise_level, noise_estimator, noise_scope, compute_depth, compute_mds, rng, cache,
-                   neighbor_cache) -> TopologyReport:
+def _analyze_clean(
+    merged,
+    from_unit,
+    space,
+    *,
+    maximize,
+    normalize,
+    eps_request,
+    multiples,
+    tie_tol,
+    erm,
+    graph_k,
+    noise_level,
+    noise_estimator,
+    noise_scope,
+    compute_depth,
+    compute_mds,
+    rng,
+    cache,
+    neighbor_cache,
+) -> TopologyReport:
     Xn, J = merged.X, merged.y
     n_points, n_dims = Xn.shape
     sign = 1.0 if maximize else -1.0
@@ -481,7 +539,7 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
     noise = _local_noise(noise, Xn, J, merged, noise_level, noise_scope)
 
     beta = erm["beta"] if erm["beta"] is not None else erm["settings"].erm_beta(value_range, n_points)
-    eps_grid = (np.linspace(0.0, value_range / 2, eps_request) if _is_int(eps_request) else eps_request)
+    eps_grid = np.linspace(0.0, value_range / 2, eps_request) if _is_int(eps_request) else eps_request
     op = neighborhood_operator(nb, step=erm["step"], alpha=erm["alpha"])  # one operator for every ERM solve
     erm_kw = dict(tie=tie, beta=beta, max_iter=erm["max_iter"], cache=cache, solver=erm["solver"], operator=op)
     curve = erm_persistence(J, eps_grid, nb, **erm_kw)
@@ -500,13 +558,30 @@ def _analyze_clean(merged, from_unit, space, *, maximize, normalize, eps_request
         return classify_maxima(Xn, sol.j, tie=tie, neighborhoods=nb, cache=cache).index
 
     return TopologyReport(
-        maxima=maxima, noise=noise, persistence=persistence, best_index=best,
-        best_is_interior=best_kind in ("global", "local"), best_kind=best_kind,
+        maxima=maxima,
+        noise=noise,
+        persistence=persistence,
+        best_index=best,
+        best_is_interior=best_kind in ("global", "local"),
+        best_kind=best_kind,
         best_on_bounds=_on_bounds(X_user[best], space),
-        depth=depth_fields[0], depth_exact=depth_fields[1], barrier_vector=depth_fields[2],
-        projection=depth_fields[3], mds=mds, X=X_user, y=sign * J, counts=merged.counts, spread=merged.spread,
-        n_points=n_points, n_dims=n_dims, maximize=bool(maximize), bounds=space, normalized=bool(normalize),
-        tie_tol=tie_tol, notes=tuple(notes), _erm_at=erm_at,
+        depth=depth_fields[0],
+        depth_exact=depth_fields[1],
+        barrier_vector=depth_fields[2],
+        projection=depth_fields[3],
+        mds=mds,
+        X=X_user,
+        y=sign * J,
+        counts=merged.counts,
+        spread=merged.spread,
+        n_points=n_points,
+        n_dims=n_dims,
+        maximize=bool(maximize),
+        bounds=space,
+        normalized=bool(normalize),
+        tie_tol=tie_tol,
+        notes=tuple(notes),
+        _erm_at=erm_at,
     )
 
 
@@ -517,11 +592,16 @@ def _local_noise(noise: NoiseEstimate, Xn, J, merged, noise_level, scope: str) -
     local scope, the noise-free tolerance when repeats agree exactly, the local level when
     the data gives one, else the whole-data level.
     """
-    local = local_noise_level(Xn, J, merged.counts, merged.spread,
-                              elite_indices(J, ELITE_PER_DIMENSION * (Xn.shape[1] + 1)))
+    local = local_noise_level(
+        Xn, J, merged.counts, merged.spread, elite_indices(J, ELITE_PER_DIMENSION * (Xn.shape[1] + 1))
+    )
     fields: dict[str, Any] = dict(
-        global_level=noise.level, global_method=noise.method, local_level=local.level,
-        local_method=local.method, local_dof=local.dof, deterministic=local.deterministic and noise_level is None,
+        global_level=noise.level,
+        global_method=noise.method,
+        local_level=local.level,
+        local_method=local.method,
+        local_dof=local.dof,
+        deterministic=local.deterministic and noise_level is None,
     )
     if noise_level is None and scope == "local":
         if local.deterministic:
@@ -533,15 +613,15 @@ def _local_noise(noise: NoiseEstimate, Xn, J, merged, noise_level, scope: str) -
     elif noise_level is not None and float(noise_level) == 0.0:
         elite = J[elite_indices(J, ELITE_PER_DIMENSION * (Xn.shape[1] + 1))]
         scale = max(abs(float(elite[0])), float(np.ptp(elite)), np.finfo(float).tiny)
-        fields.update(level=DETERMINISTIC_RTOL * scale, method="noise-free (user): relative tolerance",
-                      deterministic=True)
+        fields.update(
+            level=DETERMINISTIC_RTOL * scale, method="noise-free (user): relative tolerance", deterministic=True
+        )
     return dataclasses.replace(noise, **fields)
 
 
 def _noise(Xn, J, merged, nb, value_range, noise_level, estimator, rng) -> NoiseEstimate:
     diameter = data_diameter(Xn, rng=rng)
-    close = close_pair_discrepancy(Xn, J, diameter.value, tree=nb.tree,
-                                   nearest=(nb.base_dist[:, 0], nb.base_idx[:, 0]))
+    close = close_pair_discrepancy(Xn, J, diameter.value, tree=nb.tree, nearest=(nb.base_dist[:, 0], nb.base_idx[:, 0]))
     repeats = repeat_noise(merged.counts, merged.spread)
     notes = []
     if close.method == "nearest pairs":
@@ -550,7 +630,9 @@ def _noise(Xn, J, merged, nb, value_range, noise_level, estimator, rng) -> Noise
             f"N_L uses the {close.n_pairs} closest nearest-neighbour pairs (up to distance {close.threshold:.3g})"
         )
     if not diameter.exact:
-        notes.append(f"diameter {diameter.value:.6g} is a lower bound ({diameter.method}; upper bound {diameter.upper:.6g})")
+        notes.append(
+            f"diameter {diameter.value:.6g} is a lower bound ({diameter.method}; upper bound {diameter.upper:.6g})"
+        )
     if value_range == 0:
         notes.append("constant objective: noise level 0")
     level, method = close.level, close.method
@@ -560,30 +642,57 @@ def _noise(Xn, J, merged, nb, value_range, noise_level, estimator, rng) -> Noise
         trend_p, trend_slope = corr.trend_p_value, corr.trend_slope
         if corr.level is None or not corr.level > 0:
             method = "few close pairs"
-            notes.append(f"only {corr.n_pairs} close pairs (fewer than {MIN_TREND_PAIRS}): noise cannot be told from "
-                         "the landscape's slope over them; no noise level from the data")
+            notes.append(
+                f"only {corr.n_pairs} close pairs (fewer than {MIN_TREND_PAIRS}): noise cannot be told from "
+                "the landscape's slope over them; no noise level from the data"
+            )
         else:
             level, method = corr.level, "corrected close pairs"
             if corr.trend:
-                notes.append(f"the slope-corrected |J^m - J^n| still rises with the pair distance (Kendall p = "
-                             f"{corr.trend_p_value:.2g}): N_L is its value at distance 0, {corr.level:.4g} (the mean "
-                             f"over the pairs: {corr.close_pair_level:.4g})")
+                notes.append(
+                    f"the slope-corrected |J^m - J^n| still rises with the pair distance (Kendall p = "
+                    f"{corr.trend_p_value:.2g}): N_L is its value at distance 0, {corr.level:.4g} (the mean "
+                    f"over the pairs: {corr.close_pair_level:.4g})"
+                )
     estimated = level
     if noise_level is not None:
         level, method = float(noise_level), "user"
     percent = 100.0 * close.max_discrepancy / value_range if value_range > 0 else 0.0
     return NoiseEstimate(
-        level=level, max_discrepancy=close.max_discrepancy, max_discrepancy_percent=percent,
-        n_pairs=close.n_pairs, threshold=close.threshold, diameter=diameter.value, method=method,
-        repeat_level=repeats.std, note="; ".join(notes), repeat_mean_abs_difference=repeats.mean_abs_difference,
-        n_repeated=repeats.n_repeated, estimated_level=estimated, diameter_exact=diameter.exact,
-        diameter_upper=diameter.upper, diameter_method=diameter.method, estimator=estimator,
-        close_pair_level=close.level, trend_p_value=trend_p, trend_slope=trend_slope,
+        level=level,
+        max_discrepancy=close.max_discrepancy,
+        max_discrepancy_percent=percent,
+        n_pairs=close.n_pairs,
+        threshold=close.threshold,
+        diameter=diameter.value,
+        method=method,
+        repeat_level=repeats.std,
+        note="; ".join(notes),
+        repeat_mean_abs_difference=repeats.mean_abs_difference,
+        n_repeated=repeats.n_repeated,
+        estimated_level=estimated,
+        diameter_exact=diameter.exact,
+        diameter_upper=diameter.upper,
+        diameter_method=diameter.method,
+        estimator=estimator,
+        close_pair_level=close.level,
+        trend_p_value=trend_p,
+        trend_slope=trend_slope,
     )
 
 
-def _persistence(base: MaximaResult, curve: ERMCurve, diagram: PersistenceDiagram, J, nb, noise_level,
-                 multiples, erm_kw, graph_k, erm) -> PersistenceCurve:
+def _persistence(
+    base: MaximaResult,
+    curve: ERMCurve,
+    diagram: PersistenceDiagram,
+    J,
+    nb,
+    noise_level,
+    multiples,
+    erm_kw,
+    graph_k,
+    erm,
+) -> PersistenceCurve:
     interior_rows = {int(r) for r, k in zip(base.index, base.kind) if k != "one-sided"}
     peak_interior = np.array([int(p) in interior_rows for p in diagram.peaks], dtype=bool)
     eps = curve.eps
@@ -592,8 +701,11 @@ def _persistence(base: MaximaResult, curve: ERMCurve, diagram: PersistenceDiagra
     prominence_of = dict(zip(diagram.peaks.tolist(), diagram.prominence.tolist()))
     death_exact = np.array([prominence_of.get(int(r), np.nan) / 2 for r in base.index])
     if not curve.converged.all():
-        logger.warning("the ERM did not converge at %d of %d levels (flagged in persistence.erm_converged)",
-                       int((~curve.converged).sum()), eps.size)
+        logger.warning(
+            "the ERM did not converge at %d of %d levels (flagged in persistence.erm_converged)",
+            int((~curve.converged).sum()),
+            eps.size,
+        )
     at_noise = {}
     if multiples:
         noise_curve = erm_persistence(J, np.array([c * noise_level for c in multiples]), nb, **erm_kw)
@@ -603,22 +715,40 @@ def _persistence(base: MaximaResult, curve: ERMCurve, diagram: PersistenceDiagra
             level = noise_curve.maxima[i]
             base_rows = set(base.index.tolist())
             at_noise[c] = NoiseMultiple(
-                multiple=c, eps=e, erm_interior=int(noise_curve.n_interior[i]),
-                erm_one_sided=int(noise_curve.n_one_sided[i]), exact=int(alive.sum()),
-                exact_interior=int((alive & peak_interior).sum()), erm_converged=bool(noise_curve.converged[i]),
+                multiple=c,
+                eps=e,
+                erm_interior=int(noise_curve.n_interior[i]),
+                erm_one_sided=int(noise_curve.n_one_sided[i]),
+                exact=int(alive.sum()),
+                exact_interior=int((alive & peak_interior).sum()),
+                erm_converged=bool(noise_curve.converged[i]),
                 persistent_erm=tuple(int(r) for r in level.index if int(r) in base_rows),
                 persistent_exact=tuple(int(r) for r in diagram.peaks[alive]),
             )
     return PersistenceCurve(
-        eps=eps, erm_interior=curve.n_interior, erm_one_sided=curve.n_one_sided, exact=exact,
-        exact_interior=exact_interior, erm_converged=curve.converged, death_eps=curve.death_eps(base.index),
-        prominence=diagram.prominence, eps_single_interior_erm=curve.first_eps(curve.n_interior, 1),
+        eps=eps,
+        erm_interior=curve.n_interior,
+        erm_one_sided=curve.n_one_sided,
+        exact=exact,
+        exact_interior=exact_interior,
+        erm_converged=curve.converged,
+        death_eps=curve.death_eps(base.index),
+        prominence=diagram.prominence,
+        eps_single_interior_erm=curve.first_eps(curve.n_interior, 1),
         eps_last_interior_dies_erm=_first_zero_after_some(eps, curve.n_interior),
         eps_single_interior_exact=curve.first_eps(exact_interior, 1),
-        eps_last_interior_dies_exact=_first_zero_after_some(eps, exact_interior), at_noise=at_noise,
-        peaks=diagram.peaks, death_eps_exact=death_exact, erm_iterations=curve.n_iter, graph_k=graph_k,
-        erm_step=erm["step"], erm_alpha=erm["alpha"], erm_beta=erm_kw["beta"], erm_max_iter=erm["max_iter"],
-        death_eps_interior=curve.death_eps(base.index, interior_only=True), erm_solver=erm["solver"],
+        eps_last_interior_dies_exact=_first_zero_after_some(eps, exact_interior),
+        at_noise=at_noise,
+        peaks=diagram.peaks,
+        death_eps_exact=death_exact,
+        erm_iterations=curve.n_iter,
+        graph_k=graph_k,
+        erm_step=erm["step"],
+        erm_alpha=erm["alpha"],
+        erm_beta=erm_kw["beta"],
+        erm_max_iter=erm["max_iter"],
+        death_eps_interior=curve.death_eps(base.index, interior_only=True),
+        erm_solver=erm["solver"],
         profile=erm["settings"].profile.value,
     )
 

@@ -131,9 +131,7 @@ class Advice:
     def __eq__(self, other: object) -> bool:
         if isinstance(other, Advice):
             return (
-                self.recommendation == other.recommendation
-                and self.starts == other.starts
-                and self.text == other.text
+                self.recommendation == other.recommendation and self.starts == other.starts and self.text == other.text
             )
         if isinstance(other, (Recommendation, str)):
             return self.recommendation.value == str(other)
@@ -171,8 +169,9 @@ def default_min_points(n_dims: int) -> int:
     return MIN_POINTS_PER_DIMENSION * (int(n_dims) + 1)
 
 
-def box_exit_distance(u: np.ndarray, direction: np.ndarray, lower: np.ndarray | float = 0.0,
-                      upper: np.ndarray | float = 1.0) -> float:
+def box_exit_distance(
+    u: np.ndarray, direction: np.ndarray, lower: np.ndarray | float = 0.0, upper: np.ndarray | float = 1.0
+) -> float:
     """Distance from ``u`` along the unit vector ``direction`` to the boundary of the box.
 
     Args:
@@ -311,7 +310,9 @@ class LandscapeFacts:
     def rises_into_wall(self) -> bool:
         """An interior best point near a box face (``wall_slope`` was computed), the data rising towards that face."""
         return (
-            self.wall_distance is not None and self.wall_slope is not None and self.wall_slope_se is not None
+            self.wall_distance is not None
+            and self.wall_slope is not None
+            and self.wall_slope_se is not None
             and self.wall_slope > WALL_SLOPE_Z * self.wall_slope_se
         )
 
@@ -342,8 +343,10 @@ def _finite_or_none(v: Any) -> float | None:
 
 
 def _check_options(noise_multiple: Any, curve: Any, max_multistart: Any, min_points: Any, noise_level: Any) -> None:
-    if isinstance(noise_multiple, bool) or not isinstance(noise_multiple, (int, float, np.floating)) or not (
-        math.isfinite(float(noise_multiple)) and noise_multiple > 0
+    if (
+        isinstance(noise_multiple, bool)
+        or not isinstance(noise_multiple, (int, float, np.floating))
+        or not (math.isfinite(float(noise_multiple)) and noise_multiple > 0)
     ):
         raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")
     if curve not in CURVES:
@@ -355,7 +358,8 @@ def _check_options(noise_multiple: Any, curve: Any, max_multistart: Any, min_poi
     ):
         raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
     if noise_level is not None and (
-        isinstance(noise_level, bool) or not isinstance(noise_level, (int, float, np.floating))
+        isinstance(noise_level, bool)
+        or not isinstance(noise_level, (int, float, np.floating))
         or not (math.isfinite(float(noise_level)) and noise_level > 0)
     ):
         raise ValueError(f"noise_level must be a finite number > 0 or None, got {noise_level!r}")
@@ -410,8 +414,9 @@ def _noise_of(report: Any, noise_level: float | None, noise_source: str = "user"
     return None, "none"
 
 
-def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None,
-                       noise_level: float | None, noise_source: str = "user") -> LandscapeFacts:
+def _facts_from_report(
+    report: Any, c: float, curve: str, min_points: int | None, noise_level: float | None, noise_source: str = "user"
+) -> LandscapeFacts:
     n_points, n_dims = int(report.n_points), int(report.n_dims)
     min_pts = default_min_points(n_dims) if min_points is None else int(min_points)
     nl, source = _noise_of(report, noise_level, noise_source)
@@ -460,7 +465,6 @@ def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None
     box_distance = spacing = None
     wall_distance = wall_normal = wall_slope = wall_slope_se = None
     space = getattr(report, "bounds", None)
-    X = np.asarray(report.X, dtype=float)
     if getattr(report, "normalized", True) and space is not None:
         U = report.unit_coordinates()
         b = int(report.best_index)
@@ -508,8 +512,9 @@ def _facts_from_report(report: Any, c: float, curve: str, min_points: int | None
     )
 
 
-def _slope_towards(U: np.ndarray, report: Any, b: int, normal: np.ndarray, wall_distance: float,
-                   noise_level: float | None) -> tuple[float | None, float | None]:
+def _slope_towards(
+    U: np.ndarray, report: Any, b: int, normal: np.ndarray, wall_distance: float, noise_level: float | None
+) -> tuple[float | None, float | None]:
     """Slope, at the box face, of the (maximisation-sense) values along its outward ``normal``, and its standard error.
 
     A weighted regression around row ``b`` with linear and diagonal quadratic
@@ -543,8 +548,16 @@ def _slope_towards(U: np.ndarray, report: Any, b: int, normal: np.ndarray, wall_
         near = order[:k]
         scale = float(d[near].max()) or 1.0
         try:
-            model = local_regression(U[near], v[near], U[b], scale, quadratic=True, radius=np.inf, min_points=k,
-                                     noise_sd=noise_sd_from_level(noise_level))
+            model = local_regression(
+                U[near],
+                v[near],
+                U[b],
+                scale,
+                quadratic=True,
+                radius=np.inf,
+                min_points=k,
+                noise_sd=noise_sd_from_level(noise_level),
+            )
         except ValueError:
             break
         coef = np.concatenate([[model.value], model.gradient, model.curvature])
@@ -596,79 +609,132 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
     }
     R = Recommendation
 
-    def advice(rec: Recommendation, text: str, starts: Sequence[int] = (), direction: np.ndarray | None = None) -> Advice:
+    def advice(
+        rec: Recommendation, text: str, starts: Sequence[int] = (), direction: np.ndarray | None = None
+    ) -> Advice:
         return Advice(rec, text, figures, [int(s) for s in starts], direction)
 
     if f.n_points < f.min_points:
-        return advice(R.CONTINUE_GA, (
-            f"continue-ga: the archive holds {f.n_points} cleaned points, fewer than the {f.min_points} "
-            f"(= {MIN_POINTS_PER_DIMENSION} (N + 1), N = {f.n_dims}) needed before a topology verdict; too sparse to tell."
-        ))
+        return advice(
+            R.CONTINUE_GA,
+            (
+                f"continue-ga: the archive holds {f.n_points} cleaned points, fewer than the {f.min_points} "
+                f"(= {MIN_POINTS_PER_DIMENSION} (N + 1), N = {f.n_dims}) needed before a topology verdict; too sparse to tell."
+            ),
+        )
     if f.noise_level is None or f.eps is None:
-        return advice(R.CONTINUE_GA, (
-            "continue-ga: the noise level N_L cannot be estimated (no pair of points is close enough and no point "
-            "was evaluated twice), so no maximum can be called persistent; waiting for more data "
-            "(give noise_level= to decide with a known noise level)."
-        ))
+        return advice(
+            R.CONTINUE_GA,
+            (
+                "continue-ga: the noise level N_L cannot be estimated (no pair of points is close enough and no point "
+                "was evaluated twice), so no maximum can be called persistent; waiting for more data "
+                "(give noise_level= to decide with a known noise level)."
+            ),
+        )
     n = f.n_persistent
     one, many = ("maximum", "maxima") if f.maximize else ("minimum", "minima")
-    count = "an unknown number of interior " + many + " persist" if n is None else (
-        f"{n} interior {one if n == 1 else many} persist{'s' if n == 1 else ''}")
-    base = (f"at eps = {f.noise_multiple:g} N_L = {_fmt(f.eps)} (N_L = {_fmt(f.noise_level)}, {f.noise_source}), "
-            f"{count} on the {f.curve} curve ({f.n_points} points)")
-    where = (f"the best point (value {f.best_value:.6g}) is {f.best_location}, depth {_fmt(f.depth, 'd') if f.depth is not None else 'unknown'}, "
-             f"L = {f.best_L if f.best_L is not None else 'unknown'}")
+    count = (
+        "an unknown number of interior " + many + " persist"
+        if n is None
+        else (f"{n} interior {one if n == 1 else many} persist{'s' if n == 1 else ''}")
+    )
+    base = (
+        f"at eps = {f.noise_multiple:g} N_L = {_fmt(f.eps)} (N_L = {_fmt(f.noise_level)}, {f.noise_source}), "
+        f"{count} on the {f.curve} curve ({f.n_points} points)"
+    )
+    where = (
+        f"the best point (value {f.best_value:.6g}) is {f.best_location}, depth {_fmt(f.depth, 'd') if f.depth is not None else 'unknown'}, "
+        f"L = {f.best_L if f.best_L is not None else 'unknown'}"
+    )
     if n is None:
         return advice(R.CONTINUE_GA, f"continue-ga: the persistence on the {f.curve} curve is not known; {base}.")
     e = f.direction
-    if f.best_kind == "one-sided" and f.rises_into_wall and (f.best_on_bounds or (
-            f.box_distance is not None and f.spacing is not None
-            and f.box_distance <= EXPAND_BOUNDS_SPACING_FACTOR * f.spacing
-    )):
-        return advice(R.EXPAND_BOUNDS, (
+    if (
+        f.best_kind == "one-sided"
+        and f.rises_into_wall
+        and (
+            f.best_on_bounds
+            or (
+                f.box_distance is not None
+                and f.spacing is not None
+                and f.box_distance <= EXPAND_BOUNDS_SPACING_FACTOR * f.spacing
+            )
+        )
+    ):
+        return advice(
+            R.EXPAND_BOUNDS,
+            (
                 f"expand-bounds: {base}; {where}: it is one-sided, the search box stops the data there "
                 f"(distance to the box along e* {_fmt(f.box_distance)} <= {EXPAND_BOUNDS_SPACING_FACTOR:g} x local "
                 f"spacing {_fmt(f.spacing)}, normalised units{', on the bounds' if f.best_on_bounds else ''}) and "
                 f"the data rises into the face (slope {_fmt(f.wall_slope)} > {WALL_SLOPE_Z:g} standard errors "
                 f"{_fmt(f.wall_slope_se)}). Better values probably lie outside the box: consider wider bounds."
-            ), [f.best_index], e)
-    if f.best_kind == "interior" and f.rises_into_wall and f.spacing is not None and (
-            f.best_on_bounds or (f.wall_distance is not None
-                                 and f.wall_distance <= EXPAND_BOUNDS_SPACING_FACTOR * f.spacing)):
-        return advice(R.EXPAND_BOUNDS, (
-            f"expand-bounds: {base}; {where}: it lies {_fmt(f.wall_distance)} from a face of the search box "
-            f"(normalised units; local spacing {_fmt(f.spacing)}) and the data rises towards that face (slope "
-            f"{_fmt(f.wall_slope)} > {WALL_SLOPE_Z:g} standard errors {_fmt(f.wall_slope_se)}). The {one} is "
-            "probably beyond the bound: consider wider bounds."
-        ), [f.best_index], f.wall_normal)
+            ),
+            [f.best_index],
+            e,
+        )
+    if (
+        f.best_kind == "interior"
+        and f.rises_into_wall
+        and f.spacing is not None
+        and (
+            f.best_on_bounds
+            or (f.wall_distance is not None and f.wall_distance <= EXPAND_BOUNDS_SPACING_FACTOR * f.spacing)
+        )
+    ):
+        return advice(
+            R.EXPAND_BOUNDS,
+            (
+                f"expand-bounds: {base}; {where}: it lies {_fmt(f.wall_distance)} from a face of the search box "
+                f"(normalised units; local spacing {_fmt(f.spacing)}) and the data rises towards that face (slope "
+                f"{_fmt(f.wall_slope)} > {WALL_SLOPE_Z:g} standard errors {_fmt(f.wall_slope_se)}). The {one} is "
+                "probably beyond the bound: consider wider bounds."
+            ),
+            [f.best_index],
+            f.wall_normal,
+        )
     if n > max_multistart:
-        return advice(R.CONTINUE_GA, (
-            f"continue-ga: {base}: more than {max_multistart} {many} stand out of the noise, a multimodal landscape "
-            f"the GA has not resolved; {where}."
-        ))
+        return advice(
+            R.CONTINUE_GA,
+            (
+                f"continue-ga: {base}: more than {max_multistart} {many} stand out of the noise, a multimodal landscape "
+                f"the GA has not resolved; {where}."
+            ),
+        )
     if n >= 2:
         starts = list(f.persistent)[:max_multistart]
-        return advice(R.MULTISTART, (
-            f"multistart-gradient-ascent: {base}: a few separate {many} stand out of the noise (at most "
-            f"{max_multistart}); one local ascent from each; {where}."
-        ), starts)
+        return advice(
+            R.MULTISTART,
+            (
+                f"multistart-gradient-ascent: {base}: a few separate {many} stand out of the noise (at most "
+                f"{max_multistart}); one local ascent from each; {where}."
+            ),
+            starts,
+        )
     if f.best_kind == "one-sided":
         e = f.direction
-        return advice(R.RIDGELINE, (
-            f"ridgeline-extrapolation: {base}; {where}: it is one-sided, on the boundary of the sampled data, "
-            f"and the box leaves room beyond it (distance to the box along e* {_fmt(f.box_distance)} > "
-            f"{EXPAND_BOUNDS_SPACING_FACTOR:g} x local spacing {_fmt(f.spacing)}, normalised units): better values "
-            "probably lie outside the data, along the ridgeline."
-        ), [f.best_index], e)
+        return advice(
+            R.RIDGELINE,
+            (
+                f"ridgeline-extrapolation: {base}; {where}: it is one-sided, on the boundary of the sampled data, "
+                f"and the box leaves room beyond it (distance to the box along e* {_fmt(f.box_distance)} > "
+                f"{EXPAND_BOUNDS_SPACING_FACTOR:g} x local spacing {_fmt(f.spacing)}, normalised units): better values "
+                "probably lie outside the data, along the ridgeline."
+            ),
+            [f.best_index],
+            e,
+        )
     if n == 1 and f.best_is_persistent_maximum:
-        return advice(R.GRADIENT_ASCENT, (
-            f"gradient-ascent: {base}: one interior {one} stands out of the noise and it is the best point; "
-            f"{where}; the smallest eps leaving one {one} is {_fmt(f.eps_single_maximum)}. "
-            "The GA can stop; a local method finishes the job."
-        ), [f.best_index])
-    return advice(R.CONTINUE_GA, (
-        f"continue-ga: {base}: no {one} at the best point stands out of the noise; {where}."
-    ))
+        return advice(
+            R.GRADIENT_ASCENT,
+            (
+                f"gradient-ascent: {base}: one interior {one} stands out of the noise and it is the best point; "
+                f"{where}; the smallest eps leaving one {one} is {_fmt(f.eps_single_maximum)}. "
+                "The GA can stop; a local method finishes the job."
+            ),
+            [f.best_index],
+        )
+    return advice(R.CONTINUE_GA, (f"continue-ga: {base}: no {one} at the best point stands out of the noise; {where}."))
 
 
 def recommend(
@@ -701,8 +767,9 @@ def recommend(
         ValueError: an option out of range; the message names the argument and value.
     """
     _check_options(noise_multiple, curve, max_multistart, min_points, noise_level)
-    facts = landscape_facts(report, noise_multiple=noise_multiple, curve=curve,
-                            min_points=min_points, noise_level=noise_level)
+    facts = landscape_facts(
+        report, noise_multiple=noise_multiple, curve=curve, min_points=min_points, noise_level=noise_level
+    )
     result = decide(facts, max_multistart=max_multistart)
     logger.debug("recommendation: %s", result.text)
     return result

@@ -70,8 +70,9 @@ def as_objective_value(value: Any, where: str = "objective value") -> float | No
         return None
     if isinstance(value, np.ndarray):
         if value.size != 1 or value.dtype.kind not in "iuf":
-            raise TypeError(f"{where}: must be a real number, got an array of dtype {value.dtype} "
-                            f"and shape {value.shape}")
+            raise TypeError(
+                f"{where}: must be a real number, got an array of dtype {value.dtype} and shape {value.shape}"
+            )
         value = value.reshape(()).item()
     if isinstance(value, (bool, np.bool_, np.timedelta64, np.datetime64)) or not isinstance(
         value, (int, float, np.integer, np.floating)
@@ -123,4 +124,3 @@ def check_picklable(func: Any) -> None:
             f"the objective cannot be sent to a process pool ({type(exc).__name__}: {exc}); define it at module "
             "level, or pass executor=concurrent.futures.ThreadPoolExecutor(...) for a lambda or closure"
         ) from None
-

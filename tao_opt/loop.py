@@ -115,12 +115,24 @@ def result_of(opt: TAOptimizer) -> OptimizeResult:
             phases.append(str(phase))
     ended = [r for r in reasons if r.rule != "final-answer"]
     message = ended[-1].message if ended else "done"
-    return OptimizeResult(best.x, best.value, opt.n_evaluations, opt.generation, status == STATUS_CONVERGED, status,
-                          message, reasons, phases, opt.archive, opt)
+    return OptimizeResult(
+        best.x,
+        best.value,
+        opt.n_evaluations,
+        opt.generation,
+        status == STATUS_CONVERGED,
+        status,
+        message,
+        reasons,
+        phases,
+        opt.archive,
+        opt,
+    )
 
 
-def run_optimizer(optimizer: Any, func: Callable[[np.ndarray], Any], *, executor: Executor | None = None,
-                  progress: Any = None) -> None:
+def run_optimizer(
+    optimizer: Any, func: Callable[[np.ndarray], Any], *, executor: Executor | None = None, progress: Any = None
+) -> None:
     """Drive any ask/tell optimizer until its ``stop()`` is truthy (the one driver: :func:`tao_opt.adapters.run`).
 
     Each candidate is evaluated with :func:`~tao_opt.evaluation.evaluate_safely`:
@@ -134,8 +146,12 @@ def run_optimizer(optimizer: Any, func: Callable[[np.ndarray], Any], *, executor
     archive, and the interrupt propagates; a resume asks the rest again.
     ``progress`` (a :class:`~tao_opt.progress.ProgressBar`) is moved after every result.
     """
-    run(optimizer, func, executor=InlineExecutor() if executor is None else executor,
-        progress=None if progress is None else progress.tracker(optimizer))
+    run(
+        optimizer,
+        func,
+        executor=InlineExecutor() if executor is None else executor,
+        progress=None if progress is None else progress.tracker(optimizer),
+    )
 
 
 def _optimize(
@@ -210,8 +226,16 @@ def maximize(
         process-pool ``executor``. RuntimeError: no evaluation succeeded (an
         objective that always fails ends after two generations of failures).
     """
-    return _optimize(func, bounds, maximize=True, max_evaluations=max_evaluations, stop_rules=stop_rules,
-                     executor=executor, progress=progress, optimizer_options=optimizer_options)
+    return _optimize(
+        func,
+        bounds,
+        maximize=True,
+        max_evaluations=max_evaluations,
+        stop_rules=stop_rules,
+        executor=executor,
+        progress=progress,
+        optimizer_options=optimizer_options,
+    )
 
 
 def minimize(
@@ -225,5 +249,13 @@ def minimize(
     **optimizer_options: Any,
 ) -> OptimizeResult:
     """Minimise ``func`` over the box ``bounds``; as :func:`maximize` otherwise."""
-    return _optimize(func, bounds, maximize=False, max_evaluations=max_evaluations, stop_rules=stop_rules,
-                     executor=executor, progress=progress, optimizer_options=optimizer_options)
+    return _optimize(
+        func,
+        bounds,
+        maximize=False,
+        max_evaluations=max_evaluations,
+        stop_rules=stop_rules,
+        executor=executor,
+        progress=progress,
+        optimizer_options=optimizer_options,
+    )

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from tao_opt.analysis import NOISE_ESTIMATORS, analyze
 from tao_opt.decisions import (
     CURVES,
     DEFAULT_MAX_MULTISTART,
@@ -40,14 +41,13 @@ from tao_opt.decisions import (
     default_min_points,
     landscape_facts,
 )
-from tao_opt.analysis import NOISE_ESTIMATORS, analyze
 from tao_opt.profile import settings_for
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.topology.depth import halfspace_depth
 from tao_opt.topology.basin import BasinFit, elite_indices, quadratic_basin
+from tao_opt.topology.depth import halfspace_depth
 from tao_opt.topology.maxima import HullCache
-from tao_opt.topology.noise import MIN_TREND_PAIRS
 from tao_opt.topology.neighbors import NeighborCache
+from tao_opt.topology.noise import MIN_TREND_PAIRS
 
 __all__ = ["TopologyMonitor", "ROW_FIELDS", "DEPTH_MODES"]
 
@@ -61,15 +61,51 @@ _MONITOR_DIRECTIONS = 200
 
 #: The fields of a diagnostics row (all JSON-serialisable; None when unknown).
 ROW_FIELDS = (
-    "n_points", "min_points", "verdict", "best_value", "noise_level", "noise_source", "noise_method", "noise_pairs",
-    "noise_multiple", "eps",
-    "curve", "persistent_exact", "persistent_erm", "persistent_one_sided_exact", "erm_converged", "best_location",
-    "best_is_interior", "best_on_bounds", "best_is_persistent_maximum", "depth", "L", "eps_single_maximum",
-    "box_distance", "spacing", "interior_prominences", "elite_mean", "elite_size", "recommendation",
-    "analysis_seconds", "noise_global", "noise_global_method", "noise_local", "noise_local_method",
-    "noise_local_dof", "deterministic", "basin_fits", "basin_smooth", "basin_ratio", "basin_model", "basin_points",
-    "replicate_x", "n_repeats", "best_x",
+    "n_points",
+    "min_points",
+    "verdict",
+    "best_value",
+    "noise_level",
+    "noise_source",
+    "noise_method",
+    "noise_pairs",
+    "noise_multiple",
+    "eps",
+    "curve",
+    "persistent_exact",
+    "persistent_erm",
+    "persistent_one_sided_exact",
+    "erm_converged",
+    "best_location",
+    "best_is_interior",
+    "best_on_bounds",
+    "best_is_persistent_maximum",
+    "depth",
+    "L",
+    "eps_single_maximum",
+    "box_distance",
+    "spacing",
+    "interior_prominences",
+    "elite_mean",
+    "elite_size",
+    "recommendation",
+    "analysis_seconds",
+    "noise_global",
+    "noise_global_method",
+    "noise_local",
+    "noise_local_method",
+    "noise_local_dof",
+    "deterministic",
+    "basin_fits",
+    "basin_smooth",
+    "basin_ratio",
+    "basin_model",
+    "basin_points",
+    "replicate_x",
+    "n_repeats",
+    "best_x",
 )
+
 
 def default_replicate_budget(n_dims: int) -> int:
     """Repeated evaluations the monitor may ask for, in all: ``2 (N + 1)``.
@@ -93,8 +129,10 @@ def default_basin_size(n_dims: int) -> int:
 def _check_positive_number(name: str, value: Any, *, allow_none: bool = False) -> float | None:
     if value is None and allow_none:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
-        math.isfinite(float(value)) and value > 0
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not (math.isfinite(float(value)) and value > 0)
     ):
         raise ValueError(f"{name} must be a finite number > 0{' or None' if allow_none else ''}, got {value!r}")
     return float(value)
@@ -157,13 +195,15 @@ class TopologyMonitor:
             raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
         self.min_points = None if min_points is None else int(min_points)
         if noise_level is not None and (
-            isinstance(noise_level, bool) or not isinstance(noise_level, (int, float, np.integer, np.floating))
+            isinstance(noise_level, bool)
+            or not isinstance(noise_level, (int, float, np.integer, np.floating))
             or not (math.isfinite(float(noise_level)) and noise_level >= 0)
         ):
             raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
         self.noise_level = None if noise_level is None else float(noise_level)
         if replicate_budget is not None and (
-            isinstance(replicate_budget, bool) or not isinstance(replicate_budget, (int, np.integer))
+            isinstance(replicate_budget, bool)
+            or not isinstance(replicate_budget, (int, np.integer))
             or replicate_budget < 0
         ):
             raise ValueError(f"replicate_budget must be an integer >= 0 or None, got {replicate_budget!r}")
@@ -190,19 +230,31 @@ class TopologyMonitor:
         self._neighbor_cache = NeighborCache()
 
     def __repr__(self) -> str:
-        return (f"TopologyMonitor(noise_multiple={self.noise_multiple!r}, min_points={self.min_points!r}, "
-                f"noise_level={self.noise_level!r}, curve={self.curve!r}, max_multistart={self.max_multistart!r}, "
-                f"noise_estimator={self.noise_estimator!r}, profile={self.profile!r})")
+        return (
+            f"TopologyMonitor(noise_multiple={self.noise_multiple!r}, min_points={self.min_points!r}, "
+            f"noise_level={self.noise_level!r}, curve={self.curve!r}, max_multistart={self.max_multistart!r}, "
+            f"noise_estimator={self.noise_estimator!r}, profile={self.profile!r})"
+        )
 
     # ------------------------------------------------------------------ analysis
 
     def analyze(self, X: np.ndarray, y: np.ndarray, *, space: SearchSpace | None, maximize: bool) -> Any:
         """The light analysis the rows are made of (a :class:`~tao_opt.report.TopologyReport`)."""
         return analyze(
-            X, y, maximize=maximize, bounds=space, levels=0, noise_multiples=(self.noise_multiple,),
-            compute_mds=False, compute_depth=self.depth == "always", noise_level=self.noise_level,
-            noise_estimator=self.noise_estimator, seed=self.seed, profile=self.profile,
-            hull_cache=self._hull_cache, neighbor_cache=self._neighbor_cache,
+            X,
+            y,
+            maximize=maximize,
+            bounds=space,
+            levels=0,
+            noise_multiples=(self.noise_multiple,),
+            compute_mds=False,
+            compute_depth=self.depth == "always",
+            noise_level=self.noise_level,
+            noise_estimator=self.noise_estimator,
+            seed=self.seed,
+            profile=self.profile,
+            hull_cache=self._hull_cache,
+            neighbor_cache=self._neighbor_cache,
         )
 
     def diagnose(
@@ -262,30 +314,44 @@ class TopologyMonitor:
             facts = _sparse_facts(X_arr, y_arr, maximize, min_points, self.noise_multiple, self.curve, self.noise_level)
             self.last_report = None
             verdict = "too-sparse"
-            logger.info("generation %s: %d points, fewer than the %d needed for a topology verdict",
-                        generation, y_arr.size, min_points)
+            logger.info(
+                "generation %s: %d points, fewer than the %d needed for a topology verdict",
+                generation,
+                y_arr.size,
+                min_points,
+            )
         else:
             report = self.analyze(X_arr, y_arr, space=space, maximize=maximize)
             basin, replicate_x = self._near_the_best(report, min_points)
-            facts = landscape_facts(report, noise_multiple=self.noise_multiple, curve=self.curve,
-                                    min_points=min_points)
+            facts = landscape_facts(report, noise_multiple=self.noise_multiple, curve=self.curve, min_points=min_points)
             self.last_report = report
             if facts.n_points < min_points:
                 verdict = "too-sparse"
             elif facts.noise_level is None:
                 verdict = "no-noise-level"
                 if report.noise.method == "few close pairs":
-                    logger.info("generation %s: the noise level cannot be estimated (%d close pairs, fewer than the "
-                                "%d that tell noise from the landscape's slope); no topology verdict yet",
-                                generation, report.noise.n_pairs, MIN_TREND_PAIRS)
+                    logger.info(
+                        "generation %s: the noise level cannot be estimated (%d close pairs, fewer than the "
+                        "%d that tell noise from the landscape's slope); no topology verdict yet",
+                        generation,
+                        report.noise.n_pairs,
+                        MIN_TREND_PAIRS,
+                    )
                 else:
-                    logger.info("generation %s: the noise level cannot be estimated (no pair closer than 0.5%% of "
-                                "the data diameter, no repeated evaluation); no topology verdict yet", generation)
+                    logger.info(
+                        "generation %s: the noise level cannot be estimated (no pair closer than 0.5%% of "
+                        "the data diameter, no repeated evaluation); no topology verdict yet",
+                        generation,
+                    )
             else:
                 verdict = "analysed"
         advice = decide(facts, max_multistart=self.max_multistart)
-        if (self.depth == "decisive" and self.last_report is not None and facts.depth is None
-                and advice.recommendation != Recommendation.CONTINUE_GA):
+        if (
+            self.depth == "decisive"
+            and self.last_report is not None
+            and facts.depth is None
+            and advice.recommendation != Recommendation.CONTINUE_GA
+        ):
             facts = replace(facts, depth=self._depth_of_best(self.last_report))
             advice = decide(facts, max_multistart=self.max_multistart)
         if self.last_report is not None and advice.starts:
@@ -307,12 +373,16 @@ class TopologyMonitor:
         n_dims = U.shape[1]
         noise = report.noise
         level = noise.level
-        fit_level = 0.0 if noise.deterministic else (
-            float(level) if level is not None and math.isfinite(level) and level > 0 else None)
+        fit_level = (
+            0.0
+            if noise.deterministic
+            else (float(level) if level is not None and math.isfinite(level) and level > 0 else None)
+        )
         basin = quadratic_basin(U, J, elite_indices(J, default_basin_size(n_dims)), fit_level)
         budget = default_replicate_budget(n_dims) if self.replicate_budget is None else self.replicate_budget
-        return basin, _replicates(report, J, elite_indices(J, min_points), budget,
-                                  user_noise=self.noise_level is not None)
+        return basin, _replicates(
+            report, J, elite_indices(J, min_points), budget, user_noise=self.noise_level is not None
+        )
 
     def _depth_of_best(self, report: Any) -> int | None:
         """Halfspace depth of the report's best point (normalised coordinates).
@@ -324,8 +394,14 @@ class TopologyMonitor:
         best point and its barrier move little, and the row's depth is a
         diagnostic (no rule decides on it), so the cheaper search serves.
         """
-        result = halfspace_depth(report.unit_coordinates(), int(report.best_index), rng=np.random.default_rng(self.seed),
-                                 n_directions=_MONITOR_DIRECTIONS, hints=self._last_barrier, n_refine=1)
+        result = halfspace_depth(
+            report.unit_coordinates(),
+            int(report.best_index),
+            rng=np.random.default_rng(self.seed),
+            n_directions=_MONITOR_DIRECTIONS,
+            hints=self._last_barrier,
+            n_refine=1,
+        )
         self._last_barrier = result.normal
         return int(result.depth)
 
@@ -334,8 +410,12 @@ def _global_level(report: Any) -> float | None:
     """The report's whole-data N_L when it is an estimate the rules use (close pairs or repeats), else None."""
     noise = report.noise
     level = noise.global_level
-    if noise.global_method in ("close pairs", "corrected close pairs", "user") and level is not None \
-            and math.isfinite(level) and level > 0:
+    if (
+        noise.global_method in ("close pairs", "corrected close pairs", "user")
+        and level is not None
+        and math.isfinite(level)
+        and level > 0
+    ):
         return float(level)
     rep = noise.repeat_mean_abs_difference
     if rep is not None and noise.n_repeated > 0 and math.isfinite(rep) and rep > 0:
@@ -343,8 +423,7 @@ def _global_level(report: Any) -> float | None:
     return None
 
 
-def _replicates(report: Any, J: np.ndarray, elite: np.ndarray, budget: int, *,
-                user_noise: bool) -> list[list[float]]:
+def _replicates(report: Any, J: np.ndarray, elite: np.ndarray, budget: int, *, user_noise: bool) -> list[list[float]]:
     """Points to evaluate again (user units) so that the noise is measured where the decision is made.
 
     None while the user gave the noise level or the budget of repeats is spent; the best point
@@ -400,16 +479,32 @@ def _elite(y: np.ndarray, maximize: bool, size: int) -> tuple[int, float | None]
     return k, float(best.mean())
 
 
-def _sparse_facts(X: np.ndarray, y: np.ndarray, maximize: bool, min_points: int, c: float, curve: str,
-                  noise_level: float | None) -> LandscapeFacts:
+def _sparse_facts(
+    X: np.ndarray, y: np.ndarray, maximize: bool, min_points: int, c: float, curve: str, noise_level: float | None
+) -> LandscapeFacts:
     best = int(np.argmax(y) if maximize else np.argmin(y)) if y.size else -1
     return LandscapeFacts(
-        n_points=int(y.size), n_dims=int(X.shape[1]), min_points=int(min_points),
-        noise_level=noise_level, noise_source="user" if noise_level is not None else "none", noise_multiple=c,
-        eps=None if noise_level is None else c * noise_level, curve=curve, persistent_exact=None,
-        persistent_erm=None, persistent=(), best_index=best, best_value=float(y[best]) if y.size else math.nan,
-        best_kind="none", best_on_bounds=False, best_L=None, depth=None, direction=None,
-        eps_single_maximum=None, box_distance=None, spacing=None,
+        n_points=int(y.size),
+        n_dims=int(X.shape[1]),
+        min_points=int(min_points),
+        noise_level=noise_level,
+        noise_source="user" if noise_level is not None else "none",
+        noise_multiple=c,
+        eps=None if noise_level is None else c * noise_level,
+        curve=curve,
+        persistent_exact=None,
+        persistent_erm=None,
+        persistent=(),
+        best_index=best,
+        best_value=float(y[best]) if y.size else math.nan,
+        best_kind="none",
+        best_on_bounds=False,
+        best_L=None,
+        depth=None,
+        direction=None,
+        eps_single_maximum=None,
+        box_distance=None,
+        spacing=None,
     )
 
 

@@ -49,8 +49,20 @@ from tao_opt.stages.multistart import MultistartGradientAscent
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
 from tao_opt.stopping.base import StopDecision, StopReason
 
-__all__ = ["Phase", "ExpandBounds", "as_expand_bounds", "CONFIRM_REPEATS", "CONFIRM_SOURCE", "REPLICATE_SOURCE",
-           "STATE_KEY", "expanded_box", "noise_of_row", "reason_in_phase", "best_to_json", "best_from_json"]
+__all__ = [
+    "Phase",
+    "ExpandBounds",
+    "as_expand_bounds",
+    "CONFIRM_REPEATS",
+    "CONFIRM_SOURCE",
+    "REPLICATE_SOURCE",
+    "STATE_KEY",
+    "expanded_box",
+    "noise_of_row",
+    "reason_in_phase",
+    "best_to_json",
+    "best_from_json",
+]
 
 logger = logging.getLogger("tao_opt.pipeline")
 
@@ -97,8 +109,10 @@ class ExpandBounds:
     max_expansions: int = 2
 
     def __post_init__(self) -> None:
-        if isinstance(self.factor, bool) or not isinstance(self.factor, (int, float)) or not (
-            math.isfinite(self.factor) and self.factor > 0
+        if (
+            isinstance(self.factor, bool)
+            or not isinstance(self.factor, (int, float))
+            or not (math.isfinite(self.factor) and self.factor > 0)
         ):
             raise ValueError(f"ExpandBounds factor must be a finite number > 0, got {self.factor!r}")
         if isinstance(self.max_expansions, bool) or not isinstance(self.max_expansions, int) or self.max_expansions < 1:
@@ -120,8 +134,9 @@ def as_expand_bounds(value: Any) -> ExpandBounds | None:
     raise TypeError(f"expand_bounds must be True, False, None or an ExpandBounds, got {type(value).__name__} {value!r}")
 
 
-def expanded_box(lower: np.ndarray, upper: np.ndarray, width0: np.ndarray, direction: Any,
-                 factor: float) -> tuple[np.ndarray, np.ndarray]:
+def expanded_box(
+    lower: np.ndarray, upper: np.ndarray, width0: np.ndarray, direction: Any, factor: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The box after one expansion (see :class:`ExpandBounds`), user units."""
     low, up = np.array(lower, dtype=float), np.array(upper, dtype=float)
     step = factor * np.asarray(width0, dtype=float)
@@ -161,8 +176,12 @@ def best_to_json(best: BestPoint | None) -> dict[str, Any] | None:
     """A BestPoint as JSON (floats round-trip exactly)."""
     if best is None:
         return None
-    return {"x": [float(v) for v in best.x], "value": float(best.value), "n_evaluations": int(best.n_evaluations),
-            "id": int(best.id)}
+    return {
+        "x": [float(v) for v in best.x],
+        "value": float(best.value),
+        "n_evaluations": int(best.n_evaluations),
+        "id": int(best.id),
+    }
 
 
 def best_from_json(data: dict[str, Any] | None) -> BestPoint | None:
@@ -192,15 +211,22 @@ def build_stage(spec: dict[str, Any], *, archive: Any, space: Any, maximize: boo
     """The stage a pipeline ``spec`` (JSON: kind, starts, direction, noise_level, seed, max_evaluations) names."""
     kind = spec["kind"]
     starts = np.asarray(spec["starts"], dtype=float)
-    common = dict(archive=archive, space=space, maximize=maximize, noise_level=spec.get("noise_level"),
-                  max_evaluations=int(spec["max_evaluations"]), source=kind)
+    common = dict(
+        archive=archive,
+        space=space,
+        maximize=maximize,
+        noise_level=spec.get("noise_level"),
+        max_evaluations=int(spec["max_evaluations"]),
+        source=kind,
+    )
     if kind == "gradient-ascent":
         return GradientAscent(starts[0], seed=spec.get("seed"), **common)
     if kind == "multistart-gradient-ascent":
         return MultistartGradientAscent(starts, seed=spec.get("seed"), **common)
     if kind == "ridgeline-extrapolation":
-        return RidgelineExtrapolation(starts[0], np.asarray(spec["direction"], dtype=float), seed=spec.get("seed"),
-                                      **common)
+        return RidgelineExtrapolation(
+            starts[0], np.asarray(spec["direction"], dtype=float), seed=spec.get("seed"), **common
+        )
     raise ValueError(f"unknown stage kind {kind!r}")  # pragma: no cover
 
 
@@ -214,8 +240,9 @@ class Pipeline:
     candidates, every source).
     """
 
-    def __init__(self, host: Any, *, max_evaluations: int | None, expand: ExpandBounds | None,
-                 follow_up: bool = True) -> None:
+    def __init__(
+        self, host: Any, *, max_evaluations: int | None, expand: ExpandBounds | None, follow_up: bool = True
+    ) -> None:
         self.host = host
         self.follow_up = follow_up
         self.max_evaluations = max_evaluations
@@ -248,9 +275,17 @@ class Pipeline:
         box = None
         if self.expansions:
             box = [host.space.lower.tolist(), host.space.upper.tolist()]
-        return {"phase": self.phase.value, "reasons": [r.to_dict() for r in self.reasons],
-                "expansions": self.expansions, "box": box, "hold": self.hold, "spec": self.spec,
-                "stage_runs": self.stage_runs, "confirm": self.confirm, "final": best_to_json(self.final)}
+        return {
+            "phase": self.phase.value,
+            "reasons": [r.to_dict() for r in self.reasons],
+            "expansions": self.expansions,
+            "box": box,
+            "hold": self.hold,
+            "spec": self.spec,
+            "stage_runs": self.stage_runs,
+            "confirm": self.confirm,
+            "final": best_to_json(self.final),
+        }
 
     def save(self) -> None:
         self.host.archive.set_meta(STATE_KEY, self.to_json())
@@ -270,8 +305,9 @@ class Pipeline:
         self.confirm = state.get("confirm")
         self.final = best_from_json(state.get("final"))
         if self.phase == Phase.STAGE and self.spec is not None:
-            self.stage, self._reissue = replay_stage(self.spec, archive=self.host.archive, space=self.host.space,
-                                                     maximize=self.host.maximize)
+            self.stage, self._reissue = replay_stage(
+                self.spec, archive=self.host.archive, space=self.host.space, maximize=self.host.maximize
+            )
 
     # ------------------------------------------------------------------ ask
 
@@ -290,7 +326,7 @@ class Pipeline:
                 out = [] if self.draining else self.host._ga_ask(n)
             elif self.phase == Phase.STAGE:
                 out = self._reissue[:n] if n is not None else list(self._reissue)
-                self._reissue = self._reissue[len(out):]
+                self._reissue = self._reissue[len(out) :]
                 if n is None or len(out) < n:
                     out += self.stage.ask(None if n is None else n - len(out))
             else:
@@ -369,9 +405,15 @@ class Pipeline:
         if not idle and host.mode != "steady-state":  # generational: the rules decide between generations
             return
         if host.archive.n_evaluated == 0 and host.generation >= 2:
-            self._done(None, StopReason("no-success", f"no evaluation succeeded in {host._n_evaluations} attempts "
-                                        f"over {host.generation} generations", {"n_evaluations": host._n_evaluations}),
-                       Phase.GA)
+            self._done(
+                None,
+                StopReason(
+                    "no-success",
+                    f"no evaluation succeeded in {host._n_evaluations} attempts over {host.generation} generations",
+                    {"n_evaluations": host._n_evaluations},
+                ),
+                Phase.GA,
+            )
             return
         if host.generation <= self.hold:
             return
@@ -388,13 +430,22 @@ class Pipeline:
             if self.expand is not None and self.expansions < self.expand.max_expansions:
                 self._expand(advice, ga_reasons)
                 return
-            note = ("" if self.expand is None else
-                    f" (the {self.expand.max_expansions} expansion{'s' if self.expand.max_expansions > 1 else ''} "
-                    "allowed are used)")
+            note = (
+                ""
+                if self.expand is None
+                else f" (the {self.expand.max_expansions} expansion{'s' if self.expand.max_expansions > 1 else ''} "
+                "allowed are used)"
+            )
             self.reasons.extend(ga_reasons)
-            self._done(None, StopReason("expand-bounds", f"{advice.text}{note or ' (expand_bounds is off: recommend only)'}",
-                                        {"direction": None if advice.direction is None else
-                                         [float(v) for v in advice.direction]}), Phase.GA)
+            self._done(
+                None,
+                StopReason(
+                    "expand-bounds",
+                    f"{advice.text}{note or ' (expand_bounds is off: recommend only)'}",
+                    {"direction": None if advice.direction is None else [float(v) for v in advice.direction]},
+                ),
+                Phase.GA,
+            )
             return
         self.reasons.extend(ga_reasons)
         self._done(None, None, Phase.GA)
@@ -416,12 +467,17 @@ class Pipeline:
             return False
         noise = advice.figures.get("noise_level") if advice.figures else None
         incumbent = best_point(host.archive, host.maximize)
-        spec = {"kind": kind, "starts": starts.tolist(),
-                "direction": None if advice.direction is None else [float(v) for v in advice.direction],
-                "noise_level": None if noise is None or not math.isfinite(float(noise)) else float(noise),
-                "seed": int(np.random.SeedSequence([host.seed, 7, self.stage_runs]).generate_state(1)[0]),
-                "max_evaluations": int(budget), "first_id": len(host.archive),
-                "incumbent": best_to_json(incumbent), "noise": noise_of_row(host.history[-1] if host.history else None)}
+        spec = {
+            "kind": kind,
+            "starts": starts.tolist(),
+            "direction": None if advice.direction is None else [float(v) for v in advice.direction],
+            "noise_level": None if noise is None or not math.isfinite(float(noise)) else float(noise),
+            "seed": int(np.random.SeedSequence([host.seed, 7, self.stage_runs]).generate_state(1)[0]),
+            "max_evaluations": int(budget),
+            "first_id": len(host.archive),
+            "incumbent": best_to_json(incumbent),
+            "noise": noise_of_row(host.history[-1] if host.history else None),
+        }
         try:
             stage = build_stage(spec, archive=host.archive, space=host.space, maximize=host.maximize)
         except ValueError as exc:  # e.g. a ridgeline on too few points: the run ends with the GA's answer
@@ -443,10 +499,13 @@ class Pipeline:
         self.hold = host.generation
         self.reasons.extend(ga_reasons)
         box = ", ".join(f"{n} [{lo:.6g}, {hi:.6g}]" for n, lo, hi in zip(host.space.names, low, up))
-        self.reasons.append(StopReason(
-            "expand-bounds", f"expansion {self.expansions} of {self.expand.max_expansions}: the box is now {box}; "
-            "the GA goes on", {"phase": Phase.GA.value, "expansion": self.expansions,
-                                 "lower": low.tolist(), "upper": up.tolist()}))
+        self.reasons.append(
+            StopReason(
+                "expand-bounds",
+                f"expansion {self.expansions} of {self.expand.max_expansions}: the box is now {box}; the GA goes on",
+                {"phase": Phase.GA.value, "expansion": self.expansions, "lower": low.tolist(), "upper": up.tolist()},
+            )
+        )
         self.save()
         logger.info("expand-bounds carried out (%d/%d): %s", self.expansions, self.expand.max_expansions, box)
 
@@ -483,12 +542,19 @@ class Pipeline:
             xs = np.array([inc.x] * CONFIRM_REPEATS + [stage_best.x] * CONFIRM_REPEATS)
             with host.archive.transaction():
                 ids = host.archive.add_candidates(xs, host.generation, source=CONFIRM_SOURCE)
-                self.confirm = {"ids": [int(i) for i in ids], "points": [list(map(float, inc.x)),
-                                                                          list(map(float, stage_best.x))]}
+                self.confirm = {
+                    "ids": [int(i) for i in ids],
+                    "points": [list(map(float, inc.x)), list(map(float, stage_best.x))],
+                }
                 self.stage, self.phase = None, Phase.CONFIRM
                 self.save()
-            logger.info("phase confirm: the stage's best and the GA's incumbent differ by %.3g (< 2 N_L = %s); "
-                        "%d evaluations of each", diff, None if noise is None else 2 * noise, CONFIRM_REPEATS)
+            logger.info(
+                "phase confirm: the stage's best and the GA's incumbent differ by %.3g (< 2 N_L = %s); "
+                "%d evaluations of each",
+                diff,
+                None if noise is None else 2 * noise,
+                CONFIRM_REPEATS,
+            )
             return
         self._done(stage_best if diff > 0 else inc, None, Phase.STAGE)
 
@@ -507,18 +573,26 @@ class Pipeline:
         stage_wins = a is None or (b is not None and sign * (b.value - a.value) > 0)
         winner = b if stage_wins else a
         fmt = lambda p: "unknown" if p is None else f"{p.value:.6g} (mean of {p.n_evaluations})"  # noqa: E731
-        reason = StopReason("confirmed", f"confirmation: the GA's incumbent {fmt(a)} against the stage's best {fmt(b)}; "
-                            f"the {'stage' if stage_wins else 'GA'}'s point is the answer",
-                            {"incumbent": None if a is None else a.value, "stage_best": None if b is None else b.value,
-                             "winner": "stage" if stage_wins else "ga"})
+        reason = StopReason(
+            "confirmed",
+            f"confirmation: the GA's incumbent {fmt(a)} against the stage's best {fmt(b)}; "
+            f"the {'stage' if stage_wins else 'GA'}'s point is the answer",
+            {
+                "incumbent": None if a is None else a.value,
+                "stage_best": None if b is None else b.value,
+                "winner": "stage" if stage_wins else "ga",
+            },
+        )
         self._done(winner, reason, Phase.CONFIRM)
 
     def _end_for_budget(self) -> None:
         host = self.host
         phase = self.phase
-        reason = StopReason("max-evaluations", f"{host._n_evaluations} evaluations reached the budget of "
-                            f"{self.max_evaluations}", {"n_evaluations": host._n_evaluations,
-                                                         "max_evaluations": self.max_evaluations})
+        reason = StopReason(
+            "max-evaluations",
+            f"{host._n_evaluations} evaluations reached the budget of {self.max_evaluations}",
+            {"n_evaluations": host._n_evaluations, "max_evaluations": self.max_evaluations},
+        )
         if phase == Phase.GA:
             if host._ga_partial():
                 host._ga_force_complete()
@@ -548,10 +622,14 @@ class Pipeline:
         self.final = final
         if final is not None:
             word = "maximum" if host.maximize else "minimum"
-            self.reasons.append(StopReason(
-                "final-answer", f"final answer ({word} found): value {final.value:.6g} (mean of {final.n_evaluations} "
-                f"evaluation{'s' if final.n_evaluations != 1 else ''}) at record {final.id}, after {phase.value}",
-                {"phase": Phase.DONE.value, "value": final.value, "x": [float(v) for v in final.x], "id": final.id}))
+            self.reasons.append(
+                StopReason(
+                    "final-answer",
+                    f"final answer ({word} found): value {final.value:.6g} (mean of {final.n_evaluations} "
+                    f"evaluation{'s' if final.n_evaluations != 1 else ''}) at record {final.id}, after {phase.value}",
+                    {"phase": Phase.DONE.value, "value": final.value, "x": [float(v) for v in final.x], "id": final.id},
+                )
+            )
         self.phase, self.stage = Phase.DONE, None
         self.save()
         logger.info("phase done: %s", "; ".join(r.message for r in self.reasons[-2:]))
@@ -633,8 +711,10 @@ def _replay_ask(stage: Any, record: Any) -> Any:
     if not got:
         raise RuntimeError(f"cannot resume the {stage.name} stage: it asks nothing where record {record.id} was asked")
     if got[0].id != record.id or not np.allclose(got[0].x, record.x, rtol=0, atol=1e-9):
-        raise RuntimeError(f"cannot resume the {stage.name} stage: it asks {got[0].x.tolist()} where record "
-                           f"{record.id} holds {record.x.tolist()}")
+        raise RuntimeError(
+            f"cannot resume the {stage.name} stage: it asks {got[0].x.tolist()} where record "
+            f"{record.id} holds {record.x.tolist()}"
+        )
     return got[0]
 
 
@@ -650,4 +730,3 @@ def _rebind(stage: Any, archive: Any) -> None:
         part.archive = archive
     if hasattr(stage, "archive"):
         stage.archive = archive
-

@@ -70,12 +70,25 @@ class AnalysisSettings:
 
 _SETTINGS = {
     Profile.DEFAULT: AnalysisSettings(
-        profile=Profile.DEFAULT, erm_step="normalized", erm_solver="active-set", erm_alpha=None,
-        erm_beta_factor=1e-5, erm_max_iter=5000, noise_estimator="corrected", tie_tol=1e-9, noise_scope="local",
+        profile=Profile.DEFAULT,
+        erm_step="normalized",
+        erm_solver="active-set",
+        erm_alpha=None,
+        erm_beta_factor=1e-5,
+        erm_max_iter=5000,
+        noise_estimator="corrected",
+        tie_tol=1e-9,
+        noise_scope="local",
     ),
     Profile.PAPER: AnalysisSettings(
-        profile=Profile.PAPER, erm_step="paper", erm_solver="iterate", erm_alpha=None,
-        erm_beta_factor=1e-6, erm_max_iter=100_000, noise_estimator="close-pairs", tie_tol=1e-9,
+        profile=Profile.PAPER,
+        erm_step="paper",
+        erm_solver="iterate",
+        erm_alpha=None,
+        erm_beta_factor=1e-6,
+        erm_max_iter=100_000,
+        noise_estimator="close-pairs",
+        tie_tol=1e-9,
         noise_scope="global",
     ),
 }

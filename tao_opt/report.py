@@ -420,8 +420,11 @@ def _mds_dict(mds: Any, include_data: bool) -> dict[str, Any]:
 
 def _single_and_last(single: float | None, last: float | None) -> str:
     """The summary's phrase for the smallest eps with one interior maximum and the eps where none is left."""
-    first = ("no level leaves exactly one interior maximum" if single is None
-             else f"one interior maximum left from eps = {_fmt(single)}")
+    first = (
+        "no level leaves exactly one interior maximum"
+        if single is None
+        else f"one interior maximum left from eps = {_fmt(single)}"
+    )
     return first + ("." if last is None else f", none from {_fmt(last)}.")
 
 
@@ -435,17 +438,25 @@ def _summary(r: TopologyReport) -> str:
         f"Topology of {r.n_points} distinct points in {r.n_dims} dimension{'s' if r.n_dims != 1 else ''} ({sense}).",
     ]
     n_int = sum(m.interior for m in r.maxima)
-    lines.append(f"{len(r.maxima)} {'maxima' if r.maximize else 'minima'} at eps = 0: "
-                 f"{n_int} interior, {len(r.maxima) - n_int} one-sided.")
+    lines.append(
+        f"{len(r.maxima)} {'maxima' if r.maximize else 'minima'} at eps = 0: "
+        f"{n_int} interior, {len(r.maxima) - n_int} one-sided."
+    )
     for m in r.maxima[:10]:
         extra = "" if m.direction is None else " e*=" + np.array2string(m.direction, precision=3, max_line_width=200)
-        lines.append(f"  #{m.index:<6d} {m.kind:<9s} value={m.value:.6g} L={m.L:<6d} x="
-                     + np.array2string(np.asarray(m.x), precision=4, max_line_width=200) + extra)
+        lines.append(
+            f"  #{m.index:<6d} {m.kind:<9s} value={m.value:.6g} L={m.L:<6d} x="
+            + np.array2string(np.asarray(m.x), precision=4, max_line_width=200)
+            + extra
+        )
     if len(r.maxima) > 10:
         lines.append(f"  ... and {len(r.maxima) - 10} more")
     b = r.best
-    where = "an interior (global) maximum" if r.best_is_interior else (
-        "a one-sided maximum: on the boundary of the data" if b is not None else "not a strict maximum (tie)")
+    where = (
+        "an interior (global) maximum"
+        if r.best_is_interior
+        else ("a one-sided maximum: on the boundary of the data" if b is not None else "not a strict maximum (tie)")
+    )
     lines.append(f"Best point #{r.best_index} (value {r.y[r.best_index]:.6g}) is {where}.")
     if r.best_on_bounds is not None:
         lines.append("  It lies on the search-box bounds." if r.best_on_bounds else "  It lies inside the search box.")
@@ -453,26 +464,34 @@ def _summary(r: TopologyReport) -> str:
         lines.append(f"  Halfspace depth {r.depth} ({'exact' if r.depth_exact else 'search: an upper bound'}).")
     n = r.noise
     lines.append(f"Noise level N_L = {_fmt(n.level)} ({n.method}); the decisions use it.")
-    lines.append(f"  Near the best point: {_fmt(n.local_level)} ({n.local_method}, {n.local_dof} "
-                 f"{'degrees of freedom' if n.local_method.startswith('repeats') else 'pairs'}); over all the data: "
-                 f"{_fmt(n.global_level)} ({n.global_method}, {n.n_pairs} pairs); largest discrepancy "
-                 f"{_fmt(n.max_discrepancy)} = {_fmt(n.max_discrepancy_percent)} % of the range.")
+    lines.append(
+        f"  Near the best point: {_fmt(n.local_level)} ({n.local_method}, {n.local_dof} "
+        f"{'degrees of freedom' if n.local_method.startswith('repeats') else 'pairs'}); over all the data: "
+        f"{_fmt(n.global_level)} ({n.global_method}, {n.n_pairs} pairs); largest discrepancy "
+        f"{_fmt(n.max_discrepancy)} = {_fmt(n.max_discrepancy_percent)} % of the range."
+    )
     if n.repeat_level is not None:
-        lines.append(f"  Repeated evaluations: pooled std {_fmt(n.repeat_level)} "
-                     f"(mean |difference| {_fmt(n.repeat_mean_abs_difference)}) over {n.n_repeated} points.")
+        lines.append(
+            f"  Repeated evaluations: pooled std {_fmt(n.repeat_level)} "
+            f"(mean |difference| {_fmt(n.repeat_mean_abs_difference)}) over {n.n_repeated} points."
+        )
     if n.note:
         lines.append(f"  Note: {n.note}")
     p = r.persistence
     if p.eps.size:
         lines.append(f"Persistence over {p.eps.size} levels of eps from 0 to {_fmt(float(p.eps[-1]))}:")
         lines.append(f"  ERM: {_single_and_last(p.eps_single_interior_erm, p.eps_last_interior_dies_erm)}")
-        lines.append(f"  graph bound (interior heuristic): "
-                     f"{_single_and_last(p.eps_single_interior_exact, p.eps_last_interior_dies_exact)}")
+        lines.append(
+            f"  graph bound (interior heuristic): "
+            f"{_single_and_last(p.eps_single_interior_exact, p.eps_last_interior_dies_exact)}"
+        )
         if not p.erm_converged.all():
             lines.append(f"  WARNING: the ERM hit the iteration cap at {int((~p.erm_converged).sum())} levels.")
     for c, row in p.at_noise.items():
-        lines.append(f"  at eps = {c:g} N_L = {_fmt(row.eps)}: ERM {row.erm_interior} interior + "
-                     f"{row.erm_one_sided} one-sided; graph bound {row.exact} ({row.exact_interior} interior at eps = 0).")
+        lines.append(
+            f"  at eps = {c:g} N_L = {_fmt(row.eps)}: ERM {row.erm_interior} interior + "
+            f"{row.erm_one_sided} one-sided; graph bound {row.exact} ({row.exact_interior} interior at eps = 0)."
+        )
     for note in r.notes:
         lines.append(f"Note: {note}")
     return "\n".join(lines)

@@ -98,8 +98,9 @@ def _point(archive: Archive, merged: Any, i: int) -> BestPoint:
     return BestPoint(x, float(merged.y[i]), int(merged.counts[i]), int(first_id))
 
 
-def generation_row(archive: Archive, monitor: Any, space: Any, maximize: bool, generation: int,
-                   n_evaluations: int) -> GenerationDiagnostics:
+def generation_row(
+    archive: Archive, monitor: Any, space: Any, maximize: bool, generation: int, n_evaluations: int
+) -> GenerationDiagnostics:
     """The diagnostics row of a completed generation (the one row format: the GA's and the stoppers').
 
     ``generation``, ``n_evaluations``, ``n_points`` (cleaned points), ``best_value`` (user's sign,
@@ -107,8 +108,12 @@ def generation_row(archive: Archive, monitor: Any, space: Any, maximize: bool, g
     ``monitor`` is None or there is no data).
     """
     merged = archive.cleaned()
-    row: dict[str, Any] = {"generation": int(generation), "n_evaluations": int(n_evaluations),
-                           "n_points": int(merged.y.size), "best_value": None}
+    row: dict[str, Any] = {
+        "generation": int(generation),
+        "n_evaluations": int(n_evaluations),
+        "n_points": int(merged.y.size),
+        "best_value": None,
+    }
     if merged.y.size:
         row["best_value"] = float(merged.y.max() if maximize else merged.y.min())
         if monitor is not None:

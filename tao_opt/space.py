@@ -116,7 +116,9 @@ class SearchSpace:
         bad = ~np.isfinite(arr)
         if bad.any():
             row, col = np.argwhere(bad)[0]
-            raise ValueError(f"{argument}: parameter {self.names[col]!r} is {float(arr[row, col])!r} (row {row}); it must be finite")
+            raise ValueError(
+                f"{argument}: parameter {self.names[col]!r} is {float(arr[row, col])!r} (row {row}); it must be finite"
+            )
         if inside:
             tol = 1e-12 * self.width
             low = arr < self.lower - tol

@@ -40,7 +40,9 @@ class IncrementalCleaning:
         self._index: NearIndex | None = None  # the normalised rows of merged.X
         self._key: tuple[int, int, int] = (-1, -1, -1)  # (rows held, rows removed, largest id) when built
 
-    def merged(self, X: np.ndarray, y: np.ndarray, ids_since: Callable[[int], np.ndarray], key: tuple[int, int]) -> MergedPoints:
+    def merged(
+        self, X: np.ndarray, y: np.ndarray, ids_since: Callable[[int], np.ndarray], key: tuple[int, int]
+    ) -> MergedPoints:
         """The cleaned points of all evaluated rows ``(X, y)`` (id order, user units).
 
         ``key`` is ``(rows held, rows removed so far)`` of the

@@ -85,7 +85,9 @@ class Archive:
         if space is not None and not isinstance(space, SearchSpace):
             raise TypeError(f"space must be a SearchSpace or None, got {type(space).__name__}")
         if path is not None and not isinstance(path, (str, os.PathLike)):
-            raise TypeError(f"path must be a file path (str or os.PathLike) or None, got {type(path).__name__} {path!r}")
+            raise TypeError(
+                f"path must be a file path (str or os.PathLike) or None, got {type(path).__name__} {path!r}"
+            )
         if not isinstance(read_only, bool) or (read_only and path is None):
             raise ValueError(f"read_only must be True or False, and True needs a path; got {read_only!r}")
         self.duplicate_tol = tol
@@ -232,8 +234,15 @@ class Archive:
             raise ValueError(f"asked must be between 0 and the number of candidates {X.shape[0]}, got {asked}")
         now = time.time()
         with self._lock:
-            records = Record.batch(len(self._records), X, generation=generation, status=PENDING, source=source,
-                                   created_time=now, ask_time=[now] * asked + [None] * (X.shape[0] - asked))
+            records = Record.batch(
+                len(self._records),
+                X,
+                generation=generation,
+                status=PENDING,
+                source=source,
+                created_time=now,
+                ask_time=[now] * asked + [None] * (X.shape[0] - asked),
+            )
             self._insert_records(records)
         return [r.id for r in records]
 
@@ -439,7 +448,9 @@ class Archive:
     def get_meta(self, key: str, default: Any = None) -> Any:
         """The value stored under ``key`` (a fresh copy), or ``default``."""
         text = self._meta.get(key)
-        return default if text is None else loads_stored(text, f"archive {self.path or '(in memory)'}: meta key {key!r}")
+        return (
+            default if text is None else loads_stored(text, f"archive {self.path or '(in memory)'}: meta key {key!r}")
+        )
 
     def meta_keys(self) -> list[str]:
         """The keys set with :meth:`set_meta`."""
@@ -573,7 +584,9 @@ class Archive:
         """
         U = self._check_xs(xs)
         check = np.arange(len(U)) if rows is None else np.asarray(rows)
-        if check.ndim != 1 or (check.size and (check.dtype.kind not in "iu" or check.min() < 0 or check.max() >= len(U))):
+        if check.ndim != 1 or (
+            check.size and (check.dtype.kind not in "iu" or check.min() < 0 or check.max() >= len(U))
+        ):
             raise ValueError(f"rows must be indices of the {len(U)} rows of xs, got {rows!r}")
         with self._lock:  # the index must stay the one cleaned() brought up to date
             self.cleaned()

@@ -102,8 +102,10 @@ class _Table:
             text = data.decode("utf-8-sig")
         except UnicodeDecodeError as exc:
             line = data.count(b"\n", 0, exc.start) + 1
-            raise ValueError(f"{self.where(line)}: byte 0x{data[exc.start]:02x} is not UTF-8 (save the table as "
-                             "UTF-8; latin-1 and other encodings are not guessed)") from None
+            raise ValueError(
+                f"{self.where(line)}: byte 0x{data[exc.start]:02x} is not UTF-8 (save the table as "
+                "UTF-8; latin-1 and other encodings are not guessed)"
+            ) from None
         reader = csv.reader(io.StringIO(text, newline=""))
         try:
             header = next(reader, None)
@@ -150,8 +152,10 @@ class _Table:
         if not any(numeric):
             return "text"
         line, cell = filled[numeric.index(False)]
-        raise ValueError(f"{self.where(line, column)}: {cell[:40]!r} is not a number, though the column holds "
-                         "numbers elsewhere (fix the cell, or name the parameter columns with params=)")
+        raise ValueError(
+            f"{self.where(line, column)}: {cell[:40]!r} is not a number, though the column holds "
+            "numbers elsewhere (fix the cell, or name the parameter columns with params=)"
+        )
 
     def number(self, line: int, row: list[str], column: str, *, finite: bool = True) -> float:
         text = self.cell(row, column)
@@ -272,8 +276,9 @@ def _param_columns(
         names = [c for c in candidates if kinds[c] == "numeric"]
         skipped = [c for c in candidates if c not in names]
         if skipped:
-            logger.warning("%s: columns %s hold no number (text or empty); not taken as parameters",
-                           table.path, skipped)
+            logger.warning(
+                "%s: columns %s hold no number (text or empty); not taken as parameters", table.path, skipped
+            )
     if not names:
         raise ValueError(f"{table.where(1)}: no parameter column found; the columns are {table.header}")
     if space is not None and len(names) != space.dim:
@@ -288,7 +293,7 @@ def _ordered_rows(table: _Table) -> list[tuple[int, list[str]]]:
         return table.rows
     ids = [table.integer(line, row, "id", default=-1) for line, row in table.rows]
     seen: dict[int, int] = {}
-    for (line, row), rid in zip(table.rows, ids):
+    for (line, _row), rid in zip(table.rows, ids):
         if rid in seen:
             raise ValueError(f"{table.where(line, 'id')}: id {rid} repeats line {seen[rid]}")
         seen[rid] = line

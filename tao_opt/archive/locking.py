@@ -117,7 +117,9 @@ class WriterLock:
                     )
             me = self.identity
             os.ftruncate(fd, 0)
-            os.pwrite(fd, json.dumps({"pid": me.pid, "host": me.host, "token": me.token, "since": me.since}).encode(), 0)
+            os.pwrite(
+                fd, json.dumps({"pid": me.pid, "host": me.host, "token": me.token, "since": me.since}).encode(), 0
+            )
         except BaseException:
             os.close(fd)
             raise

@@ -97,8 +97,11 @@ class Record:
         records = []
         for i, x in enumerate(X):
             record = object.__new__(cls)
-            object.__setattr__(record, "__dict__", {**common, "id": first_id + i, "x": x,
-                                                    "ask_time": ask_times[i] if ask_times is not None else None})
+            object.__setattr__(
+                record,
+                "__dict__",
+                {**common, "id": first_id + i, "x": x, "ask_time": ask_times[i] if ask_times is not None else None},
+            )
             records.append(record)
         return records
 

@@ -21,8 +21,16 @@ from typing import Any
 from tao_opt.archive.locking import ArchiveLockedError, WriterIdentity, WriterLock, describe_holder, pid_alive
 from tao_opt.archive.record import EVALUATED, STATUSES, Record
 
-__all__ = ["BUSY_TIMEOUT", "FORMAT_NAME", "SCHEMA_VERSION", "MemoryStorage", "SQLiteStorage", "Storage", "StoredState",
-           "loads_stored"]
+__all__ = [
+    "BUSY_TIMEOUT",
+    "FORMAT_NAME",
+    "SCHEMA_VERSION",
+    "MemoryStorage",
+    "SQLiteStorage",
+    "Storage",
+    "StoredState",
+    "loads_stored",
+]
 
 logger = logging.getLogger("tao_opt.archive")
 
@@ -64,7 +72,6 @@ _COLUMNS = {
 _OPTIONAL_TABLES = {"tao_opt_writer"}
 #: Seconds a write waits for SQLite's lock (held by a connection that is not a tao-opt writer).
 BUSY_TIMEOUT = 5.0
-
 
 
 @dataclass
@@ -121,7 +128,7 @@ class Storage(ABC):
     def put_space(self, text: str) -> None:
         """Store the search space (JSON of ``SearchSpace.to_dict()``)."""
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - optional hook; most back ends hold nothing to release
         """Release resources (nothing for memory)."""
 
 
@@ -193,12 +200,18 @@ class SQLiteStorage(Storage):
         self._durable = durable
         try:
             if read_only:
-                self._con = sqlite3.connect(f"{self.path.resolve().as_uri()}?mode=ro", uri=True,
-                                            isolation_level=None, check_same_thread=False, timeout=BUSY_TIMEOUT)
+                self._con = sqlite3.connect(
+                    f"{self.path.resolve().as_uri()}?mode=ro",
+                    uri=True,
+                    isolation_level=None,
+                    check_same_thread=False,
+                    timeout=BUSY_TIMEOUT,
+                )
             else:
                 # isolation_level=None: no implicit transactions; the archive issues BEGIN/COMMIT itself
-                self._con = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False,
-                                            timeout=BUSY_TIMEOUT)
+                self._con = sqlite3.connect(
+                    self.path, isolation_level=None, check_same_thread=False, timeout=BUSY_TIMEOUT
+                )
         except sqlite3.Error as exc:
             raise ValueError(f"cannot open archive {self._name}: {exc}") from None
         try:
@@ -238,8 +251,9 @@ class SQLiteStorage(Storage):
                 f"(it holds {', '.join(foreign)} and no tao_opt_info table); it is left untouched"
             )
         if foreign:
-            raise ValueError(f"{self._name} is not a valid tao-opt archive: it also holds {', '.join(foreign)}; "
-                             "it is left untouched")
+            raise ValueError(
+                f"{self._name} is not a valid tao-opt archive: it also holds {', '.join(foreign)}; it is left untouched"
+            )
         info = dict(self._con.execute("SELECT key, value FROM tao_opt_info"))
         if info.get("format") != FORMAT_NAME:
             raise ValueError(f"{self._name} is not a tao-opt archive (format marker {info.get('format')!r})")
@@ -254,8 +268,10 @@ class SQLiteStorage(Storage):
                 raise ValueError(f"{self._name} is not a valid tao-opt archive or is damaged: no {table} table")
             found = [row[1] for row in self._con.execute(f"PRAGMA table_info({table})")]
             if found != columns:
-                raise ValueError(f"{self._name} is not a valid tao-opt archive or is damaged: table {table} has "
-                                 f"columns {found}, expected {columns}")
+                raise ValueError(
+                    f"{self._name} is not a valid tao-opt archive or is damaged: table {table} has "
+                    f"columns {found}, expected {columns}"
+                )
 
     def _create(self) -> None:
         # not executescript(): it would commit the open transaction first (the caller's BEGIN IMMEDIATE)
@@ -290,12 +306,19 @@ class SQLiteStorage(Storage):
                 pid, host, _, since = row
                 same_host = host == self._identity.host
                 if not self._lock.available and (not same_host or pid_alive(int(pid))):
-                    raise ArchiveLockedError(f"archive {self._name} is being written by {describe_holder(pid, host, since)}")
-                logger.warning("archive %s: reclaiming the writer row of %s (its lock is free: that writer ended)",
-                               self.path, describe_holder(pid, host, since))
+                    raise ArchiveLockedError(
+                        f"archive {self._name} is being written by {describe_holder(pid, host, since)}"
+                    )
+                logger.warning(
+                    "archive %s: reclaiming the writer row of %s (its lock is free: that writer ended)",
+                    self.path,
+                    describe_holder(pid, host, since),
+                )
             me = self._identity
-            self._con.execute("INSERT OR REPLACE INTO tao_opt_writer (slot, pid, host, token, since) "
-                              "VALUES (0, ?, ?, ?, ?)", (me.pid, me.host, me.token, me.since))
+            self._con.execute(
+                "INSERT OR REPLACE INTO tao_opt_writer (slot, pid, host, token, since) VALUES (0, ?, ?, ?, ?)",
+                (me.pid, me.host, me.token, me.since),
+            )
             if create:
                 self._con.execute("COMMIT")
         except BaseException:
@@ -312,8 +335,10 @@ class SQLiteStorage(Storage):
         row = self._con.execute("SELECT pid, host, token, since FROM tao_opt_writer").fetchone()
         if row is None:  # the first transaction (with our row) was rolled back
             me = self._identity
-            self._con.execute("INSERT INTO tao_opt_writer (slot, pid, host, token, since) VALUES (0, ?, ?, ?, ?)",
-                              (me.pid, me.host, me.token, me.since))
+            self._con.execute(
+                "INSERT INTO tao_opt_writer (slot, pid, host, token, since) VALUES (0, ?, ?, ?, ?)",
+                (me.pid, me.host, me.token, me.since),
+            )
         elif row[2] != self._identity.token:
             raise ArchiveLockedError(
                 f"archive {self._name}: another writer ({describe_holder(*row[:2], row[3])}) took the file over; "
@@ -342,8 +367,10 @@ class SQLiteStorage(Storage):
         for i, row in enumerate(self._con.execute(f"SELECT {_RECORD_COLUMNS} FROM records ORDER BY id")):
             record = _row_to_record(row, self._name, dim)
             if record.id != i:
-                raise ValueError(f"archive {self._name}: record ids must run 0, 1, 2...; record {record.id} "
-                                 f"is stored where id {i} belongs")
+                raise ValueError(
+                    f"archive {self._name}: record ids must run 0, 1, 2...; record {record.id} "
+                    f"is stored where id {i} belongs"
+                )
             dim = record.x.size
             records.append(record)
         meta = {}
@@ -351,7 +378,7 @@ class SQLiteStorage(Storage):
             loads_stored(text, f"archive {self._name}: meta key {key!r}")
             meta[str(key)] = text
         history = []
-        for i, (seq, text) in enumerate(self._con.execute("SELECT seq, row FROM history ORDER BY seq")):
+        for seq, text in self._con.execute("SELECT seq, row FROM history ORDER BY seq"):
             if not isinstance(loads_stored(text, f"archive {self._name}: history row {seq}"), dict):
                 raise ValueError(f"archive {self._name}: history row {seq} is not a JSON object")
             history.append(text)
@@ -483,8 +510,10 @@ def _row_to_record(row: tuple, name: str, dim: int | None) -> Record:
     if status not in STATUSES:  # a file from elsewhere may have been written without our CHECK constraint
         raise ValueError(f"{where} has unknown status {status!r}")
     coords = loads_stored(x, f"{where}, field x")
-    if not isinstance(coords, list) or not coords or not all(
-        isinstance(v, (int, float)) and not isinstance(v, bool) for v in coords
+    if (
+        not isinstance(coords, list)
+        or not coords
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in coords)
     ):
         raise ValueError(f"{where}, field x: expected a list of numbers, got {x[:80]!r}")
     try:

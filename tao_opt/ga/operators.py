@@ -21,7 +21,6 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 from deap import base, tools
-
 from scipy.stats import qmc
 
 __all__ = [
@@ -141,7 +140,9 @@ class Individual(list):
         return twin
 
 
-def make_individual(x: Sequence[float], value: float | None, maximize: bool, record_id: int | None = None) -> Individual:
+def make_individual(
+    x: Sequence[float], value: float | None, maximize: bool, record_id: int | None = None
+) -> Individual:
     """An :class:`Individual` at ``x`` whose fitness is ``value`` (None leaves it invalid)."""
     ind = Individual(x, maximize, record_id)
     if value is not None:
@@ -155,7 +156,9 @@ def assign_value(ind: Individual, value: float) -> None:
     ind.fitness.wvalues = (float(value) * ind.fitness.weights[0],)
 
 
-def make_individuals(X: np.ndarray, values: Sequence[float], maximize: bool, record_ids: Sequence[int]) -> list[Individual]:
+def make_individuals(
+    X: np.ndarray, values: Sequence[float], maximize: bool, record_ids: Sequence[int]
+) -> list[Individual]:
     """One :class:`Individual` per row of ``X`` (shape ``(n, N)``) with its value and record id.
 
     The batch form of :func:`make_individual`: the rows are converted to
@@ -175,7 +178,9 @@ def make_individuals(X: np.ndarray, values: Sequence[float], maximize: bool, rec
 
 def latin_hypercube(n: int, lower: np.ndarray, upper: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """``n`` points of a Latin hypercube in the box, shape ``(n, N)``, user units."""
-    sampler = qmc.LatinHypercube(d=lower.size, rng=rng) if _qmc_takes_rng() else qmc.LatinHypercube(d=lower.size, seed=rng)
+    sampler = (
+        qmc.LatinHypercube(d=lower.size, rng=rng) if _qmc_takes_rng() else qmc.LatinHypercube(d=lower.size, seed=rng)
+    )
     return qmc.scale(sampler.random(n), lower, upper)
 
 
@@ -245,7 +250,9 @@ def _returned(out: Any, given: tuple[Individual, ...], name: str) -> tuple[Indiv
     try:
         items = tuple(out)
     except TypeError:
-        raise ValueError(f"{name} must return a tuple of {len(given)} individual(s) (DEAP's convention), got {out!r}") from None
+        raise ValueError(
+            f"{name} must return a tuple of {len(given)} individual(s) (DEAP's convention), got {out!r}"
+        ) from None
     if len(items) != len(given):
         raise ValueError(f"{name} must return {len(given)} individual(s) (DEAP's convention), got {len(items)}")
     result = []
@@ -267,7 +274,9 @@ def _returned(out: Any, given: tuple[Individual, ...], name: str) -> tuple[Indiv
 def select_best(pool: Sequence[Individual], k: int) -> list[Individual]:
     """The ``k`` fittest individuals (what NSGA-II's ranking reduces to with one
     objective); ties keep the earlier archive id first, so the choice is deterministic."""
-    ordered = sorted(pool, key=lambda ind: (-ind.fitness.wvalues[0], ind.record_id if ind.record_id is not None else -1))
+    ordered = sorted(
+        pool, key=lambda ind: (-ind.fitness.wvalues[0], ind.record_id if ind.record_id is not None else -1)
+    )
     return ordered[:k]
 
 

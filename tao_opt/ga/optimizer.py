@@ -20,10 +20,16 @@ from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import as_objective_value
 from tao_opt.ga import operators as ops
 from tao_opt.monitor import TopologyMonitor
-from tao_opt.profile import settings_for
 from tao_opt.pipeline import (
-    CONFIRM_SOURCE, REPLICATE_SOURCE, ExpandBounds, Phase, Pipeline, as_expand_bounds, start_points,
+    CONFIRM_SOURCE,
+    REPLICATE_SOURCE,
+    ExpandBounds,
+    Phase,
+    Pipeline,
+    as_expand_bounds,
+    start_points,
 )
+from tao_opt.profile import settings_for
 from tao_opt.runcore import batch_pairs, best_point, candidate_id, coerce_value, generation_row, is_batch
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.factory import make_stage
@@ -45,6 +51,8 @@ _SETTINGS_KEY = "ga_settings"
 _MODES = ("generational", "steady-state")
 _SELECTIONS = ("best", "tournament")
 _INITIALS = ("lhs", "uniform")
+
+
 class _DefaultMonitor:
     """The ``monitor`` default: a :class:`~tao_opt.monitor.TopologyMonitor` with the run's profile."""
 
@@ -199,7 +207,8 @@ class TAOptimizer:
         self.space = as_space(bounds, names)
         self._width0 = self.space.width.copy()
         if max_evaluations is not None and (
-            isinstance(max_evaluations, (bool, np.bool_)) or not isinstance(max_evaluations, (int, np.integer))
+            isinstance(max_evaluations, (bool, np.bool_))
+            or not isinstance(max_evaluations, (int, np.integer))
             or max_evaluations < 1
         ):
             raise ValueError(f"max_evaluations must be a positive integer or None, got {max_evaluations!r}")
@@ -213,17 +222,25 @@ class TAOptimizer:
             raise ValueError(f"maximize must be True or False, got {maximize!r}")
         self.maximize = bool(maximize)
         self.population_size = _check_int("population_size", population_size, minimum=2)
-        self.offspring_size = _check_int("offspring_size", offspring_size, minimum=1) if offspring_size is not None else self.population_size
+        self.offspring_size = (
+            _check_int("offspring_size", offspring_size, minimum=1)
+            if offspring_size is not None
+            else self.population_size
+        )
         self.mode = _check_choice("mode", mode, _MODES)
         self.initial = _check_choice("initial", initial, _INITIALS)
         self.selection = _check_choice("selection", selection, _SELECTIONS)
         self.crossover_prob = _check_probability("crossover_prob", crossover_prob)
         self.crossover_eta = _check_positive("crossover_eta", crossover_eta)
         self.mutation_eta = _check_positive("mutation_eta", mutation_eta)
-        self.mutation_prob = _check_probability("mutation_prob", mutation_prob) if mutation_prob is not None else 1.0 / self.space.dim
+        self.mutation_prob = (
+            _check_probability("mutation_prob", mutation_prob) if mutation_prob is not None else 1.0 / self.space.dim
+        )
         self.tournament_size = _check_int("tournament_size", tournament_size, minimum=2)
         self.max_replacements = (
-            _check_int("max_replacements", max_replacements, minimum=0) if max_replacements is not None else self.population_size
+            _check_int("max_replacements", max_replacements, minimum=0)
+            if max_replacements is not None
+            else self.population_size
         )
         for name, op in (("mate", mate), ("mutate", mutate), ("select", select)):
             if op is not None and not callable(op):
@@ -235,8 +252,10 @@ class TAOptimizer:
                 raise ValueError(f"stop_rules must hold StopRule objects, got {rule!r}")
         self.profile = settings_for(profile).profile.value  # ValueError naming profile
         if monitor is not _DEFAULT and monitor is not None and profile != "default":
-            raise ValueError("profile configures the default monitor; give it to your own monitor instead "
-                             f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}")
+            raise ValueError(
+                "profile configures the default monitor; give it to your own monitor instead "
+                f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}"
+            )
         self.monitor = _default_monitor(self.profile) if monitor is _DEFAULT else monitor
 
         self.archive = _open_archive(archive, duplicate_tol)
@@ -249,10 +268,13 @@ class TAOptimizer:
         self._open: set[int] = set()  # pending GA records of the current generation
         self._population: list[ops.Individual] = []
         self._children: dict[int, ops.Individual] = {}  # record id -> child of the current generation
-        self._n_evaluations = 0  # results told for asked candidates, every source (GA, replicates, stages, confirmations)
+        self._n_evaluations = (
+            0  # results told for asked candidates, every source (GA, replicates, stages, confirmations)
+        )
         self._history: list[GenerationDiagnostics] = []
-        self._pipe = Pipeline(self, max_evaluations=self.max_evaluations, expand=self.expand_bounds,
-                              follow_up=self.follow_up)
+        self._pipe = Pipeline(
+            self, max_evaluations=self.max_evaluations, expand=self.expand_bounds, follow_up=self.follow_up
+        )
         self._load()
         self._pipe.load()
 
@@ -345,7 +367,7 @@ class TAOptimizer:
         # candidates created now are recorded as asked in the creating write, and are exactly what is taken
         marked = not self._state.created and self._create_generation(hand_out=n) > 0
         take = self._queue if n is None else self._queue[:n]
-        self._queue = self._queue[len(take):]
+        self._queue = self._queue[len(take) :]
         return self._hand_out(take, mark=not marked)
 
     def tell(self, candidate: Candidate | int | Iterable[Candidate | int], value: Any = None) -> None:
@@ -401,7 +423,9 @@ class TAOptimizer:
             elif record.status != "pending" or not self._pipe.owns(record):
                 self._refuse(record)
             number = None if failure is not None else coerce_value(value, record.id)
-            checked.append((record, number, failure or (None if number is not None else f"objective value was {value!r}")))
+            checked.append(
+                (record, number, failure or (None if number is not None else f"objective value was {value!r}"))
+            )
         with self.archive.transaction():
             for record, number, reason in checked:
                 if record.source in _GA_TOLD:
@@ -414,8 +438,9 @@ class TAOptimizer:
         if record.status != "pending":
             told = f"value {record.value!r}" if record.status == "evaluated" else f"failure {record.reason!r}"
             raise ValueError(f"candidate {record.id} was already told ({record.status}, {told})")
-        raise ValueError(f"candidate {record.id} was created by {record.source!r}, and is not a candidate this "
-                         "optimizer waits for")
+        raise ValueError(
+            f"candidate {record.id} was created by {record.source!r}, and is not a candidate this optimizer waits for"
+        )
 
     def tell_failure(self, candidate: Candidate | int, reason: str) -> None:
         """Mark a candidate failed (the solver crashed, did not converge...) with the reason.
@@ -459,7 +484,11 @@ class TAOptimizer:
         ids: list[int] = [0] * len(numbers)
         with self.archive.transaction():
             ok = [i for i, v in enumerate(numbers) if v is not None]
-            evaluated = self.archive.add_evaluated(points[ok], [numbers[i] for i in ok], generation=-1, source=source) if ok else []
+            evaluated = (
+                self.archive.add_evaluated(points[ok], [numbers[i] for i in ok], generation=-1, source=source)
+                if ok
+                else []
+            )
             for i, rid in zip(ok, evaluated):
                 ids[i] = rid
             for i in (i for i, v in enumerate(numbers) if v is None):
@@ -511,12 +540,22 @@ class TAOptimizer:
             the reason is logged at INFO.
         """
         report = self.analyze(levels=0, noise_multiples=(getattr(self.monitor, "noise_multiple", 2.0),))
-        advice = self.recommendation if self.monitor is not None and self.monitor.last_advice is not None else recommend(report)
+        advice = (
+            self.recommendation
+            if self.monitor is not None and self.monitor.last_advice is not None
+            else recommend(report)
+        )
         if advice.recommendation in (Recommendation.CONTINUE_GA, Recommendation.EXPAND_BOUNDS):
             logger.info("next_stage: no stage to carry out: %s", advice.text)
             return None
         return make_stage(
-            advice, archive=self.archive, space=self.space, maximize=self.maximize, report=report, seed=self.seed, **options
+            advice,
+            archive=self.archive,
+            space=self.space,
+            maximize=self.maximize,
+            report=report,
+            seed=self.seed,
+            **options,
         )
 
     def _advice(self) -> Advice | None:
@@ -530,8 +569,9 @@ class TAOptimizer:
             if merged.y.size == 0:
                 return None
             saved = _monitor_state(self.monitor)  # the analysis again must not move the monitor's warm start
-            self.monitor.diagnose(merged.X, merged.y, space=self.space, maximize=self.maximize,
-                                  generation=max(0, self.generation - 1))
+            self.monitor.diagnose(
+                merged.X, merged.y, space=self.space, maximize=self.maximize, generation=max(0, self.generation - 1)
+            )
             _restore_monitor(self.monitor, saved)
             advice = self.monitor.last_advice
         if advice is not None and advice.recommendation.value != "continue-ga" and start_points(advice) is None:
@@ -552,9 +592,11 @@ class TAOptimizer:
     def _ga_partial(self) -> bool:
         """The current generation has results but is not complete (the budget ended it)."""
         if self.mode == "generational":
-            return self._state.created and any(self.archive.record(i).status != "pending"
-                                               for i in range(self._state.watermark, len(self.archive))
-                                               if self.archive.record(i).source in _GA_TOLD)
+            return self._state.created and any(
+                self.archive.record(i).status != "pending"
+                for i in range(self._state.watermark, len(self.archive))
+                if self.archive.record(i).source in _GA_TOLD
+            )
         return self._state.told_in_generation > 0
 
     def _ga_force_complete(self) -> None:
@@ -629,7 +671,9 @@ class TAOptimizer:
         if self.mode == "steady-state":
             self._reasked = {r.id for r in ga_records if r.status == "pending" and r.ask_time is not None}
         if pending:
-            logger.info("resuming at generation %d: %d pending candidates will be asked again", self.generation, len(pending))
+            logger.info(
+                "resuming at generation %d: %d pending candidates will be asked again", self.generation, len(pending)
+            )
         self._advance()
 
     # ------------------------------------------------------------------ generations
@@ -647,7 +691,9 @@ class TAOptimizer:
             if g == 0:
                 xs = self._initial_points(self.population_size)
             elif not self._population:  # every candidate so far failed: sample afresh rather than breed from nothing
-                xs = ops.uniform_random(self.offspring_size, self.space.lower, self.space.upper, self._rng.numpy_generator())
+                xs = ops.uniform_random(
+                    self.offspring_size, self.space.lower, self.space.upper, self._rng.numpy_generator()
+                )
             else:
                 children, xs = self._offspring(self._population, self.offspring_size, rand)
         replicates = self._replicates(g) if g > 0 and self._history else np.zeros((0, self.space.dim))
@@ -700,16 +746,22 @@ class TAOptimizer:
         with self.archive.transaction():
             self.archive.append_history(row)
             if replicates is not None and len(replicates):
-                self._queue[:0] = self.archive.add_candidates(replicates, self._state.generation, source=REPLICATE_SOURCE)
+                self._queue[:0] = self.archive.add_candidates(
+                    replicates, self._state.generation, source=REPLICATE_SOURCE
+                )
             self._save_state()
         self._history.append(row)
         logger.info(
-            "generation %d complete: %d evaluations, best %s", row["generation"], row["n_evaluations"], row.get("best_value")
+            "generation %d complete: %d evaluations, best %s",
+            row["generation"],
+            row["n_evaluations"],
+            row.get("best_value"),
         )
 
     def _diagnose(self) -> GenerationDiagnostics:
-        return generation_row(self.archive, self.monitor, self.space, self.maximize, self._state.generation,
-                              self._n_evaluations)
+        return generation_row(
+            self.archive, self.monitor, self.space, self.maximize, self._state.generation, self._n_evaluations
+        )
 
     def _new_individuals(self) -> list[ops.Individual]:
         """The records evaluated since the last selection (the generation's children, replacements,
@@ -738,8 +790,12 @@ class TAOptimizer:
     def _steady_open(self) -> set[int]:
         if self.mode != "steady-state":
             return set()
-        return {r.id for src in _GA_TOLD for r in self.archive.records(status="pending", source=src)
-                if r.ask_time is not None}
+        return {
+            r.id
+            for src in _GA_TOLD
+            for r in self.archive.records(status="pending", source=src)
+            if r.ask_time is not None
+        }
 
     def _ask_steady(self, n: int) -> list[Candidate]:
         if not self._state.created:
@@ -752,7 +808,7 @@ class TAOptimizer:
             self._reasked.difference_update(again)
             return self._hand_out(again)
         take = self._queue[:n]
-        self._queue = self._queue[len(take):]
+        self._queue = self._queue[len(take) :]
         missing = n - len(take)
         if missing:
             take += self._breed(missing)
@@ -840,8 +896,11 @@ class TAOptimizer:
         if k >= self.max_replacements:
             if getattr(self, "_warned_limit", None) != self.generation:  # once per generation
                 self._warned_limit = self.generation
-                logger.warning("generation %d: replacement limit %d reached; later failed candidates are not replaced",
-                               self.generation, self.max_replacements)
+                logger.warning(
+                    "generation %d: replacement limit %d reached; later failed candidates are not replaced",
+                    self.generation,
+                    self.max_replacements,
+                )
             return
         stream = ops.OwnRandom(_derived_seed(self.seed, self._state.generation, k))
         with stream.active() as rand:
@@ -884,7 +943,9 @@ class TAOptimizer:
 
     # ------------------------------------------------------------------ operators
 
-    def _offspring(self, parents: Sequence[ops.Individual], n: int, rand: Any) -> tuple[list[ops.Individual], np.ndarray]:
+    def _offspring(
+        self, parents: Sequence[ops.Individual], n: int, rand: Any
+    ) -> tuple[list[ops.Individual], np.ndarray]:
         """``n`` children of ``parents``, clipped to the box, none a copy of an evaluated point.
 
         An expensive evaluation of an exact copy (a child that crossover and
@@ -893,7 +954,9 @@ class TAOptimizer:
         times. Returns the children (their values set to the clipped rows) and
         their rows ``xs``. Must run inside the optimizer's random stream.
         """
-        children = ops.vary(parents, n, mate=self._mate, mutate=self._mutate, crossover_prob=self.crossover_prob, rand=rand)
+        children = ops.vary(
+            parents, n, mate=self._mate, mutate=self._mutate, crossover_prob=self.crossover_prob, rand=rand
+        )
         low, up = self._box_lists
         xs = self.space.clip(np.array(children, dtype=float))
         copies = self.archive.repeats(xs)
@@ -924,9 +987,7 @@ class TAOptimizer:
     def _mutate(self, individual: ops.Individual) -> Any:
         if self._user_ops["mutate"] is not None:
             return self._user_ops["mutate"](individual)
-        return tools.mutPolynomialBounded(
-            individual, self.mutation_eta, *self._box_lists, self.mutation_prob
-        )
+        return tools.mutPolynomialBounded(individual, self.mutation_eta, *self._box_lists, self.mutation_prob)
 
     def _select(self, pool: list[ops.Individual], k: int) -> list[ops.Individual]:
         if self._user_ops["select"] is not None:
@@ -945,8 +1006,10 @@ def _open_archive(archive: Archive | str | os.PathLike[str] | None, duplicate_to
         return Archive(**kwargs)
     if isinstance(archive, Archive):
         if duplicate_tol is not None and float(duplicate_tol) != archive.duplicate_tol:
-            raise ValueError(f"duplicate_tol={duplicate_tol!r} differs from the given archive's "
-                             f"duplicate_tol={archive.duplicate_tol!r}; set it on the Archive")
+            raise ValueError(
+                f"duplicate_tol={duplicate_tol!r} differs from the given archive's "
+                f"duplicate_tol={archive.duplicate_tol!r}; set it on the Archive"
+            )
         return archive
     if isinstance(archive, (str, os.PathLike)):
         return Archive(Path(archive), **kwargs)

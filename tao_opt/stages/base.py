@@ -16,8 +16,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.archive import Archive
+from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.runcore import batch_pairs, best_point_near, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopReason
@@ -47,14 +47,20 @@ class Stage(ABC):
     name: str = "stage"
 
     def __init__(self, *, archive: Any, space: SearchSpace, maximize: bool, source: str, max_evaluations: int) -> None:
-        if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, (int, np.integer)) or max_evaluations < 1:
+        if (
+            isinstance(max_evaluations, bool)
+            or not isinstance(max_evaluations, (int, np.integer))
+            or max_evaluations < 1
+        ):
             raise ValueError(f"max_evaluations must be a positive integer, got {max_evaluations!r}")
         if not isinstance(archive, Archive):
             raise TypeError(f"archive must be a tao_opt Archive, got {type(archive).__name__}")
         space = as_space(space)
         if archive.space is not None and archive.space != space and not _contains(space, archive.space):
-            raise ValueError("space differs from the archive's space: a stage searches the box of its data "
-                             "(or a wider one with the same parameters, after an expansion of the bounds)")
+            raise ValueError(
+                "space differs from the archive's space: a stage searches the box of its data "
+                "(or a wider one with the same parameters, after an expansion of the bounds)"
+            )
         self.archive = archive
         self.space = space
         self.maximize = bool(maximize)
@@ -222,7 +228,9 @@ class Stage(ABC):
 
     def __repr__(self) -> str:
         state = "stopped" if self.stopped else "running"
-        return f"{type(self).__name__}({state}, {self.n_evaluations}/{self.max_evaluations} evaluations, step {self.step})"
+        return (
+            f"{type(self).__name__}({state}, {self.n_evaluations}/{self.max_evaluations} evaluations, step {self.step})"
+        )
 
     def stop(self) -> StopDecision:
         """Falsy while the stage should go on; else the reasons, with figures."""
@@ -241,5 +249,8 @@ class Stage(ABC):
 
 def _contains(wide: SearchSpace, narrow: SearchSpace) -> bool:
     """Whether ``wide`` has the parameters of ``narrow`` and a box that contains its box."""
-    return (wide.names == narrow.names and bool(np.all(wide.lower <= narrow.lower))
-            and bool(np.all(wide.upper >= narrow.upper)))
+    return (
+        wide.names == narrow.names
+        and bool(np.all(wide.lower <= narrow.lower))
+        and bool(np.all(wide.upper >= narrow.upper))
+    )

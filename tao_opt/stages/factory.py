@@ -34,8 +34,10 @@ def _starts(advice: Advice, report: Any) -> np.ndarray:
     if advice.start_points is not None:
         return np.asarray(advice.start_points, dtype=float)
     if report is None:
-        raise ValueError(f"make_stage needs the report the advice {advice.recommendation.value!r} was made from "
-                         "(its starts are rows of the report's data)")
+        raise ValueError(
+            f"make_stage needs the report the advice {advice.recommendation.value!r} was made from "
+            "(its starts are rows of the report's data)"
+        )
     X = np.asarray(report.X, dtype=float)
     bad = [s for s in advice.starts if not 0 <= s < X.shape[0]]
     if bad:
@@ -81,15 +83,21 @@ def make_stage(
         TypeError: ``advice`` is not an :class:`Advice`.
     """
     if not isinstance(advice, Advice):
-        raise TypeError(f"advice must be an Advice (from recommend() or monitor.last_advice), got {type(advice).__name__}")
+        raise TypeError(
+            f"advice must be an Advice (from recommend() or monitor.last_advice), got {type(advice).__name__}"
+        )
     space = as_space(space)
     rec = advice.recommendation
     if rec == Recommendation.CONTINUE_GA:
-        raise ValueError("the advice is 'continue-ga': there is no follow-up stage to carry out; keep running the GA "
-                         f"({advice.text})")
+        raise ValueError(
+            "the advice is 'continue-ga': there is no follow-up stage to carry out; keep running the GA "
+            f"({advice.text})"
+        )
     if rec == Recommendation.EXPAND_BOUNDS:
-        raise ValueError("the advice is 'expand-bounds': no stage can carry it out inside this search box; widen the "
-                         f"bounds in the outward direction and resume ({advice.text})")
+        raise ValueError(
+            "the advice is 'expand-bounds': no stage can carry it out inside this search box; widen the "
+            f"bounds in the outward direction and resume ({advice.text})"
+        )
     if not advice.starts and advice.start_points is None:
         raise ValueError(f"the advice {rec.value!r} names no start point")
     noise = _noise_level(advice, report)

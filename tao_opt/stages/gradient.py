@@ -77,8 +77,10 @@ def default_budget(n_dims: int) -> int:
 
 
 def _positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (
-        math.isfinite(float(value)) and value > 0
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.integer, np.floating))
+        or not (math.isfinite(float(value)) and value > 0)
     ):
         raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
     return float(value)
@@ -211,7 +213,13 @@ class GradientAscent(Stage):
         inside = int((np.sqrt(((U - self.center) ** 2).sum(axis=1)) <= radius).sum())
         quadratic = inside >= 3 * n + 2
         return local_regression(
-            U, v, self.center, self.h, quadratic=quadratic, noise_sd=self._noise_sd, radius=radius,
+            U,
+            v,
+            self.center,
+            self.h,
+            quadratic=quadratic,
+            noise_sd=self._noise_sd,
+            radius=radius,
             min_points=(2 * n + 1) if quadratic else (n + 2),
         )
 
@@ -308,9 +316,11 @@ class GradientAscent(Stage):
                 return
             self._stop_with_finish(
                 "gradient-within-uncertainty",
-                (f"gradient-ascent: the estimated gradient |g| = {np.linalg.norm(model.gradient):.3g} is within its "
-                 f"uncertainty (Wald {model.wald:.3g} below the chi-square {self.significance:.0%} quantile, N = "
-                 f"{self.space.dim}) at stencil spacing h = {self.h:.3g}; value there {self._sign * model.value:.6g}"),
+                (
+                    f"gradient-ascent: the estimated gradient |g| = {np.linalg.norm(model.gradient):.3g} is within its "
+                    f"uncertainty (Wald {model.wald:.3g} below the chi-square {self.significance:.0%} quantile, N = "
+                    f"{self.space.dim}) at stencil spacing h = {self.h:.3g}; value there {self._sign * model.value:.6g}"
+                ),
             )
             return
         gn = float(np.linalg.norm(model.gradient))
@@ -324,18 +334,25 @@ class GradientAscent(Stage):
         if self._small >= self.patience:
             self._stop_with_finish(
                 "improvement-below-noise",
-                (f"gradient-ascent: the fitted value improved by less than N_L = {self.noise_level:.3g} over "
-                 f"{self.patience} consecutive steps"),
+                (
+                    f"gradient-ascent: the fitted value improved by less than N_L = {self.noise_level:.3g} over "
+                    f"{self.patience} consecutive steps"
+                ),
             )
             return True
         return False
 
     def _finish_resolution(self) -> None:
         if self.n_accepted == 0 and self.model is not None and gradient_is_significant(self.model, self.significance):
-            self._finish(HAND_BACK, (
-                f"gradient-ascent: hands the run back to the GA: the local model's gradient is significant (Wald "
-                f"{self.model.wald:.3g}) but no step along it improved, down to a trust radius of {self.trust:.3g}; "
-                "the start is not in one smooth basin a local method can climb"), self._figures())
+            self._finish(
+                HAND_BACK,
+                (
+                    f"gradient-ascent: hands the run back to the GA: the local model's gradient is significant (Wald "
+                    f"{self.model.wald:.3g}) but no step along it improved, down to a trust radius of {self.trust:.3g}; "
+                    "the start is not in one smooth basin a local method can climb"
+                ),
+                self._figures(),
+            )
             return
         self._stop_with_finish(
             "step-below-resolution",
@@ -344,13 +361,18 @@ class GradientAscent(Stage):
 
     def _finish(self, rule: str, message: str, figures: dict[str, Any]) -> None:
         """Stop; a budget that runs out while the gradient is still significant hands the run back."""
-        if (rule == "max-evaluations" and self.model is not None
-                and gradient_is_significant(self.model, self.significance)):
+        if (
+            rule == "max-evaluations"
+            and self.model is not None
+            and gradient_is_significant(self.model, self.significance)
+        ):
             rule = HAND_BACK
-            message = (f"gradient-ascent: hands the run back to the GA: its budget of {self.max_evaluations} "
-                       f"evaluations ran out while the gradient was still significant (Wald {self.model.wald:.3g}, "
-                       f"{self.n_accepted} steps accepted): a curved valley or a long climb the local method does "
-                       "not finish")
+            message = (
+                f"gradient-ascent: hands the run back to the GA: its budget of {self.max_evaluations} "
+                f"evaluations ran out while the gradient was still significant (Wald {self.model.wald:.3g}, "
+                f"{self.n_accepted} steps accepted): a curved valley or a long climb the local method does "
+                "not finish"
+            )
             figures = {**self._figures(), **figures}
         super()._finish(rule, message, figures)
 
@@ -365,8 +387,16 @@ class GradientAscent(Stage):
         n = self.space.dim
         for scale in dict.fromkeys((self.h, self._clip_h(2.0 * self.h))):
             try:
-                model = local_regression(U, v, self.center, scale, quadratic=True, noise_sd=self._noise_sd,
-                                         radius=2.5 * scale, min_points=2 * n + 2)
+                model = local_regression(
+                    U,
+                    v,
+                    self.center,
+                    scale,
+                    quadratic=True,
+                    noise_sd=self._noise_sd,
+                    radius=2.5 * scale,
+                    min_points=2 * n + 2,
+                )
             except ValueError:
                 continue
             q = model.curvature
@@ -375,7 +405,9 @@ class GradientAscent(Stage):
             d = -model.gradient / (2.0 * q)
             dist = float(np.linalg.norm(d))
             if dist > 2.0 * scale or dist < 1e-9:
-                logger.debug("gradient-ascent: Newton point at %.3g from the center, beyond 2 h = %.3g", dist, 2 * scale)
+                logger.debug(
+                    "gradient-ascent: Newton point at %.3g from the center, beyond 2 h = %.3g", dist, 2 * scale
+                )
                 continue
             p = self.center + d
             if np.any(p < 0.0) or np.any(p > 1.0):
@@ -393,8 +425,13 @@ class GradientAscent(Stage):
             if found is not None:
                 p, predicted, scale = found
                 self._finish_pending = (rule, message, p, predicted)
-                self._finish_figures.update({"distance": float(np.linalg.norm(p - self.center)), "scale": scale,
-                                             "predicted": float(self._sign * predicted)})
+                self._finish_figures.update(
+                    {
+                        "distance": float(np.linalg.norm(p - self.center)),
+                        "scale": scale,
+                        "predicted": float(self._sign * predicted),
+                    }
+                )
                 self._phase = "finish"
                 self._propose([p] * self.finish_repeats)
                 return
@@ -408,14 +445,21 @@ class GradientAscent(Stage):
         reference = self.center_value if self.center_value is not None else -math.inf
         mean = float(np.mean(values)) if values else -math.inf
         kept = bool(values) and mean > reference
-        self._finish_figures.update({"kept": kept, "mean": float(self._sign * mean) if values else None,
-                                     "reference": None if self.center_value is None else float(self._sign * reference)})
+        self._finish_figures.update(
+            {
+                "kept": kept,
+                "mean": float(self._sign * mean) if values else None,
+                "reference": None if self.center_value is None else float(self._sign * reference),
+            }
+        )
         if kept:
             self.center = np.array(p, dtype=float)
             self.center_value = mean
-            message += (f"; the Newton finishing point (mean of {len(values)} evaluations "
-                        f"{self._sign * mean:.6g} > fitted value {self._sign * reference:.6g} at the previous center) "
-                        "is the result")
+            message += (
+                f"; the Newton finishing point (mean of {len(values)} evaluations "
+                f"{self._sign * mean:.6g} > fitted value {self._sign * reference:.6g} at the previous center) "
+                "is the result"
+            )
         else:
             message += "; the Newton finishing point was not better and was dropped"
         logger.debug("gradient-ascent: Newton finish %s", self._finish_figures)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import logging
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -76,8 +76,17 @@ class MultistartGradientAscent:
         self.source = source
         self.max_evaluations = int(total)
         self.ascents = [
-            GradientAscent(p, archive=archive, space=space, maximize=maximize, noise_level=noise_level,
-                           seed=np.random.default_rng(s), max_evaluations=int(per), source=source, **options)
+            GradientAscent(
+                p,
+                archive=archive,
+                space=space,
+                maximize=maximize,
+                noise_level=noise_level,
+                seed=np.random.default_rng(s),
+                max_evaluations=int(per),
+                source=source,
+                **options,
+            )
             for p, s in zip(pts, children)
         ]
         self._merged: dict[int, StopReason] = {}
@@ -94,7 +103,7 @@ class MultistartGradientAscent:
     def _merge_check(self) -> None:
         active = self._active()
         for a_pos, i in enumerate(active):
-            for j in active[a_pos + 1:]:
+            for j in active[a_pos + 1 :]:
                 if i in self._merged or j in self._merged:
                     continue
                 ai, aj = self.ascents[i], self.ascents[j]
@@ -108,8 +117,9 @@ class MultistartGradientAscent:
                     self._merged[lose] = StopReason(
                         "merged", f"ascent {lose} reached the maximum of ascent {win}", {"ascent": lose, "into": win}
                     )
-                    self.ascents[lose]._finish("merged", f"ascent {lose} reached the maximum of ascent {win}",
-                                               {"into": win})
+                    self.ascents[lose]._finish(
+                        "merged", f"ascent {lose} reached the maximum of ascent {win}", {"into": win}
+                    )
                     logger.info("multistart: ascent %d merged into ascent %d", lose, win)
 
     def _room(self) -> int:
@@ -182,10 +192,16 @@ class MultistartGradientAscent:
         decisions = [a.stop() for a in self.ascents]
         if not all(decisions):
             if self.n_evaluations >= self.max_evaluations and not self.pending:
-                return StopDecision((StopReason(
-                    "max-evaluations", f"multistart: {self.n_evaluations} evaluations reached the stage's total budget "
-                    f"of {self.max_evaluations}", {"n_evaluations": self.n_evaluations,
-                                                    "max_evaluations": self.max_evaluations}),))
+                return StopDecision(
+                    (
+                        StopReason(
+                            "max-evaluations",
+                            f"multistart: {self.n_evaluations} evaluations reached the stage's total budget "
+                            f"of {self.max_evaluations}",
+                            {"n_evaluations": self.n_evaluations, "max_evaluations": self.max_evaluations},
+                        ),
+                    )
+                )
             return StopDecision(())
         reasons = []
         for i, d in enumerate(decisions):

@@ -112,10 +112,14 @@ class RidgelineExtrapolation(Stage):
         x0 = space.check_points(start, argument="start", inside=True)[0]
         e = np.asarray(direction, dtype=float).reshape(-1)
         if e.shape != (space.dim,) or not np.isfinite(e).all() or not np.linalg.norm(e) > 0:
-            raise ValueError(f"direction must be a finite non-zero vector of {space.dim} coordinates, got {direction!r}")
+            raise ValueError(
+                f"direction must be a finite non-zero vector of {space.dim} coordinates, got {direction!r}"
+            )
         if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 1:
             raise ValueError(f"degree must be an integer >= 1, got {degree!r}")
-        if n_slices is not None and (isinstance(n_slices, bool) or not isinstance(n_slices, (int, np.integer)) or n_slices < 1):
+        if n_slices is not None and (
+            isinstance(n_slices, bool) or not isinstance(n_slices, (int, np.integer)) or n_slices < 1
+        ):
             raise ValueError(f"n_slices must be a positive integer or None, got {n_slices!r}")
         if isinstance(patience, bool) or not isinstance(patience, (int, np.integer)) or patience < 1:
             raise ValueError(f"patience must be a positive integer, got {patience!r}")
@@ -190,8 +194,10 @@ class RidgelineExtrapolation(Stage):
         if self._last_point is not None and np.linalg.norm(p - self._last_point) < 1e-3 * self.h:
             self._finish(
                 "at-bounds",
-                ("ridgeline-extrapolation: the ridgeline leaves the search box here (the clipped curve point no "
-                 "longer moves); better values may lie beyond the bounds: consider expand-bounds"),
+                (
+                    "ridgeline-extrapolation: the ridgeline leaves the search box here (the clipped curve point no "
+                    "longer moves); better values may lie beyond the bounds: consider expand-bounds"
+                ),
                 self._figures(),
             )
             return
@@ -250,9 +256,11 @@ class RidgelineExtrapolation(Stage):
         if self._since_improvement >= self.patience:
             self._finish(
                 "no-improvement",
-                (f"ridgeline-extrapolation: {self.patience} consecutive steps along the ridgeline brought no value "
-                 f"above the best by more than N_L = {self.noise_level:.3g}; best {self._sign * self.best_value:.6g} "
-                 f"(start {self._sign * self.start_value:.6g}), {self.front - self.data_front:.3g} beyond the data"),
+                (
+                    f"ridgeline-extrapolation: {self.patience} consecutive steps along the ridgeline brought no value "
+                    f"above the best by more than N_L = {self.noise_level:.3g}; best {self._sign * self.best_value:.6g} "
+                    f"(start {self._sign * self.start_value:.6g}), {self.front - self.data_front:.3g} beyond the data"
+                ),
                 self._figures(),
             )
             return

@@ -61,8 +61,19 @@ class BoundaryConvergence(StopRule):
             return None
         noise, improvement, b1 = stalled
         verdict = row_value(last, "recommendation")
-        message = (f"for {k} consecutive generation{'s' if k > 1 else ''} the best point was one-sided "
-                   f"({row_value(last, 'best_location')}; verdict {verdict}) and the best value improved by "
-                   f"{improvement:.3g} <= N_L = {noise:.3g}")
-        return StopReason(self.name, message, {"generations": k, "recommendation": verdict, "noise_level": noise,
-                                               "improvement": improvement, "best_value": float(b1)})
+        message = (
+            f"for {k} consecutive generation{'s' if k > 1 else ''} the best point was one-sided "
+            f"({row_value(last, 'best_location')}; verdict {verdict}) and the best value improved by "
+            f"{improvement:.3g} <= N_L = {noise:.3g}"
+        )
+        return StopReason(
+            self.name,
+            message,
+            {
+                "generations": k,
+                "recommendation": verdict,
+                "noise_level": noise,
+                "improvement": improvement,
+                "best_value": float(b1),
+            },
+        )

@@ -29,4 +29,10 @@ def default_stop_rules() -> list[StopRule]:
     Compose your own list to change them, for example
     ``default_stop_rules() + [MaxEvaluations(500)]``.
     """
-    return [TopologyConvergence(), FewMaximaConvergence(), BoundaryConvergence(), Stagnation(tol=0.0, generations=30), MaxGenerations(1000)]
+    return [
+        TopologyConvergence(),
+        FewMaximaConvergence(),
+        BoundaryConvergence(),
+        Stagnation(tol=0.0, generations=30),
+        MaxGenerations(1000),
+    ]

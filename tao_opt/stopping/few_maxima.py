@@ -69,7 +69,9 @@ class FewMaximaConvergence(StopRule):
         for arg, value, low in (("generations", generations, 1), ("max_multistart", max_multistart, 2)):
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"{arg} must be an integer >= {low}, got {value!r}")
-        if min_points is not None and (isinstance(min_points, bool) or not isinstance(min_points, int) or min_points < 1):
+        if min_points is not None and (
+            isinstance(min_points, bool) or not isinstance(min_points, int) or min_points < 1
+        ):
             raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
         self.generations = generations
         self.max_multistart = max_multistart
@@ -78,8 +80,11 @@ class FewMaximaConvergence(StopRule):
     def _count(self, run: RunView, row: Any) -> int | None:
         n_points = row_value(row, "n_points")
         space = getattr(run, "space", None)
-        min_points = self.min_points if self.min_points is not None else (
-            5 * (space.dim + 1) if space is not None else row_value(row, "min_points"))
+        min_points = (
+            self.min_points
+            if self.min_points is not None
+            else (5 * (space.dim + 1) if space is not None else row_value(row, "min_points"))
+        )
         if n_points is None or (min_points is not None and int(n_points) < int(min_points)):
             return None
         noise = row_value(row, "noise_level")
@@ -110,10 +115,18 @@ class FewMaximaConvergence(StopRule):
         noise, improvement, b1 = stalled
         count = counts[-1]
         extremum = "maxima" if run.maximize else "minima"
-        message = (f"for {k} consecutive generation{'s' if k > 1 else ''} {count} interior {extremum} persisted "
-                   f"(N_L = {noise:.3g}, {row_value(last, 'n_points')} points) and the best point is interior; the best "
-                   f"value improved by {improvement:.3g} <= N_L: one local search from each")
-        figures = {"generations": k, "persistent_exact": count, "noise_level": noise, "improvement": improvement,
-                   "n_points": row_value(last, "n_points"), "max_multistart": self.max_multistart,
-                   "best_value": float(b1)}
+        message = (
+            f"for {k} consecutive generation{'s' if k > 1 else ''} {count} interior {extremum} persisted "
+            f"(N_L = {noise:.3g}, {row_value(last, 'n_points')} points) and the best point is interior; the best "
+            f"value improved by {improvement:.3g} <= N_L: one local search from each"
+        )
+        figures = {
+            "generations": k,
+            "persistent_exact": count,
+            "noise_level": noise,
+            "improvement": improvement,
+            "n_points": row_value(last, "n_points"),
+            "max_multistart": self.max_multistart,
+            "best_value": float(b1),
+        }
         return StopReason(self.name, message, figures)

@@ -79,7 +79,9 @@ class TargetValue(StopRule):
         reached = best >= self.target if run.maximize else best <= self.target
         if reached:
             return StopReason(
-                self.name, f"best value {best:.6g} reached the target {self.target:.6g}", {"best": best, "target": self.target}
+                self.name,
+                f"best value {best:.6g} reached the target {self.target:.6g}",
+                {"best": best, "target": self.target},
             )
         return None
 

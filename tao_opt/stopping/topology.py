@@ -82,21 +82,28 @@ class TopologyConvergence(StopRule):
     ) -> None:
         if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
-        if isinstance(noise_multiple, bool) or not isinstance(noise_multiple, (int, float)) or not (
-            math.isfinite(noise_multiple) and noise_multiple > 0
+        if (
+            isinstance(noise_multiple, bool)
+            or not isinstance(noise_multiple, (int, float))
+            or not (math.isfinite(noise_multiple) and noise_multiple > 0)
         ):
             raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")
         if curve not in _CURVES:
             raise ValueError(f"curve must be one of {_CURVES}, got {curve!r}")
-        if min_points is not None and (isinstance(min_points, bool) or not isinstance(min_points, int) or min_points < 1):
+        if min_points is not None and (
+            isinstance(min_points, bool) or not isinstance(min_points, int) or min_points < 1
+        ):
             raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
         if noise_level is not None and (
-            isinstance(noise_level, bool) or not isinstance(noise_level, (int, float))
+            isinstance(noise_level, bool)
+            or not isinstance(noise_level, (int, float))
             or not (math.isfinite(noise_level) and noise_level >= 0)
         ):
             raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
-        if isinstance(elite_tolerance, bool) or not isinstance(elite_tolerance, (int, float)) or not (
-            math.isfinite(elite_tolerance) and elite_tolerance > 0
+        if (
+            isinstance(elite_tolerance, bool)
+            or not isinstance(elite_tolerance, (int, float))
+            or not (math.isfinite(elite_tolerance) and elite_tolerance > 0)
         ):
             raise ValueError(f"elite_tolerance must be a finite number > 0, got {elite_tolerance!r}")
         if elite_generations is not None and (
@@ -168,10 +175,17 @@ class TopologyConvergence(StopRule):
             eps = self.noise_multiple * noise
             return sum(1 for p in row["interior_prominences"] if float(p) > 2.0 * eps)
         self._log_once(
-            logging.WARNING, "mismatch", int(row.get("generation", -1)),
+            logging.WARNING,
+            "mismatch",
+            int(row.get("generation", -1)),
             "topology-convergence: the history row of generation %s was computed at c=%s, N_L=%s and cannot be "
             "recounted at c=%s, N_L=%s on the %s curve; give the monitor the same settings",
-            row.get("generation"), row.get("noise_multiple"), row_noise, self.noise_multiple, noise, self.curve,
+            row.get("generation"),
+            row.get("noise_multiple"),
+            row_noise,
+            self.noise_multiple,
+            noise,
+            self.curve,
         )
         return None
 
@@ -188,9 +202,12 @@ class TopologyConvergence(StopRule):
         noise = self._noise(row)
         if noise is None:
             self._log_once(
-                logging.INFO, "noise", generation,
+                logging.INFO,
+                "noise",
+                generation,
                 "topology-convergence: generation %s: the noise level cannot be estimated (no close pairs, no "
-                "repeated evaluations); waiting (give noise_level= to decide)", generation,
+                "repeated evaluations); waiting (give noise_level= to decide)",
+                generation,
             )
             return False, "noise level unknown"
         count = self._count(row, noise)
@@ -258,13 +275,13 @@ class TopologyConvergence(StopRule):
                 return None
             before, now = float(b0), float(b1)
         improvement = (now - before) if run.maximize else (before - now)
-        noise_free = (bool(last.get("deterministic")) or last.get("noise_source") == "deterministic"
-                      or self.noise_level == 0)
+        noise_free = (
+            bool(last.get("deterministic")) or last.get("noise_source") == "deterministic" or self.noise_level == 0
+        )
         stall = self.stall and not noise_free
         if stall and not improvement < noise:
             return None
-        elite_improvement = (self._elite_improvement(rows[-1 - k], last, run.maximize)
-                             if with_elite and stall else None)
+        elite_improvement = self._elite_improvement(rows[-1 - k], last, run.maximize) if with_elite and stall else None
         if elite_improvement is not None and not elite_improvement < self.elite_tolerance * noise:
             return None
         eps = self.noise_multiple * noise
@@ -299,15 +316,20 @@ class TopologyConvergence(StopRule):
         }
         depth = last.get("depth")
         sense = "maximum" if run.maximize else "minimum"
-        level_words = (f"the noise-free tolerance {noise:.3g}" if noise_free else
-                       f"N_L = {noise:.3g}, {last.get('noise_source') or 'estimated'}"
-                       f"{', ' + str(last.get('noise_method')) if last.get('noise_method') else ''}")
+        level_words = (
+            f"the noise-free tolerance {noise:.3g}"
+            if noise_free
+            else f"N_L = {noise:.3g}, {last.get('noise_source') or 'estimated'}"
+            f"{', ' + str(last.get('noise_method')) if last.get('noise_method') else ''}"
+        )
         basin_words = ""
         if self.basin and last.get("basin_points") is not None:
             ratio = last.get("basin_ratio")
-            basin_words = (f"; a {last.get('basin_model')} model of the {last.get('basin_points')} best points fits "
-                           f"them within the noise (residual {'' if ratio is None else f'{ratio:.2g} x '}noise sd) "
-                           f"with its {sense} inside them")
+            basin_words = (
+                f"; a {last.get('basin_model')} model of the {last.get('basin_points')} best points fits "
+                f"them within the noise (residual {'' if ratio is None else f'{ratio:.2g} x '}noise sd) "
+                f"with its {sense} inside them"
+            )
         message = (
             f"for {k} consecutive generation{'s' if k > 1 else ''} exactly one interior {sense} persisted at eps = "
             f"{self.noise_multiple:g} N_L = {eps:.3g} ({level_words}; count: {self.curve} curve, "
@@ -315,10 +337,16 @@ class TopologyConvergence(StopRule):
             f"and it is the best point (value {now:.6g}, depth {depth if depth is not None else 'unknown'}, "
             f"{last.get('n_points')} points){basin_words}"
             + (f"; the best value improved by {improvement:.3g} < N_L over those generations" if stall else "")
-            + ("" if elite_improvement is None else
-               f", the mean of the {last.get('elite_size')} best values by {elite_improvement:.3g} < "
-               f"{self.elite_tolerance:g} N_L"
-               + ("" if self.elite != "sparse" else
-                  f" (required on sparse data: {last.get('n_points')} points < {self._sparse_points(run, last)})"))
+            + (
+                ""
+                if elite_improvement is None
+                else f", the mean of the {last.get('elite_size')} best values by {elite_improvement:.3g} < "
+                f"{self.elite_tolerance:g} N_L"
+                + (
+                    ""
+                    if self.elite != "sparse"
+                    else f" (required on sparse data: {last.get('n_points')} points < {self._sparse_points(run, last)})"
+                )
+            )
         )
         return StopReason(self.name, message, figures)

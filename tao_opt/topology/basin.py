@@ -113,8 +113,9 @@ def elite_indices(J: np.ndarray, size: int) -> np.ndarray:
     return np.argsort(-J, kind="stable")[:k]
 
 
-def local_noise_level(U: np.ndarray, J: np.ndarray, counts: np.ndarray, spread: np.ndarray,
-                      elite: np.ndarray) -> LocalNoise:
+def local_noise_level(
+    U: np.ndarray, J: np.ndarray, counts: np.ndarray, spread: np.ndarray, elite: np.ndarray
+) -> LocalNoise:
     """N_L near the best point: from repeats among ``elite``, else from pairs around it.
 
     Args:
@@ -183,7 +184,7 @@ def _design(D: np.ndarray, full: bool) -> np.ndarray:
 
 def _hessian(coef: np.ndarray, n: int, full: bool) -> np.ndarray:
     H = np.zeros((n, n))
-    q = coef[1 + n:]
+    q = coef[1 + n :]
     if not full:
         return np.diag(2.0 * q)
     t = 0
@@ -247,7 +248,7 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
     optimum = None
     inside = False
     if concave:
-        g = coef[1:1 + n]
+        g = coef[1 : 1 + n]
         d_opt = np.linalg.solve(H, -g)
         optimum = center + d_opt * scale
         lo, hi = P.min(axis=0), P.max(axis=0)
@@ -261,13 +262,34 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
         smooth = rms <= DETERMINISTIC_FIT_RTOL * span if span > 0 else True
     else:
         ratio = rms / noise_sd
-        smooth = ratio ** 2 <= float(stats.chi2.ppf(1.0 - BASIN_ALPHA, dof)) / dof
-    return BasinFit(int(elite.size), name, rms, noise_sd, ratio, concave, inside, optimum, bool(smooth),
-                    bool(concave and inside and smooth and located), bool(located))
+        smooth = ratio**2 <= float(stats.chi2.ppf(1.0 - BASIN_ALPHA, dof)) / dof
+    return BasinFit(
+        int(elite.size),
+        name,
+        rms,
+        noise_sd,
+        ratio,
+        concave,
+        inside,
+        optimum,
+        bool(smooth),
+        bool(concave and inside and smooth and located),
+        bool(located),
+    )
 
 
-def _located(A: np.ndarray, coef: np.ndarray, resid: np.ndarray, dof: int, n: int, full: bool,
-             center: np.ndarray, scale: np.ndarray, P: np.ndarray, noise_sd: float | None) -> bool:
+def _located(
+    A: np.ndarray,
+    coef: np.ndarray,
+    resid: np.ndarray,
+    dof: int,
+    n: int,
+    full: bool,
+    center: np.ndarray,
+    scale: np.ndarray,
+    P: np.ndarray,
+    noise_sd: float | None,
+) -> bool:
     """Whether the data pins the model's maximum down: over ``LOCATE_DRAWS`` draws of the
     coefficients from their sampling distribution (noise sd: the larger of the residuals' and the
     given one), at least 90 % are concave and the maxima's rms spread is at most
@@ -282,10 +304,10 @@ def _located(A: np.ndarray, coef: np.ndarray, resid: np.ndarray, dof: int, n: in
     for c in draws:
         H = _hessian(c, n, full)
         if np.all(np.linalg.eigvalsh(H) < 0):
-            optima.append(center + np.linalg.solve(H, -c[1:1 + n]) * scale)
+            optima.append(center + np.linalg.solve(H, -c[1 : 1 + n]) * scale)
     if len(optima) < 0.9 * LOCATE_DRAWS:
         return False
-    O = np.asarray(optima)
-    spread = math.sqrt(float(np.mean(np.sum((O - O.mean(axis=0)) ** 2, axis=1))))
+    opt = np.asarray(optima)
+    spread = math.sqrt(float(np.mean(np.sum((opt - opt.mean(axis=0)) ** 2, axis=1))))
     extent = math.sqrt(float(np.mean(np.sum((P - P.mean(axis=0)) ** 2, axis=1))))
     return spread <= LOCATE_FRACTION * extent

@@ -113,19 +113,22 @@ def _candidates(D: np.ndarray, rng: np.random.Generator, n_directions: int, hint
     nearest = np.argsort(np.einsum("ij,ij->i", D, D))[: 2 * n + 2]
     cov = np.cov(D, rowvar=False)
     axes = np.linalg.eigh(cov)[1].T
-    guided = np.concatenate([
-        -D.mean(axis=0, keepdims=True),  # x - mean: away from the bulk
-        -D[nearest],  # x - neighbour: away from each near neighbour
-        np.eye(n), -np.eye(n), axes, -axes,
-        hints,
-    ])
+    guided = np.concatenate(
+        [
+            -D.mean(axis=0, keepdims=True),  # x - mean: away from the bulk
+            -D[nearest],  # x - neighbour: away from each near neighbour
+            np.eye(n),
+            -np.eye(n),
+            axes,
+            -axes,
+            hints,
+        ]
+    )
     return np.concatenate([_unit_rows(random), _unit_rows(guided)])
 
 
 def _count_many(D: np.ndarray, U: np.ndarray) -> np.ndarray:
-    return np.concatenate([
-        np.count_nonzero(D @ U[s : s + _CHUNK].T >= 0.0, axis=0) for s in range(0, len(U), _CHUNK)
-    ])
+    return np.concatenate([np.count_nonzero(D @ U[s : s + _CHUNK].T >= 0.0, axis=0) for s in range(0, len(U), _CHUNK)])
 
 
 def _refine(D: np.ndarray, u0: np.ndarray, best: list) -> None:
@@ -142,7 +145,7 @@ def _refine(D: np.ndarray, u0: np.ndarray, best: list) -> None:
     for frac in (0.1, 0.03, 0.01):
         tau = frac * float(np.std(D @ u)) + 1e-300
 
-        def smooth(t: np.ndarray, origin: np.ndarray = u) -> float:
+        def smooth(t: np.ndarray, origin: np.ndarray = u, basis: np.ndarray = basis, tau: float = tau) -> float:
             v = origin + basis @ t
             v = v / np.linalg.norm(v)
             z = D @ v
@@ -151,9 +154,12 @@ def _refine(D: np.ndarray, u0: np.ndarray, best: list) -> None:
                 best[0], best[1] = c, v
             return float(expit(z / tau).sum())
 
-        res = minimize(smooth, np.zeros(n - 1), method="Nelder-Mead",
-                       options={"maxfev": 20 * n, "initial_simplex": _simplex(n - 1, 0.2),
-                                "xatol": 1e-4, "fatol": 0.5})
+        res = minimize(
+            smooth,
+            np.zeros(n - 1),
+            method="Nelder-Mead",
+            options={"maxfev": 20 * n, "initial_simplex": _simplex(n - 1, 0.2), "xatol": 1e-4, "fatol": 0.5},
+        )
         u = u + basis @ res.x
         u = u / np.linalg.norm(u)
         basis = np.linalg.svd(u[None, :])[2][1:].T
@@ -163,8 +169,9 @@ def _simplex(dim: int, step: float) -> np.ndarray:
     return np.vstack([np.zeros(dim), step * np.eye(dim)])
 
 
-def _depth_search(D: np.ndarray, rng: np.random.Generator, n_directions: int, hints: np.ndarray,
-                  n_refine: int) -> DepthResult:
+def _depth_search(
+    D: np.ndarray, rng: np.random.Generator, n_directions: int, hints: np.ndarray, n_refine: int
+) -> DepthResult:
     U = _candidates(D, rng, n_directions, hints)
     counts = _count_many(D, U)
     order = np.argsort(counts, kind="stable")

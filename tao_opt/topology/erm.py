@@ -99,8 +99,15 @@ class ERMOperator:
     n_dims: int = 0
 
 
-def erm_operator(X: np.ndarray, dist: np.ndarray, idx: np.ndarray, *, step: str = "normalized",
-                 alpha: float | None = None, tree: cKDTree | None = None) -> ERMOperator:
+def erm_operator(
+    X: np.ndarray,
+    dist: np.ndarray,
+    idx: np.ndarray,
+    *,
+    step: str = "normalized",
+    alpha: float | None = None,
+    tree: cKDTree | None = None,
+) -> ERMOperator:
     """Build the ERM weights.
 
     Args:
@@ -120,8 +127,7 @@ def erm_operator(X: np.ndarray, dist: np.ndarray, idx: np.ndarray, *, step: str 
         inv = np.concatenate([1.0 / d, 1.0 / d])
         adjacency = csr_matrix((inv, (rows, cols)), shape=(m, m))
         w = csr_matrix(adjacency.multiply(1.0 / np.asarray(adjacency.sum(axis=1)).ravel()[:, None]))
-        return ERMOperator(w, np.ones(m), step, DEFAULT_ALPHA if alpha is None else float(alpha), adjacency,
-                           X.shape[1])
+        return ERMOperator(w, np.ones(m), step, DEFAULT_ALPHA if alpha is None else float(alpha), adjacency, X.shape[1])
     inv = 1.0 / _floored(np.asarray(dist, dtype=float))
     if alpha is None:
         alpha = n_nb / (2.0 * float(inv.sum(axis=1).max()))
@@ -208,13 +214,21 @@ def erm_solve(
         j, rounds = _active_set(u, u - e_s, u + e_s, op, guess)
         j, n, ok, res = _iterate(j[:, None], (u - e_s)[:, None], (u + e_s)[:, None], op, beta=b_s, max_iter=max_iter)
         return scaled.solution(j[:, 0], float(eps), rounds + int(n[0]), bool(ok[0]), float(res[0]), beta)
-    return erm_solve_many(J, np.array([eps], dtype=float), op, beta=beta, max_iter=max_iter, solver=solver,
-                          finish=finish)[0]
+    return erm_solve_many(
+        J, np.array([eps], dtype=float), op, beta=beta, max_iter=max_iter, solver=solver, finish=finish
+    )[0]
 
 
-def erm_solve_many(J: np.ndarray, eps: np.ndarray, op: ERMOperator, *, beta: float,
-                   max_iter: int = DEFAULT_MAX_ITER, solver: str = "active-set",
-                   finish: bool = True) -> list[ERMSolution]:
+def erm_solve_many(
+    J: np.ndarray,
+    eps: np.ndarray,
+    op: ERMOperator,
+    *,
+    beta: float,
+    max_iter: int = DEFAULT_MAX_ITER,
+    solver: str = "active-set",
+    finish: bool = True,
+) -> list[ERMSolution]:
     """:func:`erm_solve` at several eps at once (same arguments; ``eps`` a 1-D array).
 
     The active-set solver goes through the levels in order, each started from
@@ -260,8 +274,9 @@ def erm_solve_many(J: np.ndarray, eps: np.ndarray, op: ERMOperator, *, beta: flo
     return out  # type: ignore[return-value]
 
 
-def _finish_paper(j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator,
-                  residual: float) -> tuple[np.ndarray, float] | None:
+def _finish_paper(
+    j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator, residual: float
+) -> tuple[np.ndarray, float] | None:
     """The fixed point of the printed rule with the pinned points of ``j``, nearest to ``j``.
 
     With ``L = diag(row_sum) - weights`` a step is ``clip(j - L j)``. Points at
@@ -311,17 +326,24 @@ class _Scaled:
     def to_unit(self, v: np.ndarray) -> np.ndarray:
         return (v - self.centre) / self.half
 
-    def solution(self, j: np.ndarray, eps: float, n_iter: int, converged: bool, residual: float,
-                 beta: float) -> ERMSolution:
+    def solution(
+        self, j: np.ndarray, eps: float, n_iter: int, converged: bool, residual: float, beta: float
+    ) -> ERMSolution:
         if not converged:
-            logger.warning("ERM at eps=%.6g stopped at the iteration cap or a non-finite step (%d steps) with "
-                           "sum|dj|=%.3g > beta=%.3g; this level is flagged as not converged",
-                           eps, n_iter, residual * self.half, beta)
+            logger.warning(
+                "ERM at eps=%.6g stopped at the iteration cap or a non-finite step (%d steps) with "
+                "sum|dj|=%.3g > beta=%.3g; this level is flagged as not converged",
+                eps,
+                n_iter,
+                residual * self.half,
+                beta,
+            )
         return ERMSolution(self.centre + self.half * j, eps, n_iter, converged, residual * self.half)
 
 
-def _iterate(j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator, *, beta: float,
-             max_iter: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _iterate(
+    j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator, *, beta: float, max_iter: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The paper's iteration on the columns of ``j`` (one per eps), each until its own step moves it by <= beta.
 
     Returns ``(j, n_iter, converged, residual)``; a column stops unconverged at
@@ -351,8 +373,9 @@ def _iterate(j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator, *, 
     return j, n_iter, converged, residual
 
 
-def _active_set(J: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator,
-                start: np.ndarray) -> tuple[np.ndarray, int]:
+def _active_set(
+    J: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator, start: np.ndarray
+) -> tuple[np.ndarray, int]:
     """Fixed point of ``j = clip(W j)`` (normalised rule) by a primal-dual active-set method.
 
     The fixed points are the KKT points of ``min 1/2 j^T (D - A) j`` over the
@@ -384,8 +407,9 @@ def _laplacian(adjacency: csr_matrix) -> csr_matrix:
     return csr_matrix(diags(degree) - adjacency)
 
 
-def _solve_free(lap: csr_matrix, j: np.ndarray, lo: np.ndarray, hi: np.ndarray, up: np.ndarray,
-                down: np.ndarray, n_dims: int) -> np.ndarray:
+def _solve_free(
+    lap: csr_matrix, j: np.ndarray, lo: np.ndarray, hi: np.ndarray, up: np.ndarray, down: np.ndarray, n_dims: int
+) -> np.ndarray:
     """Pin ``up``/``down`` at their edges and solve ``(L j)_free = 0`` for the rest."""
     j = np.where(up, hi, np.where(down, lo, j))
     free = ~(up | down)
@@ -415,8 +439,15 @@ def _solve_spd(a: csr_matrix, rhs: np.ndarray, guess: np.ndarray, *, direct: boo
         if sol is not None:
             return sol
     with np.errstate(all="ignore"):
-        sol, info = cg(a, rhs, x0=guess, rtol=_CG_RTOL, atol=0.0, maxiter=_CG_MAXITER,
-                       M=diags(1.0 / np.maximum(a.diagonal(), np.finfo(float).tiny)))
+        sol, info = cg(
+            a,
+            rhs,
+            x0=guess,
+            rtol=_CG_RTOL,
+            atol=0.0,
+            maxiter=_CG_MAXITER,
+            M=diags(1.0 / np.maximum(a.diagonal(), np.finfo(float).tiny)),
+        )
     if info == 0 and np.isfinite(sol).all():
         return sol
     logger.debug("ERM active-set CG stopped with info=%d; trying a direct solve", info)

@@ -25,8 +25,16 @@ from scipy.optimize import linprog
 
 from tao_opt.topology.neighbors import Neighborhoods
 
-__all__ = ["HullTest", "HullCache", "MaximaResult", "hull_test", "classify_maxima", "degeneracy_tol", "KINDS",
-           "TOL_FACTOR"]
+__all__ = [
+    "HullTest",
+    "HullCache",
+    "MaximaResult",
+    "hull_test",
+    "classify_maxima",
+    "degeneracy_tol",
+    "KINDS",
+    "TOL_FACTOR",
+]
 
 #: Multiple of machine epsilon per row in :func:`degeneracy_tol` (2**24: about 1e-8 for
 #: three rows, above the resolution of the LP solver, far below any real spread of data).

@@ -51,8 +51,11 @@ class MDSResult:
 
     def to_dict(self) -> dict:
         return {
-            "coords": self.coords.tolist(), "eigenvalues": self.eigenvalues.tolist(),
-            "explained": self.explained, "negative_fraction": self.negative_fraction, "method": self.method,
+            "coords": self.coords.tolist(),
+            "eigenvalues": self.eigenvalues.tolist(),
+            "explained": self.explained,
+            "negative_fraction": self.negative_fraction,
+            "method": self.method,
         }
 
 

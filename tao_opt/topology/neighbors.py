@@ -30,8 +30,10 @@ def query_neighbors(tree: cKDTree, X: np.ndarray, rows: np.ndarray, k: int) -> t
     dist = np.atleast_2d(dist).reshape(len(rows), k + 1)
     idx = np.atleast_2d(idx).reshape(len(rows), k + 1)
     if k >= 0 and np.any(idx >= m_total):  # the tree's "no neighbour" marker: distances overflowed or are NaN
-        raise ValueError("point coordinates are too large (or not finite): their distances overflow float64; "
-                         "scale the coordinates down")
+        raise ValueError(
+            "point coordinates are too large (or not finite): their distances overflow float64; "
+            "scale the coordinates down"
+        )
     not_self = idx != rows[:, None]
     # self is normally column 0; a stable sort keeps the order of the others
     order = np.argsort(~not_self, axis=1, kind="stable")[:, :k]
@@ -93,8 +95,12 @@ class Neighborhoods:
         k = X.shape[1] + 1 if base_k is None else base_k
         m_old, m = self.n_points, X.shape[0]
         reusable = (
-            X.ndim == 2 and X.shape[1] == self.n_dims and m_old < m <= 2 * m_old
-            and k == self.base_k and k <= m_old - 1 and np.array_equal(X[:m_old], self.X)
+            X.ndim == 2
+            and X.shape[1] == self.n_dims
+            and m_old < m <= 2 * m_old
+            and k == self.base_k
+            and k <= m_old - 1
+            and np.array_equal(X[:m_old], self.X)
         )
         if not reusable:
             return Neighborhoods(X, base_k=base_k)
@@ -160,8 +166,9 @@ class Neighborhoods:
         return out
 
 
-def _merge_new_points(dist: np.ndarray, idx: np.ndarray, X: np.ndarray, m_old: int, k: int,
-                      chunk: int = 2048) -> tuple[np.ndarray, np.ndarray]:
+def _merge_new_points(
+    dist: np.ndarray, idx: np.ndarray, X: np.ndarray, m_old: int, k: int, chunk: int = 2048
+) -> tuple[np.ndarray, np.ndarray]:
     """The ``k`` nearest of (old list + rows ``m_old:`` of ``X``) for each old row, nearest first."""
     new = X[m_old:]
     new_ids = np.arange(m_old, X.shape[0])
@@ -203,4 +210,3 @@ class NeighborCache:
             self.rebuilt += 1
         self.last = nb
         return nb
-

@@ -171,7 +171,11 @@ class CloseDiscrepancy:
 
 
 def close_pair_discrepancy(
-    X: np.ndarray, values: np.ndarray, diameter: float, *, tree: cKDTree | None = None,
+    X: np.ndarray,
+    values: np.ndarray,
+    diameter: float,
+    *,
+    tree: cKDTree | None = None,
     nearest: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> CloseDiscrepancy:
     """The paper's noise level from the pairs closer than ``CLOSE_FRACTION * diameter``.
@@ -233,8 +237,14 @@ class CorrectedDiscrepancy:
 
 
 def corrected_close_pair_level(
-    X: np.ndarray, values: np.ndarray, diameter: float, *, tree: cKDTree | None = None,
-    min_pairs: int = MIN_TREND_PAIRS, alpha: float = TREND_ALPHA, pairs: np.ndarray | None = None,
+    X: np.ndarray,
+    values: np.ndarray,
+    diameter: float,
+    *,
+    tree: cKDTree | None = None,
+    min_pairs: int = MIN_TREND_PAIRS,
+    alpha: float = TREND_ALPHA,
+    pairs: np.ndarray | None = None,
 ) -> CorrectedDiscrepancy:
     """The close-pair noise level without the landscape's change over the pairs.
 
@@ -319,13 +329,20 @@ def corrected_close_pair_level(
         return CorrectedDiscrepancy(level, mean, n_pairs, p_value, None, False, threshold)
     slope = float(stats.theilslopes(a, d).slope)
     at_zero = HALF_NORMAL_MEAN_OVER_MEDIAN * float(np.median(a - max(slope, 0.0) * d))
-    logger.debug("close pairs: slope-corrected |dJ| rises with distance (Kendall p = %.3g, Theil-Sen slope %.3g); "
-                 "N_L %.4g -> %.4g at distance 0", p_value, slope, level, min(max(at_zero, 0.0), level))
+    logger.debug(
+        "close pairs: slope-corrected |dJ| rises with distance (Kendall p = %.3g, Theil-Sen slope %.3g); "
+        "N_L %.4g -> %.4g at distance 0",
+        p_value,
+        slope,
+        level,
+        min(max(at_zero, 0.0), level),
+    )
     return CorrectedDiscrepancy(min(max(at_zero, 0.0), level), mean, n_pairs, p_value, slope, True, threshold)
 
 
-def _midpoint_slopes(X: np.ndarray, values: np.ndarray, tree: cKDTree, pairs: np.ndarray, d: np.ndarray,
-                     delta: np.ndarray) -> np.ndarray:
+def _midpoint_slopes(
+    X: np.ndarray, values: np.ndarray, tree: cKDTree, pairs: np.ndarray, d: np.ndarray, delta: np.ndarray
+) -> np.ndarray:
     """``g . delta`` per pair, ``g`` the fitted gradient at its midpoint (see :func:`corrected_close_pair_level`)."""
     m, n = X.shape
     k = min(2 * (n + 1), m - 2)
@@ -347,8 +364,9 @@ def _midpoint_slopes(X: np.ndarray, values: np.ndarray, tree: cKDTree, pairs: np
     return out
 
 
-def _nearest_pairs(X: np.ndarray, tree: cKDTree,
-                   nearest: tuple[np.ndarray, np.ndarray] | None) -> tuple[np.ndarray, float]:
+def _nearest_pairs(
+    X: np.ndarray, tree: cKDTree, nearest: tuple[np.ndarray, np.ndarray] | None
+) -> tuple[np.ndarray, float]:
     own = np.arange(X.shape[0])
     if nearest is None:
         dist, idx = tree.query(X, k=2)

@@ -142,7 +142,7 @@ def _join_components(Xn: np.ndarray, tree: cKDTree, edges: np.ndarray) -> np.nda
             candidates.append(_nearest_outside(Xn, tree, np.flatnonzero(inside), inside))
         parent = list(range(n_comp))
 
-        def find(a: int) -> int:
+        def find(a: int, parent: list[int] = parent) -> int:
             while parent[a] != a:
                 parent[a] = parent[parent[a]]
                 a = parent[a]
@@ -161,8 +161,9 @@ def _join_components(Xn: np.ndarray, tree: cKDTree, edges: np.ndarray) -> np.nda
     return edges
 
 
-def knn_graph_edges(Xn: np.ndarray, k: int, *, tree: cKDTree | None = None,
-                    neighbors: np.ndarray | None = None) -> np.ndarray:
+def knn_graph_edges(
+    Xn: np.ndarray, k: int, *, tree: cKDTree | None = None, neighbors: np.ndarray | None = None
+) -> np.ndarray:
     """Edges of the connected, symmetrised k-nearest-neighbour graph of the points.
 
     Args:
