@@ -115,50 +115,36 @@ class _Run:
 class SubprocessEvaluator(BaseEvaluator):
     """Evaluate each candidate by running an external command in its own working directory.
 
-    For each candidate: create ``<workdir_root>/eval-<id>`` (``-2``, ``-3``... appended
-    when it exists, e.g. on a resumed run), write the input file there, run the
-    command there (``stdin`` closed, ``stdout``/``stderr`` saved to ``stdout.txt`` and
-    ``stderr.txt``), then read the objective from ``output_file`` (or from stdout when
-    ``output_file`` is None) with ``parser``.
-
-    The candidate fails (the working directory is always kept for debugging) when the
-    command cannot start, exits non-zero or by a signal, exceeds ``timeout``, writes
-    no output file, or the parser raises or returns a non-finite number. The reason
-    holds the tail of stderr. On a timeout the solver's processes are sent SIGTERM,
-    then SIGKILL after ``kill_grace`` seconds; any process the solver leaves behind
-    after a normal exit is terminated the same way. "The solver's processes" are
-    its process group (it runs in a new session, so that its children, e.g.
-    ``mpirun`` ranks, are in it) and, on Linux, every process whose environment
-    carries this run's ``TAO_OPT_SOLVER_TOKEN`` (inherited by all descendants, so
-    a child that calls ``setsid()`` or double-forks is found too; only a
-    descendant started with a cleared environment escapes). The parser reads at
-    most the last ``output_tail`` bytes of the output, so a solver that prints
-    100 MB costs the parent about ``output_tail``, not the whole output.
+    For each candidate: create ``<workdir_root>/eval-<id>`` (``-2``, ``-3``... appended when
+    it exists), write the input file there, run the command there (``stdin`` closed,
+    ``stdout.txt`` and ``stderr.txt`` kept), then read the objective from ``output_file`` (or
+    stdout) with ``parser``. The candidate fails, with the tail of stderr in its reason and
+    its directory kept, when the command cannot start, exits non-zero or by a signal, exceeds
+    ``timeout``, writes no output file, or the parser raises or returns a non-finite number.
+    On a timeout, and after a normal exit for any process left behind, the solver's processes
+    get SIGTERM, then SIGKILL after ``kill_grace`` seconds. How those processes are found
+    (process group, ``TAO_OPT_SOLVER_TOKEN``) and the output limit: "External solvers" in
+    ``docs/guide/parallel-and-distributed.md``.
 
     Args:
-        command: the argument list, e.g. ``["simpleFoam", "-case", "{workdir}"]``;
-            placeholders as in the module docstring.
+        command: the argument list, e.g. ``["simpleFoam", "-case", "{workdir}"]``
+            (placeholders as in the module docstring).
         workdir_root: the folder holding the working directories (created if needed).
-        names: the parameter names usable as placeholders (default ``x0, x1, ...``);
-            give the optimizer's ``space.names``.
+        names: the parameter names usable as placeholders (default ``x0, x1, ...``).
         input_file: the input file's name inside the working directory.
-        input_template: None to write JSON ``{"id": id, "x": [...], "params": {name: value}}``;
-            else a text in which placeholders are substituted (e.g. a solver's
-            dictionary file ``"chord {chord};\\naoa {aoa};\\n"``).
-        output_file: the name of the file the solver writes its objective to, relative
-            to the working directory; None to parse stdout instead.
-        parser: ``parser(text) -> float`` applied to the output file's text (or stdout);
-            default :func:`parse_float`. Must be picklable (module-level) to run in a
-            process pool or on Dask.
+        input_template: a text in which placeholders are substituted; None to write
+            JSON ``{"id": id, "x": [...], "params": {name: value}}``.
+        output_file: the solver's output file, relative to the working directory;
+            None to parse stdout instead.
+        parser: ``parser(text) -> float`` (default :func:`parse_float`); module-level
+            (picklable) to run in a process pool or on Dask.
         timeout: the time limit per evaluation, seconds (None: no limit).
         kill_grace: seconds between SIGTERM and SIGKILL.
-        cleanup_on_success: remove the working directory after a successful
-            evaluation (default False: kept, CFD results are worth more than disk).
+        cleanup_on_success: remove the working directory after a successful evaluation.
         env: extra environment variables for the solver (added to the current environment).
         stderr_tail: how many characters of the end of stderr go into a failure reason.
-        output_tail: bytes of the end of the output file (or stdout) handed to
-            ``parser`` (None: all of it). The default parser reads only back to
-            the last non-empty line, within this limit.
+        output_tail: bytes of the end of the output (file or stdout) handed to
+            ``parser`` (None: all of it).
 
     Raises:
         TypeError: ``command`` is a string (give a list) or holds non-strings; ``parser`` is not callable.

@@ -87,28 +87,15 @@ def run(
 ) -> RunStats:
     """Evaluate the optimizer's candidates in parallel until ``optimizer.stop()`` is truthy.
 
-    Generational mode (default): submit what ``ask()`` returns, tell each result as it
-    completes, ask again (``ask`` may return ``[]`` while a generation waits for its
-    last results). Asynchronous mode: keep ``max_in_flight`` evaluations running;
-    whenever one finishes it is told and a new candidate is asked for the free slot,
-    so uneven evaluation times never leave workers idle (use it with
-    ``TAOptimizer(mode="steady-state")``, whose ``ask`` always returns candidates).
-
-    When ``stop()`` becomes truthy no more candidates are asked; the evaluations
-    already running are waited for and told (they cost CPU hours).
-
-    A worker lost during an evaluation (a process-pool worker that died, a Dask
-    ``KilledWorker``) costs its candidates one attempt: they are resubmitted up to
-    ``retries`` times, then told as failures. Each candidate is told at most once.
-    Any other exception from the evaluation machinery (an ``OSError`` creating a
-    working directory...) aborts the run like Ctrl-C does. An objective that a
-    process pool cannot receive (a lambda, a closure) is refused before anything
-    is asked.
-
-    On KeyboardInterrupt (or any such abort) outstanding evaluations are cancelled
-    (an owned process pool is terminated), results already told stay in the archive,
-    candidates still running stay pending (a new optimizer on the same archive asks
-    them again), and the exception is re-raised.
+    Generational mode (default): submit what ``ask()`` returns and tell each result as it
+    completes. Asynchronous mode: keep ``max_in_flight`` evaluations running, asking for a new
+    candidate whenever one is told (with ``TAOptimizer(mode="steady-state")``). Once ``stop()``
+    is truthy nothing more is asked and the running evaluations are waited for and told. A
+    candidate whose worker was lost is resubmitted up to ``retries`` times, then told as a
+    failure; no candidate is told twice. On KeyboardInterrupt (or any error of the machinery)
+    outstanding evaluations are cancelled, told results stay in the archive, running
+    candidates stay pending, and the exception is re-raised. Details: "Parallel runs" in
+    ``docs/guide/parallel-and-distributed.md``.
 
     Args:
         optimizer: an ask/tell optimizer (see the module docstring).

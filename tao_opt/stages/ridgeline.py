@@ -1,44 +1,17 @@
 """Ridgeline extrapolation: follow the path of best values out of the data.
 
-Algorithm (normalised coordinates, values signed so that larger is better, N_L
-the noise level):
+The stage starts at u*, the best one-sided maximum of the report (Property 1 holds, the
+convexity of Property 2 does not), and its outward direction e* (every neighbour of u* lies on
+the negative side of the hyperplane through u* with normal e*). It smooths the archive's
+values with the ERM at ``eps = noise_multiple * N_L``, takes the best smoothed point of each
+slice along e* as a ridge point, fits each coordinate as a polynomial in ``t = (u - u*) . e*``
+and evaluates batches on that curve one step ``h`` beyond the data front (with two lateral
+probes in N >= 2), refitting after each step. It stops after ``patience`` steps without an
+improvement above N_L, when the box stops the curve, or at its budget (``20 (N + 1)``).
 
-1. **Direction.** e* is the outward direction of the best one-sided maximum
-   u* (from the report: every neighbour of u* lies on the negative side of the
-   hyperplane through u* with normal e*). Positions along it: ``t = (u - u*) . e*``.
-2. **Smoothing.** The data's values are replaced by the anti-noise-smoothed
-   values: the ERM solution at ``eps = noise_multiple * N_L`` (default 2 N_L;
-   a k-nearest-neighbour mean when N_L is 0 or unknown), so that a single
-   lucky evaluation does not pull the ridge.
-3. **Ridge points.** The data with ``t`` in the back half of its extent
-   behind the boundary, ``[t_max - (t_max - t_min) / 2, t_max]``, is cut into S
-   slices of equal width along e* (S = points in that range / (2 (N + 1)),
-   clipped to [3, 8]); the ridge point of a slice is its point with the best
-   smoothed value. u* itself is a ridge point.
-4. **Curve.** Each coordinate of the ridge points is fitted by weighted least
-   squares as a polynomial in t of degree ``min(degree, K - 2)`` (default degree
-   2, K ridge points; at least 1): the ridgeline ``p(t)``. The weights
-   ``1 / (1 + ((t_f - t) / W)^2)`` favour the points near the front ``t_f`` (W is
-   a quarter of the sliced range, at least 4 h), since the curve is used to
-   extrapolate from there.
-5. **Extrapolation.** Beyond the data boundary ``t_f`` (at first the largest t
-   of the data), one step is a batch at ``t_f + h``: the curve point ``p(t_f + h)``
-   and, in N >= 2, two lateral probes ``p +- h w`` (w a random unit vector
-   orthogonal to the curve's tangent, seeded generator) so that a bending
-   ridge can be followed; all clipped to the box. h is the local data spacing
-   (median nearest-neighbour distance of the ``2 (N + 1)`` data points nearest
-   u*), unless given. After a step that improved the best value by more than
-   N_L the next step is ``growth`` (default 1.5) times longer, up to
-   ``8 h``; after one that did not, it is back to h.
-6. **Refit.** When a step's results are in, its best point becomes a ridge
-   point at its own t, the curve is refitted, and ``t_f`` advances by h.
-7. **Stop.** When ``patience`` (default 3) consecutive steps brought no value
-   above the best so far by more than N_L (the extrapolated points stopped
-   improving), when the clipped curve point no longer moves (the box bounds
-   stop the ridge: consider expanding them), or at the budget (default
-   ``20 (N + 1)`` evaluations).
-
-``best`` is the best evaluated point of the stage (or u* when none is better).
+Coordinates are normalised (the unit box), values signed so that larger is better, N_L in
+objective units. The seven steps with their constants (slice count, weights, step growth):
+"Ridgeline extrapolation" in the user guide, ``docs/guide/stopping-and-stages.md``.
 """
 
 from __future__ import annotations
@@ -72,7 +45,7 @@ class RidgelineExtrapolation(Stage):
         max_evaluations: budget (default ``20 (N + 1)``).
         step: h, normalised units (default the local data spacing at u*).
         degree: the largest degree of the ridgeline polynomial (default 2).
-        n_slices: slices of step 3 (default: the rule of step 3).
+        n_slices: slices along e* (default: points behind the front / (2 (N + 1)), in [3, 8]).
         lateral: evaluate the two lateral probes per step (default True).
         patience: steps without improvement beyond N_L before stopping (default 3).
         growth: step growth after an improving step (>= 1, default 1.5; 1 keeps h fixed).

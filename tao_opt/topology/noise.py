@@ -248,36 +248,16 @@ def corrected_close_pair_level(
 ) -> CorrectedDiscrepancy:
     """The close-pair noise level without the landscape's change over the pairs.
 
-    For a pair ``(m, n)`` at distance ``d`` (the units of ``X``),
-    ``J^m - J^n`` is the difference of two noise draws plus the landscape's
-    change over the pair, ``g . (x^m - x^n)`` to second order for the
-    gradient ``g`` at the pair's midpoint (the curvature terms cancel there).
-    The estimate:
-
-    1. the close pairs (closer than ``CLOSE_FRACTION * diameter``; at most
-       :data:`TREND_MAX_PAIRS` of them, evenly spread in order of distance);
-       fewer than ``min_pairs``: no estimate
-       (``level=None``): a few differences cannot tell noise from slope;
-    2. per pair, ``g`` from a least-squares linear fit over the ``2 (N + 1)``
-       points nearest to its midpoint (the pair itself left out), only along
-       the directions in which those points spread (root-mean-square) more than
-       the pair's own distance ``d`` (along the others the fitted slope would
-       carry more noise into the correction than it removes); the residual
-       ``r = J^m - J^n - g . (x^m - x^n)``;
-    3. ``level`` = mean ``|r|``;
-    4. when ``|r|`` still rises with ``d`` (Kendall's tau, one-sided, p-value
-       ``< alpha``: the landscape varies on a scale the neighbours do not
-       resolve, e.g. ripples narrower than the data spacing), ``level`` is
-       instead ``1.183 median(|r| - b d)`` with ``b >= 0`` the Theil-Sen slope,
-       the line's value at ``d = 0`` (1.183 turns the median of a half-normal
-       into its mean), clipped to ``[0, mean |r|]``.
-
-    On noise alone the estimate is close to the paper's mean (the fitted
-    slopes carry a little noise into ``r``); on a smooth landscape it removes
-    the slope term that makes the paper's mean an upper bound (on the
-    benchmark's 2-D ellipsoid at 100 to 200 GA points the paper's mean is 2 to
-    8 N_L); where the landscape varies below the data spacing (a Rastrigin
-    function sampled by a GA) step 4 removes what the fit cannot.
+    For a close pair ``(m, n)`` (closer than ``CLOSE_FRACTION * diameter``, the paper's
+    ``0.005 D``), ``J^m - J^n`` is two noise draws plus the landscape's change over the pair,
+    ``g . (x^m - x^n)`` to second order for the gradient ``g`` at the midpoint. Each pair's
+    difference is corrected by ``g`` from a least-squares linear fit over the ``2 (N + 1)``
+    points nearest the midpoint (only along directions in which they spread more than the
+    pair's distance); ``level`` is the mean ``|r|`` of the residuals. When ``|r|`` still rises
+    with the distance (one-sided Kendall test at ``alpha``) ``level`` is instead the value at
+    distance 0 of a Theil-Sen line, clipped to ``[0, mean |r|]``. Fewer than ``min_pairs``
+    close pairs (at most :data:`TREND_MAX_PAIRS` are used): ``level=None``. The steps and
+    their measured behaviour: "Landscape-corrected noise level" in ``docs/method-notes.md``.
 
     Args:
         X: points, shape ``(M, N)`` (normalised coordinates, as the analysis uses).
@@ -289,6 +269,9 @@ def corrected_close_pair_level(
         pairs: the close pairs of ``X`` when already known (the ``pairs`` of
             :func:`close_pair_discrepancy` with method ``"close pairs"``), to
             skip the query.
+
+    Returns:
+        :class:`CorrectedDiscrepancy`; ``level`` in objective units (None: too few pairs).
 
     Raises:
         ValueError: ``min_pairs`` or ``alpha`` out of range, or ``X`` and
