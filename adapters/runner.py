@@ -91,8 +91,8 @@ def run(
     completes. Asynchronous mode: keep ``max_in_flight`` evaluations running, asking for a new
     candidate whenever one is told (with ``TAOptimizer(mode="steady-state")``). Once ``stop()``
     is truthy nothing more is asked and the running evaluations are waited for and told. A
-    candidate whose worker was lost is resubmitted up to ``retries`` times, then told as a
-    failure; no candidate is told twice. On KeyboardInterrupt (or any error of the machinery)
+    candidate whose worker was lost is run again (alone); a loss while it ran alone counts
+    against ``retries``, after which it is told as a failure. No candidate is told twice. On KeyboardInterrupt (or any error of the machinery)
     outstanding evaluations are cancelled, told results stay in the archive, running
     candidates stay pending, and the exception is re-raised. Details: "Parallel runs" in
     ``docs/guide/parallel-and-distributed.md``.
@@ -109,7 +109,7 @@ def run(
         max_in_flight: the most candidates evaluated at once; default: the number
             of workers in asynchronous mode, unlimited (all that ``ask`` returns) in
             generational mode.
-        retries: how many times a candidate whose worker was lost is resubmitted.
+        retries: how many times a candidate whose worker was lost while it ran alone is resubmitted.
         progress: called with a :class:`RunEvent` after each told result.
 
     Returns:
