@@ -122,6 +122,7 @@ nav:
       - design/0010-expand-bounds-first.md
       - design/0011-documentation-site.md
       - design/0012-local-noise-and-basin-test.md
+      - design/0013-evidence-before-a-verdict.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md

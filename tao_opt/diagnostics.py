@@ -65,6 +65,7 @@ class GenerationDiagnostics(Mapping):
     n_repeats: int | None = None
     basin_fits: bool | None = None
     basin_smooth: bool | None = None
+    basin_sloped: bool | None = None
     basin_ratio: float | None = None
     basin_model: str | None = None
     basin_points: int | None = None

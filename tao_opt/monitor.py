@@ -98,6 +98,7 @@ ROW_FIELDS = (
     "deterministic",
     "basin_fits",
     "basin_smooth",
+    "basin_sloped",
     "basin_ratio",
     "basin_model",
     "basin_points",
@@ -107,14 +108,21 @@ ROW_FIELDS = (
 )
 
 
-def default_replicate_budget(n_dims: int) -> int:
-    """Repeated evaluations the monitor may ask for, in all: ``2 (N + 1)``.
+def default_replicate_dof(n_dims: int) -> int:
+    """Degrees of freedom of the elite's repeats the monitor asks for: ``max(10, 2 (N + 1))``.
 
-    Enough degrees of freedom (about ``N + 1`` after the first repeat) for the
-    local noise standard deviation within about 25 %, at less than 1 % of a
-    ``250 (N + 1)`` budget.
+    The local noise standard deviation from ``nu`` degrees of freedom has a relative
+    standard error of about ``1 / sqrt(2 nu)``: 22 % or better.
     """
-    return 2 * (int(n_dims) + 1)
+    return max(10, 2 * (int(n_dims) + 1))
+
+
+def default_replicate_budget(n_dims: int) -> int:
+    """Repeated evaluations the monitor may ask for, in all: ``3`` x :func:`default_replicate_dof`.
+
+    Room to measure the level again as the elite moves, at under 5 % of a ``250 (N + 1)`` budget.
+    """
+    return 3 * default_replicate_dof(n_dims)
 
 
 def default_basin_size(n_dims: int) -> int:
@@ -159,7 +167,7 @@ class TopologyMonitor:
         noise_estimator: the whole-data estimator (``"corrected"`` or
             ``"close-pairs"``; None, the default: the profile's).
         replicate_budget: repeated evaluations the rows may ask for in all
-            (default :func:`default_replicate_budget`, ``2 (N + 1)``; 0: none).
+            (default :func:`default_replicate_budget`, ``3 max(10, 2 (N + 1))``; 0: none).
         profile: ``"default"`` or ``"paper"`` (:mod:`tao_opt.profile`): the
             analysis settings; the paper's are its ERM rule and its whole-data
             close-pair noise level.
@@ -378,7 +386,9 @@ class TopologyMonitor:
             if noise.deterministic
             else (float(level) if level is not None and math.isfinite(level) and level > 0 else None)
         )
-        basin = quadratic_basin(U, J, elite_indices(J, default_basin_size(n_dims)), fit_level)
+        # the level's own uncertainty enters the lack-of-fit test when it was measured (F test)
+        fit_dof = noise.local_dof if noise.method == noise.local_method and noise.local_dof > 0 else None
+        basin = quadratic_basin(U, J, elite_indices(J, default_basin_size(n_dims)), fit_level, fit_dof)
         budget = default_replicate_budget(n_dims) if self.replicate_budget is None else self.replicate_budget
         return basin, _replicates(
             report, J, elite_indices(J, min_points), budget, user_noise=self.noise_level is not None
@@ -428,8 +438,9 @@ def _replicates(report: Any, J: np.ndarray, elite: np.ndarray, budget: int, *, u
 
     None while the user gave the noise level or the budget of repeats is spent; the best point
     once when nothing was repeated yet (a noise-free objective shows itself by an exact repeat);
-    then, while the elite's repeats give fewer than ``N + 1`` degrees of freedom, the best point
-    and the elite point with the fewest evaluations (at most two a generation).
+    then, while the elite's repeats give fewer than :func:`default_replicate_dof` degrees of
+    freedom, the best point and the elite points with the fewest evaluations (as many as degrees
+    of freedom are missing, at least 2 and at most ``N + 1`` a generation).
     """
     counts = np.asarray(report.counts, dtype=int)
     n_repeats = int((counts - 1).sum())
@@ -439,13 +450,14 @@ def _replicates(report: Any, J: np.ndarray, elite: np.ndarray, budget: int, *, u
         return []
     if n_repeats == 0:
         picks = [int(elite[0])]
-    elif noise.local_method == "repeats near the best" and noise.local_dof >= int(report.n_dims) + 1:
-        return []
     else:
-        picks = [int(elite[0])]
-        rest = [int(i) for i in elite[1:]]
-        if rest:
-            picks.append(min(rest, key=lambda i: (counts[i], -J[i])))
+        target = default_replicate_dof(report.n_dims)
+        have = noise.local_dof if noise.local_method == "repeats near the best" else 0
+        if have >= target:
+            return []
+        n_picks = min(max(2, target - have), int(report.n_dims) + 1)
+        rest = sorted((int(i) for i in elite[1:]), key=lambda i: (counts[i], -J[i]))
+        picks = [int(elite[0]), *rest[: n_picks - 1]]
     return [[float(v) for v in report.X[i]] for i in picks[:left]]
 
 
@@ -462,6 +474,7 @@ def _near_best_fields(report: Any, basin: BasinFit, replicate_x: list[list[float
         "n_repeats": int((np.asarray(report.counts) - 1).sum()),
         "basin_fits": basin.fits,
         "basin_smooth": basin.smooth,
+        "basin_sloped": basin.sloped,
         "basin_ratio": None if not math.isfinite(basin.ratio) else float(basin.ratio),
         "basin_model": basin.model,
         "basin_points": basin.n_points,

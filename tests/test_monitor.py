@@ -172,9 +172,16 @@ def test_replicates_asked_for_the_best_point_first_then_until_the_local_level_ha
     row = mon.diagnose(X, y, space=SPACE2, maximize=True, generation=1)
     b = mon.last_report.best_index
     assert row["replicate_x"] == [pytest.approx(list(mon.last_report.X[b]))]
-    # after 2 (N + 1) = 6 repeats nothing more is asked for
-    Xr = np.vstack([X] + [X[np.argsort(-y)[:3]]] * 2)
-    yr = np.concatenate([y] + [y[np.argsort(-y)[:3]] + 0.001 * rng.standard_normal(3) for _ in range(2)])
+    # with 3 repeats (3 degrees of freedom) more are asked for: the best point and the least
+    # repeated elite points, at most N + 1 = 3 a generation
+    top = np.argsort(-y)
+    Xr = np.vstack([X, X[top[:3]]])
+    yr = np.concatenate([y, y[top[:3]] + 0.001 * rng.standard_normal(3)])
     row = mon.diagnose(Xr, yr, space=SPACE2, maximize=True, generation=2)
-    assert row["n_repeats"] == 6 and row["replicate_x"] == []
+    assert row["noise_local_dof"] == 3 and len(row["replicate_x"]) == 3
+    # once the repeats give max(10, 2 (N + 1)) = 10 degrees of freedom nothing more is asked for
+    Xr = np.vstack([X] + [X[top[:5]]] * 2)
+    yr = np.concatenate([y] + [y[top[:5]] + 0.001 * rng.standard_normal(5) for _ in range(2)])
+    row = mon.diagnose(Xr, yr, space=SPACE2, maximize=True, generation=3)
+    assert row["n_repeats"] == 10 and row["noise_local_dof"] == 10 and row["replicate_x"] == []
     assert row["noise_local_method"] == "repeats near the best" and row["noise_source"] == "local"

@@ -16,7 +16,7 @@ def row(gen, *, n_points=100, noise=0.01, c=2.0, exact=1, erm=1, interior=True, 
         prominences=(0.5,), basin=True, deterministic=False):
     return {
         "basin_fits": basin, "basin_smooth": basin, "basin_ratio": 1.0, "basin_points": 30,
-        "basin_model": "full quadratic", "deterministic": deterministic,
+        "basin_model": "full quadratic", "deterministic": deterministic, "noise_source": "local",
         "generation": gen, "n_points": n_points, "noise_level": noise, "noise_multiple": c,
         "eps": None if noise is None else c * noise, "persistent_exact": exact, "persistent_erm": erm,
         "best_is_interior": interior, "best_is_persistent_maximum": best_is_max, "best_value": best, "depth": 4,

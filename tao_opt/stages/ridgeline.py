@@ -53,6 +53,7 @@ from tao_opt.candidate import BestPoint
 from tao_opt.decisions import local_spacing
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage
+from tao_opt.stages.gradient import HAND_BACK
 from tao_opt.topology.ridge import erm_smooth, fit_ridgeline, ridge_points, ridgeline_at, ridgeline_tangent
 
 __all__ = ["RidgelineExtrapolation"]
@@ -253,6 +254,17 @@ class RidgelineExtrapolation(Stage):
         else:
             self._since_improvement += 1
             self.h = self.h_base
+        if self._since_improvement >= self.patience and self.best_value <= self.start_value + self.noise_level:
+            self._finish(
+                HAND_BACK,
+                (
+                    f"ridgeline-extrapolation: hands the run back to the GA: {self.patience} consecutive steps along "
+                    f"the ridgeline brought nothing above the start ({self._sign * self.start_value:.6g}) by more "
+                    f"than N_L = {self.noise_level:.3g}; the data's rise there is not a ridge to follow"
+                ),
+                self._figures(),
+            )
+            return
         if self._since_improvement >= self.patience:
             self._finish(
                 "no-improvement",

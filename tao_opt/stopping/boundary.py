@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
-from tao_opt.stopping.few_maxima import row_value, window_stall
+from tao_opt.stopping.few_maxima import local_noise_known, row_value, window_stall
 
 __all__ = ["BoundaryConvergence"]
 
@@ -53,8 +53,12 @@ class BoundaryConvergence(StopRule):
                 return None
             if row_value(row, "recommendation") not in _VERDICTS:
                 return None
+            if not local_noise_known(row):
+                return None
             if not row_value(row, "basin_smooth", False):
                 return None  # the best points' values must be a smooth function there (the basin test's fit)
+            if not row_value(row, "basin_sloped", False):
+                return None  # and rise significantly across the best point (else the noise decides the side)
         last = rows[-1]
         stalled = window_stall(run, rows, k)
         if stalled is None:

@@ -14,7 +14,11 @@ from typing import Any
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 
-__all__ = ["FewMaximaConvergence", "row_value", "window_stall"]
+__all__ = ["FewMaximaConvergence", "row_value", "window_stall", "local_noise_known", "LOCAL_NOISE_SOURCES"]
+
+#: Noise sources a verdict may decide with: measured near the best point, given by the user, or
+#: the noise-free tolerance (not a whole-data fallback: real noise is rarely constant).
+LOCAL_NOISE_SOURCES = ("local", "user", "deterministic")
 
 
 def row_value(row: Any, key: str, default: Any = None) -> Any:
@@ -26,6 +30,11 @@ def row_value(row: Any, key: str, default: Any = None) -> Any:
         extra = getattr(row, "extra", None) or {}
         value = extra.get(key, default)
     return value
+
+
+def local_noise_known(row: Any) -> bool:
+    """Whether the row's N_L was measured where the decision is made (:data:`LOCAL_NOISE_SOURCES`)."""
+    return row_value(row, "noise_source") in LOCAL_NOISE_SOURCES or bool(row_value(row, "deterministic", False))
 
 
 def window_stall(run: RunView, rows: Any, k: int) -> tuple[float, float, float] | None:
@@ -89,6 +98,8 @@ class FewMaximaConvergence(StopRule):
             return None
         noise = row_value(row, "noise_level")
         if noise is None or not (math.isfinite(float(noise)) and float(noise) >= 0):
+            return None
+        if not local_noise_known(row):
             return None
         count = row_value(row, "persistent_exact")
         if count is None or not 2 <= int(count) <= self.max_multistart:

@@ -14,6 +14,7 @@ import math
 from typing import Any, Mapping, Sequence
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
+from tao_opt.stopping.few_maxima import local_noise_known
 
 #: A noise-free objective (``noise_level=0``): differences below this fraction of the best value are rounding.
 DETERMINISTIC_RTOL = 1e-9
@@ -58,6 +59,9 @@ class TopologyConvergence(StopRule):
         basin: require the rows' basin test (default True).
         stall: also require the best value to have stalled below N_L (default False:
             the basin test is the evidence; True adds the stall test on noisy data).
+        local_noise: require N_L measured near the best point (the row's ``noise_source``
+            ``"local"``, ``"user"`` or ``"deterministic"``), not a whole-data fallback
+            (default None: required exactly when the basin test is, which measures against it).
 
     Raises:
         ValueError: an argument out of range (the message names it).
@@ -79,6 +83,7 @@ class TopologyConvergence(StopRule):
         sparse_points: int | None = None,
         basin: bool = True,
         stall: bool = False,
+        local_noise: bool | None = None,
     ) -> None:
         if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
@@ -129,8 +134,11 @@ class TopologyConvergence(StopRule):
             raise ValueError(f"basin must be True or False, got {basin!r}")
         if not isinstance(stall, bool):
             raise ValueError(f"stall must be True or False, got {stall!r}")
+        if local_noise is not None and not isinstance(local_noise, bool):
+            raise ValueError(f"local_noise must be True, False or None, got {local_noise!r}")
         self.basin = basin
         self.stall = stall
+        self.local_noise = basin if local_noise is None else local_noise
         self._logged: set[tuple[str, int]] = set()
 
     # ------------------------------------------------------------------ one row
@@ -210,6 +218,8 @@ class TopologyConvergence(StopRule):
                 generation,
             )
             return False, "noise level unknown"
+        if self.local_noise and self.noise_level is None and not local_noise_known(row):
+            return False, "the noise level near the best point is not measured yet"
         count = self._count(row, noise)
         if count is None:
             return False, "persistence unknown"
@@ -254,7 +264,9 @@ class TopologyConvergence(StopRule):
         rows: Sequence[Mapping[str, Any]] = run.history
         if not rows:
             return None
-        with_elite = self.elite_applies(run, rows[-1])
+        # the elite condition (and its shorter window) belongs to the stall test: without it, the
+        # window stays ``generations`` long
+        with_elite = self.stall and self.elite_applies(run, rows[-1])
         k = self.elite_generations if with_elite and self.elite_generations is not None else self.generations
         if len(rows) < k + 1:
             return None

@@ -44,10 +44,10 @@ MIN_REPEAT_DOF = 2
 BASIN_ALPHA = 0.01
 #: Noise-free data: the basin model fits when its residual rms is below this fraction of the fitted values' range.
 DETERMINISTIC_FIT_RTOL = 1e-3
-#: Coefficient draws of the location test, and the largest spread of the drawn maxima, as a
-#: fraction of the fitted points' spread, for the data to have located the maximum.
+#: Coefficient draws of the location test, and the largest median value the fitted model loses
+#: at the drawn maxima, in units of N_L, for the data to have located the maximum.
 LOCATE_DRAWS = 64
-LOCATE_FRACTION = 0.25
+LOCATE_VALUE = 1.0
 #: sqrt(pi) / 2: turns a mean |difference of two evaluations| (N_L) into the noise standard deviation.
 LEVEL_TO_SD = math.sqrt(math.pi) / 2.0
 
@@ -91,6 +91,10 @@ class BasinFit:
         fits: smooth, concave, the maximum inside and located: one smooth basin.
         located: the data pins the maximum down (its sampling spread is small
             against the fitted points' spread; see :func:`quadratic_basin`).
+        slope_chi2: ``g' C^-1 g`` of the model's gradient ``g`` at the best point with
+            its sampling covariance ``C`` (chi-square with N degrees of freedom when flat).
+        sloped: that gradient is significant at :data:`BASIN_ALPHA`: the values rise
+            across the best point, which a one-sided verdict needs.
     """
 
     n_points: int
@@ -104,6 +108,8 @@ class BasinFit:
     smooth: bool
     fits: bool
     located: bool = False
+    slope_chi2: float = math.nan
+    sloped: bool = False
 
 
 def elite_indices(J: np.ndarray, size: int) -> np.ndarray:
@@ -142,13 +148,18 @@ def local_noise_level(
     n_repeats = int((counts[repeated] - 1).sum())
     if n_repeats and not (spread[repeated] > 0).any():
         return LocalNoise(0.0, "exact repeats", n_repeats, True, n_repeats)
+    m = U.shape[0]
     if elite.size:
-        e = elite[counts[elite] > 1]
+        # the repeated points among the elite and their N + 1 nearest neighbours, chosen by place,
+        # not by value: a point whose repeats disagree gets a worse mean and drops out of a
+        # value-chosen elite, so pooling the elite's own repeats underestimates the noise
+        _, near0 = cKDTree(U).query(U[elite], k=min(m, U.shape[1] + 2))
+        near0 = np.unique(np.asarray(near0).ravel())
+        e = near0[counts[near0] > 1]
         dof = int((counts[e] - 1).sum())
         if dof >= MIN_REPEAT_DOF:
             sd = math.sqrt(float(((counts[e] - 1) * spread[e] ** 2).sum()) / dof)
             return LocalNoise(sd / LEVEL_TO_SD, "repeats near the best", dof, False, n_repeats)
-    m = U.shape[0]
     if elite.size == 0 or m < 3:
         return LocalNoise(None, "none", 0, False, n_repeats)
     k = min(m, max(2 * elite.size, 4 * (U.shape[1] + 1)))
@@ -198,25 +209,29 @@ def _hessian(coef: np.ndarray, n: int, full: bool) -> np.ndarray:
     return H
 
 
-def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level: float | None) -> BasinFit:
+def quadratic_basin(
+    U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level: float | None, noise_dof: int | None = None
+) -> BasinFit:
     """Fit a quadratic to the elite and test whether it shows one smooth basin.
 
     The full quadratic (``(N + 1)(N + 2) / 2`` coefficients) when the elite has
     at least twice as many points, else the diagonal one (``2 N + 1``). The fit
     passes when the model is concave, its maximum lies in the bounding box of
     the elite, and its residual variance is not significantly above the noise's
-    (chi-square test at :data:`BASIN_ALPHA`; noise-free data: residual rms at most
+    (the pure-error lack-of-fit F test at :data:`BASIN_ALPHA` against a level measured with
+    ``noise_dof`` degrees of freedom, chi-square for a known level; noise-free data: residual rms at most
     :data:`DETERMINISTIC_FIT_RTOL` of the elite's value range), and the data
-    locates it: drawn from the coefficients' sampling distribution, the model's
-    maxima spread by at most :data:`LOCATE_FRACTION` of the points' own spread
-    (under noise that drowns the basin's shape, a quadratic "fits within the
-    noise" only because the noise is all there is).
+    locates it: at the maxima drawn from the coefficients' sampling distribution
+    the model loses a median value of at most :data:`LOCATE_VALUE` N_L (under
+    noise that drowns the basin's shape, a quadratic "fits within the noise"
+    only because the noise is all there is; then the draws are not concave).
 
     Args:
         U: (M, N) points, normalised coordinates.
         J: (M,) values (higher is better).
         elite: rows of the points to fit, best first.
         noise_level: N_L there (objective units), 0 for noise-free data, None when unknown.
+        noise_dof: degrees of freedom of that level (repeats or pairs), None when it is known exactly.
 
     Returns:
         A :class:`BasinFit` (``fits`` False when there are too few points to fit).
@@ -232,6 +247,7 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
     noise_sd = None if noise_level is None else float(noise_level) * LEVEL_TO_SD
     if elite.size < p + 2:
         return BasinFit(int(elite.size), name, math.nan, noise_sd, math.nan, False, False, None, False, False, False)
+
     P, v = U[elite], J[elite]
     center = P[0]
     scale = P.std(axis=0)
@@ -254,6 +270,7 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
         lo, hi = P.min(axis=0), P.max(axis=0)
         inside = bool(np.all(optimum >= lo) and np.all(optimum <= hi))
     located = concave and inside and _located(A, coef, resid, dof, n, full, center, scale, P, noise_sd)
+    slope_chi2, sloped = _slope(A, coef, rms, n, noise_sd)
     if noise_sd is None:
         ratio, smooth = math.nan, False
     elif noise_sd == 0:
@@ -262,7 +279,10 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
         smooth = rms <= DETERMINISTIC_FIT_RTOL * span if span > 0 else True
     else:
         ratio = rms / noise_sd
-        smooth = ratio**2 <= float(stats.chi2.ppf(1.0 - BASIN_ALPHA, dof)) / dof
+        if noise_dof is not None and noise_dof > 0:
+            smooth = ratio**2 <= float(stats.f.ppf(1.0 - BASIN_ALPHA, dof, int(noise_dof)))
+        else:
+            smooth = ratio**2 <= float(stats.chi2.ppf(1.0 - BASIN_ALPHA, dof)) / dof
     return BasinFit(
         int(elite.size),
         name,
@@ -275,7 +295,24 @@ def quadratic_basin(U: np.ndarray, J: np.ndarray, elite: np.ndarray, noise_level
         bool(smooth),
         bool(concave and inside and smooth and located),
         bool(located),
+        slope_chi2,
+        sloped,
     )
+
+
+def _slope(A: np.ndarray, coef: np.ndarray, rms: float, n: int, noise_sd: float | None) -> tuple[float, bool]:
+    """The model's gradient at the best point (the fit's origin) against its sampling spread.
+
+    ``g' C^-1 g`` with ``C`` the covariance of the linear coefficients for the larger of the
+    residual and the noise standard deviation; significant above the chi-square quantile
+    with N degrees of freedom at :data:`BASIN_ALPHA`. Noise-free exact fits: any gradient."""
+    g = coef[1 : 1 + n]
+    sd = max(rms, noise_sd or 0.0)
+    if sd == 0.0:
+        return (math.inf if np.any(g != 0) else 0.0), bool(np.any(g != 0))
+    cov = sd * sd * np.linalg.pinv(A.T @ A)[1 : 1 + n, 1 : 1 + n]
+    stat = float(g @ np.linalg.pinv(cov) @ g)
+    return stat, stat > float(stats.chi2.ppf(1.0 - BASIN_ALPHA, n))
 
 
 def _located(
@@ -292,9 +329,9 @@ def _located(
 ) -> bool:
     """Whether the data pins the model's maximum down: over ``LOCATE_DRAWS`` draws of the
     coefficients from their sampling distribution (noise sd: the larger of the residuals' and the
-    given one), at least 90 % are concave and the maxima's rms spread is at most
-    ``LOCATE_FRACTION`` of the fitted points' rms spread. Under noise that drowns the basin's
-    shape (the fit is "within the noise" only because the noise is all there is), it is not."""
+    given one), at least 90 % are concave and the median value the fitted model loses at the drawn
+    maxima is at most ``LOCATE_VALUE`` N_L. Along a flat axis the place may stay uncertain at
+    little cost in value; under noise that drowns the basin's shape the draws are not concave."""
     sd = max(math.sqrt(float(resid @ resid) / dof), noise_sd or 0.0)
     if sd == 0.0:
         return True
@@ -307,7 +344,12 @@ def _located(
             optima.append(center + np.linalg.solve(H, -c[1 : 1 + n]) * scale)
     if len(optima) < 0.9 * LOCATE_DRAWS:
         return False
-    opt = np.asarray(optima)
-    spread = math.sqrt(float(np.mean(np.sum((opt - opt.mean(axis=0)) ** 2, axis=1))))
-    extent = math.sqrt(float(np.mean(np.sum((P - P.mean(axis=0)) ** 2, axis=1))))
-    return spread <= LOCATE_FRACTION * extent
+    if noise_sd is None:
+        return False  # no level to judge the lost value against
+    if noise_sd == 0.0:
+        return True  # noise-free: the exactness of the fit (``smooth``) decides
+    # the value the fitted model loses at the drawn maxima (scaled coordinates, where H lives)
+    H = _hessian(coef, n, full)
+    d = (np.asarray(optima) - center) / scale - np.linalg.solve(H, -coef[1 : 1 + n])
+    lost = -0.5 * np.einsum("ki,ij,kj->k", d, H, d)
+    return float(np.median(lost)) <= LOCATE_VALUE * noise_sd / LEVEL_TO_SD

@@ -1,0 +1,184 @@
+"""The evidence a verdict needs: the noise measured near the best point without selection
+bias, a located optimum (in value), a significant slope for a one-sided verdict, and stop
+rules that do not decide on a whole-data noise fallback."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pytest
+
+from tao_opt import TAOptimizer
+from tao_opt.monitor import default_replicate_budget, default_replicate_dof
+from tao_opt.space import as_space
+from tao_opt.stopping import BoundaryConvergence, FewMaximaConvergence, MaxGenerations, TopologyConvergence
+from tao_opt.topology.basin import elite_indices, local_noise_level, quadratic_basin
+from tao_opt.topology.duplicates import merge_duplicates
+
+
+def level_of(sd: float) -> float:
+    return 2.0 * sd / math.sqrt(math.pi)
+
+
+def test_repeats_chosen_by_place_measure_the_noise_without_the_elite_exit_bias():
+    """Repeats of the noisy best points, then the elite by mean: a point whose repeats disagree
+    gets a worse mean and leaves a value-chosen elite, so pooling only the elite's repeats
+    underestimates the noise. Pooled by place, the median over seeds is within 15 % of the truth."""
+    ratios = []
+    sd = 0.01
+    for seed in range(30):
+        rng = np.random.default_rng(seed)
+        U = np.clip(0.5 + 0.1 * rng.standard_normal((300, 2)), 0, 1)
+        f = 1.0 - np.sum((U - 0.5) ** 2, axis=1)
+        y = f + sd * rng.standard_normal(len(U))
+        best = np.argsort(-y)[:12]
+        U = np.vstack([U, np.repeat(U[best], 1, axis=0)])
+        y = np.append(y, 1.0 - np.sum((U[-12:] - 0.5) ** 2, axis=1) + sd * rng.standard_normal(12))
+        m = merge_duplicates(U, y)
+        local = local_noise_level(m.X, m.y, m.counts, m.spread, elite_indices(m.y, 15))
+        assert local.method == "repeats near the best"
+        ratios.append(local.level / level_of(sd))
+    assert 0.85 <= float(np.median(ratios)) <= 1.15
+
+
+def _ellipsoid_elite(seed: int, sd: float, condition: float = 1e3, n: int = 2, m: int = 60):
+    rng = np.random.default_rng(seed)
+    weights = condition ** (np.arange(n) / (n - 1))
+    U = 0.5 + 0.1 * rng.standard_normal((m, n)) / np.sqrt(weights) * 3
+    f = 1.0 - np.sum(weights * (U - 0.5) ** 2, axis=1) * 30
+    y = f + sd * rng.standard_normal(m)
+    return U, y
+
+
+def test_an_ill_conditioned_basin_is_located_in_value():
+    """Condition number 1,000: along the flat axis the data cannot pin the optimum's place, but
+    the value lost by that uncertainty is below the noise, which is what the verdict needs."""
+    fits = 0
+    for seed in range(20):
+        U, y = _ellipsoid_elite(seed, 0.002)
+        b = quadratic_basin(U, y, elite_indices(y, len(y)), level_of(0.002))
+        fits += b.fits
+    assert fits >= 16
+
+
+def test_noise_that_drowns_the_basin_shape_is_not_a_basin():
+    fits = 0
+    for seed in range(20):
+        U, y = _ellipsoid_elite(seed, 0.002)
+        y = y + 20.0 * np.random.default_rng(100 + seed).standard_normal(len(y))
+        b = quadratic_basin(U, y, elite_indices(y, len(y)), level_of(20.0))
+        fits += b.fits
+    assert fits <= 2
+
+
+def test_slope_is_significant_on_a_rising_plane_and_not_on_noise():
+    sloped_plane = sloped_noise = 0
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        U = rng.random((60, 3))
+        plane = U @ np.array([1.0, 0.5, 0.0]) + 0.02 * rng.standard_normal(60)
+        noise = 0.02 * rng.standard_normal(60)
+        sloped_plane += quadratic_basin(U, plane, elite_indices(plane, 60), level_of(0.02)).sloped
+        sloped_noise += quadratic_basin(U, noise, elite_indices(noise, 60), level_of(0.02)).sloped
+    assert sloped_plane == 40
+    assert sloped_noise <= 3  # about 1 % of 40 expected at BASIN_ALPHA = 0.01
+
+
+@dataclass
+class Run:
+    history: list[dict[str, Any]]
+    maximize: bool = True
+    n_evaluations: int = 300
+    generation: int = 3
+    space: Any = field(default_factory=lambda: as_space([(0.0, 1.0)] * 2))
+
+    @property
+    def best_values(self) -> list[float]:
+        return [r["best_value"] for r in self.history]
+
+
+def _rows(source: str, **extra: Any) -> list[dict[str, Any]]:
+    base = dict(
+        n_points=200, noise_level=0.01, noise_multiple=2.0, noise_source=source, persistent_exact=1,
+        best_is_persistent_maximum=True, best_is_interior=True, basin_fits=True, basin_smooth=True,
+        basin_sloped=True, recommendation="gradient-ascent", best_value=1.0, deterministic=False,
+    )
+    base.update(extra)
+    return [dict(base, generation=g) for g in range(4)]
+
+
+@pytest.mark.parametrize("source, stops", [("local", True), ("user", True), ("data", False), ("repeats", False)])
+def test_single_maximum_rule_decides_only_on_noise_measured_near_the_best(source, stops):
+    rule = TopologyConvergence()
+    assert (rule.check(Run(_rows(source))) is not None) is stops
+    # without the basin test (the stoppers' configuration) the whole-data level serves
+    assert TopologyConvergence(basin=False).check(Run(_rows(source))) is not None
+
+
+@pytest.mark.parametrize("source, stops", [("local", True), ("data", False)])
+def test_few_maxima_and_boundary_rules_need_the_local_noise_too(source, stops):
+    few = _rows(source, persistent_exact=3, recommendation="multistart-gradient-ascent")
+    assert (FewMaximaConvergence().check(Run(few)) is not None) is stops
+    side = _rows(source, recommendation="ridgeline-extrapolation", best_is_interior=False)
+    assert (BoundaryConvergence().check(Run(side)) is not None) is stops
+
+
+def test_a_one_sided_verdict_needs_a_significant_slope():
+    side = _rows("local", recommendation="ridgeline-extrapolation", best_is_interior=False)
+    assert BoundaryConvergence().check(Run(side)) is not None
+    flat = _rows("local", recommendation="ridgeline-extrapolation", best_is_interior=False, basin_sloped=False)
+    assert BoundaryConvergence().check(Run(flat)) is None
+
+
+def test_sparse_data_does_not_shorten_the_window_without_the_stall_test():
+    """Below (N + 1) 2^N points the elite condition used a one-generation window; it belongs to the
+    stall test, so with the default (no stall test) two agreeing generations are needed."""
+    rows = _rows("local", n_points=40)
+    rule = TopologyConvergence()
+    assert rule.check(Run(rows[:2])) is None  # one agreeing generation after the first row
+    assert rule.check(Run(rows[:3])) is not None
+
+
+def test_monitor_asks_for_replicates_until_the_local_noise_has_its_degrees_of_freedom():
+    def f(x):
+        return -float(np.sum((np.asarray(x) - 0.3) ** 2)) + 0.01 * rng.standard_normal()
+
+    rng = np.random.default_rng(3)
+    opt = TAOptimizer([(-1.0, 1.0)] * 2, seed=3, stop_rules=[MaxGenerations(12)])
+    while not opt.stop():
+        for c in opt.ask():
+            opt.tell(c, f(c.x))
+    replicates = [r for r in opt.archive.records() if r.source == "replicate"]
+    assert 2 * 3 <= len(replicates) <= default_replicate_budget(2)
+    dofs = [r.get("noise_local_dof") or 0 for r in opt.history if r.get("noise_local_method") == "repeats near the best"]
+    assert max(dofs) >= default_replicate_dof(2)
+
+
+def test_a_ridgeline_that_finds_nothing_above_its_start_hands_the_run_back():
+    """The data's best point sits at the top of a bowl inside the data: extrapolating along a
+    direction finds nothing above the start, so the stage hands back to the GA instead of ending."""
+    from tao_opt.archive import Archive
+    from tao_opt.stages import RidgelineExtrapolation
+
+    rng = np.random.default_rng(11)
+    space = as_space([(0.0, 1.0)] * 2)
+
+    def f(x):
+        return -float(np.sum((np.asarray(x) - 0.3) ** 2)) + 0.002 * rng.standard_normal()
+
+    arch = Archive(space=space)
+    X0 = rng.uniform(0.0, 0.6, (120, 2))
+    arch.add_evaluated(X0, [f(x) for x in X0])
+    X, y = arch.points()
+    st = RidgelineExtrapolation(X[int(np.argmax(y))], [1.0, 1.0], archive=arch, space=space, noise_level=0.00226,
+                                seed=0, max_evaluations=200)
+    while not st.stop():
+        cs = st.ask()
+        if not cs:
+            break
+        st.tell(cs, [f(c.x) for c in cs])
+    assert st.stop().rules == ["hand-back"]
+    assert "hands the run back" in st.stop().reasons[0].message
