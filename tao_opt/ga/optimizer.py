@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import logging
 import os
-from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
 
@@ -19,9 +17,10 @@ from tao_opt.decisions import Advice, Recommendation, recommend
 from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import as_objective_value
 from tao_opt.ga import operators as ops
+from tao_opt.ga.replacement import FailureReplacement
+from tao_opt.ga.strategies import GA_SOURCE, GA_TOLD, GAMode, GAState, Strategy, make_strategy
 from tao_opt.monitor import TopologyMonitor
 from tao_opt.pipeline import (
-    CONFIRM_SOURCE,
     REPLICATE_SOURCE,
     ExpandBounds,
     Phase,
@@ -44,11 +43,9 @@ __all__ = ["TAOptimizer", "default_stop_rules", "GA_SOURCE", "STEADY_STATE_MAX_A
 
 logger = logging.getLogger("tao_opt.ga")
 
-#: ``source`` of the archive records this optimizer creates.
-GA_SOURCE = "ga"
 _STATE_KEY = "ga_state"
 _SETTINGS_KEY = "ga_settings"
-_MODES = ("generational", "steady-state")
+_MODES = tuple(m.value for m in GAMode)
 _SELECTIONS = ("best", "tournament")
 _INITIALS = ("lhs", "uniform")
 
@@ -64,32 +61,13 @@ _DEFAULT: Any = _DefaultMonitor()
 _DEDUP_TRIES = 10
 #: Settings added after archives were first written, with the value older archives had.
 _SETTINGS_BEFORE = {"profile": "default"}
-#: Sources whose records the GA tells: its own candidates and the monitor's replicate requests.
-_GA_TOLD = (GA_SOURCE, REPLICATE_SOURCE)
-#: Records that never join the GA's selection (re-evaluations of known points).
-_NOT_SELECTED = (REPLICATE_SOURCE, CONFIRM_SOURCE)
+_GA_TOLD = GA_TOLD
 #: The most candidates one steady-state ``ask(n)`` hands out.
 STEADY_STATE_MAX_ASK = 10_000
 
 
 def _default_monitor(profile: str = "default") -> Any:
     return TopologyMonitor(profile=profile)
-
-
-@dataclass
-class _State:
-    """What the optimizer must persist to resume exactly (stored as JSON in the archive)."""
-
-    generation: int = 0  # index of the current generation = number of completed generations
-    created: bool = False  # candidates of the current generation exist in the archive
-    population: list[int] | None = None  # record ids of the parents (generational mode)
-    watermark: int = 0  # records with id >= watermark join the next selection
-    replacements: int = 0  # failed candidates replaced in the current generation
-    told_in_generation: int = 0  # steady-state: results told since the last generation mark
-    monitor: Any = None  # the monitor's warm start for the next analysis (see _monitor_state), JSON
-
-    def to_json(self, rng: ops.OwnRandom) -> dict[str, Any]:
-        return {**vars(self), "random": rng.to_json()}
 
 
 class TAOptimizer:
@@ -262,7 +240,8 @@ class TAOptimizer:
         self.archive.bind_space(self.space)
         self.seed = self._check_settings(seed)
         self._rng = ops.OwnRandom(self.seed)
-        self._state = _State()
+        self._replacement = FailureReplacement(self.seed, self.max_replacements)
+        self._state = GAState()
         self._queue: list[int] = []  # pending GA records not yet handed out, in id order
         self._reasked: set[int] = set()  # steady-state: asked before a resume, not told
         self._open: set[int] = set()  # pending GA records of the current generation
@@ -272,6 +251,7 @@ class TAOptimizer:
             0  # results told for asked candidates, every source (GA, replicates, stages, confirmations)
         )
         self._history: list[GenerationDiagnostics] = []
+        self._strategy: Strategy = make_strategy(self.mode, self)
         self._pipe = Pipeline(
             self, max_evaluations=self.max_evaluations, expand=self.expand_bounds, follow_up=self.follow_up
         )
@@ -320,7 +300,7 @@ class TAOptimizer:
     @property
     def pending(self) -> list[Candidate]:
         """Candidates handed out by :meth:`ask` that wait for a result (every phase)."""
-        records = (self.archive.record(i) for i in sorted(self._open | self._steady_open() | self._pipe.handed))
+        records = (self.archive.record(i) for i in sorted(self._open | self._strategy.waiting() | self._pipe.handed))
         return [_candidate(r) for r in records if r.ask_time is not None and r.status == "pending"]
 
     @property
@@ -362,13 +342,7 @@ class TAOptimizer:
         return self._pipe.ask(n)
 
     def _ga_ask(self, n: int | None) -> list[Candidate]:
-        if self.mode == "steady-state":
-            return self._ask_steady(n if n is not None else 1)
-        # candidates created now are recorded as asked in the creating write, and are exactly what is taken
-        marked = not self._state.created and self._create_generation(hand_out=n) > 0
-        take = self._queue if n is None else self._queue[:n]
-        self._queue = self._queue[len(take) :]
-        return self._hand_out(take, mark=not marked)
+        return self._strategy.ask(n)
 
     def tell(self, candidate: Candidate | int | Iterable[Candidate | int], value: Any = None) -> None:
         """Record the result of one candidate, or of a batch: ``tell(candidates, values)``.
@@ -585,19 +559,11 @@ class TAOptimizer:
 
     def _ga_idle(self) -> bool:
         """The GA is between generations, with no candidate of its own out."""
-        if self.mode == "generational":
-            return not self._state.created
-        return not self._steady_open()
+        return self._strategy.idle()
 
     def _ga_partial(self) -> bool:
         """The current generation has results but is not complete (the budget ended it)."""
-        if self.mode == "generational":
-            return self._state.created and any(
-                self.archive.record(i).status != "pending"
-                for i in range(self._state.watermark, len(self.archive))
-                if self.archive.record(i).source in _GA_TOLD
-            )
-        return self._state.told_in_generation > 0
+        return self._strategy.partial()
 
     def _ga_force_complete(self) -> None:
         """Complete the current generation with what was told (the budget ends the run)."""
@@ -659,17 +625,10 @@ class TAOptimizer:
             return
         stored = dict(stored)
         self._rng.load_json(stored.pop("random"))
-        self._state = _State(**stored)
+        self._state = GAState(**stored)
         _restore_monitor(self.monitor, self._state.monitor)
+        self._strategy.restore(ga_records)
         pending = [r.id for r in ga_records if r.status == "pending"]
-        if self.mode == "generational":
-            self._open = {i for i in pending if self.archive.record(i).generation == self._state.generation}
-            self._population = self._individuals(self._state.population or [])
-        else:
-            self._population = self._best_evaluated()
-        self._queue = sorted(pending)
-        if self.mode == "steady-state":
-            self._reasked = {r.id for r in ga_records if r.status == "pending" and r.ask_time is not None}
         if pending:
             logger.info(
                 "resuming at generation %d: %d pending candidates will be asked again", self.generation, len(pending)
@@ -720,29 +679,15 @@ class TAOptimizer:
 
     def _advance(self) -> None:
         """Complete the current generation once every one of its candidates is told."""
-        if self.mode == "generational":
-            if self._state.created and not self._open:
-                self._complete_generation()
-        elif self._state.told_in_generation >= self.population_size:
+        if self._strategy.complete():
             self._complete_generation()
 
     def _complete_generation(self) -> None:
         row = self._diagnose()
         self._state.monitor = _monitor_state(self.monitor)
-        if self.mode == "generational":
-            pool = self._population + self._new_individuals()
-            draws = self.selection == "tournament" or self._user_ops["select"] is not None  # "best" draws nothing
-            with self._rng.active() if draws else contextlib.nullcontext():
-                survivors = self._select(pool, self.population_size) if pool else []
-            self._population = survivors
-            self._state.population = [ind.record_id for ind in survivors]
-            self._state.watermark = len(self.archive)
-            self._state.created = False
-            self._state.replacements = 0
-        else:
-            self._state.told_in_generation -= self.population_size
+        self._strategy.select()
         self._state.generation += 1
-        replicates = self._replicates(self._state.generation, row) if self.mode == "steady-state" else None
+        replicates = self._strategy.replicates_after(row)
         with self.archive.transaction():
             self.archive.append_history(row)
             if replicates is not None and len(replicates):
@@ -763,72 +708,8 @@ class TAOptimizer:
             self.archive, self.monitor, self.space, self.maximize, self._state.generation, self._n_evaluations
         )
 
-    def _new_individuals(self) -> list[ops.Individual]:
-        """The records evaluated since the last selection (the generation's children, replacements,
-        prior data told in between), in id order, as individuals: a child of this generation is
-        its own individual, given its value (making it again from its record costs more)."""
-        children, self._children = self._children, {}
-        fresh = []
-        for i in range(self._state.watermark, len(self.archive)):
-            record = self.archive.record(i)
-            if record.status != "evaluated" or record.source in _NOT_SELECTED:
-                continue
-            child = children.get(i)
-            if child is None:
-                child = ops.make_individual(record.x, record.value, self.maximize, i)
-            else:
-                ops.assign_value(child, record.value)
-                child.record_id = i
-            fresh.append(child)
-        return fresh
-
     def _save_state(self) -> None:
         self.archive.set_meta(_STATE_KEY, self._state.to_json(self._rng))
-
-    # ------------------------------------------------------------------ steady state
-
-    def _steady_open(self) -> set[int]:
-        if self.mode != "steady-state":
-            return set()
-        return {
-            r.id
-            for src in _GA_TOLD
-            for r in self.archive.records(status="pending", source=src)
-            if r.ask_time is not None
-        }
-
-    def _ask_steady(self, n: int) -> list[Candidate]:
-        if not self._state.created:
-            self._create_generation()
-        # candidates asked before a resume and never told go out again alone, before anything is bred:
-        # in the interrupted run they were out, not waiting, so children bred now must see their results
-        again = [i for i in self._queue if i in self._reasked][:n]
-        if again:
-            self._queue = [i for i in self._queue if i not in again]
-            self._reasked.difference_update(again)
-            return self._hand_out(again)
-        take = self._queue[:n]
-        self._queue = self._queue[len(take) :]
-        missing = n - len(take)
-        if missing:
-            take += self._breed(missing)
-        return self._hand_out(take)
-
-    def _breed(self, n: int) -> list[int]:
-        with self._rng.active() as rand:
-            if len(self._population) < 2:
-                xs = ops.uniform_random(n, self.space.lower, self.space.upper, self._rng.numpy_generator())
-            else:
-                parents = tools.selTournament(self._population, max(2, n + n % 2), tournsize=self.tournament_size)
-                _, xs = self._offspring(parents, n, rand)
-        with self.archive.transaction():
-            ids = self.archive.add_candidates(xs, self._state.generation, source=GA_SOURCE)
-            self._save_state()
-        return ids
-
-    def _best_evaluated(self) -> list[ops.Individual]:
-        ids = [r.id for r in self.archive.records(status="evaluated") if r.source not in _NOT_SELECTED]
-        return ops.select_best(self._individuals(ids), self.population_size)
 
     # ------------------------------------------------------------------ results
 
@@ -858,7 +739,7 @@ class TAOptimizer:
         return record
 
     def _record_result(self, record: Record, value: float | None, reason: str | None) -> None:
-        record_id, generation = record.id, record.generation
+        record_id = record.id
         if value is not None:
             self.archive.set_value(record_id, value)
         else:
@@ -868,46 +749,15 @@ class TAOptimizer:
         self._open.discard(record_id)
         if record_id in self._queue:
             self._queue.remove(record_id)
-        if record.source == REPLICATE_SOURCE:  # outside the population: no selection, no replacement
-            if self.mode == "steady-state":
-                self._save_state()
-            return
-        if self.mode == "steady-state":
-            self._state.told_in_generation += 1
-            if value is not None:
-                self._join_population(record_id, value)
-            self._save_state()
-        elif value is None and generation == self._state.generation:
-            self._replace_failed()
-
-    def _join_population(self, record_id: int, value: float) -> None:
-        record = self.archive.record(record_id)
-        newcomer = ops.make_individual(record.x, value, self.maximize, record_id)
-        self._population = ops.select_best(self._population + [newcomer], self.population_size)
+        self._strategy.fold(record, value)
 
     def _replace_failed(self) -> None:
-        """Add a fresh candidate in place of a failed one of the current generation.
-
-        The k-th replacement of generation g draws from its own stream seeded by
-        (seed, g, k), so the replacements do not depend on the order in which
-        results (and failures) arrive: parallel runs stay reproducible.
-        """
-        k = self._state.replacements
-        if k >= self.max_replacements:
-            if getattr(self, "_warned_limit", None) != self.generation:  # once per generation
-                self._warned_limit = self.generation
-                logger.warning(
-                    "generation %d: replacement limit %d reached; later failed candidates are not replaced",
-                    self.generation,
-                    self.max_replacements,
-                )
+        """Add a fresh candidate in place of a failed one of the current generation
+        (:class:`~tao_opt.ga.replacement.FailureReplacement`: the limit and the draw)."""
+        generation, k = self._state.generation, self._state.replacements
+        if not self._replacement.allowed(generation, k):
             return
-        stream = ops.OwnRandom(_derived_seed(self.seed, self._state.generation, k))
-        with stream.active() as rand:
-            if self._state.generation == 0 or len(self._population) < 2:
-                xs = ops.uniform_random(1, self.space.lower, self.space.upper, stream.numpy_generator())
-            else:
-                _, xs = self._offspring(self._population, 1, rand)
+        xs = self._replacement.draw(generation, k, self._population, self.space, self._offspring)
         (new_id,) = self.archive.add_candidates(xs, self._state.generation, source=GA_SOURCE)
         self._state.replacements += 1
         self._save_state()
@@ -989,13 +839,6 @@ class TAOptimizer:
             return self._user_ops["mutate"](individual)
         return tools.mutPolynomialBounded(individual, self.mutation_eta, *self._box_lists, self.mutation_prob)
 
-    def _select(self, pool: list[ops.Individual], k: int) -> list[ops.Individual]:
-        if self._user_ops["select"] is not None:
-            return list(self._user_ops["select"](pool, k))
-        if self.selection == "tournament":
-            return ops.select_tournament(pool, k, self.tournament_size)
-        return ops.select_best(pool, k)
-
 
 # ---------------------------------------------------------------------- helpers
 
@@ -1041,10 +884,6 @@ def _restore_monitor(monitor: Any, state: Any) -> None:
         monitor.set_state(state)
     elif isinstance(state, dict) and "last_barrier" in state and hasattr(monitor, "_last_barrier"):
         monitor._last_barrier = np.array(state["last_barrier"], dtype=float)
-
-
-def _derived_seed(seed: int, *keys: int) -> int:
-    return int(np.random.SeedSequence([seed, *keys]).generate_state(2, dtype=np.uint64)[0])
 
 
 def _candidate(record: Record) -> Candidate:
