@@ -38,7 +38,7 @@ from tao_opt.decisions import Advice, recommend
 from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import as_objective_value
 from tao_opt.monitor import TopologyMonitor
-from tao_opt.runcore import best_point, generation_row
+from tao_opt.runcore import best_point, check_settings, generation_row
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
 from tao_opt.stopping.topology import TopologyConvergence
@@ -314,10 +314,8 @@ class TopologyStopper:
         stored = self.archive.get_meta(SETTINGS_KEY)
         if stored is None:
             self.archive.set_meta(SETTINGS_KEY, {**settings, "batch_size": self.batch_size})
-        elif stored.get("maximize") != self.maximize:
-            raise ValueError(
-                f"maximize={self.maximize} differs from maximize={stored.get('maximize')} stored in the archive"
-            )
+        else:
+            check_settings(stored, settings)
 
     def _check_pairs(self, X: Any, values: Any) -> tuple[np.ndarray, list[float | None]]:
         if self.space is not None:

@@ -2,12 +2,13 @@
 
 One rule for each of: what a told value may be (:func:`coerce_value`), how a
 candidate is named (:func:`candidate_id`), how a batch tell is paired
-(:func:`batch_pairs`), and which cleaned point is the best (:func:`best_point`).
+(:func:`batch_pairs`), which cleaned point is the best (:func:`best_point`), and
+whether a resumed archive was written with the same settings (:func:`check_settings`).
 """
 
 from __future__ import annotations
 
-from typing import Any, Iterable
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 
@@ -16,7 +17,16 @@ from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import as_objective_value
 
-__all__ = ["generation_row", "coerce_value", "candidate_id", "is_batch", "batch_pairs", "best_point", "best_point_near"]
+__all__ = [
+    "generation_row",
+    "coerce_value",
+    "candidate_id",
+    "is_batch",
+    "batch_pairs",
+    "best_point",
+    "best_point_near",
+    "check_settings",
+]
 
 
 def coerce_value(value: Any, candidate: int | None = None) -> float | None:
@@ -66,6 +76,34 @@ def batch_pairs(candidates: Iterable[Any], values: Any) -> list[tuple[int, Any]]
             raise ValueError(f"candidate {i} appears twice in one tell")
         seen.add(i)
     return list(zip(ids, vals))
+
+
+def check_settings(
+    stored: Mapping[str, Any], given: Mapping[str, Any], *, defaults: Mapping[str, Any] | None = None
+) -> None:
+    """Refuse to resume an archive whose stored settings differ from the given ones.
+
+    Every key of ``given`` is compared (``==``) with the same key of ``stored``
+    (the settings the archive was created with); a key missing from ``stored``
+    takes its value from ``defaults`` (settings added after older archives were
+    written), else None. Keys of ``stored`` not in ``given`` are not compared.
+
+    Raises:
+        ValueError: a setting differs; the message names each differing setting
+            (in sorted order) with both values, e.g. ``"maximize=False differs from
+            the value stored in the archive being resumed (maximize: stored True,
+            given False)"``.
+    """
+    before = defaults or {}
+    differ = sorted(k for k in given if stored.get(k, before.get(k)) != given[k])
+    if differ:
+        raise ValueError(
+            "; ".join(
+                f"{k}={given[k]!r} differs from the value stored in the archive being resumed "
+                f"({k}: stored {stored.get(k, before.get(k))!r}, given {given[k]!r})"
+                for k in differ
+            )
+        )
 
 
 def best_point(archive: Archive, maximize: bool) -> BestPoint | None:

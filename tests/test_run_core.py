@@ -9,7 +9,9 @@ from deap import tools
 
 import tao_opt
 from tao_opt import Archive, SearchSpace, TAOptimizer
+from tao_opt.adapters.stoppers import TopologyStopper
 from tao_opt.ga.optimizer import STEADY_STATE_MAX_ASK
+from tao_opt.runcore import check_settings
 from tao_opt.stages import GradientAscent, MultistartGradientAscent
 from tao_opt.stopping import MaxGenerations
 
@@ -180,3 +182,51 @@ def test_diagnostics_rows_are_typed_and_round_trip_with_unknown_keys():
     assert [r.generation for r in opt.history] == [0, 1] and opt.history[1].n_points == 20
     assert [dict(r) for r in opt.history] == [
         {k: v for k, v in r.items()} for r in opt.archive.history()]  # stored as JSON, as before
+
+
+def _settings_error(make):
+    with pytest.raises(ValueError) as info:
+        make()
+    return str(info.value)
+
+
+def test_one_settings_check_on_resume_for_the_ga_and_the_stopper(tmp_path):
+    ga_path, stopper_path = tmp_path / "ga.sqlite", tmp_path / "stopper.sqlite"
+    box = [(-1.0, 1.0), (-1.0, 1.0)]
+    ga = TAOptimizer(box, population_size=6, seed=2, monitor=None, archive=ga_path)
+    for c in ga.ask():
+        ga.tell(c, bowl(c.x))
+    ga.archive.close()
+    stopper = TopologyStopper(box, batch_size=5, archive=stopper_path)
+    stopper.observe_batch(np.full((7, 2), 0.25), [0.5] * 7)
+    stopper.archive.close()
+
+    # unchanged settings: both resume where they were
+    again = TAOptimizer(box, population_size=6, seed=2, monitor=None, archive=ga_path)
+    assert again.generation == 1 and again.n_evaluations == 6
+    again.archive.close()
+    resumed = TopologyStopper(box, batch_size=5, archive=stopper_path)
+    assert resumed.generation == 1 and resumed.n_evaluations == 7
+    resumed.archive.close()
+
+    # a changed setting: the same sentence, naming the setting and both values
+    ga_msg = _settings_error(lambda: TAOptimizer(box, maximize=False, population_size=6, monitor=None, archive=ga_path))
+    stopper_msg = _settings_error(lambda: TopologyStopper(box, maximize=False, archive=stopper_path))
+    expected = (
+        "maximize=False differs from the value stored in the archive being resumed (maximize: stored True, given False)"
+    )
+    assert ga_msg == expected and stopper_msg == expected
+    seed_msg = _settings_error(lambda: TAOptimizer(box, population_size=6, seed=5, monitor=None, archive=ga_path))
+    assert seed_msg == "seed=5 differs from the value stored in the archive being resumed (seed: stored 2, given 5)"
+
+
+def test_check_settings_names_every_differing_setting_and_reads_defaults_for_old_archives():
+    check_settings({"a": 1, "b": "x"}, {"a": 1})  # unchanged (keys only stored are not compared)
+    check_settings({"a": 1}, {"a": 1, "profile": "default"}, defaults={"profile": "default"})
+    with pytest.raises(ValueError) as info:
+        check_settings({"a": 1}, {"a": 2, "profile": "paper"}, defaults={"profile": "default"})
+    assert str(info.value) == (
+        "a=2 differs from the value stored in the archive being resumed (a: stored 1, given 2); "
+        "profile='paper' differs from the value stored in the archive being resumed "
+        "(profile: stored 'default', given 'paper')"
+    )

@@ -29,7 +29,15 @@ from tao_opt.pipeline import (
     start_points,
 )
 from tao_opt.profile import settings_for
-from tao_opt.runcore import batch_pairs, best_point, candidate_id, coerce_value, generation_row, is_batch
+from tao_opt.runcore import (
+    batch_pairs,
+    best_point,
+    candidate_id,
+    check_settings,
+    coerce_value,
+    generation_row,
+    is_batch,
+)
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.factory import make_stage
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
@@ -608,12 +616,9 @@ class TAOptimizer:
             seed = seed if seed is not None else int.from_bytes(os.urandom(8), "little")
             self.archive.set_meta(_SETTINGS_KEY, {**settings, "seed": seed})
             return seed
-        if seed is not None and seed != stored["seed"]:
-            raise ValueError(f"seed={seed} differs from the seed {stored['seed']} stored in the archive being resumed")
-        differ = sorted(k for k in settings if stored.get(k, _SETTINGS_BEFORE.get(k)) != settings[k])
-        if differ:
-            detail = "; ".join(f"{k}: stored {stored.get(k)!r}, given {settings[k]!r}" for k in differ)
-            raise ValueError(f"settings differ from those of the archive being resumed ({detail})")
+        if seed is not None:  # the seed first: a different seed is a different run
+            check_settings(stored, {"seed": seed})
+        check_settings(stored, settings, defaults=_SETTINGS_BEFORE)
         return int(stored["seed"])
 
     def _load(self) -> None:
