@@ -214,7 +214,7 @@ def _as_batch(X: Any) -> np.ndarray:
 def _check_ids(candidate_ids: Sequence[int] | None, n: int) -> list[int | None]:
     if candidate_ids is None:
         return [None] * n
-    ids = list(candidate_ids)
+    ids: list[int | None] = list(candidate_ids)
     if len(ids) != n:
         raise ValueError(f"candidate_ids must hold one id per row ({n}), got {len(ids)}")
     return ids

@@ -201,7 +201,7 @@ class TopologyStopper:
 
     # ------------------------------------------------------------------ feeding
 
-    def observe(self, x: Any, value: Any) -> dict[str, Any] | None:
+    def observe(self, x: Any, value: Any) -> GenerationDiagnostics | None:
         """Record one evaluation ``f(x) = value``.
 
         Args:
@@ -220,7 +220,7 @@ class TopologyStopper:
         rows = self.observe_batch(np.asarray(x, dtype=float)[None, ...], [value])
         return rows[-1] if rows else None
 
-    def observe_batch(self, X: Any, values: Any) -> list[dict[str, Any]]:
+    def observe_batch(self, X: Any, values: Any) -> list[GenerationDiagnostics]:
         """Record several evaluations (a generation of your optimizer, or part of one).
 
         With ``batch_size``, a generation completes each time ``batch_size`` pairs
@@ -240,7 +240,7 @@ class TopologyStopper:
             Nothing is recorded when an error is raised.
         """
         points, numbers_ = self._check_pairs(X, values)
-        rows: list[dict[str, Any]] = []
+        rows: list[GenerationDiagnostics] = []
         with self._lock:
             start = 0
             while start < len(points):
@@ -252,7 +252,7 @@ class TopologyStopper:
                     rows.append(self._complete_generation())
         return rows
 
-    def end_generation(self) -> dict[str, Any] | None:
+    def end_generation(self) -> GenerationDiagnostics | None:
         """Complete the current generation now: analyse the data and append its history row.
 
         Returns:
@@ -374,7 +374,7 @@ def _generation_row(
 
 
 def _open_archive(archive: Any, duplicate_tol: float | None) -> Archive:
-    kwargs = {} if duplicate_tol is None else {"duplicate_tol": duplicate_tol}
+    kwargs: dict[str, Any] = {} if duplicate_tol is None else {"duplicate_tol": duplicate_tol}
     if archive is None:
         return Archive(**kwargs)
     if isinstance(archive, Archive):
@@ -472,7 +472,11 @@ class PycmaCallback:
         self._last_iteration = iteration
         if self.stopper is None:
             bounds = es.opts.get("bounds") if hasattr(es.opts, "get") else None
-            box = _finite_box(*bounds, int(es.N)) if isinstance(bounds, (list, tuple)) and len(bounds) == 2 else None
+            box = (
+                _finite_box(bounds[0], bounds[1], int(es.N))
+                if isinstance(bounds, (list, tuple)) and len(bounds) == 2
+                else None
+            )
             self.stopper = _make_stopper(None, self._options, hook="pycma", maximize=False, bounds=box)
         values = np.asarray(es.fit.fit, dtype=float)
         genotypes = list(es.pop_sorted)[-len(values) :]  # drop the prepended elitist, if any

@@ -12,6 +12,7 @@ import numpy as np
 from tao_opt.adapters.executors import InlineExecutor
 from tao_opt.adapters.runner import run
 from tao_opt.archive import Archive
+from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import check_picklable
 from tao_opt.ga.optimizer import TAOptimizer
 from tao_opt.progress import progress_bar
@@ -77,7 +78,7 @@ class OptimizeResult:
         return self.nfev
 
     @property
-    def history(self) -> list[dict[str, Any]]:
+    def history(self) -> list[GenerationDiagnostics]:
         """Per-generation diagnostics."""
         return self.optimizer.history
 

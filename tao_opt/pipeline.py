@@ -426,7 +426,7 @@ class Pipeline:
         rec = None if advice is None else advice.recommendation.value
         if rec in STAGE_KINDS and self._start_stage(advice, ga_reasons):
             return
-        if rec == "expand-bounds":
+        if advice is not None and rec == "expand-bounds":
             if self.expand is not None and self.expansions < self.expand.max_expansions:
                 self._expand(advice, ga_reasons)
                 return

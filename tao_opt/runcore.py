@@ -8,7 +8,7 @@ whether a resumed archive was written with the same settings (:func:`check_setti
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, TypeGuard
 
 import numpy as np
 
@@ -47,7 +47,7 @@ def candidate_id(candidate: Any) -> int:
     raise TypeError(f"tell takes a Candidate or its integer id, got {type(candidate).__name__} {candidate!r}")
 
 
-def is_batch(candidate: Any) -> bool:
+def is_batch(candidate: Any) -> TypeGuard[Iterable[Any]]:
     """Whether a tell's first argument is a batch: any iterable that is not a Candidate, a number or a string."""
     return not isinstance(candidate, (Candidate, int, np.integer, str, bytes)) and isinstance(candidate, Iterable)
 

@@ -383,7 +383,7 @@ class TAOptimizer:
                 self._record_result(record, number, None)
                 self._advance()
                 return
-            checked = [(record.id, None, f"objective value was {value!r}")]
+            checked: list[tuple[int, float | None, str | None]] = [(record.id, None, f"objective value was {value!r}")]
         else:
             pairs = batch_pairs(candidate, value)
             records = [self._lookup(i) for i, _ in pairs]
@@ -832,7 +832,8 @@ class TAOptimizer:
         if not records:
             return []
         X = np.array([r.x for r in records])
-        return ops.make_individuals(X, [r.value for r in records], self.maximize, [r.id for r in records])
+        values = [r.value for r in records if r.value is not None]  # every evaluated record has one
+        return ops.make_individuals(X, values, self.maximize, [r.id for r in records])
 
     def _mate(self, first: ops.Individual, second: ops.Individual) -> Any:
         if self._user_ops["mate"] is not None:
@@ -849,7 +850,7 @@ class TAOptimizer:
 
 
 def _open_archive(archive: Archive | str | os.PathLike[str] | None, duplicate_tol: float | None) -> Archive:
-    kwargs = {} if duplicate_tol is None else {"duplicate_tol": duplicate_tol}
+    kwargs: dict[str, Any] = {} if duplicate_tol is None else {"duplicate_tol": duplicate_tol}
     if archive is None:
         return Archive(**kwargs)
     if isinstance(archive, Archive):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Iterator, Protocol, Sequence
+from typing import Any, Iterable, Iterator, Mapping, Protocol, Sequence
 
 from tao_opt.space import SearchSpace
 
@@ -15,17 +15,28 @@ class RunView(Protocol):
     """What a stop rule may read of a run (``TAOptimizer`` and the stoppers for
     other optimizers provide it)."""
 
-    maximize: bool
-    n_evaluations: int
-    generation: int
-    space: SearchSpace | None
+    @property
+    def maximize(self) -> bool:
+        """True when the run maximises."""
+
+    @property
+    def n_evaluations(self) -> int:
+        """Results told so far."""
+
+    @property
+    def generation(self) -> int:
+        """Completed generations."""
+
+    @property
+    def space(self) -> SearchSpace | None:
+        """The search box, when known."""
 
     @property
     def best_values(self) -> Sequence[float]:
         """Best-so-far value after each completed generation (user's sign)."""
 
     @property
-    def history(self) -> Sequence[dict[str, Any]]:
+    def history(self) -> Sequence[Mapping[str, Any]]:
         """One diagnostics row per completed generation."""
 
 
