@@ -463,7 +463,13 @@ def _summary(r: TopologyReport) -> str:
     if r.depth is not None:
         lines.append(f"  Halfspace depth {r.depth} ({'exact' if r.depth_exact else 'search: an upper bound'}).")
     n = r.noise
-    lines.append(f"Noise level N_L = {_fmt(n.level)} ({n.method}); the decisions use it.")
+    measured = n.method in ("repeats near the best", "close pairs near the best", "user") or n.deterministic
+    use = (
+        "the decisions use it"
+        if measured
+        else "the persistence counts below use it; the stop rules wait for a level measured near the best point"
+    )
+    lines.append(f"Noise level N_L = {_fmt(n.level)} ({n.method}); {use}.")
     lines.append(
         f"  Near the best point: {_fmt(n.local_level)} ({n.local_method}, {n.local_dof} "
         f"{'degrees of freedom' if n.local_method.startswith('repeats') else 'pairs'}); over all the data: "

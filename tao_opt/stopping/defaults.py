@@ -15,14 +15,15 @@ def default_stop_rules() -> list[StopRule]:
     """The GA's default stop rules (they end the GA phase; the pipeline then runs the recommended stage).
 
     - topology convergence (:class:`~tao_opt.stopping.topology.TopologyConvergence`
-      with its defaults): one persistent interior maximum that is the best point,
-      the best value stalled (< N_L); hands over to the gradient ascent;
+      with its defaults): over 2 generations one persistent interior maximum that is
+      the best point, in one smooth basin (the basin test); hands over to the gradient ascent;
     - few-maxima convergence (:class:`~tao_opt.stopping.few_maxima.FewMaximaConvergence`):
       2 to 5 persistent interior maxima, the same count over 2 generations, the
       best value stalled; hands over to the multistart ascent;
     - boundary convergence (:class:`~tao_opt.stopping.boundary.BoundaryConvergence`):
       the verdict one-sided (ridgeline extrapolation or expand-bounds) over 2
-      generations, the best value stalled;
+      generations, the data rising significantly across the best point, the best value stalled;
+    - (all three decide only with a noise level measured near the best point)
     - stagnation: no improvement at all of the best value over 30 generations;
     - a safety net of 1,000 generations.
 
