@@ -196,7 +196,9 @@ class TopologyMonitor:
         replicate_budget: int | None = None,
         profile: str = "default",
     ) -> None:
-        self.noise_multiple = _check_positive_number("noise_multiple", noise_multiple)
+        c = _check_positive_number("noise_multiple", noise_multiple)
+        assert c is not None  # not allow_none
+        self.noise_multiple: float = c
         if min_points is not None and (
             isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) or min_points < 1
         ):

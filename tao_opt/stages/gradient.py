@@ -239,7 +239,7 @@ class GradientAscent(Stage):
     def _propose_line(self) -> None:
         assert self.model is not None
         d = self._step_vector(self.model)
-        pts = []
+        pts: list[np.ndarray] = []
         for t in (0.5, 1.0, 1.5):
             p = np.clip(self.center + t * d, 0.0, 1.0)
             if np.linalg.norm(p - self.center) > 1e-9 and not any(np.allclose(p, o) for o in pts):
