@@ -56,13 +56,13 @@ def test_needs_k_plus_one_generations_and_k_agreeing():
 
 
 def test_improvement_of_at_least_noise_level_continues():
-    rule = TopologyConvergence()
+    rule = TopologyConvergence(stall=True)
     assert rule.check(run([row(0, best=0.98), row(1, best=0.985), row(2, best=0.99)])) is None  # +0.01 = N_L
     assert rule.check(run([row(0, best=0.98), row(1, best=0.985), row(2, best=0.9899)])) is not None
 
 
 def test_minimisation_improvement_sign():
-    rule = TopologyConvergence()
+    rule = TopologyConvergence(stall=True)
     rows = [row(0, best=1.02), row(1, best=1.01), row(2, best=1.0)]
     assert rule.check(run(rows, maximize=False)) is None  # improved by 0.02 > N_L
     rows = [row(0, best=1.005), row(1, best=1.002), row(2, best=1.0)]
@@ -149,12 +149,21 @@ def elite_rows(elites, *, n_points=100, best=1.0):
 
 #: The elite condition always, 1 N_L over the two generations of the window (the default before the
 #: landscape-corrected noise level; README.md, "The stop-rule study").
-ALWAYS = dict(elite=True, elite_tolerance=1.0, elite_generations=None)
+ALWAYS = dict(elite=True, elite_tolerance=1.0, elite_generations=None, stall=True)
 
 
 def test_default_elite_condition_is_sparse_over_one_generation_at_2_5_noise_levels():
-    rule = TopologyConvergence()
-    assert rule.elite == "sparse" and rule.elite_tolerance == 2.5 and rule.elite_generations == 1
+    default = TopologyConvergence()
+    assert default.elite == "sparse" and default.elite_tolerance == 2.5 and default.elite_generations == 1
+    # the elite condition is part of the stall test, which is off by default (the basin test is the evidence):
+    # the default rule stops on climbing rows that agree, without reading the elite mean
+    assert default.stall is False and default.basin is True
+    climbing = (0.90, 0.93, 0.96)  # +0.03 = 3 N_L per generation
+    reason = default.check(run(elite_rows(climbing, n_points=150), dim=5))
+    assert reason is not None and reason.figures["stall_required"] is False
+    assert reason.figures["elite_improvement"] is None
+    # with the stall test the default elite settings apply
+    rule = TopologyConvergence(stall=True)
     # 5-D: (N + 1) 2^N = 192 points. Below it one agreeing generation whose elite mean rose by < 2.5 N_L stops
     climbing = (0.90, 0.93, 0.96)  # +0.03 = 3 N_L per generation
     assert rule.check(run(elite_rows(climbing, n_points=150), dim=5)) is None
@@ -170,7 +179,7 @@ def test_default_elite_condition_is_sparse_over_one_generation_at_2_5_noise_leve
 def test_elite_mean_stall_is_required_when_always_on_and_not_with_elite_false():
     rows = elite_rows((0.90, 0.93, 0.955))  # the elite mean still climbs: +0.055 over the window, 5.5 N_L
     rule = TopologyConvergence(**ALWAYS)
-    assert TopologyConvergence(elite=False).check(run(rows)) is not None
+    assert TopologyConvergence(elite=False, stall=True).check(run(rows)) is not None
     assert rule.check(run(rows)) is None
     rows[0]["elite_mean"] = 0.95  # +0.005 < N_L over the window
     reason = rule.check(run(rows))
@@ -187,24 +196,24 @@ def test_elite_mean_stall_is_required_when_always_on_and_not_with_elite_false():
 
 def test_elite_tolerance_and_elite_generations():
     rows = elite_rows((0.90, 0.93, 0.955))  # +0.055 over two generations, +0.025 in the last one
-    assert TopologyConvergence(elite=True, elite_generations=None, elite_tolerance=5.0).check(run(rows)) is None
-    assert TopologyConvergence(elite=True, elite_generations=None, elite_tolerance=6.0).check(run(rows)) is not None
-    one = TopologyConvergence(elite=True, elite_generations=1, elite_tolerance=2.0)
+    assert TopologyConvergence(stall=True, elite=True, elite_generations=None, elite_tolerance=5.0).check(run(rows)) is None
+    assert TopologyConvergence(stall=True, elite=True, elite_generations=None, elite_tolerance=6.0).check(run(rows)) is not None
+    one = TopologyConvergence(stall=True, elite=True, elite_generations=1, elite_tolerance=2.0)
     assert one.check(run(rows)) is None  # +0.025 >= 2 N_L
-    reason = TopologyConvergence(elite=True, elite_generations=1, elite_tolerance=3.0).check(run(rows))
+    reason = TopologyConvergence(stall=True, elite=True, elite_generations=1, elite_tolerance=3.0).check(run(rows))
     assert reason is not None and reason.figures["generations"] == 1
     assert reason.figures["elite_improvement"] == pytest.approx(0.025)
     assert "consecutive generation exactly" in reason.message
     # one agreeing generation is enough with elite_generations=1: the row before may disagree
     rows[1]["persistent_exact"], rows[1]["interior_prominences"] = 2, [0.5, 0.4]
-    assert TopologyConvergence(elite=True, elite_generations=None, elite_tolerance=6.0).check(run(rows)) is None
-    assert TopologyConvergence(elite=True, elite_generations=1, elite_tolerance=3.0).check(run(rows)) is not None
+    assert TopologyConvergence(stall=True, elite=True, elite_generations=None, elite_tolerance=6.0).check(run(rows)) is None
+    assert TopologyConvergence(stall=True, elite=True, elite_generations=1, elite_tolerance=3.0).check(run(rows)) is not None
     # without the elite condition, elite_generations plays no part: generations decides
-    assert TopologyConvergence(elite=False, elite_generations=1).check(run(rows)) is None
+    assert TopologyConvergence(stall=True, elite=False, elite_generations=1).check(run(rows)) is None
 
 
 def test_sparse_elite_is_required_only_below_n_plus_1_times_2_to_the_n_points():
-    rule = TopologyConvergence(elite="sparse", elite_tolerance=1.0, elite_generations=None)
+    rule = TopologyConvergence(stall=True, elite="sparse", elite_tolerance=1.0, elite_generations=None)
     climbing = (0.90, 0.93, 0.96)  # +0.03 = 3 N_L per generation
     # 4-D: (N + 1) 2^N = 80 points. Below it the elite must stall; at 80 and above the plain rule decides.
     assert rule.check(run(elite_rows(climbing, n_points=79), dim=4)) is None
@@ -216,7 +225,7 @@ def test_sparse_elite_is_required_only_below_n_plus_1_times_2_to_the_n_points():
     reason = rule.check(run(elite_rows((0.950, 0.952, 0.954), n_points=2000), dim=10))
     assert reason is not None and "11264" in reason.message
     # an explicit limit
-    assert TopologyConvergence(elite="sparse", sparse_points=50).check(
+    assert TopologyConvergence(stall=True, elite="sparse", sparse_points=50).check(
         run(elite_rows(climbing, n_points=60), dim=10)) is not None
 
 
@@ -258,7 +267,7 @@ def test_no_stop_without_one_smooth_basin_and_the_message_says_which_count_decid
 
 
 def test_noise_free_rows_stop_without_the_stall_test():
-    rule = TopologyConvergence()
+    rule = TopologyConvergence(stall=True)
     climbing = [row(g, best=float(g), noise=1e-9, deterministic=True) for g in range(3)]
     reason = rule.check(run(climbing))
     assert reason is not None and reason.figures["stall_required"] is False
@@ -268,7 +277,7 @@ def test_noise_free_rows_stop_without_the_stall_test():
 
 def test_user_declared_noise_free_objective_stops_on_topology_while_climbing():
     rows = [row(g, best=float(g), noise=0.05) for g in range(3)]  # the rows' own estimate says noisy
-    assert TopologyConvergence().check(run(rows)) is None  # climbs by 1 > N_L per generation
-    reason = TopologyConvergence(noise_level=0).check(run(rows))
+    assert TopologyConvergence(stall=True).check(run(rows)) is None  # climbs by 1 > N_L per generation
+    reason = TopologyConvergence(stall=True, noise_level=0).check(run(rows))
     assert reason is not None and reason.figures["stall_required"] is False
     assert reason.figures["noise_level"] == pytest.approx(1e-9 * 2.0)
