@@ -42,12 +42,17 @@ def _assert_same_rows(a, b):
                 assert rb[key] == value, key
 
 
+#: The stopper's own rule (it cannot ask for replicates, so the count and the stall of the best value decide);
+#: the GA compared with it is given the same rule.
+STOPPER_RULE = dict(basin=False, stall=True)
+
+
 def _ga_run(population: int = 12, seed: int = 3, max_generations: int = 30):
     f = noisy_bowl(1)
     # no replicates: the stopper watching the same evaluations cannot ask for any
     opt = TAOptimizer(BOX, population_size=population, seed=seed, maximize=False, follow_up=False,
                       monitor=TopologyMonitor(replicate_budget=0),
-                      stop_rules=[TopologyConvergence(), MaxGenerations(max_generations)])
+                      stop_rules=[TopologyConvergence(**STOPPER_RULE), MaxGenerations(max_generations)])
     decisions = []
     while not opt.stop():
         batch = opt.ask()
@@ -76,7 +81,7 @@ def test_stopper_reproduces_taoptimizer_rows_and_decisions(ga_run):
     decisions = [[r for r in d if r != "final-answer"] for d in decisions]
     assert opt.generation < 30
     stopper = TopologyStopper(BOX, maximize=False, batch_size=opt.population_size,
-                              monitor=TopologyMonitor(replicate_budget=0))
+                              monitor=TopologyMonitor(replicate_budget=0), rule=TopologyConvergence(**STOPPER_RULE))
     mine = []
     for batch in _batches(opt):
         rows = stopper.observe_batch([r.x for r in batch], [r.value for r in batch])
@@ -114,7 +119,7 @@ def test_stopper_decision_equals_rule_on_taoptimizer_history(ga_run):
     assert stops >= 1  # the comparison of reasons was exercised
     # the monitor on the same cleaned points writes the same row
     merged = replay.archive.cleaned()
-    row = TopologyMonitor().diagnose(merged.X, merged.y, space=replay.space, maximize=False, generation=0)
+    row = TopologyMonitor(replicate_budget=0).diagnose(merged.X, merged.y, space=replay.space, maximize=False, generation=0)
     assert _strip([row])[0].items() <= _strip(stopper.history)[-1].items()
 
 
