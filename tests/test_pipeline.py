@@ -10,6 +10,8 @@ from tao_opt.candidate import BestPoint
 from tao_opt.monitor import TopologyMonitor
 from tao_opt.pipeline import CONFIRM_REPEATS, ExpandBounds, Phase
 from tao_opt.stopping import MaxGenerations, StopDecision, StopReason
+from tao_opt.stopping.defaults import default_stop_rules
+from tao_opt.stopping.topology import TopologyConvergence
 
 PEAKS = np.array([[-0.6, -0.5], [0.5, 0.6], [0.6, -0.5]])
 HEIGHTS = (1.0, 0.9, 0.8)
@@ -25,6 +27,12 @@ def three_peaks(x):
 
 def boundary(x):
     return float(x[0] + 0.5 * x[1] - 0.2 * x[1] ** 2)  # maximum at the corner (1, 1) of the box, 1.3
+
+
+def stall_rules():
+    """The default stop rules with the topology rule deciding on the count and the stall of the best value."""
+    return [TopologyConvergence(basin=False, stall=True)] + [r for r in default_stop_rules()
+                                                              if not isinstance(r, TopologyConvergence)]
 
 
 def readme_loop(opt, f):
@@ -187,8 +195,11 @@ def test_final_answer_confirms_a_close_call_and_is_never_worse_than_the_ga(monke
                          value_of_best=inc["value"] + 1e-4)
 
     monkeypatch.setattr(tao_opt.pipeline, "build_stage", fake_build)
-    opt = TAOptimizer([(-1, 1)] * 2, seed=1, max_evaluations=2000)
+    # the GA phase ends on the count and the stall of the best value (the default basin test does not stop this
+    # noisy bowl within the budget; tests/test_validation_topology.py holds that case): this test is about the stage
+    opt = TAOptimizer([(-1, 1)] * 2, seed=1, max_evaluations=2000, stop_rules=stall_rules())
     readme_loop(opt, noisy)
+    assert opt.stop().rules[0] == "topology-convergence"
     confirm = opt.archive.records(source="confirm")
     assert len(confirm) == 2 * CONFIRM_REPEATS and all(r.status == "evaluated" for r in confirm)
     assert "confirm" in [r.figures["phase"] for r in opt.stop().reasons]
@@ -213,7 +224,9 @@ class ReplicateMonitor(TopologyMonitor):
 
 
 def test_replicate_requests_are_handed_out_first_and_leave_the_ga_alone():
-    plain = TAOptimizer([(-1, 1)] * 2, population_size=10, seed=4, stop_rules=[MaxGenerations(4)], follow_up=False)
+    # the reference run asks for no replicates of its own (the default monitor would ask for some)
+    plain = TAOptimizer([(-1, 1)] * 2, population_size=10, seed=4, stop_rules=[MaxGenerations(4)], follow_up=False,
+                        monitor=TopologyMonitor(replicate_budget=0))
     readme_loop(plain, unimodal)
     opt = TAOptimizer([(-1, 1)] * 2, population_size=10, seed=4, stop_rules=[MaxGenerations(4)], follow_up=False,
                       monitor=ReplicateMonitor())
@@ -264,7 +277,9 @@ def test_steady_state_with_candidates_always_out_still_reaches_the_stage():
     """An asynchronous driver keeps candidates out; when the GA is done, no new GA candidate goes out,
     the last results come in, and the stage starts."""
     rng = np.random.default_rng(0)
-    opt = TAOptimizer([(-1, 1)] * 2, population_size=20, seed=3, mode="steady-state", max_evaluations=1500)
+    # the GA ends on the count and the stall of the best value (see the confirmation test above)
+    opt = TAOptimizer([(-1, 1)] * 2, population_size=20, seed=3, mode="steady-state", max_evaluations=1500,
+                      stop_rules=stall_rules())
     out = list(opt.ask(4))
     most_out = 0
     while not opt.stop():
@@ -274,5 +289,6 @@ def test_steady_state_with_candidates_always_out_still_reaches_the_stage():
             out += opt.ask(4 - len(out))
         most_out = max(most_out, len(out))
     phases = [r.figures["phase"] for r in opt.stop().reasons]
+    assert opt.stop().rules[0] == "topology-convergence"
     assert phases[0] == "ga" and "stage" in phases and opt.n_evaluations < 400 and most_out == 4
     assert np.allclose(opt.best.x, 0.3, atol=0.05)
