@@ -18,6 +18,7 @@ from tao_opt import TAOptimizer, analyze
 from tao_opt.archive import Archive
 from tao_opt.cli import main
 from tao_opt.decisions import recommend
+from tao_opt.monitor import TopologyMonitor
 from tao_opt.stopping.rules import MaxEvaluations
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -52,10 +53,11 @@ def table(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def run_archive(tmp_path_factory):
-    """A real small run (4 generations of 10) kept in a closed SQLite archive."""
+    """A real small run (4 generations of 10) kept in a closed SQLite archive: the GA phase only (no follow-up
+    stage) and no replicate evaluations, so that every record is one of the GA's 40."""
     path = tmp_path_factory.mktemp("run") / "run.sqlite"
     opt = TAOptimizer([(-1, 1), (-1, 1)], names=["a", "b"], population_size=10, seed=4, archive=str(path),
-                      stop_rules=[MaxEvaluations(40)])
+                      stop_rules=[MaxEvaluations(40)], follow_up=False, monitor=TopologyMonitor(replicate_budget=0))
     while not opt.stop():
         for cand in opt.ask():
             opt.tell(cand, bumps_point(cand.x))
