@@ -264,11 +264,13 @@ def test_maximize_noisy_hill_final_value_within_two_noise_levels():
         def f(x, rng=rng):
             return float(np.exp(-np.sum((np.asarray(x) - 0.2) ** 2) / 0.5) + rng.normal(0, sd))
 
-        result = tao_opt.maximize(f, [(-1, 1)] * 3, seed=seed, progress=False, max_evaluations=2000,
+        # 600 evaluations: the runs that stop on topology stop below 250; the others end on the budget, their
+        # answer within 2 N_L as well (the largest loss at 600 was 0.012 < 2 N_L = 0.045)
+        result = tao_opt.maximize(f, [(-1, 1)] * 3, seed=seed, progress=False, max_evaluations=600,
                                   population_size=30)
         true = float(np.exp(-np.sum((result.x - 0.2) ** 2) / 0.5))
         hits.append(1.0 - true < 2 * nl)
-        assert result.nfev <= 2000 and result.fun == result.value and result.nfev == result.n_evaluations
+        assert result.nfev <= 600 and result.fun == result.value and result.nfev == result.n_evaluations
         assert result.phases[0] == "ga" and result.phases[-1] == "done"
     assert sum(hits) >= 9, hits
 

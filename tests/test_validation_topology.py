@@ -52,10 +52,9 @@ def test_noisy_bowl_4d_stops_early_with_gradient_ascent_and_the_stage_improves(s
     rng = np.random.default_rng(100 + seed)
     f0 = lambda x: 1.0 - float(np.sum((np.asarray(x) - 0.6) ** 2))
     f = lambda x: f0(x) + 0.01 * rng.standard_normal()
-    budget = 1000
-    opt = run_ga([(0, 1)] * 4, f, budget=budget, seed=seed)
+    opt = run_ga([(0, 1)] * 4, f, budget=600, seed=seed)  # a guard: the assertion is a stop before 500
     assert opt.stop().rules == ["topology-convergence", "final-answer"]
-    assert opt.n_evaluations < budget / 2
+    assert opt.n_evaluations < 500
     assert opt.recommendation == R.GRADIENT_ASCENT
     ga_best = opt.best
     stage = run_stage(opt.next_stage(), f)
