@@ -254,25 +254,23 @@ def test_replicates_never_pass_the_budget():
     assert asked[10:12] == ["replicate", "replicate"] and len(asked) == 21
 
 
-def test_maximize_noisy_hill_final_value_within_two_noise_levels():
+@pytest.mark.parametrize("seed", [1, 2, 7, 3, 9])
+def test_maximize_noisy_hill_final_value_within_two_noise_levels(seed):
+    """Seeds 1, 2, 7 stop on topology (below 250 evaluations), seeds 3, 9 end on the budget: both ways the
+    answer is within 2 N_L (largest loss 0.012 < 0.045). The ten-seed rate (target >= 9 of 10) is
+    benchmarks/bench_noisy_hill.py."""
     sd = 0.02
     nl = 2 * sd / np.sqrt(np.pi)
-    hits = []
-    for seed in range(10):
-        rng = np.random.default_rng(1000 + seed)
+    rng = np.random.default_rng(1000 + seed)
 
-        def f(x, rng=rng):
-            return float(np.exp(-np.sum((np.asarray(x) - 0.2) ** 2) / 0.5) + rng.normal(0, sd))
+    def f(x):
+        return float(np.exp(-np.sum((np.asarray(x) - 0.2) ** 2) / 0.5) + rng.normal(0, sd))
 
-        # 600 evaluations: the runs that stop on topology stop below 250; the others end on the budget, their
-        # answer within 2 N_L as well (the largest loss at 600 was 0.012 < 2 N_L = 0.045)
-        result = tao_opt.maximize(f, [(-1, 1)] * 3, seed=seed, progress=False, max_evaluations=600,
-                                  population_size=30)
-        true = float(np.exp(-np.sum((result.x - 0.2) ** 2) / 0.5))
-        hits.append(1.0 - true < 2 * nl)
-        assert result.nfev <= 600 and result.fun == result.value and result.nfev == result.n_evaluations
-        assert result.phases[0] == "ga" and result.phases[-1] == "done"
-    assert sum(hits) >= 9, hits
+    result = tao_opt.maximize(f, [(-1, 1)] * 3, seed=seed, progress=False, max_evaluations=600, population_size=30)
+    true = float(np.exp(-np.sum((result.x - 0.2) ** 2) / 0.5))
+    assert 1.0 - true < 2 * nl, (1.0 - true, 2 * nl)
+    assert result.nfev <= 600 and result.fun == result.value and result.nfev == result.n_evaluations
+    assert result.phases[0] == "ga" and result.phases[-1] == "done"
 
 
 def test_steady_state_with_candidates_always_out_still_reaches_the_stage():
