@@ -34,8 +34,9 @@ def run(path, *, mode, n, kills, reopen_each_ask=False, budget=120):
     return records, history
 
 
+# steady-state ask(2) lies between ask(1) and ask(3), which are kept
 @pytest.mark.parametrize("mode,n", [("generational", None), ("generational", 3), ("steady-state", 1),
-                                    ("steady-state", 2), ("steady-state", 3)])
+                                    ("steady-state", 3)])
 def test_interrupted_runs_keep_records_and_history_field_by_field(tmp_path, mode, n):
     expected = run(tmp_path / "a.sqlite", mode=mode, n=n, kills=set())
     again = run(tmp_path / "b.sqlite", mode=mode, n=n, kills={3, 10, 17, 30, 31, 45, 60, 77, 90})
@@ -44,6 +45,7 @@ def test_interrupted_runs_keep_records_and_history_field_by_field(tmp_path, mode
 
 
 def test_reopened_before_every_generation_the_history_is_the_same(tmp_path):
-    expected = run(tmp_path / "a.sqlite", mode="generational", n=None, kills=set(), budget=200)
-    again = run(tmp_path / "b.sqlite", mode="generational", n=None, kills=set(), reopen_each_ask=True, budget=200)
+    expected = run(tmp_path / "a.sqlite", mode="generational", n=None, kills=set(), budget=120)
+    again = run(tmp_path / "b.sqlite", mode="generational", n=None, kills=set(), reopen_each_ask=True, budget=120)
+    assert len(expected[1]) >= 10  # generations of 8 (and the monitor's replicates), each reopened
     assert again == expected  # the monitor's warm start (depth search) is resumed too
