@@ -69,7 +69,7 @@ def reference(tmp_path_factory):
     return script, snapshot(folder / "ref.sqlite")
 
 
-@pytest.mark.parametrize("kill_at", [1, 8, 9, 23, 40])
+@pytest.mark.parametrize("kill_at", [1, 8, 9, 40])  # first tell, a generation's last and next's first, late
 def test_killed_at_a_tell_count_resumes_to_the_same_archive(reference, tmp_path, kill_at):
     script, expected = reference
     path = tmp_path / "run.sqlite"
@@ -160,8 +160,9 @@ def pipeline_reference(tmp_path_factory):
 # told results: plain: GA 1..124 (the GA's last generation completes at 124), the gradient ascent
 # 125..138, the confirmation 139..142; expand: the expansion follows the generation completed at 124,
 # the GA goes on in the wider box, the gradient ascent from 186.
-@pytest.mark.parametrize("mode,kill_at", [("plain", 124), ("plain", 126), ("plain", 140),
-                                          ("expand", 124), ("expand", 125), ("expand", 190)])
+# (kills in the GA phase are test_killed_at_a_tell_count_resumes_to_the_same_archive's; expand 125 is one tell
+# after expand 124)
+@pytest.mark.parametrize("mode,kill_at", [("plain", 126), ("plain", 140), ("expand", 124), ("expand", 190)])
 def test_killed_in_any_phase_resumes_to_the_same_archive_and_answer(pipeline_reference, tmp_path, mode, kill_at):
     script, refs = pipeline_reference
     expected_out, expected = refs[mode]
