@@ -270,11 +270,14 @@ def one_error_line(stderr):
     return lines[0]
 
 
-def test_missing_file_exit_1(tmp_path):
-    code, out, err = cli("analyze", tmp_path / "nope.csv", "--objective", "f")
+def test_missing_file_exit_1(tmp_path, capsys):
+    # in-process (the exit status of a real process: test_console_script_and_module_run)
+    code = main(["analyze", str(tmp_path / "nope.csv"), "--objective", "f"])
+    out, err = capsys.readouterr()
     assert code == 1 and out == ""
     assert "data file" in one_error_line(err) and "nope.csv' not found" in err
-    code, _, err = cli("report", tmp_path / "run.sqlite")
+    code = main(["report", str(tmp_path / "run.sqlite")])
+    err = capsys.readouterr().err
     assert code == 1 and "archive" in one_error_line(err) and "not found" in err
 
 
