@@ -1,7 +1,6 @@
 """A run killed with SIGKILL at any moment and resumed loses no told evaluation and,
 with a deterministic objective, ends with the same archive as an uninterrupted run."""
 
-import os
 import signal
 import subprocess
 import sys
