@@ -98,7 +98,8 @@ def test_stopper_reproduces_taoptimizer_rows_and_decisions(ga_run):
 def test_stopper_decision_equals_rule_on_taoptimizer_history(ga_run):
     """The same rule applied to the GA's history and to the stopper's gives the same reason."""
     opt, _ = ga_run
-    rule_ga, rule_stopper = TopologyConvergence(generations=1), TopologyConvergence(generations=1)
+    rule_ga = TopologyConvergence(generations=1, **STOPPER_RULE)
+    rule_stopper = TopologyConvergence(generations=1, **STOPPER_RULE)
     stopper = TopologyStopper(BOX, maximize=False, rule=rule_stopper)
     replay = TAOptimizer(BOX, population_size=opt.population_size, seed=3, maximize=False, stop_rules=[],
                          monitor=TopologyMonitor(replicate_budget=0))
