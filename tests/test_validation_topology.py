@@ -38,16 +38,7 @@ def run_stage(stage, f):
     return stage
 
 
-#: The default rule's basin test on GA-concentrated noisy data: the quadratic fit of the 50 best points is not
-#: concave in every generation from the fourth on (seed 1), so the GA never stops on topology.
-BASIN_NOT_CONCAVE = pytest.mark.xfail(
-    strict=True,
-    reason="library defect: quadratic_basin on the GA's concentrated noisy elite (4-D bowl, sd 0.01) is not concave "
-    "in generations 4-49, basin_fits False, the default TopologyConvergence never stops (max-evaluations at 1010)",
-)
-
-
-@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=BASIN_NOT_CONCAVE), 2])
+@pytest.mark.parametrize("seed", [0, 1, 2])
 def test_noisy_bowl_4d_stops_early_with_gradient_ascent_and_the_stage_improves(seed):
     rng = np.random.default_rng(100 + seed)
     f0 = lambda x: 1.0 - float(np.sum((np.asarray(x) - 0.6) ** 2))
@@ -129,18 +120,17 @@ def test_multimodal_never_stops_with_a_single_maximum_verdict(name, f0, bounds, 
     assert last["persistent_exact"] is not None and last["persistent_exact"] >= 2
 
 
-#: decisions: the best point lies 1e-4 / 1e-3 from the x0 = 1 face and the data rises into it by 21 / 33 standard
-#: errors, but the local spacing (median nearest-neighbour distance of the best point's 6 neighbours) is 4.5e-7 /
-#: 1.2e-4 on the GA's and the gradient stencil's clustered points, so "within one local spacing" fails.
+#: decisions (seed 2): after the gradient stage the best point lies 2.0e-5 from the x0 = 1 face and the data rises
+#: into it (slope 0.62, 4.0 standard errors), but the local spacing (median nearest-neighbour distance of the best
+#: point's 6 neighbours) of the GA's and the stencil's clustered points is 5.9e-6, so "within one local spacing" fails.
 SPACING_TOO_SMALL = pytest.mark.xfail(
     strict=True,
     reason="library defect: expand-bounds needs the best point within one local spacing of the face, and the local "
-    "spacing of clustered GA/stencil points near the face is far below the best point's distance to it",
+    "spacing of clustered GA/stencil points near the face (5.9e-6) is below the best point's distance to it (2.0e-5)",
 )
 
 
-@pytest.mark.parametrize("seed", [pytest.param(0, marks=SPACING_TOO_SMALL), pytest.param(1, marks=SPACING_TOO_SMALL),
-                                  2])
+@pytest.mark.parametrize("seed", [0, 1, pytest.param(2, marks=SPACING_TOO_SMALL)])
 def test_maximum_beyond_the_box_bound_gives_expand_bounds(seed):
     rng = np.random.default_rng(400 + seed)
     f0 = lambda x: -float(np.sum((np.asarray(x) - np.array([1.3, 0.5])) ** 2))
