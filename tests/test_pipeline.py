@@ -195,8 +195,8 @@ def test_final_answer_confirms_a_close_call_and_is_never_worse_than_the_ga(monke
                          value_of_best=inc["value"] + 1e-4)
 
     monkeypatch.setattr(tao_opt.pipeline, "build_stage", fake_build)
-    # the GA phase ends on the count and the stall of the best value (the default basin test does not stop this
-    # noisy bowl within the budget; tests/test_validation_topology.py holds that case): this test is about the stage
+    # the GA phase ends on an explicit rule (the count and the stall of the best value), so that this test of the
+    # confirmation does not hang on the default rule's evidence test (tests/test_validation_topology.py tests that)
     opt = TAOptimizer([(-1, 1)] * 2, seed=1, max_evaluations=2000, stop_rules=stall_rules())
     readme_loop(opt, noisy)
     assert opt.stop().rules[0] == "topology-convergence"
