@@ -405,7 +405,7 @@ def _unscale_report(r: TopologyReport, y_shift: int, x_shift: int, bounds: Any) 
 
 
 def _check_finite_figures(r: TopologyReport) -> None:
-    checks = {
+    checks: dict[str, float | np.ndarray] = {
         "y": r.y,
         "spread": r.spread,
         "noise level": r.noise.level,
@@ -471,11 +471,11 @@ def _check_erm(step: Any, alpha: Any, beta: Any, max_iter: Any) -> None:
     if step not in STEP_RULES:
         raise ValueError(f"erm_step must be one of {STEP_RULES}, got {step!r}")
     if alpha is not None:
-        ok = isinstance(alpha, numbers.Real) and math.isfinite(alpha) and alpha > 0
-        if not ok or (step == "normalized" and alpha > 1):
+        ok = isinstance(alpha, numbers.Real) and math.isfinite(alpha) and float(alpha) > 0
+        if not ok or (step == "normalized" and float(alpha) > 1):
             rng_txt = "in (0, 1]" if step == "normalized" else "> 0"
             raise ValueError(f"erm_alpha must be a number {rng_txt} for erm_step={step!r}, got {alpha!r}")
-    if beta is not None and not (isinstance(beta, numbers.Real) and math.isfinite(beta) and beta > 0):
+    if beta is not None and not (isinstance(beta, numbers.Real) and math.isfinite(beta) and float(beta) > 0):
         raise ValueError(f"erm_beta must be a finite number > 0, got {beta!r}")
     if not (_is_int(max_iter) and max_iter >= 1):
         raise ValueError(f"erm_max_iter must be an integer >= 1, got {max_iter!r}")
@@ -553,9 +553,9 @@ def _analyze_clean(
     if noise.note:
         logger.info("noise: %s", noise.note)
 
-    def erm_at(eps: float) -> np.ndarray:
+    def erm_at(eps: float) -> list[int]:
         sol = erm_solve(J, eps, op, beta=beta, max_iter=erm["max_iter"], solver=erm["solver"])
-        return classify_maxima(Xn, sol.j, tie=tie, neighborhoods=nb, cache=cache).index
+        return classify_maxima(Xn, sol.j, tie=tie, neighborhoods=nb, cache=cache).index.tolist()
 
     return TopologyReport(
         maxima=maxima,

@@ -120,7 +120,7 @@ class GenerationDiagnostics(Mapping):
             return self.to_dict() == dict(other)
         return NotImplemented
 
-    __hash__ = None  # type: ignore[assignment]  (a mapping: not hashable)
+    __hash__ = None  # type: ignore[assignment]  # a mapping: not hashable
 
 
 _FIELDS = tuple(f.name for f in dataclasses.fields(GenerationDiagnostics) if f.name not in ("extra", "_keys"))

@@ -120,7 +120,7 @@ class Archive:
         self._evaluated = EvaluatedRows(self._dim)
         for r in self._records:
             if r.status == EVALUATED:
-                self._evaluated.add(r.id, r.x, r.value)
+                self._evaluated.add(r.id, r.x, _evaluated_value(r))
         self._meta: dict[str, str] = state.meta
         self._history: list[str] = state.history
         if self._records:
@@ -359,7 +359,7 @@ class Archive:
                 self._records.append(r)
                 self._by_status[r.status][r.id] = None
                 if r.status == EVALUATED:
-                    self._evaluated.add(r.id, r.x, r.value)
+                    self._evaluated.add(r.id, r.x, _evaluated_value(r))
                     evaluated = True
             if records:
                 self._dim = records[-1].x.size
@@ -394,7 +394,7 @@ class Archive:
         if previous.status == EVALUATED:
             self._evaluated.remove(record.id)
         if record.status == EVALUATED:
-            self._evaluated.add(record.id, record.x, record.value)
+            self._evaluated.add(record.id, record.x, _evaluated_value(record))
 
     def _pending(self, id: Any, action: str) -> Record:
         record = self.record(id)
@@ -704,6 +704,13 @@ def _stored_space(text: str, path: Path | None) -> SearchSpace:
         return SearchSpace.from_dict(data)
     except (TypeError, ValueError, KeyError, AttributeError) as exc:
         raise ValueError(f"{where} is not a valid search space ({exc})") from None
+
+
+def _evaluated_value(record: Record) -> float:
+    """The value of an evaluated record (a Record with status evaluated always has one)."""
+    if record.value is None:
+        raise ValueError(f"record {record.id} is evaluated but has no value")
+    return record.value
 
 
 def _float_array(values: Any, argument: str) -> np.ndarray:

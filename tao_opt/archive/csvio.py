@@ -17,7 +17,6 @@ import re
 import secrets
 from collections.abc import Sequence
 from pathlib import Path
-from typing import cast
 
 import numpy as np
 
@@ -318,7 +317,7 @@ def _parse_row(
         text_status = table.cell(row, status_column).strip()
         if text_status not in STATUSES:
             raise ValueError(f"{table.where(line, status_column)}: status {text_status!r} is not one of {STATUSES}")
-        status = cast(Status, text_status)
+        status = text_status
         if status == EVALUATED and not math.isfinite(value):
             raise ValueError(f"{table.where(line, objective)}: an evaluated row needs a finite value, got {text!r}")
         if status != EVALUATED and text:

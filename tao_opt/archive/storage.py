@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tao_opt.archive.locking import ArchiveLockedError, WriterIdentity, WriterLock, describe_holder, pid_alive
 from tao_opt.archive.record import EVALUATED, STATUSES, Record
 
@@ -341,7 +343,7 @@ class SQLiteStorage(Storage):
             )
         elif row[2] != self._identity.token:
             raise ArchiveLockedError(
-                f"archive {self._name}: another writer ({describe_holder(*row[:2], row[3])}) took the file over; "
+                f"archive {self._name}: another writer ({describe_holder(row[0], row[1], row[3])}) took the file over; "
                 "this Archive writes no more"
             )
 
@@ -540,7 +542,7 @@ def _row_to_record(row: tuple, name: str, dim: int | None) -> Record:
     if not isinstance(source, str) or not source:
         raise ValueError(f"{where}, field source: expected a non-empty text, got {source!r}")
     return Record(
-        id=rid, x=point, generation=generation, status=status, value=value, reason=reason,
+        id=rid, x=np.asarray(point, dtype=float), generation=generation, status=status, value=value, reason=reason,
         ask_time=None if ask_time is None else float(ask_time), tell_time=None if tell_time is None else float(tell_time),
         source=source, created_time=None if created_time is None else float(created_time),
     )  # fmt: skip

@@ -189,7 +189,7 @@ def _depth_search(
         return DepthResult(0, best[1], True, "search")
     # decide depth 0 exactly: x outside the hull of the others <=> a strictly separating normal (LP)
     hull = hull_test(D)
-    if not hull.convex:
+    if not hull.convex and hull.direction is not None:  # a non-convex test always carries its direction
         return DepthResult(_count(D, hull.direction), hull.direction, True, "search")
     return DepthResult(best[0], best[1], best[0] == 1, "search")
 

@@ -152,7 +152,8 @@ class NearIndex:
         ]  # fmt: skip
         if not hits:
             return found
-        queries, partners = [], []
+        queries: list[int] = []
+        partners: list[int] = []
         for i in hits:
             for bucket in range(first[i], last[i] + 1):
                 held = buckets.get(bucket, ())
