@@ -159,3 +159,43 @@ def test_points_clustered_within_1e_12_in_6d():
         p = report.persistence
         assert report.n_points == 60 and p.erm_converged.all()
         assert (p.erm_interior + p.erm_one_sided)[-1] <= (p.erm_interior + p.erm_one_sided)[0]
+
+
+def _near_collinear_4d() -> tuple[np.ndarray, np.ndarray]:
+    """41 points on a segment in 4-D (2 of them repeated), 1e9 from the origin at a spread of 1e3."""
+    rng = np.random.default_rng(9733)
+    rng.uniform(0, 1, (41, 4))
+    X = np.outer(rng.uniform(0, 1, 41), rng.uniform(-1, 1, 4))
+    y = np.sin(7 * X).sum(axis=1) + 0.1 * rng.standard_normal(41)
+    rows = rng.integers(0, 41, 2)
+    X = np.vstack([X, X[rows]])
+    y = np.r_[y, y[rows] + 0.01 * rng.standard_normal(2)]
+    return (X - 1e6) * 1e3, -1e3 * y
+
+
+@pytest.mark.parametrize("y_scale", [1.0, 1e147])
+def test_paper_rule_on_near_collinear_points_in_4d_finishes(y_scale):
+    X, y = _near_collinear_4d()
+    t = time.perf_counter()
+    report = analyze(X, y * y_scale, erm_step="paper", maximize=True, noise_estimator="close-pairs")
+    assert time.perf_counter() - t < 120  # a guard against hangs
+    p = report.persistence
+    assert report.n_points == 41 and len(report.maxima) == 4
+    counts = p.erm_interior + p.erm_one_sided
+    assert counts[0] == 4 and counts[-1] == 1 and np.all(np.isfinite(p.eps))
+    assert p.erm_converged.dtype == bool and p.erm_converged.size == p.eps.size
+
+
+def test_iterate_solver_on_tied_values_near_1e300_finishes():
+    """28 tied values (and one repeat that differs by 0.4 %) of 1e300 on a 1-D segment far from the origin."""
+    rng = np.random.default_rng(411)
+    X = rng.uniform(0, 1, (28, 1))
+    X = (np.vstack([X, X[[5]]]) - 1e6) * 1e3
+    y = np.ones(29) * 1e300
+    y[28] = 1.004e300
+    t = time.perf_counter()
+    report = analyze(X, y, erm_solver="iterate", maximize=False, compute_depth=False)
+    assert time.perf_counter() - t < 120  # a guard against hangs
+    p = report.persistence
+    assert report.n_points == 28 and p.erm_converged.all()
+    assert np.array_equal(p.erm_interior + p.erm_one_sided, p.exact)

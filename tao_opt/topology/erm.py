@@ -59,6 +59,8 @@ _CG_MAXITER = 5000
 _DIRECT_MAX_DIMS = 2
 #: Free systems up to this size are factorised directly in any dimension (cheap, no CG stall).
 _DIRECT_MAX_SIZE = 500
+#: Up to this many points the iteration and the active-set solver work on dense matrices.
+_DENSE_MAX_SIZE = 200
 #: Distances are floored at this fraction of the median positive neighbour distance
 #: (exact duplicates get a large finite weight: their j are tied together).
 _DISTANCE_FLOOR = 1e-9
@@ -355,9 +357,10 @@ def _iterate(
     residual = np.full(k, np.inf)
     active = np.arange(k)
     j = j.copy()
+    weights = op.weights.toarray() if j.shape[0] <= _DENSE_MAX_SIZE else op.weights
     for it in range(1, max_iter + 1):
         cur = j[:, active]
-        new = _step(cur, lo[:, active], hi[:, active], op)
+        new = _step(cur, lo[:, active], hi[:, active], op, weights)
         r = np.abs(new - cur).sum(axis=0)
         finite = np.isfinite(r)
         j[:, active[finite]] = new[:, finite]
@@ -388,13 +391,16 @@ def _active_set(
     """
     if float(lo.max()) <= float(hi.min()):  # eps >= range / 2: a constant fits every band
         return np.full(J.size, (float(lo.max()) + float(hi.min())) / 2), 0
-    lap = _laplacian(op.adjacency)
+    sparse_lap = _laplacian(op.adjacency)
+    # small: dense blocks and LU (sparse indexing costs far more than the solve)
+    lap: csr_matrix | np.ndarray = sparse_lap.toarray() if J.size <= _DENSE_MAX_SIZE else sparse_lap
     j = np.clip(np.where(np.isfinite(start), start, J), lo, hi)
-    up = down = None
+    up: np.ndarray | None = None
+    down: np.ndarray | None = None
     for rounds in range(1, _MAX_ROUNDS + 1):
         wj = op.weights @ j
         new_up, new_down = wj > hi, wj < lo
-        if up is not None and np.array_equal(new_up, up) and np.array_equal(new_down, down):
+        if up is not None and down is not None and np.array_equal(new_up, up) and np.array_equal(new_down, down):
             return j, rounds
         up, down = new_up, new_down
         j = np.clip(_solve_free(lap, j, lo, hi, up, down, op.n_dims), lo, hi)
@@ -408,7 +414,13 @@ def _laplacian(adjacency: csr_matrix) -> csr_matrix:
 
 
 def _solve_free(
-    lap: csr_matrix, j: np.ndarray, lo: np.ndarray, hi: np.ndarray, up: np.ndarray, down: np.ndarray, n_dims: int
+    lap: csr_matrix | np.ndarray,
+    j: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    up: np.ndarray,
+    down: np.ndarray,
+    n_dims: int,
 ) -> np.ndarray:
     """Pin ``up``/``down`` at their edges and solve ``(L j)_free = 0`` for the rest."""
     j = np.where(up, hi, np.where(down, lo, j))
@@ -418,10 +430,34 @@ def _solve_free(
     if free.all():  # nothing pinned: no unique harmonic solution; restart from the mid-range
         return np.clip(np.full(j.size, (float(lo.max()) + float(hi.min())) / 2), lo, hi)
     f = np.flatnonzero(free)
-    lff = lap[f][:, f]
     rhs = -(lap[f] @ np.where(free, 0.0, j))
+    if isinstance(lap, np.ndarray):
+        j[f] = _solve_dense(lap[np.ix_(f, f)], rhs, j[f])
+        return j
+    lff = lap[f][:, f]
     j[f] = _solve_spd(lff, rhs, j[f], direct=n_dims <= _DIRECT_MAX_DIMS or f.size <= _DIRECT_MAX_SIZE)
     return j
+
+
+def _solve_dense(a: np.ndarray, rhs: np.ndarray, guess: np.ndarray) -> np.ndarray:
+    """A small Laplacian block by dense LU, retried with the diagonal shift of :func:`_lu_solve`, else least squares.
+
+    Always finite (the guess when nothing else is).
+    """
+    shift = 1e-12 * float(np.abs(np.diag(a)).max(initial=1.0))
+    with np.errstate(all="ignore"):
+        for m in (a, a + shift * np.eye(a.shape[0])):
+            try:
+                sol = np.linalg.solve(m, rhs)
+            except np.linalg.LinAlgError:  # exactly singular
+                continue
+            if np.isfinite(sol).all():
+                return sol
+        try:
+            sol = np.linalg.lstsq(a, rhs, rcond=None)[0]
+        except np.linalg.LinAlgError:  # the SVD did not converge
+            return guess
+    return sol if np.isfinite(sol).all() else guess
 
 
 def _solve_spd(a: csr_matrix, rhs: np.ndarray, guess: np.ndarray, *, direct: bool) -> np.ndarray:
@@ -474,12 +510,15 @@ def _lu_solve(a: csr_matrix, rhs: np.ndarray) -> np.ndarray | None:
     return None
 
 
-def _step(j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator) -> np.ndarray:
-    """One step of the rule on the columns of ``j``."""
+def _step(
+    j: np.ndarray, lo: np.ndarray, hi: np.ndarray, op: ERMOperator, weights: csr_matrix | np.ndarray | None = None
+) -> np.ndarray:
+    """One step of the rule on the columns of ``j`` (``weights``: ``op.weights``, or the same as a dense array)."""
+    w = op.weights if weights is None else weights
     if op.step == "normalized":
-        target = np.clip(op.weights @ j, lo, hi)
+        target = np.clip(w @ j, lo, hi)
         return j + op.alpha * (target - j)
-    return np.clip(j + op.weights @ j - op.row_sum[:, None] * j, lo, hi)
+    return np.clip(j + w @ j - op.row_sum[:, None] * j, lo, hi)
 
 
 @dataclass(frozen=True)
