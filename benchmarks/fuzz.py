@@ -1,13 +1,16 @@
 """Run the large fuzzing profile of ``tests/test_fuzz.py`` for a time budget and report what held.
 
-Run: ``python benchmarks/fuzz.py [--minutes 10] [--examples 150] [--out fuzz-report.md]``
+Run: ``python benchmarks/fuzz.py [--minutes 10] [--examples 150] [--out fuzz-report.md] [--shrink]``
 
 The suite runs in rounds (one pytest process each, one worker, a fresh
 hypothesis seed per round) until the budget is spent; the properties count
 their cases and outcomes (accepted, refused by exception type, hang) into a
 JSON file per round. Written: per property the number of cases and outcomes,
 and for each failing test the falsifying example pytest printed. A round that
-is cut by the budget is stopped and its counts are still taken.
+is cut by the budget is stopped and its counts and printed failures are still
+taken. Without ``--shrink`` failing examples are reported as found (a hang
+found while shrinking costs the whole guard at every shrink step, and a few
+of them would spend the budget).
 """
 
 from __future__ import annotations
@@ -29,11 +32,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def run_round(seed: int, examples: int, limit: float) -> tuple[dict, str, int | None]:
+def run_round(seed: int, examples: int, limit: float, shrink: bool) -> tuple[dict, str, int | None]:
     with tempfile.TemporaryDirectory(prefix="tao-fuzz-report-") as tmp:
         report = Path(tmp) / "outcomes.json"
         env = {**os.environ, "TAO_FUZZ_PROFILE": "large", "TAO_FUZZ_EXAMPLES": str(examples),
                "TAO_FUZZ_REPORT": str(report)}
+        env.pop("TAO_FUZZ_NOSHRINK", None)
+        if not shrink:
+            env["TAO_FUZZ_NOSHRINK"] = "1"
         cmd = [sys.executable, "-m", "pytest", "tests/test_fuzz.py", "-q", "-p", "no:cacheprovider",
                f"--hypothesis-seed={seed}", "-rxX"]
         try:
@@ -59,6 +65,7 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--examples", type=int, default=150, help="examples per property and round")
     parser.add_argument("--out", type=Path, default=Path("fuzz-report.md"))
+    parser.add_argument("--shrink", action="store_true", help="let hypothesis shrink failing examples")
     args = parser.parse_args()
     start = time.monotonic()
     budget = 60 * args.minutes
@@ -66,20 +73,23 @@ def main() -> None:
     rounds, failed, xfails = [], [], Counter()
     while time.monotonic() - start < budget:
         seed = random.SystemRandom().randrange(2**32)
-        counts, output, code = run_round(seed, args.examples, max(30.0, budget - (time.monotonic() - start)))
+        limit = max(30.0, budget - (time.monotonic() - start))
+        counts, output, code = run_round(seed, args.examples, limit, args.shrink)
         for prop, outcome in counts.items():
             totals[prop].update(outcome)
         summary = output.strip().splitlines()[-1] if output.strip() else ""
         rounds.append((seed, code, summary))
         xfails.update(re.findall(r"XFAIL \S+::(\w+)", output))
-        if code not in (0, None):
-            failed.append((seed, failures(output) or [output[-3000:]]))
+        found = failures(output)
+        if code not in (0, None) or found:  # a round cut by the budget keeps the failures it printed
+            failed.append((seed, found or [output[-3000:]]))
         print(f"round seed={seed} exit={code}: {summary}", flush=True)
     elapsed = time.monotonic() - start
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout
     lines = [
         "# Fuzzing report (large profile)", "",
-        f"- command: `python benchmarks/fuzz.py --minutes {args.minutes:g} --examples {args.examples}`",
+        f"- command: `python benchmarks/fuzz.py --minutes {args.minutes:g} --examples {args.examples}"
+        f"{' --shrink' if args.shrink else ''}`",
         f"- commit {commit.strip()}, {datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M} UTC, "
         f"{platform.machine()} {platform.system()}, Python {platform.python_version()}, {os.cpu_count()} CPUs",
         f"- {len(rounds)} rounds in {elapsed / 60:.1f} min, one worker", "",
