@@ -457,3 +457,19 @@ def test_archive_open_of_random_bytes(data):
             return
         count(prop, "ok")
         assert len(data) == 0 or sqlite3.connect(path).execute("SELECT 1").fetchone() == (1,)
+
+
+def test_archive_whose_table_name_is_not_utf8_is_refused_naming_the_file(tmp_path):
+    """A damaged byte in a name of sqlite_master (found by the fuzzer): ValueError naming the file, file unchanged."""
+    data = bytearray(GOOD_ARCHIVE)
+    at = data.find(b"tablerecordsrecords")
+    assert at > 0
+    data[at + 5] = 0xD3  # "records" -> "\xd3ecords": not UTF-8
+    path = tmp_path / "run.sqlite"
+    path.write_bytes(bytes(data))
+    with pytest.raises(ValueError, match="run.sqlite.*not UTF-8") as info:
+        Archive(path)
+    assert not isinstance(info.value, UnicodeDecodeError)
+    with pytest.raises(ValueError, match="run.sqlite"):
+        Archive(path, read_only=True)
+    assert path.read_bytes() == bytes(data)

@@ -455,7 +455,10 @@ class SQLiteStorage(Storage):
 
 
 class _SQLiteErrors:
-    """Turns SQLite's errors into ones that name the file: busy -> ArchiveLockedError, damage -> ValueError."""
+    """Turns SQLite's errors into ones that name the file: busy -> ArchiveLockedError, damage -> ValueError.
+
+    A text field that does not decode as UTF-8 (a damaged page) counts as damage.
+    """
 
     __slots__ = ("_doing", "_storage")
 
@@ -466,10 +469,10 @@ class _SQLiteErrors:
         return None
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        if exc_type is None or not issubclass(exc_type, sqlite3.Error):
+        if exc_type is None or not issubclass(exc_type, (sqlite3.Error, UnicodeDecodeError)):
             return
         name = self._storage._name
-        text = str(exc)
+        text = f"a text field is not UTF-8 ({exc})" if isinstance(exc, UnicodeDecodeError) else str(exc)
         if isinstance(exc, sqlite3.OperationalError) and ("locked" in text or "busy" in text):
             raise ArchiveLockedError(
                 f"archive {name}: waited {BUSY_TIMEOUT:g} s for SQLite's write lock while {self._doing} and gave up; "
