@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from tao_opt.archive.locking import ArchiveLockedError, WriterIdentity, WriterLock, describe_holder, pid_alive
 from tao_opt.archive.record import EVALUATED, STATUSES, Record
 
@@ -341,7 +343,7 @@ class SQLiteStorage(Storage):
             )
         elif row[2] != self._identity.token:
             raise ArchiveLockedError(
-                f"archive {self._name}: another writer ({describe_holder(*row[:2], row[3])}) took the file over; "
+                f"archive {self._name}: another writer ({describe_holder(row[0], row[1], row[3])}) took the file over; "
                 "this Archive writes no more"
             )
 
@@ -453,7 +455,10 @@ class SQLiteStorage(Storage):
 
 
 class _SQLiteErrors:
-    """Turns SQLite's errors into ones that name the file: busy -> ArchiveLockedError, damage -> ValueError."""
+    """Turns SQLite's errors into ones that name the file: busy -> ArchiveLockedError, damage -> ValueError.
+
+    A text field that does not decode as UTF-8 (a damaged page) counts as damage.
+    """
 
     __slots__ = ("_doing", "_storage")
 
@@ -464,10 +469,10 @@ class _SQLiteErrors:
         return None
 
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
-        if exc_type is None or not issubclass(exc_type, sqlite3.Error):
+        if exc_type is None or not issubclass(exc_type, (sqlite3.Error, UnicodeDecodeError)):
             return
         name = self._storage._name
-        text = str(exc)
+        text = f"a text field is not UTF-8 ({exc})" if isinstance(exc, UnicodeDecodeError) else str(exc)
         if isinstance(exc, sqlite3.OperationalError) and ("locked" in text or "busy" in text):
             raise ArchiveLockedError(
                 f"archive {name}: waited {BUSY_TIMEOUT:g} s for SQLite's write lock while {self._doing} and gave up; "
@@ -540,7 +545,7 @@ def _row_to_record(row: tuple, name: str, dim: int | None) -> Record:
     if not isinstance(source, str) or not source:
         raise ValueError(f"{where}, field source: expected a non-empty text, got {source!r}")
     return Record(
-        id=rid, x=point, generation=generation, status=status, value=value, reason=reason,
+        id=rid, x=np.asarray(point, dtype=float), generation=generation, status=status, value=value, reason=reason,
         ask_time=None if ask_time is None else float(ask_time), tell_time=None if tell_time is None else float(tell_time),
         source=source, created_time=None if created_time is None else float(created_time),
     )  # fmt: skip
