@@ -111,10 +111,13 @@ class TopologyStopper:
             :meth:`end_generation` completes one (the pycma and pymoo hooks call
             it once per iteration of their optimizer).
         monitor: the per-generation analysis (default a new
-            :class:`tao_opt.monitor.TopologyMonitor`, as TAOptimizer's default).
+            :class:`tao_opt.monitor.TopologyMonitor` with ``replicate_budget=0``: a
+            stopper cannot ask the watched optimizer for repeated evaluations).
         rule: the stop rule, or a sequence of them (default
-            ``[TopologyConvergence()]``, TAOptimizer's topology rule; budgets are
-            left to the optimizer being watched).
+            ``[TopologyConvergence(basin=False, stall=True)]``: the count of persistent
+            maxima and the stall of the best value, since without replicates the basin
+            test has no local noise level to measure against; budgets are left to the
+            optimizer being watched).
         archive: an :class:`~tao_opt.Archive`, a path to a SQLite file (created,
             or resumed: its history and counts are read back), or None (in memory).
         duplicate_tol: for a new archive, the distance in normalised coordinates

@@ -13,7 +13,7 @@ point lies. The rules, in the order they are applied (first match wins):
    "beyond the noise".
 3. ``expand-bounds`` when the data presses against the search box at the best
    point: the best point lies on the box bounds or within one local data spacing
-   of a face (``EXPAND_BOUNDS_SPACING_FACTOR``; for a one-sided best point, along
+   (at least ``WALL_TOLERANCE``, 0.1 % of the box) of a face (``EXPAND_BOUNDS_SPACING_FACTOR``; for a one-sided best point, along
    its outward direction e*), and the data rises into that face: the slope at
    the face along its outward normal, extrapolated from a local regression with
    linear and diagonal quadratic terms around the best point, exceeds
@@ -81,6 +81,9 @@ DEFAULT_MAX_MULTISTART = 5
 MIN_POINTS_PER_DIMENSION = 5
 #: expand-bounds when the box lies within this many local data spacings along e*.
 EXPAND_BOUNDS_SPACING_FACTOR = 1.0
+#: A best point this close to a face (normalised units, 0.1 % of the box) is against it whatever
+#: the local spacing: points clustered there by the GA and a stage's stencil drive that to zero.
+WALL_TOLERANCE = 1e-3
 #: An interior best point at the box wall counts as "rising into the wall" when the
 #: local regression slope towards the wall exceeds this many standard errors.
 WALL_SLOPE_Z = 3.0
@@ -478,7 +481,9 @@ def _facts_from_report(
         wall_normal[j % n_dims] = -1.0 if j < n_dims else 1.0
         k_wall = min(U.shape[0], 4 * (2 * n_dims + 1))
         wall_reach = float(np.sort(np.sqrt(((U - U[b]) ** 2).sum(axis=1)))[k_wall - 1])
-        if best_kind != "none" and wall_distance <= max(EXPAND_BOUNDS_SPACING_FACTOR * spacing, wall_reach):
+        if best_kind != "none" and wall_distance <= max(
+            EXPAND_BOUNDS_SPACING_FACTOR * spacing, wall_reach, WALL_TOLERANCE
+        ):
             wall_slope, wall_slope_se = _slope_towards(U, report, b, wall_normal, wall_distance, nl)
     depth = getattr(report, "depth", None)
     return LandscapeFacts(
@@ -679,7 +684,10 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
         and f.spacing is not None
         and (
             f.best_on_bounds
-            or (f.wall_distance is not None and f.wall_distance <= EXPAND_BOUNDS_SPACING_FACTOR * f.spacing)
+            or (
+                f.wall_distance is not None
+                and f.wall_distance <= max(EXPAND_BOUNDS_SPACING_FACTOR * f.spacing, WALL_TOLERANCE)
+            )
         )
     ):
         return advice(

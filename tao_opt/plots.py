@@ -26,6 +26,9 @@ from typing import TYPE_CHECKING, Any, Mapping, Sequence, cast
 
 import numpy as np
 
+from tao_opt.topology.erm import default_beta, erm_solve, neighborhood_operator
+from tao_opt.topology.neighbors import Neighborhoods
+
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -278,9 +281,6 @@ def smoothed_values(report: TopologyReport, eps: float) -> np.ndarray:
     Raises:
         ValueError: ``eps`` is negative or not finite.
     """
-    from tao_opt.topology.erm import default_beta, erm_solve, neighborhood_operator
-    from tao_opt.topology.neighbors import Neighborhoods
-
     if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps >= 0):
         raise ValueError(f"smoothed_eps must be a finite number >= 0, got {eps!r}")
     y = np.asarray(report.y, dtype=float)
@@ -483,12 +483,17 @@ def _phases(records: Sequence[Any]) -> tuple[list[tuple[str, int, int]], list[in
     """Contiguous runs of one source in evaluation order, and the positions where the bounds were expanded.
 
     A GA run after an earlier box's data (source ``"previous-box"``), after an earlier GA run, or
-    whose generation numbers start again, is counted as a bounds expansion."""
+    whose generation numbers start again, is counted as a bounds expansion. Replicates (source
+    ``"replicate"``, repeated evaluations the monitor asks for) belong to the phase they fall in."""
     phases: list[tuple[str, int, int]] = []
     expansions: list[int] = []
     last_ga_generation = None
     for i, r in enumerate(records):
         src = str(r.source)
+        if src == "replicate":
+            src = phases[-1][0] if phases else "ga"
+            phases[-1:] = [(src, phases[-1][1] if phases else i, i)]
+            continue
         restart = src == "ga" and last_ga_generation is not None and r.generation < last_ga_generation
         if not phases or phases[-1][0] != src or restart:
             if (

@@ -120,17 +120,9 @@ def test_multimodal_never_stops_with_a_single_maximum_verdict(name, f0, bounds, 
     assert last["persistent_exact"] is not None and last["persistent_exact"] >= 2
 
 
-#: decisions (seed 2): after the gradient stage the best point lies 2.0e-5 from the x0 = 1 face and the data rises
-#: into it (slope 0.62, 4.0 standard errors), but the local spacing (median nearest-neighbour distance of the best
-#: point's 6 neighbours) of the GA's and the stencil's clustered points is 5.9e-6, so "within one local spacing" fails.
-SPACING_TOO_SMALL = pytest.mark.xfail(
-    strict=True,
-    reason="library defect: expand-bounds needs the best point within one local spacing of the face, and the local "
-    "spacing of clustered GA/stencil points near the face (5.9e-6) is below the best point's distance to it (2.0e-5)",
-)
 
 
-@pytest.mark.parametrize("seed", [0, 1, pytest.param(2, marks=SPACING_TOO_SMALL)])
+@pytest.mark.parametrize("seed", [0, 1, 2])
 def test_maximum_beyond_the_box_bound_gives_expand_bounds(seed):
     rng = np.random.default_rng(400 + seed)
     f0 = lambda x: -float(np.sum((np.asarray(x) - np.array([1.3, 0.5])) ** 2))
