@@ -108,6 +108,7 @@ nav:
       - Rotor evaluation (script report): benchmarks/bemt.md
       - Ask/tell loop (recorded): benchmarks/ask-tell-recorded.md
       - Asynchronous runs (recorded): benchmarks/runner-recorded.md
+      - Fuzzing campaign (script report): benchmarks/fuzz.md
   - Design records:
       - design/index.md
       - design/0001-ask-tell-baseline.md
