@@ -65,13 +65,13 @@ def test_sigint_leaves_archive_consistent_and_resume_asks_again(tmp_path):
         started = 3 + min(3, os.cpu_count() or 1)
         wait_until(lambda: len(list(work.glob("told-*"))) == 3 and len(list(work.glob("slot-*"))) == started)
         os.kill(proc.pid, signal.SIGINT)  # only the driver: it must stop its own workers
-        _, stderr = proc.communicate(timeout=60)
+        _, stderr = proc.communicate(timeout=120)  # a guard: the evaluations sleep 600 s
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     assert proc.returncode != 0 and b"KeyboardInterrupt" in stderr
-    # the pool's workers (blocked in 60 s evaluations) were terminated with the run
+    # the pool's workers (blocked in 600 s evaluations) were terminated with the run
     wait_until(lambda: group_members(proc.pid) == [], limit=10)
 
     told_ids = sorted(int(p.name.split("-")[1]) for p in work.glob("told-*"))

@@ -32,7 +32,7 @@ def objective(x, workdir):
         os.close(fd)
         break
     if slot >= FAST:
-        time.sleep(60)
+        time.sleep(600)  # far beyond the test's 120 s guard: a driver that waited for its workers fails it
     return -float(np.sum((np.asarray(x) - 0.4) ** 2))
 
 
