@@ -211,41 +211,55 @@ def _stop_rules(tf: TestFunction, topology: dict) -> list:
 
 
 def run_tao(tf: TestFunction, seed: int, monitor: bool, topology: dict | None = None) -> dict:
-    """One GA run; with the monitor, the pipeline (GA with topology stopping, then the recommended stage)."""
-    from tao_opt import TAOptimizer
-    from tao_opt.ga.optimizer import default_stop_rules
+    """One run. With the monitor: the pipeline as a user's loop runs it (``TAOptimizer`` with its
+    default stop rules and ``max_evaluations=B`` for the whole run: GA, replicates, the recommended
+    stage and the confirmation), its GA-phase figures recorded when the GA ends. Without: the same
+    GA to the fixed budget B."""
+    from tao_opt import Phase, TAOptimizer
     from tao_opt.stopping import MaxEvaluations
 
     f = _noisy(tf, seed, 1)
-    kw = _monitor_kwargs() if monitor else {"monitor": None}
-    rules = _stop_rules(tf, topology or {}) if monitor else [MaxEvaluations(budget(tf.dim))]
-    opt = TAOptimizer([(-1.0, 1.0)] * tf.dim, population_size=POPULATION, seed=seed, stop_rules=rules, **kw)
-    _loop(opt, f)
+    b = budget(tf.dim)
+    space = [(-1.0, 1.0)] * tf.dim
+    if not monitor:
+        opt = TAOptimizer(space, population_size=POPULATION, seed=seed, monitor=None, stop_rules=[MaxEvaluations(b)])
+    else:
+        rules = _stop_rules(tf, topology or {})[:-1]  # the budget is the whole run's: max_evaluations
+        opt = TAOptimizer(space, population_size=POPULATION, seed=seed, stop_rules=rules, max_evaluations=b,
+                          **_monitor_kwargs())
+    ga_end: dict = {}
+
+    def note_ga_end() -> None:
+        if not ga_end and opt.phase != Phase.GA:
+            ga_end.update(evaluations=opt.n_evaluations, best=None if opt.recommendation is None else opt.recommendation)
+
+    ga_best = {}
+
+    def after_batch() -> None:
+        if opt.phase == Phase.GA and opt.best is not None:
+            ga_best["x"] = np.asarray(opt.best.x, dtype=float)
+        note_ga_end()
+
+    _loop(opt, f, after_batch if monitor else None)
     X, _ = opt.archive.evaluated_arrays()
+    best_x = np.asarray(opt.best.x, dtype=float)
     out = {
         "evaluations": opt.n_evaluations,
-        "value": tf.f0(opt.best.x),
-        "best_in_basin": bool(tf.in_global_basin(opt.best.x[None])[0]) if tf.in_global_basin else None,
+        "value": tf.f0(best_x),
+        "best_in_basin": bool(tf.in_global_basin(best_x[None])[0]) if tf.in_global_basin else None,
         "basin_visited": bool(tf.in_global_basin(X).any()) if tf.in_global_basin else None,
         "rules": opt.stop().rules,
         "recommendation": None,
     }
     if not monitor:
         return out
-    out["recommendation"] = opt.recommendation.recommendation.value
-    out["ga_evaluations"], out["ga_value"], out["ga_best_in_basin"] = out["evaluations"], out["value"], out["best_in_basin"]
-    out["stage"] = None
-    try:
-        stage = opt.next_stage()
-    except ValueError:
-        return out
-    _loop(stage, f)
-    out["stage"] = stage.name
-    if stage.best is not None:
-        out["value"] = tf.f0(stage.best.x)
-        if tf.in_global_basin:
-            out["best_in_basin"] = bool(tf.in_global_basin(np.asarray(stage.best.x)[None])[0])
-    out["evaluations"] = opt.n_evaluations + stage.n_evaluations
+    rec = opt.recommendation
+    out["recommendation"] = None if rec is None else rec.recommendation.value
+    gx = ga_best.get("x", best_x)
+    out["ga_evaluations"] = ga_end.get("evaluations", opt.n_evaluations)
+    out["ga_value"] = tf.f0(gx)
+    out["ga_best_in_basin"] = bool(tf.in_global_basin(gx[None])[0]) if tf.in_global_basin else None
+    out["stage"] = next((r for r in out["rules"] if r in ("gradient-ascent", "multistart", "ridgeline")), None)
     return out
 
 
