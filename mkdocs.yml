@@ -99,16 +99,20 @@ nav:
   - Rotor study: rotor-study.md
   - Benchmarks:
       - benchmarks/index.md
-      - Stop-rule suite (script report): benchmarks/suite.md
-      - Stopping (recorded): benchmarks/stopping-recorded.md
-      - Monitor cost (recorded): benchmarks/monitor-recorded.md
-      - Monitor cost (script report): benchmarks/monitor.md
-      - Analysis cost (recorded): benchmarks/analysis-recorded.md
-      - Analysis cost (script report): benchmarks/analysis.md
-      - Rotor evaluation (script report): benchmarks/bemt.md
-      - Ask/tell loop (recorded): benchmarks/ask-tell-recorded.md
-      - Asynchronous runs (recorded): benchmarks/runner-recorded.md
-      - Fuzzing campaign (script report): benchmarks/fuzz.md
+      - Stop-rule suite: benchmarks/suite.md
+      - Stopping against a fixed budget: benchmarks/stopping.md
+      - Monitor cost: benchmarks/monitor.md
+      - Analysis cost: benchmarks/analysis.md
+      - Rotor evaluation: benchmarks/bemt.md
+      - Ask/tell loop: benchmarks/ask-tell.md
+      - Asynchronous runs: benchmarks/runner.md
+      - Fuzzing campaign: benchmarks/fuzz.md
+      - "History (recorded by hand)":
+          - Stopping: benchmarks/stopping-recorded.md
+          - Monitor cost: benchmarks/monitor-recorded.md
+          - Analysis cost: benchmarks/analysis-recorded.md
+          - Ask/tell loop: benchmarks/ask-tell-recorded.md
+          - Asynchronous runs: benchmarks/runner-recorded.md
   - Design records:
       - design/index.md
       - design/0001-ask-tell-baseline.md

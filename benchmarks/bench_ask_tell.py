@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import random
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -39,6 +40,9 @@ import numpy as np
 from deap import algorithms, base, tools
 
 from tao_opt import TAOptimizer
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import markdown_report  # noqa: E402
 
 POPULATION = 50
 
@@ -156,8 +160,14 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--generations", type=int, default=40)
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument("--markdown", metavar="PATH", help="also write the results as a Markdown report (docs/benchmarks/)")
     args = parser.parse_args()
     g, reps = args.generations, args.repeats
+    with markdown_report(args.markdown, "Ask/tell overhead against DEAP's varAnd loop", sys.argv):
+        _measure(g, reps)
+
+
+def _measure(g: int, reps: int) -> None:
     print(f"population {POPULATION}, {g} generations after the first, {reps} interleaved repeats; "
           "median microseconds per candidate, and the median of the per-repeat ratios")
     print("| N | DEAP varAnd loop | lean DEAP loop | tao-opt in memory | ratio to varAnd loop | ratio to lean loop "
