@@ -1,11 +1,12 @@
 """A run to be interrupted by the Ctrl-C test: python interrupt_driver.py ARCHIVE.sqlite WORKDIR.
 
-The first three evaluations started return at once; later ones block for a minute,
+The first three evaluations started return at once; later ones block for ten minutes,
 so that when the test sends SIGINT some results are told and some evaluations run.
 Each told candidate id is written to WORKDIR/told-<id>.
 """
 
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -17,6 +18,10 @@ from tao_opt.adapters.runner import run
 from tao_opt.stopping.rules import MaxEvaluations
 
 FAST = 3
+
+# a script started from a terminal gets KeyboardInterrupt on SIGINT; a parent that ignores SIGINT
+# (a pytest-xdist worker does) would otherwise pass that on to this process across exec
+signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def settings(archive):
