@@ -263,14 +263,17 @@ def quadratic_basin(
     concave = bool(np.all(eig < 0))
     optimum = None
     inside = False
+    d_opt = np.zeros(n)
     if concave:
-        g = coef[1 : 1 + n]
-        d_opt = np.linalg.solve(H, -g)
+        d_opt = np.linalg.solve(H, -coef[1 : 1 + n])
         optimum = center + d_opt * scale
         lo, hi = P.min(axis=0), P.max(axis=0)
         inside = bool(np.all(optimum >= lo) and np.all(optimum <= hi))
-    located = concave and inside and _located(A, coef, resid, dof, n, full, center, scale, P, noise_sd)
-    slope_chi2, sloped = _slope(A, coef, rms, n, noise_sd)
+    # the coefficients' sampling covariance, for the larger of the residual and the noise sd
+    sd = max(rms, noise_sd or 0.0)
+    cov = sd * sd * np.linalg.pinv(A.T @ A) if sd > 0 else None
+    located = concave and inside and _located(coef, cov, H, d_opt, n, full, noise_sd)
+    slope_chi2, sloped = _slope(coef, cov, n)
     if noise_sd is None:
         ratio, smooth = math.nan, False
     elif noise_sd == 0:
@@ -300,48 +303,42 @@ def quadratic_basin(
     )
 
 
-def _slope(A: np.ndarray, coef: np.ndarray, rms: float, n: int, noise_sd: float | None) -> tuple[float, bool]:
+def _slope(coef: np.ndarray, cov: np.ndarray | None, n: int) -> tuple[float, bool]:
     """The model's gradient at the best point (the fit's origin) against its sampling spread.
 
-    ``g' C^-1 g`` with ``C`` the covariance of the linear coefficients for the larger of the
-    residual and the noise standard deviation; significant above the chi-square quantile
+    ``g' C^-1 g`` with ``C`` the covariance of the linear coefficients (``cov``: of all the
+    coefficients, None for an exact noise-free fit); significant above the chi-square quantile
     with N degrees of freedom at :data:`BASIN_ALPHA`. Noise-free exact fits: any gradient."""
     g = coef[1 : 1 + n]
-    sd = max(rms, noise_sd or 0.0)
-    if sd == 0.0:
+    if cov is None:
         return (math.inf if np.any(g != 0) else 0.0), bool(np.any(g != 0))
-    cov = sd * sd * np.linalg.pinv(A.T @ A)[1 : 1 + n, 1 : 1 + n]
-    stat = float(g @ np.linalg.pinv(cov) @ g)
+    stat = float(g @ np.linalg.pinv(cov[1 : 1 + n, 1 : 1 + n]) @ g)
     return stat, stat > float(stats.chi2.ppf(1.0 - BASIN_ALPHA, n))
 
 
 def _located(
-    A: np.ndarray,
     coef: np.ndarray,
-    resid: np.ndarray,
-    dof: int,
+    cov: np.ndarray | None,
+    H: np.ndarray,
+    d_opt: np.ndarray,
     n: int,
     full: bool,
-    center: np.ndarray,
-    scale: np.ndarray,
-    P: np.ndarray,
     noise_sd: float | None,
 ) -> bool:
     """Whether the data pins the model's maximum down: over ``LOCATE_DRAWS`` draws of the
     coefficients from their sampling distribution (noise sd: the larger of the residuals' and the
     given one), at least 90 % are concave and the median value the fitted model loses at the drawn
     maxima is at most ``LOCATE_VALUE`` N_L. Along a flat axis the place may stay uncertain at
-    little cost in value; under noise that drowns the basin's shape the draws are not concave."""
-    sd = max(math.sqrt(float(resid @ resid) / dof), noise_sd or 0.0)
-    if sd == 0.0:
+    little cost in value; under noise that drowns the basin's shape the draws are not concave.
+    ``H`` and ``d_opt`` are the fitted model's Hessian and maximum (scaled coordinates)."""
+    if cov is None:
         return True
-    cov = sd * sd * np.linalg.pinv(A.T @ A)
     draws = np.random.default_rng(0).multivariate_normal(coef, cov, size=LOCATE_DRAWS, method="svd")
     optima = []
     for c in draws:
-        H = _hessian(c, n, full)
-        if np.all(np.linalg.eigvalsh(H) < 0):
-            optima.append(center + np.linalg.solve(H, -c[1 : 1 + n]) * scale)
+        Hc = _hessian(c, n, full)
+        if np.all(np.linalg.eigvalsh(Hc) < 0):
+            optima.append(np.linalg.solve(Hc, -c[1 : 1 + n]))
     if len(optima) < 0.9 * LOCATE_DRAWS:
         return False
     if noise_sd is None:
@@ -349,7 +346,6 @@ def _located(
     if noise_sd == 0.0:
         return True  # noise-free: the exactness of the fit (``smooth``) decides
     # the value the fitted model loses at the drawn maxima (scaled coordinates, where H lives)
-    H = _hessian(coef, n, full)
-    d = (np.asarray(optima) - center) / scale - np.linalg.solve(H, -coef[1 : 1 + n])
+    d = np.asarray(optima) - d_opt
     lost = -0.5 * np.einsum("ki,ij,kj->k", d, H, d)
     return float(np.median(lost)) <= LOCATE_VALUE * noise_sd / LEVEL_TO_SD
