@@ -48,6 +48,7 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from tao_opt.topology.basin import LOCAL_METHODS
 from tao_opt.topology.regression import local_regression, noise_sd_from_level
 
 __all__ = [
@@ -407,7 +408,7 @@ def _noise_of(report: Any, noise_level: float | None, noise_source: str = "user"
         return level, "user"
     if method.startswith("noise-free") and level is not None:
         return level, "deterministic"
-    if method in ("repeats near the best", "close pairs near the best") and level is not None:
+    if method in LOCAL_METHODS and level is not None:
         return level, "local"
     if method in ("close pairs", "corrected close pairs") and level is not None:
         return level, "data"

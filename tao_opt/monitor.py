@@ -43,7 +43,7 @@ from tao_opt.decisions import (
 )
 from tao_opt.profile import settings_for
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.topology.basin import BasinFit, elite_indices, quadratic_basin
+from tao_opt.topology.basin import REPEATS_NEAR_BEST, BasinFit, elite_indices, quadratic_basin
 from tao_opt.topology.depth import halfspace_depth
 from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.neighbors import NeighborCache
@@ -454,7 +454,7 @@ def _replicates(report: Any, J: np.ndarray, elite: np.ndarray, budget: int, *, u
         picks = [int(elite[0])]
     else:
         target = default_replicate_dof(report.n_dims)
-        have = noise.local_dof if noise.local_method == "repeats near the best" else 0
+        have = noise.local_dof if noise.local_method == REPEATS_NEAR_BEST else 0
         if have >= target:
             return []
         n_picks = min(max(2, target - have), int(report.n_dims) + 1)

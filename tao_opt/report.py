@@ -15,6 +15,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from tao_opt.topology.basin import LOCAL_METHODS
+
 __all__ = ["Maximum", "NoiseEstimate", "NoiseMultiple", "PersistenceCurve", "TopologyReport", "jsonable"]
 
 
@@ -463,7 +465,7 @@ def _summary(r: TopologyReport) -> str:
     if r.depth is not None:
         lines.append(f"  Halfspace depth {r.depth} ({'exact' if r.depth_exact else 'search: an upper bound'}).")
     n = r.noise
-    measured = n.method in ("repeats near the best", "close pairs near the best", "user") or n.deterministic
+    measured = n.method in LOCAL_METHODS or n.method == "user" or n.deterministic
     use = (
         "the decisions use it"
         if measured

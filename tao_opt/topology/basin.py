@@ -36,7 +36,15 @@ __all__ = [
     "MIN_REPEAT_DOF",
     "BASIN_ALPHA",
     "DETERMINISTIC_FIT_RTOL",
+    "REPEATS_NEAR_BEST",
+    "PAIRS_NEAR_BEST",
+    "LOCAL_METHODS",
 ]
+
+#: The methods of a level measured near the best point (``LocalNoise.method``).
+REPEATS_NEAR_BEST = "repeats near the best"
+PAIRS_NEAR_BEST = "close pairs near the best"
+LOCAL_METHODS = (REPEATS_NEAR_BEST, PAIRS_NEAR_BEST)
 
 #: Fewest degrees of freedom (sum of repeats minus one per point) for a level from repeats.
 MIN_REPEAT_DOF = 2
@@ -159,7 +167,7 @@ def local_noise_level(
         dof = int((counts[e] - 1).sum())
         if dof >= MIN_REPEAT_DOF:
             sd = math.sqrt(float(((counts[e] - 1) * spread[e] ** 2).sum()) / dof)
-            return LocalNoise(sd / LEVEL_TO_SD, "repeats near the best", dof, False, n_repeats)
+            return LocalNoise(sd / LEVEL_TO_SD, REPEATS_NEAR_BEST, dof, False, n_repeats)
     if elite.size == 0 or m < 3:
         return LocalNoise(None, "none", 0, False, n_repeats)
     k = min(m, max(2 * elite.size, 4 * (U.shape[1] + 1)))
@@ -180,7 +188,7 @@ def local_noise_level(
     corr = corrected_close_pair_level(V, W, math.inf, tree=tree, pairs=pairs)
     if corr.level is None or not corr.level > 0:
         return LocalNoise(None, "none", int(len(pairs)), False, n_repeats)
-    return LocalNoise(float(corr.level), "close pairs near the best", int(len(pairs)), False, n_repeats)
+    return LocalNoise(float(corr.level), PAIRS_NEAR_BEST, int(len(pairs)), False, n_repeats)
 
 
 def _design(D: np.ndarray, full: bool) -> np.ndarray:
