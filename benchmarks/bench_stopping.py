@@ -227,18 +227,14 @@ def run_tao(tf: TestFunction, seed: int, monitor: bool, topology: dict | None = 
         rules = _stop_rules(tf, topology or {})[:-1]  # the budget is the whole run's: max_evaluations
         opt = TAOptimizer(space, population_size=POPULATION, seed=seed, stop_rules=rules, max_evaluations=b,
                           **_monitor_kwargs())
-    ga_end: dict = {}
-
-    def note_ga_end() -> None:
-        if not ga_end and opt.phase != Phase.GA:
-            ga_end.update(evaluations=opt.n_evaluations, best=None if opt.recommendation is None else opt.recommendation)
-
-    ga_best = {}
+    ga_end: dict = {}  # the best point after the GA's batches; the evaluations when the GA ended
 
     def after_batch() -> None:
-        if opt.phase == Phase.GA and opt.best is not None:
-            ga_best["x"] = np.asarray(opt.best.x, dtype=float)
-        note_ga_end()
+        if opt.phase == Phase.GA:
+            if opt.best is not None:
+                ga_end["x"] = np.asarray(opt.best.x, dtype=float)
+        elif "evaluations" not in ga_end:
+            ga_end["evaluations"] = opt.n_evaluations
 
     _loop(opt, f, after_batch if monitor else None)
     X, _ = opt.archive.evaluated_arrays()
@@ -255,11 +251,10 @@ def run_tao(tf: TestFunction, seed: int, monitor: bool, topology: dict | None = 
         return out
     rec = opt.recommendation
     out["recommendation"] = None if rec is None else rec.recommendation.value
-    gx = ga_best.get("x", best_x)
+    gx = ga_end.get("x", best_x)
     out["ga_evaluations"] = ga_end.get("evaluations", opt.n_evaluations)
     out["ga_value"] = tf.f0(gx)
     out["ga_best_in_basin"] = bool(tf.in_global_basin(gx[None])[0]) if tf.in_global_basin else None
-    out["stage"] = next((r for r in out["rules"] if r in ("gradient-ascent", "multistart", "ridgeline")), None)
     return out
 
 

@@ -491,9 +491,10 @@ def _phases(records: Sequence[Any]) -> tuple[list[tuple[str, int, int]], list[in
     for i, r in enumerate(records):
         src = str(r.source)
         if src == "replicate":
-            src = phases[-1][0] if phases else "ga"
-            phases[-1:] = [(src, phases[-1][1] if phases else i, i)]
-            continue
+            if phases:
+                phases[-1] = (phases[-1][0], phases[-1][1], i)
+                continue
+            src = "ga"
         restart = src == "ga" and last_ga_generation is not None and r.generation < last_ga_generation
         if not phases or phases[-1][0] != src or restart:
             if (

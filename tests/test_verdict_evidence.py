@@ -12,8 +12,10 @@ import numpy as np
 import pytest
 
 from tao_opt import TAOptimizer
+from tao_opt.archive import Archive
 from tao_opt.monitor import default_replicate_budget, default_replicate_dof
 from tao_opt.space import as_space
+from tao_opt.stages import RidgelineExtrapolation
 from tao_opt.stopping import BoundaryConvergence, FewMaximaConvergence, MaxGenerations, TopologyConvergence
 from tao_opt.topology.basin import elite_indices, local_noise_level, quadratic_basin
 from tao_opt.topology.duplicates import merge_duplicates
@@ -160,9 +162,6 @@ def test_monitor_asks_for_replicates_until_the_local_noise_has_its_degrees_of_fr
 def test_a_ridgeline_that_finds_nothing_above_its_start_hands_the_run_back():
     """The data's best point sits at the top of a bowl inside the data: extrapolating along a
     direction finds nothing above the start, so the stage hands back to the GA instead of ending."""
-    from tao_opt.archive import Archive
-    from tao_opt.stages import RidgelineExtrapolation
-
     rng = np.random.default_rng(11)
     space = as_space([(0.0, 1.0)] * 2)
 
