@@ -43,7 +43,7 @@ from tao_opt.decisions import (
 )
 from tao_opt.profile import settings_for
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.topology.basin import REPEATS_NEAR_BEST, BasinFit, elite_indices, quadratic_basin
+from tao_opt.topology.basin import REPEATS_NEAR_BEST, BasinFit, elite_indices, repeat_target_dof, widening_basin
 from tao_opt.topology.depth import halfspace_depth
 from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.neighbors import NeighborCache
@@ -102,6 +102,7 @@ ROW_FIELDS = (
     "basin_ratio",
     "basin_model",
     "basin_points",
+    "basin_flat",
     "replicate_x",
     "n_repeats",
     "best_x",
@@ -109,12 +110,9 @@ ROW_FIELDS = (
 
 
 def default_replicate_dof(n_dims: int) -> int:
-    """Degrees of freedom of the elite's repeats the monitor asks for: ``max(10, 2 (N + 1))``.
-
-    The local noise standard deviation from ``nu`` degrees of freedom has a relative
-    standard error of about ``1 / sqrt(2 nu)``: 22 % or better.
-    """
-    return max(10, 2 * (int(n_dims) + 1))
+    """Degrees of freedom of the elite's repeats the monitor asks for: ``max(10, 2 (N + 1))``,
+    the local level's pool (:func:`~tao_opt.topology.basin.repeat_target_dof`)."""
+    return repeat_target_dof(n_dims)
 
 
 def default_replicate_budget(n_dims: int) -> int:
@@ -390,10 +388,10 @@ class TopologyMonitor:
         )
         # the level's own uncertainty enters the lack-of-fit test when it was measured (F test)
         fit_dof = noise.local_dof if noise.method == noise.local_method and noise.local_dof > 0 else None
-        basin = quadratic_basin(U, J, elite_indices(J, default_basin_size(n_dims)), fit_level, fit_dof)
+        basin = widening_basin(U, J, default_basin_size(n_dims), fit_level, fit_dof)
         budget = default_replicate_budget(n_dims) if self.replicate_budget is None else self.replicate_budget
         return basin, _replicates(
-            report, J, elite_indices(J, min_points), budget, user_noise=self.noise_level is not None
+            report, U, J, elite_indices(J, min_points), budget, user_noise=self.noise_level is not None
         )
 
     def _depth_of_best(self, report: Any) -> int | None:
@@ -435,14 +433,17 @@ def _global_level(report: Any) -> float | None:
     return None
 
 
-def _replicates(report: Any, J: np.ndarray, elite: np.ndarray, budget: int, *, user_noise: bool) -> list[list[float]]:
+def _replicates(
+    report: Any, U: np.ndarray, J: np.ndarray, elite: np.ndarray, budget: int, *, user_noise: bool
+) -> list[list[float]]:
     """Points to evaluate again (user units) so that the noise is measured where the decision is made.
 
     None while the user gave the noise level or the budget of repeats is spent; the best point
     once when nothing was repeated yet (a noise-free objective shows itself by an exact repeat);
     then, while the elite's repeats give fewer than :func:`default_replicate_dof` degrees of
-    freedom, the best point and the elite points with the fewest evaluations (as many as degrees
-    of freedom are missing, at least 2 and at most ``N + 1`` a generation).
+    freedom, the best point and the elite points nearest to it (as many as degrees of freedom
+    are missing, at least 2 and at most ``N + 1`` a generation): where the noise grows away from
+    the best point, farther repeats would overstate it there.
     """
     counts = np.asarray(report.counts, dtype=int)
     n_repeats = int((counts - 1).sum())
@@ -458,7 +459,10 @@ def _replicates(report: Any, J: np.ndarray, elite: np.ndarray, budget: int, *, u
         if have >= target:
             return []
         n_picks = min(max(2, target - have), int(report.n_dims) + 1)
-        rest = sorted((int(i) for i in elite[1:]), key=lambda i: (counts[i], -J[i]))
+        # the elite nearest the best point first (the noise is measured where the decision is
+        # made: it may grow away from there), the least evaluated among equally near
+        near = np.linalg.norm(U[elite[1:]] - U[elite[0]], axis=1)
+        rest = [int(elite[1:][i]) for i in np.lexsort((-J[elite[1:]], counts[elite[1:]], near))]
         picks = [int(elite[0]), *rest[: n_picks - 1]]
     return [[float(v) for v in report.X[i]] for i in picks[:left]]
 
@@ -480,6 +484,7 @@ def _near_best_fields(report: Any, basin: BasinFit, replicate_x: list[list[float
         "basin_ratio": None if not math.isfinite(basin.ratio) else float(basin.ratio),
         "basin_model": basin.model,
         "basin_points": basin.n_points,
+        "basin_flat": basin.flat_dims,
         "replicate_x": replicate_x,
         "best_x": [float(v) for v in report.X[int(report.best_index)]],
     }

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from tao_opt.topology.basin import elite_indices, local_noise_level, quadratic_basin
+from tao_opt.topology.basin import elite_indices, local_noise_level, quadratic_basin, widening_basin
 from tao_opt.topology.duplicates import merge_duplicates
 
 
@@ -119,3 +119,65 @@ def test_noise_that_drowns_the_basin_does_not_locate_its_maximum():
     e = elite_indices(calm, 60)
     fit = quadratic_basin(U, calm, e, level_of(0.01 * 1.5))
     assert fit.located
+
+
+def test_a_ridge_flat_within_the_noise_in_one_direction_is_located_in_value():
+    """Curved across, flat along (the rotor's FM in one twist direction): the Hessian is not
+    negative definite, but the flat direction costs no value, so the basin is located."""
+    rng = np.random.default_rng(11)
+    U = np.column_stack([0.5 + 0.08 * rng.standard_normal(120), rng.random(120)])
+    y = 1.0 - 30.0 * (U[:, 0] - 0.5) ** 2 + 0.005 * rng.standard_normal(120)
+    fit = quadratic_basin(U, y, elite_indices(y, 120), level_of(0.005))
+    assert fit.fits and fit.flat_dims == 1 and fit.smooth
+    assert abs(fit.optimum[0] - 0.5) < 0.02
+    # a ridge rising along its length by 6 N_L across the data: the optimum lies off the data,
+    # however flat the curvature
+    for seed in range(10):
+        rng = np.random.default_rng(100 + seed)
+        V = np.column_stack([0.5 + 0.08 * rng.standard_normal(120), 0.6 * rng.random(120)])
+        rising = 1.0 - 30.0 * (V[:, 0] - 0.5) ** 2 + 10 * level_of(0.005) * V[:, 1]
+        rising = rising + 0.005 * rng.standard_normal(120)
+        assert not quadratic_basin(V, rising, elite_indices(rising, 120), level_of(0.005)).fits
+
+
+def test_pure_noise_is_no_basin_however_its_fit_bends():
+    """A flat landscape with noise: the eigen-directions of the fitted Hessian are picked from the
+    noise, so only a bend beyond the sampling error of every direction counts as curvature."""
+    fits = 0
+    for seed in range(100):
+        rng = np.random.default_rng(seed)
+        U = 0.5 + 0.1 * rng.standard_normal((100, 4))
+        y = rng.standard_normal(100)
+        fits += quadratic_basin(U, y, elite_indices(y, 100), level_of(1.0)).fits
+    assert fits <= 2
+
+
+def test_a_converged_elite_is_widened_until_the_basin_shows():
+    """Fifty best points within the noise of each other at the top of a bowl: the fit on them is
+    flat every way, a fit on four times as many shows the bowl."""
+    rng = np.random.default_rng(12)
+    U = np.vstack([0.5 + 0.01 * rng.standard_normal((60, 2)), 0.5 + 0.15 * rng.standard_normal((300, 2))])
+    y = bowl(U) + 0.004 * rng.standard_normal(len(U))
+    narrow = quadratic_basin(U, y, elite_indices(y, 50), level_of(0.004))
+    assert narrow.flat_dims == 2 and not narrow.fits
+    wide = widening_basin(U, y, 50, level_of(0.004))
+    assert wide.n_points > 50 and wide.fits
+    assert np.allclose(wide.optimum, 0.5, atol=0.03)
+
+
+def test_repeats_nearest_the_best_measure_the_noise_there():
+    """Noise growing with the distance from the optimum (sd 0.002 at the best point, up to 0.02
+    at the elite's edge): the pooled level is taken from the nearest repeats first."""
+    rng = np.random.default_rng(13)
+    U = np.clip(0.5 + 0.1 * rng.standard_normal((200, 2)), 0, 1)
+    U[0] = 0.5
+    sd = 0.002 + 0.15 * np.linalg.norm(U - 0.5, axis=1)
+    order = np.argsort(np.linalg.norm(U - 0.5, axis=1))
+    rep = np.concatenate([np.repeat(order[:1], 12), np.repeat(order[1:6], 2), np.repeat(order[20:30], 2)])
+    U2 = np.vstack([U, U[rep]])
+    sd2 = np.append(sd, sd[rep])
+    y = bowl(U2) + sd2 * rng.standard_normal(len(U2))
+    m = merge_duplicates(U2, y)
+    local = local_noise_level(m.X, m.y, m.counts, m.spread, elite_indices(m.y, 30))
+    assert local.method == "repeats near the best"
+    assert local.level < 2 * level_of(float(sd[order[:6]].mean()))

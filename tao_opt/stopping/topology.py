@@ -324,6 +324,7 @@ class TopologyConvergence(StopRule):
             "basin_ratio": last.get("basin_ratio"),
             "basin_points": last.get("basin_points"),
             "basin_model": last.get("basin_model"),
+            "basin_flat": last.get("basin_flat"),
             "stall_required": stall,
         }
         depth = last.get("depth")
@@ -342,6 +343,12 @@ class TopologyConvergence(StopRule):
                 f"them within the noise (residual {'' if ratio is None else f'{ratio:.2g} x '}noise sd) "
                 f"with its {sense} inside them"
             )
+            if last.get("basin_flat"):
+                basin_words += (
+                    f" (located in value: along {last.get('basin_flat')} direction(s) its curvature is within "
+                    "the noise and it changes by less than N_L across them)"
+                )
+
         message = (
             f"for {k} consecutive generation{'s' if k > 1 else ''} exactly one interior {sense} persisted at eps = "
             f"{self.noise_multiple:g} N_L = {eps:.3g} ({level_words}; count: {self.curve} curve, "

@@ -31,8 +31,10 @@ __all__ = [
     "LocalNoise",
     "BasinFit",
     "elite_indices",
+    "repeat_target_dof",
     "local_noise_level",
     "quadratic_basin",
+    "widening_basin",
     "MIN_REPEAT_DOF",
     "BASIN_ALPHA",
     "DETERMINISTIC_FIT_RTOL",
@@ -56,6 +58,10 @@ DETERMINISTIC_FIT_RTOL = 1e-3
 #: at the drawn maxima, in units of N_L, for the data to have located the maximum.
 LOCATE_DRAWS = 64
 LOCATE_VALUE = 1.0
+#: Widenings of the basin test's elite (factors of its size) while its model is flat every way.
+BASIN_WIDENING = (2, 4)
+#: Draws of the coefficients' sampling error that bound the curvature noise alone can make.
+BEND_DRAWS = 400
 #: sqrt(pi) / 2: turns a mean |difference of two evaluations| (N_L) into the noise standard deviation.
 LEVEL_TO_SD = math.sqrt(math.pi) / 2.0
 
@@ -103,6 +109,9 @@ class BasinFit:
             its sampling covariance ``C`` (chi-square with N degrees of freedom when flat).
         sloped: that gradient is significant at :data:`BASIN_ALPHA`: the values rise
             across the best point, which a one-sided verdict needs.
+        flat_dims: directions along which the model changes by less than
+            :data:`LOCATE_VALUE` N_L across the elite; the maximum was located over the
+            others (0: the model is concave in every direction).
     """
 
     n_points: int
@@ -118,6 +127,15 @@ class BasinFit:
     located: bool = False
     slope_chi2: float = math.nan
     sloped: bool = False
+    flat_dims: int = 0
+
+
+def repeat_target_dof(n_dims: int) -> int:
+    """Degrees of freedom of the repeats near the best point that the local level pools (the
+    nearest first), and that the monitor's replicates aim at: ``max(10, 2 (N + 1))``. The noise
+    standard deviation from ``nu`` degrees of freedom has a relative standard error of about
+    ``1 / sqrt(2 nu)``: 22 % or better."""
+    return max(10, 2 * (int(n_dims) + 1))
 
 
 def elite_indices(J: np.ndarray, size: int) -> np.ndarray:
@@ -164,6 +182,11 @@ def local_noise_level(
         _, near0 = cKDTree(U).query(U[elite], k=min(m, U.shape[1] + 2))
         near0 = np.unique(np.asarray(near0).ravel())
         e = near0[counts[near0] > 1]
+        # nearest to the best point first, up to the repeats' target: where the noise grows away
+        # from the best point, farther repeats would overstate it there
+        e = e[np.argsort(np.linalg.norm(U[e] - U[elite[0]], axis=1), kind="stable")]
+        cum = np.cumsum(counts[e] - 1)
+        e = e[: int(np.searchsorted(cum, repeat_target_dof(U.shape[1]))) + 1]
         dof = int((counts[e] - 1).sum())
         if dof >= MIN_REPEAT_DOF:
             sd = math.sqrt(float(((counts[e] - 1) * spread[e] ** 2).sum()) / dof)
@@ -281,6 +304,19 @@ def quadratic_basin(
     sd = max(rms, noise_sd or 0.0)
     cov = sd * sd * np.linalg.pinv(A.T @ A) if sd > 0 else None
     located = concave and inside and _located(coef, cov, H, d_opt, n, full, noise_sd)
+    shaped = located  # a maximum located in a model with a shape: concave, or curved where not flat
+    flat_dims = 0
+    if noise_sd is not None and noise_sd > 0 and cov is not None:
+        lam, V = np.linalg.eigh(H)
+        flat = lam >= -_bend_bound(cov, n, full)
+        flat_dims = int(flat.sum())
+        if not located and 0 < flat_dims < n:
+            # a direction whose curvature the data cannot resolve is judged in value, not by the
+            # sign of its curvature
+            d_flat = _flat_tolerant(coef, cov, H, D, n, full, LOCATE_VALUE * noise_sd / LEVEL_TO_SD, lam, V, flat)
+            if d_flat is not None:
+                located = inside = shaped = True
+                optimum = center + d_flat * scale
     slope_chi2, sloped = _slope(coef, cov, n)
     if noise_sd is None:
         ratio, smooth = math.nan, False
@@ -304,10 +340,11 @@ def quadratic_basin(
         inside,
         optimum,
         bool(smooth),
-        bool(concave and inside and smooth and located),
+        bool(shaped and smooth),
         bool(located),
         slope_chi2,
         sloped,
+        flat_dims,
     )
 
 
@@ -357,3 +394,95 @@ def _located(
     d = np.asarray(optima) - d_opt
     lost = -0.5 * np.einsum("ki,ij,kj->k", d, H, d)
     return float(np.median(lost)) <= LOCATE_VALUE * noise_sd / LEVEL_TO_SD
+
+
+def _bend_bound(cov: np.ndarray, n: int, full: bool) -> float:
+    """The curvature the coefficients' sampling error alone makes in the most curved direction:
+    the ``1 - BASIN_ALPHA`` quantile of the largest eigenvalue of the Hessian of :data:`BEND_DRAWS`
+    draws of that error. The eigen-directions are picked from the same noisy fit, so a
+    per-direction test would pass a noise-made bend for a basin; this bound holds for all
+    directions at once."""
+    errors = np.random.default_rng(1).multivariate_normal(np.zeros(cov.shape[0]), cov, size=BEND_DRAWS, method="svd")
+    q = errors[:, 1 + n :]
+    if full:
+        iu = np.triu_indices(n)
+        Hs = np.zeros((BEND_DRAWS, n, n))
+        Hs[:, iu[0], iu[1]] = q
+        Hs = Hs + np.transpose(Hs, (0, 2, 1))  # diagonal doubled: 2 q_ii; off-diagonal q_ij
+    else:
+        Hs = np.zeros((BEND_DRAWS, n, n))
+        Hs[:, np.arange(n), np.arange(n)] = 2.0 * q
+    return float(np.quantile(np.linalg.eigvalsh(Hs)[:, -1], 1.0 - BASIN_ALPHA))
+
+
+def _flat_tolerant(
+    coef: np.ndarray,
+    cov: np.ndarray,
+    H: np.ndarray,
+    D: np.ndarray,
+    n: int,
+    full: bool,
+    tol: float,
+    lam: np.ndarray,
+    V: np.ndarray,
+    flat: np.ndarray,
+) -> np.ndarray | None:
+    """The location test when some directions are flat within the noise (``tol``: N_L, objective units).
+
+    ``lam``, ``V``: the Hessian's eigenvalues and eigenvectors; ``flat``: the directions whose
+    curvature is not significantly negative (:func:`_bend_bound`). The maximum over the curved directions, with the flat ones held
+    at the best point (``D``'s origin), must lie in the elite's bounding box; along each flat
+    direction the model must change by at most ``tol`` across the elite's extent; and at
+    least 90 % of the drawn coefficients must be concave over the curved directions, their
+    maxima there losing a median value of at most ``tol`` in the fitted model. Returns that
+    maximum (scaled coordinates), or None when the test fails.
+    """
+    proj = D @ V
+    lo, hi = proj.min(axis=0), proj.max(axis=0)
+    g = coef[1 : 1 + n]
+    Vc = V[:, ~flat]
+    x0 = Vc @ (-(Vc.T @ g) / lam[~flat])
+    if not (np.all(x0 >= D.min(axis=0)) and np.all(x0 <= D.max(axis=0))):
+        return None
+    # along each flat direction through x0 the model may change by at most tol across the elite's
+    # extent: a ridge that keeps rising has its top off the data, however flat its curvature
+    gt = V[:, flat].T @ (g + H @ x0)
+    for gi, li, a, b in zip(gt, lam[flat], lo[flat] - V[:, flat].T @ x0, hi[flat] - V[:, flat].T @ x0, strict=True):
+        ts = [a, b, -gi / li] if li != 0 and a < -gi / li < b else [a, b]
+        values = [gi * t + 0.5 * li * t * t for t in ts]
+        if max(values) - min(values) > tol:
+            return None
+    draws = np.random.default_rng(0).multivariate_normal(coef, cov, size=LOCATE_DRAWS, method="svd")
+    Lc = np.diag(lam[~flat])
+    lost = []
+    for c in draws:
+        Hk = _hessian(c, n, full)
+        Hc = Vc.T @ Hk @ Vc
+        if np.all(np.linalg.eigvalsh(Hc) < 0):
+            yk = np.linalg.solve(Hc, -(Vc.T @ (c[1 : 1 + n] + Hk @ x0)))
+            lost.append(-0.5 * float(yk @ Lc @ yk))
+    if len(lost) < 0.9 * LOCATE_DRAWS or float(np.median(lost)) > tol:
+        return None
+    return x0
+
+
+def widening_basin(
+    U: np.ndarray, J: np.ndarray, size: int, noise_level: float | None, noise_dof: int | None = None
+) -> BasinFit:
+    """:func:`quadratic_basin` of the ``size`` best points, widened to 2 and 4 times as many while
+    the model is flat within the noise in every direction.
+
+    A GA that has converged concentrates its elite where the values differ by less than the
+    noise; the basin's shape then shows only on a wider neighbourhood of the best points. A fit
+    that stays flat every way is no basin: the noise drowns the landscape there, and a stop
+    would leave to chance what the GA's further selection still gains (measured on the
+    suite's Rosenbrock valley; ``docs/design/0014-flat-directions.md``).
+    """
+    J = np.asarray(J, dtype=float)
+    n = np.shape(U)[1]
+    fit = quadratic_basin(U, J, elite_indices(J, size), noise_level, noise_dof)
+    for factor in BASIN_WIDENING:
+        if fit.flat_dims < n or factor * size > J.size:
+            break
+        fit = quadratic_basin(U, J, elite_indices(J, factor * size), noise_level, noise_dof)
+    return fit
