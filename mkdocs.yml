@@ -128,6 +128,8 @@ nav:
       - design/0011-documentation-site.md
       - design/0012-local-noise-and-basin-test.md
       - design/0013-evidence-before-a-verdict.md
+      - design/0014-flat-directions.md
+      - design/0015-stencil-widening.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md

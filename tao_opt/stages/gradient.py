@@ -5,7 +5,8 @@ the noise level, sigma = N_L sqrt(pi) / 2 the noise standard deviation it implie
 
 1. **Probe.** Around the current center c, evaluate c again and the 2N points
    ``c +- h q_k`` of a stencil along a random orthonormal basis ``q_k`` (seeded
-   generator), clipped to the box. The spacing h is chosen so that the expected
+   generator); a point beyond a face is replaced by ``c -+ 2 h q_k`` (one-sided), then
+   clipped to the box. The spacing h is chosen so that the expected
    change over it is above the noise: ``h = noise_steps * N_L / |g|`` (default
    3 N_L), with g the latest gradient estimate, clipped to ``[min_step, max_step]``
    (default ``[1e-3, 0.2]``). The first h is that rule applied to a fit on the
@@ -17,9 +18,10 @@ the noise level, sigma = N_L sqrt(pi) / 2 the noise standard deviation it implie
    being sigma (:func:`tao_opt.topology.regression.local_regression`).
 3. **Stop tests.** (a) The gradient is within its own uncertainty: the Wald
    statistic ``g^T Cov^-1 g`` is below the 95% chi-square quantile with N degrees
-   of freedom. The stencil is then widened once (h doubled, up to ``max_step``)
-   in case the change over h was drowned by the noise; if it is still
-   insignificant the stage stops. (b) The fitted value at the center improved by
+   of freedom. The stencil is then widened (h doubled, or set to the step-1 rule's
+   ``noise_steps * N_L / |g|`` for the estimate g when that is wider, up to ``max_step``;
+   at most :data:`WIDENINGS` times in a row) in case the change over h was drowned by the
+   noise; if it is still insignificant the stage stops. (b) The fitted value at the center improved by
    less than N_L over ``patience`` (2) consecutive accepted steps.
 4. **Step.** A trust-region step of length at most Delta (starting at 2 h): the
    Newton step ``-g_i / (2 q_i)`` when the quadratic model is concave in every
@@ -67,6 +69,8 @@ __all__ = ["GradientAscent", "default_budget", "HAND_BACK"]
 
 #: The stop-reason rule of a stage that gives the run back to the GA (the pipeline reads it).
 HAND_BACK = "hand-back"
+#: Widenings of the stencil, in a row, while the gradient is within its uncertainty.
+WIDENINGS = 3
 
 logger = logging.getLogger("tao_opt.stages.gradient")
 
@@ -163,7 +167,7 @@ class GradientAscent(Stage):
         self.model: LocalModel | None = None
         self.center_value: float | None = None
         self._prev: tuple[np.ndarray, LocalModel, float] | None = None
-        self._widened = False
+        self._widened = 0
         self._small = 0
         self._phase = "probe"
         self.n_accepted = 0
@@ -201,8 +205,13 @@ class GradientAscent(Stage):
         Q, _ = np.linalg.qr(self._rng.standard_normal((n, n)))
         pts = [self.center.copy()]
         for k in range(n):
-            pts.append(self.center + self.h * Q[:, k])
-            pts.append(self.center - self.h * Q[:, k])
+            for side in (1.0, -1.0):
+                p = self.center + side * self.h * Q[:, k]
+                if np.any((p < 0.0) | (p > 1.0)):
+                    # beyond a face the clipped point would collapse onto the center's side: a
+                    # one-sided pair (h and 2 h inward) keeps the difference over h
+                    p = self.center - 2.0 * side * self.h * Q[:, k]
+                pts.append(p)
         self._phase = "probe"
         self._propose(pts)
 
@@ -309,9 +318,13 @@ class GradientAscent(Stage):
         if self._stop_small():
             return
         if not gradient_is_significant(model, self.significance):
-            if not self._widened and self.h * 2 <= self.max_step + 1e-12:
-                self.h = self._clip_h(self.h * 2)
-                self._widened = True
+            # widen: twice h, or the spacing over which the estimated gradient would change the
+            # value by noise_steps N_L (step 1's rule) when that is wider, at most WIDENINGS times
+            gn = float(np.linalg.norm(model.gradient))
+            wider = self._clip_h(max(2.0 * self.h, self.noise_steps * nl / gn if gn > 0 and nl > 0 else 0.0))
+            if self._widened < WIDENINGS and wider > self.h * (1 + 1e-9):
+                self.h = wider
+                self._widened += 1
                 self._propose_probe()
                 return
             self._stop_with_finish(
@@ -478,7 +491,7 @@ class GradientAscent(Stage):
                 self.center = np.array(u_best, dtype=float)
                 self.trust = min(max(2.0 * moved if farthest else moved, self.h), 0.5)
                 self.h = getattr(self, "_next_h", self.h)
-                self._widened = False
+                self._widened = 0
                 self.n_accepted += 1
                 self._propose_probe()
                 return
