@@ -42,7 +42,7 @@ from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.factory import make_stage
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
 from tao_opt.stopping.defaults import default_stop_rules
-from tao_opt.stopping.few_maxima import row_value
+from tao_opt.stopping.rows import row_value
 
 if TYPE_CHECKING:
     from tao_opt.report import TopologyReport

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
-from tao_opt.stopping.few_maxima import local_noise_known, row_value, window_stall
+from tao_opt.stopping.rows import local_noise_known, row_value, window_stall
 
 __all__ = ["BoundaryConvergence"]
 

@@ -14,7 +14,7 @@ import math
 from typing import Any, Mapping, Sequence
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
-from tao_opt.stopping.few_maxima import local_noise_known
+from tao_opt.stopping.rows import local_noise_known
 
 #: A noise-free objective (``noise_level=0``): differences below this fraction of the best value are rounding.
 DETERMINISTIC_RTOL = 1e-9
