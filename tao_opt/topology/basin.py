@@ -109,9 +109,11 @@ class BasinFit:
             its sampling covariance ``C`` (chi-square with N degrees of freedom when flat).
         sloped: that gradient is significant at :data:`BASIN_ALPHA`: the values rise
             across the best point, which a one-sided verdict needs.
-        flat_dims: directions along which the model changes by less than
-            :data:`LOCATE_VALUE` N_L across the elite; the maximum was located over the
-            others (0: the model is concave in every direction).
+        flat_dims: eigen-directions of the model's Hessian whose curvature is not beyond
+            the sampling error's (:func:`_bend_bound`; 0 without a measured noise level).
+            When the strict location test fails and some, not all, are flat, the maximum is
+            located over the others and the model must change by at most
+            :data:`LOCATE_VALUE` N_L along the flat ones.
     """
 
     n_points: int
@@ -224,20 +226,21 @@ def _design(D: np.ndarray, full: bool) -> np.ndarray:
     return np.column_stack(cols)
 
 
-def _hessian(coef: np.ndarray, n: int, full: bool) -> np.ndarray:
-    H = np.zeros((n, n))
-    q = coef[1 + n :]
-    if not full:
-        return np.diag(2.0 * q)
-    t = 0
-    for i in range(n):
-        for j in range(i, n):
-            if i == j:
-                H[i, i] = 2.0 * q[t]
-            else:
-                H[i, j] = H[j, i] = q[t]
-            t += 1
+def _hessians(coefs: np.ndarray, n: int, full: bool) -> np.ndarray:
+    """The models' Hessians, (K, N, N), from (K, p) coefficient rows (:func:`_design`'s order:
+    the quadratic terms ``d_i d_j``, ``i <= j`` row by row, or ``d_i^2``)."""
+    q = np.asarray(coefs, dtype=float)[:, 1 + n :]
+    H = np.zeros((q.shape[0], n, n))
+    if full:
+        iu = np.triu_indices(n)
+        H[:, iu[0], iu[1]] = q
+        return H + np.transpose(H, (0, 2, 1))  # the diagonal doubled: 2 q_ii; off it, q_ij
+    H[:, np.arange(n), np.arange(n)] = 2.0 * q
     return H
+
+
+def _hessian(coef: np.ndarray, n: int, full: bool) -> np.ndarray:
+    return _hessians(coef[None, :], n, full)[0]
 
 
 def quadratic_basin(
@@ -303,17 +306,23 @@ def quadratic_basin(
     # the coefficients' sampling covariance, for the larger of the residual and the noise sd
     sd = max(rms, noise_sd or 0.0)
     cov = sd * sd * np.linalg.pinv(A.T @ A) if sd > 0 else None
-    located = concave and inside and _located(coef, cov, H, d_opt, n, full, noise_sd)
+    # draws of the coefficients from that distribution, shared by the two location tests
+    draws = (
+        None
+        if cov is None
+        else np.random.default_rng(0).multivariate_normal(coef, cov, size=LOCATE_DRAWS, method="svd")
+    )
+    located = concave and inside and _located(draws, H, d_opt, n, full, noise_sd)
     shaped = located  # a maximum located in a model with a shape: concave, or curved where not flat
     flat_dims = 0
     if noise_sd is not None and noise_sd > 0 and cov is not None:
         lam, V = np.linalg.eigh(H)
         flat = lam >= -_bend_bound(cov, n, full)
         flat_dims = int(flat.sum())
-        if not located and 0 < flat_dims < n:
+        if not located and 0 < flat_dims < n and draws is not None:
             # a direction whose curvature the data cannot resolve is judged in value, not by the
             # sign of its curvature
-            d_flat = _flat_tolerant(coef, cov, H, D, n, full, LOCATE_VALUE * noise_sd / LEVEL_TO_SD, lam, V, flat)
+            d_flat = _flat_tolerant(coef, draws, H, D, n, full, LOCATE_VALUE * noise_sd / LEVEL_TO_SD, lam, V, flat)
             if d_flat is not None:
                 located = inside = shaped = True
                 optimum = center + d_flat * scale
@@ -362,36 +371,33 @@ def _slope(coef: np.ndarray, cov: np.ndarray | None, n: int) -> tuple[float, boo
 
 
 def _located(
-    coef: np.ndarray,
-    cov: np.ndarray | None,
+    draws: np.ndarray | None,
     H: np.ndarray,
     d_opt: np.ndarray,
     n: int,
     full: bool,
     noise_sd: float | None,
 ) -> bool:
-    """Whether the data pins the model's maximum down: over ``LOCATE_DRAWS`` draws of the
-    coefficients from their sampling distribution (noise sd: the larger of the residuals' and the
-    given one), at least 90 % are concave and the median value the fitted model loses at the drawn
-    maxima is at most ``LOCATE_VALUE`` N_L. Along a flat axis the place may stay uncertain at
-    little cost in value; under noise that drowns the basin's shape the draws are not concave.
-    ``H`` and ``d_opt`` are the fitted model's Hessian and maximum (scaled coordinates)."""
-    if cov is None:
+    """Whether the data pins the model's maximum down: of the ``LOCATE_DRAWS`` coefficient
+    ``draws`` from their sampling distribution (noise sd: the larger of the residuals' and the
+    given one; None for an exact fit), at least 90 % are concave and the median value the fitted
+    model loses at the drawn maxima is at most ``LOCATE_VALUE`` N_L. Along a flat axis the place
+    may stay uncertain at little cost in value; under noise that drowns the basin's shape the
+    draws are not concave. ``H`` and ``d_opt`` are the fitted model's Hessian and maximum (scaled
+    coordinates)."""
+    if draws is None:
         return True
-    draws = np.random.default_rng(0).multivariate_normal(coef, cov, size=LOCATE_DRAWS, method="svd")
-    optima = []
-    for c in draws:
-        Hc = _hessian(c, n, full)
-        if np.all(np.linalg.eigvalsh(Hc) < 0):
-            optima.append(np.linalg.solve(Hc, -c[1 : 1 + n]))
-    if len(optima) < 0.9 * LOCATE_DRAWS:
+    Hs = _hessians(draws, n, full)
+    concave = np.all(np.linalg.eigvalsh(Hs) < 0, axis=1)
+    if concave.sum() < 0.9 * LOCATE_DRAWS:
         return False
     if noise_sd is None:
         return False  # no level to judge the lost value against
     if noise_sd == 0.0:
         return True  # noise-free: the exactness of the fit (``smooth``) decides
+    optima = np.linalg.solve(Hs[concave], -draws[concave, 1 : 1 + n, None])[..., 0]
     # the value the fitted model loses at the drawn maxima (scaled coordinates, where H lives)
-    d = np.asarray(optima) - d_opt
+    d = optima - d_opt
     lost = -0.5 * np.einsum("ki,ij,kj->k", d, H, d)
     return float(np.median(lost)) <= LOCATE_VALUE * noise_sd / LEVEL_TO_SD
 
@@ -403,21 +409,13 @@ def _bend_bound(cov: np.ndarray, n: int, full: bool) -> float:
     per-direction test would pass a noise-made bend for a basin; this bound holds for all
     directions at once."""
     errors = np.random.default_rng(1).multivariate_normal(np.zeros(cov.shape[0]), cov, size=BEND_DRAWS, method="svd")
-    q = errors[:, 1 + n :]
-    if full:
-        iu = np.triu_indices(n)
-        Hs = np.zeros((BEND_DRAWS, n, n))
-        Hs[:, iu[0], iu[1]] = q
-        Hs = Hs + np.transpose(Hs, (0, 2, 1))  # diagonal doubled: 2 q_ii; off-diagonal q_ij
-    else:
-        Hs = np.zeros((BEND_DRAWS, n, n))
-        Hs[:, np.arange(n), np.arange(n)] = 2.0 * q
+    Hs = _hessians(errors, n, full)
     return float(np.quantile(np.linalg.eigvalsh(Hs)[:, -1], 1.0 - BASIN_ALPHA))
 
 
 def _flat_tolerant(
     coef: np.ndarray,
-    cov: np.ndarray,
+    draws: np.ndarray,
     H: np.ndarray,
     D: np.ndarray,
     n: int,
@@ -447,21 +445,22 @@ def _flat_tolerant(
     # along each flat direction through x0 the model may change by at most tol across the elite's
     # extent: a ridge that keeps rising has its top off the data, however flat its curvature
     gt = V[:, flat].T @ (g + H @ x0)
-    for gi, li, a, b in zip(gt, lam[flat], lo[flat] - V[:, flat].T @ x0, hi[flat] - V[:, flat].T @ x0, strict=True):
+    t0 = V[:, flat].T @ x0
+    for gi, li, a, b in zip(gt, lam[flat], lo[flat] - t0, hi[flat] - t0, strict=True):
         ts = [a, b, -gi / li] if li != 0 and a < -gi / li < b else [a, b]
         values = [gi * t + 0.5 * li * t * t for t in ts]
         if max(values) - min(values) > tol:
             return None
-    draws = np.random.default_rng(0).multivariate_normal(coef, cov, size=LOCATE_DRAWS, method="svd")
-    Lc = np.diag(lam[~flat])
-    lost = []
-    for c in draws:
-        Hk = _hessian(c, n, full)
-        Hc = Vc.T @ Hk @ Vc
-        if np.all(np.linalg.eigvalsh(Hc) < 0):
-            yk = np.linalg.solve(Hc, -(Vc.T @ (c[1 : 1 + n] + Hk @ x0)))
-            lost.append(-0.5 * float(yk @ Lc @ yk))
-    if len(lost) < 0.9 * LOCATE_DRAWS or float(np.median(lost)) > tol:
+    # the drawn models over the curved directions through x0
+    Hk = _hessians(draws, n, full)
+    Hc = np.transpose(Vc) @ Hk @ Vc
+    concave = np.all(np.linalg.eigvalsh(Hc) < 0, axis=1)
+    if concave.sum() < 0.9 * LOCATE_DRAWS:
+        return None
+    grad = np.einsum("ij,kj->ki", Vc.T, draws[concave, 1 : 1 + n] + Hk[concave] @ x0)
+    yk = np.linalg.solve(Hc[concave], -grad[..., None])[..., 0]
+    lost = -0.5 * np.einsum("ki,i,ki->k", yk, lam[~flat], yk)
+    if float(np.median(lost)) > tol:
         return None
     return x0
 
