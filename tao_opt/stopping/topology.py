@@ -344,11 +344,7 @@ class TopologyConvergence(StopRule):
                 f"with its {sense} inside them"
             )
             if last.get("basin_flat"):
-                basin_words += (
-                    f" (located in value: along {last.get('basin_flat')} direction(s) its curvature is within "
-                    "the noise and it changes by less than N_L across them)"
-                )
-
+                basin_words += f" (its curvature is within the noise along {last.get('basin_flat')} direction(s))"
         message = (
             f"for {k} consecutive generation{'s' if k > 1 else ''} exactly one interior {sense} persisted at eps = "
             f"{self.noise_multiple:g} N_L = {eps:.3g} ({level_words}; count: {self.curve} curve, "
