@@ -461,9 +461,10 @@ def _replicates(
         n_picks = min(max(2, target - have), int(report.n_dims) + 1)
         # the elite nearest the best point first (the noise is measured where the decision is
         # made: it may grow away from there), the least evaluated among equally near
-        near = np.linalg.norm(U[elite[1:]] - U[elite[0]], axis=1)
-        rest = [int(elite[1:][i]) for i in np.lexsort((-J[elite[1:]], counts[elite[1:]], near))]
-        picks = [int(elite[0]), *rest[: n_picks - 1]]
+        others = elite[1:]
+        near = np.linalg.norm(U[others] - U[elite[0]], axis=1)
+        rest = others[np.lexsort((-J[others], counts[others], near))]
+        picks = [int(elite[0]), *(int(i) for i in rest[: n_picks - 1])]
     return [[float(v) for v in report.X[i]] for i in picks[:left]]
 
 

@@ -317,10 +317,10 @@ class GradientAscent(Stage):
         self._prev = None
         if self._stop_small():
             return
+        gn = float(np.linalg.norm(model.gradient))
         if not gradient_is_significant(model, self.significance):
             # widen: twice h, or the spacing over which the estimated gradient would change the
             # value by noise_steps N_L (step 1's rule) when that is wider, at most WIDENINGS times
-            gn = float(np.linalg.norm(model.gradient))
             wider = self._clip_h(max(2.0 * self.h, self.noise_steps * nl / gn if gn > 0 and nl > 0 else 0.0))
             if self._widened < WIDENINGS and wider > self.h * (1 + 1e-9):
                 self.h = wider
@@ -330,13 +330,12 @@ class GradientAscent(Stage):
             self._stop_with_finish(
                 "gradient-within-uncertainty",
                 (
-                    f"gradient-ascent: the estimated gradient |g| = {np.linalg.norm(model.gradient):.3g} is within its "
+                    f"gradient-ascent: the estimated gradient |g| = {gn:.3g} is within its "
                     f"uncertainty (Wald {model.wald:.3g} below the chi-square {self.significance:.0%} quantile, N = "
                     f"{self.space.dim}) at stencil spacing h = {self.h:.3g}; value there {self._sign * model.value:.6g}"
                 ),
             )
             return
-        gn = float(np.linalg.norm(model.gradient))
         if nl > 0 and gn > 0:
             self._next_h = self._clip_h(self.noise_steps * nl / gn)
         else:
