@@ -311,6 +311,11 @@ class LandscapeFacts:
     maximize: bool = True
 
     @property
+    def best_on_box(self) -> bool:
+        """The best point lies on the box bounds or within ``WALL_TOLERANCE`` of a face: the data presses on the box."""
+        return self.best_on_bounds or (self.wall_distance is not None and self.wall_distance <= WALL_TOLERANCE)
+
+    @property
     def rises_into_wall(self) -> bool:
         """An interior best point near a box face (``wall_slope`` was computed), the data rising towards that face."""
         return (
@@ -612,6 +617,7 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
         "wall_distance": f.wall_distance,
         "wall_slope": f.wall_slope,
         "wall_slope_se": f.wall_slope_se,
+        "best_on_box": f.best_on_box,
     }
     R = Recommendation
 

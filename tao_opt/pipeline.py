@@ -430,6 +430,9 @@ class Pipeline:
             if self.expand is not None and self.expansions < self.expand.max_expansions:
                 self._expand(advice, ga_reasons)
                 return
+            if not advice.figures.get("best_on_box", True):
+                self._defer_expand(advice, ga_reasons)
+                return
             note = (
                 ""
                 if self.expand is None
@@ -489,6 +492,38 @@ class Pipeline:
         self.save()
         logger.info("phase stage: %s from %d start(s), budget %d evaluations", kind, len(starts), budget)
         return True
+
+    def _defer_expand(self, advice: Any, ga_reasons: list[StopReason]) -> None:
+        """``expand-bounds`` with the box fixed, the best point not yet on it: the GA goes on.
+
+        Ending here would leave the user a point short of the face, where the
+        best answer inside a fixed box lies; and the data does not press on the
+        box yet, so the verdict rests on a slope extrapolated to the face. The
+        GA's bounded operators put points on the face when the maximum is beyond
+        it; its rules are asked again from the next generation on.
+        """
+        host = self.host
+        self.hold = host.generation
+        count = 1
+        if self.reasons and self.reasons[-1].rule == "expand-bounds-deferred":  # one entry for a run of them
+            count += int(self.reasons.pop().figures.get("count", 1))
+        distance = advice.figures.get("wall_distance")
+        self.reasons.append(
+            StopReason(
+                "expand-bounds-deferred",
+                f"{advice.text} The best point is not on the bounds yet (distance to the nearest face "
+                f"{'unknown' if distance is None else format(distance, '.3g')}, normalised units) and the box is "
+                f"fixed: the GA goes on (deferred {count} time{'s' if count > 1 else ''}).",
+                {
+                    "phase": Phase.GA.value,
+                    "generation": int(host.generation),
+                    "count": count,
+                    "ga_rules": [r.rule for r in ga_reasons],
+                },
+            )
+        )
+        self.save()
+        logger.info("expand-bounds deferred (the best point is not on the box): the GA goes on")
 
     def _expand(self, advice: Any, ga_reasons: list[StopReason]) -> None:
         host = self.host

@@ -228,6 +228,9 @@ def test_maximum_beyond_the_box_gives_expand_bounds():
     a = recommend(_analyze(X, y, [(0, 1)] * 2))
     assert a == R.EXPAND_BOUNDS
     assert a.direction[0] > 0.9
+    # uniform samples stop short of the face: the advice stands, but the data does not press on the
+    # box yet, so a run with a fixed box goes on (pipeline: expand-bounds-deferred)
+    assert a.figures["wall_distance"] > 1e-3 and a.figures["best_on_box"] is False
 
 
 def test_rastrigin_data_never_single_maximum():

@@ -69,9 +69,14 @@ def test_readme_loop_boundary_optimum_recommends_expanding():
     opt = TAOptimizer([(-1, 1)] * 2, seed=1, max_evaluations=2000)
     best, reasons = readme_loop(opt, boundary)
     rules = [r.rule for r in reasons]
-    assert rules[0] == "boundary-convergence" and "expand-bounds" in rules and rules[-1] == "final-answer"
+    assert rules[-3:] == ["boundary-convergence", "expand-bounds", "final-answer"]
     assert "recommend only" in reasons[rules.index("expand-bounds")].message
-    assert best.value > 1.29 and np.all(best.x <= 1.0)
+    # the run ends on that advice only once the best point is on the box (the data presses on it);
+    # before, it ended at value 1.29688 with the best point short of the face
+    assert np.all(best.x <= 1.0) and np.max(best.x) > 1.0 - 2e-3
+    assert best.value > 1.299
+    deferred = [r for r in reasons if r.rule == "expand-bounds-deferred"]
+    assert len(deferred) == 1 and deferred[0].figures["count"] >= 1 and "the GA goes on" in deferred[0].message
     result = result_of(opt)
     assert result.status == 3 and not result.success
 

@@ -292,7 +292,8 @@ def test_ridgeline_moves_beyond_the_data_and_improves():
     asked = np.array(asked)
     assert asked.max(axis=0).min() > 0.6  # well beyond the sampled sub-box [0, 0.5]^2
     assert f0(st.best.x) > f0(X[i]) + 0.1
-    assert st.stop().rules[0] in ("no-improvement", "max-evaluations", "at-bounds")
+    # the ridge stops rising near 0.8: it hands back (its maximum unresolved), or ends at its budget or the box
+    assert st.stop().rules[0] in ("hand-back", "max-evaluations", "at-bounds")
 
 
 def test_ridgeline_stops_at_the_bounds():

@@ -7,7 +7,9 @@ values with the ERM at ``eps = noise_multiple * N_L``, takes the best smoothed p
 slice along e* as a ridge point, fits each coordinate as a polynomial in ``t = (u - u*) . e*``
 and evaluates batches on that curve one step ``h`` beyond the data front (with two lateral
 probes in N >= 2), refitting after each step. It stops after ``patience`` steps without an
-improvement above N_L, when the box stops the curve, or at its budget (``20 (N + 1)``).
+improvement above N_L (a hand-back to the GA: the ridge ends there, its maximum is not resolved),
+when the box stops the curve (``at-bounds``; a hand-back when nothing improved on the start by N_L),
+or at its budget (``20 (N + 1)``).
 
 Coordinates are normalised (the unit box), values signed so that larger is better, N_L in
 objective units. The seven steps with their constants (slice count, weights, step growth):
@@ -165,6 +167,21 @@ class RidgelineExtrapolation(Stage):
     def _propose_step(self) -> None:
         t_new = self.front + self.h
         p = np.clip(self.curve(t_new), 0.0, 1.0)
+        if (
+            self._last_point is not None
+            and np.linalg.norm(p - self._last_point) < 1e-3 * self.h
+            and self.best_value <= self.start_value + self.noise_level
+        ):
+            self._finish(
+                HAND_BACK,
+                (
+                    "ridgeline-extrapolation: hands the run back to the GA: the ridgeline leaves the search box here "
+                    f"and brought nothing above the start ({self._sign * self.start_value:.6g}) by more than N_L = "
+                    f"{self.noise_level:.3g}"
+                ),
+                self._figures(),
+            )
+            return
         if self._last_point is not None and np.linalg.norm(p - self._last_point) < 1e-3 * self.h:
             self._finish(
                 "at-bounds",
@@ -239,12 +256,16 @@ class RidgelineExtrapolation(Stage):
             )
             return
         if self._since_improvement >= self.patience:
+            # the ridge stopped rising: the maximum lies near its best point, but the ridge's few probes do
+            # not resolve it; the GA goes on with these points in its archive (its rules decide again)
             self._finish(
-                "no-improvement",
+                HAND_BACK,
                 (
-                    f"ridgeline-extrapolation: {self.patience} consecutive steps along the ridgeline brought no value "
-                    f"above the best by more than N_L = {self.noise_level:.3g}; best {self._sign * self.best_value:.6g} "
-                    f"(start {self._sign * self.start_value:.6g}), {self.front - self.data_front:.3g} beyond the data"
+                    f"ridgeline-extrapolation: hands the run back to the GA: {self.patience} consecutive steps along "
+                    f"the ridgeline brought no value above the best by more than N_L = {self.noise_level:.3g}; best "
+                    f"{self._sign * self.best_value:.6g} (start {self._sign * self.start_value:.6g}), "
+                    f"{self.front - self.data_front:.3g} beyond the data: the ridge ends there, its maximum is not "
+                    "resolved yet"
                 ),
                 self._figures(),
             )
