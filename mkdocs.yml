@@ -130,6 +130,7 @@ nav:
       - design/0013-evidence-before-a-verdict.md
       - design/0014-flat-directions.md
       - design/0015-stencil-widening.md
+      - design/0016-no-harm-at-the-box.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
