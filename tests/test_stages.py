@@ -309,6 +309,41 @@ def test_ridgeline_stops_at_the_bounds():
     assert st.best.x[0] > 0.98
 
 
+def test_ridgeline_that_stops_rising_hands_back_to_the_ga():
+    # values rise up to x0 = 0.6 and fall beyond: the ridge leaves the data (x0 <= 0.5), improves, then stops
+    # rising; its few probes do not resolve the maximum, so the run goes back to the GA (not a final answer)
+    rng = np.random.default_rng(11)
+    space = SearchSpace.from_bounds([(0, 1)] * 2)
+    f0 = lambda x: -float((x[0] - 0.6) ** 2 + 0.1 * (x[1] - 0.5) ** 2)
+    f = lambda x: f0(x) + 0.001 * rng.standard_normal()
+    arch = seeded_archive(rng, space, f, 120, 0.0, 0.5)
+    X, y = arch.points()
+    i = int(np.argmax(y))
+    st = RidgelineExtrapolation(X[i], [1.0, 0.0], archive=arch, space=space, noise_level=0.0011, seed=0,
+                                lateral=False)
+    drive(st, f)
+    reason = st.stop().reasons[0]
+    assert reason.rule == "hand-back" and "not resolved" in reason.message
+    assert f0(st.best.x) > f0(X[i]) + 0.001  # it did improve on its start before it stalled
+    assert reason.figures["improvement"] > 0.0011
+
+
+def test_ridgeline_leaving_the_box_without_improving_hands_back():
+    # flat along the ridge direction: the curve reaches the face with nothing above the start by N_L
+    rng = np.random.default_rng(12)
+    space = SearchSpace.from_bounds([(0, 1)] * 2)
+    f = lambda x: -float((x[1] - 0.5) ** 2) + 0.001 * rng.standard_normal()
+    arch = seeded_archive(rng, space, f, 150, 0.0, 0.97)
+    X, y = arch.points()
+    start = X[int(np.argmax(X[:, 0] - 5 * np.abs(X[:, 1] - 0.5)))]  # near the x0 = 1 face, on the ridge
+    st = RidgelineExtrapolation(start, [1.0, 0.0], archive=arch, space=space, noise_level=0.0011, seed=0,
+                                lateral=False, step=0.05, patience=10)
+    drive(st, f)
+    reason = st.stop().reasons[0]
+    assert reason.rule == "hand-back" and "leaves the search box" in reason.message
+    assert reason.figures["improvement"] <= 0.0011
+
+
 def test_ridgeline_rejects_a_zero_direction():
     space = SearchSpace.from_bounds([(0, 1)] * 2)
     with pytest.raises(ValueError, match="direction"):
