@@ -31,7 +31,7 @@ pipeline and ga-full use stream 1, cma 2, pymoo 3 (see
 
     python benchmarks/bench_suite.py --split tune --seeds 10 --dims 2,5 --workers 2 --out t.json --markdown t.md
     python benchmarks/bench_suite.py --families sphere-none,peaks-additive --dims 2 --seeds 3 --out dev.json
-    python benchmarks/bench_suite.py --collect a.json b.json --markdown report.md
+    python benchmarks/bench_suite.py --collect a.json b.json --out merged.json --markdown report.md
 
 Runs already in ``--out`` are skipped (an interrupted run resumes); the file is
 rewritten atomically after every run. Progress and per-run seconds go to stderr.
@@ -512,7 +512,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", type=int, default=20, help="the first K seeds of the split")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--out", default="suite-results.json")
+    ap.add_argument("--out", default=None,
+                    help="results file (default suite-results.json); with --collect, the merged results are written here")
     ap.add_argument("--markdown", default=None, help="write the report here")
     ap.add_argument("--collect", nargs="+", default=None, help="merge these result files and report without running")
     ap.add_argument("--tuning-families", default=",".join(TUNING_FAMILIES),
@@ -530,7 +531,11 @@ def main(argv: list[str] | None = None) -> int:
             for r in d["runs"]:
                 merged[run_key(r) + (r["split"],)] = r
         data = {"format": FORMAT, "sessions": sessions, "runs": list(merged.values())}
+        if args.out:
+            save(args.out, data)
+            print(f"merged results written to {args.out}", file=sys.stderr)
     else:
+        args.out = args.out or "suite-results.json"
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]
         bad = [m for m in methods if m not in METHODS]
         if bad:
