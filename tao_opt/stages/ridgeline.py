@@ -167,11 +167,8 @@ class RidgelineExtrapolation(Stage):
     def _propose_step(self) -> None:
         t_new = self.front + self.h
         p = np.clip(self.curve(t_new), 0.0, 1.0)
-        if (
-            self._last_point is not None
-            and np.linalg.norm(p - self._last_point) < 1e-3 * self.h
-            and self.best_value <= self.start_value + self.noise_level
-        ):
+        stuck = self._last_point is not None and np.linalg.norm(p - self._last_point) < 1e-3 * self.h
+        if stuck and self.best_value <= self.start_value + self.noise_level:
             self._finish(
                 HAND_BACK,
                 (
@@ -182,7 +179,7 @@ class RidgelineExtrapolation(Stage):
                 self._figures(),
             )
             return
-        if self._last_point is not None and np.linalg.norm(p - self._last_point) < 1e-3 * self.h:
+        if stuck:
             self._finish(
                 "at-bounds",
                 (
