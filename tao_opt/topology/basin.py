@@ -293,8 +293,8 @@ def quadratic_basin(
     dof = elite.size - p
     rms = math.sqrt(float(resid @ resid) / dof)
     H = _hessian(coef, n, full)
-    eig = np.linalg.eigvalsh(H)
-    concave = bool(np.all(eig < 0))
+    lam, V = np.linalg.eigh(H)
+    concave = bool(np.all(lam < 0))
     optimum = None
     inside = False
     d_opt = np.zeros(n)
@@ -306,23 +306,23 @@ def quadratic_basin(
     # the coefficients' sampling covariance, for the larger of the residual and the noise sd
     sd = max(rms, noise_sd or 0.0)
     cov = sd * sd * np.linalg.pinv(A.T @ A) if sd > 0 else None
-    # draws of the coefficients from that distribution, shared by the two location tests
+    # draws of the coefficients from that distribution and their Hessians, shared by the two location tests
     draws = (
         None
         if cov is None
         else np.random.default_rng(0).multivariate_normal(coef, cov, size=LOCATE_DRAWS, method="svd")
     )
-    located = concave and inside and _located(draws, H, d_opt, n, full, noise_sd)
+    draw_H = None if draws is None else _hessians(draws, n, full)
+    located = concave and inside and _located(draws, draw_H, H, d_opt, n, noise_sd)
     shaped = located  # a maximum located in a model with a shape: concave, or curved where not flat
     flat_dims = 0
     if noise_sd is not None and noise_sd > 0 and cov is not None:
-        lam, V = np.linalg.eigh(H)
         flat = lam >= -_bend_bound(cov, n, full)
         flat_dims = int(flat.sum())
-        if not located and 0 < flat_dims < n and draws is not None:
+        if not located and 0 < flat_dims < n and draws is not None and draw_H is not None:
             # a direction whose curvature the data cannot resolve is judged in value, not by the
             # sign of its curvature
-            d_flat = _flat_tolerant(coef, draws, H, D, n, full, LOCATE_VALUE * noise_sd / LEVEL_TO_SD, lam, V, flat)
+            d_flat = _flat_tolerant(coef, draws, draw_H, H, D, n, LOCATE_VALUE * noise_sd / LEVEL_TO_SD, lam, V, flat)
             if d_flat is not None:
                 located = inside = shaped = True
                 optimum = center + d_flat * scale
@@ -372,10 +372,10 @@ def _slope(coef: np.ndarray, cov: np.ndarray | None, n: int) -> tuple[float, boo
 
 def _located(
     draws: np.ndarray | None,
+    draw_H: np.ndarray | None,
     H: np.ndarray,
     d_opt: np.ndarray,
     n: int,
-    full: bool,
     noise_sd: float | None,
 ) -> bool:
     """Whether the data pins the model's maximum down: of the ``LOCATE_DRAWS`` coefficient
@@ -383,11 +383,11 @@ def _located(
     given one; None for an exact fit), at least 90 % are concave and the median value the fitted
     model loses at the drawn maxima is at most ``LOCATE_VALUE`` N_L. Along a flat axis the place
     may stay uncertain at little cost in value; under noise that drowns the basin's shape the
-    draws are not concave. ``H`` and ``d_opt`` are the fitted model's Hessian and maximum (scaled
-    coordinates)."""
-    if draws is None:
+    draws are not concave. ``draw_H``: the draws' Hessians (:func:`_hessians`); ``H`` and ``d_opt``:
+    the fitted model's Hessian and maximum (scaled coordinates)."""
+    if draws is None or draw_H is None:
         return True
-    Hs = _hessians(draws, n, full)
+    Hs = draw_H
     concave = np.all(np.linalg.eigvalsh(Hs) < 0, axis=1)
     if concave.sum() < 0.9 * LOCATE_DRAWS:
         return False
@@ -416,10 +416,10 @@ def _bend_bound(cov: np.ndarray, n: int, full: bool) -> float:
 def _flat_tolerant(
     coef: np.ndarray,
     draws: np.ndarray,
+    draw_H: np.ndarray,
     H: np.ndarray,
     D: np.ndarray,
     n: int,
-    full: bool,
     tol: float,
     lam: np.ndarray,
     V: np.ndarray,
@@ -427,7 +427,8 @@ def _flat_tolerant(
 ) -> np.ndarray | None:
     """The location test when some directions are flat within the noise (``tol``: N_L, objective units).
 
-    ``lam``, ``V``: the Hessian's eigenvalues and eigenvectors; ``flat``: the directions whose
+    ``draw_H``: the Hessians of the coefficient ``draws`` (:func:`_hessians`). ``lam``, ``V``: the
+    Hessian's eigenvalues and eigenvectors; ``flat``: the directions whose
     curvature is not significantly negative (:func:`_bend_bound`). The maximum over the curved directions, with the flat ones held
     at the best point (``D``'s origin), must lie in the elite's bounding box; along each flat
     direction the model must change by at most ``tol`` across the elite's extent; and at
@@ -452,7 +453,7 @@ def _flat_tolerant(
         if max(values) - min(values) > tol:
             return None
     # the drawn models over the curved directions through x0
-    Hk = _hessians(draws, n, full)
+    Hk = draw_H
     Hc = np.transpose(Vc) @ Hk @ Vc
     concave = np.all(np.linalg.eigvalsh(Hc) < 0, axis=1)
     if concave.sum() < 0.9 * LOCATE_DRAWS:
