@@ -317,6 +317,8 @@ class Pipeline:
             self.advance()
             if self.phase == Phase.DONE:
                 return []
+            if n is None and self.phase == Phase.GA and self.host.mode == "steady-state":
+                n = 1  # the steady-state default, with a budget too: the budget caps a request, it is not one
             room = self.room()
             if room is not None:
                 if room <= 0:

@@ -35,12 +35,15 @@ def run(path, *, mode, n, kills, reopen_each_ask=False, budget=120):
 
 
 # steady-state ask(2) lies between ask(1) and ask(3), which are kept
-@pytest.mark.parametrize("mode,n", [("generational", None), ("generational", 3), ("steady-state", 1),
-                                    ("steady-state", 3)])
+@pytest.mark.parametrize("mode,n", [("generational", None), ("generational", 3), ("steady-state", None),
+                                    ("steady-state", 1), ("steady-state", 3)])
 def test_interrupted_runs_keep_records_and_history_field_by_field(tmp_path, mode, n):
     expected = run(tmp_path / "a.sqlite", mode=mode, n=n, kills=set())
     again = run(tmp_path / "b.sqlite", mode=mode, n=n, kills={3, 10, 17, 30, 31, 45, 60, 77, 90})
     assert again[0] == expected[0]
+    # the monitor's replicates are among them, all evaluated (a steady-state request becomes a record when asked)
+    replicates = [r for r in expected[0] if r[5] == "replicate"]
+    assert replicates and all(r[3] == "evaluated" for r in replicates)
     assert again[1] == expected[1] and len(expected[1]) >= 10
 
 

@@ -5,7 +5,7 @@ import logging
 import numpy as np
 import pytest
 
-from tao_opt import SearchSpace, TAOptimizer
+from tao_opt import SearchSpace, TAOptimizer, maximize
 from tao_opt.ga.replacement import FailureReplacement
 from tao_opt.ga.strategies import GAMode, Generational, SteadyState, make_strategy
 from tao_opt.stopping import MaxEvaluations
@@ -100,3 +100,24 @@ def test_replacement_draw_is_a_function_of_seed_generation_and_index(caplog):
         "generation 3: replacement limit 2 reached; later failed candidates are not replaced",
         "generation 4: replacement limit 2 reached; later failed candidates are not replaced",
     ]
+
+
+def test_steady_state_default_ask_is_one_candidate_with_a_budget_too():
+    # before the fix, with max_evaluations set, ask() handed out the whole budget at once: every child
+    # bred from the first population, no selection, and the monitor's replicates never went out
+    opt = TAOptimizer(BOX, mode="steady-state", population_size=6, seed=3, max_evaluations=120)
+    assert len(opt.ask()) == 1 and len(opt.ask()) == 1
+
+
+def test_steady_state_maximize_evolves_and_evaluates_the_replicates():
+    def noisy(x, rng=np.random.default_rng(5)):
+        return bowl(x) + 0.01 * rng.standard_normal()
+
+    res = maximize(noisy, BOX, max_evaluations=400, seed=2, mode="steady-state", progress=False)
+    records = res.optimizer.archive.records()
+    replicates = [r for r in records if r.source == "replicate"]
+    assert replicates and all(r.status == "evaluated" for r in replicates)
+    assert not [r for r in records if r.status == "pending"]
+    # selection works: the answer is near the optimum, far better than the first population's best
+    first = max(r.value for r in records[:6])
+    assert np.linalg.norm(res.x - [0.3, 1.2]) < 0.1 and -res.fun < -first

@@ -693,12 +693,10 @@ class TAOptimizer:
         self._strategy.select()
         self._state.generation += 1
         replicates = self._strategy.replicates_after(row)
+        if replicates is not None:  # steady-state: asked before the next children, recorded when asked
+            self._state.replicates = [[float(v) for v in x] for x in replicates] or None
         with self.archive.transaction():
             self.archive.append_history(row)
-            if replicates is not None and len(replicates):
-                self._queue[:0] = self.archive.add_candidates(
-                    replicates, self._state.generation, source=REPLICATE_SOURCE
-                )
             self._save_state()
         self._history.append(row)
         logger.info(

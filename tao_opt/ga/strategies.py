@@ -61,6 +61,7 @@ class GAState:
     replacements: int = 0  # failed candidates replaced in the current generation
     told_in_generation: int = 0  # steady-state: results told since the last generation mark
     monitor: Any = None  # the monitor's warm start for the next analysis, JSON
+    replicates: list[list[float]] | None = None  # steady-state: the last row's replicate points, not asked yet
 
     def to_json(self, rng: ops.OwnRandom) -> dict[str, Any]:
         return {**vars(self), "random": rng.to_json()}
@@ -247,6 +248,8 @@ class SteadyState:
             return host._hand_out(again)
         take = host._queue[:n]
         host._queue = host._queue[len(take) :]
+        if len(take) < n and host._state.replicates:
+            take += self._replicate_records(n - len(take))
         missing = n - len(take)
         if missing:
             take += self._breed(missing)
@@ -292,6 +295,17 @@ class SteadyState:
         record = host.archive.record(record_id)
         newcomer = ops.make_individual(record.x.tolist(), value, host.maximize, record_id)
         host._population = ops.select_best(host._population + [newcomer], host.population_size)
+
+    def _replicate_records(self, n: int) -> list[int]:
+        """Records for the first ``n`` replicate points the last row asked for. They become records
+        only when handed out: a request the GA's stop overtakes leaves nothing pending."""
+        host = self.host
+        points, rest = host._state.replicates[:n], host._state.replicates[n:]
+        with host.archive.transaction():
+            ids = host.archive.add_candidates(points, host._state.generation, source=REPLICATE_SOURCE)
+            host._state.replicates = rest or None
+            host._save_state()
+        return ids
 
     def _breed(self, n: int) -> list[int]:
         host = self.host
