@@ -131,6 +131,7 @@ nav:
       - design/0014-flat-directions.md
       - design/0015-stencil-widening.md
       - design/0016-no-harm-at-the-box.md
+      - design/0017-resolution-reached.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md

@@ -441,23 +441,25 @@ class Pipeline:
                 else f" (the {self.expand.max_expansions} expansion{'s' if self.expand.max_expansions > 1 else ''} "
                 "allowed are used)"
             )
+            direction = None if advice.direction is None else [float(v) for v in advice.direction]
+            text = f"{advice.text}{note or ' (expand_bounds is off: recommend only)'}"
+            # the box stays: the best answer it allows lies on the face, so a ridgeline carries the best
+            # point there (it ends at the bounds, or hands back when it gains nothing by N_L) (0017)
+            advised = StopReason("expand-bounds", text + "; a ridgeline extrapolation takes the best point to the face",
+                                 {"phase": Phase.GA.value, "direction": direction})
+            if self.stage_runs < MAX_STAGES and not any(r.rule == "expand-bounds" for r in self.reasons) and (
+                self._start_stage(advice, [*ga_reasons, advised], kind="ridgeline-extrapolation")
+            ):
+                return
             self.reasons.extend(ga_reasons)
-            self._done(
-                None,
-                StopReason(
-                    "expand-bounds",
-                    f"{advice.text}{note or ' (expand_bounds is off: recommend only)'}",
-                    {"direction": None if advice.direction is None else [float(v) for v in advice.direction]},
-                ),
-                Phase.GA,
-            )
+            self._done(None, StopReason("expand-bounds", text, {"direction": direction}), Phase.GA)
             return
         self.reasons.extend(ga_reasons)
         self._done(None, None, Phase.GA)
 
-    def _start_stage(self, advice: Any, ga_reasons: list[StopReason]) -> bool:
+    def _start_stage(self, advice: Any, ga_reasons: list[StopReason], kind: str | None = None) -> bool:
         host = self.host
-        kind = advice.recommendation.value
+        kind = advice.recommendation.value if kind is None else kind
         starts = start_points(advice)
         if starts is None or len(starts) == 0:
             return False

@@ -69,7 +69,9 @@ def test_readme_loop_boundary_optimum_recommends_expanding():
     opt = TAOptimizer([(-1, 1)] * 2, seed=1, max_evaluations=2000)
     best, reasons = readme_loop(opt, boundary)
     rules = [r.rule for r in reasons]
-    assert rules[-3:] == ["boundary-convergence", "expand-bounds", "final-answer"]
+    # one ridgeline to the face (it hands back: the best point is on it already), then the advice ends the run
+    assert rules[-6:] == ["boundary-convergence", "expand-bounds", "hand-back", "boundary-convergence",
+                          "expand-bounds", "final-answer"]
     assert "recommend only" in reasons[rules.index("expand-bounds")].message
     # the run ends on that advice only once the best point is on the box (the data presses on it);
     # before, it ended at value 1.29688 with the best point short of the face
@@ -79,6 +81,29 @@ def test_readme_loop_boundary_optimum_recommends_expanding():
     assert len(deferred) == 1 and deferred[0].figures["count"] >= 1 and "the GA goes on" in deferred[0].message
     result = result_of(opt)
     assert result.status == 3 and not result.success
+
+
+def test_fixed_box_a_ridgeline_carries_the_best_point_to_the_face():
+    # before 0017 this run ended on the advice with the best point at (0.99915, 0.946), value 1.2932; the
+    # same GA to the budget of 2,000 ends within 1e-8 of the corner (1, 1)
+    opt = TAOptimizer([(-1, 1)] * 2, seed=10, max_evaluations=2000)
+    best, reasons = readme_loop(opt, boundary)
+    rules = [r.rule for r in reasons]
+    assert rules == ["boundary-convergence", "expand-bounds", "at-bounds", "final-answer"]
+    assert "recommend only" in reasons[1].message and "ridgeline" in reasons[1].message
+    assert np.allclose(best.x, 1.0) and best.value == pytest.approx(1.3, abs=1e-12) and opt.n_evaluations < 500
+
+
+def test_steady_state_noise_free_corner_optimum_stops_at_the_tolerance():
+    # the steady-state GA collapses its elite onto the corner: the data is a plateau at the analysis's
+    # resolution (no maximum, verdict continue-ga). Before ResolutionConvergence it ran to its budget of 2,000
+    opt = TAOptimizer([(-1, 1)] * 2, seed=1, max_evaluations=2000, mode="steady-state")
+    best, reasons = readme_loop(opt, boundary)
+    rules = [r.rule for r in reasons]
+    assert rules == ["resolution-reached", "final-answer"]
+    assert opt.n_evaluations < 1200 and best.value > 1.3 - 1e-8 and np.allclose(best.x, 1.0, atol=1e-8)
+    assert "noise-free" in reasons[0].message and reasons[0].figures["elite_spread"] <= 10 * reasons[0].figures[
+        "noise_level"]
 
 
 def test_expand_bounds_on_lets_the_library_widen_the_box():

@@ -2,7 +2,15 @@ from dataclasses import dataclass, field
 
 import pytest
 
-from tao_opt.stopping import MaxEvaluations, MaxGenerations, Stagnation, StopDecision, StopReason, TargetValue
+from tao_opt.stopping import (
+    MaxEvaluations,
+    MaxGenerations,
+    ResolutionConvergence,
+    Stagnation,
+    StopDecision,
+    StopReason,
+    TargetValue,
+)
 from tao_opt.stopping.base import check_rules
 
 
@@ -48,3 +56,33 @@ def test_stagnation_measures_improvement_over_the_window():
 def test_bad_rule_arguments_are_rejected(make):
     with pytest.raises(ValueError):
         make()
+
+
+def _row(best, mean, noise=1.3e-9, deterministic=True):
+    return {"best_value": best, "elite_mean": mean, "elite_size": 15, "noise_level": noise,
+            "deterministic": deterministic}
+
+
+def test_resolution_convergence_needs_a_noise_free_elite_at_the_best_value_and_a_stall():
+    rule = ResolutionConvergence()
+    flat = [_row(1.3, 1.3 - 2e-9) for _ in range(3)]
+    reason = rule.check(Run(history=flat))
+    assert reason is not None and reason.figures["elite_spread"] == pytest.approx(2e-9)
+    assert rule.check(Run(history=flat[:2])) is None  # k + 1 rows are needed
+    # the elite 11 N_L below the best: not converged to the tolerance
+    assert rule.check(Run(history=[_row(1.3, 1.3 - 11 * 1.3e-9) for _ in range(3)])) is None
+    # noisy rows never agree, however tight the elite
+    assert rule.check(Run(history=[_row(1.3, 1.3, noise=0.01, deterministic=False) for _ in range(3)])) is None
+    # still improving by more than N_L per window: not stalled
+    climbing = [_row(1.3 + 1e-6 * g, 1.3 + 1e-6 * g) for g in range(3)]
+    assert rule.check(Run(history=climbing)) is None
+    # minimising: the stall is in the user's sense
+    assert rule.check(Run(maximize=False, history=[_row(2.0 - 1e-6 * g, 2.0 - 1e-6 * g) for g in range(3)])) is None
+    assert rule.check(Run(maximize=False, history=[_row(2.0, 2.0 + 1e-9) for _ in range(3)])) is not None
+
+
+@pytest.mark.parametrize("kw", [{"generations": 0}, {"generations": True}, {"factor": 0}, {"factor": float("inf")},
+                                {"factor": "10"}])
+def test_resolution_convergence_arguments_are_checked(kw):
+    with pytest.raises(ValueError, match=next(iter(kw))):
+        ResolutionConvergence(**kw)

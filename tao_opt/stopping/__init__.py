@@ -4,6 +4,7 @@ from tao_opt.stopping.base import RunView, StopDecision, StopReason, StopRule
 from tao_opt.stopping.boundary import BoundaryConvergence
 from tao_opt.stopping.defaults import default_stop_rules
 from tao_opt.stopping.few_maxima import FewMaximaConvergence
+from tao_opt.stopping.resolution import ResolutionConvergence
 from tao_opt.stopping.rules import MaxEvaluations, MaxGenerations, Stagnation, TargetValue
 from tao_opt.stopping.topology import TopologyConvergence
 
@@ -11,6 +12,7 @@ __all__ = [
     "TopologyConvergence",
     "FewMaximaConvergence",
     "BoundaryConvergence",
+    "ResolutionConvergence",
     "default_stop_rules",
     "RunView",
     "StopDecision",

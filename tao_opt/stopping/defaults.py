@@ -5,6 +5,7 @@ from __future__ import annotations
 from tao_opt.stopping.base import StopRule
 from tao_opt.stopping.boundary import BoundaryConvergence
 from tao_opt.stopping.few_maxima import FewMaximaConvergence
+from tao_opt.stopping.resolution import ResolutionConvergence
 from tao_opt.stopping.rules import MaxGenerations, Stagnation
 from tao_opt.stopping.topology import TopologyConvergence
 
@@ -24,6 +25,9 @@ def default_stop_rules() -> list[StopRule]:
       the verdict one-sided (ridgeline extrapolation or expand-bounds) over 2
       generations, the data rising significantly across the best point, the best value stalled;
     - (all three decide only with a noise level measured near the best point)
+    - resolution convergence (:class:`~tao_opt.stopping.resolution.ResolutionConvergence`),
+      noise-free runs only: over 2 generations the elite's mean within 10 N_L (the
+      relative tolerance) of the best value, the best value stalled;
     - stagnation: no improvement at all of the best value over 30 generations;
     - a safety net of 1,000 generations.
 
@@ -34,6 +38,7 @@ def default_stop_rules() -> list[StopRule]:
         TopologyConvergence(),
         FewMaximaConvergence(),
         BoundaryConvergence(),
+        ResolutionConvergence(),
         Stagnation(tol=0.0, generations=30),
         MaxGenerations(1000),
     ]
