@@ -333,6 +333,19 @@ def _check_magnitudes(X: np.ndarray, y: np.ndarray, normalize: bool) -> tuple[in
     return _power_of_two_shift(y), (0 if normalize else _power_of_two_shift(X))
 
 
+def _shifted(name: str, value: Any, shift: int) -> np.ndarray:
+    """``value * 2**-shift``, exactly (``2**-shift`` itself may not be representable: subnormal data).
+
+    Raises:
+        ValueError: the scaled value overflows (``name`` is far too large for the data's scale).
+    """
+    with np.errstate(over="ignore"):
+        out = np.ldexp(np.asarray(value, dtype=float), -shift)
+    if not np.all(np.isfinite(out)):
+        raise ValueError(f"{name} = {value!r} is too large for the data's scale (the data's values are about 2**{shift})")
+    return out
+
+
 def _analyze_rescaled(X: np.ndarray, y: np.ndarray, y_shift: int, x_shift: int, **kw: Any) -> TopologyReport:
     """:func:`analyze` of ``(X 2**-x_shift, y 2**-y_shift)``, figures scaled back to the user's units.
 
@@ -340,17 +353,16 @@ def _analyze_rescaled(X: np.ndarray, y: np.ndarray, y_shift: int, x_shift: int, 
     neighbourhoods are those of the data; figures in objective units are
     multiplied by ``2**y_shift``, distances (raw coordinates only) by ``2**x_shift``.
     """
-    ys, xs = math.ldexp(1.0, -y_shift), math.ldexp(1.0, -x_shift)
     levels = kw["levels"]
     if not _is_int(levels) and not isinstance(levels, (bool, np.bool_, str, bytes)) and np.ndim(levels) == 1:
-        kw["levels"] = _check_levels(levels) * ys
+        kw["levels"] = _shifted("levels", _check_levels(levels), y_shift)
     for name in ("noise_level", "erm_beta"):
         if isinstance(kw[name], numbers.Real) and not isinstance(kw[name], bool):
-            kw[name] = kw[name] * ys
+            kw[name] = float(_shifted(name, kw[name], y_shift))
     user_bounds = kw["bounds"]
     if x_shift:
         if isinstance(kw["duplicate_tol"], numbers.Real) and not isinstance(kw["duplicate_tol"], bool):
-            kw["duplicate_tol"] = kw["duplicate_tol"] * xs
+            kw["duplicate_tol"] = float(_shifted("duplicate_tol", kw["duplicate_tol"], x_shift))
         if user_bounds is not None:
             user_bounds = _check_bounds(user_bounds, X)
             kw["bounds"] = SearchSpace.from_bounds(

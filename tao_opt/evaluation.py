@@ -10,7 +10,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["EvalResult", "evaluate_safely", "as_objective_value", "check_picklable"]
+__all__ = ["EvalResult", "evaluate_safely", "as_objective_value", "check_picklable", "MAX_OBJECTIVE_MAGNITUDE"]
 
 logger = logging.getLogger("tao_opt.evaluation")
 
@@ -49,8 +49,14 @@ class EvalResult:
         return cls(None, str(reason), wall_time)
 
 
+#: Largest objective magnitude accepted: squares and sums of squares of larger values (the basin fit,
+#: the stages' regressions) overflow float64. A larger value is a failure, like NaN.
+MAX_OBJECTIVE_MAGNITUDE = 1e150
+
+
 def as_objective_value(value: Any, where: str = "objective value") -> float | None:
-    """Convert a told or returned ``value`` to a float; None, NaN and infinities give None (a failure).
+    """Convert a told or returned ``value`` to a float; None, NaN, infinities and magnitudes above
+    :data:`MAX_OBJECTIVE_MAGNITUDE` (1e150) give None (a failure).
 
     The one value rule of tao-opt (the GA, the stages, the stoppers and the
     evaluators apply it): accepted are Python ``int``/``float``, numpy integer
@@ -65,7 +71,7 @@ def as_objective_value(value: Any, where: str = "objective value") -> float | No
         ValueError: an integer too large for a float (e.g. ``10**400``).
     """
     if type(value) is float:  # the common case, checked first: this runs once per told result
-        return value if math.isfinite(value) else None
+        return value if abs(value) <= MAX_OBJECTIVE_MAGNITUDE else None  # NaN fails the comparison too
     if value is None:
         return None
     if isinstance(value, np.ndarray):
@@ -82,7 +88,7 @@ def as_objective_value(value: Any, where: str = "objective value") -> float | No
         number = float(value)
     except OverflowError:
         raise ValueError(f"{where}: {value!r} is too large for a float") from None
-    return number if math.isfinite(number) else None
+    return number if abs(number) <= MAX_OBJECTIVE_MAGNITUDE else None
 
 
 def evaluate_safely(func: Callable[[np.ndarray], Any], x: np.ndarray) -> EvalResult:

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from tao_opt.analysis import NOISE_ESTIMATORS, analyze
+from tao_opt.analysis import NOISE_ESTIMATORS, RESCALE_EXPONENT, analyze
 from tao_opt.decisions import (
     CURVES,
     DEFAULT_MAX_MULTISTART,
@@ -377,6 +377,10 @@ class TopologyMonitor:
     def _near_the_best(self, report: Any, min_points: int) -> tuple[BasinFit, list[list[float]]]:
         """The basin test and the repeats to ask for, from the report's cleaned data and noise levels."""
         J = np.asarray(report.y, dtype=float) * (1.0 if report.maximize else -1.0)
+        # an exact power-of-two rescaling, as analyze() makes: the fit squares the values (1e160 overflows)
+        shift = math.frexp(float(np.max(np.abs(J))))[1] if J.size else 0
+        shift = shift if abs(shift) > RESCALE_EXPONENT else 0
+        J = np.ldexp(J, -shift)
         U = report.unit_coordinates()
         n_dims = U.shape[1]
         noise = report.noise
@@ -384,7 +388,7 @@ class TopologyMonitor:
         fit_level = (
             0.0
             if noise.deterministic
-            else (float(level) if level is not None and math.isfinite(level) and level > 0 else None)
+            else (float(np.ldexp(level, -shift)) if level is not None and math.isfinite(level) and level > 0 else None)
         )
         # the level's own uncertainty enters the lack-of-fit test when it was measured (F test)
         fit_dof = noise.local_dof if noise.method == noise.local_method and noise.local_dof > 0 else None

@@ -8,6 +8,7 @@ whether a resumed archive was written with the same settings (:func:`check_setti
 
 from __future__ import annotations
 
+import logging
 from typing import Any, Iterable, Mapping, TypeGuard
 
 import numpy as np
@@ -16,6 +17,8 @@ from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import as_objective_value
+
+logger = logging.getLogger("tao_opt.runcore")
 
 __all__ = [
     "generation_row",
@@ -156,5 +159,11 @@ def generation_row(
         row["best_value"] = float(merged.y.max() if maximize else merged.y.min())
         if monitor is not None:
             X, y = archive.evaluated_arrays()  # raw: the monitor measures the noise from the repeats
-            row.update(monitor.diagnose(X, y, space=space, maximize=maximize, generation=generation))
+            try:
+                row.update(monitor.diagnose(X, y, space=space, maximize=maximize, generation=generation))
+            except (ArithmeticError, np.linalg.LinAlgError) as exc:  # a numerical failure: no verdict, no stuck run
+                logger.warning(
+                    "generation %d: the topological analysis failed (%s: %s); no verdict for this generation",
+                    generation, type(exc).__name__, exc,
+                )
     return GenerationDiagnostics.from_dict(row)

@@ -30,6 +30,7 @@ import pytest
 from hypothesis import HealthCheck, Phase, assume, given, settings
 from hypothesis import strategies as st
 
+import tao_opt
 from tao_opt import TAOptimizer, analyze
 from tao_opt.archive import Archive
 
@@ -473,3 +474,41 @@ def test_archive_whose_table_name_is_not_utf8_is_refused_naming_the_file(tmp_pat
     with pytest.raises(ValueError, match="run.sqlite"):
         Archive(path, read_only=True)
     assert path.read_bytes() == bytes(data)
+
+
+def test_subnormal_objective_values_are_analysed():
+    # the rescaling overflowed (math.ldexp(1, 1030)) before
+    X = np.random.default_rng(0).uniform(0, 1, (40, 2))
+    report = tao_opt.analyze(X, 1e-310 * (1 - np.sum((X - 0.3) ** 2, 1)))
+    big = tao_opt.analyze(X, 1 - np.sum((X - 0.3) ** 2, 1))
+    assert report.best_index == big.best_index and len(report.maxima) == len(big.maxima) > 0
+
+
+def test_huge_objective_values_end_the_run_as_failures_and_large_ones_are_analysed():
+    f = lambda x: 1e160 * (1 - float(np.sum((x - 0.3) ** 2)))  # noqa: E731
+    opt = tao_opt.TAOptimizer([(0, 1), (0, 1)], seed=1, max_evaluations=400)
+    for _ in range(50):  # the README loop, bounded: it used to spin for ever after a LinAlgError in tell()
+        if opt.stop():
+            break
+        for c in opt.ask():
+            opt.tell(c, f(c.x))
+    assert opt.stop() and "no-success" in opt.stop().rules
+    assert "beyond +-1e+150" in opt.archive.records(status="failed")[0].reason
+    g = lambda x: 1e149 * (1 - float(np.sum((x - 0.3) ** 2)))  # noqa: E731
+    res = tao_opt.maximize(g, [(0, 1), (0, 1)], seed=1, max_evaluations=300, progress=False)
+    assert res.optimizer.history[-1]["noise_level"] is not None and np.linalg.norm(res.x - 0.3) < 0.05
+
+
+def test_a_numerical_failure_of_the_monitor_is_no_verdict_not_a_stuck_run(monkeypatch, caplog):
+    opt = tao_opt.TAOptimizer([(0, 1), (0, 1)], seed=1, max_evaluations=150)
+
+    def broken(*args, **kwargs):
+        raise np.linalg.LinAlgError("SVD did not converge")
+
+    monkeypatch.setattr(opt.monitor, "diagnose", broken)
+    with caplog.at_level("WARNING", logger="tao_opt"):
+        while not opt.stop():
+            for c in opt.ask():
+                opt.tell(c, -float(np.sum((c.x - 0.3) ** 2)))
+    assert opt.n_evaluations == 150 and len(opt.history) == 3
+    assert "the topological analysis failed (LinAlgError" in caplog.text

@@ -15,7 +15,7 @@ from tao_opt.archive import Archive, Record
 from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.decisions import Advice, Recommendation, recommend
 from tao_opt.diagnostics import GenerationDiagnostics
-from tao_opt.evaluation import as_objective_value
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE, as_objective_value
 from tao_opt.ga import operators as ops
 from tao_opt.ga.replacement import FailureReplacement
 from tao_opt.ga.strategies import GA_SOURCE, GA_TOLD, GAMode, GAState, Strategy, make_strategy
@@ -77,6 +77,11 @@ STEADY_STATE_MAX_ASK = 10_000
 def _default_monitor(profile: str = "default") -> Any:
     return TopologyMonitor(profile=profile)
 
+
+
+def _failed_value(value: Any) -> str:
+    """The failure reason of a told value that is no objective value."""
+    return f"objective value was {value!r} (None, NaN, infinite or beyond +-{MAX_OBJECTIVE_MAGNITUDE:g})"
 
 class TAOptimizer:
     """A DEAP-based single-objective genetic algorithm with an ask/tell interface, run to the final answer.
@@ -383,7 +388,7 @@ class TAOptimizer:
                 self._record_result(record, number, None)
                 self._advance()
                 return
-            checked: list[tuple[int, float | None, str | None]] = [(record.id, None, f"objective value was {value!r}")]
+            checked: list[tuple[int, float | None, str | None]] = [(record.id, None, _failed_value(value))]
         else:
             pairs = batch_pairs(candidate, value)
             records = [self._lookup(i) for i, _ in pairs]
@@ -406,7 +411,7 @@ class TAOptimizer:
                 self._refuse(record)
             number = None if failure is not None else coerce_value(value, record.id)
             checked.append(
-                (record, number, failure or (None if number is not None else f"objective value was {value!r}"))
+                (record, number, failure or (None if number is not None else _failed_value(value)))
             )
         with self.archive.transaction():
             for record, number, reason in checked:
@@ -721,7 +726,7 @@ class TAOptimizer:
         for record_id, value in pairs:
             record = self._check_told(self._lookup(record_id))
             number = coerce_value(value, record.id)
-            reason = None if number is not None else f"objective value was {value!r}"
+            reason = None if number is not None else _failed_value(value)
             checked.append((record.id, number, reason))
         return checked
 
