@@ -93,6 +93,7 @@ def run(
     is truthy nothing more is asked and the running evaluations are waited for and told. A
     candidate whose worker was lost is run again (alone); a loss while it ran alone counts
     against ``retries``, after which it is told as a failure. No candidate is told twice. On KeyboardInterrupt (or any error of the machinery)
+    results already computed are told (a serial batch is evaluated before it is told),
     outstanding evaluations are cancelled, told results stay in the archive, running
     candidates stay pending, and the exception is re-raised. Details: "Parallel runs" in
     ``docs/guide/parallel-and-distributed.md``.
@@ -213,6 +214,14 @@ class _Driver:
         return self.stats
 
     def abort(self) -> None:
+        # results already computed are told first: a serial run evaluates a whole batch before it tells,
+        # and an interrupt in the 37th evaluation lost the 36 before it (nothing done is lost on a crash)
+        done = [f for f in self.in_flight if f.done() and not f.cancelled()]
+        for future in sorted(done, key=lambda f: self.in_flight[f].ids[0]):
+            try:
+                self._complete(future)
+            except Exception as exc:  # noqa: BLE001 (the interrupt is what propagates)
+                logger.warning("run interrupted: a completed result could not be told (%s: %s)", type(exc).__name__, exc)
         pending = list(self.in_flight)
         logger.warning("run interrupted: cancelling %d outstanding evaluation(s)", len(pending))
         self.handle.abort(pending)

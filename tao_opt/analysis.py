@@ -101,7 +101,8 @@ def analyze(
             ``False`` keeps raw units, to reproduce published numbers.
         levels: number of eps levels of the persistence grid, from 0 to
             ``(max y - min y) / 2`` (0: no grid), or an explicit sequence of
-            eps values >= 0 (objective units; sorted and deduplicated).
+            eps values >= 0 (objective units; sorted and deduplicated); at most
+            :data:`MAX_LEVELS` (10,000) either way.
         noise_multiples: factors ``c > 0``; the four counts are also reported at
             ``eps = c * N_L`` (``report.persistence.at_noise``).
         tie_tol: a neighbour within ``tie_tol * (max y - min y)`` of a point's
@@ -302,6 +303,8 @@ def _check_flags(**flags: Any) -> None:
 
 
 #: Data whose largest magnitude lies outside ``[2**-RESCALE_EXPONENT, 2**RESCALE_EXPONENT]`` is
+#: Most eps levels of the persistence grid (each costs one sweep of the data: about 2 ms for 30 points).
+MAX_LEVELS = 10_000
 #: analysed after an exact power-of-two rescaling (squares and sums of such values overflow or underflow).
 RESCALE_EXPONENT = 200
 
@@ -448,8 +451,10 @@ def _check_levels(levels: Any) -> int | np.ndarray:
     if isinstance(levels, (bool, np.bool_, str, bytes)) or np.ndim(levels) == 0 and not _is_int(levels):
         raise ValueError(f"levels must be an integer >= 0 or a sequence of eps values, got {levels!r}")
     if _is_int(levels):
-        if levels < 0:
-            raise ValueError(f"levels must be >= 0 (0 skips the persistence grid), got {levels!r}")
+        if not 0 <= levels <= MAX_LEVELS:
+            raise ValueError(
+                f"levels must be an integer in [0, {MAX_LEVELS}] (0 skips the persistence grid), got {levels!r}"
+            )
         return int(levels)
     try:
         eps = np.asarray(levels, dtype=float)
@@ -457,7 +462,10 @@ def _check_levels(levels: Any) -> int | np.ndarray:
         raise ValueError(f"levels must be an integer or a sequence of eps values, got {levels!r}") from None
     if eps.ndim != 1 or not np.isfinite(eps).all() or (eps < 0).any():
         raise ValueError(f"levels as a sequence must hold finite eps values >= 0, got {levels!r}")
-    return np.unique(eps)
+    eps = np.unique(eps)
+    if eps.size > MAX_LEVELS:
+        raise ValueError(f"levels as a sequence must hold at most {MAX_LEVELS} distinct eps values, got {eps.size}")
+    return eps
 
 
 def _check_multiples(multiples: Any) -> tuple[float, ...]:

@@ -116,13 +116,25 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _nonnegative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0 (0: noise-free), got {text!r}")
+    return value
+
+
 def _levels(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    from tao_opt.analysis import MAX_LEVELS  # deferred like the module's other imports: --help stays fast
+
+    if not 0 <= value <= MAX_LEVELS:
+        raise argparse.ArgumentTypeError(f"must be in [0, {MAX_LEVELS}], got {text!r}")
     return value
 
 
@@ -167,10 +179,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
     )
     ana.add_argument(
         "--noise-level",
-        type=_positive_float,
+        type=_nonnegative_float,
         default=None,
         metavar="N_L",
-        help="a known noise level (objective units) instead of the data's estimate",
+        help="a known noise level (objective units; 0: noise-free) instead of the data's estimate",
     )
     ana.add_argument("--seed", type=int, default=0, help="seed of the analysis' randomised searches (default 0)")
     ana.add_argument(

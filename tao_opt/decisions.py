@@ -48,7 +48,8 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from tao_opt.topology.basin import LOCAL_METHODS
+from tao_opt.analysis import DETERMINISTIC_RTOL, ELITE_PER_DIMENSION
+from tao_opt.topology.basin import LOCAL_METHODS, elite_indices
 from tao_opt.topology.regression import local_regression, noise_sd_from_level
 
 __all__ = [
@@ -369,9 +370,9 @@ def _check_options(noise_multiple: Any, curve: Any, max_multistart: Any, min_poi
     if noise_level is not None and (
         isinstance(noise_level, bool)
         or not isinstance(noise_level, (int, float, np.floating))
-        or not (math.isfinite(float(noise_level)) and noise_level > 0)
+        or not (math.isfinite(float(noise_level)) and noise_level >= 0)
     ):
-        raise ValueError(f"noise_level must be a finite number > 0 or None, got {noise_level!r}")
+        raise ValueError(f"noise_level must be a finite number >= 0 (0: noise-free) or None, got {noise_level!r}")
 
 
 def landscape_facts(
@@ -390,8 +391,9 @@ def landscape_facts(
         noise_multiple: c > 0 in ``eps = c * N_L``.
         curve: ``"exact"`` or ``"erm"``.
         min_points: minimum cleaned points for a verdict (default ``5 (N + 1)``).
-        noise_level: N_L to use instead of the report's (objective units, > 0);
-            when None, the report's estimate.
+        noise_level: N_L to use instead of the report's (objective units, >= 0;
+            0: noise-free, the relative tolerance 1e-9 of the elite's scale); when None,
+            the report's estimate.
         noise_source: what ``noise_level`` is, for the figures and messages
             (``"user"``, ``"local"``: measured near the best point, ``"deterministic"``).
 
@@ -404,6 +406,11 @@ def landscape_facts(
 
 def _noise_of(report: Any, noise_level: float | None, noise_source: str = "user") -> tuple[float | None, str]:
     """N_L to decide with and where it comes from (see :func:`landscape_facts`)."""
+    if noise_level is not None and float(noise_level) == 0.0:  # noise-free: the analysis's relative tolerance
+        J = np.asarray(report.y, dtype=float)
+        elite = J[elite_indices(J if report.maximize else -J, ELITE_PER_DIMENSION * (int(report.n_dims) + 1))]
+        scale = max(abs(float(elite[0])), float(np.ptp(elite)), np.finfo(float).tiny) if elite.size else 1.0
+        return DETERMINISTIC_RTOL * scale, "deterministic"
     if noise_level is not None:
         return float(noise_level), noise_source
     noise = report.noise
@@ -772,8 +779,9 @@ def recommend(
         max_multistart: most persistent maxima that still get one ascent each
             (integer >= 2, default 5).
         min_points: fewest cleaned points for a verdict (default ``5 (N + 1)``).
-        noise_level: a known N_L (objective units, > 0) used instead of the
-            report's estimate (needed when the data cannot estimate it).
+        noise_level: a known N_L (objective units, >= 0; 0: noise-free, the
+            relative tolerance) used instead of the report's estimate (needed when
+            the data cannot estimate it).
 
     Returns:
         The :class:`Advice` (rules in the module docstring).

@@ -17,7 +17,7 @@ from tao_opt.evaluation import check_picklable
 from tao_opt.ga.optimizer import TAOptimizer
 from tao_opt.progress import progress_bar
 from tao_opt.space import SearchSpace
-from tao_opt.stopping import StopReason, StopRule
+from tao_opt.stopping import MaxEvaluations, MaxGenerations, StopReason, StopRule
 from tao_opt.stopping.rules import check_positive_int
 
 __all__ = ["OptimizeResult", "maximize", "minimize", "run_optimizer", "result_of"]
@@ -143,8 +143,8 @@ def run_optimizer(
     (:class:`~tao_opt.adapters.executors.InlineExecutor`); with one (any
     :class:`concurrent.futures.Executor`), a whole batch is evaluated in
     parallel and results are told as they complete. On ``KeyboardInterrupt`` the
-    outstanding futures are cancelled, the results already told stay in the
-    archive, and the interrupt propagates; a resume asks the rest again.
+    results already computed are told, the outstanding futures are cancelled,
+    and the interrupt propagates; a resume asks the rest again.
     ``progress`` (a :class:`~tao_opt.progress.ProgressBar`) is moved after every result.
     """
     run(
@@ -179,6 +179,13 @@ def _optimize(
     if isinstance(executor, ProcessPoolExecutor):
         check_picklable(func)
     rules = list(stop_rules) if stop_rules is not None else None
+    if rules is not None and max_evaluations is None and not any(
+        isinstance(r, (MaxEvaluations, MaxGenerations)) for r in rules
+    ):
+        raise ValueError(
+            f"stop_rules {rules!r} hold no MaxEvaluations or MaxGenerations rule and max_evaluations is None: "
+            "the run might never end; give max_evaluations or add such a rule"
+        )
     opt = TAOptimizer(bounds, maximize=maximize, stop_rules=rules, max_evaluations=max_evaluations, **optimizer_options)
     with progress_bar(total=max_evaluations, enabled=progress) as bar:
         run_optimizer(opt, func, executor=executor, progress=bar)
@@ -223,8 +230,9 @@ def maximize(
         evaluation and returns the same answer.
 
     Raises:
-        ValueError: invalid arguments. TypeError: ``func`` cannot be pickled for a
-        process-pool ``executor``. RuntimeError: no evaluation succeeded (an
+        ValueError: invalid arguments (also ``stop_rules`` with no MaxEvaluations or
+        MaxGenerations rule while ``max_evaluations`` is None: the run might never end).
+        TypeError: ``func`` cannot be pickled for a process-pool ``executor``. RuntimeError: no evaluation succeeded (an
         objective that always fails ends after two generations of failures).
     """
     return _optimize(

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import tao_opt
+
 DRIVER = Path(__file__).resolve().parent / "helpers" / "interrupt_driver.py"
 
 
@@ -96,3 +98,23 @@ def test_sigint_leaves_archive_consistent_and_resume_asks_again(tmp_path):
     assert all(r.status == "evaluated" for r in records if r.ask_time is not None)
     assert {r.id: r.value for r in records if r.id in told_values} == told_values
     assert len({r.id for r in records}) == len(records)
+
+
+def test_an_interrupt_in_a_serial_run_keeps_the_results_already_computed(tmp_path):
+    calls = [0]
+
+    def f(x):
+        calls[0] += 1
+        if calls[0] == 37:  # Ctrl-C during the 37th evaluation of the first generation (50)
+            raise KeyboardInterrupt
+        return fast(x)
+
+    path = tmp_path / "run.sqlite"
+    with pytest.raises(KeyboardInterrupt):
+        tao_opt.maximize(f, [(0, 1)] * 2, archive=path, seed=1, progress=False)
+    with tao_opt.Archive(path, read_only=True) as archive:
+        # before, the whole batch was evaluated before anything was told: 0 evaluated, 50 pending
+        assert (archive.n_evaluated, archive.n_pending) == (36, 14)
+    resumed = tao_opt.maximize(fast, [(0, 1)] * 2, archive=path, seed=1, max_evaluations=100, progress=False)
+    with tao_opt.Archive(path, read_only=True) as archive:
+        assert resumed.nfev == 100 and archive.n_evaluated == 100  # the 36 count towards the budget

@@ -449,3 +449,14 @@ def test_profile_is_passed_to_analyze_only_when_it_accepts_one(table, tmp_path, 
     assert main(["analyze", str(path), "--objective", "f", "--params", "a", "b", "--profile", "paper"]) == 2
     assert "no profile option" in capsys.readouterr().err
     assert main(["analyze", str(path), "--objective", "f", "--profile", "fast"]) == 2
+
+
+def test_levels_are_bounded_and_a_zero_noise_level_means_noise_free(table, tmp_path, capsys):
+    args = ["analyze", str(table[0]), "--objective", "f", "--params", "a", "b"]
+    assert main([*args, "--levels", "1000000"]) == 2  # refused before any work (it ran for ~40 min before)
+    assert "must be in [0, 10000]" in capsys.readouterr().err
+    out = tmp_path / "r.json"
+    assert main([*args, "--noise-level", "0", "--json", str(out)]) == 0  # refused as "must be > 0" before
+    capsys.readouterr()
+    document = json.loads(out.read_text())
+    assert "noise-free" in json.dumps(document)

@@ -512,3 +512,16 @@ def test_a_numerical_failure_of_the_monitor_is_no_verdict_not_a_stuck_run(monkey
                 opt.tell(c, -float(np.sum((c.x - 0.3) ** 2)))
     assert opt.n_evaluations == 150 and len(opt.history) == 3
     assert "the topological analysis failed (LinAlgError" in caplog.text
+
+
+def test_a_run_that_could_never_end_is_refused_and_levels_are_bounded():
+    f = lambda x: -float(x[0] ** 2)  # noqa: E731
+    with pytest.raises(ValueError, match="stop_rules .* hold no MaxEvaluations or MaxGenerations rule"):
+        tao_opt.maximize(f, [(-1, 1)], stop_rules=[], progress=False)  # it ran for ever before
+    res = tao_opt.maximize(f, [(-1, 1)], stop_rules=[], max_evaluations=40, progress=False)
+    assert res.nfev == 40
+    X = np.random.default_rng(0).uniform(0, 1, (30, 2))
+    with pytest.raises(ValueError, match=r"levels must be an integer in \[0, 10000\]"):
+        analyze(X, X.sum(axis=1), levels=10**6)
+    with pytest.raises(ValueError, match="at most 10000 distinct eps values"):
+        analyze(X, X.sum(axis=1), levels=np.linspace(0, 1, 20_001))
