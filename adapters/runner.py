@@ -221,7 +221,9 @@ class _Driver:
             try:
                 self._complete(future)
             except Exception as exc:  # noqa: BLE001 (the interrupt is what propagates)
-                logger.warning("run interrupted: a completed result could not be told (%s: %s)", type(exc).__name__, exc)
+                logger.warning(
+                    "run interrupted: a completed result could not be told (%s: %s)", type(exc).__name__, exc
+                )
         pending = list(self.in_flight)
         logger.warning("run interrupted: cancelling %d outstanding evaluation(s)", len(pending))
         self.handle.abort(pending)

@@ -345,7 +345,9 @@ def _shifted(name: str, value: Any, shift: int) -> np.ndarray:
     with np.errstate(over="ignore"):
         out = np.ldexp(np.asarray(value, dtype=float), -shift)
     if not np.all(np.isfinite(out)):
-        raise ValueError(f"{name} = {value!r} is too large for the data's scale (the data's values are about 2**{shift})")
+        raise ValueError(
+            f"{name} = {value!r} is too large for the data's scale (the data's values are about 2**{shift})"
+        )
     return out
 
 

@@ -179,8 +179,10 @@ def _optimize(
     if isinstance(executor, ProcessPoolExecutor):
         check_picklable(func)
     rules = list(stop_rules) if stop_rules is not None else None
-    if rules is not None and max_evaluations is None and not any(
-        isinstance(r, (MaxEvaluations, MaxGenerations)) for r in rules
+    if (
+        rules is not None
+        and max_evaluations is None
+        and not any(isinstance(r, (MaxEvaluations, MaxGenerations)) for r in rules)
     ):
         raise ValueError(
             f"stop_rules {rules!r} hold no MaxEvaluations or MaxGenerations rule and max_evaluations is None: "

@@ -445,10 +445,15 @@ class Pipeline:
             text = f"{advice.text}{note or ' (expand_bounds is off: recommend only)'}"
             # the box stays: the best answer it allows lies on the face, so a ridgeline carries the best
             # point there (it ends at the bounds, or hands back when it gains nothing by N_L) (0017)
-            advised = StopReason("expand-bounds", text + "; a ridgeline extrapolation takes the best point to the face",
-                                 {"phase": Phase.GA.value, "direction": direction})
-            if self.stage_runs < MAX_STAGES and not any(r.rule == "expand-bounds" for r in self.reasons) and (
-                self._start_stage(advice, [*ga_reasons, advised], kind="ridgeline-extrapolation")
+            advised = StopReason(
+                "expand-bounds",
+                text + "; a ridgeline extrapolation takes the best point to the face",
+                {"phase": Phase.GA.value, "direction": direction},
+            )
+            if (
+                self.stage_runs < MAX_STAGES
+                and not any(r.rule == "expand-bounds" for r in self.reasons)
+                and (self._start_stage(advice, [*ga_reasons, advised], kind="ridgeline-extrapolation"))
             ):
                 return
             self.reasons.extend(ga_reasons)

@@ -164,6 +164,8 @@ def generation_row(
             except (ArithmeticError, np.linalg.LinAlgError) as exc:  # a numerical failure: no verdict, no stuck run
                 logger.warning(
                     "generation %d: the topological analysis failed (%s: %s); no verdict for this generation",
-                    generation, type(exc).__name__, exc,
+                    generation,
+                    type(exc).__name__,
+                    exc,
                 )
     return GenerationDiagnostics.from_dict(row)

@@ -57,7 +57,12 @@ class SearchSpace:
             names = [str(k) for k in bounds.keys()]
             pairs = list(bounds.values())
         else:
-            pairs = list(bounds)
+            try:
+                pairs = list(bounds)
+            except TypeError:
+                raise ValueError(
+                    f"bounds must be a sequence of (lo, hi) pairs or a mapping name -> (lo, hi), got {bounds!r}"
+                ) from None
         if len(pairs) == 0:
             raise ValueError("bounds must hold at least one (lo, hi) pair, got none")
         if names is None:
@@ -176,6 +181,8 @@ def _parse_pair(name: str, pair: Any) -> tuple[float, float]:
         raise ValueError(f"bounds of parameter {name!r} must be finite, got ({lo!r}, {hi!r})")
     if not lo < hi:
         raise ValueError(f"bounds of parameter {name!r} need lo < hi, got ({lo!r}, {hi!r})")
+    if not math.isfinite(hi - lo):
+        raise ValueError(f"bounds of parameter {name!r} span more than float64 can hold: ({lo!r}, {hi!r})")
     return lo, hi
 
 

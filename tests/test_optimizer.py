@@ -308,3 +308,17 @@ def test_a_design_of_experiments_table_seeds_the_run(tmp_path):
     assert opt.best.id == 0 and opt.best.value == 0.0  # the table's point is the best so far
     assert 0 in [ind.record_id for ind in opt._population]  # and a parent of the next generation
     assert opt.n_evaluations == 10  # the table does not count against the budget
+
+
+def test_a_candidate_of_another_optimizer_is_refused():
+    a = TAOptimizer([(0, 1), (0, 1)], seed=1)
+    b = TAOptimizer([(0, 1), (0, 1)], seed=2)
+    ca, cb = a.ask(), b.ask()
+    with pytest.raises(ValueError, match="created by another optimizer"):
+        a.tell(cb[0], 123.0)  # same id 0, another x: it was stored at a's point before
+    with pytest.raises(ValueError, match="created by another optimizer"):
+        a.tell([ca[1], cb[0]], [1.0, 2.0])
+    assert a.archive.n_evaluated == 0
+    a.tell(ca[0], 1.0)
+    a.tell(int(ca[1].id), 2.0)  # an id is taken as this optimizer's
+    assert a.archive.n_evaluated == 2

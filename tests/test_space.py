@@ -22,6 +22,9 @@ def test_bounds_with_names_normalise_to_unit_box():
         ([(0, 1, 2)], "'x0'.*pair"),
         ([("a", 1)], "'x0'.*pair"),
         ([], "at least one"),
+        ([(0, 1), (-1e308, 1e308)], "'x1'.*span more than float64"),  # the first ask failed on inf before
+        (None, "bounds must be a sequence of \\(lo, hi\\) pairs.*got None"),
+        (np.array(1.0), "bounds must be a sequence"),
     ],
 )
 def test_bad_bounds_name_the_parameter(bounds, match):

@@ -397,3 +397,22 @@ def test_stage_takes_bounds_pairs_and_refuses_another_space_or_no_archive():
     assert wide.space.upper[0] == 2
     with pytest.raises(TypeError, match="archive must be a tao_opt Archive"):
         GradientAscent([0.5, 0.5], archive=None, space=space, noise_level=0.001)
+
+
+@pytest.mark.parametrize("kw, match", [({"seed": "a"}, "seed must be None"), ({"seed": -1}, "seed must be None"),
+                                       ({"noise_level": "abc"}, "noise_level must be"),
+                                       ({"noise_level": True}, "noise_level must be")])
+@pytest.mark.parametrize("kind", ["gradient", "ridgeline", "multistart"])
+def test_stage_seed_and_noise_level_are_checked_naming_them(kind, kw, match):
+    # numpy's own TypeError, float("abc")'s message, or True taken as N_L = 1 before
+    space = SearchSpace.from_bounds([(0, 1), (0, 1)])
+    archive = Archive()
+    X = np.random.default_rng(0).uniform(0, 1, (30, 2))
+    archive.add_evaluated(X, X.sum(axis=1))
+    make = {
+        "gradient": lambda: GradientAscent([0.5, 0.5], archive=archive, space=space, **kw),
+        "ridgeline": lambda: RidgelineExtrapolation([0.5, 0.5], [1.0, 0.0], archive=archive, space=space, **kw),
+        "multistart": lambda: MultistartGradientAscent([[0.5, 0.5]], archive=archive, space=space, **kw),
+    }[kind]
+    with pytest.raises(ValueError, match=match):
+        make()

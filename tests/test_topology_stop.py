@@ -95,6 +95,8 @@ def test_unknown_noise_waits_logs_info_and_user_level_decides(caplog):
     # a user noise level: the exact count is recomputed from the stored prominences (0.5 > 2 * 2 * 0.01)
     reason = TopologyConvergence(noise_level=0.01).check(run(rows))
     assert reason is not None and reason.figures["noise_level"] == 0.01
+    # named as the user's (it was labelled with the row's "local, repeats near the best")
+    assert reason.figures["noise_source"].startswith("user") and "N_L = 0.01, user" in reason.message
     # a noise level so large that the one peak (prominence 0.5) no longer persists
     assert TopologyConvergence(noise_level=0.2).check(run(rows)) is None
 

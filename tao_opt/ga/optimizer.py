@@ -78,10 +78,10 @@ def _default_monitor(profile: str = "default") -> Any:
     return TopologyMonitor(profile=profile)
 
 
-
 def _failed_value(value: Any) -> str:
     """The failure reason of a told value that is no objective value."""
     return f"objective value was {value!r} (None, NaN, infinite or beyond +-{MAX_OBJECTIVE_MAGNITUDE:g})"
+
 
 class TAOptimizer:
     """A DEAP-based single-objective genetic algorithm with an ask/tell interface, run to the final answer.
@@ -378,7 +378,7 @@ class TAOptimizer:
             In every case the archive is left unchanged (a batch is all or nothing).
         """
         if not is_batch(candidate):  # one result, the common case: one write, one commit, no outer transaction
-            record = self._lookup(candidate_id(candidate))
+            record = self._record_of(candidate)
             if record.source not in _GA_TOLD:
                 self._tell_other([(record, value)])
                 return
@@ -390,8 +390,9 @@ class TAOptimizer:
                 return
             checked: list[tuple[int, float | None, str | None]] = [(record.id, None, _failed_value(value))]
         else:
-            pairs = batch_pairs(candidate, value)
-            records = [self._lookup(i) for i, _ in pairs]
+            candidates = list(candidate)
+            pairs = batch_pairs(candidates, value)
+            records = [self._record_of(c) for c in candidates]
             if any(r.source not in _GA_TOLD for r in records):
                 self._tell_other(list(zip(records, (v for _, v in pairs))))
                 return
@@ -410,9 +411,7 @@ class TAOptimizer:
             elif record.status != "pending" or not self._pipe.owns(record):
                 self._refuse(record)
             number = None if failure is not None else coerce_value(value, record.id)
-            checked.append(
-                (record, number, failure or (None if number is not None else _failed_value(value)))
-            )
+            checked.append((record, number, failure or (None if number is not None else _failed_value(value))))
         with self.archive.transaction():
             for record, number, reason in checked:
                 if record.source in _GA_TOLD:
@@ -438,7 +437,7 @@ class TAOptimizer:
         """
         if not isinstance(reason, str):
             raise TypeError(f"reason must be a string, got {type(reason).__name__} {reason!r}")
-        record = self._lookup(candidate_id(candidate))
+        record = self._record_of(candidate)
         if record.source not in _GA_TOLD:
             self._tell_other([(record, None)], failure=str(reason) or "failed")
             return
@@ -729,6 +728,21 @@ class TAOptimizer:
             reason = None if number is not None else _failed_value(value)
             checked.append((record.id, number, reason))
         return checked
+
+    def _record_of(self, candidate: Any) -> Record:
+        """The record a told candidate (or id) names; a Candidate must carry that record's x.
+
+        Raises:
+            KeyError: an unknown id. ValueError: a Candidate whose x is not its record's
+            (it came from another optimizer: its value would be stored at another point).
+        """
+        record = self._lookup(candidate_id(candidate))
+        if isinstance(candidate, Candidate) and not np.array_equal(np.asarray(candidate.x, dtype=float), record.x):
+            raise ValueError(
+                f"candidate {record.id}: its x {np.asarray(candidate.x).tolist()} is not record {record.id}'s "
+                f"{record.x.tolist()}: it was created by another optimizer"
+            )
+        return record
 
     def _lookup(self, record_id: int) -> Record:
         try:

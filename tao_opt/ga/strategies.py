@@ -300,7 +300,8 @@ class SteadyState:
         """Records for the first ``n`` replicate points the last row asked for. They become records
         only when handed out: a request the GA's stop overtakes leaves nothing pending."""
         host = self.host
-        points, rest = host._state.replicates[:n], host._state.replicates[n:]
+        requested = host._state.replicates or []
+        points, rest = requested[:n], requested[n:]
         with host.archive.transaction():
             ids = host.archive.add_candidates(points, host._state.generation, source=REPLICATE_SOURCE)
             host._state.replicates = rest or None

@@ -11,6 +11,7 @@ non-finite value) and, when the whole batch is in, calls the stage's
 from __future__ import annotations
 
 import logging
+import math
 from abc import ABC, abstractmethod
 from typing import Any, Sequence
 
@@ -254,3 +255,31 @@ def _contains(wide: SearchSpace, narrow: SearchSpace) -> bool:
         and bool(np.all(wide.lower <= narrow.lower))
         and bool(np.all(wide.upper >= narrow.upper))
     )
+
+
+def check_noise_level(noise_level: Any) -> float:
+    """A stage's ``noise_level`` as a float (None: 0).
+
+    Raises:
+        ValueError: a bool, a non-number, a negative or a non-finite value (the message names it).
+    """
+    if noise_level is None:
+        return 0.0
+    if isinstance(noise_level, (bool, np.bool_)) or not isinstance(noise_level, (int, float, np.integer, np.floating)):
+        raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
+    if not (math.isfinite(float(noise_level)) and noise_level >= 0):
+        raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
+    return float(noise_level)
+
+
+def stage_rng(seed: Any) -> np.random.Generator:
+    """The stage's generator from ``seed``: None, an integer >= 0, or a ``numpy.random.Generator``.
+
+    Raises:
+        ValueError: anything else (the message names ``seed``).
+    """
+    if isinstance(seed, np.random.Generator):
+        return seed
+    if seed is not None and (isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        raise ValueError(f"seed must be None, an integer >= 0 or a numpy Generator, got {seed!r}")
+    return np.random.default_rng(seed)

@@ -62,7 +62,7 @@ import numpy as np
 
 from tao_opt.candidate import BestPoint
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.stages.base import Stage
+from tao_opt.stages.base import Stage, check_noise_level, stage_rng
 from tao_opt.topology.regression import LocalModel, gradient_is_significant, local_regression, noise_sd_from_level
 
 __all__ = ["GradientAscent", "default_budget", "HAND_BACK"]
@@ -141,8 +141,7 @@ class GradientAscent(Stage):
         x0 = space.check_points(start, argument="start", inside=True)
         if x0.shape[0] != 1:
             raise ValueError(f"start must be one point, got {x0.shape[0]}")
-        if noise_level is not None and not (math.isfinite(float(noise_level)) and noise_level >= 0):
-            raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
+        noise_level = check_noise_level(noise_level)
         self.max_step = _positive("max_step", max_step)
         self.min_step = _positive("min_step", min_step)
         if self.min_step >= self.max_step:
@@ -161,7 +160,7 @@ class GradientAscent(Stage):
         self._finish_figures: dict[str, Any] | None = None
         self.noise_level = float(noise_level) if noise_level else 0.0
         self._noise_sd = noise_sd_from_level(self.noise_level)
-        self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self._rng = stage_rng(seed)
         self.center = space.normalize(x0[0])
         self.start = self.center.copy()
         self.model: LocalModel | None = None

@@ -27,7 +27,7 @@ import numpy as np
 from tao_opt.candidate import BestPoint
 from tao_opt.decisions import local_spacing
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.stages.base import Stage
+from tao_opt.stages.base import Stage, check_noise_level, stage_rng
 from tao_opt.stages.gradient import HAND_BACK
 from tao_opt.topology.ridge import erm_smooth, fit_ridgeline, ridge_points, ridgeline_at, ridgeline_tangent
 
@@ -99,8 +99,7 @@ class RidgelineExtrapolation(Stage):
             raise ValueError(f"n_slices must be a positive integer or None, got {n_slices!r}")
         if isinstance(patience, bool) or not isinstance(patience, (int, np.integer)) or patience < 1:
             raise ValueError(f"patience must be a positive integer, got {patience!r}")
-        if noise_level is not None and not (math.isfinite(float(noise_level)) and noise_level >= 0):
-            raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
+        noise_level = check_noise_level(noise_level)
         if not (math.isfinite(noise_multiple) and noise_multiple > 0):
             raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")
         if not (math.isfinite(growth) and growth >= 1):
@@ -112,7 +111,7 @@ class RidgelineExtrapolation(Stage):
         self.degree = int(degree)
         self.lateral = bool(lateral)
         self.patience = int(patience)
-        self._rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self._rng = stage_rng(seed)
 
         U, v = self._data()
         n = space.dim

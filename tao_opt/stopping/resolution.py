@@ -41,8 +41,10 @@ class ResolutionConvergence(StopRule):
     def __init__(self, *, generations: int = 2, factor: float = 10.0) -> None:
         if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
             raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
-        if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not (
-            math.isfinite(factor) and factor > 0
+        if (
+            isinstance(factor, bool)
+            or not isinstance(factor, (int, float))
+            or not (math.isfinite(factor) and factor > 0)
         ):
             raise ValueError(f"factor must be a finite number > 0, got {factor!r}")
         self.generations = generations
@@ -82,6 +84,11 @@ class ResolutionConvergence(StopRule):
                 f"best value {best:.10g} (N_L = {noise:.3g}, the relative tolerance) and the best value improved by "
                 f"{improvement:.3g}: the elite has converged to the tolerance"
             ),
-            {"generations": k, "noise_level": noise, "elite_spread": spread, "improvement": improvement,
-             "best_value": best},
+            {
+                "generations": k,
+                "noise_level": noise,
+                "elite_spread": spread,
+                "improvement": improvement,
+                "best_value": best,
+            },
         )

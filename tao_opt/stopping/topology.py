@@ -52,7 +52,9 @@ class TopologyConvergence(StopRule):
         curve: ``"exact"`` (the neighbourhood-graph count, default) or ``"erm"``.
         min_points: fewest cleaned points before a verdict (default ``5 (N + 1)``).
         noise_level: a known N_L (objective units, >= 0; 0 declares a noise-free
-            objective) used instead of the rows' estimate.
+            objective) used instead of the rows' estimate, by this rule only (its
+            message names it ``user``); to have the recommendation and the stages
+            use it too, give it to the monitor: ``TopologyMonitor(noise_level=...)``.
         elite, elite_tolerance, elite_generations, sparse_points: the elite
             condition (``"sparse"``: only below ``(N + 1) 2^N`` points, with a
             window of ``elite_generations``).
@@ -297,6 +299,10 @@ class TopologyConvergence(StopRule):
         if elite_improvement is not None and not elite_improvement < self.elite_tolerance * noise:
             return None
         eps = self.noise_multiple * noise
+        # the rule's own noise_level decided: it is the user's, not the row's measured level
+        user_level = self.noise_level is not None and self.noise_level > 0 and not last.get("deterministic")
+        source = "user (the rule's noise_level)" if user_level else last.get("noise_source")
+        method = None if user_level else last.get("noise_method")
         figures = {
             "generations": k,
             "noise_level": noise,
@@ -316,8 +322,8 @@ class TopologyConvergence(StopRule):
             "persistent_exact": last.get("persistent_exact"),
             "persistent_erm": last.get("persistent_erm"),
             "recommendation": last.get("recommendation"),
-            "noise_source": last.get("noise_source"),
-            "noise_method": last.get("noise_method"),
+            "noise_source": source,
+            "noise_method": method,
             "noise_global": last.get("noise_global"),
             "noise_local": last.get("noise_local"),
             "basin_fits": last.get("basin_fits"),
@@ -332,8 +338,7 @@ class TopologyConvergence(StopRule):
         level_words = (
             f"the noise-free tolerance {noise:.3g}"
             if noise_free
-            else f"N_L = {noise:.3g}, {last.get('noise_source') or 'estimated'}"
-            f"{', ' + str(last.get('noise_method')) if last.get('noise_method') else ''}"
+            else f"N_L = {noise:.3g}, {source or 'estimated'}{', ' + str(method) if method else ''}"
         )
         basin_words = ""
         if self.basin and last.get("basin_points") is not None:
