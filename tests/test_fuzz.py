@@ -525,3 +525,13 @@ def test_a_run_that_could_never_end_is_refused_and_levels_are_bounded():
         analyze(X, X.sum(axis=1), levels=10**6)
     with pytest.raises(ValueError, match="at most 10000 distinct eps values"):
         analyze(X, X.sum(axis=1), levels=np.linspace(0, 1, 20_001))
+
+
+def test_misuse_of_recommend_and_next_stage_names_the_problem():
+    from tao_opt.decisions import recommend
+
+    for bad in (None, {}):  # AttributeError: ... has no attribute 'n_points' before
+        with pytest.raises(ValueError, match="report must be a TopologyReport"):
+            recommend(bad)
+    with pytest.raises(ValueError, match=r"next_stage\(\) needs evaluated points"):  # "X and y hold no point" before
+        TAOptimizer([(0, 1)]).next_stage()

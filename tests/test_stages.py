@@ -416,3 +416,21 @@ def test_stage_seed_and_noise_level_are_checked_naming_them(kind, kw, match):
     }[kind]
     with pytest.raises(ValueError, match=match):
         make()
+
+
+def test_a_zero_step_at_an_interior_optimum_is_convergence_not_the_box():
+    space = SearchSpace.from_bounds([(0, 1), (0, 1)])
+    archive = Archive(space=space)
+
+    def f(x):
+        return -float(np.sum((np.asarray(x) - 0.3) ** 2))
+
+    X = np.random.default_rng(0).uniform(0, 1, (40, 2))
+    archive.add_evaluated(X, [f(x) for x in X])
+    stage = GradientAscent([0.5, 0.5], archive=archive, space=space)
+    while not stage.stop():
+        for c in stage.ask():
+            stage.tell(c, f(c.x))
+    assert np.allclose(stage.best.x, 0.3, atol=1e-6)
+    rules = [r.rule for r in stage.stop().reasons]
+    assert "at-bounds" not in rules  # "the ascent direction points out of the box" before, at (0.3, 0.3)

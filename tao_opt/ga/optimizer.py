@@ -524,7 +524,12 @@ class TAOptimizer:
             out in this box: ``continue-ga`` (keep running the GA) and
             ``expand-bounds`` (widen the bounds, or give ``expand_bounds=``);
             the reason is logged at INFO.
+
+        Raises:
+            ValueError: the archive holds no evaluated point yet (nothing to analyse).
         """
+        if self.archive.n_evaluated == 0:
+            raise ValueError("next_stage() needs evaluated points: tell some results first (the archive holds none)")
         report = self.analyze(levels=0, noise_multiples=(getattr(self.monitor, "noise_multiple", 2.0),))
         advice = (
             self.recommendation

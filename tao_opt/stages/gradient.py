@@ -253,6 +253,14 @@ class GradientAscent(Stage):
             if np.linalg.norm(p - self.center) > 1e-9 and not any(np.allclose(p, o) for o in pts):
                 pts.append(p)
         if not pts:
+            if float(np.linalg.norm(d)) <= 1e-9:  # a zero step: converged, not stopped by the box
+                self._finish(
+                    "step-below-resolution",
+                    f"gradient-ascent: the model's step from the current point is {float(np.linalg.norm(d)):.3g} "
+                    "(normalised units): the ascent has converged",
+                    self._figures(),
+                )
+                return
             self._finish(
                 "at-bounds",
                 "gradient-ascent: the ascent direction points out of the box at the current point",
