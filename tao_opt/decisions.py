@@ -790,11 +790,11 @@ def recommend(
         ValueError: ``report`` is not a topology report, or an option out of range; the
             message names the argument and value.
     """
+    _check_options(noise_multiple, curve, max_multistart, min_points, noise_level)
     if not all(hasattr(report, a) for a in ("n_points", "n_dims", "maxima", "persistence", "noise", "best_index")):
         raise ValueError(
             f"report must be a TopologyReport (from tao_opt.analyze), got {type(report).__name__} {report!r}"
         )
-    _check_options(noise_multiple, curve, max_multistart, min_points, noise_level)
     facts = landscape_facts(
         report, noise_multiple=noise_multiple, curve=curve, min_points=min_points, noise_level=noise_level
     )
