@@ -209,8 +209,8 @@ def maximize(
 
     Args:
         func: objective, called with a numpy array of parameters in user units;
-            returns a real number (None, NaN or inf mark the candidate failed; an
-            exception marks it failed with the exception text).
+            returns a real number (None, NaN, inf or a magnitude above 1e150 mark the
+            candidate failed; an exception marks it failed with the exception text).
         bounds: ``[(lo, hi), ...]``, a mapping ``name -> (lo, hi)`` or a SearchSpace.
         max_evaluations: the total evaluation budget of the run (GA, stage and
             confirmation together); never exceeded (a generation the budget
