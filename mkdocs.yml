@@ -101,6 +101,7 @@ nav:
       - benchmarks/index.md
       - Stop-rule suite: benchmarks/suite.md
       - Stopping against a fixed budget: benchmarks/stopping.md
+      - Corner optimum: benchmarks/corner.md
       - Monitor cost: benchmarks/monitor.md
       - Analysis cost: benchmarks/analysis.md
       - Rotor evaluation: benchmarks/bemt.md
