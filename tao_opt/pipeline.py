@@ -296,6 +296,15 @@ class Pipeline:
             return
         self.phase = Phase(state["phase"])
         self.reasons = [StopReason(r["rule"], r["message"], dict(r["figures"])) for r in state["reasons"]]
+        spent = next((r for r in self.reasons if r.rule == "max-evaluations"), None)
+        if self.phase == Phase.DONE and spent is not None and self.max_evaluations is not None:
+            old = spent.figures.get("max_evaluations")
+            if isinstance(old, int) and self.max_evaluations > old:  # never a silent change
+                raise ValueError(
+                    f"max_evaluations={self.max_evaluations} is larger than the budget of {old} that ended the run "
+                    "in this archive; a finished run is not reopened: start a new archive and give it these "
+                    "results with tell_prior"
+                )
         self.expansions = int(state["expansions"])
         if state.get("box") is not None:
             self.host._set_box(np.array(state["box"][0], dtype=float), np.array(state["box"][1], dtype=float))

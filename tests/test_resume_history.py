@@ -4,6 +4,7 @@ and whatever the driver's ``ask(n)`` (a new optimizer on the file stands for a k
 import numpy as np
 import pytest
 
+import tao_opt
 from tao_opt import Archive, TAOptimizer
 from tao_opt.stopping import MaxEvaluations, MaxGenerations
 
@@ -52,3 +53,17 @@ def test_reopened_before_every_generation_the_history_is_the_same(tmp_path):
     again = run(tmp_path / "b.sqlite", mode="generational", n=None, kills=set(), reopen_each_ask=True, budget=120)
     assert len(expected[1]) >= 10  # generations of 8 (and the monitor's replicates), each reopened
     assert again == expected  # the monitor's warm start (depth search) is resumed too
+
+
+def test_a_finished_run_is_not_reopened_silently_by_a_larger_budget(tmp_path):
+    def f(x):
+        return -float(np.sum((x - 0.3) ** 2))
+
+    path = tmp_path / "r.sqlite"
+    first = tao_opt.maximize(f, [(0, 1)] * 2, archive=path, max_evaluations=60, seed=1, progress=False)
+    assert first.nfev == 60
+    # before, it returned at once with nfev 60 while opt.max_evaluations said 1000
+    with pytest.raises(ValueError, match="max_evaluations=1000 is larger than the budget of 60"):
+        tao_opt.maximize(f, [(0, 1)] * 2, archive=path, max_evaluations=1000, seed=1, progress=False)
+    again = tao_opt.maximize(f, [(0, 1)] * 2, archive=path, max_evaluations=60, seed=1, progress=False)
+    assert again.nfev == 60 and np.array_equal(again.x, first.x)  # the same budget: the same answer, no evaluation

@@ -112,7 +112,9 @@ class TAOptimizer:
         max_evaluations: the run's total budget of told results (GA, replicates,
             follow-up stage and confirmation together; prior data aside), or None.
             Never exceeded: a generation it cuts short is completed with the
-            results told, and the run ends with the best answer so far.
+            results told, and the run ends with the best answer so far. A run
+            resumed before its end takes a new budget; a run its budget ended
+            refuses a larger one (ValueError).
         expand_bounds: what to do with an ``expand-bounds`` verdict: False/None
             (default) recommend only (the run ends with it among its reasons),
             True or an :class:`~tao_opt.pipeline.ExpandBounds` (how far, how
