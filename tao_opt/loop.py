@@ -29,7 +29,7 @@ logger = logging.getLogger("tao_opt.loop")
 STATUS_CONVERGED = 0  # a topology verdict ended the GA, and its stage (if any) ended on its own test
 STATUS_BUDGET = 1  # max_evaluations ended the run
 STATUS_LIMIT = 2  # another limit of the GA (stagnation, generation limit) ended it without a verdict
-STATUS_ACT = 3  # the run ended on a recommendation the user must carry out (expand-bounds while expand_bounds is off)
+STATUS_ACT = 3  # the run holds a recommendation the user must carry out (expand-bounds while expand_bounds is off)
 _LIMIT_RULES = ("stagnation", "max-generations", "max-evaluations", "target-value")
 
 
@@ -46,8 +46,9 @@ class OptimizeResult:
         nit: completed GA generations (numbered from 0: the last one is ``nit - 1``).
         success: True when the run ended on a convergence verdict (``status == 0``).
         status: 0 converged, 1 the evaluation budget ended it, 2 another limit
-            (stagnation, generation limit) ended it, 3 it ended on a
-            recommendation to carry out (``expand-bounds`` with ``expand_bounds`` off).
+            (stagnation, generation limit) ended it, 3 its reasons hold a
+            recommendation to carry out (``expand-bounds`` with ``expand_bounds`` off;
+            the budget's ending, 1, comes first).
         message: one line saying why it ended.
         stop_reasons: every phase's reasons, each with its figures (``figures["phase"]``).
         phases: the phases the run went through, in order (``"ga"``, ``"stage"``, ``"confirm"``, ``"done"``).
@@ -103,7 +104,7 @@ def result_of(opt: TAOptimizer) -> OptimizeResult:
     rules = [r.rule for r in reasons if r.rule != "final-answer"]
     if "max-evaluations" in rules:
         status = STATUS_BUDGET
-    elif rules and rules[-1] == "expand-bounds" and opt.expand_bounds is None:
+    elif "expand-bounds" in rules and opt.expand_bounds is None:  # the advice stands, however the run ended
         status = STATUS_ACT
     elif any(r not in _LIMIT_RULES for r in rules):
         status = STATUS_CONVERGED

@@ -459,14 +459,22 @@ class Pipeline:
                 text + "; a ridgeline extrapolation takes the best point to the face",
                 {"phase": Phase.GA.value, "direction": direction},
             )
+            first = not any(r.rule == "expand-bounds" for r in self.reasons)
             if (
-                self.stage_runs < MAX_STAGES
-                and not any(r.rule == "expand-bounds" for r in self.reasons)
-                and (self._start_stage(advice, [*ga_reasons, advised], kind="ridgeline-extrapolation"))
+                first
+                and self.stage_runs < MAX_STAGES
+                and self._start_stage(advice, [*ga_reasons, advised], kind="ridgeline-extrapolation")
             ):
                 return
-            self.reasons.extend(ga_reasons)
-            self._done(None, StopReason("expand-bounds", text, {"direction": direction}), Phase.GA)
+            if first:  # the ridgeline could not start: the advice is recorded once
+                self.reasons.extend(ga_reasons)
+                self.reasons.append(
+                    StopReason("expand-bounds", text, {"phase": Phase.GA.value, "direction": direction})
+                )
+            # the face ridgeline gained nothing by N_L: the data cannot tell the face's answer from the GA's,
+            # whose bounded operators still close in on the face; ending here left up to 100x the loss of
+            # the same GA at the budget on a noisy corner optimum (0017), so the GA goes on
+            self._defer_expand(advice, ga_reasons, on_box=True)
             return
         self.reasons.extend(ga_reasons)
         self._done(None, None, Phase.GA)
@@ -511,7 +519,7 @@ class Pipeline:
         logger.info("phase stage: %s from %d start(s), budget %d evaluations", kind, len(starts), budget)
         return True
 
-    def _defer_expand(self, advice: Any, ga_reasons: list[StopReason]) -> None:
+    def _defer_expand(self, advice: Any, ga_reasons: list[StopReason], *, on_box: bool = False) -> None:
         """``expand-bounds`` with the box fixed, the best point not yet on it: the GA goes on.
 
         Ending here would leave the user a point short of the face, where the
@@ -526,12 +534,17 @@ class Pipeline:
         if self.reasons and self.reasons[-1].rule == "expand-bounds-deferred":  # one entry for a run of them
             count += int(self.reasons.pop().figures.get("count", 1))
         distance = advice.figures.get("wall_distance")
+        why = (
+            "The best point is on the box and a ridgeline to the face gained nothing by N_L"
+            if on_box
+            else "The best point is not on the bounds yet (distance to the nearest face "
+            f"{'unknown' if distance is None else format(distance, '.3g')}, normalised units)"
+        )
         self.reasons.append(
             StopReason(
                 "expand-bounds-deferred",
-                f"{advice.text} The best point is not on the bounds yet (distance to the nearest face "
-                f"{'unknown' if distance is None else format(distance, '.3g')}, normalised units) and the box is "
-                f"fixed: the GA goes on (deferred {count} time{'s' if count > 1 else ''}).",
+                f"{advice.text} {why} and the box is fixed: the GA goes on (deferred {count} "
+                f"time{'s' if count > 1 else ''}).",
                 {
                     "phase": Phase.GA.value,
                     "generation": int(host.generation),

@@ -69,16 +69,15 @@ def test_readme_loop_boundary_optimum_recommends_expanding():
     opt = TAOptimizer([(-1, 1)] * 2, seed=1, max_evaluations=2000)
     best, reasons = readme_loop(opt, boundary)
     rules = [r.rule for r in reasons]
-    # one ridgeline to the face (it hands back: the best point is on it already), then the advice ends the run
-    assert rules[-6:] == ["boundary-convergence", "expand-bounds", "hand-back", "boundary-convergence",
-                          "expand-bounds", "final-answer"]
+    # deferred while the best point is short of the face (before 0016 the run ended there, at 1.29688);
+    # on the box: the advice, one ridgeline to the face, which hands back (the best point is on it
+    # already), deferred again (before 0017 the run ended here, 6.6e-6 below the corner), and the GA
+    # runs until its elite reaches the tolerance at the corner
+    assert rules == ["expand-bounds-deferred", "boundary-convergence", "expand-bounds", "hand-back",
+                     "expand-bounds-deferred", "resolution-reached", "final-answer"]
     assert "recommend only" in reasons[rules.index("expand-bounds")].message
-    # the run ends on that advice only once the best point is on the box (the data presses on it);
-    # before, it ended at value 1.29688 with the best point short of the face
-    assert np.all(best.x <= 1.0) and np.max(best.x) > 1.0 - 2e-3
-    assert best.value > 1.299
-    deferred = [r for r in reasons if r.rule == "expand-bounds-deferred"]
-    assert len(deferred) == 1 and deferred[0].figures["count"] >= 1 and "the GA goes on" in deferred[0].message
+    assert "not on the bounds yet" in reasons[0].message and "gained nothing by N_L" in reasons[4].message
+    assert np.allclose(best.x, 1.0, atol=1e-8) and best.value > 1.3 - 1e-8
     result = result_of(opt)
     assert result.status == 3 and not result.success
 
