@@ -15,6 +15,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.profile import Profile, settings_for
 from tao_opt.report import Maximum, NoiseEstimate, NoiseMultiple, PersistenceCurve, TopologyReport
 from tao_opt.space import SearchSpace, as_space
@@ -200,6 +201,10 @@ def analyze(
         raise ValueError(f"graph_k must be an integer >= N + 1 = {n_dims + 1}, got {graph_k!r}")
     if noise_level is not None:
         _check_nonneg("noise_level", noise_level)
+        if noise_level > MAX_OBJECTIVE_MAGNITUDE:
+            raise ValueError(
+                f"noise_level must be at most {MAX_OBJECTIVE_MAGNITUDE:g} (as objective values), got {noise_level!r}"
+            )
     if noise_estimator not in NOISE_ESTIMATORS:
         raise ValueError(f"noise_estimator must be one of {NOISE_ESTIMATORS}, got {noise_estimator!r}")
     if noise_scope not in NOISE_SCOPES:

@@ -49,6 +49,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from tao_opt.analysis import DETERMINISTIC_RTOL, ELITE_PER_DIMENSION
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.topology.basin import LOCAL_METHODS, elite_indices
 from tao_opt.topology.regression import local_regression, noise_sd_from_level
 
@@ -370,9 +371,11 @@ def _check_options(noise_multiple: Any, curve: Any, max_multistart: Any, min_poi
     if noise_level is not None and (
         isinstance(noise_level, bool)
         or not isinstance(noise_level, (int, float, np.floating))
-        or not (math.isfinite(float(noise_level)) and noise_level >= 0)
+        or not (math.isfinite(float(noise_level)) and 0 <= noise_level <= MAX_OBJECTIVE_MAGNITUDE)
     ):
-        raise ValueError(f"noise_level must be a finite number >= 0 (0: noise-free) or None, got {noise_level!r}")
+        raise ValueError(
+            f"noise_level must be a number in [0, {MAX_OBJECTIVE_MAGNITUDE:g}] (0: noise-free) or None, got {noise_level!r}"
+        )
 
 
 def landscape_facts(

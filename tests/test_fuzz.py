@@ -535,3 +535,21 @@ def test_misuse_of_recommend_and_next_stage_names_the_problem():
             recommend(bad)
     with pytest.raises(ValueError, match=r"next_stage\(\) needs evaluated points"):  # "X and y hold no point" before
         TAOptimizer([(0, 1)]).next_stage()
+
+
+def test_a_noise_level_beyond_the_value_bound_is_refused_where_it_would_overflow():
+    from tao_opt.decisions import recommend
+    from tao_opt.stages import GradientAscent
+
+    X = np.random.default_rng(0).uniform(0, 1, (40, 2))
+    y = -np.sum(X**2, axis=1)
+    # RuntimeWarnings, an infinite eps and LAPACK's "DLASCL illegal value" on stderr before
+    with pytest.raises(ValueError, match="noise_level must be at most 1e"):
+        analyze(X, y, noise_level=1e300)
+    with pytest.raises(ValueError, match=r"noise_level must be a number in \[0, 1e\+150\]"):
+        recommend(analyze(X, y), noise_level=1e308)
+    archive = tao_opt.Archive()
+    archive.add_evaluated(X, y)
+    with pytest.raises(ValueError, match="noise_level must be a number"):
+        GradientAscent([0.5, 0.5], archive=archive, space=tao_opt.SearchSpace.from_bounds([(0, 1)] * 2),
+                       noise_level=1e300)

@@ -19,6 +19,7 @@ import numpy as np
 
 from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint, Candidate
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.runcore import batch_pairs, best_point_near, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopReason
@@ -267,8 +268,10 @@ def check_noise_level(noise_level: Any) -> float:
         return 0.0
     if isinstance(noise_level, (bool, np.bool_)) or not isinstance(noise_level, (int, float, np.integer, np.floating)):
         raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
-    if not (math.isfinite(float(noise_level)) and noise_level >= 0):
-        raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
+    if not (math.isfinite(float(noise_level)) and 0 <= noise_level <= MAX_OBJECTIVE_MAGNITUDE):
+        raise ValueError(
+            f"noise_level must be a number in [0, {MAX_OBJECTIVE_MAGNITUDE:g}] or None, got {noise_level!r}"
+        )
     return float(noise_level)
 
 
