@@ -133,6 +133,7 @@ nav:
       - design/0015-stencil-widening.md
       - design/0016-no-harm-at-the-box.md
       - design/0017-resolution-reached.md
+      - design/0018-one-optimizer-per-archive-object.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
