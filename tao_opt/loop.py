@@ -28,9 +28,11 @@ logger = logging.getLogger("tao_opt.loop")
 #: ``OptimizeResult.status`` values.
 STATUS_CONVERGED = 0  # a topology verdict ended the GA, and its stage (if any) ended on its own test
 STATUS_BUDGET = 1  # max_evaluations ended the run
-STATUS_LIMIT = 2  # another limit of the GA (stagnation, generation limit) ended it without a verdict
+STATUS_LIMIT = (
+    2  # another limit of the GA (stagnation, generation limit, failing evaluations) ended it without a verdict
+)
 STATUS_ACT = 3  # the run holds a recommendation the user must carry out (expand-bounds while expand_bounds is off)
-_LIMIT_RULES = ("stagnation", "max-generations", "max-evaluations", "target-value")
+_LIMIT_RULES = ("stagnation", "max-generations", "max-evaluations", "target-value", "evaluations-failing")
 
 
 @dataclass
@@ -46,7 +48,7 @@ class OptimizeResult:
         nit: completed GA generations (numbered from 0: the last one is ``nit - 1``).
         success: True when the run ended on a convergence verdict (``status == 0``).
         status: 0 converged, 1 the evaluation budget ended it, 2 another limit
-            (stagnation, generation limit) ended it, 3 its reasons hold a
+            (stagnation, generation limit, evaluations all failing) ended it, 3 its reasons hold a
             recommendation to carry out (``expand-bounds`` with ``expand_bounds`` off;
             the budget's ending, 1, comes first).
         message: one line saying why it ended.

@@ -96,3 +96,19 @@ def test_numpy_integer_budget_and_the_maximize_option_clash():
     assert result.n_evaluations == 40
     with pytest.raises(ValueError, match="use tao_opt.maximize or tao_opt.minimize"):
         tao_opt.maximize(paraboloid, [(-1, 1)] * 2, maximize=False)
+
+
+def test_a_broken_evaluator_ends_the_run_instead_of_spending_the_budget():
+    calls = [0]
+
+    def f(x):
+        calls[0] += 1
+        if calls[0] > 30:
+            raise RuntimeError("solver licence expired")
+        return -float(np.sum((np.asarray(x) - 0.3) ** 2))
+
+    result = tao_opt.maximize(f, [(0, 1)] * 2, max_evaluations=2000, seed=1, progress=False)
+    # before: 2,000 evaluations, 1,970 of them failed, status 1 (the budget)
+    assert result.nfev <= 400 and result.status == 2 and not result.success
+    assert [r.rule for r in result.stop_reasons] == ["evaluations-failing", "final-answer"]
+    assert result.optimizer.archive.n_evaluated == 30 and result.fun > -0.1

@@ -3,6 +3,7 @@ from dataclasses import dataclass, field
 import pytest
 
 from tao_opt.stopping import (
+    FailureStreak,
     MaxEvaluations,
     MaxGenerations,
     ResolutionConvergence,
@@ -86,3 +87,14 @@ def test_resolution_convergence_needs_a_noise_free_elite_at_the_best_value_and_a
 def test_resolution_convergence_arguments_are_checked(kw):
     with pytest.raises(ValueError, match=next(iter(kw))):
         ResolutionConvergence(**kw)
+
+
+def test_failure_streak_stops_when_no_point_was_added_while_evaluations_were_told():
+    rows = [{"n_evaluations": 50 * g, "n_points": p} for g, p in zip(range(1, 5), (20, 30, 30, 30))]  # then none
+    reason = FailureStreak(2).check(Run(history=rows))
+    assert reason is not None and reason.figures == {"generations": 2, "failed": 100}
+    assert FailureStreak(3).check(Run(history=rows)) is None  # the window reaches back to a successful generation
+    growing = [{"n_evaluations": 50 * g, "n_points": 45 * g} for g in range(1, 5)]
+    assert FailureStreak(2).check(Run(history=growing)) is None
+    with pytest.raises(ValueError, match="generations"):
+        FailureStreak(0)

@@ -5,7 +5,7 @@ from tao_opt.stopping.boundary import BoundaryConvergence
 from tao_opt.stopping.defaults import default_stop_rules
 from tao_opt.stopping.few_maxima import FewMaximaConvergence
 from tao_opt.stopping.resolution import ResolutionConvergence
-from tao_opt.stopping.rules import MaxEvaluations, MaxGenerations, Stagnation, TargetValue
+from tao_opt.stopping.rules import FailureStreak, MaxEvaluations, MaxGenerations, Stagnation, TargetValue
 from tao_opt.stopping.topology import TopologyConvergence
 
 __all__ = [
@@ -18,6 +18,7 @@ __all__ = [
     "StopDecision",
     "StopReason",
     "StopRule",
+    "FailureStreak",
     "MaxEvaluations",
     "MaxGenerations",
     "Stagnation",

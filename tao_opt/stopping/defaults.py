@@ -6,7 +6,7 @@ from tao_opt.stopping.base import StopRule
 from tao_opt.stopping.boundary import BoundaryConvergence
 from tao_opt.stopping.few_maxima import FewMaximaConvergence
 from tao_opt.stopping.resolution import ResolutionConvergence
-from tao_opt.stopping.rules import MaxGenerations, Stagnation
+from tao_opt.stopping.rules import FailureStreak, MaxGenerations, Stagnation
 from tao_opt.stopping.topology import TopologyConvergence
 
 __all__ = ["default_stop_rules"]
@@ -29,6 +29,7 @@ def default_stop_rules() -> list[StopRule]:
       noise-free runs only: over 2 generations the elite's mean within 10 N_L (the
       relative tolerance) of the best value, the best value stalled;
     - stagnation: no improvement at all of the best value over 30 generations;
+    - a failure streak: every evaluation of the last 2 generations failed (a broken evaluator);
     - a safety net of 1,000 generations.
 
     Compose your own list to change them, for example
@@ -40,5 +41,6 @@ def default_stop_rules() -> list[StopRule]:
         BoundaryConvergence(),
         ResolutionConvergence(),
         Stagnation(tol=0.0, generations=30),
+        FailureStreak(2),
         MaxGenerations(1000),
     ]

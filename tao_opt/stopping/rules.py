@@ -8,7 +8,7 @@ import numpy as np
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 
-__all__ = ["MaxEvaluations", "MaxGenerations", "TargetValue", "Stagnation"]
+__all__ = ["MaxEvaluations", "MaxGenerations", "TargetValue", "Stagnation", "FailureStreak"]
 
 
 def check_positive_int(name: str, value: int) -> int:
@@ -116,3 +116,45 @@ class Stagnation(StopRule):
                 {"improvement": improvement, "tol": self.tol, "generations": self.generations},
             )
         return None
+
+
+class FailureStreak(StopRule):
+    """Stop when every evaluation of the last ``generations`` generations failed.
+
+    Read from the history rows: the cleaned point count ``n_points`` did not grow over the
+    window while ``n_evaluations`` (results told, failures included) did. A broken evaluator
+    (a crashed solver, an expired licence) would otherwise spend the whole budget on
+    failures; the run ends with the best answer so far, and a resume goes on once it is mended.
+
+    Args:
+        generations: the window k, in completed generations (default 2).
+
+    Raises:
+        ValueError: ``generations`` is not a positive integer.
+    """
+
+    name = "evaluations-failing"
+
+    def __init__(self, generations: int = 2) -> None:
+        self.generations = check_positive_int("generations", generations)
+
+    def check(self, run: RunView) -> StopReason | None:
+        """A reason when the last ``generations`` rows added evaluations but no successful point, else None."""
+        rows = list(run.history)
+        k = self.generations
+        if len(rows) < k + 1:
+            return None
+        first, last = rows[-1 - k], rows[-1]
+        try:
+            told = int(last["n_evaluations"]) - int(first["n_evaluations"])
+            grown = int(last["n_points"]) - int(first["n_points"])
+        except (KeyError, TypeError, ValueError):
+            return None
+        if told <= 0 or grown > 0:
+            return None
+        return StopReason(
+            self.name,
+            f"all {told} evaluations of the last {k} generations failed (see the archive's failure reasons): "
+            "the evaluator seems broken; the run ends with the best answer so far",
+            {"generations": k, "failed": told},
+        )
