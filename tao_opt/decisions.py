@@ -440,6 +440,8 @@ def _facts_from_report(
     min_pts = default_min_points(n_dims) if min_points is None else int(min_points)
     nl, source = _noise_of(report, noise_level, noise_source)
     eps = None if nl is None else c * nl
+    if eps is not None and not math.isfinite(eps):
+        raise ValueError(f"noise_multiple = {c!r} times N_L = {nl!r} overflows float64; give a smaller noise_multiple")
     maxima = list(report.maxima)
     interior_rows = {int(m.index) for m in maxima if m.kind != "one-sided"}
     pers = report.persistence

@@ -548,6 +548,8 @@ def test_a_noise_level_beyond_the_value_bound_is_refused_where_it_would_overflow
         analyze(X, y, noise_level=1e300)
     with pytest.raises(ValueError, match=r"noise_level must be a number in \[0, 1e\+150\]"):
         recommend(analyze(X, y), noise_level=1e308)
+    with pytest.raises(ValueError, match="overflows float64"):  # figures["eps"] was inf
+        recommend(analyze(X, y), noise_multiple=1e308, noise_level=1e10)
     archive = tao_opt.Archive()
     archive.add_evaluated(X, y)
     with pytest.raises(ValueError, match="noise_level must be a number"):
