@@ -220,10 +220,13 @@ class _Driver:
         for future in sorted(done, key=lambda f: self.in_flight[f].ids[0]):
             try:
                 self._complete(future)
-            except Exception as exc:  # noqa: BLE001 (the interrupt is what propagates)
+            except BaseException as exc:  # noqa: BLE001 (a worker's own interrupt or a second Ctrl-C: cancel anyway)
                 logger.warning(
                     "run interrupted: a completed result could not be told (%s: %s)", type(exc).__name__, exc
                 )
+                self.in_flight.pop(future, None)
+                if not isinstance(exc, Exception):
+                    break  # an interrupt: what is still running is cancelled below, then the first one propagates
         pending = list(self.in_flight)
         logger.warning("run interrupted: cancelling %d outstanding evaluation(s)", len(pending))
         self.handle.abort(pending)

@@ -209,8 +209,8 @@ class TopologyStopper:
 
         Args:
             x: the point, user units, shape ``(N,)``.
-            value: its objective value (user's sign); None, NaN or inf record a
-                failed evaluation: counted, never analysed.
+            value: its objective value (user's sign); None, NaN, inf or a magnitude
+                above 1e150 record a failed evaluation: counted, never analysed.
 
         Returns:
             The history row of the generation this pair completed (with
@@ -231,7 +231,7 @@ class TopologyStopper:
 
         Args:
             X: points, user units, shape ``(M, N)``.
-            values: their values, shape ``(M,)`` (None/NaN/inf: failed).
+            values: their values, shape ``(M,)`` (None/NaN/inf/beyond 1e150: failed).
 
         Returns:
             The history rows of the generations completed, oldest first.

@@ -307,9 +307,9 @@ def _check_flags(**flags: Any) -> None:
             raise TypeError(f"{name} must be True or False, got {value!r}")
 
 
-#: Data whose largest magnitude lies outside ``[2**-RESCALE_EXPONENT, 2**RESCALE_EXPONENT]`` is
 #: Most eps levels of the persistence grid (each costs one sweep of the data: about 2 ms for 30 points).
 MAX_LEVELS = 10_000
+#: Data whose largest magnitude lies outside ``[2**-RESCALE_EXPONENT, 2**RESCALE_EXPONENT]`` is
 #: analysed after an exact power-of-two rescaling (squares and sums of such values overflow or underflow).
 RESCALE_EXPONENT = 200
 

@@ -28,6 +28,7 @@ class GenerationDiagnostics(Mapping):
     generation: int | None = None
     n_evaluations: int | None = None
     n_points: int | None = None
+    n_failed: int | None = None
     min_points: int | None = None
     verdict: str | None = None
     best_value: float | None = None

@@ -32,6 +32,7 @@ STATUS_LIMIT = (
     2  # another limit of the GA (stagnation, generation limit, failing evaluations) ended it without a verdict
 )
 STATUS_ACT = 3  # the run holds a recommendation the user must carry out (expand-bounds while expand_bounds is off)
+_INFO_RULES = ("final-answer", "expand-bounds-deferred", "hand-back")  # what happened on the way, not an ending
 _LIMIT_RULES = ("stagnation", "max-generations", "max-evaluations", "target-value", "evaluations-failing")
 
 
@@ -103,12 +104,12 @@ def result_of(opt: TAOptimizer) -> OptimizeResult:
         failed = opt.archive.records(status="failed")
         first = f"; the first failure: {failed[0].reason}" if failed else ""
         raise RuntimeError(f"no evaluation succeeded in {opt.n_evaluations} attempts{first}")
-    rules = [r.rule for r in reasons if r.rule != "final-answer"]
+    rules = [r.rule for r in reasons if r.rule not in _INFO_RULES]
     if "max-evaluations" in rules:
         status = STATUS_BUDGET
     elif "expand-bounds" in rules and opt.expand_bounds is None:  # the advice stands, however the run ended
         status = STATUS_ACT
-    elif any(r not in _LIMIT_RULES for r in rules):
+    elif rules and rules[-1] not in _LIMIT_RULES:  # the run's last deciding reason: a verdict or a stage's own test
         status = STATUS_CONVERGED
     else:
         status = STATUS_LIMIT
@@ -155,6 +156,8 @@ def run_optimizer(
         func,
         executor=InlineExecutor() if executor is None else executor,
         progress=None if progress is None else progress.tracker(optimizer),
+        # steady-state: keep every worker busy (one candidate per free worker), never a whole batch at once
+        asynchronous=getattr(optimizer, "mode", None) == "steady-state",
     )
 
 

@@ -9,9 +9,12 @@ loop goes through every phase without knowing them:
     ``gradient-ascent``, ``multistart-gradient-ascent`` or
     ``ridgeline-extrapolation`` start that stage (phase ``STAGE``);
     ``expand-bounds`` widens the box and the GA goes on when the optimizer was
-    given ``expand_bounds=``, else the run ends with that recommendation among
-    its reasons; ``continue-ga`` (no verdict: stagnation, generation limit)
-    ends the run with the GA's best point.
+    given ``expand_bounds=``; with a fixed box the recommendation is recorded
+    and, when a verdict rule stopped the GA, the GA goes on while the best point
+    is short of the box (0016), once a ridgeline carries it to the face, and
+    later verdicts are deferred (0017); a limit rule's stop ends the run with
+    the recommendation among its reasons; ``continue-ga`` (no verdict:
+    stagnation, generation limit) ends the run with the GA's best point.
 ``STAGE``
     the stage runs until its own ``stop()``; a reason with rule
     ``"hand-back"`` sends the run back to the GA (which continues from its
@@ -75,6 +78,8 @@ REPLICATE_SOURCE = "replicate"
 STATE_KEY = "pipeline"
 #: Most stages one run carries out (hand-backs and repeated verdicts cannot loop forever).
 MAX_STAGES = 8
+#: The GA's rules whose stop is a verdict of the data (deferred or acted on); any other rule's stop is a limit.
+VERDICT_RULES = ("topology-convergence", "few-maxima-convergence", "boundary-convergence")
 
 
 class Phase(str, enum.Enum):
@@ -254,6 +259,7 @@ class Pipeline:
         self.stage: Any = None
         self.spec: dict[str, Any] | None = None
         self.stage_runs = 0
+        self.face_ridgeline = False  # a fixed box: the one ridgeline to the face was started (or could not be)
         self.confirm: dict[str, Any] | None = None
         self.final: BestPoint | None = None
         self.handed: set[int] = set()  # handed out in this session, not told yet (every source)
@@ -283,6 +289,7 @@ class Pipeline:
             "hold": self.hold,
             "spec": self.spec,
             "stage_runs": self.stage_runs,
+            "face_ridgeline": self.face_ridgeline,
             "confirm": self.confirm,
             "final": best_to_json(self.final),
         }
@@ -296,11 +303,12 @@ class Pipeline:
             return
         self.phase = Phase(state["phase"])
         self.reasons = [StopReason(r["rule"], r["message"], dict(r["figures"])) for r in state["reasons"]]
-        spent = next((r for r in self.reasons if r.rule == "max-evaluations"), None)
-        if self.phase == Phase.DONE and spent is not None and self.max_evaluations is not None:
+        # the run's own budget ended it (not a user's MaxEvaluations rule, whose reason has no run_budget)
+        spent = next((r for r in self.reasons if r.rule == "max-evaluations" and r.figures.get("run_budget")), None)
+        if self.phase == Phase.DONE and spent is not None:
             old = spent.figures.get("max_evaluations")
-            if isinstance(old, int) and self.max_evaluations > old:  # never a silent change
-                raise ValueError(
+            if isinstance(old, int) and (self.max_evaluations is None or self.max_evaluations > old):
+                raise ValueError(  # never a silent change
                     f"max_evaluations={self.max_evaluations} is larger than the budget of {old} that ended the run "
                     "in this archive; a finished run is not reopened: start a new archive and give it these "
                     "results with tell_prior"
@@ -311,6 +319,7 @@ class Pipeline:
         self.hold = int(state["hold"])
         self.spec = state.get("spec")
         self.stage_runs = int(state["stage_runs"])
+        self.face_ridgeline = bool(state.get("face_ridgeline", False))
         self.confirm = state.get("confirm")
         self.final = best_from_json(state.get("final"))
         if self.phase == Phase.STAGE and self.spec is not None:
@@ -322,10 +331,12 @@ class Pipeline:
 
     def ask(self, n: int | None) -> list[Any]:
         """Candidates of the current phase, at most ``n`` and at most what the budget leaves."""
+        asked = n
         for _ in range(MAX_STAGES + 4):  # each pass either hands out, waits, or moves to a later phase
             self.advance()
             if self.phase == Phase.DONE:
                 return []
+            n = asked
             if n is None and self.phase == Phase.GA and self.host.mode == "steady-state":
                 n = 1  # the steady-state default, with a budget too: the budget caps a request, it is not one
             room = self.room()
@@ -438,10 +449,13 @@ class Pipeline:
         if rec in STAGE_KINDS and self._start_stage(advice, ga_reasons):
             return
         if advice is not None and rec == "expand-bounds":
-            if self.expand is not None and self.expansions < self.expand.max_expansions:
+            # only a verdict of the data is deferred or acted on: a limit rule's stop (budget, generations,
+            # stagnation, failing evaluations, the noise-free tolerance) ends the run with the advice
+            verdict = all(r.rule in VERDICT_RULES for r in decision.reasons)
+            if verdict and self.expand is not None and self.expansions < self.expand.max_expansions:
                 self._expand(advice, ga_reasons)
                 return
-            if not advice.figures.get("best_on_box", True):
+            if verdict and not advice.figures.get("best_on_box", True):
                 self._defer_expand(advice, ga_reasons)
                 return
             note = (
@@ -452,29 +466,30 @@ class Pipeline:
             )
             direction = None if advice.direction is None else [float(v) for v in advice.direction]
             text = f"{advice.text}{note or ' (expand_bounds is off: recommend only)'}"
-            # the box stays: the best answer it allows lies on the face, so a ridgeline carries the best
-            # point there (it ends at the bounds, or hands back when it gains nothing by N_L) (0017)
-            advised = StopReason(
-                "expand-bounds",
-                text + "; a ridgeline extrapolation takes the best point to the face",
-                {"phase": Phase.GA.value, "direction": direction},
-            )
-            first = not any(r.rule == "expand-bounds" for r in self.reasons)
-            if (
-                first
-                and self.stage_runs < MAX_STAGES
-                and self._start_stage(advice, [*ga_reasons, advised], kind="ridgeline-extrapolation")
-            ):
+            if verdict and self.expand is None:
+                # the box stays: the best answer it allows lies on the face, so one ridgeline carries the best
+                # point there (it ends at the bounds, or hands back when it gains nothing by N_L) (0017)
+                if not self.face_ridgeline:
+                    self.face_ridgeline = True
+                    advised = StopReason(
+                        "expand-bounds",
+                        text + "; a ridgeline extrapolation takes the best point to the face",
+                        {"phase": Phase.GA.value, "direction": direction},
+                    )
+                    if self.stage_runs < MAX_STAGES and self._start_stage(
+                        advice, [*ga_reasons, advised], kind="ridgeline-extrapolation"
+                    ):
+                        return
+                    self.reasons.append(
+                        StopReason("expand-bounds", text, {"phase": Phase.GA.value, "direction": direction})
+                    )
+                # the data cannot tell the face's answer from the GA's, whose bounded operators still close in
+                # on the face; ending here left up to 100x the loss of the same GA at the budget on a noisy
+                # corner optimum (0017), so the GA goes on
+                self._defer_expand(advice, ga_reasons, on_box=True)
                 return
-            if first:  # the ridgeline could not start: the advice is recorded once
-                self.reasons.extend(ga_reasons)
-                self.reasons.append(
-                    StopReason("expand-bounds", text, {"phase": Phase.GA.value, "direction": direction})
-                )
-            # the face ridgeline gained nothing by N_L: the data cannot tell the face's answer from the GA's,
-            # whose bounded operators still close in on the face; ending here left up to 100x the loss of
-            # the same GA at the budget on a noisy corner optimum (0017), so the GA goes on
-            self._defer_expand(advice, ga_reasons, on_box=True)
+            self.reasons.extend(ga_reasons)
+            self._done(None, StopReason("expand-bounds", text, {"direction": direction}), Phase.GA)
             return
         self.reasons.extend(ga_reasons)
         self._done(None, None, Phase.GA)
@@ -520,7 +535,10 @@ class Pipeline:
         return True
 
     def _defer_expand(self, advice: Any, ga_reasons: list[StopReason], *, on_box: bool = False) -> None:
-        """``expand-bounds`` with the box fixed, the best point not yet on it: the GA goes on.
+        """``expand-bounds`` with the box fixed, on a verdict: the GA goes on.
+
+        Either the best point is not on the box yet (``on_box`` False), or it is and
+        the one ridgeline to the face has run (``on_box`` True; 0017).
 
         Ending here would leave the user a point short of the face, where the
         best answer inside a fixed box lies; and the data does not press on the
@@ -535,7 +553,8 @@ class Pipeline:
             count += int(self.reasons.pop().figures.get("count", 1))
         distance = advice.figures.get("wall_distance")
         why = (
-            "The best point is on the box and a ridgeline to the face gained nothing by N_L"
+            "The best point is on the box, and the data cannot tell the face's answer from the GA's (the ridgeline "
+            "to the face gained nothing by N_L, or could not run)"
             if on_box
             else "The best point is not on the bounds yet (distance to the nearest face "
             f"{'unknown' if distance is None else format(distance, '.3g')}, normalised units)"
@@ -554,7 +573,7 @@ class Pipeline:
             )
         )
         self.save()
-        logger.info("expand-bounds deferred (the best point is not on the box): the GA goes on")
+        logger.info("expand-bounds deferred (%s): the GA goes on", "on the box" if on_box else "not on the box yet")
 
     def _expand(self, advice: Any, ga_reasons: list[StopReason]) -> None:
         host = self.host
@@ -657,7 +676,7 @@ class Pipeline:
         reason = StopReason(
             "max-evaluations",
             f"{host._n_evaluations} evaluations reached the budget of {self.max_evaluations}",
-            {"n_evaluations": host._n_evaluations, "max_evaluations": self.max_evaluations},
+            {"n_evaluations": host._n_evaluations, "max_evaluations": self.max_evaluations, "run_budget": True},
         )
         if phase == Phase.GA:
             if host._ga_partial():

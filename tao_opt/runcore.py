@@ -144,7 +144,8 @@ def generation_row(
 ) -> GenerationDiagnostics:
     """The diagnostics row of a completed generation (the one row format: the GA's and the stoppers').
 
-    ``generation``, ``n_evaluations``, ``n_points`` (cleaned points), ``best_value`` (user's sign,
+    ``generation``, ``n_evaluations``, ``n_points`` (cleaned points), ``n_failed`` (failed records),
+    ``best_value`` (user's sign,
     None before any result), then the monitor's fields (``monitor.diagnose``; none when
     ``monitor`` is None or there is no data).
     """
@@ -153,6 +154,7 @@ def generation_row(
         "generation": int(generation),
         "n_evaluations": int(n_evaluations),
         "n_points": int(merged.y.size),
+        "n_failed": int(archive.n_failed),
         "best_value": None,
     }
     if merged.y.size:
@@ -162,6 +164,9 @@ def generation_row(
             try:
                 row.update(monitor.diagnose(X, y, space=space, maximize=maximize, generation=generation))
             except (ArithmeticError, np.linalg.LinAlgError) as exc:  # a numerical failure: no verdict, no stuck run
+                for stale in ("last_report", "last_facts", "last_advice"):  # the previous generation's verdict
+                    if hasattr(monitor, stale):
+                        setattr(monitor, stale, None)
                 logger.warning(
                     "generation %d: the topological analysis failed (%s: %s); no verdict for this generation",
                     generation,

@@ -1,3 +1,5 @@
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
 import numpy as np
@@ -112,3 +114,22 @@ def test_a_broken_evaluator_ends_the_run_instead_of_spending_the_budget():
     assert result.nfev <= 400 and result.status == 2 and not result.success
     assert [r.rule for r in result.stop_reasons] == ["evaluations-failing", "final-answer"]
     assert result.optimizer.archive.n_evaluated == 30 and result.fun > -0.1
+
+
+def test_steady_state_with_an_executor_keeps_its_workers_busy():
+    lock, running, seen = threading.Lock(), [0], []
+
+    def f(x):
+        with lock:
+            running[0] += 1
+            seen.append(running[0])
+        time.sleep(0.005)
+        with lock:
+            running[0] -= 1
+        return -float(np.sum((np.asarray(x) - 0.3) ** 2))
+
+    with ThreadPoolExecutor(4) as pool:
+        result = tao_opt.maximize(f, [(0, 1)] * 2, max_evaluations=120, seed=1, mode="steady-state", executor=pool,
+                                  progress=False, follow_up=False, stop_rules=[MaxGenerations(100)])
+    assert result.nfev == 120
+    assert max(seen) >= 3  # one evaluation at a time (max 1) once ask() returned one candidate and the runner waited

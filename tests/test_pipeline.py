@@ -321,3 +321,30 @@ def test_steady_state_with_candidates_always_out_still_reaches_the_stage():
     assert opt.stop().rules[0] == "topology-convergence"
     assert phases[0] == "ga" and "stage" in phases and opt.n_evaluations < 400 and most_out == 4
     assert np.allclose(opt.best.x, 0.3, atol=0.05)
+
+
+def _noisy_corner(seed):
+    rng = np.random.default_rng(seed + 99)
+    return lambda x: boundary(x) + 0.01 * float(rng.standard_normal())
+
+
+def test_a_limit_rule_is_never_deferred_on_the_box():
+    # before, once the face ridgeline had handed back, every GA stop was deferred: MaxGenerations(100) ran
+    # to generation 165, and a broken evaluator's FailureStreak was deferred too
+    rules = [r for r in default_stop_rules() if not isinstance(r, MaxGenerations)] + [MaxGenerations(25)]
+    opt = TAOptimizer([(-1, 1)] * 2, seed=1, stop_rules=rules)  # no budget
+    best, reasons = readme_loop(opt, _noisy_corner(1))
+    rules_seen = [r.rule for r in reasons]
+    assert "expand-bounds-deferred" in rules_seen and rules_seen[-3:] == ["max-generations", "expand-bounds",
+                                                                          "final-answer"]
+    assert opt.generation <= 26
+
+
+def test_with_expand_bounds_the_used_up_expansions_end_the_run_as_before():
+    # the face ridgeline and its deferrals are for a fixed box: with the expansions used up the run ends
+    # on the advice (before the fix it was deferred to the budget of 2,000)
+    opt = TAOptimizer([(-1, 1)] * 2, seed=1, max_evaluations=2000, expand_bounds=ExpandBounds(max_expansions=1))
+    best, reasons = readme_loop(opt, _noisy_corner(1))
+    rules_seen = [r.rule for r in reasons]
+    assert "expand-bounds-deferred" not in rules_seen and rules_seen[-2:] == ["expand-bounds", "final-answer"]
+    assert "allowed are used" in reasons[-2].message and opt.n_evaluations < 2000 and best.x[0] > 1.9

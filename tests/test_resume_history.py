@@ -67,3 +67,19 @@ def test_a_finished_run_is_not_reopened_silently_by_a_larger_budget(tmp_path):
         tao_opt.maximize(f, [(0, 1)] * 2, archive=path, max_evaluations=1000, seed=1, progress=False)
     again = tao_opt.maximize(f, [(0, 1)] * 2, archive=path, max_evaluations=60, seed=1, progress=False)
     assert again.nfev == 60 and np.array_equal(again.x, first.x)  # the same budget: the same answer, no evaluation
+
+
+def test_a_finished_run_with_a_users_budget_rule_runs_again_and_unlimited_is_refused(tmp_path):
+    def f(x):
+        return -float(np.sum((x - 0.3) ** 2))
+
+    path = tmp_path / "r.sqlite"
+    rules = [MaxEvaluations(60)]
+    first = tao_opt.maximize(f, [(0, 1)] * 2, archive=path, stop_rules=rules, seed=1, progress=False)
+    # the user's rule is not the run's budget: the same script again returns the same answer (it raised before)
+    again = tao_opt.maximize(f, [(0, 1)] * 2, archive=path, stop_rules=rules, seed=1, progress=False)
+    assert again.nfev == first.nfev and np.array_equal(again.x, first.x)
+    budget = tmp_path / "b.sqlite"
+    tao_opt.maximize(f, [(0, 1)] * 2, archive=budget, max_evaluations=60, seed=1, progress=False)
+    with pytest.raises(ValueError, match="max_evaluations=None is larger than the budget of 60"):
+        tao_opt.maximize(f, [(0, 1)] * 2, archive=budget, seed=1, progress=False)

@@ -72,6 +72,9 @@ def test_resolution_convergence_needs_a_noise_free_elite_at_the_best_value_and_a
     assert rule.check(Run(history=flat[:2])) is None  # k + 1 rows are needed
     # the elite 11 N_L below the best: not converged to the tolerance
     assert rule.check(Run(history=[_row(1.3, 1.3 - 11 * 1.3e-9) for _ in range(3)])) is None
+    # exact ties are a flat region (a needle's plateau), not convergence: no stop (it stopped at value 0 before)
+    assert rule.check(Run(history=[_row(0.0, 0.0, noise=1e-300) for _ in range(3)])) is None
+    assert rule.check(Run(history=[_row(1.3, 1.3) for _ in range(3)])) is None
     # noisy rows never agree, however tight the elite
     assert rule.check(Run(history=[_row(1.3, 1.3, noise=0.01, deterministic=False) for _ in range(3)])) is None
     # still improving by more than N_L per window: not stalled
@@ -89,12 +92,14 @@ def test_resolution_convergence_arguments_are_checked(kw):
         ResolutionConvergence(**kw)
 
 
-def test_failure_streak_stops_when_no_point_was_added_while_evaluations_were_told():
-    rows = [{"n_evaluations": 50 * g, "n_points": p} for g, p in zip(range(1, 5), (20, 30, 30, 30))]  # then none
+def test_failure_streak_stops_when_every_result_of_the_window_failed():
+    rows = [{"n_evaluations": 50 * g, "n_failed": f} for g, f in zip(range(1, 5), (30, 70, 120, 170))]
     reason = FailureStreak(2).check(Run(history=rows))
     assert reason is not None and reason.figures == {"generations": 2, "failed": 100}
-    assert FailureStreak(3).check(Run(history=rows)) is None  # the window reaches back to a successful generation
-    growing = [{"n_evaluations": 50 * g, "n_points": 45 * g} for g in range(1, 5)]
-    assert FailureStreak(2).check(Run(history=growing)) is None
+    assert FailureStreak(3).check(Run(history=rows)) is None  # the window reaches back to a successful result
+    # no failure at all while duplicates merge (n_points stalls): no stop (it stopped on n_points before)
+    merging = [{"n_evaluations": 50 * g, "n_points": 30, "n_failed": 0} for g in range(1, 5)]
+    assert FailureStreak(2).check(Run(history=merging)) is None
+    assert FailureStreak(2).check(Run(history=[{"n_evaluations": 50 * g} for g in range(1, 5)])) is None
     with pytest.raises(ValueError, match="generations"):
         FailureStreak(0)

@@ -364,8 +364,8 @@ class TAOptimizer:
 
         A batch is any iterable of candidates (or ids) with an iterable of as
         many values. Values follow :func:`tao_opt.evaluation.as_objective_value`
-        (Python or numpy real numbers, one-element arrays); None, NaN or
-        infinite mark the candidate failed (a GA candidate is then replaced by a
+        (Python or numpy real numbers, one-element arrays); None, NaN,
+        infinite or beyond 1e150 mark the candidate failed (a GA candidate is then replaced by a
         fresh one, up to ``max_replacements`` per generation). Results may
         arrive in any order; telling a pending candidate that was asked before
         a resume is allowed.
@@ -481,7 +481,7 @@ class TAOptimizer:
                 ids[i] = rid
             for i in (i for i, v in enumerate(numbers) if v is None):
                 (ids[i],) = self.archive.add_candidates(points[i : i + 1], -1, source=source)
-                self.archive.set_failed(ids[i], f"non-finite prior value {values[i]!r}")
+                self.archive.set_failed(ids[i], _failed_value(values[i]).replace("objective value", "prior value"))
         return ids
 
     def stop(self) -> StopDecision:
@@ -562,10 +562,15 @@ class TAOptimizer:
             if merged.y.size == 0:
                 return None
             saved = _monitor_state(self.monitor)  # the analysis again must not move the monitor's warm start
-            self.monitor.diagnose(
-                merged.X, merged.y, space=self.space, maximize=self.maximize, generation=max(0, self.generation - 1)
-            )
-            _restore_monitor(self.monitor, saved)
+            try:
+                self.monitor.diagnose(
+                    merged.X, merged.y, space=self.space, maximize=self.maximize, generation=max(0, self.generation - 1)
+                )
+            except (ArithmeticError, np.linalg.LinAlgError) as exc:  # as in generation_row: no verdict
+                logger.warning("the topological analysis failed (%s: %s); no recommendation", type(exc).__name__, exc)
+                return None
+            finally:
+                _restore_monitor(self.monitor, saved)
             advice = self.monitor.last_advice
         if advice is not None and advice.recommendation.value != "continue-ga" and start_points(advice) is None:
             advice = _with_starts(advice, self.archive, self.maximize)

@@ -169,7 +169,7 @@ class Stage(ABC):
     def tell(self, candidate_or_id: Any, value: Any) -> None:
         """Record the result of one candidate, or of a batch: any iterable of candidates with as many values.
 
-        A None, NaN or infinite value marks the candidate failed. Values follow
+        A None, NaN or infinite value (or a magnitude above 1e150) marks the candidate failed. Values follow
         :func:`tao_opt.evaluation.as_objective_value`.
 
         Raises:

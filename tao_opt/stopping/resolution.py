@@ -23,7 +23,8 @@ class ResolutionConvergence(StopRule):
 
     A row *agrees* when it is deterministic (``deterministic`` true: the monitor found
     exact repeats or the user gave ``noise_level=0``), has a noise level N_L > 0 (the
-    relative tolerance) and ``|best_value - elite_mean| <= factor * N_L``. The rule says
+    relative tolerance) and ``0 < |best_value - elite_mean| <= factor * N_L`` (exact ties
+    are a flat region of the objective, not a converged elite). The rule says
     stop when the last ``generations`` rows agree and the best value improved by at
     most N_L across them. Noisy runs never agree.
 
@@ -59,6 +60,8 @@ class ResolutionConvergence(StopRule):
             return None
         noise, spread = float(noise), abs(float(best) - float(mean))
         if not (math.isfinite(noise) and noise > 0 and math.isfinite(spread)) or spread > self.factor * noise:
+            return None
+        if spread == 0.0:  # exact ties: a flat region of the objective (a plateau off a needle), not convergence
             return None
         return spread, noise
 

@@ -121,8 +121,8 @@ class Stagnation(StopRule):
 class FailureStreak(StopRule):
     """Stop when every evaluation of the last ``generations`` generations failed.
 
-    Read from the history rows: the cleaned point count ``n_points`` did not grow over the
-    window while ``n_evaluations`` (results told, failures included) did. A broken evaluator
+    Read from the history rows: over the window, the failed records ``n_failed`` grew by as
+    much as the results told ``n_evaluations`` (failures included). A broken evaluator
     (a crashed solver, an expired licence) would otherwise spend the whole budget on
     failures; the run ends with the best answer so far, and a resume goes on once it is mended.
 
@@ -139,7 +139,7 @@ class FailureStreak(StopRule):
         self.generations = check_positive_int("generations", generations)
 
     def check(self, run: RunView) -> StopReason | None:
-        """A reason when the last ``generations`` rows added evaluations but no successful point, else None."""
+        """A reason when every result told over the last ``generations`` rows failed, else None."""
         rows = list(run.history)
         k = self.generations
         if len(rows) < k + 1:
@@ -147,10 +147,10 @@ class FailureStreak(StopRule):
         first, last = rows[-1 - k], rows[-1]
         try:
             told = int(last["n_evaluations"]) - int(first["n_evaluations"])
-            grown = int(last["n_points"]) - int(first["n_points"])
+            failed = int(last["n_failed"]) - int(first["n_failed"])
         except (KeyError, TypeError, ValueError):
-            return None
-        if told <= 0 or grown > 0:
+            return None  # rows without n_failed (an older archive): no verdict
+        if told <= 0 or failed < told:
             return None
         return StopReason(
             self.name,
