@@ -314,7 +314,7 @@ MAX_LEVELS = 10_000
 RESCALE_EXPONENT = 200
 
 
-def _power_of_two_shift(a: np.ndarray) -> int:
+def power_of_two_shift(a: np.ndarray) -> int:
     """``e`` such that ``max |a * 2**-e|`` lies in [0.5, 1), or 0 when ``max |a|`` is moderate (or 0)."""
     top = float(np.max(np.abs(a))) if a.size else 0.0
     if top == 0.0:
@@ -338,7 +338,7 @@ def _check_magnitudes(X: np.ndarray, y: np.ndarray, normalize: bool) -> tuple[in
             f"X column {j} spans more than float64 can hold in distances: max - min = "
             f"{float(X[:, j].max())!r} - {float(X[:, j].min())!r}; shift or scale X"
         )
-    return _power_of_two_shift(y), (0 if normalize else _power_of_two_shift(X))
+    return power_of_two_shift(y), (0 if normalize else power_of_two_shift(X))
 
 
 def _shifted(name: str, value: Any, shift: int) -> np.ndarray:
@@ -612,6 +612,17 @@ def _analyze_clean(
     )
 
 
+def noise_free_tolerance(J: np.ndarray, n_dims: int) -> float:
+    """N_L of a noise-free objective (the role of pycma's ``tolfun``): ``DETERMINISTIC_RTOL``
+    times the larger of the best value's magnitude and the elite's value range (``J``: the
+    values, higher is better; the elite: the ``5 (N + 1)`` best; scale 1 without values)."""
+    J = np.asarray(J, dtype=float)
+    elite = J[elite_indices(J, ELITE_PER_DIMENSION * (int(n_dims) + 1))]
+    if elite.size == 0:
+        return DETERMINISTIC_RTOL
+    return DETERMINISTIC_RTOL * max(abs(float(elite[0])), float(np.ptp(elite)), np.finfo(float).tiny)
+
+
 def _local_noise(noise: NoiseEstimate, Xn, J, merged, noise_level, scope: str) -> NoiseEstimate:
     """Add the level near the best point and, with ``scope="local"``, decide with it.
 
@@ -632,16 +643,16 @@ def _local_noise(noise: NoiseEstimate, Xn, J, merged, noise_level, scope: str) -
     )
     if noise_level is None and scope == "local":
         if local.deterministic:
-            elite = J[elite_indices(J, ELITE_PER_DIMENSION * (Xn.shape[1] + 1))]
-            scale = max(abs(float(elite[0])), float(np.ptp(elite)), np.finfo(float).tiny)
-            fields.update(level=DETERMINISTIC_RTOL * scale, method="noise-free (exact repeats): relative tolerance")
+            fields.update(
+                level=noise_free_tolerance(J, Xn.shape[1]), method="noise-free (exact repeats): relative tolerance"
+            )
         elif local.level is not None and local.level > 0:
             fields.update(level=float(local.level), method=local.method)
     elif noise_level is not None and float(noise_level) == 0.0:
-        elite = J[elite_indices(J, ELITE_PER_DIMENSION * (Xn.shape[1] + 1))]
-        scale = max(abs(float(elite[0])), float(np.ptp(elite)), np.finfo(float).tiny)
         fields.update(
-            level=DETERMINISTIC_RTOL * scale, method="noise-free (user): relative tolerance", deterministic=True
+            level=noise_free_tolerance(J, Xn.shape[1]),
+            method="noise-free (user): relative tolerance",
+            deterministic=True,
         )
     return dataclasses.replace(noise, **fields)
 

@@ -48,9 +48,9 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from tao_opt.analysis import DETERMINISTIC_RTOL, ELITE_PER_DIMENSION
+from tao_opt.analysis import noise_free_tolerance
 from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
-from tao_opt.topology.basin import LOCAL_METHODS, elite_indices
+from tao_opt.topology.basin import LOCAL_METHODS
 from tao_opt.topology.regression import local_regression, noise_sd_from_level
 
 __all__ = [
@@ -411,9 +411,7 @@ def _noise_of(report: Any, noise_level: float | None, noise_source: str = "user"
     """N_L to decide with and where it comes from (see :func:`landscape_facts`)."""
     if noise_level is not None and float(noise_level) == 0.0:  # noise-free: the analysis's relative tolerance
         J = np.asarray(report.y, dtype=float)
-        elite = J[elite_indices(J if report.maximize else -J, ELITE_PER_DIMENSION * (int(report.n_dims) + 1))]
-        scale = max(abs(float(elite[0])), float(np.ptp(elite)), np.finfo(float).tiny) if elite.size else 1.0
-        return DETERMINISTIC_RTOL * scale, "deterministic"
+        return noise_free_tolerance(J if report.maximize else -J, int(report.n_dims)), "deterministic"
     if noise_level is not None:
         return float(noise_level), noise_source
     noise = report.noise

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from tao_opt.analysis import NOISE_ESTIMATORS, RESCALE_EXPONENT, analyze
+from tao_opt.analysis import NOISE_ESTIMATORS, analyze, power_of_two_shift
 from tao_opt.decisions import (
     CURVES,
     DEFAULT_MAX_MULTISTART,
@@ -378,8 +378,7 @@ class TopologyMonitor:
         """The basin test and the repeats to ask for, from the report's cleaned data and noise levels."""
         J = np.asarray(report.y, dtype=float) * (1.0 if report.maximize else -1.0)
         # an exact power-of-two rescaling, as analyze() makes: the fit squares the values (1e160 overflows)
-        shift = math.frexp(float(np.max(np.abs(J))))[1] if J.size else 0
-        shift = shift if abs(shift) > RESCALE_EXPONENT else 0
+        shift = power_of_two_shift(J)
         J = np.ldexp(J, -shift)
         U = report.unit_coordinates()
         n_dims = U.shape[1]

@@ -262,27 +262,40 @@ def check_noise_level(noise_level: Any) -> float:
     """A stage's ``noise_level`` as a float (None: 0).
 
     Raises:
-        ValueError: a bool, a non-number, a negative or a non-finite value (the message names it).
+        ValueError: a bool, a non-number, a negative, non-finite or above 1e150 value (the message names it).
     """
     if noise_level is None:
         return 0.0
-    if isinstance(noise_level, (bool, np.bool_)) or not isinstance(noise_level, (int, float, np.integer, np.floating)):
-        raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
-    if not (math.isfinite(float(noise_level)) and 0 <= noise_level <= MAX_OBJECTIVE_MAGNITUDE):
+    if (
+        isinstance(noise_level, (bool, np.bool_))
+        or not isinstance(noise_level, (int, float, np.integer, np.floating))
+        or not (math.isfinite(float(noise_level)) and 0 <= noise_level <= MAX_OBJECTIVE_MAGNITUDE)
+    ):
         raise ValueError(
             f"noise_level must be a number in [0, {MAX_OBJECTIVE_MAGNITUDE:g}] or None, got {noise_level!r}"
         )
     return float(noise_level)
 
 
-def stage_rng(seed: Any) -> np.random.Generator:
-    """The stage's generator from ``seed``: None, an integer >= 0, or a ``numpy.random.Generator``.
+def check_seed(seed: Any, *, generator: bool = True) -> Any:
+    """``seed`` when it is None, an integer >= 0 or (with ``generator``) a ``numpy.random.Generator``.
 
     Raises:
         ValueError: anything else (the message names ``seed``).
     """
-    if isinstance(seed, np.random.Generator):
+    if generator and isinstance(seed, np.random.Generator):
         return seed
     if seed is not None and (isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0):
-        raise ValueError(f"seed must be None, an integer >= 0 or a numpy Generator, got {seed!r}")
-    return np.random.default_rng(seed)
+        kinds = "None, an integer >= 0 or a numpy Generator" if generator else "None or an integer >= 0"
+        raise ValueError(f"seed must be {kinds}, got {seed!r}")
+    return seed
+
+
+def stage_rng(seed: Any) -> np.random.Generator:
+    """The stage's generator from ``seed`` (:func:`check_seed`).
+
+    Raises:
+        ValueError: a seed :func:`check_seed` refuses.
+    """
+    seed = check_seed(seed)
+    return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)

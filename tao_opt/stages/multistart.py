@@ -10,7 +10,7 @@ import numpy as np
 from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.runcore import batch_pairs, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.stages.base import check_noise_level
+from tao_opt.stages.base import check_noise_level, check_seed
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stopping.base import StopDecision, StopReason
 
@@ -65,10 +65,7 @@ class MultistartGradientAscent:
         pts = space.check_points(starts, argument="starts", inside=True)
         if pts.shape[0] < 1:
             raise ValueError("starts must hold at least one point, got none")
-        if seed is not None and (
-            isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0
-        ):
-            raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
+        seed = check_seed(seed, generator=False)
         noise_level = check_noise_level(noise_level)
         children = np.random.SeedSequence(seed).spawn(pts.shape[0])
         total = default_budget(space.dim) * pts.shape[0] if max_evaluations is None else max_evaluations
