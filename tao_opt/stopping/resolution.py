@@ -14,6 +14,7 @@ import math
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 from tao_opt.stopping.rows import row_value, window_stall
+from tao_opt.stopping.rules import check_positive_int
 
 __all__ = ["ResolutionConvergence"]
 
@@ -40,15 +41,13 @@ class ResolutionConvergence(StopRule):
     name = "resolution-reached"
 
     def __init__(self, *, generations: int = 2, factor: float = 10.0) -> None:
-        if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
-            raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
         if (
             isinstance(factor, bool)
             or not isinstance(factor, (int, float))
             or not (math.isfinite(factor) and factor > 0)
         ):
             raise ValueError(f"factor must be a finite number > 0, got {factor!r}")
-        self.generations = generations
+        self.generations = check_positive_int("generations", generations)
         self.factor = float(factor)
 
     def _spread(self, row: object) -> tuple[float, float] | None:
