@@ -43,7 +43,7 @@ from tao_opt.decisions import (
 )
 from tao_opt.profile import settings_for
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.topology.basin import REPEATS_NEAR_BEST, BasinFit, elite_indices, repeat_target_dof, widening_basin
+from tao_opt.topology.basin import BasinFit, elite_indices, repeat_target_dof, widening_basin
 from tao_opt.topology.depth import halfspace_depth
 from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.neighbors import NeighborCache
@@ -110,17 +110,18 @@ ROW_FIELDS = (
 
 
 def default_replicate_dof(n_dims: int) -> int:
-    """Degrees of freedom of the elite's repeats the monitor asks for: ``max(10, 2 (N + 1))``,
-    the local level's pool (:func:`~tao_opt.topology.basin.repeat_target_dof`)."""
+    """Degrees of freedom of the best point's own repeats the monitor asks for:
+    :func:`~tao_opt.topology.basin.repeat_target_dof` (5), the local level's pool."""
     return repeat_target_dof(n_dims)
 
 
 def default_replicate_budget(n_dims: int) -> int:
-    """Repeated evaluations the monitor may ask for, in all: ``3`` x :func:`default_replicate_dof`.
+    """Repeated evaluations the monitor may ask for, in all: ``3 max(10, 2 (N + 1))``.
 
-    Room to measure the level again as the elite moves, at under 5 % of a ``250 (N + 1)`` budget.
+    Room to measure the level again at 6 to 13 successive best points as the GA moves, at
+    under 5 % of a ``250 (N + 1)`` budget (30 in 2-D, 36 in 5-D, 66 in 10-D).
     """
-    return 3 * default_replicate_dof(n_dims)
+    return 3 * max(10, 2 * (int(n_dims) + 1))
 
 
 def default_basin_size(n_dims: int) -> int:
@@ -393,9 +394,7 @@ class TopologyMonitor:
         fit_dof = noise.local_dof if noise.method == noise.local_method and noise.local_dof > 0 else None
         basin = widening_basin(U, J, default_basin_size(n_dims), fit_level, fit_dof)
         budget = default_replicate_budget(n_dims) if self.replicate_budget is None else self.replicate_budget
-        return basin, _replicates(
-            report, U, J, elite_indices(J, min_points), budget, user_noise=self.noise_level is not None
-        )
+        return basin, _replicates(report, elite_indices(J, min_points), budget, user_noise=self.noise_level is not None)
 
     def _depth_of_best(self, report: Any) -> int | None:
         """Halfspace depth of the report's best point (normalised coordinates).
@@ -436,17 +435,14 @@ def _global_level(report: Any) -> float | None:
     return None
 
 
-def _replicates(
-    report: Any, U: np.ndarray, J: np.ndarray, elite: np.ndarray, budget: int, *, user_noise: bool
-) -> list[list[float]]:
+def _replicates(report: Any, elite: np.ndarray, budget: int, *, user_noise: bool) -> list[list[float]]:
     """Points to evaluate again (user units) so that the noise is measured where the decision is made.
 
     None while the user gave the noise level or the budget of repeats is spent; the best point
     once when nothing was repeated yet (a noise-free objective shows itself by an exact repeat);
-    then, while the elite's repeats give fewer than :func:`default_replicate_dof` degrees of
-    freedom, the best point and the elite points nearest to it (as many as degrees of freedom
-    are missing, at least 2 and at most ``N + 1`` a generation): where the noise grows away from
-    the best point, farther repeats would overstate it there.
+    then the best point again while its own repeats give fewer than :func:`default_replicate_dof`
+    degrees of freedom (as many as are missing, at most ``N + 1`` a generation): where the noise
+    grows away from the best point, repeats at its neighbours would overstate it there.
     """
     counts = np.asarray(report.counts, dtype=int)
     n_repeats = int((counts - 1).sum())
@@ -457,17 +453,14 @@ def _replicates(
     if n_repeats == 0:
         picks = [int(elite[0])]
     else:
-        target = default_replicate_dof(report.n_dims)
-        have = noise.local_dof if noise.local_method == REPEATS_NEAR_BEST else 0
-        if have >= target:
+        # the best point itself, until its own repeats give the level's degrees of freedom (at
+        # most N + 1 a generation): the noise is measured where the decision is made, and it
+        # may grow away from there; a new best point is measured again
+        best = int(elite[0])
+        missing = default_replicate_dof(report.n_dims) - (int(counts[best]) - 1)
+        if missing <= 0:
             return []
-        n_picks = min(max(2, target - have), int(report.n_dims) + 1)
-        # the elite nearest the best point first (the noise is measured where the decision is
-        # made: it may grow away from there), the least evaluated among equally near
-        others = elite[1:]
-        near = np.linalg.norm(U[others] - U[elite[0]], axis=1)
-        rest = others[np.lexsort((-J[others], counts[others], near))]
-        picks = [int(elite[0]), *(int(i) for i in rest[: n_picks - 1])]
+        picks = [best] * min(missing, int(report.n_dims) + 1)
     return [[float(v) for v in report.X[i]] for i in picks[:left]]
 
 

@@ -165,19 +165,32 @@ def test_a_converged_elite_is_widened_until_the_basin_shows():
     assert np.allclose(wide.optimum, 0.5, atol=0.03)
 
 
-def test_repeats_nearest_the_best_measure_the_noise_there():
-    """Noise growing with the distance from the optimum (sd 0.002 at the best point, up to 0.02
-    at the elite's edge): the pooled level is taken from the nearest repeats first."""
-    rng = np.random.default_rng(13)
+@pytest.mark.parametrize("seed", range(6))
+def test_repeats_at_the_best_point_measure_the_noise_there_where_it_grows_away(seed):
+    """Noise growing with the distance from the optimum (sd 0.002 at the best point, 4 to 20
+    times that at its repeated neighbours): the best point's own 5 degrees of freedom give the
+    level, within a factor 2 of the truth there; pooling the neighbours overstated it 4 times and
+    more (the level before 0019)."""
+    rng = np.random.default_rng(13 + seed)
     U = np.clip(0.5 + 0.1 * rng.standard_normal((200, 2)), 0, 1)
     U[0] = 0.5
     sd = 0.002 + 0.15 * np.linalg.norm(U - 0.5, axis=1)
     order = np.argsort(np.linalg.norm(U - 0.5, axis=1))
-    rep = np.concatenate([np.repeat(order[:1], 12), np.repeat(order[1:6], 2), np.repeat(order[20:30], 2)])
+    rep = np.concatenate([np.repeat(order[:1], 5), np.repeat(order[1:6], 2), np.repeat(order[20:30], 2)])
     U2 = np.vstack([U, U[rep]])
     sd2 = np.append(sd, sd[rep])
     y = bowl(U2) + sd2 * rng.standard_normal(len(U2))
+    y[np.all(U2 == 0.5, axis=1)] += 0.1  # the best point is the best by its mean (its spread unchanged)
     m = merge_duplicates(U2, y)
+    elite = elite_indices(m.y, 30)
+    assert np.allclose(m.X[elite[0]], 0.5)
+    local = local_noise_level(m.X, m.y, m.counts, m.spread, elite)
+    assert local.method == "repeats at the best point" and local.dof == 5
+    assert level_of(0.002) / 2 <= local.level <= 2 * level_of(0.002)
+    # with its repeats gone the neighbours' repeats decide, nearest first (5 dof)
+    keep = np.ones(len(U2), bool)
+    keep[len(U) : len(U) + 5] = False
+    m = merge_duplicates(U2[keep], y[keep])
     local = local_noise_level(m.X, m.y, m.counts, m.spread, elite_indices(m.y, 30))
-    assert local.method == "repeats near the best"
-    assert local.level < 2 * level_of(float(sd[order[:6]].mean()))
+    assert local.method == "repeats near the best" and local.dof >= 5
+    assert local.level < 2 * level_of(float(sd[order[1:6]].max()))

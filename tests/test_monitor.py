@@ -165,23 +165,28 @@ def test_noise_free_objective_declared_or_shown_by_exact_repeats():
     assert shown["replicate_x"] == []
 
 
-def test_replicates_asked_for_the_best_point_first_then_until_the_local_level_has_dof():
+def test_replicates_measure_the_best_point_itself_until_its_repeats_give_the_dof():
     rng = np.random.default_rng(4)
     X, y = bowl_data(rng)
     mon = TopologyMonitor()
     row = mon.diagnose(X, y, space=SPACE2, maximize=True, generation=1)
     b = mon.last_report.best_index
     assert row["replicate_x"] == [pytest.approx(list(mon.last_report.X[b]))]
-    # with 3 repeats (3 degrees of freedom) more are asked for: the best point and the least
-    # repeated elite points, at most N + 1 = 3 a generation
+    # the best point has 1 degree of freedom of its own: 4 are missing, at most N + 1 = 3 a
+    # generation, all at the best point (not at its neighbours, where the noise may be larger)
     top = np.argsort(-y)
     Xr = np.vstack([X, X[top[:3]]])
-    yr = np.concatenate([y, y[top[:3]] + 0.001 * rng.standard_normal(3)])
+    yr = np.concatenate([y, y[top[:3]] - 0.001 * np.abs(rng.standard_normal(3))])
     row = mon.diagnose(Xr, yr, space=SPACE2, maximize=True, generation=2)
-    assert row["noise_local_dof"] == 3 and len(row["replicate_x"]) == 3
-    # once the repeats give max(10, 2 (N + 1)) = 10 degrees of freedom nothing more is asked for
-    Xr = np.vstack([X] + [X[top[:5]]] * 2)
-    yr = np.concatenate([y] + [y[top[:5]] + 0.001 * rng.standard_normal(5) for _ in range(2)])
+    best = mon.last_report.X[mon.last_report.best_index]
+    assert np.allclose(best, X[top[0]])
+    assert row["noise_local_dof"] == 3 and row["noise_local_method"] == "repeats near the best"
+    assert len(row["replicate_x"]) == 3 and np.allclose(row["replicate_x"], np.tile(best, (3, 1)))
+    # once the best point's own repeats give 5 degrees of freedom, the level is theirs and
+    # nothing more is asked for
+    Xr = np.vstack([X, np.tile(X[top[0]], (5, 1)), X[top[1:3]]])
+    yr = np.concatenate([y, y[top[0]] - 0.001 * np.abs(rng.standard_normal(5)), y[top[1:3]] - 0.01])
     row = mon.diagnose(Xr, yr, space=SPACE2, maximize=True, generation=3)
-    assert row["n_repeats"] == 10 and row["noise_local_dof"] == 10 and row["replicate_x"] == []
-    assert row["noise_local_method"] == "repeats near the best" and row["noise_source"] == "local"
+    assert np.allclose(mon.last_report.X[mon.last_report.best_index], X[top[0]])
+    assert row["noise_local_dof"] == 5 and row["replicate_x"] == []
+    assert row["noise_local_method"] == "repeats at the best point" and row["noise_source"] == "local"

@@ -335,8 +335,10 @@ def test_a_limit_rule_is_never_deferred_on_the_box():
     opt = TAOptimizer([(-1, 1)] * 2, seed=1, stop_rules=rules)  # no budget
     best, reasons = readme_loop(opt, _noisy_corner(1))
     rules_seen = [r.rule for r in reasons]
-    assert "expand-bounds-deferred" in rules_seen and rules_seen[-3:] == ["max-generations", "expand-bounds",
-                                                                          "final-answer"]
+    first_limit = rules_seen.index("max-generations")
+    # the limit ends the GA at once (the last verdict's stage, if any, then finishes the run)
+    assert "expand-bounds-deferred" in rules_seen[:first_limit]
+    assert "expand-bounds-deferred" not in rules_seen[first_limit:] and rules_seen[-1] == "final-answer"
     assert opt.generation <= 26
 
 

@@ -39,14 +39,22 @@ __all__ = [
     "BASIN_ALPHA",
     "DETERMINISTIC_FIT_RTOL",
     "REPEATS_NEAR_BEST",
+    "REPEATS_AT_BEST",
+    "BEST_REPEAT_DOF",
     "PAIRS_NEAR_BEST",
     "LOCAL_METHODS",
 ]
 
 #: The methods of a level measured near the best point (``LocalNoise.method``).
 REPEATS_NEAR_BEST = "repeats near the best"
+REPEATS_AT_BEST = "repeats at the best point"
 PAIRS_NEAR_BEST = "close pairs near the best"
-LOCAL_METHODS = (REPEATS_NEAR_BEST, PAIRS_NEAR_BEST)
+LOCAL_METHODS = (REPEATS_AT_BEST, REPEATS_NEAR_BEST, PAIRS_NEAR_BEST)
+#: Degrees of freedom of the repeats the local level pools, nearest to the best point first; the
+#: best point's own repeats alone once they give as many (relative standard error of the standard
+#: deviation about ``1 / sqrt(2 nu)``: 32 %). Where the noise grows away from the best point,
+#: repeats at its neighbours overstate it there (design record 0019).
+BEST_REPEAT_DOF = 5
 
 #: Fewest degrees of freedom (sum of repeats minus one per point) for a level from repeats.
 MIN_REPEAT_DOF = 2
@@ -74,7 +82,7 @@ class LocalNoise:
         level: N_L there (mean ``|difference|`` of two evaluations of one point,
             objective units), 0 when repeats agree exactly, None when the data
             cannot tell.
-        method: ``"repeats near the best"``, ``"exact repeats"``, ``"close pairs near the best"`` or ``"none"``.
+        method: ``"repeats at the best point"``, ``"repeats near the best"``, ``"exact repeats"``, ``"close pairs near the best"`` or ``"none"``.
         dof: repeats: the sum over repeated points of (evaluations - 1); pairs: the number of pairs.
         deterministic: repeated evaluations exist and all agree exactly.
         n_repeats: evaluations beyond the first of a point, over all the data.
@@ -133,11 +141,14 @@ class BasinFit:
 
 
 def repeat_target_dof(n_dims: int) -> int:
-    """Degrees of freedom of the repeats near the best point that the local level pools (the
-    nearest first), and that the monitor's replicates aim at: ``max(10, 2 (N + 1))``. The noise
-    standard deviation from ``nu`` degrees of freedom has a relative standard error of about
-    ``1 / sqrt(2 nu)``: 22 % or better."""
-    return max(10, 2 * (int(n_dims) + 1))
+    """Degrees of freedom of the repeats that the local level pools, nearest to the best point
+    first (the best point's own first), and that the monitor's replicates of the best point aim
+    at: :data:`BEST_REPEAT_DOF` in every dimension (``n_dims`` is accepted for a rule that would
+    grow with N). The noise standard deviation from ``nu`` degrees of freedom has a relative
+    standard error of about ``1 / sqrt(2 nu)``: 32 % at 5. More degrees of freedom pooled from
+    farther points overstate the noise where it grows away from the best point (0019)."""
+    int(n_dims)
+    return BEST_REPEAT_DOF
 
 
 def elite_indices(J: np.ndarray, size: int) -> np.ndarray:
@@ -161,7 +172,9 @@ def local_noise_level(
 
     Returns:
         A :class:`LocalNoise`. Repeats: the pooled standard deviation s of the
-        elite's repeated points, ``N_L = 2 s / sqrt(pi)`` (at least
+        repeated points among the elite and their neighbours, nearest to the best point first up
+        to :func:`repeat_target_dof` degrees of freedom (``"repeats at the best point"`` when the
+        best point's own repeats give them), ``N_L = 2 s / sqrt(pi)`` (at least
         :data:`MIN_REPEAT_DOF` degrees of freedom). Pairs: each point of the
         ``2 |elite|`` nearest to the best with its nearest neighbour among them
         when closer than the paper's 0.5 % of the data's extent, slope-corrected as in :func:`~tao_opt.topology.noise.corrected_close_pair_level`
@@ -184,7 +197,8 @@ def local_noise_level(
         _, near0 = cKDTree(U).query(U[elite], k=min(m, U.shape[1] + 2))
         near0 = np.unique(np.asarray(near0).ravel())
         e = near0[counts[near0] > 1]
-        # nearest to the best point first, up to the repeats' target: where the noise grows away
+        # nearest to the best point first (its own repeats, when it has some, first), up to the
+        # repeats' target: where the noise grows away
         # from the best point, farther repeats would overstate it there
         e = e[np.argsort(np.linalg.norm(U[e] - U[elite[0]], axis=1), kind="stable")]
         cum = np.cumsum(counts[e] - 1)
@@ -192,7 +206,8 @@ def local_noise_level(
         dof = int((counts[e] - 1).sum())
         if dof >= MIN_REPEAT_DOF:
             sd = math.sqrt(float(((counts[e] - 1) * spread[e] ** 2).sum()) / dof)
-            return LocalNoise(sd / LEVEL_TO_SD, REPEATS_NEAR_BEST, dof, False, n_repeats)
+            method = REPEATS_AT_BEST if e.tolist() == [int(elite[0])] else REPEATS_NEAR_BEST
+            return LocalNoise(sd / LEVEL_TO_SD, method, dof, False, n_repeats)
     if elite.size == 0 or m < 3:
         return LocalNoise(None, "none", 0, False, n_repeats)
     k = min(m, max(2 * elite.size, 4 * (U.shape[1] + 1)))
