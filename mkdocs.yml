@@ -134,6 +134,7 @@ nav:
       - design/0016-no-harm-at-the-box.md
       - design/0017-resolution-reached.md
       - design/0018-one-optimizer-per-archive-object.md
+      - design/0019-noise-at-the-best-point.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
