@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tao_opt.archive import Archive
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.space import SearchSpace
 
 
@@ -175,10 +176,12 @@ def test_to_csv_refuses_clashing_parameter_names(tmp_path):
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
+# values as tell() takes them: finite, of magnitude at most MAX_OBJECTIVE_MAGNITUDE (1e150)
+usable = st.floats(min_value=-MAX_OBJECTIVE_MAGNITUDE, max_value=MAX_OBJECTIVE_MAGNITUDE)
 
 
 @settings(max_examples=25, deadline=None)
-@given(rows=st.lists(st.tuples(finite, finite, st.one_of(st.none(), finite)), min_size=1, max_size=8))
+@given(rows=st.lists(st.tuples(finite, finite, st.one_of(st.none(), usable)), min_size=1, max_size=8))
 def test_any_finite_floats_round_trip_exactly_through_csv_and_sqlite(rows):
     a = Archive()
     for x0, x1, value in rows:
@@ -194,6 +197,28 @@ def test_any_finite_floats_round_trip_exactly_through_csv_and_sqlite(rows):
         with Archive(Path(folder) / "t.sqlite") as c:
             assert c.records() == a.records()
             assert c.evaluated_arrays()[0].tobytes() == a.evaluated_arrays()[0].tobytes()
+
+
+def test_values_beyond_the_bound_are_refused_by_the_archive_and_failures_in_a_csv(tmp_path):
+    """The archive stores what tell() takes: 1e200 told is a failure, so the archive refuses it too,
+    and a CSV holding it gives a failed record (a run on it took 1e200 as its best value before)."""
+    a = Archive()
+    with pytest.raises(ValueError, match=r"magnitude at most 1e\+150, got 1e\+200 at index 1"):
+        a.add_evaluated([[0.0], [1.0]], [1.0, 1e200])
+    (rid,) = a.add_candidates([[0.5]], 0)
+    with pytest.raises(ValueError, match=r"magnitude at most 1e\+150, got -1e\+151"):
+        a.set_value(rid, -1e151)
+    a.set_value(rid, -1e150)  # the bound itself is a value
+    assert a.n_evaluated == 1 and a.points()[1].tolist() == [-1e150]
+    path = tmp_path / "big.csv"
+    path.write_text("a,value\n0.1,1.0\n0.2,1e200\n0.3,-inf\n")
+    b = Archive.from_csv(path)
+    recs = b.records()
+    assert [r.status for r in recs] == ["evaluated", "failed", "failed"]
+    assert recs[1].reason == "value '1e200' beyond +-1e+150 in CSV" and "non-finite" in recs[2].reason
+    path.write_text("a,value,status\n0.1,1.0,evaluated\n0.2,1e200,evaluated\n")
+    with pytest.raises(ValueError, match=r"line 3.*magnitude at most 1e\+150, got '1e200'"):
+        Archive.from_csv(path)
 
 
 # --------------------------------------------------------------------------- hostile tables

@@ -20,6 +20,7 @@ from tao_opt.archive.evaluated import EvaluatedRows
 from tao_opt.archive.record import EVALUATED, FAILED, PENDING, STATUSES, Record
 from tao_opt.archive.storage import MemoryStorage, SQLiteStorage, Storage, loads_stored
 from tao_opt.archive.transaction import Transaction, TransactionLog
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.report import TopologyReport
 from tao_opt.space import SearchSpace
 from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, MergedPoints, close_pairs
@@ -254,15 +255,18 @@ class Archive:
 
         Raises:
             ValueError: bad ``xs`` (see :meth:`add_candidates`); ``values`` not one
-                finite number per point.
+                finite number of magnitude at most 1e150 per point.
         """
         X = self._check_xs(xs)
         y = _float_array(values, "values").reshape(-1)
         if y.size != X.shape[0]:
             raise ValueError(f"values must hold one number per point: got {y.size} values for {X.shape[0]} points")
-        bad = np.flatnonzero(~np.isfinite(y))
+        bad = np.flatnonzero(~(np.abs(y) <= MAX_OBJECTIVE_MAGNITUDE))  # NaN fails the comparison too
         if bad.size:
-            raise ValueError(f"values must be finite, got {y[bad[0]]!r} at index {bad[0]}")
+            raise ValueError(
+                f"values must be finite numbers of magnitude at most {MAX_OBJECTIVE_MAGNITUDE:g}, "
+                f"got {float(y[bad[0]])!r} at index {bad[0]}"
+            )
         generation, source = _check_int(generation, "generation"), _check_source(source)
         now = time.time()
         return self._append([
@@ -291,14 +295,15 @@ class Archive:
 
         Args:
             id: the record id.
-            value: the objective value, a finite float.
+            value: the objective value, a finite float of magnitude at most 1e150
+                (``MAX_OBJECTIVE_MAGNITUDE``, as tell takes it).
             when: tell time, seconds since the epoch (default now).
 
         Raises:
             KeyError: unknown id.
-            ValueError: ``value`` not a finite number, or the record is not
-                pending (the message names the id and its status); the archive
-                is unchanged.
+            ValueError: ``value`` not a finite number of magnitude at most 1e150, or the
+                record is not pending (the message names the id and its status); the
+                archive is unchanged.
         """
         number = _check_value(value)
         when = _check_time(when)
@@ -746,7 +751,8 @@ def _check_source(source: Any) -> str:
 
 
 def _check_value(value: Any) -> float:
-    if type(value) is float and math.isfinite(value):
+    """A value the archive may store: finite, of magnitude at most MAX_OBJECTIVE_MAGNITUDE (as tell)."""
+    if type(value) is float and abs(value) <= MAX_OBJECTIVE_MAGNITUDE:
         return value
     if isinstance(value, (bool, np.bool_, str, bytes, np.timedelta64, np.datetime64)) or (
         isinstance(value, np.ndarray) and value.dtype.kind not in "iuf"
@@ -756,8 +762,11 @@ def _check_value(value: Any) -> float:
         number = float(value)
     except (TypeError, ValueError, OverflowError):
         raise ValueError(f"value must be a finite number, got {value!r}") from None
-    if not math.isfinite(number):
-        raise ValueError(f"value must be a finite number, got {number!r} (tell non-finite results as failures)")
+    if not abs(number) <= MAX_OBJECTIVE_MAGNITUDE:
+        raise ValueError(
+            f"value must be a finite number of magnitude at most {MAX_OBJECTIVE_MAGNITUDE:g}, got {number!r} "
+            "(tell such results as failures)"
+        )
     return number
 
 

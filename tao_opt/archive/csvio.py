@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from tao_opt.archive.record import EVALUATED, FAILED, STATUSES, Record, Status
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.space import SearchSpace
 
 __all__ = ["MISSING_VALUE_REASON", "parameter_columns", "parse_csv", "write_csv"]
@@ -204,9 +205,11 @@ def parse_csv(
       (or inf / nan): ``1_0``, ``0x1A`` and other scripts' digits are not numbers.
     * Without a status column, a row whose objective is empty or NaN becomes
       a failed record with reason ``"missing value in CSV"`` (an infinite
-      value: reason ``"non-finite value ... in CSV"``), all others are
+      value: reason ``"non-finite value ... in CSV"``; a value beyond
+      ``+-1e150``, as :meth:`~tao_opt.TAOptimizer.tell` takes it: reason
+      ``"value ... beyond +-1e+150 in CSV"``), all others are
       evaluated. With a status column the status is kept: an evaluated row
-      must have a finite value, a pending or failed row must have none.
+      must have a finite value of magnitude at most 1e150, a pending or failed row must have none.
       ``status_column="status"`` (the default) may be absent; another name
       must exist.
     * Missing ``generation`` is -1, missing ``source`` is ``"csv"``, missing
@@ -309,17 +312,26 @@ def _parse_row(
     text = table.cell(row, objective).strip(_BLANK)
     value = table.number(line, row, objective, finite=False) if text else math.nan
     reason = table.cell(row, "reason")
+    usable = abs(value) <= MAX_OBJECTIVE_MAGNITUDE  # as tell(): beyond it, squares overflow; NaN is not
     if status_column is None:
-        status: Status = EVALUATED if math.isfinite(value) else FAILED
+        status: Status = EVALUATED if usable else FAILED
         if status == FAILED and not reason:
-            reason = MISSING_VALUE_REASON if math.isnan(value) else f"non-finite value {text!r} in CSV"
+            if math.isnan(value):
+                reason = MISSING_VALUE_REASON
+            elif math.isinf(value):
+                reason = f"non-finite value {text!r} in CSV"
+            else:
+                reason = f"value {text!r} beyond +-{MAX_OBJECTIVE_MAGNITUDE:g} in CSV"
     else:
         text_status = table.cell(row, status_column).strip()
         if text_status not in STATUSES:
             raise ValueError(f"{table.where(line, status_column)}: status {text_status!r} is not one of {STATUSES}")
         status = text_status
-        if status == EVALUATED and not math.isfinite(value):
-            raise ValueError(f"{table.where(line, objective)}: an evaluated row needs a finite value, got {text!r}")
+        if status == EVALUATED and not usable:
+            raise ValueError(
+                f"{table.where(line, objective)}: an evaluated row needs a finite value of magnitude at most "
+                f"{MAX_OBJECTIVE_MAGNITUDE:g}, got {text!r}"
+            )
         if status != EVALUATED and text:
             raise ValueError(f"{table.where(line, objective)}: a {status} row must not have a value, got {text!r}")
     return Record(
