@@ -181,3 +181,32 @@ def test_a_ridgeline_that_finds_nothing_above_its_start_hands_the_run_back():
         st.tell(cs, [f(c.x) for c in cs])
     assert st.stop().rules == ["hand-back"]
     assert "hands the run back" in st.stop().reasons[0].message
+
+
+def test_noise_growing_away_from_the_optimum_is_measured_at_the_best_point():
+    """Noise ``0.05 |x - x*| Z`` (zero at the optimum, as sphere-distance): the local level the
+    decisions use is, in the median over the rows, within a factor 2 of the truth at the row's best
+    point (the issue's target), and so it is where it is the best point's own repeats."""
+    x_opt = np.array([0.3, -0.2])
+    ratios, own = [], []
+    for seed in range(6):
+        rng = np.random.default_rng(50 + seed)
+
+        def f(x):
+            d = float(np.linalg.norm(np.asarray(x) - x_opt))
+            return -(d**2) + 0.05 * d * rng.standard_normal()
+
+        opt = TAOptimizer([(-1.0, 1.0)] * 2, seed=seed, stop_rules=[MaxGenerations(10)])
+        while not opt.stop():
+            for c in opt.ask():
+                opt.tell(c, f(c.x))
+        for row in opt.history:
+            if row.get("noise_source") == "local":
+                assert row["noise_level"] == row["noise_local"]
+                d = float(np.linalg.norm(np.asarray(row["best_x"]) - x_opt))
+                ratios.append(row["noise_local"] / level_of(0.05 * d))
+                if row["noise_local_method"] == "repeats at the best point":
+                    own.append(ratios[-1])
+    assert len(ratios) >= 30 and own
+    assert 0.5 <= float(np.median(ratios)) <= 2.0, sorted(ratios)
+    assert 0.5 <= float(np.median(own)) <= 2.0, own  # a few degrees of freedom each: the median, not each
