@@ -102,6 +102,7 @@ nav:
       - Stop-rule suite: benchmarks/suite.md
       - Stopping against a fixed budget: benchmarks/stopping.md
       - Corner optimum: benchmarks/corner.md
+      - A stop at half the budget: benchmarks/half-budget.md
       - Monitor cost: benchmarks/monitor.md
       - Analysis cost: benchmarks/analysis.md
       - Rotor evaluation: benchmarks/bemt.md

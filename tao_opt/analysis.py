@@ -639,6 +639,8 @@ def _local_noise(noise: NoiseEstimate, Xn, J, merged, noise_level, scope: str) -
         local_level=local.level,
         local_method=local.method,
         local_dof=local.dof,
+        elite_level=local.elite_level,
+        elite_dof=local.elite_dof,
         deterministic=local.deterministic and noise_level is None,
     )
     if noise_level is None and scope == "local":

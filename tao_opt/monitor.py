@@ -385,13 +385,18 @@ class TopologyMonitor:
         n_dims = U.shape[1]
         noise = report.noise
         level = noise.level
+        # the lack-of-fit test compares the residuals over the elite with the noise there: the
+        # repeats pooled over the elite when the decision level is measured near the best point
+        # (where the noise grows away from the best point, the level there is below the elite's)
+        fit_dof = noise.local_dof if noise.method == noise.local_method and noise.local_dof > 0 else None
+        if fit_dof is not None and noise.elite_level is not None and noise.elite_dof > noise.local_dof:
+            level, fit_dof = noise.elite_level, noise.elite_dof
         fit_level = (
             0.0
             if noise.deterministic
             else (float(np.ldexp(level, -shift)) if level is not None and math.isfinite(level) and level > 0 else None)
         )
         # the level's own uncertainty enters the lack-of-fit test when it was measured (F test)
-        fit_dof = noise.local_dof if noise.method == noise.local_method and noise.local_dof > 0 else None
         basin = widening_basin(U, J, default_basin_size(n_dims), fit_level, fit_dof)
         budget = default_replicate_budget(n_dims) if self.replicate_budget is None else self.replicate_budget
         return basin, _replicates(report, elite_indices(J, min_points), budget, user_noise=self.noise_level is not None)

@@ -121,6 +121,10 @@ class NoiseEstimate:
             and degrees of freedom; None / ``"none"`` when the data cannot tell.
         deterministic: repeated evaluations agree exactly (or the user gave 0):
             ``level`` is then a relative tolerance standing for rounding.
+        elite_level, elite_dof: the repeats pooled over the elite and its neighbours (all of
+            them, not the nearest to the best point first), objective units, and their degrees
+            of freedom (None, 0 without repeats there): the noise where the basin test's
+            residuals are, which grows away from the best point when the noise does.
         trend_p_value, trend_slope: with the corrected estimator, the one-sided
             Kendall p-value of the slope-corrected ``|J^m - J^n|`` rising with the
             pair distance, and the Theil-Sen slope when that trend was significant
@@ -152,6 +156,8 @@ class NoiseEstimate:
     local_method: str = "none"
     local_dof: int = 0
     deterministic: bool = False
+    elite_level: float | None = None
+    elite_dof: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable form (arrays as lists, non-finite numbers as None)."""

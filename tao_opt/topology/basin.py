@@ -86,6 +86,9 @@ class LocalNoise:
         dof: repeats: the sum over repeated points of (evaluations - 1); pairs: the number of pairs.
         deterministic: repeated evaluations exist and all agree exactly.
         n_repeats: evaluations beyond the first of a point, over all the data.
+        elite_level, elite_dof: N_L pooled over every repeated point among the elite and its
+            neighbours, and its degrees of freedom (None, 0 without 2 of them): the noise where
+            the basin model's residuals are, which may exceed the level at the best point.
     """
 
     level: float | None
@@ -93,6 +96,8 @@ class LocalNoise:
     dof: int
     deterministic: bool
     n_repeats: int
+    elite_level: float | None = None
+    elite_dof: int = 0
 
 
 @dataclass(frozen=True)
@@ -197,6 +202,12 @@ def local_noise_level(
         _, near0 = cKDTree(U).query(U[elite], k=min(m, U.shape[1] + 2))
         near0 = np.unique(np.asarray(near0).ravel())
         e = near0[counts[near0] > 1]
+        elite_dof = int((counts[e] - 1).sum())
+        elite_level = (
+            math.sqrt(float(((counts[e] - 1) * spread[e] ** 2).sum()) / elite_dof) / LEVEL_TO_SD
+            if elite_dof >= MIN_REPEAT_DOF
+            else None
+        )
         # nearest to the best point first (its own repeats, when it has some, first), up to the
         # repeats' target: where the noise grows away
         # from the best point, farther repeats would overstate it there
@@ -207,7 +218,7 @@ def local_noise_level(
         if dof >= MIN_REPEAT_DOF:
             sd = math.sqrt(float(((counts[e] - 1) * spread[e] ** 2).sum()) / dof)
             method = REPEATS_AT_BEST if e.tolist() == [int(elite[0])] else REPEATS_NEAR_BEST
-            return LocalNoise(sd / LEVEL_TO_SD, method, dof, False, n_repeats)
+            return LocalNoise(sd / LEVEL_TO_SD, method, dof, False, n_repeats, elite_level, elite_dof)
     if elite.size == 0 or m < 3:
         return LocalNoise(None, "none", 0, False, n_repeats)
     k = min(m, max(2 * elite.size, 4 * (U.shape[1] + 1)))
