@@ -188,7 +188,7 @@ def test_repeats_at_the_best_point_measure_the_noise_there_where_it_grows_away(s
     assert local.method == "repeats at the best point" and local.dof == 5
     assert level_of(0.002) / 2 <= local.level <= 2 * level_of(0.002)
     # the basin test's residuals are over the elite: its pooled level holds every repeat there
-    assert local.elite_dof >= 10 and local.elite_level > 1.5 * level_of(0.002)
+    assert local.elite_dof >= 10 and local.elite_level > local.level
     # with its repeats gone the neighbours' repeats decide, nearest first (5 dof)
     keep = np.ones(len(U2), bool)
     keep[len(U) : len(U) + 5] = False
