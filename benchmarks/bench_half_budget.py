@@ -15,56 +15,30 @@ from __future__ import annotations
 import argparse
 import statistics
 import sys
-import warnings
 from pathlib import Path
-
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import tao_opt  # noqa: E402
+from bench_suite import run_cma, run_ga_full  # noqa: E402
 from report import Table, git_info, write_markdown  # noqa: E402
-from suite_families import TUNING_FAMILIES, Objective, budget, make_problem  # noqa: E402
-from tao_opt.stopping import MaxEvaluations  # noqa: E402
+from suite_families import TUNING_FAMILIES, budget, make_problem  # noqa: E402
 
 FRACTIONS = (0.25, 0.5, 0.75, 1.0)
 FLOOR = 1e-12  # losses below this count as this in the ratios
 
 
 def ga_losses(problem, seed: int) -> dict[float, float]:
-    """The suite's GA to B: the loss of its best point at each fraction of B."""
+    """The suite's GA to B (its ``ga-full`` run): the loss of its best point at each fraction of B."""
     b = budget(problem.dim)
-    obj = Objective(problem, 2)
-    opt = tao_opt.TAOptimizer(problem.bounds, seed=seed, maximize=False, monitor=None,
-                              stop_rules=[MaxEvaluations(b)])
     marks: dict[float, float] = {}
-    while not opt.stop():
-        candidates = opt.ask()
-        if not candidates:
-            break
-        for c in candidates:
-            opt.tell(c, obj(c.x))
+
+    def mark(opt) -> None:
         for f in FRACTIONS:
             if f not in marks and opt.n_evaluations >= f * b:
                 marks[f] = problem.loss(opt.best.x)
-    return {f: marks.get(f, problem.loss(opt.best.x)) for f in FRACTIONS}
 
-
-def cma_loss(problem, seed: int, maxfevals: int) -> float:
-    import cma
-
-    obj = Objective(problem, 3)
-    x0 = np.random.default_rng([int(seed), 7]).uniform(problem.lower, problem.upper)
-    width = float(np.max(problem.upper - problem.lower))
-    opts = {"bounds": [problem.lower.tolist(), problem.upper.tolist()], "maxfevals": int(maxfevals),
-            "seed": int(seed), "verbose": -9}
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        es = cma.CMAEvolutionStrategy(x0, 0.3 * width, opts)
-        while not es.stop():
-            X = es.ask()
-            es.tell(X, [obj(x) for x in X])
-    return problem.loss(np.clip(es.result.xfavorite, problem.lower, problem.upper))
+    final = run_ga_full(problem, seed, on_generation=mark)["loss"]
+    return {f: marks.get(f, final) for f in FRACTIONS}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -83,7 +57,7 @@ def main(argv: list[str] | None = None) -> None:
         for seed in range(100, 100 + args.seeds):
             p = make_problem(args.family, n, seed)
             ga.append(ga_losses(p, seed))
-            cm.append({f: cma_loss(p, seed, int(f * budget(n))) for f in FRACTIONS})
+            cm.append({f: run_cma(p, seed, maxfevals=int(f * budget(n)))["loss"] for f in FRACTIONS})
             print(f"  N={n} seed {seed}: GA at B {ga[-1][1.0]:.3g}, GA at 0.5 B {ga[-1][0.5]:.3g}, "
                   f"pycma at 0.5 B {cm[-1][0.5]:.3g}", file=sys.stderr, flush=True)
 

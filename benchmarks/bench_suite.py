@@ -59,7 +59,7 @@ import time
 import traceback
 import warnings
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Callable, Iterable
 
 import numpy as np
 
@@ -141,7 +141,8 @@ def run_pipeline(problem: Problem, seed: int) -> dict[str, Any]:
     return out
 
 
-def run_ga_full(problem: Problem, seed: int) -> dict[str, Any]:
+def run_ga_full(problem: Problem, seed: int, on_generation: Callable[[Any], None] | None = None) -> dict[str, Any]:
+    """The same GA to B (no monitor); ``on_generation(opt)`` is called after each generation's tells."""
     import tao_opt
     from tao_opt.stopping import MaxEvaluations
 
@@ -154,15 +155,18 @@ def run_ga_full(problem: Problem, seed: int) -> dict[str, Any]:
             break
         for c in candidates:
             opt.tell(c, obj(c.x))
+        if on_generation is not None:
+            on_generation(opt)
     out = _score(problem, opt.best.x)
     out.update(nfev=obj.n_evaluations, generations=opt.generation)
     return out
 
 
-def run_cma(problem: Problem, seed: int) -> dict[str, Any]:
+def run_cma(problem: Problem, seed: int, maxfevals: int | None = None) -> dict[str, Any]:
+    """pycma with its default termination and ``maxfevals`` (default B)."""
     import cma
 
-    b = budget(problem.dim)
+    b = budget(problem.dim) if maxfevals is None else int(maxfevals)
     obj = Objective(problem, STREAMS["cma"])
     x0 = np.random.default_rng([int(seed), 7]).uniform(problem.lower, problem.upper)
     width = float(np.max(problem.upper - problem.lower))
