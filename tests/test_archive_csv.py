@@ -1,6 +1,7 @@
 """CSV export and import: exact round trip, foreign (DOE) tables, error messages."""
 
 import csv
+import dataclasses
 import tempfile
 from pathlib import Path
 
@@ -216,9 +217,14 @@ def test_values_beyond_the_bound_are_refused_by_the_archive_and_failures_in_a_cs
     recs = b.records()
     assert [r.status for r in recs] == ["evaluated", "failed", "failed"]
     assert recs[1].reason == "value '1e200' beyond +-1e+150 in CSV" and "non-finite" in recs[2].reason
+    # an export with a status column (an old archive holding such a value) reads back as tell takes it
     path.write_text("a,value,status\n0.1,1.0,evaluated\n0.2,1e200,evaluated\n")
-    with pytest.raises(ValueError, match=r"line 3.*magnitude at most 1e\+150, got '1e200'"):
-        Archive.from_csv(path)
+    recs = Archive.from_csv(path).records()
+    assert [r.status for r in recs] == ["evaluated", "failed"] and "beyond +-1e+150" in recs[1].reason
+    assert recs[1].value is None
+    # add_records, the import path, applies the same bound
+    with pytest.raises(ValueError, match=r"record 0: a evaluated record with value 1e\+200 .*at most 1e\+150"):
+        Archive().add_records([dataclasses.replace(recs[0], value=1e200)])
 
 
 # --------------------------------------------------------------------------- hostile tables

@@ -192,3 +192,17 @@ def test_writes_after_close_are_refused_reads_work(tmp_path, in_file):
     with pytest.raises(RuntimeError, match="closed"):
         a.set_value(0, 1.0)
     assert a.record(0).status == "pending" and len(a) == 1
+
+
+def test_an_old_archive_with_values_beyond_the_bound_loads_with_a_warning(tmp_path, caplog):
+    """Written before the +-1e150 bound: kept as stored (nothing lost), and the load says so."""
+    path = tmp_path / "old.sqlite"
+    with Archive(path) as a:
+        a.add_evaluated([[0.1], [0.2]], [1.0, 2.0])
+    con = sqlite3.connect(path)
+    con.execute("UPDATE records SET value=1e200 WHERE id=1")
+    con.commit()
+    con.close()
+    with caplog.at_level("WARNING", logger="tao_opt.archive"), Archive(path) as b:
+        assert b.points()[1].tolist() == [1.0, 1e200]
+    assert "1 evaluated records hold values beyond +-1e+150" in caplog.text

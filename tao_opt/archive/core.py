@@ -326,7 +326,7 @@ class Archive:
 
         Each must be a :class:`Record` whose id continues the sequence
         (``len(archive)``, ``len(archive) + 1``, ...), with finite coordinates
-        of the archive's dimension, a finite value when evaluated and none
+        of the archive's dimension, a finite value of magnitude at most 1e150 when evaluated and none
         otherwise. All or none are added (one commit).
 
         Raises:
@@ -348,9 +348,12 @@ class Archive:
                 if r.status not in STATUSES:
                     raise ValueError(f"record {r.id}: unknown status {r.status!r}")
                 if (r.status == EVALUATED) != (r.value is not None) or (
-                    r.value is not None and not (isinstance(r.value, float) and math.isfinite(r.value))
+                    r.value is not None and not (isinstance(r.value, float) and abs(r.value) <= MAX_OBJECTIVE_MAGNITUDE)
                 ):
-                    raise ValueError(f"record {r.id}: a {r.status} record with value {r.value!r}")
+                    raise ValueError(
+                        f"record {r.id}: a {r.status} record with value {r.value!r} (an evaluated record needs "
+                        f"a finite value of magnitude at most {MAX_OBJECTIVE_MAGNITUDE:g})"
+                    )
                 dim = r.x.size
             self._insert_records(records)
 

@@ -209,7 +209,8 @@ def parse_csv(
       ``+-1e150``, as :meth:`~tao_opt.TAOptimizer.tell` takes it: reason
       ``"value ... beyond +-1e+150 in CSV"``), all others are
       evaluated. With a status column the status is kept: an evaluated row
-      must have a finite value of magnitude at most 1e150, a pending or failed row must have none.
+      must have a finite value (one beyond ``+-1e150`` becomes a failed record, as
+      above), a pending or failed row must have none.
       ``status_column="status"`` (the default) may be absent; another name
       must exist.
     * Missing ``generation`` is -1, missing ``source`` is ``"csv"``, missing
@@ -327,11 +328,10 @@ def _parse_row(
         if text_status not in STATUSES:
             raise ValueError(f"{table.where(line, status_column)}: status {text_status!r} is not one of {STATUSES}")
         status = text_status
-        if status == EVALUATED and not usable:
-            raise ValueError(
-                f"{table.where(line, objective)}: an evaluated row needs a finite value of magnitude at most "
-                f"{MAX_OBJECTIVE_MAGNITUDE:g}, got {text!r}"
-            )
+        if status == EVALUATED and not math.isfinite(value):
+            raise ValueError(f"{table.where(line, objective)}: an evaluated row needs a finite value, got {text!r}")
+        if status == EVALUATED and not usable:  # an export of an archive that holds it: read back as tell takes it
+            status, reason, text = FAILED, f"value {text!r} beyond +-{MAX_OBJECTIVE_MAGNITUDE:g} in CSV", ""
         if status != EVALUATED and text:
             raise ValueError(f"{table.where(line, objective)}: a {status} row must not have a value, got {text!r}")
     return Record(

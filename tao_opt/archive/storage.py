@@ -22,6 +22,7 @@ import numpy as np
 
 from tao_opt.archive.locking import ArchiveLockedError, WriterIdentity, WriterLock, describe_holder, pid_alive
 from tao_opt.archive.record import EVALUATED, STATUSES, Record
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 
 __all__ = [
     "BUSY_TIMEOUT",
@@ -375,6 +376,15 @@ class SQLiteStorage(Storage):
                 )
             dim = record.x.size
             records.append(record)
+        beyond = sum(r.value is not None and abs(r.value) > MAX_OBJECTIVE_MAGNITUDE for r in records)
+        if beyond:  # written before the bound: kept as stored, but no longer what tell() takes
+            logger.warning(
+                "archive %s: %d evaluated records hold values beyond +-%g (tell() takes such values as failures); "
+                "an analysis of them may overflow",
+                self._name,
+                beyond,
+                MAX_OBJECTIVE_MAGNITUDE,
+            )
         meta = {}
         for key, text in self._con.execute("SELECT key, value FROM meta"):
             loads_stored(text, f"archive {self._name}: meta key {key!r}")
