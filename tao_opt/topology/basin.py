@@ -25,7 +25,7 @@ import numpy as np
 from scipy import stats
 from scipy.spatial import cKDTree
 
-from tao_opt.topology.noise import CLOSE_FRACTION, MIN_TREND_PAIRS, corrected_close_pair_level
+from tao_opt.topology.noise import CLOSE_FRACTION, MIN_TREND_PAIRS, corrected_close_pair_level, repeat_noise
 
 __all__ = [
     "LocalNoise",
@@ -152,7 +152,6 @@ def repeat_target_dof(n_dims: int) -> int:
     grow with N). The noise standard deviation from ``nu`` degrees of freedom has a relative
     standard error of about ``1 / sqrt(2 nu)``: 32 % at 5. More degrees of freedom pooled from
     farther points overstate the noise where it grows away from the best point (0019)."""
-    int(n_dims)
     return BEST_REPEAT_DOF
 
 
@@ -202,23 +201,17 @@ def local_noise_level(
         _, near0 = cKDTree(U).query(U[elite], k=min(m, U.shape[1] + 2))
         near0 = np.unique(np.asarray(near0).ravel())
         e = near0[counts[near0] > 1]
-        elite_dof = int((counts[e] - 1).sum())
-        elite_level = (
-            math.sqrt(float(((counts[e] - 1) * spread[e] ** 2).sum()) / elite_dof) / LEVEL_TO_SD
-            if elite_dof >= MIN_REPEAT_DOF
-            else None
-        )
+        elite_level, elite_dof = _pooled_level(counts[e], spread[e])
         # nearest to the best point first (its own repeats, when it has some, first), up to the
         # repeats' target: where the noise grows away
         # from the best point, farther repeats would overstate it there
         e = e[np.argsort(np.linalg.norm(U[e] - U[elite[0]], axis=1), kind="stable")]
         cum = np.cumsum(counts[e] - 1)
         e = e[: int(np.searchsorted(cum, repeat_target_dof(U.shape[1]))) + 1]
-        dof = int((counts[e] - 1).sum())
-        if dof >= MIN_REPEAT_DOF:
-            sd = math.sqrt(float(((counts[e] - 1) * spread[e] ** 2).sum()) / dof)
+        level, dof = _pooled_level(counts[e], spread[e])
+        if level is not None:
             method = REPEATS_AT_BEST if e.tolist() == [int(elite[0])] else REPEATS_NEAR_BEST
-            return LocalNoise(sd / LEVEL_TO_SD, method, dof, False, n_repeats, elite_level, elite_dof)
+            return LocalNoise(level, method, dof, False, n_repeats, elite_level, elite_dof)
     if elite.size == 0 or m < 3:
         return LocalNoise(None, "none", 0, False, n_repeats)
     k = min(m, max(2 * elite.size, 4 * (U.shape[1] + 1)))
@@ -240,6 +233,14 @@ def local_noise_level(
     if corr.level is None or not corr.level > 0:
         return LocalNoise(None, "none", int(len(pairs)), False, n_repeats)
     return LocalNoise(float(corr.level), PAIRS_NEAR_BEST, int(len(pairs)), False, n_repeats)
+
+
+def _pooled_level(counts: np.ndarray, spread: np.ndarray) -> tuple[float | None, int]:
+    """N_L of the pooled repeats of these points (:func:`~tao_opt.topology.noise.repeat_noise`) and
+    their degrees of freedom; None below :data:`MIN_REPEAT_DOF`."""
+    dof = int((counts - 1).sum())
+    std = repeat_noise(counts, spread).std if dof >= MIN_REPEAT_DOF else None
+    return (None if std is None else std / LEVEL_TO_SD), dof
 
 
 def _design(D: np.ndarray, full: bool) -> np.ndarray:
