@@ -306,6 +306,11 @@ def _ordered_rows(table: _Table) -> list[tuple[int, list[str]]]:
     return [table.rows[i] for i in order]
 
 
+def _beyond_bound(text: str) -> str:
+    """The failure reason of a CSV value beyond +-MAX_OBJECTIVE_MAGNITUDE (as tell() takes it)."""
+    return f"value {text!r} beyond +-{MAX_OBJECTIVE_MAGNITUDE:g} in CSV"
+
+
 def _parse_row(
     table: _Table, line: int, row: list[str], names: list[str], objective: str, status_column: str | None
 ) -> Record:
@@ -322,7 +327,7 @@ def _parse_row(
             elif math.isinf(value):
                 reason = f"non-finite value {text!r} in CSV"
             else:
-                reason = f"value {text!r} beyond +-{MAX_OBJECTIVE_MAGNITUDE:g} in CSV"
+                reason = _beyond_bound(text)
     else:
         text_status = table.cell(row, status_column).strip()
         if text_status not in STATUSES:
@@ -331,7 +336,7 @@ def _parse_row(
         if status == EVALUATED and not math.isfinite(value):
             raise ValueError(f"{table.where(line, objective)}: an evaluated row needs a finite value, got {text!r}")
         if status == EVALUATED and not usable:  # an export of an archive that holds it: read back as tell takes it
-            status, reason, text = FAILED, f"value {text!r} beyond +-{MAX_OBJECTIVE_MAGNITUDE:g} in CSV", ""
+            status, reason, text = FAILED, _beyond_bound(text), ""
         if status != EVALUATED and text:
             raise ValueError(f"{table.where(line, objective)}: a {status} row must not have a value, got {text!r}")
     return Record(
