@@ -19,6 +19,11 @@ settings:
   search from each persistent maximum (the monitor's advice starts), ``0.25 B`` in all, and the
   answer is the search mean with the best mean of 4 repeats. A second variant drops the stall
   test too (the count alone, stable for 2 generations).
+* **agreement**: the second variant, with at least 3 starts (the persistent maxima, then the
+  elite points farthest from the starts so far), and an ending only when the searches agree:
+  the 4-repeat means of their final means lie within 2 N_L of each other (one basin, or equal
+  maxima). Otherwise the run goes back to the GA, which goes on to B (the searches' evaluations
+  counted in B).
 
 Each cell gives the median over seeds of the per-seed noise-free loss ratio against the same GA
 at B, the median share of B spent, and the runs more than 10 times worse than the GA at B.
@@ -146,14 +151,23 @@ def run_task(task: tuple[str, int, int]) -> dict[str, Any]:
     oracle = p.loss(lo + m * (hi - lo))
 
     out = {"family": family, "n": n, "seed": seed, "ga_b": ga_b, "ga_half": snap.get("half", ga_b), "oracle": oracle}
-    for stall in (True, False):
-        loss, share, fired = _relaxed(p, seed, stall)
-        tag = "stall" if stall else "nostall"
+    for tag, stall, agree in (("stall", True, False), ("nostall", False, False), ("agree", False, True)):
+        loss, share, fired = _relaxed(p, seed, stall, agree)
         out.update({f"{tag}_loss": loss, f"{tag}_share": share, f"{tag}_fired": fired})
     return out
 
 
-def _relaxed(p: Any, seed: int, stall: bool) -> tuple[float, float, bool]:
+def _farthest(U: np.ndarray, y: np.ndarray, starts: list[np.ndarray], n: int, m: int) -> list[np.ndarray]:
+    """``starts`` filled up to ``m`` with the elite points farthest from the starts so far."""
+    top = U[np.argsort(y)[: max(len(y) // 4, 2 * (n + 1))]]
+    out = list(starts)
+    while len(out) < m:
+        d = np.min(np.linalg.norm(top[:, None, :] - np.array(out)[None], axis=2), axis=1)
+        out.append(top[int(np.argmax(d))])
+    return out
+
+
+def _relaxed(p: Any, seed: int, stall: bool, agree: bool = False) -> tuple[float, float, bool]:
     """The monitored GA to the relaxed verdict, then one local search from each start: (loss, share, fired)."""
     import tao_opt
     from tao_opt.stopping import MaxEvaluations
@@ -181,6 +195,8 @@ def _relaxed(p: Any, seed: int, stall: bool) -> tuple[float, float, bool]:
     adv = opt.monitor.last_advice
     pts = adv.start_points if adv is not None and adv.start_points is not None and len(adv.start_points) else None
     starts = [(np.asarray(x) - lo) / (hi - lo) for x in (pts if pts is not None else [opt.best.x])][:5]
+    if agree:
+        starts = _farthest(U, y, starts, n, max(3, len(starts)))
     per = int(LOCAL_SHARE * b / len(starts))
     rng = np.random.default_rng([seed, 5])
     g = lambda u: obj(lo + u * (hi - lo))  # noqa: E731
@@ -190,6 +206,14 @@ def _relaxed(p: Any, seed: int, stall: bool) -> tuple[float, float, bool]:
         means.append(local_cma(g, st, C, s, per, rng))
     scores = [float(np.mean([g(mm) for _ in range(REPEATS)])) for mm in means]
     best = means[int(np.argmin(scores))]
+    if agree and max(scores) - min(scores) > 2.0 * float(opt.history[-1]["noise_level"]):
+        # the searches disagree: back to the GA, to B in all (the searches' evaluations counted)
+        while obj.n_evaluations < b and not opt.stop():
+            for c in opt.ask():
+                if obj.n_evaluations >= b:
+                    break
+                opt.tell(c, obj(c.x))
+        return p.loss(opt.best.x), obj.n_evaluations / b, False
     return p.loss(lo + best * (hi - lo)), obj.n_evaluations / b, True
 
 
@@ -226,6 +250,10 @@ def main(argv: list[str] | None = None) -> None:
             "share",
             "fired",
             "> 10x",
+            "agreement",
+            "share",
+            "ended",
+            "> 10x",
         ]
     )
     for fam in families:
@@ -241,7 +269,7 @@ def main(argv: list[str] | None = None) -> None:
                     f"{sum(r['oracle'] > 10 * med for r in rs)}/{len(rs)}",
                     *(
                         cell
-                        for t in ("stall", "nostall")
+                        for t in ("stall", "nostall", "agree")
                         for cell in (
                             f"{statistics.median(_ratio(r[t + '_loss'], r['ga_b']) for r in rs):.3g}",
                             f"{statistics.median(r[t + '_share'] for r in rs):.3g}",
