@@ -103,6 +103,7 @@ nav:
       - Stopping against a fixed budget: benchmarks/stopping.md
       - Corner optimum: benchmarks/corner.md
       - A stop at half the budget: benchmarks/half-budget.md
+      - A valley-following stage: benchmarks/valley-stage.md
       - Monitor cost: benchmarks/monitor.md
       - Analysis cost: benchmarks/analysis.md
       - Rotor evaluation: benchmarks/bemt.md
@@ -136,6 +137,7 @@ nav:
       - design/0017-resolution-reached.md
       - design/0018-one-optimizer-per-archive-object.md
       - design/0019-noise-at-the-best-point.md
+      - design/0020-valley-stage-measured.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
