@@ -16,6 +16,8 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from tao_opt.validation import check_flag
+
 __all__ = ["population_arrays", "analyze_population", "toolbox_operators"]
 
 logger = logging.getLogger("tao_opt.adapters")
@@ -141,7 +143,7 @@ def toolbox_operators(
 
 def _sense(signs: set[float], maximize: bool | None) -> bool:
     if maximize is not None:
-        return bool(maximize)
+        return check_flag("maximize", maximize)
     if len(signs) > 1:
         raise ValueError(f"individuals have fitness weights of different signs {sorted(signs)}; pass maximize=")
     if not signs or 0.0 in signs:

@@ -42,6 +42,7 @@ from typing import Callable, Iterator, Mapping, Sequence
 import numpy as np
 
 from tao_opt.evaluation import EvalResult, as_objective_value
+from tao_opt.validation import is_plain_number
 
 from .evaluators import BaseEvaluator
 
@@ -95,11 +96,17 @@ def parse_float(text: str) -> float:
     stdout it is the last line it printed.
 
     Raises:
-        ValueError: no non-empty line, or the last one is not a single number.
+        ValueError: no non-empty line, or the last one is not a single plain number (ASCII
+            digits, an optional sign, point and exponent, or inf/nan).
+        TypeError: ``text`` is not a string.
     """
+    if not isinstance(text, str):
+        raise TypeError(f"text must be a string (the solver's output), got {type(text).__name__}")
     lines = [line.strip() for line in text.splitlines() if line.strip()]
     if not lines:
         raise ValueError("the output is empty")
+    if not is_plain_number(lines[-1]):  # as the CSV reader: no "1_000", no non-ASCII digits
+        raise ValueError(f"the last line of the output is not a single number: {lines[-1][:80]!r}")
     return float(lines[-1])
 
 

@@ -42,6 +42,7 @@ from tao_opt.runcore import best_point, check_settings, generation_row
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
 from tao_opt.stopping.topology import TopologyConvergence
+from tao_opt.validation import check_flag
 
 if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.report import TopologyReport
@@ -148,7 +149,7 @@ class TopologyStopper:
         self.space: SearchSpace | None = None if bounds is None else as_space(bounds, names)
         if bounds is None and names is not None:
             raise ValueError("names= needs bounds=: without bounds the parameters stay unnamed (x0, x1, ...)")
-        self.maximize = bool(maximize)
+        self.maximize = check_flag("maximize", maximize)
         self.batch_size = _check_batch_size(batch_size)
         if monitor is not None and profile != "default":
             raise ValueError(
@@ -220,7 +221,11 @@ class TopologyStopper:
             ValueError: wrong number of coordinates, non-finite coordinates, a point
                 outside ``bounds``. TypeError: a value that is not a real number.
         """
-        rows = self.observe_batch(np.asarray(x, dtype=float)[None, ...], [value])
+        try:
+            point = np.asarray(x, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"x must be one point of numbers, shape (N,), got {x!r}") from None
+        rows = self.observe_batch(point[None, ...], [value])
         return rows[-1] if rows else None
 
     def observe_batch(self, X: Any, values: Any) -> list[GenerationDiagnostics]:
@@ -324,7 +329,10 @@ class TopologyStopper:
         if self.space is not None:
             points = self.space.check_points(X, argument="X", inside=True)
         else:
-            points = np.asarray(X, dtype=float)
+            try:
+                points = np.asarray(X, dtype=float)
+            except (TypeError, ValueError):
+                raise ValueError(f"X must be points of numbers, shape (M, N), got {type(X).__name__}") from None
             if points.ndim == 1:
                 points = points[None, :]  # one point, as SearchSpace.check_points reads it
             dim = self.archive.dim

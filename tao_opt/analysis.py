@@ -42,9 +42,18 @@ from tao_opt.topology.noise import (
 )
 from tao_opt.topology.persistence import PersistenceDiagram, default_graph_k, knn_graph_edges, superlevel_persistence
 
-__all__ = ["analyze", "DEFAULT_TIE_TOL", "DEFAULT_LEVELS", "BOUND_TOL"]
+__all__ = ["analyze", "TooFewDistinctPoints", "DEFAULT_TIE_TOL", "DEFAULT_LEVELS", "BOUND_TOL"]
 
 logger = logging.getLogger("tao_opt.analysis")
+
+
+class TooFewDistinctPoints(ValueError):
+    """The data holds fewer than N + 2 distinct points once duplicates are merged (no analysis can run).
+
+    A :class:`ValueError`, so callers that catch that still do; the monitor catches this one and
+    records a ``too-sparse`` row (a run of repeated points goes on instead of failing in ``tell``).
+    """
+
 
 #: A neighbour within this fraction of (max y - min y) of a point's value is not lower.
 DEFAULT_TIE_TOL = 1e-9
@@ -225,7 +234,7 @@ def analyze(
     to_unit, from_unit = _transform(X_arr, space, normalize)
     merged = merge_duplicates(to_unit(X_arr), y_arr if maximize else -y_arr, tol=duplicate_tol)
     if merged.X.shape[0] < n_dims + 2:
-        raise ValueError(
+        raise TooFewDistinctPoints(
             f"X must hold at least N + 2 = {n_dims + 2} distinct points in {n_dims} dimensions, "
             f"got {merged.X.shape[0]} (from {X_arr.shape[0]} rows after merging duplicates)"
         )
@@ -266,12 +275,16 @@ def _is_int(v: Any) -> bool:
 
 
 def _finite_array(value: Any, name: str) -> np.ndarray:
-    if np.iscomplexobj(value):
+    try:
+        raw = np.asarray(value)
+    except ValueError:  # ragged nested sequences
+        raise ValueError(f"{name} must be a rectangular array of numbers (rows of one length)") from None
+    if np.iscomplexobj(raw):
         raise ValueError(f"{name} must be real numbers, got complex values")
-    if np.asarray(value).dtype == bool:
+    if raw.dtype == bool:
         raise ValueError(f"{name} must be numbers, got booleans")
     try:
-        arr = np.asarray(value, dtype=float)
+        arr = np.asarray(raw, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(
             f"{name} must be numeric, got {type(value).__name__} that does not convert to floats"
@@ -307,6 +320,8 @@ def _check_flags(**flags: Any) -> None:
             raise TypeError(f"{name} must be True or False, got {value!r}")
 
 
+#: Most ERM iteration steps per level a caller may ask for (the precise profile uses 100,000): bounded time.
+MAX_ERM_ITER = 1_000_000
 #: Most eps levels of the persistence grid (each costs one sweep of the data: about 2 ms for 30 points).
 MAX_LEVELS = 10_000
 #: Data whose largest magnitude lies outside ``[2**-RESCALE_EXPONENT, 2**RESCALE_EXPONENT]`` is
@@ -504,8 +519,8 @@ def _check_erm(step: Any, alpha: Any, beta: Any, max_iter: Any) -> None:
             raise ValueError(f"erm_alpha must be a number {rng_txt} for erm_step={step!r}, got {alpha!r}")
     if beta is not None and not (isinstance(beta, numbers.Real) and math.isfinite(beta) and float(beta) > 0):
         raise ValueError(f"erm_beta must be a finite number > 0, got {beta!r}")
-    if not (_is_int(max_iter) and max_iter >= 1):
-        raise ValueError(f"erm_max_iter must be an integer >= 1, got {max_iter!r}")
+    if not (_is_int(max_iter) and 1 <= max_iter <= MAX_ERM_ITER):
+        raise ValueError(f"erm_max_iter must be an integer in [1, {MAX_ERM_ITER}], got {max_iter!r}")
 
 
 def _transform(X: np.ndarray, space: SearchSpace | None, normalize: bool):

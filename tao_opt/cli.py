@@ -509,6 +509,8 @@ def _write_json(path: Path, document: dict[str, Any]) -> None:
 
     if not path.parent.is_dir():
         raise CLIError(f"--json: the folder {str(path.parent)!r} does not exist")
+    if path.name in ("", ".", "..") or path.is_dir():
+        raise CLIError(f"--json: {str(path)!r} is a folder or names no file; give a file name")
     text = json.dumps(jsonable(document), indent=2, allow_nan=False)
     tmp = path.with_name(path.name + ".tmp")
     try:
@@ -649,6 +651,8 @@ def _cmd_export(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
             archive.to_csv(args.out)
         except OSError as exc:
             raise CLIError(f"cannot write {str(args.out)!r}: {exc.strerror or exc}") from None
+        except ValueError as exc:  # a folder or no file name, a parameter name that clashes
+            raise CLIError(f"OUT.csv: {exc}", EXIT_USAGE) from None
         out.append(
             f"{args.archive}: {len(archive)} records ({archive.n_evaluated} evaluated, {archive.n_failed} "
             f"failed, {archive.n_pending} pending) written to {args.out}"

@@ -134,6 +134,15 @@ class Advice:
     direction: np.ndarray | None = None
     start_points: np.ndarray | None = None
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.recommendation, Recommendation):
+            try:  # a plain string such as "gradient-ascent" names the member
+                object.__setattr__(self, "recommendation", Recommendation(self.recommendation))
+            except ValueError:
+                raise ValueError(
+                    f"recommendation must be one of {[r.value for r in Recommendation]}, got {self.recommendation!r}"
+                ) from None
+
     def __eq__(self, other: object) -> bool:
         if isinstance(other, Advice):
             return (
@@ -188,9 +197,16 @@ def box_exit_distance(
     Returns:
         The largest ``t >= 0`` with ``lower <= u + t * e <= upper`` (0 when ``u`` is
         on a face the direction leaves through; ``inf`` for a zero direction).
+
+    Raises:
+        ValueError: ``u`` and ``direction`` are not finite vectors of one length.
     """
     u = np.asarray(u, dtype=float)
     e = np.asarray(direction, dtype=float)
+    if u.ndim != 1 or e.shape != u.shape:
+        raise ValueError(f"u and direction must be (N,) vectors of one length, got shapes {u.shape} and {e.shape}")
+    if not (np.isfinite(u).all() and np.isfinite(e).all()):
+        raise ValueError("u and direction must be finite")
     norm = float(np.linalg.norm(e))
     if not norm > 0:
         return math.inf
@@ -220,9 +236,16 @@ def local_spacing(U: np.ndarray, index: int, k: int | None = None, *, tree: cKDT
 
     Returns:
         The spacing in the units of ``U`` (0 only when points coincide).
+
+    Raises:
+        ValueError: ``U`` is not 2-D, or ``index`` is not one of its rows.
     """
     U = np.asarray(U, dtype=float)
+    if U.ndim != 2:
+        raise ValueError(f"U must be an (M, N) array, got shape {U.shape}")
     m, n = U.shape
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not -m <= index < m:
+        raise ValueError(f"index must be a row of U (0 to {m - 1}), got {index!r}")
     if m < 2:
         return 0.0
     k = 2 * (n + 1) if k is None else int(k)
@@ -600,8 +623,11 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
     """Apply the recommendation rules (module docstring) to ``facts``.
 
     Raises:
+        TypeError: ``facts`` is not a :class:`LandscapeFacts`.
         ValueError: ``max_multistart`` is not an integer >= 2.
     """
+    if not isinstance(facts, LandscapeFacts):
+        raise TypeError(f"facts must be a LandscapeFacts (from landscape_facts()), got {type(facts).__name__}")
     if isinstance(max_multistart, bool) or not isinstance(max_multistart, (int, np.integer)) or max_multistart < 2:
         raise ValueError(f"max_multistart must be an integer >= 2, got {max_multistart!r}")
     f = facts
@@ -637,11 +663,16 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
         return Advice(rec, text, figures, [int(s) for s in starts], direction)
 
     if f.n_points < f.min_points:
+        rule = (
+            f" (= {MIN_POINTS_PER_DIMENSION} (N + 1), N = {f.n_dims})"
+            if f.min_points == MIN_POINTS_PER_DIMENSION * (f.n_dims + 1)
+            else ""  # a caller's own min_points: no formula to quote
+        )
         return advice(
             R.CONTINUE_GA,
             (
-                f"continue-ga: the archive holds {f.n_points} cleaned points, fewer than the {f.min_points} "
-                f"(= {MIN_POINTS_PER_DIMENSION} (N + 1), N = {f.n_dims}) needed before a topology verdict; too sparse to tell."
+                f"continue-ga: the archive holds {f.n_points} cleaned points, fewer than the {f.min_points}"
+                f"{rule} needed before a topology verdict; too sparse to tell."
             ),
         )
     if f.noise_level is None or f.eps is None:

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from tao_opt.analysis import NOISE_ESTIMATORS, analyze, power_of_two_shift
+from tao_opt.analysis import NOISE_ESTIMATORS, TooFewDistinctPoints, analyze, power_of_two_shift
 from tao_opt.decisions import (
     CURVES,
     DEFAULT_MAX_MULTISTART,
@@ -319,7 +319,13 @@ class TopologyMonitor:
         space = None if space is None else as_space(space)
         n_dims = X_arr.shape[1]
         min_points = default_min_points(n_dims) if self.min_points is None else self.min_points
-        if y_arr.size < max(min_points, n_dims + 2):
+        report = None
+        if y_arr.size >= max(min_points, n_dims + 2):
+            try:
+                report = self.analyze(X_arr, y_arr, space=space, maximize=maximize)
+            except TooFewDistinctPoints as exc:  # many repeats of a few points: no analysis yet, the run goes on
+                logger.info("generation %s: %s; no topology verdict yet", generation, exc)
+        if report is None:
             facts = _sparse_facts(X_arr, y_arr, maximize, min_points, self.noise_multiple, self.curve, self.noise_level)
             self.last_report = None
             verdict = "too-sparse"
@@ -330,7 +336,6 @@ class TopologyMonitor:
                 min_points,
             )
         else:
-            report = self.analyze(X_arr, y_arr, space=space, maximize=maximize)
             basin, replicate_x = self._near_the_best(report, min_points)
             facts = landscape_facts(report, noise_multiple=self.noise_multiple, curve=self.curve, min_points=min_points)
             self.last_report = report

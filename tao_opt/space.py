@@ -174,6 +174,8 @@ class SearchSpace:
 def _parse_pair(name: str, pair: Any) -> tuple[float, float]:
     try:
         lo, hi = pair
+        if any(isinstance(v, (str, bytes, bool, np.bool_)) for v in (lo, hi)):
+            raise TypeError  # "0" or True are not bounds, though float() takes them
         lo, hi = float(lo), float(hi)
     except (TypeError, ValueError):
         raise ValueError(f"bounds of parameter {name!r} must be a pair of numbers (lo, hi), got {pair!r}") from None

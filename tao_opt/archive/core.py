@@ -24,6 +24,7 @@ from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.report import TopologyReport
 from tao_opt.space import SearchSpace
 from tao_opt.topology.duplicates import DEFAULT_DUPLICATE_TOL, MergedPoints, close_pairs
+from tao_opt.validation import check_file_path
 
 __all__ = ["Archive"]
 
@@ -89,6 +90,13 @@ class Archive:
             raise TypeError(
                 f"path must be a file path (str or os.PathLike) or None, got {type(path).__name__} {path!r}"
             )
+        if path is not None:
+            if str(path) == ":memory:":
+                raise ValueError(
+                    "path ':memory:' would be SQLite's in-memory database, which a reopened archive cannot "
+                    "find; use Archive() (no path) for an archive in memory"
+                )
+            path = check_file_path(path, "path")
         if not isinstance(read_only, bool) or (read_only and path is None):
             raise ValueError(f"read_only must be True or False, and True needs a path; got {read_only!r}")
         self.duplicate_tol = tol
@@ -744,6 +752,8 @@ def _space_difference(old: SearchSpace, new: SearchSpace) -> str:
 def _check_int(value: Any, argument: str) -> int:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         raise ValueError(f"{argument} must be an integer, got {value!r}")  # noqa: TRY004  (1.5 is a bad value)
+    if not -(2**63) <= int(value) < 2**63:  # what SQLite (and a JSON reader) can store
+        raise ValueError(f"{argument} must fit a 64-bit integer, got {value!r}")
     return int(value)
 
 

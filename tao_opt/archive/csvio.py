@@ -15,6 +15,7 @@ import math
 import os
 import re
 import secrets
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -23,6 +24,7 @@ import numpy as np
 from tao_opt.archive.record import EVALUATED, FAILED, STATUSES, Record, Status
 from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.space import SearchSpace
+from tao_opt.validation import check_file_path, is_plain_number
 
 __all__ = ["MISSING_VALUE_REASON", "parameter_columns", "parse_csv", "write_csv"]
 
@@ -37,7 +39,6 @@ _HEAD = ("id", "generation", "status", "source")
 _TAIL = ("value", "reason", "ask_time", "tell_time", "created_time")
 _BOOKKEEPING = frozenset(_HEAD + _TAIL) - {"value"}
 #: A number cell: ASCII digits, optional sign, fraction and exponent (no ``1_0``, no other scripts' digits).
-_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:inf|infinity|nan)", re.I)
 _INTEGER = re.compile(r"[+-]?[0-9]+")
 _BLANK = " \t"
 
@@ -55,7 +56,7 @@ def write_csv(path: str | Path, records: Sequence[Record], names: Sequence[str])
         ValueError: a parameter name equals a bookkeeping column name.
         FileNotFoundError: the folder of ``path`` does not exist.
     """
-    path = Path(path)
+    path = check_file_path(path, "path")
     names = [str(n) for n in names]
     clash = sorted(set(names) & set(_HEAD + _TAIL))
     if clash:
@@ -123,7 +124,7 @@ class _Table:
                 self.rows.append((reader.line_num, row))  # raw: reasons keep their spaces
         except csv.Error as exc:
             raise ValueError(f"{self.where(reader.line_num)}: not a readable CSV row ({exc})") from None
-        repeated = sorted({n for n in self.header if self.header.count(n) > 1})
+        repeated = sorted(name for name, count in Counter(self.header).items() if count > 1)
         if repeated:
             raise ValueError(f"{self.where(1)}: repeated column names {repeated}")
         self.index = {name: i for i, name in enumerate(self.header)}
@@ -179,7 +180,7 @@ class _Table:
 
 
 def _is_number(text: str) -> bool:
-    return _NUMBER.fullmatch(text.strip(_BLANK)) is not None
+    return is_plain_number(text.strip(_BLANK))
 
 
 def parse_csv(
@@ -262,14 +263,14 @@ def _param_columns(
     if params is not None:
         if isinstance(params, (str, bytes)):
             raise ValueError(f"params must be a sequence of column names, got the string {params!r}")
-        names = [str(p) for p in params]
+        names = [str(p).strip() for p in params]  # as the header's names (a space's ' chord' is column 'chord')
         for name in names:
             table.require(name, "parameter")
         if objective in names:
             raise ValueError(f"{table.where(1, objective)}: the objective column is also listed in params {names}")
         if status_column in names:
             raise ValueError(f"{table.where(1, status_column)}: the status column is also listed in params {names}")
-        repeated = sorted({n for n in names if names.count(n) > 1})
+        repeated = sorted(name for name, count in Counter(names).items() if count > 1)
         if repeated:
             raise ValueError(f"params names columns {repeated} more than once")
     else:
@@ -277,7 +278,8 @@ def _param_columns(
         candidates = [c for c in table.header if c not in reserved]
         kinds = {c: table.kind(c) for c in candidates}
         names = [c for c in candidates if kinds[c] == "numeric"]
-        skipped = [c for c in candidates if c not in names]
+        numeric = set(names)
+        skipped = [c for c in candidates if c not in numeric]
         if skipped:
             logger.warning(
                 "%s: columns %s hold no number (text or empty); not taken as parameters", table.path, skipped

@@ -83,10 +83,10 @@ class WriterLock:
     """
 
     def __init__(self, path: Path, identity: WriterIdentity) -> None:
+        self._fd: int | None = None  # first: __del__ reads it even when the rest fails
         self.path = path.with_name(path.name + ".lock")
         self.archive_path = path
         self.identity = identity
-        self._fd: int | None = None
 
     @property
     def held(self) -> bool:

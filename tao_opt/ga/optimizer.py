@@ -43,6 +43,7 @@ from tao_opt.stages.factory import make_stage
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
 from tao_opt.stopping.defaults import default_stop_rules
 from tao_opt.stopping.rows import row_value
+from tao_opt.validation import check_flag
 
 if TYPE_CHECKING:
     from tao_opt.report import TopologyReport
@@ -207,13 +208,9 @@ class TAOptimizer:
             raise ValueError(f"max_evaluations must be a positive integer or None, got {max_evaluations!r}")
         self.max_evaluations = None if max_evaluations is None else int(max_evaluations)
         self.expand_bounds = as_expand_bounds(expand_bounds)
-        if not isinstance(follow_up, (bool, np.bool_)):
-            raise ValueError(f"follow_up must be True or False, got {follow_up!r}")
-        self.follow_up = bool(follow_up)
+        self.follow_up = check_flag("follow_up", follow_up)
         self._box_lists = (self.space.lower.tolist(), self.space.upper.tolist())  # DEAP operators take lists
-        if not isinstance(maximize, (bool, np.bool_)):
-            raise ValueError(f"maximize must be True or False, got {maximize!r}")
-        self.maximize = bool(maximize)
+        self.maximize = check_flag("maximize", maximize)
         self.population_size = _check_int("population_size", population_size, minimum=2)
         self.offspring_size = (
             _check_int("offspring_size", offspring_size, minimum=1)
@@ -249,6 +246,8 @@ class TAOptimizer:
                 "profile configures the default monitor; give it to your own monitor instead "
                 f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}"
             )
+        if monitor is not _DEFAULT and monitor is not None and not callable(getattr(monitor, "diagnose", None)):
+            raise TypeError(f"monitor must be a TopologyMonitor (or None), got {type(monitor).__name__} {monitor!r}")
         self.monitor = _default_monitor(self.profile) if monitor is _DEFAULT else monitor
 
         self.archive = _open_archive(archive, duplicate_tol)
@@ -465,6 +464,10 @@ class TAOptimizer:
             TypeError: a value that is not a real number (the message names its index).
         """
         points = self.space.check_points(X, argument="X", inside=True)
+        if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
+            raise TypeError(
+                f"values must be a sequence of numbers, one per point, got {type(values).__name__} {values!r}"
+            )
         values = list(values)
         if len(values) != len(points):
             raise ValueError(f"tell_prior needs one value per point: {len(points)} points, {len(values)} values")

@@ -23,6 +23,7 @@ from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.runcore import batch_pairs, best_point_near, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopReason
+from tao_opt.validation import check_flag
 
 __all__ = ["Stage"]
 
@@ -65,7 +66,7 @@ class Stage(ABC):
             )
         self.archive = archive
         self.space = space
-        self.maximize = bool(maximize)
+        self.maximize = check_flag("maximize", maximize)
         self.source = source
         self.max_evaluations = int(max_evaluations)
         self.n_evaluations = 0

@@ -38,10 +38,16 @@ def _starts(advice: Advice, report: Any) -> np.ndarray:
             f"make_stage needs the report the advice {advice.recommendation.value!r} was made from "
             "(its starts are rows of the report's data)"
         )
+    if not hasattr(report, "X"):
+        raise TypeError(f"report must be the TopologyReport the advice was made from, got {type(report).__name__}")
     X = np.asarray(report.X, dtype=float)
-    bad = [s for s in advice.starts if not 0 <= s < X.shape[0]]
+    bad = [
+        s
+        for s in advice.starts
+        if isinstance(s, (bool, np.bool_)) or not isinstance(s, (int, np.integer)) or not 0 <= s < X.shape[0]
+    ]
     if bad:
-        raise ValueError(f"advice.starts {bad} are not rows of the report's data ({X.shape[0]} rows)")
+        raise ValueError(f"advice.starts {bad} are not rows of the report's data (integers 0 to {X.shape[0] - 1})")
     return X[list(advice.starts)]
 
 

@@ -13,6 +13,7 @@ from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import check_noise_level, check_seed
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stopping.base import StopDecision, StopReason
+from tao_opt.validation import check_flag
 
 __all__ = ["MultistartGradientAscent"]
 
@@ -75,7 +76,7 @@ class MultistartGradientAscent:
         if isinstance(per, bool) or not isinstance(per, (int, np.integer)) or per < 1:
             raise ValueError(f"ascent_budget must be a positive integer, got {ascent_budget!r}")
         self.space = space
-        self.maximize = bool(maximize)
+        self.maximize = check_flag("maximize", maximize)
         self.source = source
         self.max_evaluations = int(total)
         self.ascents = [

@@ -87,6 +87,8 @@ class RidgelineExtrapolation(Stage):
         super().__init__(archive=archive, space=space, maximize=maximize, source=source, max_evaluations=budget)
         x0 = space.check_points(start, argument="start", inside=True)[0]
         e = np.asarray(direction, dtype=float).reshape(-1)
+        if e.shape == (space.dim,) and np.isfinite(e).all() and np.abs(e).max() > 0:
+            e = e / np.abs(e).max()  # scaled first: the norm of [1e-200, 0] or [1e200, 0] is representable
         if e.shape != (space.dim,) or not np.isfinite(e).all() or not np.linalg.norm(e) > 0:
             raise ValueError(
                 f"direction must be a finite non-zero vector of {space.dim} coordinates, got {direction!r}"

@@ -1,0 +1,250 @@
+"""Hostile input at the public boundary: what a fuzzing campaign of the public API found, each fixed.
+
+Each test is one finding: a run that got stuck, a wrong input taken silently, or an internal
+error (IndexError, AttributeError, a numpy or pathlib message) where the caller needs a clear
+error naming the argument.
+"""
+
+import gc
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tao_opt import TAOptimizer, analyze
+from tao_opt.adapters.external import parse_float
+from tao_opt.adapters.stoppers import TopologyStopper
+from tao_opt.analysis import TooFewDistinctPoints
+from tao_opt.archive import Archive
+from tao_opt.decisions import Advice, Recommendation, box_exit_distance, decide, local_spacing, recommend
+from tao_opt.monitor import TopologyMonitor
+from tao_opt.space import SearchSpace
+from tao_opt.stages import GradientAscent, MultistartGradientAscent, RidgelineExtrapolation, make_stage
+
+
+def bowl(x):
+    x = np.asarray(x, dtype=float)
+    return float(-((x - 0.4) ** 2).sum())
+
+
+# ---------------------------------------------------------------- a run of repeated points goes on
+
+
+def test_many_repeats_of_a_few_points_give_a_too_sparse_row_not_an_error_in_tell(tmp_path):
+    """15 prior rows at one point + 2 new points: 17 rows, 3 distinct (< N + 2 = 4). The analysis
+    cannot run; the generation completes with a ``too-sparse`` row, the run asks again, and the
+    SQLite file resumes (before: a ValueError inside tell(), then ask() = [] and stop() falsy forever)."""
+    path = tmp_path / "run.sqlite"
+    opt = TAOptimizer([(0, 1), (0, 1)], seed=1, population_size=2, max_evaluations=100, archive=path)
+    opt.tell_prior(np.tile([0.5, 0.5], (15, 1)), np.linspace(0, 1, 15))
+    first = opt.ask()
+    opt.tell(first, [0.1, 0.2])
+    assert opt.generation == 1
+    assert opt.history[-1]["verdict"] == "too-sparse"
+    assert not opt.stop()
+    assert len(opt.ask()) == 2
+    opt.archive.close()
+    again = TAOptimizer([(0, 1), (0, 1)], seed=1, population_size=2, max_evaluations=100, archive=path)
+    assert len(again.pending) == 2
+    assert not again.stop()
+
+
+def test_the_analysis_says_which_error_is_too_few_distinct_points():
+    X = np.tile([0.5, 0.5], (10, 1))
+    X[:2] = [[0.1, 0.1], [0.9, 0.2]]
+    with pytest.raises(TooFewDistinctPoints, match="N \\+ 2 = 4 distinct points"):
+        analyze(X, np.arange(10.0))
+    assert issubclass(TooFewDistinctPoints, ValueError)  # callers catching ValueError still do
+    row = TopologyMonitor().diagnose(X, np.arange(10.0), maximize=True, generation=0, space=None)
+    assert row["verdict"] == "too-sparse"
+
+
+def test_a_stopper_fed_copies_of_one_point_waits_instead_of_raising():
+    """The Optuna case: an integer parameter with two values; 15 copies reached the analysis and raised."""
+    stopper = TopologyStopper(bounds=[(0, 1)], maximize=False)
+    stopper.observe_batch(np.array([[0.0]] * 8 + [[1.0]] * 8), list(np.linspace(0, 1, 16)))
+    row = stopper.end_generation()
+    assert row["verdict"] == "too-sparse"
+    assert not stopper.stop()
+
+
+# ---------------------------------------------------------------- wrong input taken silently
+
+
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda space, archive: TopologyStopper(maximize="no"),
+        lambda space, archive: GradientAscent([0.5, 0.5], archive=archive, space=space, maximize="no"),
+        lambda space, archive: MultistartGradientAscent([[0.5, 0.5]], archive=archive, space=space, maximize=0),
+        lambda space, archive: TAOptimizer(space, maximize="yes"),
+    ],
+)
+def test_maximize_must_be_a_bool_everywhere(build):
+    space = SearchSpace.from_bounds([(0, 1), (0, 1)])
+    with pytest.raises(ValueError, match="maximize must be True or False"):
+        build(space, Archive())
+
+
+def test_a_csv_round_trip_keeps_parameter_names_with_outer_spaces(tmp_path):
+    space = SearchSpace.from_bounds([(0, 1), (0, 2)], names=[" chord", "twist "])
+    archive = Archive(space=space)
+    archive.add_evaluated(np.array([[0.1, 0.2], [0.3, 0.4]]), [1.0, 2.0])
+    archive.to_csv(tmp_path / "a.csv")
+    back = Archive.from_csv(tmp_path / "a.csv", space=space)
+    assert [r.x.tolist() for r in back.records()] == [[0.1, 0.2], [0.3, 0.4]]
+    assert [r.value for r in back.records()] == [1.0, 2.0]
+
+
+def test_a_wide_csv_reads_and_a_repeated_name_among_many_is_named(tmp_path):
+    n = 3000
+    path = tmp_path / "wide.csv"
+    path.write_text(",".join([f"p{i}" for i in range(n)] + ["value"]) + "\n" + ",".join(["0.5"] * n + ["1"]) + "\n")
+    archive = Archive.from_csv(path, objective="value")
+    assert archive.dim == n and len(archive) == 1
+    names = [f"p{i}" for i in range(n)]
+    names[2500] = "p7"
+    path.write_text(",".join(names + ["value"]) + "\n" + ",".join(["0.5"] * n + ["1"]) + "\n")
+    with pytest.raises(ValueError, match=r"repeated column names \['p7'\]"):
+        Archive.from_csv(path, objective="value")
+
+
+@pytest.mark.parametrize("bounds", [[("0", "1")], [(False, True)], [(0, b"1")]])
+def test_bounds_must_be_numbers_not_strings_or_bools(bounds):
+    with pytest.raises(ValueError, match="must be a pair of numbers"):
+        SearchSpace.from_bounds(bounds)
+
+
+@pytest.mark.parametrize("text", ["1_000", "\u0661\u0662\u0663", "0.5 0.6", "abc"])
+def test_parse_float_takes_plain_numbers_only(text):
+    with pytest.raises(ValueError, match="not a single number"):
+        parse_float(f"solver log\n{text}\n")
+    assert parse_float("log\n -1.5e-3 \n") == -1.5e-3
+    with pytest.raises(TypeError, match="text must be a string"):
+        parse_float(None)
+
+
+# ---------------------------------------------------------------- paths
+
+
+def test_archive_paths_that_name_no_file_are_refused_without_a_stray_lock(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    for path in (".", "", tmp_path):
+        with pytest.raises(ValueError, match="path must name a file"):
+            Archive(path)
+    with pytest.raises(ValueError, match="':memory:' would be SQLite's in-memory database"):
+        Archive(":memory:")
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="path must name a file"):
+        TAOptimizer([(0, 1)], archive=".")
+    with pytest.raises(ValueError, match="path must name a file"):
+        Archive().to_csv(tmp_path)
+
+
+def test_a_failed_lock_leaves_no_error_at_garbage_collection(tmp_path):
+    seen = []
+    old, sys.unraisablehook = sys.unraisablehook, seen.append
+    try:
+        with pytest.raises(ValueError):
+            Archive(".")
+        gc.collect()
+    finally:
+        sys.unraisablehook = old
+    assert seen == []
+
+
+@pytest.mark.parametrize("args", [["--json", "."], ["--json", ""]])
+def test_cli_json_to_a_folder_is_a_one_line_error(tmp_path, args):
+    rng = np.random.default_rng(0)
+    X = rng.random((40, 2))
+    rows = "".join(f"{a!r},{b!r},{-((a - 0.5) ** 2 + (b - 0.5) ** 2)!r}\n" for a, b in X.tolist())
+    (tmp_path / "ok.csv").write_text("a,b,y\n" + rows)
+    proc = subprocess.run(
+        [sys.executable, "-m", "tao_opt.cli", "analyze", "ok.csv", "--objective", "y", *args],
+        capture_output=True, text=True, timeout=120, cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode != 0
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.strip().startswith("tao-opt: error:") and len(proc.stderr.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------- clear errors, not internal ones
+
+
+@pytest.fixture(scope="module")
+def report():
+    rng = np.random.default_rng(3)
+    X = rng.random((40, 2))
+    return analyze(X, [bowl(x) for x in X], noise_level=0.01)
+
+
+@pytest.mark.parametrize("starts", [[1.5], ["a"], [True], [99]])
+def test_make_stage_refuses_starts_that_are_not_rows(report, starts):
+    space = SearchSpace.from_bounds([(0, 1), (0, 1)])
+    advice = Advice(Recommendation.GRADIENT_ASCENT, "test", {}, starts)
+    with pytest.raises(ValueError, match=r"advice.starts .* are not rows of the report's data \(integers 0 to 39\)"):
+        make_stage(advice, archive=Archive(), space=space, maximize=True, report=report)
+
+
+def test_make_stage_refuses_a_report_that_is_not_one(report):
+    space = SearchSpace.from_bounds([(0, 1), (0, 1)])
+    with pytest.raises(TypeError, match="report must be the TopologyReport"):
+        make_stage(Advice(Recommendation.GRADIENT_ASCENT, "t", {}, [0]), archive=Archive(), space=space,
+                   maximize=True, report=5)  # fmt: skip
+
+
+def test_advice_takes_the_recommendation_by_its_value_and_refuses_others(report):
+    advice = Advice("gradient-ascent", "t", {}, [0])
+    assert advice.recommendation is Recommendation.GRADIENT_ASCENT
+    space = SearchSpace.from_bounds([(0, 1), (0, 1)])
+    stage = make_stage(advice, archive=Archive(), space=space, maximize=True, report=report)
+    assert isinstance(stage, GradientAscent)
+    with pytest.raises(ValueError, match="recommendation must be one of"):
+        Advice("climb", "t")
+
+
+def test_decisions_functions_name_their_bad_arguments(report):
+    with pytest.raises(TypeError, match="facts must be a LandscapeFacts"):
+        decide(None)
+    with pytest.raises(ValueError, match="u and direction must be"):
+        box_exit_distance(np.zeros(1), np.ones(2))
+    with pytest.raises(ValueError, match="must be finite"):
+        box_exit_distance(np.array([np.nan, 0.5]), np.ones(2))
+    U = np.random.default_rng(0).random((40, 2))
+    with pytest.raises(ValueError, match=r"index must be a row of U \(0 to 39\), got 100"):
+        local_spacing(U, 100)
+    text = recommend(report, min_points=10**6).text
+    assert "fewer than the 1000000 needed" in text and "(N + 1)" not in text
+
+
+def test_analyze_refuses_ragged_data_and_an_unbounded_iteration_cap():
+    with pytest.raises(ValueError, match="X must be a rectangular array"):
+        analyze([[0, 1], [0]], [1, 2])
+    X = np.random.default_rng(0).random((20, 2))
+    with pytest.raises(ValueError, match=r"erm_max_iter must be an integer in \[1, 1000000\]"):
+        analyze(X, X.sum(axis=1), erm_max_iter=2**70)
+
+
+def test_optimizer_and_stopper_name_their_bad_arguments(tmp_path):
+    with pytest.raises(TypeError, match="monitor must be a TopologyMonitor"):
+        TAOptimizer([(0, 1)], monitor=5)
+    opt = TAOptimizer([(0, 1)], seed=0)
+    with pytest.raises(TypeError, match="values must be a sequence of numbers"):
+        opt.tell_prior([[0.5]], 3.0)
+    with pytest.raises(ValueError, match="x must be one point of numbers"):
+        TopologyStopper().observe(["a"], 1.0)
+    for archive in (Archive(), Archive(tmp_path / "a.sqlite")):
+        with pytest.raises(ValueError, match="generation must fit a 64-bit integer"):
+            archive.add_candidates([[0.5]], generation=2**70)
+        assert len(archive) == 0
+
+
+def test_a_ridgeline_direction_of_tiny_or_huge_magnitude_is_a_direction():
+    space = SearchSpace.from_bounds([(0, 1), (0, 1)])
+    archive = Archive(space=space)
+    X = np.random.default_rng(0).random((30, 2))
+    archive.add_evaluated(X, [bowl(x) for x in X])
+    for scale in (1e-200, 1e200):
+        stage = RidgelineExtrapolation([0.5, 0.5], [scale, 0.0], archive=archive, space=space)
+        assert np.allclose(stage.direction, [1.0, 0.0])
