@@ -52,7 +52,14 @@ class TooFewDistinctPoints(ValueError):
 
     A :class:`ValueError`, so callers that catch that still do; the monitor catches this one and
     records a ``too-sparse`` row (a run of repeated points goes on instead of failing in ``tell``).
+
+    Attributes:
+        n_distinct: the number of distinct points once duplicates are merged.
     """
+
+    def __init__(self, message: str, n_distinct: int) -> None:
+        super().__init__(message)
+        self.n_distinct = int(n_distinct)
 
 
 #: A neighbour within this fraction of (max y - min y) of a point's value is not lower.
@@ -125,8 +132,8 @@ def analyze(
         erm_beta: stop the ERM when ``sum |j_n - j_{n-1}| <= erm_beta``
             (objective units); default ``1e-5 * (max y - min y) * sqrt(M)``
             (``"paper"`` profile: ``1e-6 * ...``).
-        erm_max_iter: iteration cap per ERM run; a run that hits it is flagged
-            in ``persistence.erm_converged`` and logged as a warning.
+        erm_max_iter: iteration cap per ERM run (1 to 1,000,000); a run that hits it
+            is flagged in ``persistence.erm_converged`` and logged as a warning.
         erm_step: ``"normalized"`` (provably convergent, default) or ``"paper"``.
         erm_solver: ``"active-set"`` (default: the fixed point of the
             normalised rule computed directly, then checked with the paper's
@@ -172,10 +179,12 @@ def analyze(
         A :class:`~tao_opt.report.TopologyReport`.
 
     Raises:
-        ValueError: non-numeric, NaN or infinite entries in ``X`` or ``y``,
-            mismatched shapes, fewer than ``N + 2`` distinct points, points
-            outside ``bounds``, or a bad option; the message names the argument
-            and the bad value.
+        ValueError: non-numeric, NaN or infinite entries in ``X`` or ``y``, ragged
+            or mismatched shapes, points outside ``bounds``, or a bad option
+            (``erm_max_iter`` above 1,000,000 among them); the message names the
+            argument and the bad value.
+        TooFewDistinctPoints: (a ValueError) fewer than ``N + 2`` distinct points
+            once duplicates are merged.
     """
     settings = settings_for(profile)
     tie_tol = settings.tie_tol if tie_tol is None else tie_tol
@@ -236,7 +245,8 @@ def analyze(
     if merged.X.shape[0] < n_dims + 2:
         raise TooFewDistinctPoints(
             f"X must hold at least N + 2 = {n_dims + 2} distinct points in {n_dims} dimensions, "
-            f"got {merged.X.shape[0]} (from {X_arr.shape[0]} rows after merging duplicates)"
+            f"got {merged.X.shape[0]} (from {X_arr.shape[0]} rows after merging duplicates)",
+            n_distinct=merged.X.shape[0],
         )
     return _analyze_clean(
         merged,

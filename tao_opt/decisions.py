@@ -241,8 +241,8 @@ def local_spacing(U: np.ndarray, index: int, k: int | None = None, *, tree: cKDT
         ValueError: ``U`` is not 2-D, or ``index`` is not one of its rows.
     """
     U = np.asarray(U, dtype=float)
-    if U.ndim != 2:
-        raise ValueError(f"U must be an (M, N) array, got shape {U.shape}")
+    if U.ndim != 2 or U.shape[0] == 0:
+        raise ValueError(f"U must be an (M, N) array with M >= 1, got shape {U.shape}")
     m, n = U.shape
     if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or not -m <= index < m:
         raise ValueError(f"index must be a row of U (0 to {m - 1}), got {index!r}")

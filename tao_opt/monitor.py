@@ -320,20 +320,23 @@ class TopologyMonitor:
         n_dims = X_arr.shape[1]
         min_points = default_min_points(n_dims) if self.min_points is None else self.min_points
         report = None
+        n_distinct = None
         if y_arr.size >= max(min_points, n_dims + 2):
             try:
                 report = self.analyze(X_arr, y_arr, space=space, maximize=maximize)
             except TooFewDistinctPoints as exc:  # many repeats of a few points: no analysis yet, the run goes on
-                logger.info("generation %s: %s; no topology verdict yet", generation, exc)
+                n_distinct = exc.n_distinct
         if report is None:
             facts = _sparse_facts(X_arr, y_arr, maximize, min_points, self.noise_multiple, self.curve, self.noise_level)
+            if n_distinct is not None:  # the row counts cleaned points, as the analysis would (and a resume does)
+                facts = replace(facts, n_points=n_distinct)
             self.last_report = None
             verdict = "too-sparse"
             logger.info(
-                "generation %s: %d points, fewer than the %d needed for a topology verdict",
+                "generation %s: %d distinct points, fewer than the %d needed for a topology verdict",
                 generation,
-                y_arr.size,
-                min_points,
+                facts.n_points,
+                min_points if n_distinct is None else max(min_points, n_dims + 2),
             )
         else:
             basin, replicate_x = self._near_the_best(report, min_points)

@@ -8,6 +8,7 @@ error naming the argument.
 import gc
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from tao_opt.adapters.external import parse_float
 from tao_opt.adapters.stoppers import TopologyStopper
 from tao_opt.analysis import TooFewDistinctPoints
 from tao_opt.archive import Archive
+from tao_opt.archive.locking import WriterIdentity, WriterLock
 from tao_opt.decisions import Advice, Recommendation, box_exit_distance, decide, local_spacing, recommend
 from tao_opt.monitor import TopologyMonitor
 from tao_opt.space import SearchSpace
@@ -41,23 +43,31 @@ def test_many_repeats_of_a_few_points_give_a_too_sparse_row_not_an_error_in_tell
     first = opt.ask()
     opt.tell(first, [0.1, 0.2])
     assert opt.generation == 1
-    assert opt.history[-1]["verdict"] == "too-sparse"
+    row = opt.history[-1]
+    assert row["verdict"] == "too-sparse"
+    assert row["n_points"] == 3  # distinct points, not the 17 rows: the stop rules' count gate stays shut
+    live = opt.recommendation
+    assert "holds 3 cleaned points, fewer than the 15" in live.text
     assert not opt.stop()
-    assert len(opt.ask()) == 2
+    asked = opt.ask()
+    assert len(asked) == 2
     opt.archive.close()
     again = TAOptimizer([(0, 1), (0, 1)], seed=1, population_size=2, max_evaluations=100, archive=path)
-    assert len(again.pending) == 2
+    assert [c.x.tolist() for c in again.pending] == [c.x.tolist() for c in asked]
+    assert again.history == opt.history
+    assert again.recommendation == live  # the same advice text after the resume
     assert not again.stop()
 
 
 def test_the_analysis_says_which_error_is_too_few_distinct_points():
-    X = np.tile([0.5, 0.5], (10, 1))
+    X = np.tile([0.5, 0.5], (20, 1))  # 20 rows (>= min_points 15), 3 distinct points (< N + 2 = 4)
     X[:2] = [[0.1, 0.1], [0.9, 0.2]]
-    with pytest.raises(TooFewDistinctPoints, match="N \\+ 2 = 4 distinct points"):
-        analyze(X, np.arange(10.0))
+    with pytest.raises(TooFewDistinctPoints, match="N \\+ 2 = 4 distinct points") as caught:
+        analyze(X, np.arange(20.0))
+    assert caught.value.n_distinct == 3
     assert issubclass(TooFewDistinctPoints, ValueError)  # callers catching ValueError still do
-    row = TopologyMonitor().diagnose(X, np.arange(10.0), maximize=True, generation=0, space=None)
-    assert row["verdict"] == "too-sparse"
+    row = TopologyMonitor().diagnose(X, np.arange(20.0), maximize=True, generation=0, space=None)
+    assert row["verdict"] == "too-sparse" and row["n_points"] == 3
 
 
 def test_a_stopper_fed_copies_of_one_point_waits_instead_of_raising():
@@ -120,9 +130,15 @@ def test_bounds_must_be_numbers_not_strings_or_bools(bounds):
 def test_parse_float_takes_plain_numbers_only(text):
     with pytest.raises(ValueError, match="not a single number"):
         parse_float(f"solver log\n{text}\n")
-    assert parse_float("log\n -1.5e-3 \n") == -1.5e-3
     with pytest.raises(TypeError, match="text must be a string"):
         parse_float(None)
+
+
+@pytest.mark.parametrize(
+    "text, value", [(" -1.5e-3 ", -1.5e-3), ("1.0e+03", 1000.0), ("+.5", 0.5), ("1.", 1.0), ("-inf", -np.inf)]
+)
+def test_parse_float_still_takes_every_plain_form(text, value):
+    assert parse_float(f"log\n{text}\n") == value
 
 
 # ---------------------------------------------------------------- paths
@@ -142,26 +158,45 @@ def test_archive_paths_that_name_no_file_are_refused_without_a_stray_lock(tmp_pa
         Archive().to_csv(tmp_path)
 
 
-def test_a_failed_lock_leaves_no_error_at_garbage_collection(tmp_path):
+def test_a_failed_lock_leaves_no_error_at_garbage_collection():
+    """A WriterLock whose path has no name fails in __init__; its __del__ must not fail again."""
     seen = []
     old, sys.unraisablehook = sys.unraisablehook, seen.append
     try:
         with pytest.raises(ValueError):
-            Archive(".")
+            WriterLock(Path("."), WriterIdentity())
         gc.collect()
     finally:
         sys.unraisablehook = old
     assert seen == []
 
 
-@pytest.mark.parametrize("args", [["--json", "."], ["--json", ""]])
-def test_cli_json_to_a_folder_is_a_one_line_error(tmp_path, args):
+def test_memory_paths_in_any_spelling_are_refused(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+
+    class Spelled:
+        def __fspath__(self):
+            return ":memory:"
+
+    for path in (":memory:", "./:memory:", Path(":memory:"), Spelled()):
+        with pytest.raises(ValueError, match="in-memory database"):
+            Archive(path)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args", [["analyze", "ok.csv", "--objective", "y", "--json", "."],
+                                  ["analyze", "ok.csv", "--objective", "y", "--json", ""],
+                                  ["export", "run.sqlite", "."]])  # fmt: skip
+def test_cli_output_to_a_folder_is_a_one_line_error(tmp_path, args):
     rng = np.random.default_rng(0)
     X = rng.random((40, 2))
     rows = "".join(f"{a!r},{b!r},{-((a - 0.5) ** 2 + (b - 0.5) ** 2)!r}\n" for a, b in X.tolist())
     (tmp_path / "ok.csv").write_text("a,b,y\n" + rows)
+    archive = Archive(tmp_path / "run.sqlite")
+    archive.add_evaluated(X, [-((a - 0.5) ** 2) for a, _ in X])
+    archive.close()
     proc = subprocess.run(
-        [sys.executable, "-m", "tao_opt.cli", "analyze", "ok.csv", "--objective", "y", *args],
+        [sys.executable, "-m", "tao_opt.cli", *args],
         capture_output=True, text=True, timeout=120, cwd=tmp_path,
     )  # fmt: skip
     assert proc.returncode != 0
@@ -235,9 +270,13 @@ def test_optimizer_and_stopper_name_their_bad_arguments(tmp_path):
     with pytest.raises(ValueError, match="x must be one point of numbers"):
         TopologyStopper().observe(["a"], 1.0)
     for archive in (Archive(), Archive(tmp_path / "a.sqlite")):
-        with pytest.raises(ValueError, match="generation must fit a 64-bit integer"):
-            archive.add_candidates([[0.5]], generation=2**70)
+        for generation in (2**63, -(2**63) - 1, 2**70):
+            with pytest.raises(ValueError, match="generation must fit a 64-bit integer"):
+                archive.add_candidates([[0.5]], generation=generation)
         assert len(archive) == 0
+        archive.add_candidates([[0.5], [0.6]], generation=2**63 - 1)
+        archive.add_candidates([[0.7]], generation=-(2**63))
+        assert [r.generation for r in archive.records()] == [2**63 - 1, 2**63 - 1, -(2**63)]
 
 
 def test_a_ridgeline_direction_of_tiny_or_huge_magnitude_is_a_direction():

@@ -64,7 +64,8 @@ class Archive:
         ValueError: ``duplicate_tol`` negative or not finite; the file is not a
             tao-opt archive, is damaged or holds a malformed row (named), or
             has an unknown schema version; ``space`` differs from the space
-            stored in the file.
+            stored in the file; ``path`` is a folder, names no file, or is
+            ``":memory:"`` (use no path for an archive in memory).
         FileNotFoundError: the folder of ``path`` does not exist.
         ArchiveLockedError: (a RuntimeError) another writer holds the file.
     """
@@ -91,12 +92,12 @@ class Archive:
                 f"path must be a file path (str or os.PathLike) or None, got {type(path).__name__} {path!r}"
             )
         if path is not None:
-            if str(path) == ":memory:":
+            path = check_file_path(path, "path")
+            if str(path) == ":memory:":  # after normalisation: "./:memory:" and a PathLike are caught too
                 raise ValueError(
                     "path ':memory:' would be SQLite's in-memory database, which a reopened archive cannot "
                     "find; use Archive() (no path) for an archive in memory"
                 )
-            path = check_file_path(path, "path")
         if not isinstance(read_only, bool) or (read_only and path is None):
             raise ValueError(f"read_only must be True or False, and True needs a path; got {read_only!r}")
         self.duplicate_tol = tol

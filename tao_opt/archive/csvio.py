@@ -53,7 +53,8 @@ def write_csv(path: str | Path, records: Sequence[Record], names: Sequence[str])
     then renamed, so a crash never leaves half a table.
 
     Raises:
-        ValueError: a parameter name equals a bookkeeping column name.
+        ValueError: a parameter name equals a bookkeeping column name; ``path`` is a
+            folder or names no file.
         FileNotFoundError: the folder of ``path`` does not exist.
     """
     path = check_file_path(path, "path")

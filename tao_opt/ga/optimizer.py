@@ -166,6 +166,7 @@ class TAOptimizer:
     Raises:
         ValueError: invalid bounds or settings (the message names the argument),
             or settings that differ from those stored in a resumed archive.
+        TypeError: ``monitor`` is not a TopologyMonitor (an object with ``diagnose``) or None.
     """
 
     def __init__(
@@ -461,10 +462,11 @@ class TAOptimizer:
             ValueError: wrong number of coordinates, points outside the bounds,
                 a number of values that does not match, an integer value too
                 large for a float (the message names its index).
-            TypeError: a value that is not a real number (the message names its index).
+            TypeError: ``values`` is not a sequence, or a value that is not a real number
+                (the message names its index).
         """
         points = self.space.check_points(X, argument="X", inside=True)
-        if isinstance(values, (str, bytes)) or not isinstance(values, Iterable):
+        if isinstance(values, (str, bytes)) or not isinstance(values, Iterable) or np.ndim(values) == 0:
             raise TypeError(
                 f"values must be a sequence of numbers, one per point, got {type(values).__name__} {values!r}"
             )
@@ -504,10 +506,15 @@ class TAOptimizer:
     def recommendation(self) -> Advice:
         """What to do next (a :class:`tao_opt.decisions.Advice`), from the latest analysis.
 
-        Uses the monitor's last verdict when there is one, otherwise analyses
-        the archive now.
+        Uses the monitor's last verdict when there is one (after a resume, the
+        monitor's verdict on the archive, as the run's own phases use it),
+        otherwise analyses the archive now.
+
+        Raises:
+            ValueError: without a monitor, an archive the analysis cannot take
+                (fewer than N + 2 distinct points).
         """
-        advice = getattr(self.monitor, "last_advice", None)
+        advice = self._advice()
         if advice is not None:
             return advice
         return recommend(self.analyze(levels=0))

@@ -85,8 +85,9 @@ def make_stage(
     Raises:
         ValueError: the advice is ``continue-ga`` (nothing to carry out: keep
             running the GA) or ``expand-bounds`` (nothing tao-opt can do inside
-            this box: widen the bounds and resume), or it has no start point.
-        TypeError: ``advice`` is not an :class:`Advice`.
+            this box: widen the bounds and resume), or it has no start point, or
+            its ``starts`` are not rows of ``report``'s data.
+        TypeError: ``advice`` is not an :class:`Advice`, or ``report`` is not a report.
     """
     if not isinstance(advice, Advice):
         raise TypeError(
