@@ -466,7 +466,7 @@ class TAOptimizer:
                 (the message names its index).
         """
         points = self.space.check_points(X, argument="X", inside=True)
-        if isinstance(values, (str, bytes)) or not isinstance(values, Iterable) or np.ndim(values) == 0:
+        if isinstance(values, (str, bytes)) or not isinstance(values, Iterable) or getattr(values, "ndim", 1) == 0:
             raise TypeError(
                 f"values must be a sequence of numbers, one per point, got {type(values).__name__} {values!r}"
             )
