@@ -144,7 +144,7 @@ class VectorizedEvaluator(BaseEvaluator):
         start = time.perf_counter()
         try:
             raw = self.func(X.copy())
-        except Exception as exc:  # user code: any error fails this batch
+        except (Exception, SystemExit) as exc:  # user code: any error fails this batch (sys.exit too)
             share = (time.perf_counter() - start) / n
             reason = f"vectorised objective raised {type(exc).__name__}: {exc}"
             logger.debug("batch of %d failed: %s", n, reason)
@@ -197,7 +197,7 @@ def _batch_values(raw: Any, n: int) -> tuple[list[Any], str | None]:
 def _one_result(value: Any, wall_time: float) -> EvalResult:
     try:
         number = as_objective_value(value)
-    except TypeError as exc:
+    except (TypeError, ValueError) as exc:  # not a number, or an integer too large for a float: this row only
         return EvalResult.failed(str(exc), wall_time)
     if number is None:
         return EvalResult.failed(f"objective returned a non-finite value {value!r}", wall_time)

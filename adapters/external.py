@@ -154,10 +154,12 @@ class SubprocessEvaluator(BaseEvaluator):
             ``parser`` (None: all of it).
 
     Raises:
-        TypeError: ``command`` is a string (give a list) or holds non-strings; ``parser`` is not callable.
+        TypeError: ``command`` is a string (give a list) or holds non-strings; ``parser`` is not callable;
+            ``workdir_root``, ``input_file`` or ``output_file`` of the wrong type.
         ValueError: an empty command, an unknown placeholder, ``{output}`` without an
             ``output_file``, a non-positive ``timeout``, a negative ``kill_grace``,
-            an ``input_file``/``output_file`` that is not a plain relative path.
+            an ``input_file``/``output_file`` that is not a plain relative file path,
+            ``names`` repeated, empty or with braces, an ``env`` name with ``=`` or NUL.
     """
 
     batch_size: int | None = 1
@@ -180,8 +182,14 @@ class SubprocessEvaluator(BaseEvaluator):
         output_tail: int | None = 1 << 20,
     ) -> None:
         self.command = _check_command(command)
+        if not isinstance(workdir_root, (str, os.PathLike)):
+            raise TypeError(f"workdir_root must be a folder path, got {type(workdir_root).__name__} {workdir_root!r}")
         self.workdir_root = Path(workdir_root)
         self.names = None if names is None else tuple(str(n) for n in names)
+        if self.names is not None:
+            bad = [n for n in self.names if not n or "{" in n or "}" in n]
+            if bad or len(set(self.names)) != len(self.names):
+                raise ValueError(f"names must be distinct, non-empty and without braces, got {list(self.names)}")
         self.input_file = _check_relative(input_file, "input_file")
         self.output_file = None if output_file is None else _check_relative(output_file, "output_file")
         self.input_template = input_template
@@ -192,6 +200,9 @@ class SubprocessEvaluator(BaseEvaluator):
         self.kill_grace = _check_non_negative(kill_grace, "kill_grace")
         self.cleanup_on_success = bool(cleanup_on_success)
         self.env = None if env is None else {str(k): str(v) for k, v in env.items()}
+        for key, val in (self.env or {}).items():
+            if not key or "=" in key or "\0" in key or "\0" in val:
+                raise ValueError(f"env: {key!r} is not a valid environment variable (no '=' or NUL in a name)")
         if isinstance(stderr_tail, bool) or not isinstance(stderr_tail, int) or stderr_tail < 0:
             raise ValueError(f"stderr_tail must be a non-negative integer, got {stderr_tail!r}")
         self.stderr_tail = stderr_tail
@@ -210,10 +221,15 @@ class SubprocessEvaluator(BaseEvaluator):
         """Run the command for one candidate and return its result (never raises for solver errors).
 
         Raises:
-            ValueError: ``x`` is not 1-D or its length does not match ``names``.
+            ValueError: ``x`` is not 1-D or its length does not match ``names``; ``candidate_id``
+                is not an integer or None.
             OSError: the working directory or the input file cannot be created.
             KeyboardInterrupt: re-raised after the solver's process group was killed.
         """
+        if candidate_id is not None and (
+            isinstance(candidate_id, (bool, np.bool_)) or not isinstance(candidate_id, (int, np.integer))
+        ):
+            raise ValueError(f"candidate_id must be an integer or None, got {candidate_id!r}")
         x = np.asarray(x, dtype=float)
         names = self._names_for(x)
         start = time.perf_counter()
@@ -295,7 +311,9 @@ class SubprocessEvaluator(BaseEvaluator):
             text = json.dumps(payload, indent=2) + "\n"
         else:
             text = substitute(self.input_template, values, argument="input_template")
-        (workdir / self.input_file).write_text(text, encoding="utf-8")
+        target = workdir / self.input_file
+        target.parent.mkdir(parents=True, exist_ok=True)  # "case/params.json": its folder in the working directory
+        target.write_text(text, encoding="utf-8")
 
     def _run(self, argv: list[str], workdir: Path) -> _Run:
         token = uuid.uuid4().hex
@@ -344,6 +362,9 @@ class SubprocessEvaluator(BaseEvaluator):
             text = _read_output(source, self.output_tail, last_line_only=self.parser is parse_float)
         except FileNotFoundError:
             return EvalResult.failed(_with_tail(f"solver wrote no {label}", run.stderr_tail), elapsed)
+        except OSError as exc:  # the solver made it a folder, or replaced its working directory
+            reason = f"cannot read the {label}: {exc.strerror or exc}"
+            return EvalResult.failed(_with_tail(reason, run.stderr_tail), elapsed)
         try:
             value = as_objective_value(self.parser(text))
         except Exception as exc:  # the parser is user code
@@ -552,8 +573,10 @@ def _check_command(command: Sequence[str]) -> tuple[str, ...]:
 
 
 def _check_relative(name: str, argument: str) -> str:
+    if not isinstance(name, str):
+        raise TypeError(f"{argument} must be a file name (a string), got {type(name).__name__} {name!r}")
     path = Path(name)
-    if not name or path.is_absolute() or ".." in path.parts:
+    if not name or "\0" in name or path.is_absolute() or ".." in path.parts or path.name in ("", "."):
         raise ValueError(f"{argument} must be a file name relative to the working directory, got {name!r}")
     return name
 

@@ -677,6 +677,8 @@ def _pymoo_class() -> type:
                 current = {id(ind): ind for ind in algorithm.pop}
                 pop = [ind for key, ind in current.items() if key not in self._state["previous"]]
                 self._state["previous"] = current  # kept alive, so no new individual reuses an id
+            if not hasattr(pop, "__len__"):  # one Individual (NelderMead, PatternSearch evaluate one at a time)
+                pop = [pop]
             if len(pop) == 0:
                 return np.zeros((0, int(algorithm.problem.n_var))), []
             X = np.array([ind.X for ind in pop], dtype=float)

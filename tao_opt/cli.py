@@ -31,6 +31,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, Iterator, Sequence, TextIO
 
+from tao_opt.validation import check_output_file
+
 __all__ = ["main", "build_parser", "CLIError"]
 
 logger = logging.getLogger("tao_opt.cli")
@@ -414,6 +416,8 @@ def _archive_copy(path: Path) -> Iterator[Any]:
     from tao_opt.archive import Archive
 
     _check_file(path, "archive")
+    if path.stat().st_size == 0 and not path.with_name(path.name + "-wal").exists():
+        raise CLIError(f"{str(path)!r} is an empty file, not a tao-opt archive")
     with tempfile.TemporaryDirectory(prefix="tao-opt-report-") as tmp:
         copy = Path(tmp) / "archive.sqlite"
         try:
@@ -504,13 +508,23 @@ def history_table(history: Sequence[dict[str, Any]]) -> str:
     )
 
 
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one existing file (through links, ``..`` or another spelling)."""
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
 def _write_json(path: Path, document: dict[str, Any]) -> None:
     from tao_opt.report import jsonable
 
     if not path.parent.is_dir():
         raise CLIError(f"--json: the folder {str(path.parent)!r} does not exist")
-    if path.name in ("", ".", "..") or path.is_dir():
-        raise CLIError(f"--json: {str(path)!r} is a folder or names no file; give a file name")
+    try:
+        path = check_output_file(path, "--json")
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
     text = json.dumps(jsonable(document), indent=2, allow_nan=False)
     tmp = path.with_name(path.name + ".tmp")
     try:
@@ -568,6 +582,9 @@ def _finish(
         if history:
             out.append(history_table(history))
     if args.json is not None:
+        read = source.get("path")
+        if read is not None and _same_file(args.json, Path(read)):
+            raise CLIError(f"--json {str(args.json)!r} is the file being read; give another file name", EXIT_USAGE)
         _write_json(args.json, _document(command, source, report, advice, history))
         out += ["", f"JSON written to {args.json}"]
     bar.update(3)

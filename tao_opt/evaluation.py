@@ -94,12 +94,14 @@ def evaluate_safely(func: Callable[[np.ndarray], Any], x: np.ndarray) -> EvalRes
     """Call ``func(x)`` and wrap the outcome; an exception becomes a failure.
 
     The failure reason is ``"<ExceptionType>: <message>"``. A returned value
-    that is not a real number is a failure too (its type is named).
+    that is not a real number is a failure too (its type is named). ``sys.exit()``
+    in the objective is a failure as well (it would end a worker and hang a
+    parallel run); ``KeyboardInterrupt`` still ends the run.
     """
     start = time.perf_counter()
     try:
         raw = func(x)
-    except Exception as exc:  # the objective is user code: any error is this candidate's failure
+    except (Exception, SystemExit) as exc:  # the objective is user code: any error is this candidate's failure
         elapsed = time.perf_counter() - start
         logger.debug("evaluation raised %s: %s", type(exc).__name__, exc)
         return EvalResult.failed(f"{type(exc).__name__}: {exc}", elapsed)

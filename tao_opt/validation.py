@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["check_flag", "check_file_path", "is_plain_number"]
+__all__ = ["check_flag", "check_file_path", "check_output_file", "is_plain_number"]
 
 
 def check_flag(name: str, value: Any) -> bool:
@@ -34,6 +34,24 @@ def check_file_path(path: str | os.PathLike[str], argument: str) -> Path:
     p = Path(path)
     if str(path) == "" or p.name in ("", ".", "..") or p.is_dir():
         raise ValueError(f"{argument} must name a file, got {str(path)!r} (a folder or no file name)")
+    return p
+
+
+def check_output_file(path: str | os.PathLike[str], argument: str) -> Path:
+    """The regular file an atomic write (a temporary file, then ``os.replace``) should replace.
+
+    A symbolic link is followed, so the write goes to its target and the link stays.
+
+    Raises:
+        ValueError: as :func:`check_file_path`, or ``path`` (its target) exists and is not a
+            regular file (a device, a pipe, a socket): replacing it would destroy it.
+    """
+    p = check_file_path(path, argument)
+    if p.is_symlink() or p.exists():
+        target = p.resolve()
+        if target.exists() and not target.is_file():
+            raise ValueError(f"{argument} {str(path)!r} is not a regular file (a device or a pipe); give a file name")
+        return target
     return p
 
 

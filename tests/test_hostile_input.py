@@ -287,3 +287,140 @@ def test_a_ridgeline_direction_of_tiny_or_huge_magnitude_is_a_direction():
     for scale in (1e-200, 1e200):
         stage = RidgelineExtrapolation([0.5, 0.5], [scale, 0.0], archive=archive, space=space)
         assert np.allclose(stage.direction, [1.0, 0.0])
+
+
+# ---------------------------------------------------------------- a second campaign: adapters, CLI, GA operators
+
+
+def _small_archive(path):
+    archive = Archive(path)
+    X = np.random.default_rng(0).random((40, 2))
+    archive.add_evaluated(X, [bowl(x) for x in X])
+    archive.close()
+
+
+def test_report_json_onto_the_archive_itself_is_refused_and_the_archive_stays(tmp_path):
+    path = tmp_path / "run.sqlite"
+    _small_archive(path)
+    before = path.read_bytes()
+    proc = subprocess.run([sys.executable, "-m", "tao_opt.cli", "report", str(path), "--json", str(path)],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert proc.returncode == 2 and "is the file being read" in proc.stderr
+    assert path.read_bytes() == before
+
+
+def test_an_export_through_a_symbolic_link_writes_its_target_and_keeps_the_link(tmp_path):
+    path = tmp_path / "run.sqlite"
+    _small_archive(path)
+    target = tmp_path / "real.csv"
+    target.write_text("old\n")
+    link = tmp_path / "link.csv"
+    link.symlink_to(target)
+    Archive(path, read_only=True).to_csv(link)
+    assert link.is_symlink() and target.read_text().startswith("id,generation")
+
+
+def test_an_empty_file_is_not_an_archive_for_the_cli(tmp_path):
+    (tmp_path / "empty.sqlite").write_bytes(b"")
+    for args in (["report", "empty.sqlite"], ["export", "empty.sqlite", "out.csv"]):
+        proc = subprocess.run([sys.executable, "-m", "tao_opt.cli", *args], capture_output=True, text=True,
+                              timeout=120, cwd=tmp_path)  # fmt: skip
+        assert proc.returncode != 0 and "an empty file, not a tao-opt archive" in proc.stderr
+    assert not (tmp_path / "out.csv").exists()
+
+
+def test_a_solver_that_makes_its_output_a_folder_fails_its_own_candidate(tmp_path):
+    from tao_opt.adapters import SubprocessEvaluator
+
+    ev = SubprocessEvaluator([sys.executable, "-c", "import os; os.mkdir('output.txt')"], workdir_root=tmp_path)
+    result = ev.evaluate(np.array([0.5]), candidate_id=1)
+    assert not result.ok and "cannot read the output file 'output.txt'" in result.failure
+
+
+def test_subprocess_evaluator_settings_are_checked_when_it_is_built(tmp_path):
+    from tao_opt.adapters import SubprocessEvaluator
+
+    cmd = [sys.executable, "-c", "print(1.5)"]
+    for kwargs, error, text in [
+        ({"input_file": "."}, ValueError, "input_file must be a file name"),
+        ({"output_file": 5}, TypeError, "output_file must be a file name"),
+        ({"env": {"A=B": "3"}}, ValueError, "not a valid environment variable"),
+        ({"names": ["a{", "b"]}, ValueError, "without braces"),
+        ({"names": ["a", "a"]}, ValueError, "must be distinct"),
+    ]:
+        with pytest.raises(error, match=text):
+            SubprocessEvaluator(cmd, workdir_root=tmp_path, **{"output_file": None, **kwargs})
+    with pytest.raises(TypeError, match="workdir_root must be a folder path"):
+        SubprocessEvaluator(cmd, workdir_root=None)
+    ev = SubprocessEvaluator(cmd, workdir_root=tmp_path, output_file=None, input_file="case/params.json")
+    result = ev.evaluate(np.array([0.5]), candidate_id=3)
+    assert result.ok and result.value == 1.5
+    assert (tmp_path / "eval-000003" / "case" / "params.json").is_file()
+    with pytest.raises(ValueError, match="candidate_id must be an integer or None"):
+        ev.evaluate(np.array([0.5]), candidate_id="a")
+
+
+def test_a_value_too_large_for_a_float_fails_its_own_row_only():
+    from tao_opt.adapters import VectorizedEvaluator
+
+    results = VectorizedEvaluator(lambda X: [10**400] + [0.0] * (len(X) - 1)).evaluate_batch(np.zeros((3, 2)))
+    assert [r.ok for r in results] == [False, True, True]
+
+
+def test_sys_exit_in_the_objective_is_a_failed_candidate_and_a_parallel_run_ends():
+    from concurrent.futures import ThreadPoolExecutor
+
+    from tao_opt.adapters import run
+    from tao_opt.evaluation import evaluate_safely
+
+    assert "SystemExit: 3" in evaluate_safely(lambda x: sys.exit(3), np.zeros(1)).failure
+    opt = TAOptimizer([(0, 1)], seed=0, max_evaluations=30, population_size=10)
+    with ThreadPoolExecutor(2) as pool:
+        run(opt, lambda x: sys.exit(3), executor=pool)
+    assert opt.archive.n_failed == opt.archive.n_evaluated + opt.archive.n_failed > 0
+    assert opt.stop()
+
+
+def test_a_user_mutation_that_leaves_the_box_is_clipped_before_it_is_mutated_again():
+    from deap import base, tools
+
+    from tao_opt.adapters import toolbox_operators
+
+    toolbox = base.Toolbox()
+    toolbox.register("mutate", tools.mutGaussian, mu=0.0, sigma=10.0, indpb=1.0)
+    opt = TAOptimizer([(0, 1), (0, 1)], seed=1, max_evaluations=120, population_size=10,
+                      **toolbox_operators(toolbox, mate=None, select=None))  # fmt: skip
+    while not opt.stop():
+        for c in opt.ask():
+            assert np.all((c.x >= 0) & (c.x <= 1))
+            opt.tell(c, bowl(c.x))
+    assert opt.stop() and opt.archive.n_evaluated >= 20  # ended by its rules, not by an error
+
+
+def test_a_user_selection_that_returns_nothing_is_named():
+    opt = TAOptimizer([(0, 1), (0, 1)], seed=1, max_evaluations=60, population_size=10,
+                      select=lambda individuals, k: None)  # fmt: skip
+    with pytest.raises(ValueError, match="the select operator must return individuals of the pool"):
+        while not opt.stop():
+            for c in opt.ask():
+                opt.tell(c, bowl(c.x))
+
+
+def test_the_pymoo_hook_takes_an_algorithm_that_evaluates_one_individual_at_a_time():
+    pytest.importorskip("pymoo")
+    from pymoo.algorithms.soo.nonconvex.nelder import NelderMead
+    from pymoo.core.problem import Problem
+    from pymoo.optimize import minimize as pymoo_minimize
+
+    from tao_opt.adapters.stoppers import PymooTermination
+
+    class Bowl(Problem):
+        def __init__(self):
+            super().__init__(n_var=2, n_obj=1, xl=0.0, xu=1.0)
+
+        def _evaluate(self, X, out, *args, **kwargs):
+            out["F"] = ((X - 0.3) ** 2).sum(axis=1)
+
+    term = PymooTermination()
+    res = pymoo_minimize(Bowl(), NelderMead(), term, seed=1)
+    assert term.stopper.n_evaluations == res.algorithm.evaluator.n_eval

@@ -24,7 +24,7 @@ import numpy as np
 from tao_opt.archive.record import EVALUATED, FAILED, STATUSES, Record, Status
 from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.space import SearchSpace
-from tao_opt.validation import check_file_path, is_plain_number
+from tao_opt.validation import check_output_file, is_plain_number
 
 __all__ = ["MISSING_VALUE_REASON", "parameter_columns", "parse_csv", "write_csv"]
 
@@ -54,10 +54,10 @@ def write_csv(path: str | Path, records: Sequence[Record], names: Sequence[str])
 
     Raises:
         ValueError: a parameter name equals a bookkeeping column name; ``path`` is a
-            folder or names no file.
+            folder, names no file, or is not a regular file (a symbolic link is written through).
         FileNotFoundError: the folder of ``path`` does not exist.
     """
-    path = check_file_path(path, "path")
+    path = check_output_file(path, "path")
     names = [str(n) for n in names]
     clash = sorted(set(names) & set(_HEAD + _TAIL))
     if clash:

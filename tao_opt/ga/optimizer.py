@@ -852,13 +852,22 @@ class TAOptimizer:
             parents, n, mate=self._mate, mutate=self._mutate, crossover_prob=self.crossover_prob, rand=rand
         )
         low, up = self._box_lists
-        xs = self.space.clip(np.array(children, dtype=float))
+        try:
+            xs = np.array(children, dtype=float).reshape(len(children), self.space.dim)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"the mate/mutate operators must return individuals of {self.space.dim} numbers each"
+            ) from None
+        if not np.isfinite(xs).all():
+            raise ValueError("the mate/mutate operators produced a child with a NaN or infinite coordinate")
+        xs = self.space.clip(xs)
         copies = self.archive.repeats(xs)
         for _ in range(_DEDUP_TRIES):
             if not copies.any():
                 break
             changed = np.flatnonzero(copies)
             for i in changed:
+                children[i][:] = xs[i].tolist()  # mutated again from its clipped values (in the box)
                 tools.mutPolynomialBounded(children[i], self.mutation_eta, low, up, 1.0)
             xs = self.space.clip(np.array(children, dtype=float))
             copies = self.archive.repeats(xs, rows=changed)  # the others were checked against the archive already

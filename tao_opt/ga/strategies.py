@@ -200,7 +200,14 @@ class Generational:
         host = self.host
         select = host._user_ops["select"]
         if select is not None:
-            return list(select(pool, k))
+            chosen = select(pool, k)
+            # individuals of the pool (or clones of them): they carry the archive record they came from
+            if chosen is None or isinstance(chosen, (str, bytes)) or not all(hasattr(i, "record_id") for i in chosen):
+                raise ValueError(
+                    "the select operator must return individuals of the pool it was given "
+                    f"(select(individuals, k), as DEAP's selections do), got {type(chosen).__name__}"
+                )
+            return list(chosen)
         if host.selection == "tournament":
             return ops.select_tournament(pool, k, host.tournament_size)
         return ops.select_best(pool, k)
