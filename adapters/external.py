@@ -138,7 +138,8 @@ class SubprocessEvaluator(BaseEvaluator):
             (placeholders as in the module docstring).
         workdir_root: the folder holding the working directories (created if needed).
         names: the parameter names usable as placeholders (default ``x0, x1, ...``).
-        input_file: the input file's name inside the working directory.
+        input_file: the input file's name inside the working directory (a subfolder, such as
+            ``case/params.json``, is created as needed).
         input_template: a text in which placeholders are substituted; None to write
             JSON ``{"id": id, "x": [...], "params": {name: value}}``.
         output_file: the solver's output file, relative to the working directory;
