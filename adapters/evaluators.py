@@ -181,6 +181,8 @@ def as_evaluator(obj: Any) -> Evaluator:
 
 def _batch_values(raw: Any, n: int) -> tuple[list[Any], str | None]:
     """The M values of a vectorised return, or the reason the whole batch is unusable."""
+    if isinstance(raw, np.ma.MaskedArray):  # a masked value is no value: that row fails
+        raw = np.ma.filled(raw.astype(float), np.nan)
     try:
         arr = np.asarray(raw, dtype=object)
     except Exception as exc:  # ragged or exotic return values

@@ -25,9 +25,11 @@ import json
 import logging
 import math
 import os
+import re
 import sqlite3
 import sys
 import tempfile
+from decimal import Decimal
 from pathlib import Path
 from typing import Any, Iterator, Sequence, TextIO
 
@@ -678,6 +680,16 @@ def _cmd_export(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
     return EXIT_OK
 
 
+#: A negative number in scientific notation ("-1e-3"), which argparse would take for an option.
+_NEGATIVE_EXPONENT = re.compile(r"-(?:[0-9]+\.?[0-9]*|\.[0-9]+)[eE][+-]?[0-9]+")
+
+
+def _negative_numbers(argv: list[str]) -> list[str]:
+    """``argv`` with each negative number in scientific notation written positionally ("-0.001"),
+    the form argparse reads as a value (``--bounds -1e-3 1``); the value is the same float."""
+    return [format(Decimal(arg), "f") if _NEGATIVE_EXPONENT.fullmatch(arg) else arg for arg in argv]
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``tao-opt`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
 
@@ -686,7 +698,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     parser = build_parser()
     try:
-        args = parser.parse_args(None if argv is None else list(argv))
+        args = parser.parse_args(_negative_numbers(sys.argv[1:] if argv is None else list(argv)))
     except SystemExit as exc:  # --help, --version, or a usage error (argparse printed it)
         return int(exc.code) if isinstance(exc.code, int) else EXIT_USAGE
     from tao_opt.progress import progress_bar

@@ -424,3 +424,27 @@ def test_the_pymoo_hook_takes_an_algorithm_that_evaluates_one_individual_at_a_ti
     term = PymooTermination()
     res = pymoo_minimize(Bowl(), NelderMead(), term, seed=1)
     assert term.stopper.n_evaluations == res.algorithm.evaluator.n_eval
+
+
+def test_cli_bounds_take_negative_numbers_in_scientific_notation(tmp_path):
+    """argparse reads "-1e-3" as an option; the command line reads it as the number it is."""
+    from tao_opt.cli import main
+
+    X = np.random.default_rng(0).uniform(-1e-3, 1, (40, 2))
+    rows = "".join(f"{a!r},{b!r},{bowl([a, b])!r}\n" for a, b in X.tolist())
+    (tmp_path / "d.csv").write_text("a,b,y\n" + rows)
+    out = tmp_path / "r.json"
+    args = ["analyze", str(tmp_path / "d.csv"), "--objective", "y", "--bounds", "-1e-3", "1",
+            "--bounds", "-1E-3", "1.0e0", "--json", str(out)]  # fmt: skip
+    assert main(args) == 0
+    import json
+
+    bounds = json.loads(out.read_text())["source"]["bounds"]
+    assert bounds["lower"] == [-1e-3, -1e-3] and bounds["upper"] == [1.0, 1.0]
+
+
+def test_masked_values_of_a_vectorised_objective_fail_their_rows():
+    from tao_opt.adapters import VectorizedEvaluator
+
+    ev = VectorizedEvaluator(lambda X: np.ma.array([1.0, 2.0, 3.0], mask=[False, True, False]))
+    assert [r.ok for r in ev.evaluate_batch(np.zeros((3, 1)))] == [True, False, True]
