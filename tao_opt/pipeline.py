@@ -18,7 +18,10 @@ loop goes through every phase without knowing them:
 ``STAGE``
     the stage runs until its own ``stop()``; a reason with rule
     ``"hand-back"`` sends the run back to the GA (which continues from its
-    population, the stage's evaluations staying in the archive).
+    population, the stage's evaluations staying in the archive). With
+    ``expand_bounds=`` and an expansion left, a stage that stops on the box
+    (``at-bounds``) widens it toward the faces its best point lies on, and the
+    GA goes on.
 ``CONFIRM``
     when the stage's best and the GA's incumbent differ by less than 2 noise
     levels, both are evaluated ``CONFIRM_REPEATS`` times more (records with
@@ -46,7 +49,8 @@ import numpy as np
 
 from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint, Candidate
-from tao_opt.runcore import best_point, best_point_near
+from tao_opt.decisions import WALL_TOLERANCE
+from tao_opt.runcore import as_evaluated, best_point, best_point_near
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stages.multistart import MultistartGradientAscent
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
@@ -453,7 +457,7 @@ class Pipeline:
             # stagnation, failing evaluations, the noise-free tolerance) ends the run with the advice
             verdict = all(r.rule in VERDICT_RULES for r in decision.reasons)
             if verdict and self.expand is not None and self.expansions < self.expand.max_expansions:
-                self._expand(advice, ga_reasons)
+                self._expand(advice.direction, ga_reasons)
                 return
             if verdict and not advice.figures.get("best_on_box", True):
                 self._defer_expand(advice, ga_reasons)
@@ -575,10 +579,11 @@ class Pipeline:
         self.save()
         logger.info("expand-bounds deferred (%s): the GA goes on", "on the box" if on_box else "not on the box yet")
 
-    def _expand(self, advice: Any, ga_reasons: list[StopReason]) -> None:
+    def _expand(self, direction: Any, ga_reasons: list[StopReason]) -> None:
+        """Widen the box toward ``direction`` (the outward e*, normalised; None: every face) and go on."""
         host = self.host
         assert self.expand is not None
-        low, up = expanded_box(host.space.lower, host.space.upper, host._width0, advice.direction, self.expand.factor)
+        low, up = expanded_box(host.space.lower, host.space.upper, host._width0, direction, self.expand.factor)
         host._set_box(low, up)
         self.expansions += 1
         self.hold = host.generation
@@ -607,7 +612,26 @@ class Pipeline:
             self.save()
             logger.info("the stage handed back: phase ga")
             return
+        faces = self._faces_reached(stage, decision)
+        if faces is not None:
+            # the stage ended on the box (the data presses on it) and an expansion is left: widen the box
+            # toward the faces its best point touches, and the GA goes on, as after an expand-bounds verdict
+            self.stage, self.spec, self.phase = None, None, Phase.GA
+            self._expand(faces, [])
+            return
         self._compare(stage.best)
+
+    def _faces_reached(self, stage: Any, decision: StopDecision) -> np.ndarray | None:
+        """With expansions left, the outward direction (-1, 0, +1 per coordinate) of the faces the
+        stage's best point lies on when the stage stopped at the bounds (``at-bounds``), else None."""
+        if self.expand is None or self.expansions >= self.expand.max_expansions:
+            return None
+        if not any(r.rule == "at-bounds" for r in decision.reasons) or stage.best is None:
+            return None
+        space = self.host.space
+        u = space.normalize(np.asarray(stage.best.x, dtype=float))
+        faces = np.where(u <= WALL_TOLERANCE, -1.0, np.where(u >= 1.0 - WALL_TOLERANCE, 1.0, 0.0))
+        return faces if faces.any() else None
 
     def _compare(self, stage_best: BestPoint | None) -> None:
         """The noise-aware comparison of the stage's best with the GA's incumbent (module docstring)."""
@@ -703,7 +727,7 @@ class Pipeline:
         host = self.host
         if reason is not None:
             self.reasons.append(reason_in_phase(reason, phase))
-        final = best if best is not None else best_point(host.archive, host.maximize)
+        final = as_evaluated(host.archive, best if best is not None else best_point(host.archive, host.maximize))
         self.final = final
         if final is not None:
             word = "maximum" if host.maximize else "minimum"

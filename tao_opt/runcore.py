@@ -130,6 +130,30 @@ def best_point_near(archive: Archive, x: np.ndarray) -> BestPoint | None:
     return _point(archive, merged, i)
 
 
+def as_evaluated(archive: Archive, point: BestPoint | None) -> BestPoint | None:
+    """``point`` with ``x`` the evaluated row itself when every evaluation merged into it was at one x.
+
+    A cleaned point's x is the mean of its group's rows, and the mean of k equal floats can differ
+    from them by an ulp (k = 3, 6, ...). The final answer gives the point that was evaluated.
+    """
+    if point is None:
+        return None
+    merged = archive.cleaned()
+    X, _ = archive.evaluated_arrays()
+    if merged.y.size == 0 or len(X) != len(merged.groups):
+        return point
+    space = archive.space
+    C = merged.X if space is None else space.normalize(merged.X)
+    u = point.x if space is None else space.normalize(np.asarray(point.x, dtype=float))
+    i = int(np.argmin(np.sum((C - u) ** 2, axis=1)))
+    rows = X[merged.groups == i]
+    if not (rows.size and np.array_equal(merged.X[i], point.x) and (rows == rows[0]).all()):
+        return point
+    x = np.array(rows[0], dtype=float)
+    x.setflags(write=False)
+    return BestPoint(x, point.value, point.n_evaluations, point.id)
+
+
 def _point(archive: Archive, merged: Any, i: int) -> BestPoint:
     evaluated_ids = [r.id for r in archive.records(status="evaluated")]
     members = np.flatnonzero(merged.groups == i)

@@ -448,3 +448,36 @@ def test_masked_values_of_a_vectorised_objective_fail_their_rows():
 
     ev = VectorizedEvaluator(lambda X: np.ma.array([1.0, 2.0, 3.0], mask=[False, True, False]))
     assert [r.ok for r in ev.evaluate_batch(np.zeros((3, 1)))] == [True, False, True]
+
+
+# ---------------------------------------------------------------- a third campaign: the pipeline on odd landscapes
+
+
+def test_a_stage_that_stops_on_the_box_uses_the_expansion_left():
+    """An unbounded linear objective with expand_bounds=True: the ridgeline ended at the bounds after the
+    first expansion and the run reported success with 778 of 1,000 evaluations unused (fun -1.08, the
+    box allowing -2). The stage's ending at the box now widens it again and the GA goes on."""
+    import tao_opt
+
+    r = tao_opt.minimize(lambda x: float(np.sum(x)), [(0.0, 1.0)] * 5, max_evaluations=1000, seed=0,
+                         expand_bounds=True, progress=False)  # fmt: skip
+    rules = [s.rule for s in r.stop_reasons]
+    assert rules.count("expand-bounds") == 2  # both expansions used
+    assert "at-bounds" in rules and rules.index("at-bounds") < len(rules) - 1 - rules[::-1].index("expand-bounds")
+    assert r.nfev == 1000 and r.fun < -2.5
+
+
+def test_the_final_answer_is_the_evaluated_point_itself():
+    """The mean of 3 equal floats can differ from them by an ulp: result.x was 1 ulp from the point
+    evaluated, so f(result.x) differed from result.fun on a deterministic objective."""
+    import tao_opt
+
+    lo, hi = np.array([-5e-7, -5e5]), np.array([5e-7, 5e5])
+
+    def f(x):
+        return float(np.sum(((np.asarray(x) - lo) / (hi - lo) - 0.3) ** 2))
+
+    r = tao_opt.minimize(f, list(zip(lo, hi)), max_evaluations=300, seed=0, progress=False)
+    X, y = r.optimizer.archive.evaluated_arrays()
+    assert any(np.array_equal(row, r.x) for row in X)
+    assert f(r.x) == r.fun
