@@ -662,7 +662,7 @@ def _cmd_report(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
 def _cmd_export(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
     if not args.out.parent.is_dir():
         raise CLIError(f"OUT.csv: the folder {str(args.out.parent)!r} does not exist")
-    if args.out.exists() and args.archive.exists() and args.out.resolve() == args.archive.resolve():
+    if _same_file(args.out, args.archive):
         raise CLIError("OUT.csv must not be the archive itself", EXIT_USAGE)
     with _archive_copy(args.archive) as archive:
         bar.update(2)

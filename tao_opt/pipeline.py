@@ -612,24 +612,25 @@ class Pipeline:
             self.save()
             logger.info("the stage handed back: phase ga")
             return
-        faces = self._faces_reached(stage, decision)
+        best = stage.best
+        faces = self._faces_reached(best, decision)
         if faces is not None:
             # the stage ended on the box (the data presses on it) and an expansion is left: widen the box
             # toward the faces its best point touches, and the GA goes on, as after an expand-bounds verdict
             self.stage, self.spec, self.phase = None, None, Phase.GA
             self._expand(faces, [])
             return
-        self._compare(stage.best)
+        self._compare(best)
 
-    def _faces_reached(self, stage: Any, decision: StopDecision) -> np.ndarray | None:
+    def _faces_reached(self, best: BestPoint | None, decision: StopDecision) -> np.ndarray | None:
         """With expansions left, the outward direction (-1, 0, +1 per coordinate) of the faces the
         stage's best point lies on when the stage stopped at the bounds (``at-bounds``), else None."""
         if self.expand is None or self.expansions >= self.expand.max_expansions:
             return None
-        if not any(r.rule == "at-bounds" for r in decision.reasons) or stage.best is None:
+        if not any(r.rule == "at-bounds" for r in decision.reasons) or best is None:
             return None
         space = self.host.space
-        u = space.normalize(np.asarray(stage.best.x, dtype=float))
+        u = space.normalize(np.asarray(best.x, dtype=float))
         faces = np.where(u <= WALL_TOLERANCE, -1.0, np.where(u >= 1.0 - WALL_TOLERANCE, 1.0, 0.0))
         return faces if faces.any() else None
 

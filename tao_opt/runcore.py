@@ -140,14 +140,11 @@ def as_evaluated(archive: Archive, point: BestPoint | None) -> BestPoint | None:
         return None
     merged = archive.cleaned()
     X, _ = archive.evaluated_arrays()
-    if merged.y.size == 0 or len(X) != len(merged.groups):
+    hit = np.flatnonzero((merged.X == np.asarray(point.x, dtype=float)).all(axis=1))  # the cleaned point itself
+    if hit.size == 0 or len(X) != len(merged.groups):
         return point
-    space = archive.space
-    C = merged.X if space is None else space.normalize(merged.X)
-    u = point.x if space is None else space.normalize(np.asarray(point.x, dtype=float))
-    i = int(np.argmin(np.sum((C - u) ** 2, axis=1)))
-    rows = X[merged.groups == i]
-    if not (rows.size and np.array_equal(merged.X[i], point.x) and (rows == rows[0]).all()):
+    rows = X[merged.groups == hit[0]]
+    if not (rows.size and (rows == rows[0]).all()):
         return point
     x = np.array(rows[0], dtype=float)
     x.setflags(write=False)
