@@ -25,6 +25,7 @@ from typing import Any, Callable, Protocol, Sequence, runtime_checkable
 import numpy as np
 
 from tao_opt.evaluation import EvalResult, as_objective_value, evaluate_safely
+from tao_opt.validation import check_int
 
 __all__ = ["Evaluator", "BaseEvaluator", "FunctionEvaluator", "VectorizedEvaluator", "as_evaluator"]
 
@@ -112,7 +113,7 @@ class VectorizedEvaluator(BaseEvaluator):
 
     Raises:
         TypeError: ``func`` is not callable.
-        ValueError: ``batch_size`` is not a positive integer or None.
+        ValueError: ``batch_size`` is not an integer >= 1 or None.
     """
 
     def __init__(self, func: Callable[[np.ndarray], Any], *, batch_size: int | None = None) -> None:
@@ -225,8 +226,7 @@ def _check_ids(candidate_ids: Sequence[int] | None, n: int) -> list[int | None]:
 def _check_batch_size(batch_size: Any) -> int | None:
     if batch_size is None:
         return None
-    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-        raise ValueError(f"batch_size must be a positive integer or None, got {batch_size!r}")
+    check_int("batch_size", batch_size, minimum=1, allow_none=True)
     return int(batch_size)
 
 

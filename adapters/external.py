@@ -42,7 +42,7 @@ from typing import Callable, Iterator, Mapping, Sequence
 import numpy as np
 
 from tao_opt.evaluation import EvalResult, as_objective_value
-from tao_opt.validation import is_plain_number
+from tao_opt.validation import check_int, is_plain_number
 
 from .evaluators import BaseEvaluator
 
@@ -204,13 +204,9 @@ class SubprocessEvaluator(BaseEvaluator):
         for key, val in (self.env or {}).items():
             if not key or "=" in key or "\0" in key or "\0" in val:
                 raise ValueError(f"env: {key!r} is not a valid environment variable (no '=' or NUL in a name)")
-        if isinstance(stderr_tail, bool) or not isinstance(stderr_tail, int) or stderr_tail < 0:
-            raise ValueError(f"stderr_tail must be a non-negative integer, got {stderr_tail!r}")
+        check_int("stderr_tail", stderr_tail, minimum=0)
         self.stderr_tail = stderr_tail
-        if output_tail is not None and (
-            isinstance(output_tail, bool) or not isinstance(output_tail, int) or output_tail < 1
-        ):
-            raise ValueError(f"output_tail must be a positive number of bytes or None, got {output_tail!r}")
+        check_int("output_tail", output_tail, minimum=1, allow_none=True)
         self.output_tail = output_tail
         # Without names, {x0}, {x1}... are allowed now and checked against len(x) on use.
         used = placeholders(" ".join(self.command) + " " + (input_template or ""))

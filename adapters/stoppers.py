@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import copy
 import logging
-import numbers
 import os
 import threading
 from pathlib import Path
@@ -42,7 +41,7 @@ from tao_opt.runcore import best_point, check_settings, generation_row
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
 from tao_opt.stopping.topology import TopologyConvergence
-from tao_opt.validation import check_flag
+from tao_opt.validation import check_flag, check_int
 
 if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.report import TopologyReport
@@ -74,8 +73,7 @@ def _default_rules() -> list[StopRule]:
 def _check_batch_size(batch_size: Any) -> int | None:
     if batch_size is None:
         return None
-    if isinstance(batch_size, bool) or not isinstance(batch_size, numbers.Integral) or batch_size < 1:
-        raise ValueError(f"batch_size must be a positive integer or None, got {batch_size!r}")
+    check_int("batch_size", batch_size, minimum=1, allow_none=True)
     return int(batch_size)
 
 

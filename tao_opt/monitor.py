@@ -2,8 +2,8 @@
 
 :class:`TopologyMonitor` is what :class:`~tao_opt.ga.optimizer.TAOptimizer` calls after each
 generation with the cleaned archive. It runs the light form of the analysis
-(``analyze(..., levels=0, noise_multiples=(c,), compute_mds=False,
-noise_estimator="corrected")``: the maxima,
+(``analyze(..., levels=0, noise_multiples=(c,), compute_mds=False)`` with the
+profile's noise estimator: the maxima,
 the noise level, the exact persistence diagram, the ERM at the single eps
 ``c * N_L`` instead of the 50-level curve; the halfspace depth of the best point
 only for rows whose recommendation is not ``continue-ga``, by default), applies
@@ -48,6 +48,7 @@ from tao_opt.topology.depth import halfspace_depth
 from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.neighbors import NeighborCache
 from tao_opt.topology.noise import MIN_TREND_PAIRS
+from tao_opt.validation import check_int, check_number
 
 __all__ = ["TopologyMonitor", "ROW_FIELDS", "DEPTH_MODES"]
 
@@ -134,15 +135,7 @@ def default_basin_size(n_dims: int) -> int:
 
 
 def _check_positive_number(name: str, value: Any, *, allow_none: bool = False) -> float | None:
-    if value is None and allow_none:
-        return None
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float, np.integer, np.floating))
-        or not (math.isfinite(float(value)) and value > 0)
-    ):
-        raise ValueError(f"{name} must be a finite number > 0{' or None' if allow_none else ''}, got {value!r}")
-    return float(value)
+    return check_number(name, value, minimum=0, strict=True, allow_none=allow_none)
 
 
 class TopologyMonitor:
@@ -152,14 +145,14 @@ class TopologyMonitor:
         noise_multiple: c in ``eps = c * N_L`` (> 0, default 2).
         min_points: fewest cleaned points before any analysis and verdict
             (default ``5 (N + 1)``); below it the row says ``"too-sparse"``.
-        noise_level: a known N_L (objective units, > 0) used instead of the
+        noise_level: a known N_L (objective units, >= 0; 0: noise-free) used instead of the
             data's estimate (needed when the data has no close pairs or repeats).
         curve: ``"exact"`` (default) or ``"erm"``: the curve the recommendation reads.
             Both counts are in every row.
         max_multistart: the most persistent maxima that get one ascent each (default 5).
         depth: when to compute the halfspace depth of the best point (its cost
-            grows with M N and, at M = 5,000 in 10-D, exceeds the rest of the
-            light analysis): ``"decisive"`` (default) only for rows whose
+            grows with M N: about a third of the light analysis at M = 5,000 in
+            10-D, ``docs/benchmarks/monitor.md``): ``"decisive"`` (default) only for rows whose
             recommendation is not ``continue-ga`` (the rows a user acts on and
             the stop rule stops on), ``"always"``, or ``"never"``.
         seed: seed of the analysis' randomised searches (default 0: rows are reproducible).
@@ -198,30 +191,15 @@ class TopologyMonitor:
         c = _check_positive_number("noise_multiple", noise_multiple)
         assert c is not None  # not allow_none
         self.noise_multiple: float = c
-        if min_points is not None and (
-            isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) or min_points < 1
-        ):
-            raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
+        check_int("min_points", min_points, minimum=1, allow_none=True)
         self.min_points = None if min_points is None else int(min_points)
-        if noise_level is not None and (
-            isinstance(noise_level, bool)
-            or not isinstance(noise_level, (int, float, np.integer, np.floating))
-            or not (math.isfinite(float(noise_level)) and noise_level >= 0)
-        ):
-            raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
-        self.noise_level = None if noise_level is None else float(noise_level)
-        if replicate_budget is not None and (
-            isinstance(replicate_budget, bool)
-            or not isinstance(replicate_budget, (int, np.integer))
-            or replicate_budget < 0
-        ):
-            raise ValueError(f"replicate_budget must be an integer >= 0 or None, got {replicate_budget!r}")
+        self.noise_level = check_number("noise_level", noise_level, minimum=0, allow_none=True)
+        check_int("replicate_budget", replicate_budget, minimum=0, allow_none=True)
         self.replicate_budget = None if replicate_budget is None else int(replicate_budget)
         if curve not in CURVES:
             raise ValueError(f"curve must be one of {CURVES}, got {curve!r}")
         self.curve = curve
-        if isinstance(max_multistart, bool) or not isinstance(max_multistart, (int, np.integer)) or max_multistart < 2:
-            raise ValueError(f"max_multistart must be an integer >= 2, got {max_multistart!r}")
+        check_int("max_multistart", max_multistart, minimum=2)
         self.max_multistart = int(max_multistart)
         if depth not in DEPTH_MODES:
             raise ValueError(f"depth must be one of {DEPTH_MODES}, got {depth!r}")
@@ -298,8 +276,8 @@ class TopologyMonitor:
             exact curve); ``interior_prominences`` (largest first, at most 20, so a
             stop rule can recount at another eps); ``recommendation`` (the
             :class:`~tao_opt.decisions.Recommendation` value); ``elite_mean``, the
-            mean value of the ``elite_size`` best cleaned points (``min_points``,
-            at most M; user's sign), which the stop rule reads as a noise-averaged
+            mean of the ``elite_size`` best evaluations (raw values, repeats counted
+            separately; ``min_points``, at most M; user's sign), which the stop rule reads as a noise-averaged
             measure of progress; ``verdict``
             (``"too-sparse"``, ``"no-noise-level"`` or ``"analysed"``);
             ``analysis_seconds``.

@@ -27,6 +27,8 @@ import time
 from types import TracebackType
 from typing import Any, Callable
 
+from tao_opt.validation import check_int
+
 __all__ = ["ProgressBar", "progress_bar", "tqdm_available"]
 
 logger = logging.getLogger("tao_opt.progress")
@@ -83,8 +85,7 @@ class ProgressBar:
         Raises:
             ValueError: ``n_evaluations`` is not an integer >= 0.
         """
-        if isinstance(n_evaluations, bool) or not isinstance(n_evaluations, numbers.Integral) or n_evaluations < 0:
-            raise ValueError(f"n_evaluations must be an integer >= 0, got {n_evaluations!r}")
+        check_int("n_evaluations", n_evaluations, minimum=0)
         n = int(n_evaluations)
         if isinstance(best, numbers.Real) and not isinstance(best, bool) and math.isfinite(best):
             self.best = float(best)
@@ -177,10 +178,9 @@ def progress_bar(
 
     Raises:
         ImportError: ``enabled=True`` and tqdm is missing (the message names the extra).
-        ValueError: ``total`` is not a positive integer or None, ``enabled`` not a bool or None.
+        ValueError: ``total`` is not an integer >= 1 or None, ``enabled`` not a bool or None.
     """
-    if total is not None and (isinstance(total, bool) or not isinstance(total, int) or total < 1):
-        raise ValueError(f"total must be a positive integer or None, got {total!r}")
+    check_int("total", total, minimum=1, allow_none=True)
     if enabled is not None and not isinstance(enabled, bool):
         raise ValueError(f"enabled must be True, False or None, got {enabled!r}")
     stream = sys.stderr if stream is None else stream

@@ -5,11 +5,11 @@ from __future__ import annotations
 import os
 import re
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 import numpy as np
 
-__all__ = ["check_flag", "check_file_path", "check_output_file", "is_plain_number"]
+__all__ = ["check_flag", "check_int", "check_number", "check_file_path", "check_output_file", "is_plain_number"]
 
 
 def check_flag(name: str, value: Any) -> bool:
@@ -22,6 +22,66 @@ def check_flag(name: str, value: Any) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be True or False, got {value!r}")
     return bool(value)
+
+
+@overload
+def check_int(
+    name: str, value: Any, *, minimum: int | None = ..., maximum: int | None = ..., allow_none: Literal[False] = ...
+) -> int: ...
+@overload
+def check_int(
+    name: str, value: Any, *, minimum: int | None = ..., maximum: int | None = ..., allow_none: bool
+) -> int | None: ...
+def check_int(
+    name: str, value: Any, *, minimum: int | None = None, maximum: int | None = None, allow_none: bool = False
+) -> int | None:
+    """``value`` as an ``int`` when it is an integer (Python or numpy, not a bool) in
+    ``[minimum, maximum]`` (either end may be open: None), or None when ``allow_none``.
+
+    Raises:
+        ValueError: anything else (2.0, "3", True, an integer out of range), naming ``name`` and the value.
+    """
+    if value is None and allow_none:
+        return None
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if ok and ((minimum is not None and value < minimum) or (maximum is not None and value > maximum)):
+        ok = False
+    if not ok:
+        if maximum is not None:
+            what = f"an integer in [{minimum}, {maximum}]" if minimum is not None else f"an integer <= {maximum}"
+        else:
+            what = "an integer" if minimum is None else f"an integer >= {minimum}"
+        raise ValueError(f"{name} must be {what}{' or None' if allow_none else ''}, got {value!r}")
+    return int(value)
+
+
+@overload
+def check_number(
+    name: str, value: Any, *, minimum: float | None = ..., strict: bool = ..., allow_none: Literal[False] = ...
+) -> float: ...
+@overload
+def check_number(
+    name: str, value: Any, *, minimum: float | None = ..., strict: bool = ..., allow_none: bool
+) -> float | None: ...
+def check_number(
+    name: str, value: Any, *, minimum: float | None = None, strict: bool = False, allow_none: bool = False
+) -> float | None:
+    """``value`` as a ``float`` when it is a finite real number (not a bool) at least ``minimum``
+    (more than it when ``strict``), or None when ``allow_none``.
+
+    Raises:
+        ValueError: anything else (NaN, inf, "1", True, a number below the minimum), naming ``name``.
+    """
+    if value is None and allow_none:
+        return None
+    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+    ok = ok and bool(np.isfinite(value))
+    if ok and minimum is not None:
+        ok = value > minimum if strict else value >= minimum
+    if not ok:
+        bound = "" if minimum is None else f" {'>' if strict else '>='} {minimum:g}"
+        raise ValueError(f"{name} must be a finite number{bound}{' or None' if allow_none else ''}, got {value!r}")
+    return float(value)
 
 
 def check_file_path(path: str | os.PathLike[str], argument: str) -> Path:

@@ -107,7 +107,7 @@ def test_vectorized_single_point():
 
 
 def test_vectorized_validation():
-    with pytest.raises(ValueError, match="batch_size must be a positive integer or None, got 0"):
+    with pytest.raises(ValueError, match="batch_size must be an integer >= 1 or None, got 0"):
         VectorizedEvaluator(sum, batch_size=0)
     with pytest.raises(ValueError, match=r"X must be a 2-D array.*shape \(3,\)"):
         VectorizedEvaluator(sum).evaluate_batch(np.zeros(3))

@@ -88,7 +88,7 @@ def test_a_lambda_for_a_process_pool_is_refused_with_advice():
 
 @pytest.mark.parametrize("budget", [0, 2.5, True])
 def test_bad_budget_is_named(budget):
-    with pytest.raises(ValueError, match="max_evaluations must be a positive integer"):
+    with pytest.raises(ValueError, match="max_evaluations must be an integer >= 1"):
         tao_opt.maximize(paraboloid, [(-1, 1)] * 2, max_evaluations=budget)
 
 

@@ -81,7 +81,7 @@ def test_missing_tqdm(monkeypatch):
 
 
 def test_validation():
-    with pytest.raises(ValueError, match="total must be a positive integer or None, got 0"):
+    with pytest.raises(ValueError, match="total must be an integer >= 1 or None, got 0"):
         progress_bar(total=0)
     with pytest.raises(ValueError, match="enabled must be True, False or None, got 'yes'"):
         progress_bar(enabled="yes")

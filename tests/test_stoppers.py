@@ -203,8 +203,8 @@ def test_sqlite_archive_resumes_history_and_counts(tmp_path):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        ({"batch_size": 0}, "batch_size must be a positive integer or None, got 0"),
-        ({"batch_size": 2.5}, "batch_size must be a positive integer"),
+        ({"batch_size": 0}, "batch_size must be an integer >= 1 or None, got 0"),
+        ({"batch_size": 2.5}, "batch_size must be an integer >= 1"),
         ({"rule": "topology"}, "rule must be a StopRule"),
         ({"rule": []}, "at least one StopRule"),
         ({"archive": 3}, "archive must be an Archive"),

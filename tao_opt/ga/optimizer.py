@@ -43,7 +43,7 @@ from tao_opt.stages.factory import make_stage
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
 from tao_opt.stopping.defaults import default_stop_rules
 from tao_opt.stopping.rows import row_value
-from tao_opt.validation import check_flag
+from tao_opt.validation import check_flag, check_int, check_number
 
 if TYPE_CHECKING:
     from tao_opt.report import TopologyReport
@@ -201,20 +201,14 @@ class TAOptimizer:
     ) -> None:
         self.space = as_space(bounds, names)
         self._width0 = self.space.width.copy()
-        if max_evaluations is not None and (
-            isinstance(max_evaluations, (bool, np.bool_))
-            or not isinstance(max_evaluations, (int, np.integer))
-            or max_evaluations < 1
-        ):
-            raise ValueError(f"max_evaluations must be a positive integer or None, got {max_evaluations!r}")
-        self.max_evaluations = None if max_evaluations is None else int(max_evaluations)
+        self.max_evaluations = check_int("max_evaluations", max_evaluations, minimum=1, allow_none=True)
         self.expand_bounds = as_expand_bounds(expand_bounds)
         self.follow_up = check_flag("follow_up", follow_up)
         self._box_lists = (self.space.lower.tolist(), self.space.upper.tolist())  # DEAP operators take lists
         self.maximize = check_flag("maximize", maximize)
-        self.population_size = _check_int("population_size", population_size, minimum=2)
+        self.population_size = check_int("population_size", population_size, minimum=2)
         self.offspring_size = (
-            _check_int("offspring_size", offspring_size, minimum=1)
+            check_int("offspring_size", offspring_size, minimum=1)
             if offspring_size is not None
             else self.population_size
         )
@@ -227,9 +221,9 @@ class TAOptimizer:
         self.mutation_prob = (
             _check_probability("mutation_prob", mutation_prob) if mutation_prob is not None else 1.0 / self.space.dim
         )
-        self.tournament_size = _check_int("tournament_size", tournament_size, minimum=2)
+        self.tournament_size = check_int("tournament_size", tournament_size, minimum=2)
         self.max_replacements = (
-            _check_int("max_replacements", max_replacements, minimum=0)
+            check_int("max_replacements", max_replacements, minimum=0)
             if max_replacements is not None
             else self.population_size
         )
@@ -347,11 +341,11 @@ class TAOptimizer:
             been handed out and some wait for results, and once the run is done.
 
         Raises:
-            ValueError: ``n`` is not a positive integer, or above
+            ValueError: ``n`` is not an integer >= 1, or above
                 :data:`STEADY_STATE_MAX_ASK` in steady-state mode (nothing is recorded).
         """
         if n is not None:
-            n = _check_int("n", n, minimum=1)
+            n = check_int("n", n, minimum=1)
             if self.mode == "steady-state" and n > STEADY_STATE_MAX_ASK:
                 raise ValueError(f"n must be at most {STEADY_STATE_MAX_ASK} in steady-state mode, got {n}")
         return self._pipe.ask(n)
@@ -636,7 +630,7 @@ class TAOptimizer:
     def _check_settings(self, seed: int | None) -> int:
         stored = self.archive.get_meta(_SETTINGS_KEY)
         if seed is not None:
-            seed = _check_int("seed", seed, minimum=0)
+            seed = check_int("seed", seed, minimum=0)
         settings = self._settings()
         if stored is None:
             seed = seed if seed is not None else int.from_bytes(os.urandom(8), "little")
@@ -959,12 +953,6 @@ def _operator_name(op: Callable[..., Any] | None) -> str | None:
     return f"{getattr(func, '__module__', '?')}.{getattr(func, '__qualname__', repr(func))}"
 
 
-def _check_int(name: str, value: Any, *, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
 def _check_choice(name: str, value: Any, choices: Sequence[str]) -> str:
     if value not in choices:
         raise ValueError(f"{name} must be one of {', '.join(map(repr, choices))}; got {value!r}")
@@ -978,6 +966,4 @@ def _check_probability(name: str, value: Any) -> float:
 
 
 def _check_positive(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 or not np.isfinite(value):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
+    return check_number(name, value, minimum=0, strict=True)

@@ -23,7 +23,7 @@ from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.runcore import batch_pairs, best_point_near, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopReason
-from tao_opt.validation import check_flag
+from tao_opt.validation import check_flag, check_int
 
 __all__ = ["Stage"]
 
@@ -42,7 +42,7 @@ class Stage(ABC):
         max_evaluations: the stage's own budget of told results (successes and failures).
 
     Raises:
-        ValueError: ``max_evaluations`` is not a positive integer, bad bounds, or a
+        ValueError: ``max_evaluations`` is not an integer >= 1, bad bounds, or a
             space that differs from the archive's.
         TypeError: ``archive`` is not an Archive.
     """
@@ -50,12 +50,7 @@ class Stage(ABC):
     name: str = "stage"
 
     def __init__(self, *, archive: Any, space: SearchSpace, maximize: bool, source: str, max_evaluations: int) -> None:
-        if (
-            isinstance(max_evaluations, bool)
-            or not isinstance(max_evaluations, (int, np.integer))
-            or max_evaluations < 1
-        ):
-            raise ValueError(f"max_evaluations must be a positive integer, got {max_evaluations!r}")
+        check_int("max_evaluations", max_evaluations, minimum=1)
         if not isinstance(archive, Archive):
             raise TypeError(f"archive must be a tao_opt Archive, got {type(archive).__name__}")
         space = as_space(space)
@@ -133,10 +128,9 @@ class Stage(ABC):
         Returns [] when the stage waits for results or has stopped.
 
         Raises:
-            ValueError: ``n`` is not a positive integer or None.
+            ValueError: ``n`` is not an integer >= 1 or None.
         """
-        if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
-            raise ValueError(f"n must be a positive integer or None, got {n!r}")
+        check_int("n", n, minimum=1, allow_none=True)
         self._check_budget()
         if self.stopped or not self._queue:
             return []

@@ -64,6 +64,7 @@ from tao_opt.candidate import BestPoint
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage, check_noise_level, stage_rng
 from tao_opt.topology.regression import LocalModel, gradient_is_significant, local_regression, noise_sd_from_level
+from tao_opt.validation import check_int, check_number
 
 __all__ = ["GradientAscent", "default_budget", "HAND_BACK"]
 
@@ -81,13 +82,7 @@ def default_budget(n_dims: int) -> int:
 
 
 def _positive(name: str, value: Any) -> float:
-    if (
-        isinstance(value, bool)
-        or not isinstance(value, (int, float, np.integer, np.floating))
-        or not (math.isfinite(float(value)) and value > 0)
-    ):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
+    return check_number(name, value, minimum=0, strict=True)
 
 
 class GradientAscent(Stage):
@@ -149,10 +144,8 @@ class GradientAscent(Stage):
         self.noise_steps = _positive("noise_steps", noise_steps)
         if not 0 < significance < 1:
             raise ValueError(f"significance must be in (0, 1), got {significance!r}")
-        if isinstance(patience, bool) or not isinstance(patience, (int, np.integer)) or patience < 1:
-            raise ValueError(f"patience must be a positive integer, got {patience!r}")
-        if isinstance(finish_repeats, bool) or not isinstance(finish_repeats, (int, np.integer)) or finish_repeats < 0:
-            raise ValueError(f"finish_repeats must be an integer >= 0, got {finish_repeats!r}")
+        check_int("patience", patience, minimum=1)
+        check_int("finish_repeats", finish_repeats, minimum=0)
         self.significance = float(significance)
         self.patience = int(patience)
         self.finish_repeats = int(finish_repeats)

@@ -13,7 +13,7 @@ from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import check_noise_level, check_seed
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stopping.base import StopDecision, StopReason
-from tao_opt.validation import check_flag
+from tao_opt.validation import check_flag, check_int
 
 __all__ = ["MultistartGradientAscent"]
 
@@ -70,11 +70,9 @@ class MultistartGradientAscent:
         noise_level = check_noise_level(noise_level)
         children = np.random.SeedSequence(seed).spawn(pts.shape[0])
         total = default_budget(space.dim) * pts.shape[0] if max_evaluations is None else max_evaluations
-        if isinstance(total, bool) or not isinstance(total, (int, np.integer)) or total < 1:
-            raise ValueError(f"max_evaluations must be a positive integer, got {max_evaluations!r}")
+        check_int("max_evaluations", total, minimum=1)
         per = int(total) if ascent_budget is None else ascent_budget
-        if isinstance(per, bool) or not isinstance(per, (int, np.integer)) or per < 1:
-            raise ValueError(f"ascent_budget must be a positive integer, got {ascent_budget!r}")
+        check_int("ascent_budget", per, minimum=1)
         self.space = space
         self.maximize = check_flag("maximize", maximize)
         self.source = source
@@ -131,8 +129,7 @@ class MultistartGradientAscent:
 
     def ask(self, n: int | None = None) -> list[Candidate]:
         """Up to ``n`` candidates (all available when None, never past the total budget), dealt round-robin."""
-        if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
-            raise ValueError(f"n must be a positive integer or None, got {n!r}")
+        check_int("n", n, minimum=1, allow_none=True)
         self._merge_check()
         room = self._room()
         if room <= 0:

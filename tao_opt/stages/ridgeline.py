@@ -30,6 +30,7 @@ from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage, check_noise_level, stage_rng
 from tao_opt.stages.gradient import HAND_BACK
 from tao_opt.topology.ridge import erm_smooth, fit_ridgeline, ridge_points, ridgeline_at, ridgeline_tangent
+from tao_opt.validation import check_int
 
 __all__ = ["RidgelineExtrapolation"]
 
@@ -93,14 +94,9 @@ class RidgelineExtrapolation(Stage):
             raise ValueError(
                 f"direction must be a finite non-zero vector of {space.dim} coordinates, got {direction!r}"
             )
-        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 1:
-            raise ValueError(f"degree must be an integer >= 1, got {degree!r}")
-        if n_slices is not None and (
-            isinstance(n_slices, bool) or not isinstance(n_slices, (int, np.integer)) or n_slices < 1
-        ):
-            raise ValueError(f"n_slices must be a positive integer or None, got {n_slices!r}")
-        if isinstance(patience, bool) or not isinstance(patience, (int, np.integer)) or patience < 1:
-            raise ValueError(f"patience must be a positive integer, got {patience!r}")
+        check_int("degree", degree, minimum=1)
+        check_int("n_slices", n_slices, minimum=1, allow_none=True)
+        check_int("patience", patience, minimum=1)
         noise_level = check_noise_level(noise_level)
         if not (math.isfinite(noise_multiple) and noise_multiple > 0):
             raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")

@@ -12,6 +12,7 @@ import math
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 from tao_opt.stopping.rows import local_noise_known, row_value, window_stall
+from tao_opt.validation import check_int
 
 __all__ = ["BoundaryConvergence"]
 
@@ -22,8 +23,10 @@ class BoundaryConvergence(StopRule):
     """Stop when, for ``generations`` consecutive generations, the verdict is one-sided.
 
     A generation *agrees* when its history row has a noise level N_L (>= 0)
-    and recommends ``ridgeline-extrapolation`` or ``expand-bounds`` (the best
-    point is one-sided, or the data rises into a face of the box). The rule
+    measured near the best point, recommends ``ridgeline-extrapolation`` or
+    ``expand-bounds`` (the best point is one-sided, or the data rises into a
+    face of the box), and the basin test's fit finds the best points' values
+    smooth (``basin_smooth``) and rising across the best point (``basin_sloped``). The rule
     says stop when the last ``generations`` rows agree and the best value
     improved by at most N_L (the last row's) across them.
 
@@ -37,8 +40,7 @@ class BoundaryConvergence(StopRule):
     name = "boundary-convergence"
 
     def __init__(self, *, generations: int = 2) -> None:
-        if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
-            raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
+        check_int("generations", generations, minimum=1)
         self.generations = generations
 
     def check(self, run: RunView) -> StopReason | None:

@@ -14,6 +14,7 @@ from typing import Any
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 from tao_opt.stopping.rows import local_noise_known, row_value, window_stall
+from tao_opt.validation import check_int
 
 __all__ = ["FewMaximaConvergence"]
 
@@ -25,10 +26,11 @@ class FewMaximaConvergence(StopRule):
     cleaned points (default ``5 (N + 1)``), a noise level N_L, a count
     ``persistent_exact`` of interior maxima persisting at ``eps = c N_L``
     between 2 and ``max_multistart``, the same count in every row of the
-    window, and a best point that is interior (``best_is_interior``). The rule
-    says stop when the last ``generations`` rows agree and the best value
-    improved by at most N_L (the last row's; 0 on noise-free data, where the
-    best value must then have stalled) across them, so ``generations + 1``
+    window, a best point that is interior (``best_is_interior``), N_L measured
+    near the best point, and a basin test at the best maximum that passes
+    (``basin_fits``). The rule says stop when the last ``generations`` rows agree
+    and the best value improved by at most N_L (the last row's; the relative
+    tolerance on noise-free data) across them, so ``generations + 1``
     completed generations are needed.
 
     Args:
@@ -44,13 +46,9 @@ class FewMaximaConvergence(StopRule):
     name = "few-maxima-convergence"
 
     def __init__(self, *, generations: int = 2, max_multistart: int = 5, min_points: int | None = None) -> None:
-        for arg, value, low in (("generations", generations, 1), ("max_multistart", max_multistart, 2)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ValueError(f"{arg} must be an integer >= {low}, got {value!r}")
-        if min_points is not None and (
-            isinstance(min_points, bool) or not isinstance(min_points, int) or min_points < 1
-        ):
-            raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
+        check_int("generations", generations, minimum=1)
+        check_int("max_multistart", max_multistart, minimum=2)
+        check_int("min_points", min_points, minimum=1, allow_none=True)
         self.generations = generations
         self.max_multistart = max_multistart
         self.min_points = min_points

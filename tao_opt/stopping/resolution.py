@@ -1,8 +1,8 @@
 """Resolution convergence: stop a noise-free run whose elite agrees with its best value to the tolerance.
 
 On a deterministic objective (exact repeats, or the user's ``noise_level=0``) the
-monitor's N_L is the relative tolerance ``1e-9 |f|`` (pycma's ``tolfun`` idea). Once
-the best cleaned points all agree with the best value to a few N_L, the data is a
+monitor's N_L is the relative tolerance ``1e-9 max(|best|, ptp(elite))`` (pycma's ``tolfun``
+idea). Once the elite's mean agrees with the best value to a few N_L, the data is a
 plateau at the analysis's resolution: no maximum can stand out there (the paper's
 maxima need *lower* neighbours), and the GA's elite has collapsed onto one point,
 from where only mutation moves it. The run's answer is then the best point.
@@ -14,7 +14,7 @@ import math
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 from tao_opt.stopping.rows import row_value, window_stall
-from tao_opt.stopping.rules import check_positive_int
+from tao_opt.validation import check_int
 
 __all__ = ["ResolutionConvergence"]
 
@@ -47,7 +47,7 @@ class ResolutionConvergence(StopRule):
             or not (math.isfinite(factor) and factor > 0)
         ):
             raise ValueError(f"factor must be a finite number > 0, got {factor!r}")
-        self.generations = check_positive_int("generations", generations)
+        self.generations = check_int("generations", generations, minimum=1)
         self.factor = float(factor)
 
     def _spread(self, row: object) -> tuple[float, float] | None:

@@ -4,18 +4,10 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from tao_opt.stopping.base import RunView, StopReason, StopRule
+from tao_opt.validation import check_int
 
 __all__ = ["MaxEvaluations", "MaxGenerations", "TargetValue", "Stagnation", "FailureStreak"]
-
-
-def check_positive_int(name: str, value: int) -> int:
-    """``value`` as an int; ValueError naming ``name`` unless it is an integer >= 1 (numpy ones too, not bools)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
 
 
 class MaxEvaluations(StopRule):
@@ -29,7 +21,7 @@ class MaxEvaluations(StopRule):
     name = "max-evaluations"
 
     def __init__(self, n: int) -> None:
-        self.n = check_positive_int("n", n)
+        self.n = check_int("n", n, minimum=1)
 
     def check(self, run: RunView) -> StopReason | None:
         """A :class:`StopReason` with the figures when the rule says stop, else None."""
@@ -48,7 +40,7 @@ class MaxGenerations(StopRule):
     name = "max-generations"
 
     def __init__(self, n: int) -> None:
-        self.n = check_positive_int("n", n)
+        self.n = check_int("n", n, minimum=1)
 
     def check(self, run: RunView) -> StopReason | None:
         """A :class:`StopReason` with the figures when the rule says stop, else None."""
@@ -87,7 +79,7 @@ class TargetValue(StopRule):
 
 
 class Stagnation(StopRule):
-    """Stop when the best value improved by less than ``tol`` over the last ``generations`` generations.
+    """Stop when the best value improved by at most ``tol`` over the last ``generations`` generations.
 
     Args:
         tol: smallest improvement that counts, in objective units (>= 0).
@@ -100,7 +92,7 @@ class Stagnation(StopRule):
         if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol >= 0 or not math.isfinite(tol):
             raise ValueError(f"tol must be a finite number >= 0, got {tol!r}")
         self.tol = float(tol)
-        self.generations = check_positive_int("generations", generations)
+        self.generations = check_int("generations", generations, minimum=1)
 
     def check(self, run: RunView) -> StopReason | None:
         """A :class:`StopReason` with the figures when the rule says stop, else None."""
@@ -130,13 +122,13 @@ class FailureStreak(StopRule):
         generations: the window k, in completed generations (default 2).
 
     Raises:
-        ValueError: ``generations`` is not a positive integer.
+        ValueError: ``generations`` is not an integer >= 1.
     """
 
     name = "evaluations-failing"
 
     def __init__(self, generations: int = 2) -> None:
-        self.generations = check_positive_int("generations", generations)
+        self.generations = check_int("generations", generations, minimum=1)
 
     def check(self, run: RunView) -> StopReason | None:
         """A reason when every result told over the last ``generations`` rows failed, else None."""

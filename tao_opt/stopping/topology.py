@@ -15,6 +15,7 @@ from typing import Any, Mapping, Sequence
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 from tao_opt.stopping.rows import local_noise_known
+from tao_opt.validation import check_int, check_number
 
 #: A noise-free objective (``noise_level=0``): differences below this fraction of the best value are rounding.
 DETERMINISTIC_RTOL = 1e-9
@@ -87,42 +88,17 @@ class TopologyConvergence(StopRule):
         stall: bool = False,
         local_noise: bool | None = None,
     ) -> None:
-        if isinstance(generations, bool) or not isinstance(generations, int) or generations < 1:
-            raise ValueError(f"generations must be an integer >= 1, got {generations!r}")
-        if (
-            isinstance(noise_multiple, bool)
-            or not isinstance(noise_multiple, (int, float))
-            or not (math.isfinite(noise_multiple) and noise_multiple > 0)
-        ):
-            raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")
+        check_int("generations", generations, minimum=1)
+        check_number("noise_multiple", noise_multiple, minimum=0, strict=True)
         if curve not in _CURVES:
             raise ValueError(f"curve must be one of {_CURVES}, got {curve!r}")
-        if min_points is not None and (
-            isinstance(min_points, bool) or not isinstance(min_points, int) or min_points < 1
-        ):
-            raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
-        if noise_level is not None and (
-            isinstance(noise_level, bool)
-            or not isinstance(noise_level, (int, float))
-            or not (math.isfinite(noise_level) and noise_level >= 0)
-        ):
-            raise ValueError(f"noise_level must be a finite number >= 0 or None, got {noise_level!r}")
-        if (
-            isinstance(elite_tolerance, bool)
-            or not isinstance(elite_tolerance, (int, float))
-            or not (math.isfinite(elite_tolerance) and elite_tolerance > 0)
-        ):
-            raise ValueError(f"elite_tolerance must be a finite number > 0, got {elite_tolerance!r}")
-        if elite_generations is not None and (
-            isinstance(elite_generations, bool) or not isinstance(elite_generations, int) or elite_generations < 1
-        ):
-            raise ValueError(f"elite_generations must be an integer >= 1 or None, got {elite_generations!r}")
+        check_int("min_points", min_points, minimum=1, allow_none=True)
+        check_number("noise_level", noise_level, minimum=0, allow_none=True)
+        check_number("elite_tolerance", elite_tolerance, minimum=0, strict=True)
+        check_int("elite_generations", elite_generations, minimum=1, allow_none=True)
         if elite not in (True, False, "sparse"):
             raise ValueError(f"elite must be True, False or 'sparse', got {elite!r}")
-        if sparse_points is not None and (
-            isinstance(sparse_points, bool) or not isinstance(sparse_points, int) or sparse_points < 1
-        ):
-            raise ValueError(f"sparse_points must be a positive integer or None, got {sparse_points!r}")
+        check_int("sparse_points", sparse_points, minimum=1, allow_none=True)
         self.generations = generations
         self.elite_tolerance = float(elite_tolerance)
         self.elite_generations = elite_generations
@@ -262,7 +238,8 @@ class TopologyConvergence(StopRule):
     # ------------------------------------------------------------------ the rule
 
     def check(self, run: RunView) -> StopReason | None:
-        """Stop reason when the last ``generations`` rows agree and the best value stalled (< N_L)."""
+        """Stop reason when the last ``generations`` rows agree (and, with ``stall=True``, the best value
+        improved by less than N_L), else None."""
         rows: Sequence[Mapping[str, Any]] = run.history
         if not rows:
             return None

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tao_opt.validation import check_int
+
 __all__ = ["MDSResult", "classical_mds", "mds_from_distances"]
 
 
@@ -149,8 +151,7 @@ def _check_points(X: np.ndarray) -> np.ndarray:
 
 
 def _check_components(n_components: int) -> None:
-    if isinstance(n_components, bool) or not isinstance(n_components, (int, np.integer)) or n_components < 1:
-        raise ValueError(f"n_components must be an integer >= 1, got {n_components!r}")
+    check_int("n_components", n_components, minimum=1)
 
 
 def _check_distances(distances: np.ndarray) -> np.ndarray:

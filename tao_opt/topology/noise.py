@@ -26,6 +26,8 @@ import numpy as np
 from scipy import stats
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
+from tao_opt.validation import check_int
+
 __all__ = [
     "Diameter",
     "CloseDiscrepancy",
@@ -277,8 +279,7 @@ def corrected_close_pair_level(
         ValueError: ``min_pairs`` or ``alpha`` out of range, or ``X`` and
             ``values`` of mismatched shapes.
     """
-    if isinstance(min_pairs, bool) or not isinstance(min_pairs, (int, np.integer)) or min_pairs < 3:
-        raise ValueError(f"min_pairs must be an integer >= 3, got {min_pairs!r}")
+    check_int("min_pairs", min_pairs, minimum=3)
     if isinstance(alpha, bool) or not isinstance(alpha, (int, float)) or not 0 < alpha < 1:
         raise ValueError(f"alpha must be a number in (0, 1), got {alpha!r}")
     X = np.asarray(X, dtype=float)
