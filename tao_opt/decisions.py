@@ -26,9 +26,9 @@ point lies. The rules, in the order they are applied (first match wins):
 5. ``multistart-gradient-ascent`` when 2 to ``max_multistart`` interior maxima
    persist: one local ascent from each (starts: those maxima, best first).
 6. ``ridgeline-extrapolation`` when the best point is one-sided (on the
-   boundary of the sampled data), at most one interior maximum persists, and
-   the box leaves room beyond it along e* (rule 3 did not apply): better values
-   probably lie outside the data.
+   boundary of the sampled data) and at most one interior maximum persists
+   (rule 3 did not apply): better values probably lie outside the data. Near
+   the box, the ridgeline may end on it at once (``at-bounds``).
 7. ``gradient-ascent`` when exactly one interior maximum persists and it is the
    best point: the GA can stop, a local method finishes the job.
 8. ``continue-ga`` otherwise (no maximum stands out of the noise).
@@ -52,6 +52,7 @@ from tao_opt.analysis import noise_free_tolerance
 from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.topology.basin import LOCAL_METHODS
 from tao_opt.topology.regression import local_regression, noise_sd_from_level
+from tao_opt.validation import check_int, check_number
 
 __all__ = [
     "Recommendation",
@@ -179,8 +180,7 @@ def default_min_points(n_dims: int) -> int:
     Raises:
         ValueError: ``n_dims < 1``.
     """
-    if isinstance(n_dims, bool) or not isinstance(n_dims, (int, np.integer)) or n_dims < 1:
-        raise ValueError(f"n_dims must be an integer >= 1, got {n_dims!r}")
+    check_int("n_dims", n_dims, minimum=1)
     return MIN_POINTS_PER_DIMENSION * (int(n_dims) + 1)
 
 
@@ -377,20 +377,11 @@ def _finite_or_none(v: Any) -> float | None:
 
 
 def _check_options(noise_multiple: Any, curve: Any, max_multistart: Any, min_points: Any, noise_level: Any) -> None:
-    if (
-        isinstance(noise_multiple, bool)
-        or not isinstance(noise_multiple, (int, float, np.floating))
-        or not (math.isfinite(float(noise_multiple)) and noise_multiple > 0)
-    ):
-        raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")
+    check_number("noise_multiple", noise_multiple, minimum=0, strict=True)
     if curve not in CURVES:
         raise ValueError(f"curve must be one of {CURVES}, got {curve!r}")
-    if isinstance(max_multistart, bool) or not isinstance(max_multistart, (int, np.integer)) or max_multistart < 2:
-        raise ValueError(f"max_multistart must be an integer >= 2, got {max_multistart!r}")
-    if min_points is not None and (
-        isinstance(min_points, bool) or not isinstance(min_points, (int, np.integer)) or min_points < 1
-    ):
-        raise ValueError(f"min_points must be a positive integer or None, got {min_points!r}")
+    check_int("max_multistart", max_multistart, minimum=2)
+    check_int("min_points", min_points, minimum=1, allow_none=True)
     if noise_level is not None and (
         isinstance(noise_level, bool)
         or not isinstance(noise_level, (int, float, np.floating))
@@ -628,8 +619,7 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
     """
     if not isinstance(facts, LandscapeFacts):
         raise TypeError(f"facts must be a LandscapeFacts (from landscape_facts()), got {type(facts).__name__}")
-    if isinstance(max_multistart, bool) or not isinstance(max_multistart, (int, np.integer)) or max_multistart < 2:
-        raise ValueError(f"max_multistart must be an integer >= 2, got {max_multistart!r}")
+    check_int("max_multistart", max_multistart, minimum=2)
     f = facts
     figures: dict[str, Any] = {
         "n_points": f.n_points,
@@ -769,13 +759,22 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
         )
     if f.best_kind == "one-sided":
         e = f.direction
+        # rule 3 did not apply: either the box leaves room along e*, or the point is near the box but the
+        # data does not rise into the face; the ridgeline then ends on the box ("at-bounds")
+        dist, spacing = f.box_distance, f.spacing
+        near = dist is not None and spacing is not None and dist <= EXPAND_BOUNDS_SPACING_FACTOR * spacing
+        box = (
+            f"the box is near along e* (distance {_fmt(f.box_distance)} <= {EXPAND_BOUNDS_SPACING_FACTOR:g} x local "
+            f"spacing {_fmt(f.spacing)}, normalised units) but the data does not rise into the face"
+            if near
+            else f"the box leaves room beyond it (distance to the box along e* {_fmt(f.box_distance)} > "
+            f"{EXPAND_BOUNDS_SPACING_FACTOR:g} x local spacing {_fmt(f.spacing)}, normalised units)"
+        )
         return advice(
             R.RIDGELINE,
             (
                 f"ridgeline-extrapolation: {base}; {where}: it is one-sided, on the boundary of the sampled data, "
-                f"and the box leaves room beyond it (distance to the box along e* {_fmt(f.box_distance)} > "
-                f"{EXPAND_BOUNDS_SPACING_FACTOR:g} x local spacing {_fmt(f.spacing)}, normalised units): better values "
-                "probably lie outside the data, along the ridgeline."
+                f"and {box}: better values probably lie outside the data, along the ridgeline."
             ),
             [f.best_index],
             e,

@@ -18,7 +18,7 @@ from tao_opt.ga.optimizer import TAOptimizer
 from tao_opt.progress import progress_bar
 from tao_opt.space import SearchSpace
 from tao_opt.stopping import MaxEvaluations, MaxGenerations, StopReason, StopRule
-from tao_opt.stopping.rules import check_positive_int
+from tao_opt.validation import check_int
 
 __all__ = ["OptimizeResult", "maximize", "minimize", "run_optimizer", "result_of"]
 
@@ -52,7 +52,8 @@ class OptimizeResult:
             (stagnation, generation limit, evaluations all failing) ended it, 3 its reasons hold a
             recommendation to carry out (``expand-bounds`` with ``expand_bounds`` off;
             the budget's ending, 1, comes first).
-        message: one line saying why it ended.
+        message: one line saying why it ended (and, when the answer was evaluated only once on a
+            noisy objective, that it may be a lucky draw to re-evaluate).
         stop_reasons: every phase's reasons, each with its figures (``figures["phase"]``).
         phases: the phases the run went through, in order (``"ga"``, ``"stage"``, ``"confirm"``, ``"done"``).
         archive: every evaluation of the run.
@@ -120,6 +121,10 @@ def result_of(opt: TAOptimizer) -> OptimizeResult:
             phases.append(str(phase))
     ended = [r for r in reasons if r.rule != "final-answer"]
     message = ended[-1].message if ended else "done"
+    final = [r for r in reasons if r.rule == "final-answer"]
+    if final and final[-1].figures.get("unconfirmed"):
+        level = final[-1].figures.get("noise_level")
+        message += f"; the answer was evaluated once (noise N_L {level:.3g}): re-evaluate x before relying on it"
     return OptimizeResult(
         best.x,
         best.value,
@@ -177,7 +182,7 @@ def _optimize(
     if "maximize" in optimizer_options:
         raise ValueError("maximize is set by the function called: use tao_opt.maximize or tao_opt.minimize")
     if max_evaluations is not None:
-        max_evaluations = check_positive_int("max_evaluations", max_evaluations)
+        max_evaluations = check_int("max_evaluations", max_evaluations, minimum=1)
     if progress is not None and not isinstance(progress, bool):
         raise ValueError(f"progress must be True, False or None, got {progress!r}")
     if executor is not None and not isinstance(executor, Executor):

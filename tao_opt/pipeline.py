@@ -25,8 +25,9 @@ loop goes through every phase without knowing them:
 ``CONFIRM``
     when the stage's best and the GA's incumbent differ by less than 2 noise
     levels, both are evaluated ``CONFIRM_REPEATS`` times more (records with
-    source ``"confirm"``) and the better mean is the answer, so the final
-    answer is never worse than the GA's by a noise-aware comparison.
+    source ``"confirm"``) and the better mean is the answer. When the budget
+    leaves no room for them (or ends during the stage), the better current
+    mean is the answer.
 ``DONE``
     the final answer is :attr:`TAOptimizer.best`; ``stop()`` carries every
     phase's reasons (each reason's figures name its ``phase``).
@@ -55,6 +56,7 @@ from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stages.multistart import MultistartGradientAscent
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
 from tao_opt.stopping.base import StopDecision, StopReason
+from tao_opt.validation import check_int, check_number
 
 __all__ = [
     "Phase",
@@ -118,14 +120,8 @@ class ExpandBounds:
     max_expansions: int = 2
 
     def __post_init__(self) -> None:
-        if (
-            isinstance(self.factor, bool)
-            or not isinstance(self.factor, (int, float))
-            or not (math.isfinite(self.factor) and self.factor > 0)
-        ):
-            raise ValueError(f"ExpandBounds factor must be a finite number > 0, got {self.factor!r}")
-        if isinstance(self.max_expansions, bool) or not isinstance(self.max_expansions, int) or self.max_expansions < 1:
-            raise ValueError(f"ExpandBounds max_expansions must be an integer >= 1, got {self.max_expansions!r}")
+        check_number("ExpandBounds factor", self.factor, minimum=0, strict=True)
+        check_int("ExpandBounds max_expansions", self.max_expansions, minimum=1)
 
 
 def as_expand_bounds(value: Any) -> ExpandBounds | None:
@@ -488,8 +484,8 @@ class Pipeline:
                         StopReason("expand-bounds", text, {"phase": Phase.GA.value, "direction": direction})
                     )
                 # the data cannot tell the face's answer from the GA's, whose bounded operators still close in
-                # on the face; ending here left up to 100x the loss of the same GA at the budget on a noisy
-                # corner optimum (0017), so the GA goes on
+                # on the face; ending here left 10 to 1,000x the loss of the same GA at the budget in 5 of 10
+                # noisy corner runs (0017), so the GA goes on
                 self._defer_expand(advice, ga_reasons, on_box=True)
                 return
             self.reasons.extend(ga_reasons)
@@ -732,12 +728,33 @@ class Pipeline:
         self.final = final
         if final is not None:
             word = "maximum" if host.maximize else "minimum"
+            row = host.history[-1] if host.history else None
+            level = noise_of_row(row)
+            deterministic = bool(row is not None and row.get("deterministic"))
+            # one evaluation on a noisy objective: the best of many single draws is biased toward luck
+            # (the winner's curse); say so, with the noise the last decision used
+            single = final.n_evaluations == 1 and level is not None and level > 0 and not deterministic
+            caveat = (
+                f"; evaluated once, with noise N_L {level:.3g} measured near the best point: the value may be a "
+                "lucky draw, re-evaluate x before relying on it"
+                if single
+                else ""
+            )
             self.reasons.append(
                 StopReason(
                     "final-answer",
                     f"final answer ({word} found): value {final.value:.6g} (mean of {final.n_evaluations} "
-                    f"evaluation{'s' if final.n_evaluations != 1 else ''}) at record {final.id}, after {phase.value}",
-                    {"phase": Phase.DONE.value, "value": final.value, "x": [float(v) for v in final.x], "id": final.id},
+                    f"evaluation{'s' if final.n_evaluations != 1 else ''}) at record {final.id}, after {phase.value}"
+                    + caveat,
+                    {
+                        "phase": Phase.DONE.value,
+                        "value": final.value,
+                        "x": [float(v) for v in final.x],
+                        "id": final.id,
+                        "n_evaluations": final.n_evaluations,
+                        "noise_level": level,
+                        "unconfirmed": single,
+                    },
                 )
             )
         self.phase, self.stage = Phase.DONE, None

@@ -118,6 +118,9 @@ def test_one_sided_with_room_is_ridgeline_and_close_box_is_expand_bounds():
     # close to the face but the data does not rise into it (slope within 3 standard errors): no expansion
     flat = replace(at, wall_slope=0.25)
     assert decide(flat) == R.RIDGELINE
+    # the text states the comparison that holds: room beyond the point, or a near box the data does not rise into
+    assert "leaves room" in decide(room).text and "> 1 x local spacing" in decide(room).text
+    assert "leaves room" not in decide(flat).text and "does not rise into the face" in decide(flat).text
 
 
 def test_interior_best_rising_into_the_wall_is_expand_bounds():

@@ -1,0 +1,57 @@
+"""The final answer says how far it can be trusted: a value evaluated once on a noisy objective is
+flagged (the best of many single draws is biased toward luck), a repeated or noise-free one is not."""
+
+import numpy as np
+import pytest
+
+import tao_opt
+from tao_opt.validation import check_int, check_number
+
+
+def _half_noisy(seed):
+    rng = np.random.default_rng(seed)
+
+    def f(x):
+        x = np.asarray(x)
+        # noise of sd 1e3 on the half x0 > 0, 0.01 on the other: the best single draw lies in the noisy half
+        return float(np.sum(x**2) + (1e3 if x[0] > 0 else 0.01) * rng.standard_normal())
+
+    return f
+
+
+def test_an_answer_evaluated_once_on_a_noisy_objective_says_so():
+    r = tao_opt.minimize(_half_noisy(0), [(-5, 5)] * 2, max_evaluations=400, seed=1, progress=False)
+    final = r.stop_reasons[-1]
+    assert final.rule == "final-answer"
+    assert final.figures["n_evaluations"] == 1 and final.figures["unconfirmed"] is True
+    # the noise the last decision used is the noisy half's, not the quiet half's (sd 1e3: N_L about 1.1e3)
+    assert final.figures["noise_level"] > 100
+    assert "evaluated once" in final.message and "re-evaluate x" in r.message
+    # and the flag tells the truth: x's value is far below what x gives on average
+    assert r.fun < -500 and r.x[0] > 0
+
+
+def test_a_noise_free_answer_carries_no_caveat():
+    r = tao_opt.minimize(lambda x: float(np.sum((np.asarray(x) - 0.3) ** 2)), [(-5, 5)] * 2, max_evaluations=400,
+                         seed=1, progress=False)
+    final = r.stop_reasons[-1]
+    assert final.figures["unconfirmed"] is False
+    assert "re-evaluate" not in r.message and "evaluated once" not in final.message
+
+
+@pytest.mark.parametrize("value", [0, -3, 2.0, True, np.bool_(True), "3", None])
+def test_check_int_refuses_and_names_the_argument(value):
+    with pytest.raises(ValueError, match=rf"patience must be an integer >= 1, got {value!r}"):
+        check_int("patience", value, minimum=1)
+
+
+def test_check_int_and_check_number_accept_what_they_should():
+    assert check_int("n", np.int64(4), minimum=1, maximum=4) == 4 and type(check_int("n", np.int64(4))) is int
+    assert check_int("n", None, minimum=1, allow_none=True) is None
+    with pytest.raises(ValueError, match=r"n must be an integer in \[1, 4\] or None, got 5"):
+        check_int("n", 5, minimum=1, maximum=4, allow_none=True)
+    assert check_number("tol", np.float32(0.5), minimum=0, strict=True) == 0.5
+    assert check_number("tol", 0, minimum=0) == 0.0
+    for bad in (0, float("nan"), float("inf"), True, "1"):
+        with pytest.raises(ValueError, match="tol must be a finite number > 0"):
+            check_number("tol", bad, minimum=0, strict=True)
