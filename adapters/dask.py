@@ -57,7 +57,8 @@ class DaskExecutor(cf.Executor):
             :meth:`shutdown`: the caller owns it.
         **submit_kwargs: passed to every ``client.submit``; only ``workers``,
             ``resources`` (e.g. ``{"licence": 1}`` to cap concurrent solver licences)
-            and ``allow_other_workers``.
+            and ``allow_other_workers``. Resources that no worker offers at construction are
+            logged (a warning): the evaluations wait until such a worker joins.
 
     Raises:
         ImportError: dask is not installed (names the ``dask`` extra).
@@ -73,6 +74,16 @@ class DaskExecutor(cf.Executor):
         if unknown:
             raise TypeError(f"unsupported DaskExecutor arguments {unknown}; allowed: {sorted(_ALLOWED)}")
         self.client = client
+        wanted = submit_kwargs.get("resources")
+        if wanted:
+            # a task whose resources no worker offers waits until one joins (an adaptive cluster may add
+            # one later, so this is a warning, not an error): say so once, or the run seems to hang
+            workers = client.scheduler_info().get("workers", {}).values()
+            if not any(all(w.get("resources", {}).get(k, 0) >= v for k, v in wanted.items()) for w in workers):
+                logger.warning(
+                    "no worker of the cluster offers the resources %s now: the evaluations wait until one joins",
+                    wanted,
+                )
         self._inner = client.get_executor(pure=False, retries=0, **submit_kwargs)
         self.lost_worker_errors: tuple[type[BaseException], ...] = (distributed.KilledWorker,)
 

@@ -356,7 +356,7 @@ class SubprocessEvaluator(BaseEvaluator):
         source = workdir / (self.output_file or _STDOUT_FILE)
         label = f"output file {self.output_file!r}" if self.output_file else "stdout"
         try:
-            text = _read_output(source, self.output_tail, last_line_only=self.parser is parse_float)
+            text, n_read, size = _read_output(source, self.output_tail, last_line_only=self.parser is parse_float)
         except FileNotFoundError:
             return EvalResult.failed(_with_tail(f"solver wrote no {label}", run.stderr_tail), elapsed)
         except OSError as exc:  # the solver made it a folder, or replaced its working directory
@@ -366,6 +366,8 @@ class SubprocessEvaluator(BaseEvaluator):
             value = as_objective_value(self.parser(text))
         except Exception as exc:  # the parser is user code
             reason = f"could not parse the objective from {label}: {type(exc).__name__}: {exc}"
+            if n_read < size and self.output_tail is not None and n_read >= self.output_tail:
+                reason += f" (only its last {n_read} of {size} bytes were read: output_tail={self.output_tail})"
             return EvalResult.failed(_with_tail(reason, run.stderr_tail), elapsed)
         if value is None:
             return EvalResult.failed(
@@ -381,14 +383,15 @@ class SubprocessEvaluator(BaseEvaluator):
 TOKEN_VARIABLE = "TAO_OPT_SOLVER_TOKEN"
 
 
-def _read_output(path: Path, limit: int | None, *, last_line_only: bool) -> str:
-    """The output's text, or only its last ``limit`` bytes; ``last_line_only``: back to the last non-empty line."""
+def _read_output(path: Path, limit: int | None, *, last_line_only: bool) -> tuple[str, int, int]:
+    """The output's text, or only its last ``limit`` bytes; ``last_line_only``: back to the last
+    non-empty line. Returns the text, the bytes read and the file's size."""
     with open(path, "rb") as f:
         size = f.seek(0, os.SEEK_END)
         cap = size if limit is None else min(size, limit)
         if not last_line_only:
             f.seek(size - cap)
-            return f.read(cap).decode("utf-8", errors="replace")
+            return f.read(cap).decode("utf-8", errors="replace"), cap, size
         block = 4096
         while True:  # grow the window until it holds a whole non-empty last line (or the cap)
             take = min(cap, block)
@@ -396,7 +399,7 @@ def _read_output(path: Path, limit: int | None, *, last_line_only: bool) -> str:
             data = f.read(take)
             stripped = data.rstrip()
             if take == cap or (stripped and b"\n" in stripped.lstrip()) or (stripped and take == size):
-                return data.decode("utf-8", errors="replace")
+                return data.decode("utf-8", errors="replace"), take, size
             block *= 4
 
 

@@ -156,6 +156,17 @@ def test_dask_executor_properties(client):
         DaskExecutor("tcp://scheduler:8786")
 
 
+def test_resources_no_worker_offers_are_logged(client, caplog):
+    client.wait_for_workers(2, timeout=60)
+    with caplog.at_level("WARNING", logger="tao_opt"):
+        DaskExecutor(client, resources={"licence": 1})
+    assert "no worker of the cluster offers the resources {'licence': 1}" in caplog.text
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="tao_opt"):
+        DaskExecutor(client)
+    assert "offers the resources" not in caplog.text
+
+
 def test_missing_dask_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)
     with pytest.raises(ImportError, match=r"install the 'dask' extra, pip install 'tao-opt\[dask\]'"):

@@ -289,3 +289,18 @@ def test_output_tail_limits_what_a_custom_parser_sees(tmp_path):
     assert seen == [100]
     with pytest.raises(ValueError, match="output_tail"):
         SubprocessEvaluator(["x"], workdir_root=tmp_path, output_tail=0)
+
+
+def test_a_parse_failure_on_a_cut_output_says_it_was_cut(tmp_path):
+    # the number, then more blank lines than output_tail keeps: the tail alone holds no number
+    ev = SubprocessEvaluator([sys.executable, "-c", "print(1.5); print(' ' * 30 + chr(10) * 300)"],
+                             workdir_root=tmp_path, output_file=None, output_tail=100)
+    result = ev.evaluate(np.array([1.0]), candidate_id=1)
+    assert result.value is None
+    assert "the output is empty" in result.failure and "only its last 100 of" in result.failure
+    assert "output_tail=100" in result.failure
+    # an output within the limit is not called cut
+    short = SubprocessEvaluator([sys.executable, "-c", "print('  ')"], workdir_root=tmp_path, output_file=None,
+                                output_tail=100)
+    reason = short.evaluate(np.array([1.0]), candidate_id=2).failure
+    assert "the output is empty" in reason and "only its last" not in reason
