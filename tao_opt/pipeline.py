@@ -64,6 +64,8 @@ __all__ = [
     "as_expand_bounds",
     "CONFIRM_REPEATS",
     "CONFIRM_SOURCE",
+    "FINAL_CANDIDATES",
+    "FINAL_RESERVE_PER_DIM",
     "REPLICATE_SOURCE",
     "STATE_KEY",
     "expanded_box",
@@ -77,6 +79,12 @@ logger = logging.getLogger("tao_opt.pipeline")
 
 #: Evaluations of each of the two points compared at the end of a stage.
 CONFIRM_REPEATS = 2
+#: The final confirmation of a noisy run the budget ends in the GA: the best FINAL_CANDIDATES points by
+#: mean are evaluated again, FINAL_RESERVE_PER_DIM (N + 1) evaluations in all (at most 1/20 of the
+#: budget), kept from the GA's share, and the best pooled mean is the answer. The best of many single
+#: draws is biased toward a lucky one (design record 0021).
+FINAL_CANDIDATES = 3
+FINAL_RESERVE_PER_DIM = 4
 #: ``source`` of the confirmation records and of the monitor's replicate requests.
 CONFIRM_SOURCE = "confirm"
 REPLICATE_SOURCE = "replicate"
@@ -269,10 +277,32 @@ class Pipeline:
     # ------------------------------------------------------------------ budget
 
     def room(self) -> int | None:
-        """Evaluations that may still be handed out (None: no budget)."""
+        """Evaluations that may still be handed out in this phase (None: no budget); the GA's
+        share leaves :meth:`final_reserve` for the final confirmation."""
+        left = self._left()
+        if left is None:
+            return None
+        return max(0, left - (self.final_reserve() if self.phase == Phase.GA else 0))
+
+    def _left(self) -> int | None:
+        """Evaluations of the budget not spent or handed out (None: no budget)."""
         if self.max_evaluations is None:
             return None
         return max(0, self.max_evaluations - self.host._n_evaluations - len(self.handed))
+
+    def final_reserve(self) -> int:
+        """Evaluations the GA leaves for the final confirmation: ``FINAL_RESERVE_PER_DIM (N + 1)``, at
+        most 1/20 of the budget, when the last row measured a noise level > 0 on a noisy objective
+        (0 without a budget, without follow-up, on a noise-free objective, or when too small to repeat
+        each of ``FINAL_CANDIDATES`` points twice)."""
+        if self.max_evaluations is None or not self.follow_up:
+            return 0
+        row = self.host.history[-1] if self.host.history else None
+        level = noise_of_row(row)
+        if level is None or level <= 0 or (row is not None and row.get("deterministic")):
+            return 0
+        reserve = min(FINAL_RESERVE_PER_DIM * (self.host.space.dim + 1), self.max_evaluations // 20)
+        return reserve if reserve >= 2 * FINAL_CANDIDATES else 0
 
     # ------------------------------------------------------------------ persistence
 
@@ -502,7 +532,7 @@ class Pipeline:
             return False
         starts = host.space.clip(np.asarray(starts, dtype=float))
         budget = default_stage_budget(kind, host.space.dim, len(starts))
-        room = self.room()
+        room = self._left()
         if room is not None:
             budget = min(budget, room - 2 * CONFIRM_REPEATS)
         if budget < 2 * host.space.dim + 2:  # not even one probe of the gradient: no stage
@@ -642,7 +672,7 @@ class Pipeline:
             return
         noise = self.spec.get("noise")
         diff = sign * (stage_best.value - inc.value)
-        room = self.room()
+        room = self._left()
         close = noise is None or abs(diff) < 2.0 * noise
         if close and (room is None or room >= 2 * CONFIRM_REPEATS):
             xs = np.array([inc.x] * CONFIRM_REPEATS + [stage_best.x] * CONFIRM_REPEATS)
@@ -674,6 +704,9 @@ class Pipeline:
     def _finish_confirm(self) -> None:
         archive = self.host.archive
         assert self.confirm is not None
+        if self.confirm.get("final"):
+            self._finish_final_confirm()
+            return
         a, b = (best_point_near(archive, np.array(p)) for p in self.confirm["points"])
         sign = 1.0 if self.host.maximize else -1.0
         stage_wins = a is None or (b is not None and sign * (b.value - a.value) > 0)
@@ -702,13 +735,61 @@ class Pipeline:
         if phase == Phase.GA:
             if host._ga_partial():
                 host._ga_force_complete()
-            self._done(None, reason, phase)
+            if not self._start_final_confirm(reason):
+                self._done(None, reason, phase)
         elif phase == Phase.STAGE:
             self.reasons.append(reason_in_phase(reason, phase))
             self._compare_without_confirm()
         else:
             self.reasons.append(reason_in_phase(reason, phase))
             self._finish_confirm()
+
+    def _start_final_confirm(self, reason: StopReason) -> bool:
+        """The GA's share of the budget is spent: evaluate the best ``FINAL_CANDIDATES`` points by
+        mean again with what is left (False: nothing is left for it, or no reserve applies)."""
+        host = self.host
+        left = self._left() or 0
+        if self.final_reserve() == 0 or left < FINAL_CANDIDATES:
+            return False
+        X, y = host.archive.points()
+        if len(y) == 0:
+            return False
+        sign = 1.0 if host.maximize else -1.0
+        top = np.argsort(-sign * np.asarray(y, dtype=float), kind="stable")[:FINAL_CANDIDATES]
+        per = left // len(top)
+        xs = np.tile(np.asarray(X, dtype=float)[top], (per, 1))  # round-robin: each point once, then again
+        gave = (
+            f"{host._n_evaluations} evaluations: the GA's share of the budget of {self.max_evaluations} is "
+            f"spent ({left} kept to confirm the answer)"
+        )
+        with host.archive.transaction():
+            ids = host.archive.add_candidates(xs, host.generation, source=CONFIRM_SOURCE)
+            self.reasons.append(reason_in_phase(StopReason(reason.rule, gave, reason.figures), Phase.GA))
+            self.confirm = {
+                "ids": [int(i) for i in ids],
+                "points": [list(map(float, x)) for x in np.asarray(X, dtype=float)[top]],
+                "final": True,
+            }
+            self.phase = Phase.CONFIRM
+            self.save()
+        logger.info("phase confirm: the %d best points by mean, %d evaluations of each", len(top), per)
+        return True
+
+    def _finish_final_confirm(self) -> None:
+        archive = self.host.archive
+        assert self.confirm is not None
+        sign = 1.0 if self.host.maximize else -1.0
+        found = [best_point_near(archive, np.array(p)) for p in self.confirm["points"]]
+        points = [p for p in found if p is not None]
+        winner = max(points, key=lambda p: sign * p.value) if points else None
+        means = ", ".join(f"{p.value:.6g} (mean of {p.n_evaluations})" for p in points)
+        reason = StopReason(
+            "confirmed",
+            f"final confirmation: the {len(points)} best points by mean, evaluated again: {means}; "
+            "the best pooled mean is the answer",
+            {"values": [p.value for p in points], "n_evaluations": [p.n_evaluations for p in points]},
+        )
+        self._done(winner, reason, Phase.CONFIRM)
 
     def _compare_without_confirm(self) -> None:
         stage_best = self.stage.best if self.stage is not None else None

@@ -20,7 +20,9 @@ def _half_noisy(seed):
 
 
 def test_an_answer_evaluated_once_on_a_noisy_objective_says_so():
-    r = tao_opt.minimize(_half_noisy(0), [(-5, 5)] * 2, max_evaluations=400, seed=1, progress=False)
+    # without follow-up the run ends with the GA, at the budget: no confirmation, so the answer is one draw
+    r = tao_opt.minimize(_half_noisy(0), [(-5, 5)] * 2, max_evaluations=400, seed=1, progress=False,
+                         follow_up=False)
     final = r.stop_reasons[-1]
     assert final.rule == "final-answer"
     assert final.figures["n_evaluations"] == 1 and final.figures["unconfirmed"] is True
@@ -29,6 +31,23 @@ def test_an_answer_evaluated_once_on_a_noisy_objective_says_so():
     assert "evaluated once" in final.message and "re-evaluate x" in r.message
     # and the flag tells the truth: x's value is far below what x gives on average
     assert r.fun < -500 and r.x[0] > 0
+
+
+def test_a_noisy_run_the_budget_ends_confirms_its_best_points():
+    b = 400
+    r = tao_opt.minimize(_half_noisy(0), [(-5, 5)] * 2, max_evaluations=b, seed=1, progress=False)
+    rules = [s.rule for s in r.stop_reasons]
+    assert rules[-3:] == ["max-evaluations", "confirmed", "final-answer"] and r.status == 1
+    assert "kept to confirm the answer" in r.stop_reasons[-3].message
+    assert r.nfev == b == r.archive.n_evaluated + r.archive.n_failed  # the reserve is part of the budget
+    confirm = [rec for rec in r.archive.records() if rec.source == "confirm" and rec.id > 300]
+    reserve = min(4 * 3, b // 20)  # FINAL_RESERVE_PER_DIM (N + 1), at most B / 20
+    assert len(confirm) == reserve and len({tuple(rec.x) for rec in confirm}) == 3
+    # the answer is one of them, by its pooled mean, and no longer a single draw
+    final = r.stop_reasons[-1]
+    assert final.figures["n_evaluations"] == 1 + reserve // 3 and not final.figures["unconfirmed"]
+    assert tuple(r.x) in {tuple(rec.x) for rec in confirm}
+    assert r.fun == min(r.stop_reasons[-2].figures["values"])
 
 
 def test_a_noise_free_answer_carries_no_caveat():
