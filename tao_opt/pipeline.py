@@ -757,7 +757,7 @@ class Pipeline:
         sign = 1.0 if host.maximize else -1.0
         top = np.argsort(-sign * np.asarray(y, dtype=float), kind="stable")[:FINAL_CANDIDATES]
         per = left // len(top)
-        xs = np.tile(np.asarray(X, dtype=float)[top], (per, 1))  # round-robin: each point once, then again
+        xs = np.asarray(X, dtype=float)[[top[i % len(top)] for i in range(left)]]  # round-robin, the whole rest
         gave = (
             f"{host._n_evaluations} evaluations: the GA's share of the budget of {self.max_evaluations} is "
             f"spent ({left} kept to confirm the answer)"
@@ -772,7 +772,7 @@ class Pipeline:
             }
             self.phase = Phase.CONFIRM
             self.save()
-        logger.info("phase confirm: the %d best points by mean, %d evaluations of each", len(top), per)
+        logger.info("phase confirm: the %d best points by mean, %d or %d evaluations of each", len(top), per, per + 1)
         return True
 
     def _finish_final_confirm(self) -> None:

@@ -45,7 +45,7 @@ def test_a_noisy_run_the_budget_ends_confirms_its_best_points():
     assert len(confirm) == reserve and len({tuple(rec.x) for rec in confirm}) == 3
     # the answer is one of them, by its pooled mean, and no longer a single draw
     final = r.stop_reasons[-1]
-    assert final.figures["n_evaluations"] == 1 + reserve // 3 and not final.figures["unconfirmed"]
+    assert final.figures["n_evaluations"] in (1 + reserve // 3, 2 + reserve // 3) and not final.figures["unconfirmed"]
     assert tuple(r.x) in {tuple(rec.x) for rec in confirm}
     assert r.fun == min(r.stop_reasons[-2].figures["values"])
 
