@@ -138,6 +138,7 @@ nav:
       - design/0018-one-optimizer-per-archive-object.md
       - design/0019-noise-at-the-best-point.md
       - design/0020-valley-stage-measured.md
+      - design/0021-final-confirmation.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md

@@ -27,7 +27,12 @@ loop goes through every phase without knowing them:
     levels, both are evaluated ``CONFIRM_REPEATS`` times more (records with
     source ``"confirm"``) and the better mean is the answer. When the budget
     leaves no room for them (or ends during the stage), the better current
-    mean is the answer.
+    mean is the answer. The *final confirmation*: on a noisy objective (the
+    last row measured N_L > 0) the GA's share of the budget leaves
+    ``FINAL_RESERVE_PER_DIM (N + 1)`` evaluations (at most 1/20 of it); when
+    the budget ends the GA, the ``FINAL_CANDIDATES`` best points by mean are
+    evaluated again with them and the best pooled mean is the answer
+    (0021).
 ``DONE``
     the final answer is :attr:`TAOptimizer.best`; ``stop()`` carries every
     phase's reasons (each reason's figures name its ``phase``).
