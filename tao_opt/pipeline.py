@@ -185,6 +185,14 @@ def noise_of_row(row: Any) -> float | None:
     return None
 
 
+def noisy_level(row: Any) -> float | None:
+    """``row``'s decision noise level when it shows a noisy objective (a level > 0, not noise-free), else None."""
+    level = noise_of_row(row)
+    if level is None or level <= 0 or (row is not None and row.get("deterministic")):
+        return None
+    return level
+
+
 def reason_in_phase(reason: StopReason, phase: Phase | str) -> StopReason:
     """``reason`` with ``figures["phase"]`` set (the phase whose end it explains)."""
     return StopReason(reason.rule, reason.message, {**reason.figures, "phase": str(phase)})
@@ -302,9 +310,7 @@ class Pipeline:
         each of ``FINAL_CANDIDATES`` points twice)."""
         if self.max_evaluations is None or not self.follow_up:
             return 0
-        row = self.host.history[-1] if self.host.history else None
-        level = noise_of_row(row)
-        if level is None or level <= 0 or (row is not None and row.get("deterministic")):
+        if noisy_level(self.host.history[-1] if self.host.history else None) is None:
             return 0
         reserve = min(FINAL_RESERVE_PER_DIM * (self.host.space.dim + 1), self.max_evaluations // 20)
         return reserve if reserve >= 2 * FINAL_CANDIDATES else 0
@@ -814,12 +820,10 @@ class Pipeline:
         self.final = final
         if final is not None:
             word = "maximum" if host.maximize else "minimum"
-            row = host.history[-1] if host.history else None
-            level = noise_of_row(row)
-            deterministic = bool(row is not None and row.get("deterministic"))
+            level = noisy_level(host.history[-1] if host.history else None)
             # one evaluation on a noisy objective: the best of many single draws is biased toward luck
             # (the winner's curse); say so, with the noise the last decision used
-            single = final.n_evaluations == 1 and level is not None and level > 0 and not deterministic
+            single = final.n_evaluations == 1 and level is not None
             caveat = (
                 f"; evaluated once, with noise N_L {level:.3g} measured near the best point: the value may be a "
                 "lucky draw, re-evaluate x before relying on it"
