@@ -40,9 +40,11 @@ def test_a_noisy_run_the_budget_ends_confirms_its_best_points():
     assert rules[-3:] == ["max-evaluations", "confirmed", "final-answer"] and r.status == 1
     assert "kept to confirm the answer" in r.stop_reasons[-3].message
     assert r.nfev == b == r.archive.n_evaluated + r.archive.n_failed  # the reserve is part of the budget
-    confirm = [rec for rec in r.archive.records() if rec.source == "confirm" and rec.id > 300]
     reserve = min(4 * 3, b // 20)  # FINAL_RESERVE_PER_DIM (N + 1), at most B / 20
-    assert len(confirm) == reserve and len({tuple(rec.x) for rec in confirm}) == 3
+    records = r.archive.records()
+    confirm = records[-reserve:]  # the last evaluations of the run: the 3 points, in turn
+    assert all(rec.source == "confirm" for rec in confirm) and records[-reserve - 1].source != "confirm"
+    assert len({tuple(rec.x) for rec in confirm}) == 3
     # the answer is one of them, by its pooled mean, and no longer a single draw
     final = r.stop_reasons[-1]
     assert final.figures["n_evaluations"] in (1 + reserve // 3, 2 + reserve // 3) and not final.figures["unconfirmed"]
