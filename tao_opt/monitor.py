@@ -134,10 +134,6 @@ def default_basin_size(n_dims: int) -> int:
     return max((n + 1) * (n + 2), 10 * (n + 1))
 
 
-def _check_positive_number(name: str, value: Any, *, allow_none: bool = False) -> float | None:
-    return check_number(name, value, minimum=0, strict=True, allow_none=allow_none)
-
-
 class TopologyMonitor:
     """Per-generation topology diagnostics with caches.
 
@@ -188,9 +184,7 @@ class TopologyMonitor:
         replicate_budget: int | None = None,
         profile: str = "default",
     ) -> None:
-        c = _check_positive_number("noise_multiple", noise_multiple)
-        assert c is not None  # not allow_none
-        self.noise_multiple: float = c
+        self.noise_multiple: float = check_number("noise_multiple", noise_multiple, minimum=0, strict=True)
         check_int("min_points", min_points, minimum=1, allow_none=True)
         self.min_points = None if min_points is None else int(min_points)
         self.noise_level = check_number("noise_level", noise_level, minimum=0, allow_none=True)

@@ -762,13 +762,13 @@ class Pipeline:
         left = self._left() or 0
         if self.final_reserve() == 0 or left < FINAL_CANDIDATES:
             return False
-        X, y = host.archive.points()
+        X, y = (np.asarray(a, dtype=float) for a in host.archive.points())
         if len(y) == 0:
             return False
         sign = 1.0 if host.maximize else -1.0
-        top = np.argsort(-sign * np.asarray(y, dtype=float), kind="stable")[:FINAL_CANDIDATES]
+        top = np.argsort(-sign * y, kind="stable")[:FINAL_CANDIDATES]
         per = left // len(top)
-        xs = np.asarray(X, dtype=float)[[top[i % len(top)] for i in range(left)]]  # round-robin, the whole rest
+        xs = X[[top[i % len(top)] for i in range(left)]]  # round-robin, the whole rest
         gave = (
             f"{host._n_evaluations} evaluations: the GA's share of the budget of {self.max_evaluations} is "
             f"spent ({left} kept to confirm the answer)"
@@ -778,7 +778,7 @@ class Pipeline:
             self.reasons.append(reason_in_phase(StopReason(reason.rule, gave, reason.figures), Phase.GA))
             self.confirm = {
                 "ids": [int(i) for i in ids],
-                "points": [list(map(float, x)) for x in np.asarray(X, dtype=float)[top]],
+                "points": X[top].tolist(),
                 "final": True,
             }
             self.phase = Phase.CONFIRM

@@ -28,6 +28,7 @@ import numpy as np
 
 from tao_opt.topology.erm import default_beta, erm_solve, neighborhood_operator
 from tao_opt.topology.neighbors import Neighborhoods
+from tao_opt.validation import check_number
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -281,8 +282,7 @@ def smoothed_values(report: TopologyReport, eps: float) -> np.ndarray:
     Raises:
         ValueError: ``eps`` is negative or not finite.
     """
-    if not (isinstance(eps, (int, float)) and math.isfinite(eps) and eps >= 0):
-        raise ValueError(f"smoothed_eps must be a finite number >= 0, got {eps!r}")
+    check_number("smoothed_eps", eps, minimum=0)
     y = np.asarray(report.y, dtype=float)
     sign = 1.0 if report.maximize else -1.0
     if eps == 0:

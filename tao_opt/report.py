@@ -16,6 +16,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from tao_opt.topology.basin import LOCAL_METHODS
+from tao_opt.validation import check_number
 
 __all__ = ["Maximum", "NoiseEstimate", "NoiseMultiple", "PersistenceCurve", "TopologyReport", "jsonable"]
 
@@ -385,8 +386,7 @@ class TopologyReport:
             ValueError: ``curve`` is neither "exact" nor "erm", or ``eps`` is
                 negative or not finite.
         """
-        if not (isinstance(eps, (int, float, np.floating, np.integer)) and math.isfinite(eps) and eps >= 0):
-            raise ValueError(f"eps must be a finite number >= 0, got {eps!r}")
+        check_number("eps", eps, minimum=0)
         if curve == "exact":
             p = self.persistence
             rows = set(int(r) for r in p.peaks[p.prominence > 2 * eps])

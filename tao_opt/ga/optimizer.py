@@ -216,8 +216,8 @@ class TAOptimizer:
         self.initial = _check_choice("initial", initial, _INITIALS)
         self.selection = _check_choice("selection", selection, _SELECTIONS)
         self.crossover_prob = _check_probability("crossover_prob", crossover_prob)
-        self.crossover_eta = _check_positive("crossover_eta", crossover_eta)
-        self.mutation_eta = _check_positive("mutation_eta", mutation_eta)
+        self.crossover_eta = check_number("crossover_eta", crossover_eta, minimum=0, strict=True)
+        self.mutation_eta = check_number("mutation_eta", mutation_eta, minimum=0, strict=True)
         self.mutation_prob = (
             _check_probability("mutation_prob", mutation_prob) if mutation_prob is not None else 1.0 / self.space.dim
         )
@@ -963,7 +963,3 @@ def _check_probability(name: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
         raise ValueError(f"{name} must be a probability in [0, 1], got {value!r}")
     return float(value)
-
-
-def _check_positive(name: str, value: Any) -> float:
-    return check_number(name, value, minimum=0, strict=True)

@@ -81,10 +81,6 @@ def default_budget(n_dims: int) -> int:
     return 40 * (int(n_dims) + 1)
 
 
-def _positive(name: str, value: Any) -> float:
-    return check_number(name, value, minimum=0, strict=True)
-
-
 class GradientAscent(Stage):
     """Ask/tell gradient ascent from one point, for noisy objectives (algorithm in the module docstring).
 
@@ -137,11 +133,11 @@ class GradientAscent(Stage):
         if x0.shape[0] != 1:
             raise ValueError(f"start must be one point, got {x0.shape[0]}")
         noise_level = check_noise_level(noise_level)
-        self.max_step = _positive("max_step", max_step)
-        self.min_step = _positive("min_step", min_step)
+        self.max_step = check_number("max_step", max_step, minimum=0, strict=True)
+        self.min_step = check_number("min_step", min_step, minimum=0, strict=True)
         if self.min_step >= self.max_step:
             raise ValueError(f"min_step ({min_step!r}) must be smaller than max_step ({max_step!r})")
-        self.noise_steps = _positive("noise_steps", noise_steps)
+        self.noise_steps = check_number("noise_steps", noise_steps, minimum=0, strict=True)
         if not 0 < significance < 1:
             raise ValueError(f"significance must be in (0, 1), got {significance!r}")
         check_int("patience", patience, minimum=1)
@@ -164,7 +160,7 @@ class GradientAscent(Stage):
         self._phase = "probe"
         self.n_accepted = 0
         if step is not None:
-            self.h = min(max(_positive("step", step), self.min_step), self.max_step)
+            self.h = min(max(check_number("step", step, minimum=0, strict=True), self.min_step), self.max_step)
         else:
             self.h = self._initial_step()
         self.trust = 2.0 * self.h

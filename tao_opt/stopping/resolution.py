@@ -14,7 +14,7 @@ import math
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 from tao_opt.stopping.rows import row_value, window_stall
-from tao_opt.validation import check_int
+from tao_opt.validation import check_int, check_number
 
 __all__ = ["ResolutionConvergence"]
 
@@ -41,14 +41,8 @@ class ResolutionConvergence(StopRule):
     name = "resolution-reached"
 
     def __init__(self, *, generations: int = 2, factor: float = 10.0) -> None:
-        if (
-            isinstance(factor, bool)
-            or not isinstance(factor, (int, float))
-            or not (math.isfinite(factor) and factor > 0)
-        ):
-            raise ValueError(f"factor must be a finite number > 0, got {factor!r}")
+        self.factor = check_number("factor", factor, minimum=0, strict=True)
         self.generations = check_int("generations", generations, minimum=1)
-        self.factor = float(factor)
 
     def _spread(self, row: object) -> tuple[float, float] | None:
         """(|best - elite mean|, N_L) of an agreeing row, else None."""

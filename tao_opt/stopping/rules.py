@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import math
-
 from tao_opt.stopping.base import RunView, StopReason, StopRule
-from tao_opt.validation import check_int
+from tao_opt.validation import check_int, check_number
 
 __all__ = ["MaxEvaluations", "MaxGenerations", "TargetValue", "Stagnation", "FailureStreak"]
 
@@ -59,9 +57,7 @@ class TargetValue(StopRule):
     name = "target-value"
 
     def __init__(self, target: float) -> None:
-        if not isinstance(target, (int, float)) or isinstance(target, bool) or not math.isfinite(target):
-            raise ValueError(f"target must be a finite number, got {target!r}")
-        self.target = float(target)
+        self.target = check_number("target", target)
 
     def check(self, run: RunView) -> StopReason | None:
         """A :class:`StopReason` with the figures when the rule says stop, else None."""
@@ -89,9 +85,7 @@ class Stagnation(StopRule):
     name = "stagnation"
 
     def __init__(self, tol: float = 0.0, generations: int = 10) -> None:
-        if not isinstance(tol, (int, float)) or isinstance(tol, bool) or not tol >= 0 or not math.isfinite(tol):
-            raise ValueError(f"tol must be a finite number >= 0, got {tol!r}")
-        self.tol = float(tol)
+        self.tol = check_number("tol", tol, minimum=0)
         self.generations = check_int("generations", generations, minimum=1)
 
     def check(self, run: RunView) -> StopReason | None:
