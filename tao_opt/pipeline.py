@@ -32,7 +32,8 @@ loop goes through every phase without knowing them:
     ``FINAL_RESERVE_PER_DIM (N + 1)`` evaluations (at most 1/20 of it); when
     the budget ends the GA, the ``FINAL_CANDIDATES`` best points by mean are
     evaluated again with them and the best pooled mean is the answer
-    (0021).
+    (0021), with the maximum of a full quadratic fit around the best mean
+    as one more candidate when that model has one (0022).
 ``DONE``
     the final answer is :attr:`TAOptimizer.best`; ``stop()`` carries every
     phase's reasons (each reason's figures name its ``phase``).
@@ -61,6 +62,7 @@ from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stages.multistart import MultistartGradientAscent
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
 from tao_opt.stopping.base import StopDecision, StopReason
+from tao_opt.topology.regression import quadratic_optimum
 from tao_opt.validation import check_int, check_number
 
 __all__ = [
@@ -767,8 +769,16 @@ class Pipeline:
             return False
         sign = 1.0 if host.maximize else -1.0
         top = np.argsort(-sign * y, kind="stable")[:FINAL_CANDIDATES]
-        per = left // len(top)
-        xs = X[[top[i % len(top)] for i in range(left)]]  # round-robin, the whole rest
+        points = X[top]
+        # the maximum of a full quadratic fit around the best mean joins them (0022): a GA's best point is
+        # one of its samples, the model's locates the optimum between them; it wins only by its own mean
+        U = host.space.normalize(X)
+        u = quadratic_optimum(U, sign * y, U[top[0]])
+        model = u is not None and not np.any(np.all(np.isclose(host.space.normalize(points), u), axis=1))
+        if model:
+            points = np.vstack([points, host.space.clip(host.space.denormalize(u))])
+        per = left // len(points)
+        xs = points[[i % len(points) for i in range(left)]]  # round-robin, the whole rest
         gave = (
             f"{host._n_evaluations} evaluations: the GA's share of the budget of {self.max_evaluations} is "
             f"spent ({left} kept to confirm the answer)"
@@ -778,12 +788,19 @@ class Pipeline:
             self.reasons.append(reason_in_phase(StopReason(reason.rule, gave, reason.figures), Phase.GA))
             self.confirm = {
                 "ids": [int(i) for i in ids],
-                "points": X[top].tolist(),
+                "points": points.tolist(),
                 "final": True,
+                "model": bool(model),
             }
             self.phase = Phase.CONFIRM
             self.save()
-        logger.info("phase confirm: the %d best points by mean, %d or %d evaluations of each", len(top), per, per + 1)
+        logger.info(
+            "phase confirm: the %d best points by mean%s, %d or %d evaluations of each",
+            len(top),
+            " and the quadratic model's maximum" if model else "",
+            per,
+            per + 1,
+        )
         return True
 
     def _finish_final_confirm(self) -> None:
@@ -791,14 +808,28 @@ class Pipeline:
         assert self.confirm is not None
         sign = 1.0 if self.host.maximize else -1.0
         found = [best_point_near(archive, np.array(p)) for p in self.confirm["points"]]
+        model = bool(self.confirm.get("model"))
+        if model:  # the model's point is a new one: without a successful evaluation it is no candidate
+            k = len(found)
+            ids = self.confirm["ids"][k - 1 :: k]
+            if not any(archive.record(i).status == "evaluated" for i in ids):
+                found, model = found[:-1], False
         points = [p for p in found if p is not None]
         winner = max(points, key=lambda p: sign * p.value) if points else None
-        means = ", ".join(f"{p.value:.6g} (mean of {p.n_evaluations})" for p in points)
+        model_point = found[-1] if model else None
+        means = ", ".join(
+            f"{p.value:.6g} (mean of {p.n_evaluations}{', the model' if p is model_point else ''})" for p in points
+        )
+        what = "the best points by mean" + (" and the quadratic model's maximum" if model else "")
         reason = StopReason(
             "confirmed",
-            f"final confirmation: the {len(points)} best points by mean, evaluated again: {means}; "
-            "the best pooled mean is the answer",
-            {"values": [p.value for p in points], "n_evaluations": [p.n_evaluations for p in points]},
+            f"final confirmation: {what}, evaluated again: {means}; the best pooled mean is the answer",
+            {
+                "values": [p.value for p in points],
+                "n_evaluations": [p.n_evaluations for p in points],
+                "model": None if model_point is None else model_point.value,
+                "winner": "model" if model_point is not None and winner is model_point else "data",
+            },
         )
         self._done(winner, reason, Phase.CONFIRM)
 

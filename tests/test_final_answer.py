@@ -42,14 +42,45 @@ def test_a_noisy_run_the_budget_ends_confirms_its_best_points():
     assert r.nfev == b == r.archive.n_evaluated + r.archive.n_failed  # the reserve is part of the budget
     reserve = min(4 * 3, b // 20)  # FINAL_RESERVE_PER_DIM (N + 1), at most B / 20
     records = r.archive.records()
-    confirm = records[-reserve:]  # the last evaluations of the run: the 3 points, in turn
+    confirm = records[-reserve:]  # the last evaluations of the run: the 3 points and the model's, in turn
     assert all(rec.source == "confirm" for rec in confirm) and records[-reserve - 1].source != "confirm"
-    assert len({tuple(rec.x) for rec in confirm}) == 3
+    confirmed = r.stop_reasons[-2]
+    k = 3 + (confirmed.figures["model"] is not None)
+    assert len({tuple(rec.x) for rec in confirm}) == k
     # the answer is one of them, by its pooled mean, and no longer a single draw
     final = r.stop_reasons[-1]
-    assert final.figures["n_evaluations"] in (1 + reserve // 3, 2 + reserve // 3) and not final.figures["unconfirmed"]
+    assert final.figures["n_evaluations"] >= reserve // k and not final.figures["unconfirmed"]
     assert tuple(r.x) in {tuple(rec.x) for rec in confirm}
     assert r.fun == min(r.stop_reasons[-2].figures["values"])
+
+
+def _ellipsoid(seed):
+    """A rotated ellipsoid in 3-D (condition 100) with additive noise of sd 0.5, and its noise-free loss."""
+    r0 = np.random.default_rng(1000 + seed)
+    Q, _ = np.linalg.qr(r0.standard_normal((3, 3)))
+    H = Q @ np.diag([1.0, 10.0, 100.0]) @ Q.T
+    xs = r0.uniform(-4, 4, 3)
+    rng = np.random.default_rng(seed)
+
+    def loss(x):
+        d = np.asarray(x) - xs
+        return float(d @ H @ d)
+
+    return (lambda x: loss(x) + 0.5 * rng.standard_normal()), loss
+
+
+def test_the_quadratic_model_locates_the_optimum_between_the_gas_samples():
+    # a run the budget ends in the GA: the full-quadratic fit's maximum joins the 3 best points (0022)
+    f, loss = _ellipsoid(5)
+    r = tao_opt.minimize(f, [(-5, 5)] * 3, max_evaluations=600, seed=5, progress=False)
+    confirmed = r.stop_reasons[-2]
+    assert confirmed.rule == "confirmed" and confirmed.figures["winner"] == "model"
+    assert "the quadratic model's maximum" in confirmed.message and confirmed.figures["model"] == r.fun
+    X, y = r.archive.points()
+    data_best = X[np.argsort(y)[:4]]  # the data's best points by mean (the model's point among them now)
+    others = [loss(x) for x in data_best if not np.array_equal(x, r.x)]
+    # the model's point is over 100 times closer in loss than the best of the GA's own points (1.5e-4 against 3.96)
+    assert loss(r.x) < 0.01 * min(others)
 
 
 def test_a_noise_free_answer_carries_no_caveat():

@@ -8,6 +8,10 @@ coefficients for homoscedastic noise. The noise standard deviation used in the
 covariance is the larger of the residual estimate and a floor (the gradient
 stages pass ``noise_sd_from_level(N_L)``), so a fit through few points never
 looks more certain than the noise allows.
+
+:func:`quadratic_optimum` fits a full quadratic (cross terms included) by least
+squares over the nearest points and returns its stationary point when the model
+has a maximum there: the model point of the final confirmation (design record 0022).
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import stats
 
-__all__ = ["LocalModel", "local_regression", "noise_sd_from_level", "gradient_is_significant"]
+__all__ = ["LocalModel", "local_regression", "noise_sd_from_level", "gradient_is_significant", "quadratic_optimum"]
 
 #: E|e1 - e2| = 2 sigma / sqrt(pi) for two independent N(0, sigma^2) errors: N_L -> sigma.
 _MEAN_ABS_DIFF_PER_SD = 2.0 / math.sqrt(math.pi)
@@ -187,3 +191,65 @@ def gradient_is_significant(model: LocalModel, level: float = 0.95) -> bool:
     """
     n = model.gradient.size
     return model.wald > float(stats.chi2.ppf(level, n))
+
+
+#: Points of the full-quadratic fit, per coefficient ((N + 1)(N + 2) / 2 of them): wide enough that the
+#: curvature is measured above the noise where a GA concentrates its points (design record 0022).
+QUADRATIC_POINTS_PER_COEFFICIENT = 15
+
+
+def quadratic_optimum(
+    U: np.ndarray,
+    y: np.ndarray,
+    center: np.ndarray,
+    *,
+    points_per_coefficient: int = QUADRATIC_POINTS_PER_COEFFICIENT,
+) -> np.ndarray | None:
+    """The maximum of a full quadratic least-squares fit around ``center``, or None.
+
+    ``y ~ a + g . d + d^T A d`` with ``d = u - center`` is fitted, unweighted, over
+    the ``points_per_coefficient (N + 1)(N + 2) / 2`` points nearest ``center``
+    (all of them when there are fewer). The Hessian ``H = A + A^T`` must be
+    negative definite (the model has one maximum); its stationary point
+    ``center - H^-1 g`` is then returned, its step shortened to the fit's radius
+    (the largest distance of a fitted point: no extrapolation past the data) and
+    clipped to the unit box. Values are signed so that larger is better.
+
+    Args:
+        U: points, normalised to the unit box, shape ``(M, N)``.
+        y: their values (larger is better), shape ``(M,)``.
+        center: the point the fit is centred on, shape ``(N,)``.
+        points_per_coefficient: fitted points per model coefficient (>= 2).
+
+    Returns:
+        The model's maximum, normalised units, shape ``(N,)``; None when fewer
+        than 2 points per coefficient are given, the fit is rank-deficient, or
+        the model has no maximum (a saddle, a minimum, a flat direction).
+    """
+    U = np.asarray(U, dtype=float)
+    y = np.asarray(y, dtype=float)
+    c = np.asarray(center, dtype=float)
+    n = U.shape[1]
+    iu = np.triu_indices(n)
+    n_coef = 1 + n + len(iu[0])
+    if len(y) < 2 * n_coef or points_per_coefficient < 2:
+        return None
+    d = np.sqrt(((U - c) ** 2).sum(axis=1))
+    near = np.argsort(d, kind="stable")[: points_per_coefficient * n_coef]
+    D = U[near] - c
+    F = np.hstack([np.ones((len(near), 1)), D, (D[:, :, None] * D[:, None, :])[:, iu[0], iu[1]]])
+    coef, _, rank, _ = np.linalg.lstsq(F, y[near], rcond=None)
+    if rank < n_coef or not np.all(np.isfinite(coef)):
+        return None
+    g = coef[1 : n + 1]
+    A = np.zeros((n, n))
+    A[iu] = coef[n + 1 :]
+    H = A + A.T  # d^2/du_i^2 of a_ii u_i^2 is 2 a_ii; the mixed term a_ij u_i u_j gives H_ij = a_ij
+    if np.linalg.eigvalsh(H).max() >= 0:
+        return None
+    step = -np.linalg.solve(H, g)
+    reach = float(d[near].max())
+    length = float(np.linalg.norm(step))
+    if length > reach > 0:
+        step *= reach / length
+    return np.clip(c + step, 0.0, 1.0)

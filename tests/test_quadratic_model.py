@@ -1,0 +1,62 @@
+"""The full-quadratic model point of the final confirmation (design record 0022): it finds the maximum of a
+rotated, ill-conditioned quadratic from scattered data, refuses what has no maximum, and never extrapolates
+past its data or the box."""
+
+import numpy as np
+import pytest
+
+from tao_opt.topology.regression import QUADRATIC_POINTS_PER_COEFFICIENT, quadratic_optimum
+
+
+def _rotated(n, cond, seed):
+    rng = np.random.default_rng(seed)
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    return Q @ np.diag(np.logspace(0, np.log10(cond), n)) @ Q.T
+
+
+@pytest.mark.parametrize("n", [2, 5])
+def test_it_finds_the_maximum_of_a_rotated_ill_conditioned_quadratic(n):
+    rng = np.random.default_rng(n)
+    H = _rotated(n, 100.0, n)
+    top = np.full(n, 0.45)
+    U = top + rng.uniform(-0.2, 0.2, (600, n))
+    y = -np.einsum("ij,jk,ik->i", U - top, H, U - top)
+    center = U[np.argmax(y)]  # the best sample is away from the maximum
+    assert np.linalg.norm(center - top) > 1e-3
+    u = quadratic_optimum(U, y, center)
+    assert u is not None and np.linalg.norm(u - top) < 1e-9  # exact on a quadratic
+    # with noise of sd 1 % of the values' range, it still lands far closer than the best sample
+    noisy = y + 0.01 * np.ptp(y) * rng.standard_normal(len(y))
+    center = U[np.argmax(noisy)]
+    u = quadratic_optimum(U, noisy, center)
+    assert u is not None and np.linalg.norm(u - top) < 0.5 * np.linalg.norm(center - top)
+
+
+def test_no_maximum_no_point():
+    rng = np.random.default_rng(0)
+    U = rng.uniform(0, 1, (300, 2))
+    d = U - 0.5
+    saddle = d[:, 0] ** 2 - d[:, 1] ** 2
+    bowl = (d**2).sum(axis=1)  # a minimum, when larger is better
+    assert quadratic_optimum(U, saddle, U[0]) is None
+    assert quadratic_optimum(U, bowl, U[0]) is None
+    line = np.column_stack([np.linspace(0, 1, 300), np.full(300, 0.3)])  # a flat direction: rank-deficient
+    assert quadratic_optimum(line, -((line - 0.5) ** 2).sum(axis=1), line[0]) is None
+    # fewer than 2 points per coefficient (6 of them in 2-D): no fit
+    assert quadratic_optimum(U[:11], -bowl[:11], U[0]) is None
+    assert quadratic_optimum(U[:12], -bowl[:12], U[0]) is not None
+
+
+def test_the_step_stays_within_the_data_and_the_box():
+    rng = np.random.default_rng(1)
+    U = rng.uniform(0.0, 0.3, (400, 2))
+    far = np.array([2.0, 0.1])  # the model's maximum lies outside the box
+    y = -((U - far) ** 2).sum(axis=1)
+    center = U[np.argmax(y)]
+    u = quadratic_optimum(U, y, center)
+    n_fit = min(len(U), QUADRATIC_POINTS_PER_COEFFICIENT * 6)
+    reach = np.sort(np.linalg.norm(U - center, axis=1))[n_fit - 1]
+    assert u is not None and np.all((u >= 0) & (u <= 1))
+    assert np.linalg.norm(u - center) <= reach + 1e-12
+    # toward the maximum, not away from it
+    assert np.linalg.norm(u - far) < np.linalg.norm(center - far)
