@@ -73,6 +73,7 @@ __all__ = [
     "CONFIRM_SOURCE",
     "FINAL_CANDIDATES",
     "FINAL_RESERVE_PER_DIM",
+    "MODEL_REPEATS",
     "REPLICATE_SOURCE",
     "STATE_KEY",
     "expanded_box",
@@ -92,6 +93,9 @@ CONFIRM_REPEATS = 2
 #: draws is biased toward a lucky one (design record 0021).
 FINAL_CANDIDATES = 3
 FINAL_RESERVE_PER_DIM = 4
+#: Evaluations of the quadratic model's maximum in a stage's confirmation (a new point: it has none yet),
+#: one on a noise-free objective (design record 0022).
+MODEL_REPEATS = 2 * CONFIRM_REPEATS
 #: ``source`` of the confirmation records and of the monitor's replicate requests.
 CONFIRM_SOURCE = "confirm"
 REPLICATE_SOURCE = "replicate"
@@ -547,7 +551,7 @@ class Pipeline:
         budget = default_stage_budget(kind, host.space.dim, len(starts))
         room = self._left()
         if room is not None:
-            budget = min(budget, room - 2 * CONFIRM_REPEATS)
+            budget = min(budget, room - 2 * CONFIRM_REPEATS - MODEL_REPEATS)
         if budget < 2 * host.space.dim + 2:  # not even one probe of the gradient: no stage
             return False
         if kind == "ridgeline-extrapolation" and advice.direction is None:
@@ -674,38 +678,97 @@ class Pipeline:
         return faces if faces.any() else None
 
     def _compare(self, stage_best: BestPoint | None) -> None:
-        """The noise-aware comparison of the stage's best with the GA's incumbent (module docstring)."""
+        """The noise-aware comparison of the stage's best with the GA's incumbent (module docstring).
+
+        The two are evaluated again when they differ by less than 2 N_L; the maximum of a full
+        quadratic fit around the better one (0022), when the model has one and the budget leaves
+        room, is evaluated ``MODEL_REPEATS`` times beside them (beside the better one alone when
+        they are far apart). The best pooled mean is the answer."""
         host = self.host
         assert self.spec is not None
         incumbent = best_from_json(self.spec["incumbent"])
         inc = best_point_near(host.archive, incumbent.x) if incumbent is not None else None
         sign = 1.0 if host.maximize else -1.0
-        if stage_best is None or inc is None or np.array_equal(stage_best.x, inc.x):
-            self._done(stage_best if inc is None else (inc if stage_best is None else stage_best), None, Phase.STAGE)
+        if stage_best is None or inc is None:
+            self._done(stage_best if inc is None else inc, None, Phase.STAGE)
             return
         noise = self.spec.get("noise")
-        diff = sign * (stage_best.value - inc.value)
+        same = bool(np.array_equal(stage_best.x, inc.x))
+        diff = 0.0 if same else sign * (stage_best.value - inc.value)
+        leader = stage_best if same or diff > 0 else inc
+        close = not same and (noise is None or abs(diff) < 2.0 * noise)
+        exact = noise is not None and noise <= 0  # a noise-free objective: a repeat tells nothing new
         room = self._left()
-        close = noise is None or abs(diff) < 2.0 * noise
-        if close and (room is None or room >= 2 * CONFIRM_REPEATS):
-            xs = np.array([inc.x] * CONFIRM_REPEATS + [stage_best.x] * CONFIRM_REPEATS)
-            with host.archive.transaction():
-                ids = host.archive.add_candidates(xs, host.generation, source=CONFIRM_SOURCE)
-                self.confirm = {
-                    "ids": [int(i) for i in ids],
-                    "points": [list(map(float, inc.x)), list(map(float, stage_best.x))],
-                }
-                self.stage, self.phase = None, Phase.CONFIRM
-                self.save()
-            logger.info(
-                "phase confirm: the stage's best and the GA's incumbent differ by %.3g (< 2 N_L = %s); "
-                "%d evaluations of each",
-                diff,
-                None if noise is None else 2 * noise,
-                CONFIRM_REPEATS,
-            )
+        compared = [("ga", inc), ("stage", stage_best)] if close else [("stage" if diff > 0 else "ga", leader)]
+        repeats = 0 if exact else CONFIRM_REPEATS
+        model = self._model_point(leader.x, np.array([inc.x, stage_best.x]))
+        model_repeats = 1 if exact else MODEL_REPEATS
+        if model is not None and room is not None and room < repeats * len(compared) + model_repeats:
+            model = None
+        if model is None and (not close or (room is not None and room < 2 * CONFIRM_REPEATS)):
+            self._done(leader, None, Phase.STAGE)
             return
-        self._done(stage_best if diff > 0 else inc, None, Phase.STAGE)
+        labels = [label for label, _ in compared] + (["model"] if model is not None else [])
+        points = [np.asarray(p.x, dtype=float) for _, p in compared] + ([model] if model is not None else [])
+        xs = [p.x for _, p in compared for _ in range(repeats)]
+        with host.archive.transaction():
+            ids = (
+                [int(i) for i in host.archive.add_candidates(np.array(xs), host.generation, source=CONFIRM_SOURCE)]
+                if xs
+                else []
+            )
+            model_ids = []
+            if model is not None:
+                model_ids = [
+                    int(i)
+                    for i in host.archive.add_candidates(
+                        np.array([model] * model_repeats), host.generation, source=CONFIRM_SOURCE
+                    )
+                ]
+            self.confirm = {
+                "ids": ids + model_ids,
+                "points": [list(map(float, p)) for p in points],
+                "labels": labels,
+                "model_ids": model_ids,
+            }
+            self.stage, self.phase = None, Phase.CONFIRM
+            self.save()
+        logger.info(
+            "phase confirm: %s (the stage's best and the GA's incumbent differ by %.3g, 2 N_L = %s)",
+            ", ".join(labels),
+            diff,
+            None if noise is None else 2 * noise,
+        )
+
+    def _model_point(self, center: np.ndarray, exclude: np.ndarray) -> np.ndarray | None:
+        """The maximum of a full quadratic fit of the cleaned data around ``center`` (user units), or None
+        when the model has none or it is one of the points ``exclude`` (0022)."""
+        host = self.host
+        X, y = (np.asarray(a, dtype=float) for a in host.archive.points())
+        if len(y) == 0:
+            return None
+        sign = 1.0 if host.maximize else -1.0
+        u = quadratic_optimum(host.space.normalize(X), sign * y, host.space.normalize(np.asarray(center, dtype=float)))
+        if u is None or np.any(np.all(np.isclose(host.space.normalize(np.atleast_2d(exclude)), u), axis=1)):
+            return None
+        return np.asarray(host.space.clip(host.space.denormalize(u)), dtype=float)
+
+    def _confirmed_points(self) -> list[tuple[str, BestPoint]]:
+        """The confirmation's points with their labels; the model's point only when it was evaluated."""
+        archive = self.host.archive
+        assert self.confirm is not None
+        final = bool(self.confirm.get("final"))
+        labels = self.confirm.get("labels") or (["data"] * len(self.confirm["points"]) if final else ["ga", "stage"])
+        model_ids = self.confirm.get("model_ids", [])
+        evaluated = any(archive.record(i).status == "evaluated" for i in model_ids)
+        out = []
+        for label, p in zip(labels, self.confirm["points"]):
+            if label == "model" and not evaluated:  # a new point: without a successful evaluation, no candidate
+                continue
+            found = best_point_near(archive, np.array(p))
+            if found is not None:
+                out.append((label, found))
+        return out
 
     def _advance_confirm(self) -> None:
         archive = self.host.archive
@@ -715,27 +778,28 @@ class Pipeline:
         self._finish_confirm()
 
     def _finish_confirm(self) -> None:
-        archive = self.host.archive
         assert self.confirm is not None
         if self.confirm.get("final"):
             self._finish_final_confirm()
             return
-        a, b = (best_point_near(archive, np.array(p)) for p in self.confirm["points"])
         sign = 1.0 if self.host.maximize else -1.0
-        stage_wins = a is None or (b is not None and sign * (b.value - a.value) > 0)
-        winner = b if stage_wins else a
-        fmt = lambda p: "unknown" if p is None else f"{p.value:.6g} (mean of {p.n_evaluations})"  # noqa: E731
+        points = self._confirmed_points()
+        won = max(points, key=lambda t: sign * t[1].value) if points else None  # a tie: the earlier (GA first)
+        value = {label: p.value for label, p in points}
+        names = {"ga": "the GA's incumbent", "stage": "the stage's best", "model": "the quadratic model's maximum"}
+        text = " against ".join(f"{names[label]} {p.value:.6g} (mean of {p.n_evaluations})" for label, p in points)
+        winner = "unknown" if won is None else {"ga": "GA's", "stage": "stage's", "model": "model's"}[won[0]]
         reason = StopReason(
             "confirmed",
-            f"confirmation: the GA's incumbent {fmt(a)} against the stage's best {fmt(b)}; "
-            f"the {'stage' if stage_wins else 'GA'}'s point is the answer",
+            f"confirmation: {text or 'no point evaluated'}; the {winner} point is the answer",
             {
-                "incumbent": None if a is None else a.value,
-                "stage_best": None if b is None else b.value,
-                "winner": "stage" if stage_wins else "ga",
+                "incumbent": value.get("ga"),
+                "stage_best": value.get("stage"),
+                "model": value.get("model"),
+                "winner": None if won is None else won[0],
             },
         )
-        self._done(winner, reason, Phase.CONFIRM)
+        self._done(None if won is None else won[1], reason, Phase.CONFIRM)
 
     def _end_for_budget(self) -> None:
         host = self.host
@@ -772,11 +836,9 @@ class Pipeline:
         points = X[top]
         # the maximum of a full quadratic fit around the best mean joins them (0022): a GA's best point is
         # one of its samples, the model's locates the optimum between them; it wins only by its own mean
-        U = host.space.normalize(X)
-        u = quadratic_optimum(U, sign * y, U[top[0]])
-        model = u is not None and not np.any(np.all(np.isclose(host.space.normalize(points), u), axis=1))
-        if model:
-            points = np.vstack([points, host.space.clip(host.space.denormalize(u))])
+        model = self._model_point(X[top[0]], points)
+        if model is not None:
+            points = np.vstack([points, model])
         per = left // len(points)
         xs = points[[i % len(points) for i in range(left)]]  # round-robin, the whole rest
         gave = (
@@ -786,52 +848,47 @@ class Pipeline:
         with host.archive.transaction():
             ids = host.archive.add_candidates(xs, host.generation, source=CONFIRM_SOURCE)
             self.reasons.append(reason_in_phase(StopReason(reason.rule, gave, reason.figures), Phase.GA))
+            k = len(points)
             self.confirm = {
                 "ids": [int(i) for i in ids],
                 "points": points.tolist(),
+                "labels": ["data"] * len(top) + (["model"] if model is not None else []),
+                "model_ids": [int(i) for i in ids[k - 1 :: k]] if model is not None else [],
                 "final": True,
-                "model": bool(model),
             }
             self.phase = Phase.CONFIRM
             self.save()
         logger.info(
             "phase confirm: the %d best points by mean%s, %d or %d evaluations of each",
             len(top),
-            " and the quadratic model's maximum" if model else "",
+            " and the quadratic model's maximum" if model is not None else "",
             per,
             per + 1,
         )
         return True
 
     def _finish_final_confirm(self) -> None:
-        archive = self.host.archive
         assert self.confirm is not None
         sign = 1.0 if self.host.maximize else -1.0
-        found = [best_point_near(archive, np.array(p)) for p in self.confirm["points"]]
-        model = bool(self.confirm.get("model"))
-        if model:  # the model's point is a new one: without a successful evaluation it is no candidate
-            k = len(found)
-            ids = self.confirm["ids"][k - 1 :: k]
-            if not any(archive.record(i).status == "evaluated" for i in ids):
-                found, model = found[:-1], False
-        points = [p for p in found if p is not None]
-        winner = max(points, key=lambda p: sign * p.value) if points else None
-        model_point = found[-1] if model else None
+        found = self._confirmed_points()
+        won = max(found, key=lambda t: sign * t[1].value) if found else None
+        model = next((p for label, p in found if label == "model"), None)
         means = ", ".join(
-            f"{p.value:.6g} (mean of {p.n_evaluations}{', the model' if p is model_point else ''})" for p in points
+            f"{p.value:.6g} (mean of {p.n_evaluations}{', the model' if label == 'model' else ''})"
+            for label, p in found
         )
-        what = "the best points by mean" + (" and the quadratic model's maximum" if model else "")
+        what = "the best points by mean" + (" and the quadratic model's maximum" if model is not None else "")
         reason = StopReason(
             "confirmed",
             f"final confirmation: {what}, evaluated again: {means}; the best pooled mean is the answer",
             {
-                "values": [p.value for p in points],
-                "n_evaluations": [p.n_evaluations for p in points],
-                "model": None if model_point is None else model_point.value,
-                "winner": "model" if model_point is not None and winner is model_point else "data",
+                "values": [p.value for _, p in found],
+                "n_evaluations": [p.n_evaluations for _, p in found],
+                "model": None if model is None else model.value,
+                "winner": None if won is None else won[0],
             },
         )
-        self._done(winner, reason, Phase.CONFIRM)
+        self._done(None if won is None else won[1], reason, Phase.CONFIRM)
 
     def _compare_without_confirm(self) -> None:
         stage_best = self.stage.best if self.stage is not None else None

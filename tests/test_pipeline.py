@@ -8,7 +8,7 @@ from tao_opt.loop import result_of
 from tao_opt import TAOptimizer
 from tao_opt.candidate import BestPoint
 from tao_opt.monitor import TopologyMonitor
-from tao_opt.pipeline import CONFIRM_REPEATS, ExpandBounds, Phase
+from tao_opt.pipeline import CONFIRM_REPEATS, MODEL_REPEATS, ExpandBounds, Phase
 from tao_opt.stopping import MaxGenerations, StopDecision, StopReason
 from tao_opt.stopping.defaults import default_stop_rules
 from tao_opt.stopping.topology import TopologyConvergence
@@ -230,11 +230,14 @@ def test_final_answer_confirms_a_close_call_and_is_never_worse_than_the_ga(monke
     readme_loop(opt, noisy)
     assert opt.stop().rules[0] == "topology-convergence"
     confirm = opt.archive.records(source="confirm")
-    assert len(confirm) == 2 * CONFIRM_REPEATS and all(r.status == "evaluated" for r in confirm)
+    confirmed = next(r for r in opt.stop().reasons if r.rule == "confirmed")
+    model = confirmed.figures["model"] is not None  # the quadratic model's maximum, evaluated beside them (0022)
+    assert len(confirm) == 2 * CONFIRM_REPEATS + MODEL_REPEATS * model and all(r.status == "evaluated" for r in confirm)
     assert "confirm" in [r.figures["phase"] for r in opt.stop().reasons]
-    # the stage's point is 0.3 off in each coordinate (true value 0.82 or less); the GA's incumbent wins
-    assert unimodal(opt.best.x) > 0.95
-    assert np.allclose(opt.best.x, confirm[0].x)
+    # the stage's point is 0.3 off in each coordinate (true value 0.82 or less); it loses, to the GA's incumbent
+    # or to the model's maximum
+    assert confirmed.figures["winner"] in ("ga", "model") and unimodal(opt.best.x) > 0.95
+    assert np.allclose(opt.best.x, confirm[0].x if confirmed.figures["winner"] == "ga" else confirm[-1].x)
 
 
 class ReplicateMonitor(TopologyMonitor):

@@ -5,6 +5,7 @@ past its data or the box."""
 import numpy as np
 import pytest
 
+import tao_opt
 from tao_opt.topology.regression import QUADRATIC_POINTS_PER_COEFFICIENT, quadratic_optimum
 
 
@@ -60,3 +61,21 @@ def test_the_step_stays_within_the_data_and_the_box():
     assert np.linalg.norm(u - center) <= reach + 1e-12
     # toward the maximum, not away from it
     assert np.linalg.norm(u - far) < np.linalg.norm(center - far)
+
+
+def test_a_stage_that_ends_far_from_the_optimum_is_finished_by_the_model():
+    # a rotated ellipsoid (condition 100) with additive noise: the topology stops the GA, and the gradient
+    # ascent, zigzagging across the narrow valley, ends 2.86 in loss from the optimum; the model's maximum,
+    # evaluated beside it in the stage's confirmation, is the answer (0022)
+    from test_final_answer import _ellipsoid
+
+    f, loss = _ellipsoid(9)
+    r = tao_opt.minimize(f, [(-5, 5)] * 3, max_evaluations=600, seed=9, progress=False)
+    rules = [s.rule for s in r.stop_reasons]
+    assert rules[0] == "topology-convergence" and rules[-2:] == ["confirmed", "final-answer"]
+    confirmed = r.stop_reasons[-2]
+    assert confirmed.figures["winner"] == "model" and confirmed.figures["model"] == r.fun
+    assert "the quadratic model's maximum" in confirmed.message
+    stage = [rec for rec in r.archive.records() if rec.source == "gradient-ascent" and rec.status == "evaluated"]
+    assert stage and min(loss(rec.x) for rec in stage) > 0.1  # no point of the stage came near the optimum
+    assert loss(r.x) < 1e-3 and r.nfev < 0.5 * 600
