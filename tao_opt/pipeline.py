@@ -25,15 +25,21 @@ loop goes through every phase without knowing them:
 ``CONFIRM``
     when the stage's best and the GA's incumbent differ by less than 2 noise
     levels, both are evaluated ``CONFIRM_REPEATS`` times more (records with
-    source ``"confirm"``) and the better mean is the answer. When the budget
-    leaves no room for them (or ends during the stage), the better current
-    mean is the answer. The *final confirmation*: on a noisy objective (the
+    source ``"confirm"``; the better one alone when they are farther apart),
+    and the maximum of a full quadratic fit around the better one, when that
+    model has one, ``MODEL_REPEATS`` times (once when noise-free; 0022); the
+    best pooled mean is the answer. When the budget leaves no room for them
+    (or ends during the stage), the better current mean is the answer. The *final confirmation*: on a noisy objective (the
     last row measured N_L > 0) the GA's share of the budget leaves
     ``FINAL_RESERVE_PER_DIM (N + 1)`` evaluations (at most 1/20 of it); when
     the budget ends the GA, the ``FINAL_CANDIDATES`` best points by mean are
     evaluated again with them and the best pooled mean is the answer
     (0021), with the maximum of a full quadratic fit around the best mean
-    as one more candidate when that model has one (0022).
+    as one more candidate when that model has one (0022). On a noise-free
+    objective the GA's share leaves ``MODEL_STEPS_PER_DIM (N + 1)`` (at most
+    1/20 of the budget) for *model steps*: the model's maximum around the
+    best point, then the next model's with that value, one at a time while
+    they last and a model has a new maximum; the best value is the answer.
 ``DONE``
     the final answer is :attr:`TAOptimizer.best`; ``stop()`` carries every
     phase's reasons (each reason's figures name its ``phase``).
@@ -74,6 +80,7 @@ __all__ = [
     "FINAL_CANDIDATES",
     "FINAL_RESERVE_PER_DIM",
     "MODEL_REPEATS",
+    "MODEL_STEPS_PER_DIM",
     "REPLICATE_SOURCE",
     "STATE_KEY",
     "expanded_box",
@@ -96,6 +103,10 @@ FINAL_RESERVE_PER_DIM = 4
 #: Evaluations of the quadratic model's maximum in a stage's confirmation (a new point: it has none yet),
 #: one on a noise-free objective (design record 0022).
 MODEL_REPEATS = 2 * CONFIRM_REPEATS
+#: A noise-free run the budget ends in the GA keeps MODEL_STEPS_PER_DIM (N + 1) evaluations (at most 1/20 of
+#: the budget) for quadratic-model points, one at a time, each fitted with the last one's value (0022).
+MODEL_STEPS_PER_DIM = 1
+MODEL_STEPS_RULE = "model-steps"
 #: ``source`` of the confirmation records and of the monitor's replicate requests.
 CONFIRM_SOURCE = "confirm"
 REPLICATE_SOURCE = "replicate"
@@ -291,6 +302,7 @@ class Pipeline:
         self.final: BestPoint | None = None
         self.handed: set[int] = set()  # handed out in this session, not told yet (every source)
         self.draining = False  # steady-state: the GA's rules said stop; no new GA candidate, the rest is awaited
+        self.released = False  # the final reserve went back to the GA (no model point to start the model steps)
         self._reissue: list[Any] = []  # a resumed stage's candidates asked before the resume
 
     # ------------------------------------------------------------------ budget
@@ -309,13 +321,21 @@ class Pipeline:
             return None
         return max(0, self.max_evaluations - self.host._n_evaluations - len(self.handed))
 
+    def _noise_free(self) -> bool:
+        """The last row found the objective noise-free (exact repeats, or the user's ``noise_level=0``)."""
+        row = self.host.history[-1] if self.host.history else None
+        return row is not None and bool(row.get("deterministic"))
+
     def final_reserve(self) -> int:
-        """Evaluations the GA leaves for the final confirmation: ``FINAL_RESERVE_PER_DIM (N + 1)``, at
-        most 1/20 of the budget, when the last row measured a noise level > 0 on a noisy objective
-        (0 without a budget, without follow-up, on a noise-free objective, or when too small to repeat
-        each of ``FINAL_CANDIDATES`` points twice)."""
-        if self.max_evaluations is None or not self.follow_up:
+        """Evaluations the GA leaves for the end: ``FINAL_RESERVE_PER_DIM (N + 1)``, at most 1/20 of the
+        budget, for the final confirmation when the last row measured a noise level > 0 on a noisy
+        objective (0 when too small to repeat each of ``FINAL_CANDIDATES`` points twice);
+        ``MODEL_STEPS_PER_DIM (N + 1)``, at most 1/20 of the budget, for the model steps on a noise-free
+        objective; 0 without a budget, without follow-up, or when the noise is not known yet."""
+        if self.max_evaluations is None or not self.follow_up or self.released:
             return 0
+        if self._noise_free():
+            return min(MODEL_STEPS_PER_DIM * (self.host.space.dim + 1), self.max_evaluations // 20)
         if noisy_level(self.host.history[-1] if self.host.history else None) is None:
             return 0
         reserve = min(FINAL_RESERVE_PER_DIM * (self.host.space.dim + 1), self.max_evaluations // 20)
@@ -339,6 +359,7 @@ class Pipeline:
             "face_ridgeline": self.face_ridgeline,
             "confirm": self.confirm,
             "final": best_to_json(self.final),
+            "released": self.released,
         }
 
     def save(self) -> None:
@@ -369,6 +390,7 @@ class Pipeline:
         self.face_ridgeline = bool(state.get("face_ridgeline", False))
         self.confirm = state.get("confirm")
         self.final = best_from_json(state.get("final"))
+        self.released = bool(state.get("released", False))
         if self.phase == Phase.STAGE and self.spec is not None:
             self.stage, self._reissue = replay_stage(
                 self.spec, archive=self.host.archive, space=self.host.space, maximize=self.host.maximize
@@ -775,10 +797,15 @@ class Pipeline:
         assert self.confirm is not None
         if any(archive.record(i).status == "pending" for i in self.confirm["ids"]):
             return
+        if self.confirm.get("steps") and self._next_model_step():
+            return
         self._finish_confirm()
 
     def _finish_confirm(self) -> None:
         assert self.confirm is not None
+        if self.confirm.get("steps"):
+            self._finish_model_steps()
+            return
         if self.confirm.get("final"):
             self._finish_final_confirm()
             return
@@ -812,8 +839,15 @@ class Pipeline:
         if phase == Phase.GA:
             if host._ga_partial():
                 host._ga_force_complete()
-            if not self._start_final_confirm(reason):
-                self._done(None, reason, phase)
+            if self._start_final_confirm(reason):
+                return
+            if not self.released and self.final_reserve() > 0 and (self._left() or 0) > 0:
+                # nothing to spend the reserve on (no model point on a linear slope, say): the GA gets it back
+                self.released = True
+                self.save()
+                logger.info("the final reserve goes back to the GA: no quadratic-model point to evaluate")
+                return
+            self._done(None, reason, phase)
         elif phase == Phase.STAGE:
             self.reasons.append(reason_in_phase(reason, phase))
             self._compare_without_confirm()
@@ -824,6 +858,8 @@ class Pipeline:
     def _start_final_confirm(self, reason: StopReason) -> bool:
         """The GA's share of the budget is spent: evaluate the best ``FINAL_CANDIDATES`` points by
         mean again with what is left (False: nothing is left for it, or no reserve applies)."""
+        if self._noise_free():
+            return self._start_model_steps(reason)
         host = self.host
         left = self._left() or 0
         if self.final_reserve() == 0 or left < FINAL_CANDIDATES:
@@ -866,6 +902,87 @@ class Pipeline:
             per + 1,
         )
         return True
+
+    def _start_model_steps(self, reason: StopReason) -> bool:
+        """Noise-free, the GA's share spent: evaluate the quadratic model's maximum around the best point,
+        then the next model's with that value, while the reserve lasts and a model has a new maximum
+        (False: no reserve, or no model point to start with). Exact values: the best one is the answer."""
+        host = self.host
+        if self.final_reserve() == 0 or (self._left() or 0) < 1:
+            return False
+        X, y = (np.asarray(a, dtype=float) for a in host.archive.points())
+        if len(y) == 0:
+            return False
+        sign = 1.0 if host.maximize else -1.0
+        best = int(np.argmax(sign * y))
+        model = self._model_point(X[best], X)
+        if model is None:
+            return False
+        gave = (
+            f"{host._n_evaluations} evaluations: the GA's share of the budget of {self.max_evaluations} is "
+            f"spent ({self._left()} kept for the quadratic model's points)"
+        )
+        with host.archive.transaction():
+            (cid,) = host.archive.add_candidates(model[None, :], host.generation, source=CONFIRM_SOURCE)
+            self.reasons.append(reason_in_phase(StopReason(reason.rule, gave, reason.figures), Phase.GA))
+            self.confirm = {
+                "ids": [int(cid)],
+                "points": [],
+                "labels": [],
+                "model_ids": [int(cid)],
+                "final": True,
+                "steps": True,
+                "start": float(y[best]),
+            }
+            self.phase = Phase.CONFIRM
+            self.save()
+        logger.info("phase confirm: quadratic-model steps on a noise-free objective, up to %d", self._left())
+        return True
+
+    def _next_model_step(self) -> bool:
+        """One more model point while the reserve lasts (False: none left, or no new model maximum)."""
+        host = self.host
+        assert self.confirm is not None
+        if (self._left() or 0) < 1:
+            return False
+        X, y = (np.asarray(a, dtype=float) for a in host.archive.points())
+        if len(y) == 0:
+            return False
+        sign = 1.0 if host.maximize else -1.0
+        tried = np.array([host.archive.record(i).x for i in self.confirm["model_ids"]], dtype=float)
+        model = self._model_point(X[int(np.argmax(sign * y))], np.vstack([X, tried]))  # never a point again
+        if model is None:
+            return False
+        with host.archive.transaction():
+            (cid,) = host.archive.add_candidates(model[None, :], host.generation, source=CONFIRM_SOURCE)
+            self.confirm["ids"].append(int(cid))
+            self.confirm["model_ids"].append(int(cid))
+            self.save()
+        return True
+
+    def _finish_model_steps(self) -> None:
+        host = self.host
+        assert self.confirm is not None
+        best = best_point(host.archive, host.maximize)
+        ids = self.confirm["model_ids"]
+        evaluated = [i for i in ids if host.archive.record(i).status == "evaluated"]
+        won = best is not None and any(
+            np.array_equal(host.archive.record(i).x, np.asarray(best.x, dtype=float)) for i in evaluated
+        )
+        start = float(self.confirm["start"])
+        reason = StopReason(
+            MODEL_STEPS_RULE,
+            f"model steps on a noise-free objective: {len(ids)} quadratic-model point"
+            f"{'s' if len(ids) != 1 else ''} evaluated ({len(evaluated)} successfully); the best value went from "
+            f"{start:.6g} to {'unknown' if best is None else format(best.value, '.6g')}",
+            {
+                "n_points": len(ids),
+                "start": start,
+                "value": None if best is None else best.value,
+                "winner": "model" if won else "data",
+            },
+        )
+        self._done(best, reason, Phase.CONFIRM)
 
     def _finish_final_confirm(self) -> None:
         assert self.confirm is not None

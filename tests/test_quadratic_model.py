@@ -79,3 +79,30 @@ def test_a_stage_that_ends_far_from_the_optimum_is_finished_by_the_model():
     stage = [rec for rec in r.archive.records() if rec.source == "gradient-ascent" and rec.status == "evaluated"]
     assert stage and min(loss(rec.x) for rec in stage) > 0.1  # no point of the stage came near the optimum
     assert loss(r.x) < 1e-3 and r.nfev < 0.5 * 600
+
+
+def _rastrigin(x):
+    x = np.asarray(x) - 0.3
+    return float(np.sum(x**2) + 2.0 * np.sum(1 - np.cos(2 * np.pi * x)))
+
+
+def test_a_noise_free_run_the_budget_ends_takes_model_steps():
+    # noise-free, and no topology stop within B = 600: the GA leaves N + 1 = 3 evaluations for
+    # quadratic-model points, one at a time; exact values, so the best one is the answer
+    r = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False)
+    rules = [s.rule for s in r.stop_reasons]
+    assert rules == ["max-evaluations", "model-steps", "final-answer"] and r.nfev == 600
+    assert "3 kept for the quadratic model's points" in r.stop_reasons[0].message
+    steps = r.stop_reasons[1]
+    records = r.archive.records()
+    assert [rec.source for rec in records[-3:]] == ["confirm"] * 3 and records[-4].source != "confirm"
+    assert steps.figures["n_points"] == 3 and steps.figures["winner"] == "model"
+    # the GA's best point was at 0.187; a model point reaches 9e-5 (the minimum is 0)
+    assert steps.figures["start"] > 0.1 and r.fun == steps.figures["value"] < 1e-3
+    assert any(np.array_equal(rec.x, r.x) for rec in records[-3:])
+
+
+def test_without_follow_up_no_model_steps():
+    r = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False, follow_up=False)
+    assert [s.rule for s in r.stop_reasons] == ["max-evaluations", "final-answer"] and r.nfev == 600
+    assert not r.archive.records(source="confirm")

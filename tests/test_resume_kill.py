@@ -116,12 +116,14 @@ PIPELINE_SCRIPT = textwrap.dedent(
         wobble = 0.01 * np.sin(1e4 * float(np.sum(x * [1.0, 1.618])))  # deterministic "noise"
         if mode == "noisy":  # noise that differs between repeats (keyed on the record, so a rerun agrees)
             return float(np.sum(np.cos(6 * x)) - np.sum(x**2) + 0.3 * np.sin(1e4 * (float(np.sum(x)) + cid)))
+        if mode == "exact":  # noise-free: the budget ends the GA and the model steps run
+            return float(np.sum(np.cos(6 * x)) - np.sum(x**2))
         if mode == "expand":  # the maximum lies beyond the box's right face
             return float(-np.sum((x - [1.5, 0.2]) ** 2) + wobble)
         return float(1.0 - np.sum((x - 0.3) ** 2) + wobble)
 
     # noisy: no topology rule, so the budget ends the GA and the final confirmation runs
-    rules = {"stop_rules": [MaxGenerations(1000)], "max_evaluations": 150} if mode == "noisy" else {}
+    rules = {"stop_rules": [MaxGenerations(1000)], "max_evaluations": 150} if mode in ("noisy", "exact") else {}
     opt = TAOptimizer([(-1, 1)] * 2, population_size=12, seed=42, archive=path,
                       **{"max_evaluations": 400, **rules}, expand_bounds=(mode == "expand"))
     told = 0
@@ -153,7 +155,7 @@ def pipeline_reference(tmp_path_factory):
     script = folder / "pipe.py"
     script.write_text(PIPELINE_SCRIPT)
     refs = {}
-    for mode in ("plain", "expand", "noisy"):
+    for mode in ("plain", "expand", "noisy", "exact"):
         done = subprocess.run([sys.executable, str(script), str(folder / f"{mode}.sqlite"), "-1", mode],
                               capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
@@ -167,8 +169,9 @@ def pipeline_reference(tmp_path_factory):
 # (kills in the GA phase are test_killed_at_a_tell_count_resumes_to_the_same_archive's; expand 125 is one tell
 # after expand 124)
 # noisy: the GA's share ends at 143 (7 of the budget of 150 kept), the final confirmation 144..150
+# exact: noise-free, the GA's share ends at 147 (3 kept), the model steps, one at a time, 148..150
 @pytest.mark.parametrize("mode,kill_at", [("plain", 126), ("plain", 140), ("expand", 124), ("expand", 190),
-                                          ("noisy", 146)])
+                                          ("noisy", 146), ("exact", 149)])
 def test_killed_in_any_phase_resumes_to_the_same_archive_and_answer(pipeline_reference, tmp_path, mode, kill_at):
     script, refs = pipeline_reference
     expected_out, expected = refs[mode]
