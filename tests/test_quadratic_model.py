@@ -46,6 +46,9 @@ def test_no_maximum_no_point():
     # fewer than 2 points per coefficient (6 of them in 2-D): no fit
     assert quadratic_optimum(U[:11], -bowl[:11], U[0]) is None
     assert quadratic_optimum(U[:12], -bowl[:12], U[0]) is not None
+    # N = 24: 325 coefficients, more than the 300 allowed (the fit costs N^6); no model, in bounded time
+    big = rng.uniform(0, 1, (700, 24))
+    assert quadratic_optimum(big, -((big - 0.5) ** 2).sum(axis=1), big[0]) is None
 
 
 def test_the_step_stays_within_the_data_and_the_box():

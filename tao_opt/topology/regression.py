@@ -196,6 +196,8 @@ def gradient_is_significant(model: LocalModel, level: float = 0.95) -> bool:
 #: Points of the full-quadratic fit, per coefficient ((N + 1)(N + 2) / 2 of them): wide enough that the
 #: curvature is measured above the noise where a GA concentrates its points (design record 0022).
 QUADRATIC_POINTS_PER_COEFFICIENT = 15
+#: Above this many coefficients (N > 23) no model is fitted: the least squares cost grows as N^6.
+QUADRATIC_MAX_COEFFICIENTS = 300
 
 
 def quadratic_optimum(
@@ -223,8 +225,9 @@ def quadratic_optimum(
 
     Returns:
         The model's maximum, normalised units, shape ``(N,)``; None when fewer
-        than 2 points per coefficient are given, the fit is rank-deficient, or
-        the model has no maximum (a saddle, a minimum, a flat direction).
+        than 2 points per coefficient are given, the fit is rank-deficient, the
+        model has no maximum (a saddle, a minimum, a flat direction), or it would
+        have more than ``QUADRATIC_MAX_COEFFICIENTS`` coefficients (N > 23).
     """
     U = np.asarray(U, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -232,7 +235,7 @@ def quadratic_optimum(
     n = U.shape[1]
     iu = np.triu_indices(n)
     n_coef = 1 + n + len(iu[0])
-    if len(y) < 2 * n_coef or points_per_coefficient < 2:
+    if len(y) < 2 * n_coef or points_per_coefficient < 2 or n_coef > QUADRATIC_MAX_COEFFICIENTS:
         return None
     d = np.sqrt(((U - c) ** 2).sum(axis=1))
     near = np.argsort(d, kind="stable")[: points_per_coefficient * n_coef]
