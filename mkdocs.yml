@@ -102,6 +102,7 @@ nav:
       - Stop-rule suite: benchmarks/suite.md
       - Stopping against a fixed budget: benchmarks/stopping.md
       - Corner optimum: benchmarks/corner.md
+      - Ellipsoid with additive noise: benchmarks/ellipsoid-noise.md
       - A stop at half the budget: benchmarks/half-budget.md
       - A valley-following stage: benchmarks/valley-stage.md
       - Monitor cost: benchmarks/monitor.md
@@ -139,6 +140,7 @@ nav:
       - design/0019-noise-at-the-best-point.md
       - design/0020-valley-stage-measured.md
       - design/0021-final-confirmation.md
+      - design/0022-quadratic-model-point.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
