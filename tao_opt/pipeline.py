@@ -411,7 +411,12 @@ class Pipeline:
             room = self.room()
             if room is not None:
                 if room <= 0:
-                    return []
+                    # GA candidates asked before a resume had their budget committed then; a reserve that
+                    # grew since (another version, another follow_up) must not strand them
+                    orphans = self._orphans()
+                    if not orphans:
+                        return []
+                    room = orphans
                 n = room if n is None else min(n, room)
             if self.phase == Phase.GA:
                 out = [] if self.draining else self.host._ga_ask(n)
@@ -426,6 +431,12 @@ class Pipeline:
             if out or self.handed or self._waiting():
                 return out
         return []  # pragma: no cover (a bounded loop: every pass above ends in a return)
+
+    def _orphans(self) -> int:
+        """GA candidates asked before a resume that wait for a result and were not handed out again."""
+        if self.phase != Phase.GA:
+            return 0
+        return sum(1 for c in self.host.pending if c.id not in self.handed)
 
     def _waiting(self) -> bool:
         """Some candidate of the current phase waits for a result (asked before a resume, perhaps)."""
@@ -590,6 +601,7 @@ class Pipeline:
             "first_id": len(host.archive),
             "incumbent": best_to_json(incumbent),
             "noise": noise_of_row(host.history[-1] if host.history else None),
+            "deterministic": self._noise_free(),
         }
         try:
             stage = build_stage(spec, archive=host.archive, space=host.space, maximize=host.maximize)
@@ -719,7 +731,8 @@ class Pipeline:
         diff = 0.0 if same else sign * (stage_best.value - inc.value)
         leader = stage_best if same or diff > 0 else inc
         close = not same and (noise is None or abs(diff) < 2.0 * noise)
-        exact = noise is not None and noise <= 0  # a noise-free objective: a repeat tells nothing new
+        # a noise-free objective (found so when the stage started): a repeat tells nothing new
+        exact = bool(self.spec.get("deterministic", noise is not None and noise <= 0))
         room = self._left()
         compared = [("ga", inc), ("stage", stage_best)] if close else [("stage" if diff > 0 else "ga", leader)]
         repeats = 0 if exact else CONFIRM_REPEATS
@@ -753,6 +766,13 @@ class Pipeline:
                 "labels": labels,
                 "model_ids": model_ids,
             }
+            if not close and not same:  # the point left out, for the record
+                other = inc if leader is stage_best else stage_best
+                self.confirm["apart"] = {
+                    "label": "ga" if other is inc else "stage",
+                    "value": float(other.value),
+                    "n_evaluations": int(other.n_evaluations),
+                }
             self.stage, self.phase = None, Phase.CONFIRM
             self.save()
         logger.info(
@@ -764,14 +784,19 @@ class Pipeline:
 
     def _model_point(self, center: np.ndarray, exclude: np.ndarray) -> np.ndarray | None:
         """The maximum of a full quadratic fit of the cleaned data around ``center`` (user units), or None
-        when the model has none or it is one of the points ``exclude`` (0022)."""
+        when the model has none or it lies within the archive's duplicate distance of a cleaned point or
+        of a point of ``exclude`` (0022)."""
         host = self.host
         X, y = (np.asarray(a, dtype=float) for a in host.archive.points())
         if len(y) == 0:
             return None
         sign = 1.0 if host.maximize else -1.0
         u = quadratic_optimum(host.space.normalize(X), sign * y, host.space.normalize(np.asarray(center, dtype=float)))
-        if u is None or np.any(np.all(np.isclose(host.space.normalize(np.atleast_2d(exclude)), u), axis=1)):
+        if u is None:
+            return None
+        # a new point, by the archive's own duplicate distance: one within it would merge into an existing one
+        known = host.space.normalize(np.vstack([X, np.atleast_2d(np.asarray(exclude, dtype=float))]))
+        if float(np.sqrt(((known - u) ** 2).sum(axis=1)).min()) <= host.archive.duplicate_tol:
             return None
         return np.asarray(host.space.clip(host.space.denormalize(u)), dtype=float)
 
@@ -815,6 +840,13 @@ class Pipeline:
         value = {label: p.value for label, p in points}
         names = {"ga": "the GA's incumbent", "stage": "the stage's best", "model": "the quadratic model's maximum"}
         text = " against ".join(f"{names[label]} {p.value:.6g} (mean of {p.n_evaluations})" for label, p in points)
+        apart = self.confirm.get("apart")
+        if apart is not None:  # farther than 2 N_L behind: not evaluated again
+            value.setdefault(apart["label"], apart["value"])
+            text += (
+                f" ({names[apart['label']]} {apart['value']:.6g}, mean of {apart['n_evaluations']}, lay more than "
+                "2 N_L behind and was not evaluated again)"
+            )
         winner = "unknown" if won is None else {"ga": "GA's", "stage": "stage's", "model": "model's"}[won[0]]
         reason = StopReason(
             "confirmed",

@@ -109,3 +109,69 @@ def test_without_follow_up_no_model_steps():
     r = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False, follow_up=False)
     assert [s.rule for s in r.stop_reasons] == ["max-evaluations", "final-answer"] and r.nfev == 600
     assert not r.archive.records(source="confirm")
+
+
+def test_no_point_on_a_plane_and_none_the_model_puts_below_the_center():
+    # an exact plane: round-off gives its fit a tiny curvature of either sign (a "maximum" in 8 of these 40
+    # samples before the curvature had to exceed 1e-9 of the values' spread), never a maximum
+    for seed in range(40):
+        U = np.random.default_rng(seed).uniform(0, 1, (300, 2))
+        assert quadratic_optimum(U, U @ np.array([1.0, 0.5]) + 2.0, U[0]) is None
+    # a concave quadratic whose maximum lies beyond the corner (1, 0): a clipped point may gain less than the
+    # step did, but never loses against the center under the function fitted (here the function itself)
+    worse = 0
+    for seed in range(60):
+        H = _rotated(2, 100.0, seed)
+        top = np.array([1.3, -0.4])
+        V = np.random.default_rng(seed).uniform(0.6, 1.0, (200, 2)) * [1.0, 0.5]
+        y = -np.einsum("ij,jk,ik->i", V - top, H, V - top)
+        c = V[np.argmax(y)]
+        u = quadratic_optimum(V, y, c)
+        if u is not None:
+            assert np.all((u >= 0) & (u <= 1))
+            worse += -(u - top) @ H @ (u - top) < y.max()
+    assert worse == 0
+
+
+def test_a_model_point_within_the_duplicate_distance_is_no_new_candidate():
+    # an exact quadratic sampled at its maximum: the model's point is that sample, not a new point
+    U = np.vstack([[0.4, 0.6], np.random.default_rng(0).uniform(0.2, 0.8, (100, 2))])
+    y = -((U - [0.4, 0.6]) ** 2).sum(axis=1)
+    u = quadratic_optimum(U, y, U[0])
+    assert u is not None and np.linalg.norm(u - U[0]) < 1e-9
+    r = tao_opt.minimize(lambda x: float(np.sum((np.asarray(x) - 0.3) ** 2)), [(-1, 1)] * 2, max_evaluations=300,
+                         seed=0, progress=False)  # fmt: skip
+    # noise-free and exact: after the stage, no model point repeats one the archive already holds
+    X, _ = r.archive.evaluated_arrays()
+    confirm = [rec.x for rec in r.archive.records(source="confirm")]
+    assert all(np.sum(np.all(X == x, axis=1)) == 1 for x in confirm)
+
+
+def test_candidates_asked_before_a_resume_are_not_stranded_by_a_larger_reserve(tmp_path):
+    # a first session without follow-up (no reserve) asks up to the whole budget and stops with 3 candidates
+    # out; resumed with follow-up, the noise-free reserve of N + 1 would leave them no room: the run hung
+    from tao_opt import TAOptimizer
+    from tao_opt.stopping import MaxGenerations
+
+    path = tmp_path / "run.sqlite"
+
+    def f(x):
+        return float(np.sum(np.cos(6 * np.asarray(x))) - np.sum(np.asarray(x) ** 2))
+
+    kw = dict(population_size=12, seed=42, archive=path, max_evaluations=150, stop_rules=[MaxGenerations(1000)])
+    opt = TAOptimizer([(-1, 1)] * 2, follow_up=False, **kw)
+    told = 0
+    while told < 147:
+        for c in opt.ask():
+            if told < 147:
+                opt.tell(c, f(c.x))
+                told += 1
+    assert len(opt.pending) == 3
+    opt.archive.close()
+    opt = TAOptimizer([(-1, 1)] * 2, **kw)
+    for _ in range(20):
+        if opt.stop():
+            break
+        for c in opt.ask():
+            opt.tell(c, f(c.x))
+    assert opt.stop() and opt.n_evaluations == 150 and not opt.pending

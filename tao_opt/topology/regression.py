@@ -215,7 +215,8 @@ def quadratic_optimum(
     negative definite (the model has one maximum); its stationary point
     ``center - H^-1 g`` is then returned, its step shortened to the fit's radius
     (the largest distance of a fitted point: no extrapolation past the data) and
-    clipped to the unit box. Values are signed so that larger is better.
+    clipped to the unit box; a clipped point that the model puts below the
+    center is refused. Values are signed so that larger is better.
 
     Args:
         U: points, normalised to the unit box, shape ``(M, N)``.
@@ -226,7 +227,9 @@ def quadratic_optimum(
     Returns:
         The model's maximum, normalised units, shape ``(N,)``; None when fewer
         than 2 points per coefficient are given, the fit is rank-deficient, the
-        model has no maximum (a saddle, a minimum, a flat direction), or it would
+        model has no maximum (a saddle, a minimum, a flat direction, a curvature
+        below 1e-9 of the fitted values' spread), the clipped point gains
+        nothing under the model, or it would
         have more than ``QUADRATIC_MAX_COEFFICIENTS`` coefficients (N > 23).
     """
     U = np.asarray(U, dtype=float)
@@ -248,11 +251,19 @@ def quadratic_optimum(
     A = np.zeros((n, n))
     A[iu] = coef[n + 1 :]
     H = A + A.T  # d^2/du_i^2 of a_ii u_i^2 is 2 a_ii; the mixed term a_ij u_i u_j gives H_ij = a_ij
-    if np.linalg.eigvalsh(H).max() >= 0:
+    reach = float(d[near].max())
+    spread = float(np.ptp(y[near]))
+    # a curvature that changes the model by less than 1e-9 of the values' spread over the fit is round-off
+    # (a plane's fit), not a maximum
+    if not reach > 0 or np.linalg.eigvalsh(H).max() * reach**2 >= -1e-9 * spread:
         return None
     step = -np.linalg.solve(H, g)
-    reach = float(d[near].max())
     length = float(np.linalg.norm(step))
-    if length > reach > 0:
+    if length > reach:
         step *= reach / length
-    return np.clip(c + step, 0.0, 1.0)
+    u = np.clip(c + step, 0.0, 1.0)
+    # clipped to a face, the step can lose the ascent it had: no point the model itself puts below the center
+    s = u - c
+    if float(g @ s + 0.5 * s @ H @ s) <= 0.0:
+        return None
+    return u
