@@ -61,8 +61,9 @@ def test_asynchronous_steady_state_keeps_workers_busy():
     consistent(opt, stats)
     assert opt.n_evaluations >= 30 and stats.n_told == opt.n_evaluations
     # every ask refilled the free slots to 3 and steady-state answered in full, until the GA's rules said
-    # stop: then nothing more went out while the last results came in (the run then ended)
-    first_empty = next(i for i, (_, returned, _) in enumerate(asks) if returned == 0)
+    # stop: then nothing more went out while the last results came in (the run then ended). When the last
+    # results arrive together, the run ends without an empty ask (timing: 1 run in 6 on a loaded machine)
+    first_empty = next((i for i, (_, returned, _) in enumerate(asks) if returned == 0), len(asks))
     assert first_empty >= 10
     assert all(returned == n and before + n == 3 for n, returned, before in asks[:first_empty])
     assert all(returned == 0 for _, returned, _ in asks[first_empty:])
