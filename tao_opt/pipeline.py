@@ -782,7 +782,7 @@ class Pipeline:
             None if noise is None else 2 * noise,
         )
 
-    def _model_point(self, center: np.ndarray, exclude: np.ndarray) -> np.ndarray | None:
+    def _model_point(self, center: np.ndarray, exclude: np.ndarray | None = None) -> np.ndarray | None:
         """The maximum of a full quadratic fit of the cleaned data around ``center`` (user units), or None
         when the model has none or it lies within the archive's duplicate distance of a cleaned point or
         of a point of ``exclude`` (0022)."""
@@ -795,7 +795,8 @@ class Pipeline:
         if u is None:
             return None
         # a new point, by the archive's own duplicate distance: one within it would merge into an existing one
-        known = host.space.normalize(np.vstack([X, np.atleast_2d(np.asarray(exclude, dtype=float))]))
+        extra = np.asarray([] if exclude is None else exclude, dtype=float).reshape(-1, X.shape[1])
+        known = host.space.normalize(np.vstack([X, extra]))
         if float(np.sqrt(((known - u) ** 2).sum(axis=1)).min()) <= host.archive.duplicate_tol:
             return None
         return np.asarray(host.space.clip(host.space.denormalize(u)), dtype=float)
@@ -904,7 +905,7 @@ class Pipeline:
         points = X[top]
         # the maximum of a full quadratic fit around the best mean joins them (0022): a GA's best point is
         # one of its samples, the model's locates the optimum between them; it wins only by its own mean
-        model = self._model_point(X[top[0]], points)
+        model = self._model_point(X[top[0]])  # the 3 points are cleaned points: never the model's
         if model is not None:
             points = np.vstack([points, model])
         per = left // len(points)
@@ -942,30 +943,26 @@ class Pipeline:
         host = self.host
         if self.final_reserve() == 0 or (self._left() or 0) < 1:
             return False
-        X, y = (np.asarray(a, dtype=float) for a in host.archive.points())
-        if len(y) == 0:
-            return False
-        sign = 1.0 if host.maximize else -1.0
-        best = int(np.argmax(sign * y))
-        model = self._model_point(X[best], X)
-        if model is None:
+        best = best_point(host.archive, host.maximize)
+        model = None if best is None else self._model_point(best.x)
+        if best is None or model is None:
             return False
         gave = (
             f"{host._n_evaluations} evaluations: the GA's share of the budget of {self.max_evaluations} is "
             f"spent ({self._left()} kept for the quadratic model's points)"
         )
         with host.archive.transaction():
-            (cid,) = host.archive.add_candidates(model[None, :], host.generation, source=CONFIRM_SOURCE)
             self.reasons.append(reason_in_phase(StopReason(reason.rule, gave, reason.figures), Phase.GA))
             self.confirm = {
-                "ids": [int(cid)],
+                "ids": [],
                 "points": [],
                 "labels": [],
-                "model_ids": [int(cid)],
+                "model_ids": [],
                 "final": True,
                 "steps": True,
-                "start": float(y[best]),
+                "start": float(best.value),
             }
+            self._add_model_step(model)
             self.phase = Phase.CONFIRM
             self.save()
         logger.info("phase confirm: quadratic-model steps on a noise-free objective, up to %d", self._left())
@@ -977,20 +974,23 @@ class Pipeline:
         assert self.confirm is not None
         if (self._left() or 0) < 1:
             return False
-        X, y = (np.asarray(a, dtype=float) for a in host.archive.points())
-        if len(y) == 0:
-            return False
-        sign = 1.0 if host.maximize else -1.0
-        tried = np.array([host.archive.record(i).x for i in self.confirm["model_ids"]], dtype=float)
-        model = self._model_point(X[int(np.argmax(sign * y))], np.vstack([X, tried]))  # never a point again
+        best = best_point(host.archive, host.maximize)
+        # never a point tried before (a failed one is in no cleaned point)
+        tried = [host.archive.record(i).x for i in self.confirm["model_ids"]]
+        model = None if best is None else self._model_point(best.x, np.array(tried, dtype=float))
         if model is None:
             return False
         with host.archive.transaction():
-            (cid,) = host.archive.add_candidates(model[None, :], host.generation, source=CONFIRM_SOURCE)
-            self.confirm["ids"].append(int(cid))
-            self.confirm["model_ids"].append(int(cid))
+            self._add_model_step(model)
             self.save()
         return True
+
+    def _add_model_step(self, model: np.ndarray) -> None:
+        """One model point as a confirmation candidate (inside the caller's transaction)."""
+        assert self.confirm is not None
+        (cid,) = self.host.archive.add_candidates(model[None, :], self.host.generation, source=CONFIRM_SOURCE)
+        self.confirm["ids"].append(int(cid))
+        self.confirm["model_ids"].append(int(cid))
 
     def _finish_model_steps(self) -> None:
         host = self.host
