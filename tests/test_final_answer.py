@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import tao_opt
+from helpers.landscapes import noisy_ellipsoid
 from tao_opt.validation import check_int, check_number
 
 
@@ -54,24 +55,9 @@ def test_a_noisy_run_the_budget_ends_confirms_its_best_points():
     assert r.fun == min(r.stop_reasons[-2].figures["values"])
 
 
-def _ellipsoid(seed):
-    """A rotated ellipsoid in 3-D (condition 100) with additive noise of sd 0.5, and its noise-free loss."""
-    r0 = np.random.default_rng(1000 + seed)
-    Q, _ = np.linalg.qr(r0.standard_normal((3, 3)))
-    H = Q @ np.diag([1.0, 10.0, 100.0]) @ Q.T
-    xs = r0.uniform(-4, 4, 3)
-    rng = np.random.default_rng(seed)
-
-    def loss(x):
-        d = np.asarray(x) - xs
-        return float(d @ H @ d)
-
-    return (lambda x: loss(x) + 0.5 * rng.standard_normal()), loss
-
-
 def test_the_quadratic_model_locates_the_optimum_between_the_gas_samples():
     # a run the budget ends in the GA: the full-quadratic fit's maximum joins the 3 best points (0022)
-    f, loss = _ellipsoid(5)
+    f, loss = noisy_ellipsoid(5)
     r = tao_opt.minimize(f, [(-5, 5)] * 3, max_evaluations=600, seed=5, progress=False)
     confirmed = r.stop_reasons[-2]
     assert confirmed.rule == "confirmed" and confirmed.figures["winner"] == "model"

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import tao_opt
+from helpers.landscapes import noisy_ellipsoid
 from tao_opt.topology.regression import QUADRATIC_POINTS_PER_COEFFICIENT, quadratic_optimum
 
 
@@ -70,9 +71,7 @@ def test_a_stage_that_ends_far_from_the_optimum_is_finished_by_the_model():
     # a rotated ellipsoid (condition 100) with additive noise: the topology stops the GA, and the gradient
     # ascent, zigzagging across the narrow valley, ends 2.86 in loss from the optimum; the model's maximum,
     # evaluated beside it in the stage's confirmation, is the answer (0022)
-    from test_final_answer import _ellipsoid
-
-    f, loss = _ellipsoid(9)
+    f, loss = noisy_ellipsoid(9)
     r = tao_opt.minimize(f, [(-5, 5)] * 3, max_evaluations=600, seed=9, progress=False)
     rules = [s.rule for s in r.stop_reasons]
     assert rules[0] == "topology-convergence" and rules[-2:] == ["confirmed", "final-answer"]
