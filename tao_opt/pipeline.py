@@ -864,10 +864,21 @@ class Pipeline:
     def _end_for_budget(self) -> None:
         host = self.host
         phase = self.phase
+        # a reserve given back to the GA (no model point to spend it on) is said where the run ends
+        given_back = (
+            "; the evaluations kept for the final answer went back to the GA (no quadratic-model point to evaluate)"
+            if self.released
+            else ""
+        )
         reason = StopReason(
             "max-evaluations",
-            f"{host._n_evaluations} evaluations reached the budget of {self.max_evaluations}",
-            {"n_evaluations": host._n_evaluations, "max_evaluations": self.max_evaluations, "run_budget": True},
+            f"{host._n_evaluations} evaluations reached the budget of {self.max_evaluations}{given_back}",
+            {
+                "n_evaluations": host._n_evaluations,
+                "max_evaluations": self.max_evaluations,
+                "run_budget": True,
+                "reserve_released": self.released,
+            },
         )
         if phase == Phase.GA:
             if host._ga_partial():

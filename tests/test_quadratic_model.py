@@ -104,6 +104,19 @@ def test_a_noise_free_run_the_budget_ends_takes_model_steps():
     assert any(np.array_equal(rec.x, r.x) for rec in records[-3:])
 
 
+def test_a_reserve_given_back_to_the_ga_is_said_in_the_stop_reason():
+    # an exact plane has no quadratic-model maximum: the N + 1 evaluations kept for model steps go back to
+    # the GA, which spends the whole budget, and the budget's stop reason says so
+    r = tao_opt.minimize(lambda x: float(np.sum(x)), [(-5, 5)] * 2, max_evaluations=300, seed=0, progress=False)
+    first = r.stop_reasons[0]
+    assert [s.rule for s in r.stop_reasons] == ["max-evaluations", "final-answer"] and r.nfev == 300
+    assert first.figures["reserve_released"] is True and "went back to the GA" in first.message
+    assert not r.archive.records(source="confirm")
+    # with model steps the reserve was spent, not given back
+    steps = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False)
+    assert steps.stop_reasons[0].figures.get("reserve_released") is not True
+
+
 def test_without_follow_up_no_model_steps():
     r = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False, follow_up=False)
     assert [s.rule for s in r.stop_reasons] == ["max-evaluations", "final-answer"] and r.nfev == 600
