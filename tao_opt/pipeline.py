@@ -105,7 +105,11 @@ FINAL_RESERVE_PER_DIM = 4
 MODEL_REPEATS = 2 * CONFIRM_REPEATS
 #: A noise-free run the budget ends in the GA keeps MODEL_STEPS_PER_DIM (N + 1) evaluations (at most 1/20 of
 #: the budget) for quadratic-model points, one at a time, each fitted with the last one's value (0022).
-MODEL_STEPS_PER_DIM = 1
+MODEL_STEPS_PER_DIM = FINAL_RESERVE_PER_DIM
+#: Fit widths of the noise-free model steps, in points per coefficient: a step that does not improve the
+#: best value (or fails, or finds no new maximum) narrows the next fit, as a trust region shrinks; one that
+#: improves keeps it. Exact values need no averaging, and a narrower fit follows a curved valley (0023).
+MODEL_STEP_WIDTHS = (15, 6, 3, 2)
 MODEL_STEPS_RULE = "model-steps"
 #: ``source`` of the confirmation records and of the monitor's replicate requests.
 CONFIRM_SOURCE = "confirm"
@@ -782,16 +786,26 @@ class Pipeline:
             None if noise is None else 2 * noise,
         )
 
-    def _model_point(self, center: np.ndarray, exclude: np.ndarray | None = None) -> np.ndarray | None:
-        """The maximum of a full quadratic fit of the cleaned data around ``center`` (user units), or None
-        when the model has none or it lies within the archive's duplicate distance of a cleaned point or
-        of a point of ``exclude`` (0022)."""
+    def _model_point(
+        self,
+        center: np.ndarray,
+        exclude: np.ndarray | None = None,
+        points_per_coefficient: int = MODEL_STEP_WIDTHS[0],
+    ) -> np.ndarray | None:
+        """The maximum of a full quadratic fit of the cleaned data around ``center`` (user units), over
+        ``points_per_coefficient`` points per coefficient, or None when the model has none or it lies
+        within the archive's duplicate distance of a cleaned point or of a point of ``exclude`` (0022)."""
         host = self.host
         X, y = (np.asarray(a, dtype=float) for a in host.archive.points())
         if len(y) == 0:
             return None
         sign = 1.0 if host.maximize else -1.0
-        u = quadratic_optimum(host.space.normalize(X), sign * y, host.space.normalize(np.asarray(center, dtype=float)))
+        u = quadratic_optimum(
+            host.space.normalize(X),
+            sign * y,
+            host.space.normalize(np.asarray(center, dtype=float)),
+            points_per_coefficient=points_per_coefficient,
+        )
         if u is None:
             return None
         # a new point, by the archive's own duplicate distance: one within it would merge into an existing one
@@ -955,7 +969,7 @@ class Pipeline:
         if self.final_reserve() == 0 or (self._left() or 0) < 1:
             return False
         best = best_point(host.archive, host.maximize)
-        model = None if best is None else self._model_point(best.x)
+        width, model = (0, None) if best is None else self._narrowest_new_model(best.x, [], 0)
         if best is None or model is None:
             return False
         gave = (
@@ -972,6 +986,7 @@ class Pipeline:
                 "final": True,
                 "steps": True,
                 "start": float(best.value),
+                "width": width,  # the index in MODEL_STEP_WIDTHS of the fit the next step uses
             }
             self._add_model_step(model)
             self.phase = Phase.CONFIRM
@@ -986,15 +1001,35 @@ class Pipeline:
         if (self._left() or 0) < 1:
             return False
         best = best_point(host.archive, host.maximize)
+        if best is None:
+            return False
+        ids = self.confirm["model_ids"]
+        last = host.archive.record(ids[-1]) if ids else None
+        # the last step improved when it is the best point now (exact values): keep the fit's width, else narrow it
+        improved = (
+            last is not None and last.status == "evaluated" and np.array_equal(last.x, np.asarray(best.x, dtype=float))
+        )
+        width = int(self.confirm.get("width", 0)) + (0 if improved else 1)
         # never a point tried before (a failed one is in no cleaned point)
-        tried = [host.archive.record(i).x for i in self.confirm["model_ids"]]
-        model = None if best is None else self._model_point(best.x, np.array(tried, dtype=float))
+        tried = [host.archive.record(i).x for i in ids]
+        width, model = self._narrowest_new_model(best.x, tried, width)
         if model is None:
             return False
         with host.archive.transaction():
+            self.confirm["width"] = width
             self._add_model_step(model)
             self.save()
         return True
+
+    def _narrowest_new_model(self, center: Any, tried: list[Any], width: int) -> tuple[int, np.ndarray | None]:
+        """The model point of the fit ``MODEL_STEP_WIDTHS[width]`` around ``center``, else of the next
+        narrower fit that has a new one: ``(index of that width, point)``, or ``(len, None)`` when none has."""
+        exclude = np.array(tried, dtype=float) if tried else None
+        for w in range(width, len(MODEL_STEP_WIDTHS)):
+            model = self._model_point(center, exclude, MODEL_STEP_WIDTHS[w])
+            if model is not None:
+                return w, model
+        return len(MODEL_STEP_WIDTHS), None
 
     def _add_model_step(self, model: np.ndarray) -> None:
         """One model point as a confirmation candidate (inside the caller's transaction)."""

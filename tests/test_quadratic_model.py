@@ -89,19 +89,47 @@ def _rastrigin(x):
 
 
 def test_a_noise_free_run_the_budget_ends_takes_model_steps():
-    # noise-free, and no topology stop within B = 600: the GA leaves N + 1 = 3 evaluations for
-    # quadratic-model points, one at a time; exact values, so the best one is the answer
+    # noise-free, and no topology stop within B = 600: the GA leaves 4 (N + 1) = 12 evaluations for
+    # quadratic-model points, one at a time; exact values, so the best one is the answer. A step that does
+    # not improve narrows the next fit; the steps end when even the narrowest fit has no new maximum
     r = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False)
     rules = [s.rule for s in r.stop_reasons]
-    assert rules == ["max-evaluations", "model-steps", "final-answer"] and r.nfev == 600
-    assert "3 kept for the quadratic model's points" in r.stop_reasons[0].message
+    assert rules == ["max-evaluations", "model-steps", "final-answer"]
+    assert "588 evaluations" in r.stop_reasons[0].message and "12 kept for the quadratic model's points" in (
+        r.stop_reasons[0].message
+    )
     steps = r.stop_reasons[1]
+    k = steps.figures["n_points"]
+    assert 2 <= k <= 12 and r.nfev == 588 + k <= 600
     records = r.archive.records()
-    assert [rec.source for rec in records[-3:]] == ["confirm"] * 3 and records[-4].source != "confirm"
-    assert steps.figures["n_points"] == 3 and steps.figures["winner"] == "model"
-    # the GA's best point was at 0.187; a model point reaches 9e-5 (the minimum is 0)
-    assert steps.figures["start"] > 0.1 and r.fun == steps.figures["value"] < 1e-3
-    assert any(np.array_equal(rec.x, r.x) for rec in records[-3:])
+    assert [rec.source for rec in records[-k:]] == ["confirm"] * k and records[-k - 1].source != "confirm"
+    assert steps.figures["winner"] == "model"
+    # the GA's best point was at 0.187; the model points reach 3e-5 (the minimum is 0; 3 steps of the
+    # fixed-width fit of 0022 reached 9e-5)
+    assert steps.figures["start"] > 0.1 and r.fun == steps.figures["value"] < 1e-4
+    assert any(np.array_equal(rec.x, r.x) for rec in records[-k:])
+
+
+def test_a_failed_model_step_narrows_the_next_fit_and_the_steps_go_on():
+    # the first model point's evaluation fails (the solver raises): its fit would propose it again, so the
+    # next step fits fewer points (MODEL_STEP_WIDTHS) and the steps go on; before, they ended there with
+    # the rest of the reserve unused
+    calls = [0]
+
+    def flaky(x):
+        calls[0] += 1
+        if calls[0] == 589:  # B = 600, 12 kept for model steps after 588: the first of them
+            raise RuntimeError("solver diverged")
+        return _rastrigin(x)
+
+    r = tao_opt.minimize(flaky, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False)
+    steps = r.stop_reasons[1]
+    assert [s.rule for s in r.stop_reasons] == ["max-evaluations", "model-steps", "final-answer"]
+    confirm = r.archive.records(source="confirm")
+    assert len(confirm) >= 3 and r.nfev == 588 + len(confirm)
+    assert confirm[0].status == "failed" and all(rec.status == "evaluated" for rec in confirm[1:])
+    assert len({tuple(rec.x) for rec in confirm}) == len(confirm)  # each a different point
+    assert steps.figures["winner"] == "model" and steps.figures["start"] > 0.1 and r.fun < 1e-4
 
 
 def test_a_reserve_given_back_to_the_ga_is_said_in_the_stop_reason():
