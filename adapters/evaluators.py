@@ -24,7 +24,7 @@ from typing import Any, Callable, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-from tao_opt.evaluation import EvalResult, as_objective_value, evaluate_safely
+from tao_opt.evaluation import EvalResult, as_objective_value, evaluate_safely, unusable_value_reason
 from tao_opt.validation import check_int
 
 __all__ = ["Evaluator", "BaseEvaluator", "FunctionEvaluator", "VectorizedEvaluator", "as_evaluator"]
@@ -203,7 +203,7 @@ def _one_result(value: Any, wall_time: float) -> EvalResult:
     except (TypeError, ValueError) as exc:  # not a number, or an integer too large for a float: this row only
         return EvalResult.failed(str(exc), wall_time)
     if number is None:
-        return EvalResult.failed(f"objective returned a non-finite value {value!r}", wall_time)
+        return EvalResult.failed(unusable_value_reason(value), wall_time)
     return EvalResult(number, None, wall_time)
 
 

@@ -35,7 +35,7 @@ from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint
 from tao_opt.decisions import Advice, recommend
 from tao_opt.diagnostics import GenerationDiagnostics
-from tao_opt.evaluation import as_objective_value
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE, as_objective_value
 from tao_opt.monitor import TopologyMonitor
 from tao_opt.runcore import best_point, check_settings, generation_row
 from tao_opt.space import SearchSpace, as_space
@@ -45,6 +45,9 @@ from tao_opt.validation import check_flag, check_int
 
 if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.report import TopologyReport
+
+#: The failure reason of an observed value that is None, NaN, infinite or too large for the analysis.
+NOT_USABLE = f"objective value None, not finite, or beyond {MAX_OBJECTIVE_MAGNITUDE:g} in magnitude"
 
 # PymooTermination is importable by name too (built on first access, see the end of the module);
 # it is left out of __all__ so that a star import does not import pymoo.
@@ -355,7 +358,7 @@ class TopologyStopper:
             for i, v in enumerate(values):
                 if v is None:
                     (rid,) = self.archive.add_candidates(points[i : i + 1], g, source=OBSERVED_SOURCE)
-                    self.archive.set_failed(rid, "non-finite objective value")
+                    self.archive.set_failed(rid, NOT_USABLE)
         self._n_evaluations += len(values)
         self._in_generation += len(values)
 

@@ -3,13 +3,21 @@
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["EvalResult", "evaluate_safely", "as_objective_value", "check_picklable", "MAX_OBJECTIVE_MAGNITUDE"]
+__all__ = [
+    "EvalResult",
+    "evaluate_safely",
+    "as_objective_value",
+    "unusable_value_reason",
+    "check_picklable",
+    "MAX_OBJECTIVE_MAGNITUDE",
+]
 
 logger = logging.getLogger("tao_opt.evaluation")
 
@@ -39,7 +47,7 @@ class EvalResult:
         """A successful result; a non-finite value becomes a failure."""
         number = as_objective_value(value)
         if number is None:
-            return cls(None, f"objective returned a non-finite value {value!r}", wall_time)
+            return cls(None, unusable_value_reason(value), wall_time)
         return cls(number, None, wall_time)
 
     @classmethod
@@ -51,6 +59,23 @@ class EvalResult:
 #: Largest objective magnitude accepted: squares and sums of squares of larger values (the basin fit,
 #: the stages' regressions) overflow float64. A larger value is a failure, like NaN.
 MAX_OBJECTIVE_MAGNITUDE = 1e150
+
+
+def unusable_value_reason(value: Any) -> str:
+    """Why a returned ``value`` that :func:`as_objective_value` turned into None is a failure: None, a
+    non-finite value, or a finite magnitude above :data:`MAX_OBJECTIVE_MAGNITUDE` (said as such)."""
+    if value is None:
+        return "objective returned None"
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return f"objective returned {value!r}, not a number"
+    if math.isfinite(number):
+        return (
+            f"objective returned {value!r}, beyond the largest magnitude accepted ({MAX_OBJECTIVE_MAGNITUDE:g}: "
+            "the analysis squares values)"
+        )
+    return f"objective returned a non-finite value {value!r}"
 
 
 def as_objective_value(value: Any, where: str = "objective value") -> float | None:

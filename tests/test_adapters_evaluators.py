@@ -81,11 +81,12 @@ def test_vectorized_column_shape_is_accepted():
 
 
 def test_vectorized_bad_row_fails_alone():
-    results = VectorizedEvaluator(lambda X: [1.0, None, math.inf, "x"]).evaluate_batch(np.zeros((4, 1)))
-    assert [r.ok for r in results] == [True, False, False, False]
+    results = VectorizedEvaluator(lambda X: [1.0, None, math.inf, "x", 1e300]).evaluate_batch(np.zeros((5, 1)))
+    assert [r.ok for r in results] == [True, False, False, False, False]
     assert results[0].value == 1.0
-    assert "non-finite" in results[1].failure and "non-finite" in results[2].failure
+    assert results[1].failure == "objective returned None" and "non-finite value inf" in results[2].failure
     assert "str" in results[3].failure
+    assert "1e+300, beyond the largest magnitude accepted" in results[4].failure  # finite: not "non-finite"
 
 
 def test_vectorized_exception_fails_the_batch():

@@ -133,3 +133,19 @@ def test_steady_state_with_an_executor_keeps_its_workers_busy():
                                   progress=False, follow_up=False, stop_rules=[MaxGenerations(100)])
     assert result.nfev == 120
     assert max(seen) >= 3  # one evaluation at a time (max 1) once ask() returned one candidate and the runner waited
+
+
+@pytest.mark.parametrize(
+    "value, words",
+    [
+        (1e300, "objective returned 1e+300, beyond the largest magnitude accepted (1e+150"),
+        (float("nan"), "objective returned a non-finite value nan"),
+        (None, "objective returned None"),
+    ],
+)
+def test_a_failure_says_why_the_value_was_refused(value, words):
+    # 1e300 is finite: the failure said "non-finite value 1e+300" before; it is refused for its magnitude
+    with pytest.raises(RuntimeError, match="no evaluation succeeded") as err:
+        tao_opt.minimize(lambda x: value, [(-1, 1)], max_evaluations=20, seed=0, progress=False)
+    assert words in str(err.value)
+

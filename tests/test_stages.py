@@ -201,6 +201,7 @@ def test_stage_tell_errors_and_failures():
     assert arch.record(cs[0].id).status == "pending"
     st.tell(cs[0], float("nan"))  # a non-finite value is a failure
     assert arch.record(cs[0].id).status == "failed"
+    assert arch.record(cs[0].id).reason == "objective returned a non-finite value nan"
     with pytest.raises(ValueError, match="already told: failed"):
         st.tell(cs[0], 1.0)  # told twice
     with pytest.raises(TypeError, match="reason must be a string"):
@@ -209,6 +210,9 @@ def test_stage_tell_errors_and_failures():
     assert arch.record(cs[1].id).reason == "solver diverged"
     with pytest.raises(ValueError, match="one value per candidate"):
         st.tell(st.ask(2), [1.0])
+    (big,) = st.ask(1)
+    st.tell(big, 1e300)  # finite, but beyond the magnitude the analysis can square: a failure said as such
+    assert arch.record(big.id).status == "failed" and "beyond the largest magnitude" in arch.record(big.id).reason
     with pytest.raises(ValueError, match="n must be"):
         st.ask(0)
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint, Candidate
-from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE, unusable_value_reason
 from tao_opt.runcore import batch_pairs, best_point_near, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopReason
@@ -179,12 +179,12 @@ class Stage(ABC):
             ids = [self._resolve(c) for c, _ in pairs]
             checked = [self._check_value(i, v) for i, (_, v) in zip(ids, pairs)]
             with self.archive.transaction():  # one commit for the batch
-                for i, v in zip(ids, checked):
-                    self._record(i, v, None if v is not None else "non-finite value")
+                for i, v, (_, raw) in zip(ids, checked, pairs):
+                    self._record(i, v, None if v is not None else unusable_value_reason(raw))
             return
         cid = self._resolve(candidate_or_id)
         v = self._check_value(cid, value)
-        self._record(cid, v, None if v is not None else "non-finite value")
+        self._record(cid, v, None if v is not None else unusable_value_reason(value))
 
     def tell_failure(self, candidate_or_id: Any, reason: str) -> None:
         """Mark a candidate failed (it never enters the data).
