@@ -157,6 +157,12 @@ def test_no_point_on_a_plane_and_none_the_model_puts_below_the_center():
     for seed in range(40):
         U = np.random.default_rng(seed).uniform(0, 1, (300, 2))
         assert quadratic_optimum(U, U @ np.array([1.0, 0.5]) + 2.0, U[0]) is None
+    # a plateau (all values equal): round-off gave its fit a "maximum" in 77 of these 200 clusters before
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        n = int(rng.integers(1, 5))
+        U = np.clip(rng.uniform(0, 1, n) + 0.05 * rng.standard_normal((400, n)), 0, 1)
+        assert quadratic_optimum(U, np.full(400, 1.0), U[0]) is None
     # a concave quadratic whose maximum lies beyond the corner (1, 0): a clipped point may gain less than the
     # step did, but never loses against the center under the function fitted (here the function itself)
     worse = 0

@@ -228,7 +228,7 @@ def quadratic_optimum(
         The model's maximum, normalised units, shape ``(N,)``; None when fewer
         than 2 points per coefficient are given, the fit is rank-deficient, the
         model has no maximum (a saddle, a minimum, a flat direction, a curvature
-        below 1e-9 of the fitted values' spread), the clipped point gains
+        below 1e-9 of the fitted values' spread, all fitted values equal), the clipped point gains
         nothing under the model, or it would
         have more than ``QUADRATIC_MAX_COEFFICIENTS`` coefficients (N > 23).
     """
@@ -254,8 +254,8 @@ def quadratic_optimum(
     reach = float(d[near].max())
     spread = float(np.ptp(y[near]))
     # a curvature that changes the model by less than 1e-9 of the values' spread over the fit is round-off
-    # (a plane's fit), not a maximum
-    if not reach > 0 or np.linalg.eigvalsh(H).max() * reach**2 >= -1e-9 * spread:
+    # (a plane's fit), not a maximum; equal values (a plateau) have none
+    if not reach > 0 or not spread > 0 or np.linalg.eigvalsh(H).max() * reach**2 >= -1e-9 * spread:
         return None
     step = -np.linalg.solve(H, g)
     length = float(np.linalg.norm(step))
