@@ -39,7 +39,9 @@ loop goes through every phase without knowing them:
     objective the GA's share leaves ``MODEL_STEPS_PER_DIM (N + 1)`` (at most
     1/20 of the budget) for *model steps*: the model's maximum around the
     best point, then the next model's with that value, one at a time while
-    they last and a model has a new maximum; the best value is the answer.
+    they last and a model has a new maximum, each fit narrower
+    (``MODEL_STEP_WIDTHS``) after a step that did not improve (0023); the
+    best value is the answer.
 ``DONE``
     the final answer is :attr:`TAOptimizer.best`; ``stop()`` carries every
     phase's reasons (each reason's figures name its ``phase``).
@@ -104,7 +106,8 @@ FINAL_RESERVE_PER_DIM = 4
 #: one on a noise-free objective (design record 0022).
 MODEL_REPEATS = 2 * CONFIRM_REPEATS
 #: A noise-free run the budget ends in the GA keeps MODEL_STEPS_PER_DIM (N + 1) evaluations (at most 1/20 of
-#: the budget) for quadratic-model points, one at a time, each fitted with the last one's value (0022).
+#: the budget) for quadratic-model points, one at a time, each fitted with the last one's value (0022); as
+#: many as a noisy run keeps to confirm its answer (0023).
 MODEL_STEPS_PER_DIM = FINAL_RESERVE_PER_DIM
 #: Fit widths of the noise-free model steps, in points per coefficient: a step that does not improve the
 #: best value (or fails, or finds no new maximum) narrows the next fit, as a trust region shrinks; one that

@@ -169,9 +169,10 @@ def pipeline_reference(tmp_path_factory):
 # (kills in the GA phase are test_killed_at_a_tell_count_resumes_to_the_same_archive's; expand 125 is one tell
 # after expand 124)
 # noisy: the GA's share ends at 143 (7 of the budget of 150 kept), the final confirmation 144..150
-# exact: noise-free, the GA's share ends at 147 (3 kept), the model steps, one at a time, 148..150
+# exact: noise-free, the GA's share ends at 143 (7 kept), the model steps, one at a time, 144..149 (one of them
+# fails: the next fit is narrower; the steps end with no new maximum, one evaluation unused)
 @pytest.mark.parametrize("mode,kill_at", [("plain", 126), ("plain", 140), ("expand", 124), ("expand", 190),
-                                          ("noisy", 146), ("exact", 149)])
+                                          ("noisy", 146), ("exact", 147), ("exact", 149)])
 def test_killed_in_any_phase_resumes_to_the_same_archive_and_answer(pipeline_reference, tmp_path, mode, kill_at):
     script, refs = pipeline_reference
     expected_out, expected = refs[mode]
