@@ -55,7 +55,9 @@ class OptimizeResult:
         message: one line saying why it ended (and, when the answer was evaluated only once on a
             noisy objective, that it may be a lucky draw to re-evaluate).
         stop_reasons: every phase's reasons, each with its figures (``figures["phase"]``).
-        phases: the phases the run went through, in order (``"ga"``, ``"stage"``, ``"confirm"``, ``"done"``).
+        phases: the phases the run went through, in order, a phase the run returned to listed again
+            (``"ga"``, ``"stage"``, ``"confirm"``, ``"done"``; e.g. ``["ga", "stage", "ga", "done"]`` after
+            a stage handed the run back).
         archive: every evaluation of the run.
         optimizer: the optimizer (its history, phase, archive).
     """
@@ -117,7 +119,7 @@ def result_of(opt: TAOptimizer) -> OptimizeResult:
     phases: list[str] = []
     for r in reasons:
         phase = r.figures.get("phase")
-        if phase and phase not in phases:
+        if phase and (not phases or phases[-1] != phase):  # a phase returned to is listed again
             phases.append(str(phase))
     ended = [r for r in reasons if r.rule != "final-answer"]
     message = ended[-1].message if ended else "done"

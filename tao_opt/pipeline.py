@@ -883,7 +883,8 @@ class Pipeline:
         phase = self.phase
         # a reserve given back to the GA (no model point to spend it on) is said where the run ends
         given_back = (
-            "; the evaluations kept for the final answer went back to the GA (no quadratic-model point to evaluate)"
+            "; the evaluations kept for the final answer that were not spent went back to the GA (no new "
+            "quadratic-model point to evaluate)"
             if self.released
             else ""
         )
@@ -1051,18 +1052,33 @@ class Pipeline:
             np.array_equal(host.archive.record(i).x, np.asarray(best.x, dtype=float)) for i in evaluated
         )
         start = float(self.confirm["start"])
+        left = self._left() or 0
+        # the narrowest fit has no new maximum before the reserve is spent: the rest goes back to the GA,
+        # which would have spent it without the reserve (no harm against the same GA at the budget)
+        back = left > 0 and not self.released
         reason = StopReason(
             MODEL_STEPS_RULE,
             f"model steps on a noise-free objective: {len(ids)} quadratic-model point"
             f"{'s' if len(ids) != 1 else ''} evaluated ({len(evaluated)} successfully); the best value went from "
-            f"{start:.6g} to {'unknown' if best is None else format(best.value, '.6g')}",
+            f"{start:.6g} to {'unknown' if best is None else format(best.value, '.6g')}"
+            + (f"; no model has a new maximum, the {left} evaluations left go back to the GA" if back else ""),
             {
                 "n_points": len(ids),
                 "start": start,
                 "value": None if best is None else best.value,
                 "winner": "model" if won else "data",
+                "returned": left if back else 0,
             },
         )
+        if back:
+            with self.host.archive.transaction():
+                self.reasons.append(reason_in_phase(reason, Phase.CONFIRM))
+                self.released = True
+                self.confirm = None
+                self.phase = Phase.GA
+                self.save()
+            logger.info("the model steps end with %d evaluations left: they go back to the GA", left)
+            return
         self._done(best, reason, Phase.CONFIRM)
 
     def _finish_final_confirm(self) -> None:

@@ -91,29 +91,33 @@ def _rastrigin(x):
 def test_a_noise_free_run_the_budget_ends_takes_model_steps():
     # noise-free, and no topology stop within B = 600: the GA leaves 4 (N + 1) = 12 evaluations for
     # quadratic-model points, one at a time; exact values, so the best one is the answer. A step that does
-    # not improve narrows the next fit; the steps end when even the narrowest fit has no new maximum
+    # not improve narrows the next fit; when even the narrowest fit has no new maximum, the evaluations
+    # left go back to the GA, which spends them as it would have without the reserve
     r = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False)
     rules = [s.rule for s in r.stop_reasons]
-    assert rules == ["max-evaluations", "model-steps", "final-answer"]
+    assert rules == ["max-evaluations", "model-steps", "max-evaluations", "final-answer"] and r.nfev == 600
+    assert r.phases == ["ga", "confirm", "ga", "done"]
     assert "588 evaluations" in r.stop_reasons[0].message and "12 kept for the quadratic model's points" in (
         r.stop_reasons[0].message
     )
     steps = r.stop_reasons[1]
     k = steps.figures["n_points"]
-    assert 2 <= k <= 12 and r.nfev == 588 + k <= 600
+    assert 2 <= k < 12 and steps.figures["returned"] == 12 - k and f"the {12 - k} evaluations left go back" in (
+        steps.message
+    )
     records = r.archive.records()
-    assert [rec.source for rec in records[-k:]] == ["confirm"] * k and records[-k - 1].source != "confirm"
-    assert steps.figures["winner"] == "model"
+    confirm = [i for i, rec in enumerate(records) if rec.source == "confirm"]
+    assert len(confirm) == k and confirm == list(range(confirm[0], confirm[0] + k))  # in a row, after the GA's
+    assert all(rec.source == "ga" for rec in records[confirm[-1] + 1 :])  # then the GA's again
     # the GA's best point was at 0.187; the model points reach 3e-5 (the minimum is 0; 3 steps of the
-    # fixed-width fit of 0022 reached 9e-5)
-    assert steps.figures["start"] > 0.1 and r.fun == steps.figures["value"] < 1e-4
-    assert any(np.array_equal(rec.x, r.x) for rec in records[-k:])
+    # fixed-width fit of 0022 reached 9e-5), and the answer is the best point of all the data
+    assert steps.figures["winner"] == "model" and steps.figures["start"] > 0.1 and steps.figures["value"] < 1e-4
+    assert r.fun == min(rec.value for rec in records if rec.status == "evaluated") <= steps.figures["value"]
 
 
 def test_a_failed_model_step_narrows_the_next_fit_and_the_steps_go_on():
     # the first model point's evaluation fails (the solver raises): its fit would propose it again, so the
-    # next step fits fewer points (MODEL_STEP_WIDTHS) and the steps go on; before, they ended there with
-    # the rest of the reserve unused
+    # next step fits fewer points (MODEL_STEP_WIDTHS) and the steps go on; before, they ended there
     calls = [0]
 
     def flaky(x):
@@ -124,9 +128,9 @@ def test_a_failed_model_step_narrows_the_next_fit_and_the_steps_go_on():
 
     r = tao_opt.minimize(flaky, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False)
     steps = r.stop_reasons[1]
-    assert [s.rule for s in r.stop_reasons] == ["max-evaluations", "model-steps", "final-answer"]
+    assert [s.rule for s in r.stop_reasons][:2] == ["max-evaluations", "model-steps"] and r.nfev == 600
     confirm = r.archive.records(source="confirm")
-    assert len(confirm) >= 3 and r.nfev == 588 + len(confirm)
+    assert len(confirm) >= 3 and len(confirm) == steps.figures["n_points"] == 12 - steps.figures["returned"]
     assert confirm[0].status == "failed" and all(rec.status == "evaluated" for rec in confirm[1:])
     assert len({tuple(rec.x) for rec in confirm}) == len(confirm)  # each a different point
     assert steps.figures["winner"] == "model" and steps.figures["start"] > 0.1 and r.fun < 1e-4

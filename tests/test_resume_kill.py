@@ -170,7 +170,9 @@ def pipeline_reference(tmp_path_factory):
 # after expand 124)
 # noisy: the GA's share ends at 143 (7 of the budget of 150 kept), the final confirmation 144..150
 # exact: noise-free, the GA's share ends at 143 (7 kept), the model steps, one at a time, 144..149 (one of them
-# fails: the next fit is narrower; the steps end with no new maximum, one evaluation unused)
+# fails: the next fit is narrower); no model has a new maximum, so the last evaluation goes back to the GA, 150.
+# exact-147 resumed before handed the GA's 150th evaluation to a pending candidate of the generation the
+# budget had completed (dropped in the uninterrupted run)
 @pytest.mark.parametrize("mode,kill_at", [("plain", 126), ("plain", 140), ("expand", 124), ("expand", 190),
                                           ("noisy", 146), ("exact", 147), ("exact", 149)])
 def test_killed_in_any_phase_resumes_to_the_same_archive_and_answer(pipeline_reference, tmp_path, mode, kill_at):

@@ -194,7 +194,9 @@ class Generational:
         pending = [r.id for r in ga_records if r.status == "pending"]
         host._open = {i for i in pending if host.archive.record(i).generation == host._state.generation}
         host._population = host._individuals(host._state.population or [])
-        host._queue = sorted(pending)
+        # only the current generation's: an earlier one's pending records were dropped when the budget
+        # completed it with what was told (``_ga_force_complete``), as the uninterrupted run drops them
+        host._queue = sorted(host._open)
 
     def _select(self, pool: list[ops.Individual], k: int) -> list[ops.Individual]:
         host = self.host
