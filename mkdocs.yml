@@ -141,6 +141,7 @@ nav:
       - design/0020-valley-stage-measured.md
       - design/0021-final-confirmation.md
       - design/0022-quadratic-model-point.md
+      - design/0023-narrowing-model-steps.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
