@@ -210,3 +210,21 @@ def test_noise_growing_away_from_the_optimum_is_measured_at_the_best_point():
     assert len(ratios) >= 30 and own
     assert 0.5 <= float(np.median(ratios)) <= 2.0, sorted(ratios)
     assert 0.5 <= float(np.median(own)) <= 2.0, own  # a few degrees of freedom each: the median, not each
+
+
+def test_a_replicate_is_the_evaluated_point_bit_for_bit_so_a_noise_free_objective_shows_itself():
+    # the replicate was asked at the cleaned point's coordinates, which differed from the evaluated point
+    # in the last bit (4e-16 here): the noise-free value differed too (by 1e-15), no repeat was exact,
+    # and the run spent its replicate budget (11 evaluations by generation 5) treating it as noisy
+    def valley(x):
+        z = np.asarray(x) - 0.37
+        return float(np.sum(100 * (z[1:] - z[:-1] ** 2) ** 2 + (1 - z[:-1]) ** 2))
+
+    opt = TAOptimizer([(-5, 5)] * 10, seed=0, maximize=False, max_evaluations=400)
+    while opt.generation < 5 and not opt.stop():
+        for c in opt.ask():
+            opt.tell(c, valley(c.x))
+    assert opt.history[-1]["deterministic"] is True
+    (rep,) = opt.archive.records(source="replicate")  # one repeat shows it, and no more are asked
+    originals = [r for r in opt.archive.records(status="evaluated") if r.source != "replicate"]
+    assert any(np.array_equal(r.x, rep.x) and r.value == rep.value for r in originals)

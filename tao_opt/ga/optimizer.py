@@ -827,7 +827,24 @@ class TAOptimizer:
             F = np.array(failed)
             tol = 1e-12 * float(np.max(self.space.width))
             X = np.array([x for x in X if not np.any(np.all(np.abs(F - x) <= tol, axis=1))]).reshape(-1, self.space.dim)
-        return X
+        return self._exact_copies(X)
+
+    def _exact_copies(self, X: np.ndarray) -> np.ndarray:
+        """Each row of ``X`` replaced by the coordinates, bit for bit, of the nearest evaluated record
+        within the archive's duplicate distance: a replicate asked at a cleaned point's coordinates
+        (a mean, a unit-box round trip) can differ from the evaluated point in the last bit, and a
+        noise-free objective then gives a value that differs too, so exact repeats never show it."""
+        E, _ = self.archive.evaluated_arrays()
+        if len(X) == 0 or len(E) == 0:
+            return X
+        U, V = self.space.normalize(E), self.space.normalize(X)
+        out = np.array(X, dtype=float, copy=True)
+        for i, v in enumerate(V):
+            d = np.sqrt(((U - v) ** 2).sum(axis=1))
+            j = int(np.argmin(d))
+            if d[j] <= self.archive.duplicate_tol:
+                out[i] = E[j]
+        return out
 
     # ------------------------------------------------------------------ operators
 
