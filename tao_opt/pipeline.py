@@ -70,6 +70,7 @@ from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stages.multistart import MultistartGradientAscent
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
 from tao_opt.stopping.base import StopDecision, StopReason
+from tao_opt.topology.duplicates import near_rows
 from tao_opt.topology.regression import quadratic_optimum
 from tao_opt.validation import check_int, check_number
 
@@ -813,8 +814,7 @@ class Pipeline:
             return None
         # a new point, by the archive's own duplicate distance: one within it would merge into an existing one
         extra = np.asarray([] if exclude is None else exclude, dtype=float).reshape(-1, X.shape[1])
-        known = host.space.normalize(np.vstack([X, extra]))
-        if float(np.sqrt(((known - u) ** 2).sum(axis=1)).min()) <= host.archive.duplicate_tol:
+        if near_rows(u[None, :], host.space.normalize(np.vstack([X, extra])), host.archive.duplicate_tol)[0]:
             return None
         return np.asarray(host.space.clip(host.space.denormalize(u)), dtype=float)
 

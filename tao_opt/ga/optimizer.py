@@ -30,8 +30,10 @@ from tao_opt.pipeline import (
 )
 from tao_opt.profile import settings_for
 from tao_opt.runcore import (
+    as_evaluated,
     batch_pairs,
     best_point,
+    best_point_near,
     candidate_id,
     check_settings,
     coerce_value,
@@ -830,20 +832,18 @@ class TAOptimizer:
         return self._exact_copies(X)
 
     def _exact_copies(self, X: np.ndarray) -> np.ndarray:
-        """Each row of ``X`` replaced by the coordinates, bit for bit, of the nearest evaluated record
-        within the archive's duplicate distance: a replicate asked at a cleaned point's coordinates
-        (a mean, a unit-box round trip) can differ from the evaluated point in the last bit, and a
-        noise-free objective then gives a value that differs too, so exact repeats never show it."""
-        E, _ = self.archive.evaluated_arrays()
-        if len(X) == 0 or len(E) == 0:
-            return X
-        U, V = self.space.normalize(E), self.space.normalize(X)
+        """Each row of ``X`` that is a cleaned point (within the archive's duplicate distance) replaced by
+        that point's evaluated row, bit for bit (:func:`~tao_opt.runcore.as_evaluated`): a replicate asked
+        at the cleaned coordinates (a mean, a unit-box round trip) can differ from the evaluated point in
+        the last bit, and a noise-free objective then gives a value that differs too, so exact repeats
+        never show it."""
         out = np.array(X, dtype=float, copy=True)
-        for i, v in enumerate(V):
-            d = np.sqrt(((U - v) ** 2).sum(axis=1))
-            j = int(np.argmin(d))
-            if d[j] <= self.archive.duplicate_tol:
-                out[i] = E[j]
+        for i, x in enumerate(out):
+            point = as_evaluated(self.archive, best_point_near(self.archive, x))
+            if point is not None:
+                gap = float(np.linalg.norm(self.space.normalize(point.x) - self.space.normalize(x)))
+                if gap <= self.archive.duplicate_tol:
+                    out[i] = point.x
         return out
 
     # ------------------------------------------------------------------ operators
