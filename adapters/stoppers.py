@@ -35,7 +35,7 @@ from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint
 from tao_opt.decisions import Advice, recommend
 from tao_opt.diagnostics import GenerationDiagnostics
-from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE, as_objective_value
+from tao_opt.evaluation import as_objective_value, unusable_value_reason
 from tao_opt.monitor import TopologyMonitor
 from tao_opt.runcore import best_point, check_settings, generation_row
 from tao_opt.space import SearchSpace, as_space
@@ -45,9 +45,6 @@ from tao_opt.validation import check_flag, check_int
 
 if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.report import TopologyReport
-
-#: The failure reason of an observed value that is None, NaN, infinite or too large for the analysis.
-NOT_USABLE = f"objective value None, not finite, or beyond {MAX_OBJECTIVE_MAGNITUDE:g} in magnitude"
 
 # PymooTermination is importable by name too (built on first access, see the end of the module);
 # it is left out of __all__ so that a star import does not import pymoo.
@@ -248,14 +245,14 @@ class TopologyStopper:
             TypeError: a value that is not a real number.
             Nothing is recorded when an error is raised.
         """
-        points, numbers_ = self._check_pairs(X, values)
+        points, numbers_, raw = self._check_pairs(X, values)
         rows: list[GenerationDiagnostics] = []
         with self._lock:
             start = 0
             while start < len(points):
                 room = len(points) - start if self.batch_size is None else self.batch_size - self._in_generation
                 chunk = slice(start, start + room)
-                self._record(points[chunk], numbers_[chunk])
+                self._record(points[chunk], numbers_[chunk], raw[chunk])
                 start += room
                 if self.batch_size is not None and self._in_generation >= self.batch_size:
                     rows.append(self._complete_generation())
@@ -326,7 +323,8 @@ class TopologyStopper:
         else:
             check_settings(stored, settings)
 
-    def _check_pairs(self, X: Any, values: Any) -> tuple[np.ndarray, list[float | None]]:
+    def _check_pairs(self, X: Any, values: Any) -> tuple[np.ndarray, list[float | None], list[Any]]:
+        """The checked points, their values as numbers (None: a failure) and the values as given."""
         if self.space is not None:
             points = self.space.check_points(X, argument="X", inside=True)
         else:
@@ -347,9 +345,9 @@ class TopologyStopper:
         vals = list(np.asarray(values, dtype=object).ravel()) if not np.isscalar(values) else [values]
         if len(vals) != len(points):
             raise ValueError(f"values must hold one value per point: got {len(points)} points and {len(vals)} values")
-        return points, [as_objective_value(v, f"values[{i}]") for i, v in enumerate(vals)]
+        return points, [as_objective_value(v, f"values[{i}]") for i, v in enumerate(vals)], vals
 
-    def _record(self, points: np.ndarray, values: Sequence[float | None]) -> None:
+    def _record(self, points: np.ndarray, values: Sequence[float | None], raw: Sequence[Any]) -> None:
         g = self.generation
         with self.archive.transaction():
             ok = [i for i, v in enumerate(values) if v is not None]
@@ -358,7 +356,7 @@ class TopologyStopper:
             for i, v in enumerate(values):
                 if v is None:
                     (rid,) = self.archive.add_candidates(points[i : i + 1], g, source=OBSERVED_SOURCE)
-                    self.archive.set_failed(rid, NOT_USABLE)
+                    self.archive.set_failed(rid, unusable_value_reason(raw[i]))
         self._n_evaluations += len(values)
         self._in_generation += len(values)
 

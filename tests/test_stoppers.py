@@ -140,6 +140,8 @@ def test_batches_make_generations_and_failures_are_counted():
     assert [r["n_points"] for r in rows] == [8, 18]  # two failures never enter the data
     assert stopper.n_pending == 5 and stopper.generation == 2 and stopper.n_evaluations == 25
     assert stopper.archive.n_failed == 2
+    reasons = [r.reason for r in stopper.archive.records(status="failed")]
+    assert reasons == ["objective returned a non-finite value nan", "objective returned None"]  # the shared reasons
     last = stopper.end_generation()
     assert last["generation"] == 2 and last["n_points"] == 23
     assert stopper.end_generation() is None  # nothing new: no empty generation
