@@ -305,6 +305,9 @@ class LandscapeFacts:
             is within reach of the data near the best point: ``wall_distance``
             at most the larger of the local spacing and the distance to the
             ``4 (2N + 1)``-th nearest point.
+        persistent_metric: interior maxima persisting at eps on the data's graph in the metric of
+            a quadratic basin model that fits the best points (``tao_opt.topology.basin``), or
+            None when no such model fits (the monitor fills it; ``landscape_facts`` does not).
     """
 
     n_points: int
@@ -334,6 +337,7 @@ class LandscapeFacts:
     wall_slope: float | None = None
     wall_slope_se: float | None = None
     maximize: bool = True
+    persistent_metric: int | None = None
 
     @property
     def best_on_box(self) -> bool:
@@ -631,6 +635,7 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
         "curve": f.curve,
         "n_persistent": f.n_persistent,
         "persistent_exact": f.persistent_exact,
+        "persistent_metric": f.persistent_metric,
         "persistent_erm": f.persistent_erm,
         "best_value": f.best_value,
         "best_location": f.best_location,
@@ -738,6 +743,18 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
             ),
             [f.best_index],
             f.wall_normal,
+        )
+    if n != 1 and f.persistent_metric == 1 and f.best_kind == "interior":
+        # an ill-conditioned basin: the normalised graph links floor points to the walls and counts each
+        # as a maximum; on the graph in the fitted basin model's metric one persists, the best point
+        return advice(
+            R.GRADIENT_ASCENT,
+            (
+                f"gradient-ascent: {base}, but one on the data's graph in the metric of the quadratic basin that "
+                f"fits the best points (the others are its floor, linked to its walls in normalised coordinates); "
+                f"{where}. The GA can stop; a local method finishes the job."
+            ),
+            [f.best_index],
         )
     if n > max_multistart:
         return advice(

@@ -43,11 +43,19 @@ from tao_opt.decisions import (
 )
 from tao_opt.profile import settings_for
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.topology.basin import BasinFit, elite_indices, repeat_target_dof, widening_basin
+from tao_opt.topology.basin import (
+    KEPT_PROMINENCES,
+    BasinFit,
+    elite_indices,
+    metric_persistence,
+    repeat_target_dof,
+    widening_basin,
+)
 from tao_opt.topology.depth import halfspace_depth
 from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.neighbors import NeighborCache
 from tao_opt.topology.noise import MIN_TREND_PAIRS
+from tao_opt.topology.persistence import default_graph_k
 from tao_opt.validation import check_int, check_number
 
 __all__ = ["TopologyMonitor", "ROW_FIELDS", "DEPTH_MODES"]
@@ -104,6 +112,7 @@ ROW_FIELDS = (
     "basin_model",
     "basin_points",
     "basin_flat",
+    "metric_prominences",
     "replicate_x",
     "n_repeats",
     "best_x",
@@ -311,8 +320,10 @@ class TopologyMonitor:
                 min_points if n_distinct is None else max(min_points, n_dims + 2),
             )
         else:
-            basin, replicate_x = self._near_the_best(report, min_points)
+            basin, replicate_x, prominences = self._near_the_best(report, min_points)
             facts = landscape_facts(report, noise_multiple=self.noise_multiple, curve=self.curve, min_points=min_points)
+            if basin.fits and prominences is not None and facts.eps is not None:
+                facts = replace(facts, persistent_metric=sum(1 for p in prominences if p > 2.0 * facts.eps))
             self.last_report = report
             if facts.n_points < min_points:
                 verdict = "too-sparse"
@@ -350,13 +361,14 @@ class TopologyMonitor:
         row = _row(facts, advice, verdict, self.last_report)
         row["elite_size"], row["elite_mean"] = _elite(y_arr, maximize, min_points)
         if self.last_report is not None:
-            row.update(_near_best_fields(self.last_report, basin, replicate_x))
+            row.update(_near_best_fields(self.last_report, basin, replicate_x, prominences))
         row["analysis_seconds"] = time.perf_counter() - t0
         logger.debug("generation %s diagnostics: %s", generation, row)
         return row
 
-    def _near_the_best(self, report: Any, min_points: int) -> tuple[BasinFit, list[list[float]]]:
-        """The basin test and the repeats to ask for, from the report's cleaned data and noise levels."""
+    def _near_the_best(self, report: Any, min_points: int) -> tuple[BasinFit, list[list[float]], list[float] | None]:
+        """The basin test, the repeats to ask for, and the prominences of the interior maxima on the data's
+        graph in the basin model's own metric, from the report's cleaned data and noise levels."""
         J = np.asarray(report.y, dtype=float) * (1.0 if report.maximize else -1.0)
         # an exact power-of-two rescaling, as analyze() makes: the fit squares the values (1e160 overflows)
         shift = power_of_two_shift(J)
@@ -379,7 +391,8 @@ class TopologyMonitor:
         # the level's own uncertainty enters the lack-of-fit test when it was measured (F test)
         basin = widening_basin(U, J, default_basin_size(n_dims), fit_level, fit_dof)
         budget = default_replicate_budget(n_dims) if self.replicate_budget is None else self.replicate_budget
-        return basin, _replicates(report, elite_indices(J, min_points), budget, user_noise=self.noise_level is not None)
+        replicate_x = _replicates(report, elite_indices(J, min_points), budget, user_noise=self.noise_level is not None)
+        return basin, replicate_x, _metric_prominences(report, U, J, basin, shift)
 
     def _depth_of_best(self, report: Any) -> int | None:
         """Halfspace depth of the report's best point (normalised coordinates).
@@ -449,7 +462,27 @@ def _replicates(report: Any, elite: np.ndarray, budget: int, *, user_noise: bool
     return [[float(v) for v in report.X[i]] for i in picks[:left]]
 
 
-def _near_best_fields(report: Any, basin: BasinFit, replicate_x: list[list[float]]) -> dict[str, Any]:
+def _kept(prominences: np.ndarray) -> list[float]:
+    return [float(p) for p in np.sort(np.asarray(prominences, dtype=float))[::-1][:KEPT_PROMINENCES]]
+
+
+def _metric_prominences(report: Any, U: np.ndarray, J: np.ndarray, basin: BasinFit, shift: int) -> list[float] | None:
+    """Prominences (objective units, largest first) of the maxima on the data's graph in the
+    basin model's own metric, but for the one-sided ones (:func:`~tao_opt.topology.basin.metric_persistence`); None when not fitted.
+    ``J`` is scaled by ``2^-shift``."""
+    diagram = metric_persistence(basin, U, J, default_graph_k(U.shape[1]))
+    if diagram is None:
+        return None
+    # every graph maximum counts but those the analysis found one-sided (the count of the rules): a peak
+    # of this graph that is no maximum in normalised coordinates still counts, so the count is never lowered
+    one_sided = {int(m.index) for m in report.maxima if m.kind == "one-sided"}
+    keep = np.array([int(p) not in one_sided for p in diagram.peaks], dtype=bool)
+    return _kept(np.ldexp(np.asarray(diagram.prominence, dtype=float)[keep], shift)) if keep.size else []
+
+
+def _near_best_fields(
+    report: Any, basin: BasinFit, replicate_x: list[list[float]], prominences: list[float] | None
+) -> dict[str, Any]:
     noise = report.noise
     glob = _global_level(report)
     return {
@@ -467,6 +500,7 @@ def _near_best_fields(report: Any, basin: BasinFit, replicate_x: list[list[float
         "basin_model": basin.model,
         "basin_points": basin.n_points,
         "basin_flat": basin.flat_dims,
+        "metric_prominences": prominences,
         "replicate_x": replicate_x,
         "best_x": [float(v) for v in report.X[int(report.best_index)]],
     }

@@ -228,3 +228,82 @@ def test_a_replicate_is_the_evaluated_point_bit_for_bit_so_a_noise_free_objectiv
     (rep,) = opt.archive.records(source="replicate")  # one repeat shows it, and no more are asked
     originals = [r for r in opt.archive.records(status="evaluated") if r.source != "replicate"]
     assert any(np.array_equal(r.x, rep.x) and r.value == rep.value for r in originals)
+
+
+def _floor_data(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """GA-like data along the floor of a rotated ellipsoid of condition 1,000 (2-D), noise sd 0.003,
+    with 6 repeats of the best point (the monitor's replicates)."""
+    th = 0.6
+    R = np.array([[math.cos(th), -math.sin(th)], [math.sin(th), math.cos(th)]])
+    rng = np.random.default_rng(seed)
+    U = 0.5 + np.c_[rng.uniform(-0.3, 0.3, 400), 0.02 * rng.standard_normal(400)] @ R
+
+    def f(P: np.ndarray) -> np.ndarray:
+        Z = (P - 0.5) @ R.T
+        return 1.0 - (Z**2 * np.array([1.0, 1000.0])).sum(axis=1)
+
+    U = np.vstack([U, np.repeat(U[np.argmax(f(U))][None], 6, axis=0)])
+    return U, f(U) + 0.003 * rng.standard_normal(len(U))
+
+
+def _two_peak_data(seed: int, h2: float) -> tuple[np.ndarray, np.ndarray]:
+    """Data concentrated on two narrow peaks (heights 1 and ``h2``), noise sd 0.003, 6 repeats of the best."""
+    rng = np.random.default_rng(seed)
+
+    def f(P: np.ndarray) -> np.ndarray:
+        a = np.exp(-np.sum((P - 0.3) ** 2, axis=1) / 0.01)
+        return np.maximum(a, h2 * np.exp(-np.sum((P - 0.7) ** 2, axis=1) / 0.01))
+
+    U = np.vstack([
+        rng.random((100, 2)),
+        np.clip(0.3 + 0.06 * rng.standard_normal((150, 2)), 0, 1),
+        np.clip(0.7 + 0.06 * rng.standard_normal((150, 2)), 0, 1),
+    ])
+    U = np.vstack([U, np.repeat(U[np.argmax(f(U))][None], 6, axis=0)])
+    return U, f(U) + 0.003 * rng.standard_normal(len(U))
+
+
+def _metric_count(row: dict[str, Any]) -> int:
+    return sum(1 for p in row["metric_prominences"] if p > 2 * row["eps"])
+
+
+def test_the_basin_models_metric_links_an_ill_conditioned_floor_and_keeps_two_peaks_apart():
+    """On the floor of an ill-conditioned bowl the graph in normalised coordinates links floor points to
+    the walls: 2 to 5 persistent maxima at 2 N_L for one basin. On the data's graph in the fitted model's
+    metric one persists, in each of 8 seeds. Two peaks separated by a valley keep 2 or more there."""
+    from tao_opt.monitor import TopologyMonitor
+
+    space = [(0.0, 1.0), (0.0, 1.0)]
+    whole, metric = [], []
+    for seed in range(8):
+        row = TopologyMonitor().diagnose(*_floor_data(seed), space=space, maximize=True, generation=0)
+        assert row["basin_fits"] and row["best_is_interior"]
+        whole.append(row["persistent_exact"])
+        metric.append(_metric_count(row))
+    assert metric == [1] * 8
+    assert min(whole) >= 2  # the count the rule used alone before
+    for h2 in (0.95, 0.999):
+        for seed in range(6):
+            row = TopologyMonitor().diagnose(*_two_peak_data(seed, h2), space=space, maximize=True, generation=0)
+            assert row["persistent_exact"] >= 2 and _metric_count(row) >= 2
+
+
+def test_a_single_maximum_in_the_basin_metric_stops_and_says_which_count_decided():
+    rows = [
+        {
+            "generation": g, "n_points": 406, "noise_level": 0.003, "noise_multiple": 2.0, "eps": 0.006,
+            "noise_source": "local", "persistent_exact": 4, "persistent_erm": 4, "best_is_interior": True,
+            "best_is_persistent_maximum": True, "basin_fits": True, "basin_points": 30,
+            "basin_model": "full quadratic", "basin_ratio": 1.0, "best_value": 1.0, "interior_prominences": [0.5] * 4,
+            "metric_prominences": [0.5, 0.01], "depth": None,
+        }
+        for g in range(3)
+    ]
+    view = Run(rows)
+    reason = TopologyConvergence().check(view)
+    assert reason is not None and reason.figures["count"] == "basin metric"
+    assert reason.figures["persistent_metric"] == 1
+    assert "basin model's own metric, 1 persistent" in reason.message and "exact curve counts 4" in reason.message
+    # a second maximum persisting in that metric (prominence 0.02 > 2 eps), or no basin: no stop
+    for change in ({"metric_prominences": [0.5, 0.02]}, {"basin_fits": False}, {"best_is_interior": False}):
+        assert TopologyConvergence().check(Run([{**r, **change} for r in rows])) is None

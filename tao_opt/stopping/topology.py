@@ -201,6 +201,17 @@ class TopologyConvergence(StopRule):
         count = self._count(row, noise)
         if count is None:
             return False, "persistence unknown"
+        whole, why = self._single_on_whole_data(row, count)
+        if self.basin and not row.get("basin_fits"):
+            return False, "the best points do not lie in one smooth basin"
+        if whole:
+            return True, "one persistent interior maximum at the best point, in one smooth basin"
+        if self.basin and self._metric_count(row, noise) == 1 and row.get("best_is_interior", False):
+            return True, "one persistent interior maximum, the best point, on the graph in the basin model's metric"
+        return False, why
+
+    def _single_on_whole_data(self, row: Mapping[str, Any], count: int) -> tuple[bool, str]:
+        """Whether the whole data's count is one and it is the best point (the paper's verdict)."""
         if count != 1:
             return False, f"{count} persistent interior maxima"
         if self.noise_level is None and row.get("best_is_persistent_maximum") is not None:
@@ -208,9 +219,21 @@ class TopologyConvergence(StopRule):
                 return False, "the best point is not the persistent maximum"
         elif not row.get("best_is_interior", False):
             return False, "the best point is not interior"
-        if self.basin and not row.get("basin_fits"):
-            return False, "the best points do not lie in one smooth basin"
-        return True, "one persistent interior maximum at the best point, in one smooth basin"
+        return True, ""
+
+    def _metric_count(self, row: Mapping[str, Any], noise: float) -> int | None:
+        """Interior maxima persisting at ``c N_L`` on the data's graph in the basin model's own metric
+        (None: not in the row).
+
+        On an ill-conditioned or valley-shaped basin the graph in normalised coordinates links floor
+        points to wall points, and each floor point is a persistent graph maximum although the values
+        are one concave bowl within the noise (``tao_opt.topology.basin.metric_persistence``).
+        """
+        prominences = row.get("metric_prominences")
+        if prominences is None:
+            return None
+        eps = self.noise_multiple * noise
+        return sum(1 for p in prominences if float(p) > 2.0 * eps)
 
     def _sparse_points(self, run: RunView, row: Mapping[str, Any]) -> int | None:
         """The data size below which the elite condition applies with ``elite="sparse"`` (None: N unknown)."""
@@ -310,6 +333,10 @@ class TopologyConvergence(StopRule):
             "basin_flat": last.get("basin_flat"),
             "stall_required": stall,
         }
+        whole_count = self._count(last, noise)
+        by_basin = not (whole_count is not None and self._single_on_whole_data(last, whole_count)[0])
+        figures["count"] = "basin metric" if by_basin else self.curve
+        figures["persistent_metric"] = self._metric_count(last, noise)
         depth = last.get("depth")
         sense = "maximum" if run.maximize else "minimum"
         level_words = (
@@ -327,10 +354,16 @@ class TopologyConvergence(StopRule):
             )
             if last.get("basin_flat"):
                 basin_words += f" (its curvature is within the noise along {last.get('basin_flat')} direction(s))"
+        count_words = (
+            f"count: the data's neighbourhood graph in the basin model's own metric, 1 persistent; in normalised "
+            f"coordinates the {self.curve} curve counts {whole_count}"
+            if by_basin
+            else f"count: {self.curve} curve, "
+            f"{last.get('persistent_exact') if self.curve == 'exact' else last.get('persistent_erm')} persistent"
+        )
         message = (
             f"for {k} consecutive generation{'s' if k > 1 else ''} exactly one interior {sense} persisted at eps = "
-            f"{self.noise_multiple:g} N_L = {eps:.3g} ({level_words}; count: {self.curve} curve, "
-            f"{last.get('persistent_exact') if self.curve == 'exact' else last.get('persistent_erm')} persistent) "
+            f"{self.noise_multiple:g} N_L = {eps:.3g} ({level_words}; {count_words}) "
             f"and it is the best point (value {now:.6g}, depth {depth if depth is not None else 'unknown'}, "
             f"{last.get('n_points')} points){basin_words}"
             + (f"; the best value improved by {improvement:.3g} < N_L over those generations" if stall else "")

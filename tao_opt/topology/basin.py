@@ -26,6 +26,7 @@ from scipy import stats
 from scipy.spatial import cKDTree
 
 from tao_opt.topology.noise import CLOSE_FRACTION, MIN_TREND_PAIRS, corrected_close_pair_level, repeat_noise
+from tao_opt.topology.persistence import PersistenceDiagram, knn_graph_edges, superlevel_persistence
 
 __all__ = [
     "LocalNoise",
@@ -35,6 +36,7 @@ __all__ = [
     "local_noise_level",
     "quadratic_basin",
     "widening_basin",
+    "metric_persistence",
     "MIN_REPEAT_DOF",
     "BASIN_ALPHA",
     "DETERMINISTIC_FIT_RTOL",
@@ -70,6 +72,10 @@ LOCATE_VALUE = 1.0
 BASIN_WIDENING = (2, 4)
 #: Draws of the coefficients' sampling error that bound the curvature noise alone can make.
 BEND_DRAWS = 400
+#: Smallest curvature of the model's metric, relative to the steepest (flat directions keep a little length).
+METRIC_FLOOR = 1e-6
+#: Most prominences a history row keeps (largest first), so that a stop rule can recount at its eps.
+KEPT_PROMINENCES = 20
 #: sqrt(pi) / 2: turns a mean |difference of two evaluations| (N_L) into the noise standard deviation.
 LEVEL_TO_SD = math.sqrt(math.pi) / 2.0
 
@@ -127,6 +133,13 @@ class BasinFit:
             When the strict location test fails and some, not all, are flat, the maximum is
             located over the others and the model must change by at most
             :data:`LOCATE_VALUE` N_L along the flat ones.
+        rows: the fitted points' rows (into ``U`` and ``J``), best first.
+        center, scale, metric: the model's own metric: a point ``u`` maps to
+            ``((u - center) / scale) @ metric``, ``metric = V |lambda|^(1/2)`` with
+            ``H = V diag(lambda) V'`` the fitted Hessian (scaled coordinates). A concave
+            quadratic is a round bowl there, so a neighbourhood graph links points along an
+            ill-conditioned basin's floor, not across its walls (:func:`metric_persistence`).
+            None when not fitted.
     """
 
     n_points: int
@@ -143,6 +156,10 @@ class BasinFit:
     slope_chi2: float = math.nan
     sloped: bool = False
     flat_dims: int = 0
+    rows: tuple[int, ...] = ()
+    center: np.ndarray | None = None
+    scale: np.ndarray | None = None
+    metric: np.ndarray | None = None
 
 
 def repeat_target_dof(n_dims: int) -> int:
@@ -322,6 +339,10 @@ def quadratic_basin(
     H = _hessian(coef, n, full)
     lam, V = np.linalg.eigh(H)
     concave = bool(np.all(lam < 0))
+    # the model's metric; a direction flatter than 1e-6 of the steepest keeps that floor (no collapse)
+    curv = np.abs(lam)
+    curv = np.maximum(curv, METRIC_FLOOR * curv.max()) if curv.max() > 0 else np.ones(n)
+    metric = V * np.sqrt(curv)
     optimum = None
     inside = False
     d_opt = np.zeros(n)
@@ -381,6 +402,10 @@ def quadratic_basin(
         slope_chi2,
         sloped,
         flat_dims,
+        tuple(int(r) for r in elite),
+        center,
+        scale,
+        metric,
     )
 
 
@@ -491,6 +516,31 @@ def _flat_tolerant(
     if float(np.median(lost)) > tol:
         return None
     return x0
+
+
+def metric_persistence(fit: BasinFit, U: np.ndarray, J: np.ndarray, k: int) -> PersistenceDiagram | None:
+    """The superlevel persistence of all the values ``J`` on the ``k``-nearest-neighbour graph of the
+    points ``U`` in the fitted model's own metric (``fit.metric``; None when not fitted).
+
+    The data's graph in normalised coordinates links a point on an ill-conditioned basin's floor to
+    points on its walls, which are lower by the landscape, not by the noise: each such point is a
+    graph maximum of large prominence although the values are one concave bowl within the noise. In
+    the model's metric the bowl is round and the graph links points along the floor. The metric is a
+    linear map of the whole data, so a valley between two peaks keeps its low points and its peaks
+    stay apart (the paper's anti-noise persistence on another graph of the same data; the stability
+    bound of :mod:`tao_opt.topology.persistence` holds on any graph).
+
+    Args:
+        fit: a :class:`BasinFit` of (a part of) the same data.
+        U: (M, N) points, the normalised coordinates the fit was made in.
+        J: (M,) values (higher is better).
+        k: neighbours per point (``>= N + 1``; capped at M - 1).
+    """
+    if fit.metric is None or fit.center is None or fit.scale is None or np.shape(U)[0] < 2:
+        return None
+    Y = ((np.asarray(U, dtype=float) - fit.center) / fit.scale) @ fit.metric
+    edges = knn_graph_edges(Y, max(1, min(int(k), Y.shape[0] - 1)))
+    return superlevel_persistence(np.asarray(J, dtype=float), edges)
 
 
 def widening_basin(
