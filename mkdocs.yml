@@ -100,6 +100,8 @@ nav:
   - Benchmarks:
       - benchmarks/index.md
       - Stop-rule suite: benchmarks/suite.md
+      - "Tuning of 0024: before": benchmarks/tuning-0024-before.md
+      - "Tuning of 0024: after": benchmarks/tuning-0024.md
       - Stopping against a fixed budget: benchmarks/stopping.md
       - Corner optimum: benchmarks/corner.md
       - Ellipsoid with additive noise: benchmarks/ellipsoid-noise.md
@@ -142,6 +144,7 @@ nav:
       - design/0021-final-confirmation.md
       - design/0022-quadratic-model-point.md
       - design/0023-narrowing-model-steps.md
+      - design/0024-basin-metric-count.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md

@@ -64,7 +64,16 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from suite_families import DIMS, FAMILIES, TUNING_FAMILIES, Objective, Problem, budget, make_problem  # noqa: E402
+from suite_families import (  # noqa: E402
+    DIMS,
+    FAMILIES,
+    OFF_SUITE_FAMILIES,
+    TUNING_FAMILIES,
+    Objective,
+    Problem,
+    budget,
+    make_problem,
+)
 
 METHODS = ("pipeline", "ga-full", "cma", "pymoo")
 STREAMS = {"pipeline": 1, "ga-full": 1, "cma": 2, "pymoo": 3}
@@ -497,9 +506,10 @@ def _families(text: str) -> list[str]:
     if text == "held-out":
         return [f for f in FAMILIES if f not in TUNING_FAMILIES]
     names = [t.strip() for t in text.split(",") if t.strip()]
-    unknown = [n for n in names if n not in FAMILIES]
+    unknown = [n for n in names if n not in FAMILIES and n not in OFF_SUITE_FAMILIES]
     if unknown:
-        raise SystemExit(f"--families: unknown {unknown}; choose from {list(FAMILIES)}, 'all', 'tuning', 'held-out'")
+        raise SystemExit(f"--families: unknown {unknown}; choose from {list(FAMILIES)}, 'all', 'tuning', 'held-out', "
+                         f"or, for tuning only, {list(OFF_SUITE_FAMILIES)}")
     return names
 
 

@@ -63,7 +63,7 @@ import numpy as np
 from scipy import optimize
 
 __all__ = [
-    "LANDSCAPES", "NOISE_MODELS", "FAMILIES", "TUNING_FAMILIES", "DIMS", "BOX", "NoiseModel", "Family",
+    "LANDSCAPES", "NOISE_MODELS", "FAMILIES", "TUNING_FAMILIES", "OFF_SUITE_FAMILIES", "DIMS", "BOX", "NoiseModel", "Family",
     "Problem", "Objective", "budget", "make_problem",
 ]
 
@@ -192,6 +192,18 @@ FAMILIES: dict[str, Family] = {
 
 # the families a tuning may look at (about a third); the others are held out for reporting only
 TUNING_FAMILIES = ("sphere-distance", "rosenbrock-lognormal", "peaks-additive")
+
+# pairs outside the suite, for tuning only (never in its report): a landscape of the suite under another
+# noise model, so that a rule tuned here meets the suite's own pairs unseen
+OFF_SUITE_FAMILIES: dict[str, Family] = {
+    fam.name: fam
+    for fam in (
+        Family("ellipsoid-additive", "ellipsoid", "additive"),
+        Family("ellipsoid-none", "ellipsoid", "none"),
+        Family("peaks-linear", "peaks", "linear"),
+        Family("peaks-none", "peaks", "none"),
+    )
+}
 
 
 # ---------------------------------------------------------------------------------------------- landscapes
@@ -339,11 +351,11 @@ def make_problem(family: str, dim: int, seed: int) -> Problem:
     Raises:
         KeyError: unknown family. ValueError: ``dim`` < 1.
     """
-    if family not in FAMILIES:
-        raise KeyError(f"unknown family {family!r}; choose from {sorted(FAMILIES)}")
+    if family not in FAMILIES and family not in OFF_SUITE_FAMILIES:
+        raise KeyError(f"unknown family {family!r}; choose from {sorted(FAMILIES)} or {sorted(OFF_SUITE_FAMILIES)}")
     if int(dim) != dim or dim < 1:
         raise ValueError(f"dim must be an integer >= 1, got {dim!r}")
-    fam = FAMILIES[family]
+    fam = FAMILIES[family] if family in FAMILIES else OFF_SUITE_FAMILIES[family]
     n = int(dim)
     rng = np.random.default_rng([_key(fam.landscape), n, int(seed)])
     params: dict = {}

@@ -21,17 +21,22 @@ point lies. The rules, in the order they are applied (first match wins):
    gives a negative slope there). This comes before the multimodality rules: a
    GA packed against a box face leaves clusters along it that look like
    separate maxima.
-4. ``continue-ga`` when more than ``max_multistart`` (default 5) interior maxima
+4. ``gradient-ascent`` from an interior best point when the count is not one
+   but ``persistent_metric`` is: one maximum persists on the data's graph in the
+   metric of a quadratic basin model that fits the best points (an
+   ill-conditioned basin's floor points, linked to its walls in normalised
+   coordinates, are not separate maxima there; design record 0024).
+5. ``continue-ga`` when more than ``max_multistart`` (default 5) interior maxima
    persist: a multimodal landscape the GA has not resolved.
-5. ``multistart-gradient-ascent`` when 2 to ``max_multistart`` interior maxima
+6. ``multistart-gradient-ascent`` when 2 to ``max_multistart`` interior maxima
    persist: one local ascent from each (starts: those maxima, best first).
-6. ``ridgeline-extrapolation`` when the best point is one-sided (on the
+7. ``ridgeline-extrapolation`` when the best point is one-sided (on the
    boundary of the sampled data) and at most one interior maximum persists
    (rule 3 did not apply): better values probably lie outside the data. Near
    the box, the ridgeline may end on it at once (``at-bounds``).
-7. ``gradient-ascent`` when exactly one interior maximum persists and it is the
+8. ``gradient-ascent`` when exactly one interior maximum persists and it is the
    best point: the GA can stop, a local method finishes the job.
-8. ``continue-ga`` otherwise (no maximum stands out of the noise).
+9. ``continue-ga`` otherwise (no maximum stands out of the noise).
 
 All distances are in normalised coordinates (the unit box of the search
 space, or of the data range when the report has no bounds).

@@ -283,7 +283,10 @@ class TopologyMonitor:
             separately; ``min_points``, at most M; user's sign), which the stop rule reads as a noise-averaged
             measure of progress; ``verdict``
             (``"too-sparse"``, ``"no-noise-level"`` or ``"analysed"``);
-            ``analysis_seconds``.
+            ``analysis_seconds``; the near-best fields (``noise_local``, ``basin_*``,
+            ``metric_prominences``: prominences of the maxima on the data's graph in the
+            basin model's own metric, largest first, at most 20, None when no model is
+            fitted; ``replicate_x``, ``best_x``).
 
         Raises:
             ValueError: non-finite or mis-shaped data (from the analysis), a bad space.

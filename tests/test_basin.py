@@ -196,3 +196,21 @@ def test_repeats_at_the_best_point_measure_the_noise_there_where_it_grows_away(s
     local = local_noise_level(m.X, m.y, m.counts, m.spread, elite_indices(m.y, 30))
     assert local.method == "repeats near the best" and local.dof >= 5
     assert local.level < 2 * level_of(float(sd[order[1:6]].max()))
+
+
+def test_metric_persistence_needs_a_fitted_model_and_keeps_every_value():
+    """No model (too few points): no metric and no count. A fitted model maps all the data: the diagram
+    has the values' range as the top prominence, as the normalised graph's does."""
+    from tao_opt.topology.basin import metric_persistence
+
+    rng = np.random.default_rng(0)
+    U = rng.random((4, 2))
+    few = quadratic_basin(U, bowl(U), elite_indices(bowl(U), 4), 0.01)
+    assert few.metric is None and metric_persistence(few, U, bowl(U), 24) is None
+    U = rng.random((200, 2))
+    J = bowl(U) + 0.001 * rng.standard_normal(200)
+    fit = quadratic_basin(U, J, elite_indices(J, 60), level_of(0.001))
+    diagram = metric_persistence(fit, U, J, 24)
+    assert fit.fits and diagram is not None
+    assert diagram.prominence[0] == pytest.approx(np.ptp(J))
+    assert int(diagram.peaks[0]) == int(np.argmax(J))

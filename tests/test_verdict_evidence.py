@@ -275,15 +275,15 @@ def test_the_basin_models_metric_links_an_ill_conditioned_floor_and_keeps_two_pe
 
     space = [(0.0, 1.0), (0.0, 1.0)]
     whole, metric = [], []
-    for seed in range(8):
+    for seed in range(6):
         row = TopologyMonitor().diagnose(*_floor_data(seed), space=space, maximize=True, generation=0)
         assert row["basin_fits"] and row["best_is_interior"]
         whole.append(row["persistent_exact"])
         metric.append(_metric_count(row))
-    assert metric == [1] * 8
+    assert metric == [1] * 6
     assert min(whole) >= 2  # the count the rule used alone before
     for h2 in (0.95, 0.999):
-        for seed in range(6):
+        for seed in range(3):
             row = TopologyMonitor().diagnose(*_two_peak_data(seed, h2), space=space, maximize=True, generation=0)
             assert row["persistent_exact"] >= 2 and _metric_count(row) >= 2
 

@@ -39,7 +39,11 @@ class TopologyConvergence(StopRule):
     model of the best points that fits them within the noise with its maximum
     inside them (``basin_fits``): the evidence a single-basin verdict needs on
     sparse or GA-concentrated data, where the neighbourhood-graph count is
-    trivially one. With ``stall=True`` the best value must also have improved
+    trivially one. With the basin test, exactly one maximum persisting on the data's
+    graph in the fitted basin model's own metric (the row's ``metric_prominences``)
+    also agrees when the best point is interior: on an ill-conditioned basin the
+    normalised graph links floor points to the walls and counts each as a maximum
+    (design record 0024). With ``stall=True`` the best value must also have improved
     by less than N_L across the window (and, while the elite condition applies,
     the mean of the ``5 (N + 1)`` best values by less than
     ``elite_tolerance * N_L``); noise-free rows (exact repeats, or
