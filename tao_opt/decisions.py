@@ -84,6 +84,9 @@ DEFAULT_NOISE_MULTIPLE = 2.0
 #: At most this many persistent interior maxima get one local ascent each; more
 #: means the GA has not resolved the landscape yet.
 DEFAULT_MAX_MULTISTART = 5
+#: Noise sources a verdict may decide with: measured near the best point, given by the user, or the
+#: noise-free tolerance (not a whole-data fallback: real noise is rarely constant).
+LOCAL_NOISE_SOURCES = ("local", "user", "deterministic")
 #: Default minimum number of cleaned points before any verdict: this many times N + 1
 #: (a maximum needs N + 1 lower neighbours; five such neighbourhoods is the least
 #: data on which "one maximum" means anything).

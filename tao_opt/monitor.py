@@ -34,6 +34,7 @@ from tao_opt.decisions import (
     CURVES,
     DEFAULT_MAX_MULTISTART,
     DEFAULT_NOISE_MULTIPLE,
+    LOCAL_NOISE_SOURCES,
     Advice,
     LandscapeFacts,
     Recommendation,
@@ -46,8 +47,11 @@ from tao_opt.space import SearchSpace, as_space
 from tao_opt.topology.basin import (
     KEPT_PROMINENCES,
     BasinFit,
+    dips_between,
     elite_indices,
+    metric_coordinates,
     metric_persistence,
+    quadratic_basin,
     repeat_target_dof,
     widening_basin,
 )
@@ -67,6 +71,9 @@ logger = logging.getLogger("tao_opt.monitor")
 
 #: Random directions of the monitor's warm-started depth search (see TopologyMonitor._depth_of_best).
 _MONITOR_DIRECTIONS = 200
+
+#: Widenings (factors of the basin test's points) the metric count may fit, to hold every persistent maximum.
+CONTAINING_WIDENING = (2, 4, 8)
 
 #: The fields of a diagnostics row (all JSON-serialisable; None when unknown).
 ROW_FIELDS = (
@@ -113,6 +120,7 @@ ROW_FIELDS = (
     "basin_points",
     "basin_flat",
     "metric_prominences",
+    "persistent_metric",
     "replicate_x",
     "n_repeats",
     "best_x",
@@ -323,10 +331,10 @@ class TopologyMonitor:
                 min_points if n_distinct is None else max(min_points, n_dims + 2),
             )
         else:
-            basin, replicate_x, prominences = self._near_the_best(report, min_points)
             facts = landscape_facts(report, noise_multiple=self.noise_multiple, curve=self.curve, min_points=min_points)
-            if basin.fits and prominences is not None and facts.eps is not None:
-                facts = replace(facts, persistent_metric=sum(1 for p in prominences if p > 2.0 * facts.eps))
+            basin, replicate_x, metric = self._near_the_best(report, min_points, facts)
+            if metric is not None and facts.noise_source in LOCAL_NOISE_SOURCES:
+                facts = replace(facts, persistent_metric=metric[1])
             self.last_report = report
             if facts.n_points < min_points:
                 verdict = "too-sparse"
@@ -364,14 +372,17 @@ class TopologyMonitor:
         row = _row(facts, advice, verdict, self.last_report)
         row["elite_size"], row["elite_mean"] = _elite(y_arr, maximize, min_points)
         if self.last_report is not None:
-            row.update(_near_best_fields(self.last_report, basin, replicate_x, prominences))
+            row.update(_near_best_fields(self.last_report, basin, replicate_x, metric))
         row["analysis_seconds"] = time.perf_counter() - t0
         logger.debug("generation %s diagnostics: %s", generation, row)
         return row
 
-    def _near_the_best(self, report: Any, min_points: int) -> tuple[BasinFit, list[list[float]], list[float] | None]:
-        """The basin test, the repeats to ask for, and the prominences of the interior maxima on the data's
-        graph in the basin model's own metric, from the report's cleaned data and noise levels."""
+    def _near_the_best(
+        self, report: Any, min_points: int, facts: LandscapeFacts
+    ) -> tuple[BasinFit, list[list[float]], tuple[list[float], int] | None]:
+        """The basin test, the repeats to ask for, and the prominences of the maxima on the data's graph in
+        the metric of a basin model that holds every persistent maximum (None: no such model), from the
+        report's cleaned data and noise levels."""
         J = np.asarray(report.y, dtype=float) * (1.0 if report.maximize else -1.0)
         # an exact power-of-two rescaling, as analyze() makes: the fit squares the values (1e160 overflows)
         shift = power_of_two_shift(J)
@@ -395,7 +406,9 @@ class TopologyMonitor:
         basin = widening_basin(U, J, default_basin_size(n_dims), fit_level, fit_dof)
         budget = default_replicate_budget(n_dims) if self.replicate_budget is None else self.replicate_budget
         replicate_x = _replicates(report, elite_indices(J, min_points), budget, user_noise=self.noise_level is not None)
-        return basin, replicate_x, _metric_prominences(report, U, J, basin, shift)
+        counted = _containing_basin(U, J, basin, fit_level, fit_dof, facts)
+        metric = None if counted is None else _metric_count(report, U, J, counted, shift, facts)
+        return basin, replicate_x, metric
 
     def _depth_of_best(self, report: Any) -> int | None:
         """Halfspace depth of the report's best point (normalised coordinates).
@@ -469,22 +482,63 @@ def _kept(prominences: np.ndarray) -> list[float]:
     return [float(p) for p in np.sort(np.asarray(prominences, dtype=float))[::-1][:KEPT_PROMINENCES]]
 
 
-def _metric_prominences(report: Any, U: np.ndarray, J: np.ndarray, basin: BasinFit, shift: int) -> list[float] | None:
-    """Prominences (objective units, largest first) of the maxima on the data's graph in the
-    basin model's own metric, but for the one-sided ones (:func:`~tao_opt.topology.basin.metric_persistence`); None when not fitted.
+def _containing_basin(
+    U: np.ndarray, J: np.ndarray, basin: BasinFit, level: float | None, dof: int | None, facts: LandscapeFacts
+) -> BasinFit | None:
+    """The basin fit whose metric the maxima are counted in: ``basin`` when it fits and its points hold every
+    maximum persisting in normalised coordinates (``facts.persistent``), else the first fit of
+    :data:`CONTAINING_WIDENING` times as many best points that holds them and still fits (one smooth
+    basin: within the noise, a shape, its maximum located); None when no such fit exists.
+
+    A model fitted to a part of the data gives a metric for that part only: along a narrow floor it
+    squeezes the floor's direction, and a graph there would step over a dip between two maxima of the
+    floor that the fitted points do not reach. A fit that holds both maxima fits across the dip, and a
+    dip beyond the noise breaks it."""
+    if not basin.fits:
+        return None
+    wanted = set(int(r) for r in facts.persistent)
+    size = basin.n_points
+    fit = basin
+    for factor in (1, *CONTAINING_WIDENING):
+        if factor > 1:
+            if factor * size > J.size:
+                return None
+            fit = quadratic_basin(U, J, elite_indices(J, factor * size), level, dof)
+            if not fit.fits:
+                return None
+        if wanted <= set(fit.rows):
+            return fit
+    return None
+
+
+def _metric_count(
+    report: Any, U: np.ndarray, J: np.ndarray, basin: BasinFit, shift: int, facts: LandscapeFacts
+) -> tuple[list[float], int] | None:
+    """The maxima on the data's graph in the basin model's own metric: their prominences (objective units,
+    largest first, one-sided maxima left out) and the count at the facts' eps, with every maximum that
+    persists in normalised coordinates and is cut off from the best point by a dip along the segment
+    between them (:func:`~tao_opt.topology.basin.dips_between`) added: a graph in a metric fitted to part
+    of the data may step over a dip that the fitted points do not reach. None when not fitted.
     ``J`` is scaled by ``2^-shift``."""
-    diagram = metric_persistence(basin, U, J, default_graph_k(U.shape[1]))
-    if diagram is None:
+    tie = float(getattr(report, "tie_tol", 0.0) or 0.0) * float(np.ptp(J))  # the analysis's tie tolerance
+    diagram = metric_persistence(basin, U, J, default_graph_k(U.shape[1]), tie=tie)
+    Y = metric_coordinates(basin, U)
+    if diagram is None or Y is None or facts.eps is None:
         return None
     # every graph maximum counts but those the analysis found one-sided (the count of the rules): a peak
     # of this graph that is no maximum in normalised coordinates still counts, so the count is never lowered
     one_sided = {int(m.index) for m in report.maxima if m.kind == "one-sided"}
     keep = np.array([int(p) not in one_sided for p in diagram.peaks], dtype=bool)
-    return _kept(np.ldexp(np.asarray(diagram.prominence, dtype=float)[keep], shift)) if keep.size else []
+    prominences = np.ldexp(np.asarray(diagram.prominence, dtype=float), shift)
+    eps = float(np.ldexp(facts.eps, -shift))
+    alive = {int(p) for p, q, k in zip(diagram.peaks, diagram.prominence, keep) if k and q > 2.0 * eps}
+    best = int(report.best_index)
+    cut_off = [m for m in facts.persistent if m != best and m not in alive and dips_between(Y, J, m, best, 2.0 * eps)]
+    return _kept(prominences[keep]), len(alive) + len(cut_off)
 
 
 def _near_best_fields(
-    report: Any, basin: BasinFit, replicate_x: list[list[float]], prominences: list[float] | None
+    report: Any, basin: BasinFit, replicate_x: list[list[float]], metric: tuple[list[float], int] | None
 ) -> dict[str, Any]:
     noise = report.noise
     glob = _global_level(report)
@@ -503,7 +557,7 @@ def _near_best_fields(
         "basin_model": basin.model,
         "basin_points": basin.n_points,
         "basin_flat": basin.flat_dims,
-        "metric_prominences": prominences,
+        "metric_prominences": None if metric is None else metric[0],
         "replicate_x": replicate_x,
         "best_x": [float(v) for v in report.X[int(report.best_index)]],
     }
@@ -569,6 +623,7 @@ def _row(f: LandscapeFacts, advice: Advice, verdict: str, report: Any) -> dict[s
         "eps": f.eps,
         "curve": f.curve,
         "persistent_exact": f.persistent_exact,
+        "persistent_metric": f.persistent_metric,
         "persistent_erm": f.persistent_erm,
         "persistent_one_sided_exact": one_sided,
         "erm_converged": erm_converged,

@@ -263,14 +263,26 @@ def _two_peak_data(seed: int, h2: float) -> tuple[np.ndarray, np.ndarray]:
     return U, f(U) + 0.003 * rng.standard_normal(len(U))
 
 
-def _metric_count(row: dict[str, Any]) -> int:
-    return sum(1 for p in row["metric_prominences"] if p > 2 * row["eps"])
+def _dip_data(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Two maxima along one narrow floor (cross-floor curvature 3,000), 0.05 apart in height, a dip of 0.3
+    between them (100 times the noise sd 0.003), 6 repeats of the best: a metric fitted to the best points
+    squeezes the floor's direction, and its graph steps over the dip."""
+    rng = np.random.default_rng(seed)
+    U = np.c_[rng.uniform(0.1, 0.9, 600), 0.5 + 0.01 * rng.standard_normal(600)]
+
+    def f(P: np.ndarray) -> np.ndarray:
+        x, y = P.T
+        return np.where(x < 0.55, 1.0, 0.95) - 0.3 * np.exp(-(((x - 0.55) / 0.04) ** 2)) - 3000 * (y - 0.5) ** 2 \
+            - 0.05 * (x - 0.3) ** 2
+
+    U = np.vstack([U, np.repeat(U[np.argmax(f(U))][None], 6, axis=0)])
+    return U, f(U) + 0.003 * rng.standard_normal(len(U))
 
 
-def test_the_basin_models_metric_links_an_ill_conditioned_floor_and_keeps_two_peaks_apart():
+def test_the_basin_models_metric_links_an_ill_conditioned_floor_and_keeps_separate_maxima_apart():
     """On the floor of an ill-conditioned bowl the graph in normalised coordinates links floor points to
-    the walls: 2 to 5 persistent maxima at 2 N_L for one basin. On the data's graph in the fitted model's
-    metric one persists, in each of 8 seeds. Two peaks separated by a valley keep 2 or more there."""
+    the walls: 2 to 5 persistent maxima at 2 N_L for one basin. In the fitted model's metric one persists,
+    in each of 6 seeds. Two round peaks, and two maxima behind a dip along one floor, never count one."""
     from tao_opt.monitor import TopologyMonitor
 
     space = [(0.0, 1.0), (0.0, 1.0)]
@@ -279,13 +291,15 @@ def test_the_basin_models_metric_links_an_ill_conditioned_floor_and_keeps_two_pe
         row = TopologyMonitor().diagnose(*_floor_data(seed), space=space, maximize=True, generation=0)
         assert row["basin_fits"] and row["best_is_interior"]
         whole.append(row["persistent_exact"])
-        metric.append(_metric_count(row))
+        metric.append(row["persistent_metric"])
     assert metric == [1] * 6
     assert min(whole) >= 2  # the count the rule used alone before
-    for h2 in (0.95, 0.999):
-        for seed in range(3):
-            row = TopologyMonitor().diagnose(*_two_peak_data(seed, h2), space=space, maximize=True, generation=0)
-            assert row["persistent_exact"] >= 2 and _metric_count(row) >= 2
+    separate = [_two_peak_data(seed, h2) for h2 in (0.95, 0.999) for seed in range(3)]
+    separate += [_dip_data(seed) for seed in range(6)]
+    for U, J in separate:
+        row = TopologyMonitor().diagnose(U, J, space=space, maximize=True, generation=0)
+        assert row["persistent_exact"] >= 2 and row["persistent_metric"] != 1
+        assert row["recommendation"] != "gradient-ascent"
 
 
 def test_a_single_maximum_in_the_basin_metric_stops_and_says_which_count_decided():
@@ -295,7 +309,7 @@ def test_a_single_maximum_in_the_basin_metric_stops_and_says_which_count_decided
             "noise_source": "local", "persistent_exact": 4, "persistent_erm": 4, "best_is_interior": True,
             "best_is_persistent_maximum": True, "basin_fits": True, "basin_points": 30,
             "basin_model": "full quadratic", "basin_ratio": 1.0, "best_value": 1.0, "interior_prominences": [0.5] * 4,
-            "metric_prominences": [0.5, 0.01], "depth": None,
+            "metric_prominences": [0.5, 0.01], "persistent_metric": 1, "depth": None,
         }
         for g in range(3)
     ]
@@ -304,6 +318,8 @@ def test_a_single_maximum_in_the_basin_metric_stops_and_says_which_count_decided
     assert reason is not None and reason.figures["count"] == "basin metric"
     assert reason.figures["persistent_metric"] == 1
     assert "basin model's own metric, 1 persistent" in reason.message and "exact curve counts 4" in reason.message
-    # a second maximum persisting in that metric (prominence 0.02 > 2 eps), or no basin: no stop
-    for change in ({"metric_prominences": [0.5, 0.02]}, {"basin_fits": False}, {"best_is_interior": False}):
+    assert TopologyConvergence(noise_multiple=3.0).check(view) is None  # the row's count is at c = 2
+    # a second maximum there, no basin, an interior best point missing, or a row at another N_L: no stop
+    for change in ({"persistent_metric": 2}, {"basin_fits": False}, {"best_is_interior": False},
+                   {"persistent_metric": None}):
         assert TopologyConvergence().check(Run([{**r, **change} for r in rows])) is None

@@ -28,7 +28,9 @@ class FewMaximaConvergence(StopRule):
     between 2 and ``max_multistart``, the same count in every row of the
     window, a best point that is interior (``best_is_interior``), N_L measured
     near the best point, and a basin test at the best maximum that passes
-    (``basin_fits``). The rule says stop when the last ``generations`` rows agree
+    (``basin_fits``), unless one maximum persists in that basin model's metric
+    (``persistent_metric`` 1: one basin's floor, which the single-maximum rule
+    decides; design record 0024). The rule says stop when the last ``generations`` rows agree
     and the best value improved by at most N_L (the last row's; the relative
     tolerance on noise-free data) across them, so ``generations + 1``
     completed generations are needed.
@@ -75,6 +77,8 @@ class FewMaximaConvergence(StopRule):
             return None
         if not row_value(row, "basin_fits", False):
             return None  # the best maximum must lie in one smooth basin (see TopologyConvergence)
+        if row_value(row, "persistent_metric") == 1:
+            return None  # one basin's floor in the basin model's metric: the single-maximum rule's case (0024)
         return int(count)
 
     def check(self, run: RunView) -> StopReason | None:

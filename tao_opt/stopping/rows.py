@@ -9,13 +9,13 @@ from __future__ import annotations
 
 from typing import Any
 
+from tao_opt.decisions import LOCAL_NOISE_SOURCES as DECISION_NOISE_SOURCES
 from tao_opt.stopping.base import RunView
 
 __all__ = ["row_value", "window_stall", "local_noise_known", "LOCAL_NOISE_SOURCES"]
 
-#: Noise sources a verdict may decide with: measured near the best point, given by the user, or
-#: the noise-free tolerance (not a whole-data fallback: real noise is rarely constant).
-LOCAL_NOISE_SOURCES = ("local", "user", "deterministic")
+#: Noise sources a verdict may decide with (``tao_opt.decisions.LOCAL_NOISE_SOURCES``).
+LOCAL_NOISE_SOURCES = DECISION_NOISE_SOURCES
 
 
 def row_value(row: Any, key: str, default: Any = None) -> Any:

@@ -210,7 +210,7 @@ class TopologyConvergence(StopRule):
             return False, "the best points do not lie in one smooth basin"
         if whole:
             return True, "one persistent interior maximum at the best point, in one smooth basin"
-        if self.basin and self._metric_count(row, noise) == 1 and row.get("best_is_interior", False):
+        if count != 1 and self.basin and self._metric_count(row, noise) == 1 and row.get("best_is_interior", False):
             return True, "one persistent interior maximum, the best point, on the graph in the basin model's metric"
         return False, why
 
@@ -226,18 +226,21 @@ class TopologyConvergence(StopRule):
         return True, ""
 
     def _metric_count(self, row: Mapping[str, Any], noise: float) -> int | None:
-        """Interior maxima persisting at ``c N_L`` on the data's graph in the basin model's own metric
-        (None: not in the row).
+        """The row's ``persistent_metric``: maxima persisting at ``c N_L`` on the data's graph in the basin
+        model's own metric, with those a dip cuts off from the best point (None: not in the row, or the
+        row was computed at another c or N_L).
 
-        On an ill-conditioned or valley-shaped basin the graph in normalised coordinates links floor
-        points to wall points, and each floor point is a persistent graph maximum although the values
-        are one concave bowl within the noise (``tao_opt.topology.basin.metric_persistence``).
+        On an ill-conditioned basin the graph in normalised coordinates links floor points to wall
+        points, and each floor point is a persistent graph maximum although the values are one concave
+        bowl within the noise (``tao_opt.topology.basin.metric_persistence``, design record 0024).
         """
-        prominences = row.get("metric_prominences")
-        if prominences is None:
-            return None
-        eps = self.noise_multiple * noise
-        return sum(1 for p in prominences if float(p) > 2.0 * eps)
+        count = row.get("persistent_metric")
+        same_c = row.get("noise_multiple") is not None and math.isclose(
+            float(row["noise_multiple"]), self.noise_multiple, rel_tol=1e-9
+        )
+        row_noise = row.get("noise_level")
+        same_noise = row_noise is not None and math.isclose(float(row_noise), noise, rel_tol=1e-9)
+        return int(count) if count is not None and same_c and same_noise else None
 
     def _sparse_points(self, run: RunView, row: Mapping[str, Any]) -> int | None:
         """The data size below which the elite condition applies with ``elite="sparse"`` (None: N unknown)."""

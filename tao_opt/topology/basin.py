@@ -37,6 +37,8 @@ __all__ = [
     "quadratic_basin",
     "widening_basin",
     "metric_persistence",
+    "metric_coordinates",
+    "dips_between",
     "MIN_REPEAT_DOF",
     "BASIN_ALPHA",
     "DETERMINISTIC_FIT_RTOL",
@@ -74,6 +76,8 @@ BASIN_WIDENING = (2, 4)
 BEND_DRAWS = 400
 #: Smallest curvature of the model's metric, relative to the steepest (flat directions keep a little length).
 METRIC_FLOOR = 1e-6
+#: Stretches of a segment the dip test judges by their best point (:func:`dips_between`).
+DIP_BINS = 6
 #: Most prominences a history row keeps (largest first), so that a stop rule can recount at its eps.
 KEPT_PROMINENCES = 20
 #: sqrt(pi) / 2: turns a mean |difference of two evaluations| (N_L) into the noise standard deviation.
@@ -518,7 +522,9 @@ def _flat_tolerant(
     return x0
 
 
-def metric_persistence(fit: BasinFit, U: np.ndarray, J: np.ndarray, k: int) -> PersistenceDiagram | None:
+def metric_persistence(
+    fit: BasinFit, U: np.ndarray, J: np.ndarray, k: int, *, tie: float = 0.0
+) -> PersistenceDiagram | None:
     """The superlevel persistence of all the values ``J`` on the ``k``-nearest-neighbour graph of the
     points ``U`` in the fitted model's own metric (``fit.metric``; None when not fitted).
 
@@ -535,12 +541,50 @@ def metric_persistence(fit: BasinFit, U: np.ndarray, J: np.ndarray, k: int) -> P
         U: (M, N) points, the normalised coordinates the fit was made in.
         J: (M,) values (higher is better).
         k: neighbours per point (``>= N + 1``; capped at M - 1).
+        tie: the tie tolerance of the persistence (objective units, as the analysis's).
     """
-    if fit.metric is None or fit.center is None or fit.scale is None or np.shape(U)[0] < 2:
+    Y = metric_coordinates(fit, U)
+    if Y is None or Y.shape[0] < 2:
         return None
-    Y = ((np.asarray(U, dtype=float) - fit.center) / fit.scale) @ fit.metric
     edges = knn_graph_edges(Y, max(1, min(int(k), Y.shape[0] - 1)))
-    return superlevel_persistence(np.asarray(J, dtype=float), edges)
+    return superlevel_persistence(np.asarray(J, dtype=float), edges, tie=tie)
+
+
+def metric_coordinates(fit: BasinFit, U: np.ndarray) -> np.ndarray | None:
+    """The points ``U`` (normalised coordinates) in the fitted model's own metric (None when not fitted):
+    there the model's quadratic part is ``-|y - y*|^2 / 2`` in the values' units."""
+    if fit.metric is None or fit.center is None or fit.scale is None:
+        return None
+    return ((np.asarray(U, dtype=float) - fit.center) / fit.scale) @ fit.metric
+
+
+def dips_between(Y: np.ndarray, J: np.ndarray, a: int, b: int, depth: float) -> bool:
+    """Whether the data on the segment from point ``a`` to point ``b`` falls below both by more than ``depth``.
+
+    ``Y``: the points in a basin model's metric (:func:`metric_coordinates`); ``J``: their values. The
+    points within ``sqrt(depth / 2)`` of the segment are tested (there the model's bowl loses at most
+    ``depth / 4`` to the offset), in :data:`DIP_BINS` stretches along it. A concave function is at least
+    ``min(J_a, J_b)`` all along a segment, so a stretch whose *best* point is below that by more than
+    ``depth`` (twice eps, beyond any eps-perturbation) is a dip: ``a`` and ``b`` are two maxima, however
+    the neighbourhood graph links them. One low point is noise; a stretch with no high point is not.
+    """
+    Y = np.asarray(Y, dtype=float)
+    J = np.asarray(J, dtype=float)
+    d = Y[b] - Y[a]
+    length2 = float(d @ d)
+    if length2 == 0:
+        return False
+    t = ((Y - Y[a]) @ d) / length2
+    off = Y - (Y[a] + np.clip(t, 0.0, 1.0)[:, None] * d)
+    near = (np.einsum("ij,ij->i", off, off) <= depth / 2.0) & (t > 0.0) & (t < 1.0)
+    near[[a, b]] = False
+    if not near.any():
+        return False
+    stretch = np.minimum((t[near] * DIP_BINS).astype(int), DIP_BINS - 1)
+    best = np.full(DIP_BINS, -np.inf)
+    np.maximum.at(best, stretch, J[near])
+    seen = np.isfinite(best)
+    return bool(np.any(best[seen] < min(J[a], J[b]) - depth))
 
 
 def widening_basin(
