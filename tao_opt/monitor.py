@@ -28,6 +28,7 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from tao_opt.analysis import NOISE_ESTIMATORS, TooFewDistinctPoints, analyze, power_of_two_shift
 from tao_opt.decisions import (
@@ -49,8 +50,8 @@ from tao_opt.topology.basin import (
     BasinFit,
     dips_between,
     elite_indices,
-    metric_coordinates,
     metric_persistence,
+    model_values,
     quadratic_basin,
     repeat_target_dof,
     widening_basin,
@@ -516,14 +517,15 @@ def _metric_count(
 ) -> tuple[list[float], int] | None:
     """The maxima on the data's graph in the basin model's own metric: their prominences (objective units,
     largest first, one-sided maxima left out) and the count at the facts' eps, with every maximum that
-    persists in normalised coordinates and is cut off from the best point by a dip along the segment
-    between them (:func:`~tao_opt.topology.basin.dips_between`) added: a graph in a metric fitted to part
-    of the data may step over a dip that the fitted points do not reach. None when not fitted.
+    persists in normalised coordinates and is cut off from the best point by a dip below the model
+    (:func:`~tao_opt.topology.basin.dips_between`, within the fitted points' median distance to their
+    ``N + 1``-th neighbour of the segment) added: a graph in a metric fitted to the best points squeezes a
+    floor's direction and may step over a dip they do not reach. None when not fitted.
     ``J`` is scaled by ``2^-shift``."""
     tie = float(getattr(report, "tie_tol", 0.0) or 0.0) * float(np.ptp(J))  # the analysis's tie tolerance
     diagram = metric_persistence(basin, U, J, default_graph_k(U.shape[1]), tie=tie)
-    Y = metric_coordinates(basin, U)
-    if diagram is None or Y is None or facts.eps is None:
+    model = model_values(basin, U)
+    if diagram is None or model is None or facts.eps is None:
         return None
     # every graph maximum counts but those the analysis found one-sided (the count of the rules): a peak
     # of this graph that is no maximum in normalised coordinates still counts, so the count is never lowered
@@ -533,7 +535,15 @@ def _metric_count(
     eps = float(np.ldexp(facts.eps, -shift))
     alive = {int(p) for p, q, k in zip(diagram.peaks, diagram.prominence, keep) if k and q > 2.0 * eps}
     best = int(report.best_index)
-    cut_off = [m for m in facts.persistent if m != best and m not in alive and dips_between(Y, J, m, best, 2.0 * eps)]
+    fitted = U[np.asarray(basin.rows, dtype=int)]
+    k = min(U.shape[1] + 1, fitted.shape[0] - 1)
+    radius = float(np.median(cKDTree(fitted).query(fitted, k=k + 1)[0][:, k]))
+    residuals = J - model
+    cut_off = [
+        m
+        for m in facts.persistent
+        if m != best and m not in alive and dips_between(U, residuals, m, best, 2.0 * eps, radius)
+    ]
     return _kept(prominences[keep]), len(alive) + len(cut_off)
 
 

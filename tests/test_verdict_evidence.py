@@ -279,10 +279,25 @@ def _dip_data(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return U, f(U) + 0.003 * rng.standard_normal(len(U))
 
 
+def _trench_data(seed: int, width: float) -> tuple[np.ndarray, np.ndarray]:
+    """One narrow floor (cross-floor curvature 3,000) crossed by a trench 0.3 deep and ``width`` wide, so
+    two maxima within 2 to 3 eps of each other in height (a second review's counterexample)."""
+    rng = np.random.default_rng(seed)
+    U = np.c_[rng.uniform(0.1, 0.9, 600), 0.5 + 0.01 * rng.standard_normal(600)]
+
+    def f(P: np.ndarray) -> np.ndarray:
+        x, y = P.T
+        return 1.0 - 0.3 * np.exp(-(((x - 0.55) / width) ** 2)) - 3000 * (y - 0.5) ** 2 - 0.2 * (x - 0.3) ** 2
+
+    U = np.vstack([U, np.repeat(U[np.argmax(f(U))][None], 6, axis=0)])
+    return U, f(U) + 0.003 * rng.standard_normal(len(U))
+
+
 def test_the_basin_models_metric_links_an_ill_conditioned_floor_and_keeps_separate_maxima_apart():
     """On the floor of an ill-conditioned bowl the graph in normalised coordinates links floor points to
     the walls: 2 to 5 persistent maxima at 2 N_L for one basin. In the fitted model's metric one persists,
-    in each of 6 seeds. Two round peaks, and two maxima behind a dip along one floor, never count one."""
+    in each of 6 seeds. Two round peaks, two maxima behind a dip along one floor, and a floor crossed by
+    a narrow trench never count one there."""
     from tao_opt.monitor import TopologyMonitor
 
     space = [(0.0, 1.0), (0.0, 1.0)]
@@ -296,6 +311,7 @@ def test_the_basin_models_metric_links_an_ill_conditioned_floor_and_keeps_separa
     assert min(whole) >= 2  # the count the rule used alone before
     separate = [_two_peak_data(seed, h2) for h2 in (0.95, 0.999) for seed in range(3)]
     separate += [_dip_data(seed) for seed in range(6)]
+    separate += [_trench_data(seed, width) for seed, width in ((2, 0.04), (7, 0.03), (3, 0.01))]
     for U, J in separate:
         row = TopologyMonitor().diagnose(U, J, space=space, maximize=True, generation=0)
         assert row["persistent_exact"] >= 2 and row["persistent_metric"] != 1

@@ -39,6 +39,7 @@ __all__ = [
     "metric_persistence",
     "metric_coordinates",
     "dips_between",
+    "model_values",
     "MIN_REPEAT_DOF",
     "BASIN_ALPHA",
     "DETERMINISTIC_FIT_RTOL",
@@ -76,8 +77,6 @@ BASIN_WIDENING = (2, 4)
 BEND_DRAWS = 400
 #: Smallest curvature of the model's metric, relative to the steepest (flat directions keep a little length).
 METRIC_FLOOR = 1e-6
-#: Stretches of a segment the dip test judges by their best point (:func:`dips_between`).
-DIP_BINS = 6
 #: Most prominences a history row keeps (largest first), so that a stop rule can recount at its eps.
 KEPT_PROMINENCES = 20
 #: sqrt(pi) / 2: turns a mean |difference of two evaluations| (N_L) into the noise standard deviation.
@@ -144,6 +143,8 @@ class BasinFit:
             quadratic is a round bowl there, so a neighbourhood graph links points along an
             ill-conditioned basin's floor, not across its walls (:func:`metric_persistence`).
             None when not fitted.
+        coef: the model's coefficients in those scaled coordinates (:func:`model_values`), None when
+            not fitted.
     """
 
     n_points: int
@@ -164,6 +165,7 @@ class BasinFit:
     center: np.ndarray | None = None
     scale: np.ndarray | None = None
     metric: np.ndarray | None = None
+    coef: np.ndarray | None = None
 
 
 def repeat_target_dof(n_dims: int) -> int:
@@ -410,6 +412,7 @@ def quadratic_basin(
         center,
         scale,
         metric,
+        coef,
     )
 
 
@@ -558,33 +561,34 @@ def metric_coordinates(fit: BasinFit, U: np.ndarray) -> np.ndarray | None:
     return ((np.asarray(U, dtype=float) - fit.center) / fit.scale) @ fit.metric
 
 
-def dips_between(Y: np.ndarray, J: np.ndarray, a: int, b: int, depth: float) -> bool:
-    """Whether the data on the segment from point ``a`` to point ``b`` falls below both by more than ``depth``.
+def model_values(fit: BasinFit, U: np.ndarray) -> np.ndarray | None:
+    """The fitted model's values at the points ``U`` (normalised coordinates; None when not fitted)."""
+    if fit.coef is None or fit.center is None or fit.scale is None:
+        return None
+    D = (np.asarray(U, dtype=float) - fit.center) / fit.scale
+    return _design(D, fit.coef.size > 2 * D.shape[1] + 1) @ fit.coef
 
-    ``Y``: the points in a basin model's metric (:func:`metric_coordinates`); ``J``: their values. The
-    points within ``sqrt(depth / 2)`` of the segment are tested (there the model's bowl loses at most
-    ``depth / 4`` to the offset), in :data:`DIP_BINS` stretches along it. A concave function is at least
-    ``min(J_a, J_b)`` all along a segment, so a stretch whose *best* point is below that by more than
-    ``depth`` (twice eps, beyond any eps-perturbation) is a dip: ``a`` and ``b`` are two maxima, however
-    the neighbourhood graph links them. One low point is noise; a stretch with no high point is not.
+
+def dips_between(U: np.ndarray, residuals: np.ndarray, a: int, b: int, depth: float, radius: float) -> bool:
+    """Whether the data between points ``a`` and ``b`` falls below the basin model by more than ``depth``.
+
+    ``residuals``: the values less the fitted model's (:func:`model_values`) at the points ``U``
+    (normalised coordinates). The points within ``radius`` of the segment from ``a`` to ``b``, in their
+    order along it, are tested: two consecutive ones more than ``depth`` (twice eps) below the model are
+    a dip that the model, one concave bowl, does not have, so ``a`` and ``b`` are two maxima however a
+    neighbourhood graph links them. One low point alone is taken for noise.
     """
-    Y = np.asarray(Y, dtype=float)
-    J = np.asarray(J, dtype=float)
-    d = Y[b] - Y[a]
+    U = np.asarray(U, dtype=float)
+    d = U[b] - U[a]
     length2 = float(d @ d)
     if length2 == 0:
         return False
-    t = ((Y - Y[a]) @ d) / length2
-    off = Y - (Y[a] + np.clip(t, 0.0, 1.0)[:, None] * d)
-    near = (np.einsum("ij,ij->i", off, off) <= depth / 2.0) & (t > 0.0) & (t < 1.0)
+    t = ((U - U[a]) @ d) / length2
+    off = U - (U[a] + np.clip(t, 0.0, 1.0)[:, None] * d)
+    near = (np.einsum("ij,ij->i", off, off) <= radius * radius) & (t > 0.0) & (t < 1.0)
     near[[a, b]] = False
-    if not near.any():
-        return False
-    stretch = np.minimum((t[near] * DIP_BINS).astype(int), DIP_BINS - 1)
-    best = np.full(DIP_BINS, -np.inf)
-    np.maximum.at(best, stretch, J[near])
-    seen = np.isfinite(best)
-    return bool(np.any(best[seen] < min(J[a], J[b]) - depth))
+    low = (np.asarray(residuals, dtype=float)[near] < -depth)[np.argsort(t[near], kind="stable")]
+    return bool(np.any(low[1:] & low[:-1]))
 
 
 def widening_basin(
