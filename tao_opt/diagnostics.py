@@ -73,6 +73,7 @@ class GenerationDiagnostics(Mapping):
     basin_flat: int | None = None
     metric_prominences: tuple[float, ...] | list[float] | None = None
     persistent_metric: int | None = None
+    metric_points: int | None = None
     replicate_x: list[list[float]] | None = None
     best_x: list[float] | None = None
     extra: Mapping[str, Any] = field(default_factory=dict)

@@ -122,6 +122,7 @@ ROW_FIELDS = (
     "basin_flat",
     "metric_prominences",
     "persistent_metric",
+    "metric_points",
     "replicate_x",
     "n_repeats",
     "best_x",
@@ -380,7 +381,7 @@ class TopologyMonitor:
 
     def _near_the_best(
         self, report: Any, min_points: int, facts: LandscapeFacts
-    ) -> tuple[BasinFit, list[list[float]], tuple[list[float], int] | None]:
+    ) -> tuple[BasinFit, list[list[float]], tuple[list[float], int, int] | None]:
         """The basin test, the repeats to ask for, and the prominences of the maxima on the data's graph in
         the metric of a basin model that holds every persistent maximum (None: no such model), from the
         report's cleaned data and noise levels."""
@@ -514,13 +515,14 @@ def _containing_basin(
 
 def _metric_count(
     report: Any, U: np.ndarray, J: np.ndarray, basin: BasinFit, shift: int, facts: LandscapeFacts
-) -> tuple[list[float], int] | None:
+) -> tuple[list[float], int, int] | None:
     """The maxima on the data's graph in the basin model's own metric: their prominences (objective units,
     largest first, one-sided maxima left out) and the count at the facts' eps, with every maximum that
     persists in normalised coordinates and is cut off from the best point by a dip below the model
     (:func:`~tao_opt.topology.basin.dips_between`, within the fitted points' median distance to their
     ``N + 1``-th neighbour of the segment) added: a graph in a metric fitted to the best points squeezes a
-    floor's direction and may step over a dip they do not reach. None when not fitted.
+    floor's direction and may step over a dip they do not reach; and the model's number of points. None
+    when not fitted.
     ``J`` is scaled by ``2^-shift``."""
     tie = float(getattr(report, "tie_tol", 0.0) or 0.0) * float(np.ptp(J))  # the analysis's tie tolerance
     diagram = metric_persistence(basin, U, J, default_graph_k(U.shape[1]), tie=tie)
@@ -538,17 +540,19 @@ def _metric_count(
     fitted = U[np.asarray(basin.rows, dtype=int)]
     k = min(U.shape[1] + 1, fitted.shape[0] - 1)
     radius = float(np.median(cKDTree(fitted).query(fitted, k=k + 1)[0][:, k]))
-    residuals = J - model
+    # the residuals where the model puts a point among the fitted values (on the floor, not far down a wall
+    # where a fit of the best points extrapolates): a trench across the floor is there, the walls are not
+    residuals = np.where(model >= float(J[np.asarray(basin.rows, dtype=int)].min()), J - model, 0.0)
     cut_off = [
         m
         for m in facts.persistent
         if m != best and m not in alive and dips_between(U, residuals, m, best, 2.0 * eps, radius)
     ]
-    return _kept(prominences[keep]), len(alive) + len(cut_off)
+    return _kept(prominences[keep]), len(alive) + len(cut_off), basin.n_points
 
 
 def _near_best_fields(
-    report: Any, basin: BasinFit, replicate_x: list[list[float]], metric: tuple[list[float], int] | None
+    report: Any, basin: BasinFit, replicate_x: list[list[float]], metric: tuple[list[float], int, int] | None
 ) -> dict[str, Any]:
     noise = report.noise
     glob = _global_level(report)
@@ -568,6 +572,7 @@ def _near_best_fields(
         "basin_points": basin.n_points,
         "basin_flat": basin.flat_dims,
         "metric_prominences": None if metric is None else metric[0],
+        "metric_points": None if metric is None else metric[2],
         "replicate_x": replicate_x,
         "best_x": [float(v) for v in report.X[int(report.best_index)]],
     }

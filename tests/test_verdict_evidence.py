@@ -325,6 +325,7 @@ def test_a_single_maximum_in_the_basin_metric_stops_and_says_which_count_decided
             "noise_source": "local", "persistent_exact": 4, "persistent_erm": 4, "best_is_interior": True,
             "best_is_persistent_maximum": True, "basin_fits": True, "basin_points": 30,
             "basin_model": "full quadratic", "basin_ratio": 1.0, "best_value": 1.0, "interior_prominences": [0.5] * 4,
+            "curve": "exact", "metric_points": 60,
             "metric_prominences": [0.5, 0.01], "persistent_metric": 1, "depth": None,
         }
         for g in range(3)
@@ -333,7 +334,8 @@ def test_a_single_maximum_in_the_basin_metric_stops_and_says_which_count_decided
     reason = TopologyConvergence().check(view)
     assert reason is not None and reason.figures["count"] == "basin metric"
     assert reason.figures["persistent_metric"] == 1
-    assert "basin model's own metric, 1 persistent" in reason.message and "exact curve counts 4" in reason.message
+    assert "metric of the basin model of the 60 best points, 1 persistent" in reason.message
+    assert "exact curve counts 4" in reason.message and reason.figures["metric_points"] == 60
     assert TopologyConvergence(noise_multiple=3.0).check(view) is None  # the row's count is at c = 2
     # a second maximum there, no basin, an interior best point missing, or a row at another N_L: no stop
     for change in ({"persistent_metric": 2}, {"basin_fits": False}, {"best_is_interior": False},

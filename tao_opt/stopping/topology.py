@@ -39,9 +39,10 @@ class TopologyConvergence(StopRule):
     model of the best points that fits them within the noise with its maximum
     inside them (``basin_fits``): the evidence a single-basin verdict needs on
     sparse or GA-concentrated data, where the neighbourhood-graph count is
-    trivially one. With the basin test, exactly one maximum persisting on the data's
-    graph in the fitted basin model's own metric (the row's ``metric_prominences``)
-    also agrees when the best point is interior: on an ill-conditioned basin the
+    trivially one. Where that count is not one, with the basin test, exactly one
+    maximum persisting on the data's graph in the fitted basin model's own metric
+    (the row's ``persistent_metric``, counted at the same c, N_L and curve) also
+    agrees when the best point is interior: on an ill-conditioned basin the
     normalised graph links floor points to the walls and counts each as a maximum
     (design record 0024). With ``stall=True`` the best value must also have improved
     by less than N_L across the window (and, while the elite condition applies,
@@ -235,6 +236,8 @@ class TopologyConvergence(StopRule):
         bowl within the noise (``tao_opt.topology.basin.metric_persistence``, design record 0024).
         """
         count = row.get("persistent_metric")
+        if row.get("curve") is not None and row.get("curve") != self.curve:
+            return None  # the normalised maxima it was guarded with are another curve's
         same_c = row.get("noise_multiple") is not None and math.isclose(
             float(row["noise_multiple"]), self.noise_multiple, rel_tol=1e-9
         )
@@ -344,6 +347,7 @@ class TopologyConvergence(StopRule):
         by_basin = not (whole_count is not None and self._single_on_whole_data(last, whole_count)[0])
         figures["count"] = "basin metric" if by_basin else self.curve
         figures["persistent_metric"] = self._metric_count(last, noise)
+        figures["metric_points"] = last.get("metric_points") if by_basin else None
         depth = last.get("depth")
         sense = "maximum" if run.maximize else "minimum"
         level_words = (
@@ -362,8 +366,8 @@ class TopologyConvergence(StopRule):
             if last.get("basin_flat"):
                 basin_words += f" (its curvature is within the noise along {last.get('basin_flat')} direction(s))"
         count_words = (
-            f"count: the data's neighbourhood graph in the basin model's own metric, 1 persistent; in normalised "
-            f"coordinates the {self.curve} curve counts {whole_count}"
+            f"count: the data's neighbourhood graph in the metric of the basin model of the {last.get('metric_points')} "
+            f"best points, 1 persistent; in normalised coordinates the {self.curve} curve counts {whole_count}"
             if by_basin
             else f"count: {self.curve} curve, "
             f"{last.get('persistent_exact') if self.curve == 'exact' else last.get('persistent_erm')} persistent"

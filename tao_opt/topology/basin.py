@@ -77,7 +77,7 @@ BASIN_WIDENING = (2, 4)
 BEND_DRAWS = 400
 #: Smallest curvature of the model's metric, relative to the steepest (flat directions keep a little length).
 METRIC_FLOOR = 1e-6
-#: Most prominences a history row keeps (largest first), so that a stop rule can recount at its eps.
+#: Most prominences a history row keeps (largest first), for the record of the metric count.
 KEPT_PROMINENCES = 20
 #: sqrt(pi) / 2: turns a mean |difference of two evaluations| (N_L) into the noise standard deviation.
 LEVEL_TO_SD = math.sqrt(math.pi) / 2.0
