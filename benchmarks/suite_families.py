@@ -174,36 +174,34 @@ class Family:
         return NOISE_MODELS[self.noise].tag
 
 
-FAMILIES: dict[str, Family] = {
-    fam.name: fam
-    for fam in (
-        Family("sphere-none", "sphere", "none"),
-        Family("sphere-distance", "sphere", "distance"),
-        Family("sphere-lognormal-severe", "sphere", "lognormal-severe"),
-        Family("ellipsoid-linear", "ellipsoid", "linear"),
-        Family("rosenbrock-none", "rosenbrock", "none"),
-        Family("rosenbrock-lognormal", "rosenbrock", "lognormal-moderate"),
-        Family("peaks-additive", "peaks", "additive"),
-        Family("peaks-lognormal", "peaks", "lognormal-moderate"),
-        Family("rugged-additive", "rugged", "additive"),
-        Family("rugged-none", "rugged", "none"),
-    )
-}
+def _by_name(*families: Family) -> dict[str, Family]:
+    return {fam.name: fam for fam in families}
+
+
+FAMILIES: dict[str, Family] = _by_name(
+    Family("sphere-none", "sphere", "none"),
+    Family("sphere-distance", "sphere", "distance"),
+    Family("sphere-lognormal-severe", "sphere", "lognormal-severe"),
+    Family("ellipsoid-linear", "ellipsoid", "linear"),
+    Family("rosenbrock-none", "rosenbrock", "none"),
+    Family("rosenbrock-lognormal", "rosenbrock", "lognormal-moderate"),
+    Family("peaks-additive", "peaks", "additive"),
+    Family("peaks-lognormal", "peaks", "lognormal-moderate"),
+    Family("rugged-additive", "rugged", "additive"),
+    Family("rugged-none", "rugged", "none"),
+)
 
 # the families a tuning may look at (about a third); the others are held out for reporting only
 TUNING_FAMILIES = ("sphere-distance", "rosenbrock-lognormal", "peaks-additive")
 
 # pairs outside the suite, for tuning only (never in its report): a landscape of the suite under another
 # noise model, so that a rule tuned here meets the suite's own pairs unseen
-OFF_SUITE_FAMILIES: dict[str, Family] = {
-    fam.name: fam
-    for fam in (
-        Family("ellipsoid-additive", "ellipsoid", "additive"),
-        Family("ellipsoid-none", "ellipsoid", "none"),
-        Family("peaks-linear", "peaks", "linear"),
-        Family("peaks-none", "peaks", "none"),
-    )
-}
+OFF_SUITE_FAMILIES: dict[str, Family] = _by_name(
+    Family("ellipsoid-additive", "ellipsoid", "additive"),
+    Family("ellipsoid-none", "ellipsoid", "none"),
+    Family("peaks-linear", "peaks", "linear"),
+    Family("peaks-none", "peaks", "none"),
+)
 
 
 # ---------------------------------------------------------------------------------------------- landscapes

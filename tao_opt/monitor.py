@@ -24,7 +24,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -336,7 +336,7 @@ class TopologyMonitor:
             facts = landscape_facts(report, noise_multiple=self.noise_multiple, curve=self.curve, min_points=min_points)
             basin, replicate_x, metric = self._near_the_best(report, min_points, facts)
             if metric is not None and facts.noise_source in LOCAL_NOISE_SOURCES:
-                facts = replace(facts, persistent_metric=metric[1])
+                facts = replace(facts, persistent_metric=metric.count)
             self.last_report = report
             if facts.n_points < min_points:
                 verdict = "too-sparse"
@@ -381,7 +381,7 @@ class TopologyMonitor:
 
     def _near_the_best(
         self, report: Any, min_points: int, facts: LandscapeFacts
-    ) -> tuple[BasinFit, list[list[float]], tuple[list[float], int, int] | None]:
+    ) -> tuple[BasinFit, list[list[float]], MetricCount | None]:
         """The basin test, the repeats to ask for, and the prominences of the maxima on the data's graph in
         the metric of a basin model that holds every persistent maximum (None: no such model), from the
         report's cleaned data and noise levels."""
@@ -480,6 +480,21 @@ def _replicates(report: Any, elite: np.ndarray, budget: int, *, user_noise: bool
     return [[float(v) for v in report.X[i]] for i in picks[:left]]
 
 
+@dataclass(frozen=True)
+class MetricCount:
+    """The maxima counted in a basin model's own metric (design record 0024).
+
+    Attributes:
+        prominences: their prominences, objective units, largest first (at most ``KEPT_PROMINENCES``).
+        count: the maxima persisting at the facts' eps, with those a dip cuts off from the best point.
+        points: the fitted points of the model that gave the metric.
+    """
+
+    prominences: list[float]
+    count: int
+    points: int
+
+
 def _kept(prominences: np.ndarray) -> list[float]:
     return [float(p) for p in np.sort(np.asarray(prominences, dtype=float))[::-1][:KEPT_PROMINENCES]]
 
@@ -515,7 +530,7 @@ def _containing_basin(
 
 def _metric_count(
     report: Any, U: np.ndarray, J: np.ndarray, basin: BasinFit, shift: int, facts: LandscapeFacts
-) -> tuple[list[float], int, int] | None:
+) -> MetricCount | None:
     """The maxima on the data's graph in the basin model's own metric: their prominences (objective units,
     largest first, one-sided maxima left out) and the count at the facts' eps, with every maximum that
     persists in normalised coordinates and is cut off from the best point by a dip below the model
@@ -548,11 +563,11 @@ def _metric_count(
         for m in facts.persistent
         if m != best and m not in alive and dips_between(U, residuals, m, best, 2.0 * eps, radius)
     ]
-    return _kept(prominences[keep]), len(alive) + len(cut_off), basin.n_points
+    return MetricCount(_kept(prominences[keep]), len(alive) + len(cut_off), basin.n_points)
 
 
 def _near_best_fields(
-    report: Any, basin: BasinFit, replicate_x: list[list[float]], metric: tuple[list[float], int, int] | None
+    report: Any, basin: BasinFit, replicate_x: list[list[float]], metric: MetricCount | None
 ) -> dict[str, Any]:
     noise = report.noise
     glob = _global_level(report)
@@ -571,8 +586,8 @@ def _near_best_fields(
         "basin_model": basin.model,
         "basin_points": basin.n_points,
         "basin_flat": basin.flat_dims,
-        "metric_prominences": None if metric is None else metric[0],
-        "metric_points": None if metric is None else metric[2],
+        "metric_prominences": None if metric is None else metric.prominences,
+        "metric_points": None if metric is None else metric.points,
         "replicate_x": replicate_x,
         "best_x": [float(v) for v in report.X[int(report.best_index)]],
     }

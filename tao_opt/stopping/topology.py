@@ -155,12 +155,8 @@ class TopologyConvergence(StopRule):
     def _count(self, row: Mapping[str, Any], noise: float) -> int | None:
         """Interior maxima persisting at c * noise on the rule's curve, from the row."""
         key = "persistent_exact" if self.curve == "exact" else "persistent_erm"
-        same_c = row.get("noise_multiple") is not None and math.isclose(
-            float(row["noise_multiple"]), self.noise_multiple, rel_tol=1e-9
-        )
         row_noise = row.get("noise_level")
-        same_noise = row_noise is not None and math.isclose(float(row_noise), noise, rel_tol=1e-9)
-        if same_c and same_noise and row.get(key) is not None:
+        if self._same_eps(row, noise) and row.get(key) is not None:
             return int(row[key])
         if self.curve == "exact" and row.get("interior_prominences") is not None:
             eps = self.noise_multiple * noise
@@ -238,12 +234,17 @@ class TopologyConvergence(StopRule):
         count = row.get("persistent_metric")
         if row.get("curve") is not None and row.get("curve") != self.curve:
             return None  # the normalised maxima it was guarded with are another curve's
-        same_c = row.get("noise_multiple") is not None and math.isclose(
-            float(row["noise_multiple"]), self.noise_multiple, rel_tol=1e-9
+        return int(count) if count is not None and self._same_eps(row, noise) else None
+
+    def _same_eps(self, row: Mapping[str, Any], noise: float) -> bool:
+        """Whether the row's counts were made at this rule's c and at N_L = ``noise``."""
+        c, row_noise = row.get("noise_multiple"), row.get("noise_level")
+        return (
+            c is not None
+            and math.isclose(float(c), self.noise_multiple, rel_tol=1e-9)
+            and row_noise is not None
+            and math.isclose(float(row_noise), noise, rel_tol=1e-9)
         )
-        row_noise = row.get("noise_level")
-        same_noise = row_noise is not None and math.isclose(float(row_noise), noise, rel_tol=1e-9)
-        return int(count) if count is not None and same_c and same_noise else None
 
     def _sparse_points(self, run: RunView, row: Mapping[str, Any]) -> int | None:
         """The data size below which the elite condition applies with ``elite="sparse"`` (None: N unknown)."""
