@@ -295,8 +295,11 @@ class TopologyMonitor:
             (``"too-sparse"``, ``"no-noise-level"`` or ``"analysed"``);
             ``analysis_seconds``; the near-best fields (``noise_local``, ``basin_*``,
             ``metric_prominences``: prominences of the maxima on the data's graph in the
-            basin model's own metric, largest first, at most 20, None when no model is
-            fitted; ``replicate_x``, ``best_x``).
+            basin model's own metric, largest first, at most 20, and ``metric_points``, the
+            points of that model, both None when no basin fit holds every persistent maximum
+            or eps is unknown; ``persistent_metric``: their count at eps with the maxima a dip
+            cuts off, None also when the noise level was not measured near the best point;
+            ``replicate_x``, ``best_x``).
 
         Raises:
             ValueError: non-finite or mis-shaped data (from the analysis), a bad space.
