@@ -165,6 +165,55 @@ def test_a_converged_elite_is_widened_until_the_basin_shows():
     assert np.allclose(wide.optimum, 0.5, atol=0.03)
 
 
+#: An elite packed tightly along 3 of 5 directions (sd 0.01) and loosely along 2 (0.06), in a wider cloud (0.12).
+PACKED_SD = np.array([0.01, 0.01, 0.01, 0.06, 0.06])
+
+
+def _packed_cloud(rng, centres_and_counts, n=5):
+    parts = [c + PACKED_SD * rng.standard_normal((k, n)) for c, k in centres_and_counts]
+    return np.vstack(parts + [0.5 + 0.12 * rng.standard_normal((400, n))])
+
+
+def test_an_elite_packed_along_some_directions_is_widened_until_its_maximum_is_located():
+    """A bowl in 5-D, noise sd 0.002: the 60 best points resolve the curvature along the 2 loose
+    directions only, so the fit is within the noise but its maximum is not located; before 0025
+    the test failed there in 10 of 10 seeds. A fit on 2 or 4 times as many points locates it."""
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        U = _packed_cloud(rng, [(np.full(5, 0.5), 150)])
+        y = 1.0 - 4.0 * np.sum((U - 0.5) ** 2, axis=1) + 0.002 * rng.standard_normal(len(U))
+        narrow = quadratic_basin(U, y, elite_indices(y, 60), level_of(0.002), 5)
+        assert narrow.smooth and not narrow.fits and 0 < narrow.flat_dims < 5
+        wide = widening_basin(U, y, 60, level_of(0.002), 5)
+        assert wide.fits and wide.n_points in (120, 240)
+        assert np.all(np.abs(wide.optimum - 0.5) < 0.03)
+
+
+def test_widening_a_partly_flat_fit_never_joins_two_peaks():
+    """Two peaks 0.24 apart (heights 1 and 0.99, width 0.1), each with a packed cloud: a wider elite
+    holds both, and no wider fit passes (20 of 20 seeds), whatever the first fit says."""
+    c1, c2 = np.full(5, 0.5), np.full(5, 0.5)
+    c1[0], c2[0] = 0.38, 0.62
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        U = _packed_cloud(rng, [(c1, 150), (c2, 60)])
+        f = np.maximum(np.exp(-np.sum((U - c1) ** 2, 1) / 0.02), 0.99 * np.exp(-np.sum((U - c2) ** 2, 1) / 0.02))
+        y = f + 0.002 * rng.standard_normal(len(U))
+        assert widening_basin(U, y, 60, level_of(0.002), 5).n_points == 60
+
+
+def test_pure_noise_is_no_basin_however_far_the_elite_is_widened():
+    """A flat landscape with noise, 400 points in 4-D: the widened fits call it one basin in at most
+    2 of 100 samples (measured: 0 of 200 in 2-, 4- and 5-D, 0 of 60 in 10-D)."""
+    fits = 0
+    for seed in range(100):
+        rng = np.random.default_rng(seed)
+        U = 0.5 + 0.1 * rng.standard_normal((400, 4))
+        y = rng.standard_normal(400)
+        fits += widening_basin(U, y, 50, level_of(1.0), 5).fits
+    assert fits <= 2
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_repeats_at_the_best_point_measure_the_noise_there_where_it_grows_away(seed):
     """Noise growing with the distance from the optimum (sd 0.002 at the best point, 4 to 20

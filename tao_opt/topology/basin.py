@@ -71,7 +71,8 @@ DETERMINISTIC_FIT_RTOL = 1e-3
 #: at the drawn maxima, in units of N_L, for the data to have located the maximum.
 LOCATE_DRAWS = 64
 LOCATE_VALUE = 1.0
-#: Widenings of the basin test's elite (factors of its size) while its model is flat every way.
+#: Widenings of the basin test's elite (factors of its size) where its model is flat within the noise
+#: every way, or in some directions without a located maximum (:func:`widening_basin`).
 BASIN_WIDENING = (2, 4)
 #: Draws of the coefficients' sampling error that bound the curvature noise alone can make.
 BEND_DRAWS = 400
@@ -594,18 +595,34 @@ def dips_between(U: np.ndarray, residuals: np.ndarray, a: int, b: int, depth: fl
 def widening_basin(
     U: np.ndarray, J: np.ndarray, size: int, noise_level: float | None, noise_dof: int | None = None
 ) -> BasinFit:
-    """:func:`quadratic_basin` of the ``size`` best points, widened to 2 and 4 times as many while
-    the model is flat within the noise in every direction.
+    """:func:`quadratic_basin` of the ``size`` best points, widened to 2 and 4 times as many where the
+    noise hides the basin's curvature in some direction.
 
     A GA that has converged concentrates its elite where the values differ by less than the
-    noise; the basin's shape then shows only on a wider neighbourhood of the best points. A fit
-    that stays flat every way is no basin: the noise drowns the landscape there, and a stop
-    would leave to chance what the GA's further selection still gains (measured on the
-    suite's Rosenbrock valley; ``docs/design/0014-flat-directions.md``).
+    noise; the basin's shape then shows only on a wider neighbourhood of the best points.
+
+    * Flat within the noise in every direction: refitted on 2 and 4 times as many points while
+      that lasts; the last fit is returned. A fit that stays flat every way is no basin: the noise
+      drowns the landscape there, and a stop would leave to chance what the GA's further
+      selection still gains (measured on the suite's Rosenbrock valley;
+      ``docs/design/0014-flat-directions.md``).
+    * Flat in some directions, within the noise (``smooth``) but its maximum not located: the
+      first wider fit that passes the whole test is returned, else the first fit. An elite packed
+      along some directions only leaves their curvature to the sampling error of a model that
+      has as many coefficients as in every other direction; the wider fit must itself be smooth,
+      shaped and located (``docs/design/0025-widen-when-not-located.md``).
     """
     J = np.asarray(J, dtype=float)
     n = np.shape(U)[1]
     fit = quadratic_basin(U, J, elite_indices(J, size), noise_level, noise_dof)
+    if not fit.fits and fit.smooth and 0 < fit.flat_dims < n:
+        for factor in BASIN_WIDENING:
+            if factor * size > J.size:
+                break
+            wide = quadratic_basin(U, J, elite_indices(J, factor * size), noise_level, noise_dof)
+            if wide.fits:
+                return wide
+        return fit
     for factor in BASIN_WIDENING:
         if fit.flat_dims < n or factor * size > J.size:
             break
