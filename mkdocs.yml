@@ -102,6 +102,8 @@ nav:
       - Stop-rule suite: benchmarks/suite.md
       - "Tuning of 0024: before": benchmarks/tuning-0024-before.md
       - "Tuning of 0024: after": benchmarks/tuning-0024.md
+      - "Tuning of 0025: before, N = 10": benchmarks/tuning-0025-before-n10.md
+      - "Tuning of 0025: after": benchmarks/tuning-0025.md
       - Stopping against a fixed budget: benchmarks/stopping.md
       - Corner optimum: benchmarks/corner.md
       - Ellipsoid with additive noise: benchmarks/ellipsoid-noise.md
@@ -145,6 +147,7 @@ nav:
       - design/0022-quadratic-model-point.md
       - design/0023-narrowing-model-steps.md
       - design/0024-basin-metric-count.md
+      - design/0025-widen-when-not-located.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
