@@ -16,6 +16,17 @@ def test_repeats_merge_into_their_mean_with_count_and_spread():
     assert merged.has_repeats
 
 
+@pytest.mark.parametrize("value", [0.1, 1e200, -7.3, 1e-300])
+@pytest.mark.parametrize("k", [3, 5, 7, 13])
+def test_exact_repeats_merge_into_their_value_with_no_spread(value, k):
+    """k equal evaluations: the merged value is that value, not a rounded sum over k an ulp away
+    (three copies of 0.1 sum to 0.30000000000000004), and the spread is exactly 0, so a noise-free
+    objective's repeats agree exactly (found by the fuzzing run: 13 copies of 1e200 merged to
+    9.999999999999998e199, below the data's range)."""
+    merged = merge_duplicates(np.full((k, 2), 0.3), np.full(k, value), tol=1e-9)
+    assert merged.y.tolist() == [value] and merged.spread.tolist() == [0.0]
+
+
 def test_points_beyond_the_tolerance_stay_apart():
     X = np.array([[0.0], [2e-9], [1.0]])
     merged = merge_duplicates(X, np.array([1.0, 2.0, 3.0]), tol=1e-9)

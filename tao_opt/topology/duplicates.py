@@ -205,7 +205,7 @@ def merge_duplicates(X: np.ndarray, y: np.ndarray, tol: float = DEFAULT_DUPLICAT
     # sums and squares of huge (or tiny) values overflow (underflow): work on an exact power-of-two rescaling
     ys = _shift(y, _SQUARE_SAFE)
     y_scaled = np.ldexp(y, -ys)
-    y_mean_scaled = np.bincount(groups, weights=y_scaled, minlength=n) / counts
+    y_mean_scaled = _within_groups(np.bincount(groups, weights=y_scaled, minlength=n) / counts, y_scaled, groups, n)
     sq = np.bincount(groups, weights=(y_scaled - y_mean_scaled[groups]) ** 2, minlength=n)
     spread = np.where(counts > 1, np.sqrt(sq / np.maximum(counts - 1, 1)), 0.0)
     with np.errstate(over="ignore"):  # a spread beyond float64 (values of both signs near the limit) stays inf
@@ -215,6 +215,17 @@ def merge_duplicates(X: np.ndarray, y: np.ndarray, tol: float = DEFAULT_DUPLICAT
     np.add.at(Xm, groups, np.ldexp(X, -xs))
     Xm = np.ldexp(Xm / counts[:, None], xs)
     return MergedPoints(Xm, y_mean, counts, spread, groups)
+
+
+def _within_groups(means: np.ndarray, v: np.ndarray, groups: np.ndarray, n: int) -> np.ndarray:
+    """The group means clipped to each group's range: a rounded sum over the count can fall an ulp
+    outside it (three copies of 1e200 average to 9.999999999999998e199), and a merged value must
+    never lie outside the values it merges."""
+    lo = np.full(n, np.inf)
+    hi = np.full(n, -np.inf)
+    np.minimum.at(lo, groups, v)
+    np.maximum.at(hi, groups, v)
+    return np.minimum(np.maximum(means, lo), hi)
 
 
 _SQUARE_SAFE = 400  # |v| in [2**-400, 2**400]: squares and sums of squares stay normal floats
