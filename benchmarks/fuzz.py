@@ -40,7 +40,9 @@ def run_round(seed: int, examples: int, limit: float, shrink: bool) -> tuple[dic
         env.pop("TAO_FUZZ_NOSHRINK", None)
         if not shrink:
             env["TAO_FUZZ_NOSHRINK"] = "1"
-        cmd = [sys.executable, "-m", "pytest", "tests/test_fuzz.py", "-q", "-p", "no:cacheprovider",
+        # one process (-n 0 overrides setup.cfg's two xdist workers, which would overwrite each other's
+        # counts in the one report file)
+        cmd = [sys.executable, "-m", "pytest", "tests/test_fuzz.py", "-q", "-n", "0", "-p", "no:cacheprovider",
                f"--hypothesis-seed={seed}", "-rxX"]
         try:
             proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=limit)
@@ -77,7 +79,10 @@ def main() -> None:
         counts, output, code = run_round(seed, args.examples, limit, args.shrink)
         for prop, outcome in counts.items():
             totals[prop].update(outcome)
-        summary = output.strip().splitlines()[-1] if output.strip() else ""
+        # pytest's result line ("8 passed in 29.7s"), not a plugin's warning printed after it
+        lines = [ln.strip("= ").strip() for ln in output.strip().splitlines()]
+        results = [ln for ln in lines if re.search(r"\b\d+ (passed|failed|error)", ln)]
+        summary = results[-1] if results else (lines[-1] if lines else "")
         rounds.append((seed, code, summary))
         xfails.update(re.findall(r"XFAIL \S+::(\w+)", output))
         found = failures(output)
