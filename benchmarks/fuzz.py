@@ -50,7 +50,11 @@ def run_round(seed: int, examples: int, limit: float, shrink: bool) -> tuple[dic
         except subprocess.TimeoutExpired as exc:
             output = (exc.stdout or b"").decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
             output, code = output + "\n[round stopped by the time budget]", None
-        counts = json.loads(report.read_text()) if report.exists() else {}
+        try:
+            counts = json.loads(report.read_text()) if report.exists() else {}
+        except ValueError:  # a file from before the atomic writes, cut mid-write: the round's counts are lost
+            counts = {}
+            output += "\n[the round's counts file was unreadable]"
     return counts, output, code
 
 

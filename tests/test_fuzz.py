@@ -78,7 +78,10 @@ def count(prop: str, outcome: str) -> None:
     OUTCOMES[prop][outcome] += 1
     target = os.environ.get("TAO_FUZZ_REPORT")
     if target:
-        Path(target).write_text(json.dumps({k: dict(v) for k, v in OUTCOMES.items()}, indent=1))
+        # written whole, then renamed: a round the time budget kills mid-write leaves the last complete counts
+        tmp = Path(target).with_suffix(".tmp")
+        tmp.write_text(json.dumps({k: dict(v) for k, v in OUTCOMES.items()}, indent=1))
+        os.replace(tmp, target)
 
 
 def refused(prop: str, exc: BaseException) -> None:
