@@ -69,6 +69,7 @@ from suite_families import (  # noqa: E402
     FAMILIES,
     OFF_SUITE_FAMILIES,
     TUNING_FAMILIES,
+    UNSEEN_FAMILIES,
     Objective,
     Problem,
     budget,
@@ -505,11 +506,13 @@ def _families(text: str) -> list[str]:
         return list(TUNING_FAMILIES)
     if text == "held-out":
         return [f for f in FAMILIES if f not in TUNING_FAMILIES]
+    if text == "unseen":
+        return list(UNSEEN_FAMILIES)
     names = [t.strip() for t in text.split(",") if t.strip()]
-    unknown = [n for n in names if n not in FAMILIES and n not in OFF_SUITE_FAMILIES]
+    unknown = [n for n in names if n not in FAMILIES and n not in OFF_SUITE_FAMILIES and n not in UNSEEN_FAMILIES]
     if unknown:
         raise SystemExit(f"--families: unknown {unknown}; choose from {list(FAMILIES)}, 'all', 'tuning', 'held-out', "
-                         f"or, for tuning only, {list(OFF_SUITE_FAMILIES)}")
+                         f"'unseen' ({list(UNSEEN_FAMILIES)}), or, for tuning only, {list(OFF_SUITE_FAMILIES)}")
     return names
 
 

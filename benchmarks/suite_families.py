@@ -64,14 +64,18 @@ from scipy import optimize
 
 __all__ = [
     "LANDSCAPES", "NOISE_MODELS", "FAMILIES", "TUNING_FAMILIES", "OFF_SUITE_FAMILIES", "DIMS", "BOX", "NoiseModel", "Family",
-    "Problem", "Objective", "budget", "make_problem",
+    "UNSEEN_FAMILIES", "UNSEEN_LANDSCAPES", "Problem", "Objective", "budget", "make_problem",
 ]
 
 BOX = 5.0  # the box is [-BOX, BOX]^N
 INNER = 4.0  # optima are drawn in [-INNER, INNER]^N
 DIMS = (2, 5, 10)
 LANDSCAPES = ("sphere", "ellipsoid", "rosenbrock", "peaks", "rugged")
-_KIND = {"sphere": "unimodal", "ellipsoid": "unimodal", "rosenbrock": "unimodal", "peaks": "multimodal", "rugged": "multimodal"}
+#: landscapes of :data:`UNSEEN_FAMILIES` only: never looked at by a tuning, nor by the suite's own report
+UNSEEN_LANDSCAPES = ("quartic", "cone", "ackley", "styblinski")
+_KIND = {"sphere": "unimodal", "ellipsoid": "unimodal", "rosenbrock": "unimodal", "peaks": "multimodal", "rugged": "multimodal",
+         "quartic": "unimodal", "cone": "unimodal", "ackley": "multimodal", "styblinski": "multimodal"}
+STYBLINSKI_MIN = -2.903534027771178  # the Styblinski-Tang minimiser per coordinate (its other minimum: 2.7468)
 _NORMALISATION_SAMPLE = 2000
 _BLOCK = 1024  # noise draws per seeded block of an Objective's stream
 PEAK_WIDTHS = (1.0, 1.3)  # widths of the global peak and of the widest (decoy) peak, in units of sqrt(N / 2)
@@ -201,6 +205,20 @@ OFF_SUITE_FAMILIES: dict[str, Family] = _by_name(
     Family("ellipsoid-none", "ellipsoid", "none"),
     Family("peaks-linear", "peaks", "linear"),
     Family("peaks-none", "peaks", "none"),
+)
+
+# landscapes outside the suite and outside every tuning, for a check on what nobody tuned on (never tune here):
+# a non-quadratic bottom (quartic), a non-smooth one (cone), a funnel of many cells (Ackley), and a
+# deceptive separable one whose second minimum per coordinate may lie in the box (Styblinski-Tang)
+UNSEEN_FAMILIES: dict[str, Family] = _by_name(
+    Family("quartic-lognormal", "quartic", "lognormal-moderate"),
+    Family("quartic-none", "quartic", "none"),
+    Family("cone-linear", "cone", "linear"),
+    Family("cone-none", "cone", "none"),
+    Family("ackley-lognormal", "ackley", "lognormal-moderate"),
+    Family("ackley-none", "ackley", "none"),
+    Family("styblinski-linear", "styblinski", "linear"),
+    Family("styblinski-none", "styblinski", "none"),
 )
 
 
@@ -349,11 +367,12 @@ def make_problem(family: str, dim: int, seed: int) -> Problem:
     Raises:
         KeyError: unknown family. ValueError: ``dim`` < 1.
     """
-    if family not in FAMILIES and family not in OFF_SUITE_FAMILIES:
-        raise KeyError(f"unknown family {family!r}; choose from {sorted(FAMILIES)} or {sorted(OFF_SUITE_FAMILIES)}")
+    known = {**FAMILIES, **OFF_SUITE_FAMILIES, **UNSEEN_FAMILIES}
+    if family not in known:
+        raise KeyError(f"unknown family {family!r}; choose from {sorted(known)}")
     if int(dim) != dim or dim < 1:
         raise ValueError(f"dim must be an integer >= 1, got {dim!r}")
-    fam = FAMILIES[family] if family in FAMILIES else OFF_SUITE_FAMILIES[family]
+    fam = known[family]
     n = int(dim)
     rng = np.random.default_rng([_key(fam.landscape), n, int(seed)])
     params: dict = {}
@@ -383,6 +402,28 @@ def make_problem(family: str, dim: int, seed: int) -> Problem:
             def raw(X: np.ndarray) -> np.ndarray:
                 z = X - x_opt
                 return (z**2 + amplitude * (1.0 - np.cos(2 * np.pi * z))).sum(axis=1)
+        elif fam.landscape == "quartic":
+            q = _rotation(rng, n)
+            weights = 10.0 ** (np.arange(n) / max(n - 1, 1))  # 1 to 10
+            params = {"rotation": q, "weights": weights}
+            raw = lambda X: ((((X - x_opt) @ q.T) ** 4) * weights).sum(axis=1)  # noqa: E731
+        elif fam.landscape == "cone":
+            q = _rotation(rng, n)
+            weights = 100.0 ** (np.arange(n) / max(n - 1, 1))  # 1 to 100 under the root
+            params = {"rotation": q, "weights": weights}
+            raw = lambda X: np.sqrt(((((X - x_opt) @ q.T) ** 2) * weights).sum(axis=1))  # noqa: E731
+        elif fam.landscape == "ackley":
+
+            def raw(X: np.ndarray) -> np.ndarray:
+                z = X - x_opt
+                return (-20.0 * np.exp(-0.2 * np.sqrt((z * z).mean(axis=1))) - np.exp(np.cos(2 * np.pi * z).mean(axis=1))
+                        + 20.0 + math.e)
+        elif fam.landscape == "styblinski":
+
+            def raw(X: np.ndarray) -> np.ndarray:
+                t = X - x_opt + STYBLINSKI_MIN
+                t0 = STYBLINSKI_MIN
+                return 0.5 * (t**4 - 16.0 * t**2 + 5.0 * t - (t0**4 - 16.0 * t0**2 + 5.0 * t0)).sum(axis=1)
         else:  # pragma: no cover - LANDSCAPES and the branches agree
             raise KeyError(fam.landscape)
     cube = x_opt + rng.uniform(-1.0, 1.0, (_NORMALISATION_SAMPLE, n))

@@ -10,7 +10,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
 from suite_families import (  # noqa: E402
-    DIMS, FAMILIES, LANDSCAPES, NOISE_MODELS, TUNING_FAMILIES, Objective, budget, make_problem,
+    DIMS, FAMILIES, LANDSCAPES, NOISE_MODELS, TUNING_FAMILIES, UNSEEN_FAMILIES, Objective, budget, make_problem,
 )
 
 ONE_PER_LANDSCAPE = {fam.landscape: name for name, fam in reversed(list(FAMILIES.items()))}
@@ -35,6 +35,19 @@ def test_optimum_value_location_and_box(landscape, dim):
         # the normalisation: the mean excess over the cube x* + [-1, 1]^N is about 1
         cube = p.x_opt + rng.uniform(-1, 1, (4000, dim))
         assert np.mean(p.f_true(cube) - p.f_opt) == pytest.approx(1.0, rel=0.15)
+
+
+@pytest.mark.parametrize("family", list(UNSEEN_FAMILIES))
+@pytest.mark.parametrize("dim", DIMS)
+def test_unseen_landscapes_have_their_optimum_where_drawn(family, dim):
+    p = make_problem(family, dim, 5)
+    assert p.f_opt == pytest.approx(1.0, abs=1e-12) and p.loss(p.x_opt) == 0.0
+    assert np.all(np.abs(p.x_opt) <= 4.0)
+    rng = np.random.default_rng(5)
+    assert np.all(p.f_true(rng.uniform(-5, 5, (400, dim))) > p.f_opt)
+    assert np.all(p.f_true(p.x_opt + rng.normal(0, 1e-3, (50, dim))) > p.f_opt)
+    assert not set(UNSEEN_FAMILIES) & (set(FAMILIES) | set(TUNING_FAMILIES))
+    assert p.landscape not in LANDSCAPES
 
 
 def test_peaks_global_peak_is_the_highest_not_the_widest():
