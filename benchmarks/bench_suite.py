@@ -414,12 +414,13 @@ def cost_table(runs: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str]) -> str:
+def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str],
+           title: str = "tao-opt stop-rule suite") -> str:
     runs = data["runs"]
     cs = cells(runs, tuning)
     m = session["machine"]
     lines = [
-        "# tao-opt stop-rule suite",
+        f"# {title}",
         "",
         f"- command: `{session['command']}`",
         f"- commit: `{session['commit']}`{' (dirty)' if session['dirty'] else ''}",
@@ -535,6 +536,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--collect", nargs="+", default=None, help="merge these result files and report without running")
     ap.add_argument("--tuning-families", default=",".join(TUNING_FAMILIES),
                     help="families marked 'tuned' in the report (default: the module's TUNING_FAMILIES)")
+    ap.add_argument("--title", default="tao-opt stop-rule suite", help="the report's title")
     args = ap.parse_args(argv)
     tuning = _families(args.tuning_families)
     session = session_info()
@@ -587,7 +589,7 @@ def main(argv: list[str] | None = None) -> int:
             if pool:
                 pool.terminate()
                 pool.join()
-    text = report(data, session, tuning)
+    text = report(data, session, tuning, args.title)
     if args.markdown:
         Path(args.markdown).write_text(text)
         print(f"report written to {args.markdown}", file=sys.stderr)
