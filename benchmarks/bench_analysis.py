@@ -34,6 +34,7 @@ import time
 import numpy as np
 
 from tao_opt.analysis import analyze
+from tao_opt.topology.duplicates import merge_duplicates
 from tao_opt.topology.erm import default_beta, erm_persistence
 from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.neighbors import Neighborhoods
@@ -51,7 +52,8 @@ def sample(m: int, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def time_parts(X: np.ndarray, y: np.ndarray, levels: int) -> dict[str, float]:
-    """Seconds of the core analysis, of the ERM curve and of a full analyze() call."""
+    """Seconds of the core analysis, of the ERM curve, of a full analyze() call, and of merging the
+    duplicates of the data with a tenth of its rows repeated (as the monitor's replicates make them)."""
     bounds = [(0.0, 1.0)] * X.shape[1]
     t0 = time.perf_counter()
     analyze(X, y, bounds=bounds, levels=0, compute_depth=False, compute_mds=False)
@@ -64,9 +66,14 @@ def time_parts(X: np.ndarray, y: np.ndarray, levels: int) -> dict[str, float]:
     t3 = time.perf_counter()
     analyze(X, y, bounds=bounds, levels=levels)
     t4 = time.perf_counter()
+    extra = X.shape[0] // 10
+    Xd, yd = np.vstack([X, X[:extra]]), np.concatenate([y, y[:extra] + 0.01])
+    t5 = time.perf_counter()
+    merge_duplicates(Xd, yd)
+    t6 = time.perf_counter()
     if not curve.converged.all():
         print(f"  note: ERM not converged at {(~curve.converged).sum()} levels")
-    return {"core": t1 - t0, "erm": t3 - t2, "analyze": t4 - t3}
+    return {"core": t1 - t0, "erm": t3 - t2, "analyze": t4 - t3, "merge": t6 - t5}
 
 
 def medians(m: int, n: int, repeats: int, levels: int) -> dict[str, float]:
@@ -94,20 +101,22 @@ def main() -> None:
             print(f"  core (classification + noise + exact persistence): {t['core']:.2f} s (target <= 3 s)")
             print(f"  ERM persistence curve: {t['erm']:.2f} s (target <= 30 s)")
             print(f"  whole analyze() (with depth and MDS): {t['analyze']:.2f} s")
+            print(f"  merging duplicates (11,000 rows, 1,000 repeated): {t['merge']:.4f} s")
             print()
         if args.target_only:
             return
 
         print(f"median of {repeats} runs, seconds, {args.levels} levels")
-        print("| N | M | core | ERM curve | analyze() |")
-        print("|---|---|------|-----------|-----------|")
+        print("| N | M | core | ERM curve | analyze() | merge duplicates (M + M/10 rows) |")
+        print("|---|---|------|-----------|-----------|------------------|")
         growth = {}
         for n in args.dims:
             row = {}
             for m in sizes:
                 row[m] = medians(m, n, repeats, args.levels)
                 t = row[m]
-                print(f"| {n} | {m:,} | {t['core']:.3f} | {t['erm']:.3f} | {t['analyze']:.3f} |", flush=True)
+                print(f"| {n} | {m:,} | {t['core']:.3f} | {t['erm']:.3f} | {t['analyze']:.3f} | {t['merge']:.4f} |",
+                      flush=True)
             if len(sizes) >= 2:
                 m1, m2 = sizes[-2], sizes[-1]
                 growth[n] = {k: math.log(row[m2][k] / row[m1][k]) / math.log(m2 / m1) for k in row[m2]}
