@@ -67,6 +67,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from suite_families import (  # noqa: E402
     DIMS,
     FAMILIES,
+    KNOWN_FAMILIES,
     OFF_SUITE_FAMILIES,
     TUNING_FAMILIES,
     UNSEEN_FAMILIES,
@@ -510,7 +511,7 @@ def _families(text: str) -> list[str]:
     if text == "unseen":
         return list(UNSEEN_FAMILIES)
     names = [t.strip() for t in text.split(",") if t.strip()]
-    unknown = [n for n in names if n not in FAMILIES and n not in OFF_SUITE_FAMILIES and n not in UNSEEN_FAMILIES]
+    unknown = [n for n in names if n not in KNOWN_FAMILIES]
     if unknown:
         raise SystemExit(f"--families: unknown {unknown}; choose from {list(FAMILIES)}, 'all', 'tuning', 'held-out', "
                          f"'unseen' ({list(UNSEEN_FAMILIES)}), or, for tuning only, {list(OFF_SUITE_FAMILIES)}")

@@ -64,7 +64,7 @@ from scipy import optimize
 
 __all__ = [
     "LANDSCAPES", "NOISE_MODELS", "FAMILIES", "TUNING_FAMILIES", "OFF_SUITE_FAMILIES", "DIMS", "BOX", "NoiseModel", "Family",
-    "UNSEEN_FAMILIES", "UNSEEN_LANDSCAPES", "Problem", "Objective", "budget", "make_problem",
+    "UNSEEN_FAMILIES", "UNSEEN_LANDSCAPES", "KNOWN_FAMILIES", "Problem", "Objective", "budget", "make_problem",
 ]
 
 BOX = 5.0  # the box is [-BOX, BOX]^N
@@ -76,6 +76,7 @@ UNSEEN_LANDSCAPES = ("quartic", "cone", "ackley", "styblinski")
 _KIND = {"sphere": "unimodal", "ellipsoid": "unimodal", "rosenbrock": "unimodal", "peaks": "multimodal", "rugged": "multimodal",
          "quartic": "unimodal", "cone": "unimodal", "ackley": "multimodal", "styblinski": "multimodal"}
 STYBLINSKI_MIN = -2.903534027771178  # the Styblinski-Tang minimiser per coordinate (its other minimum: 2.7468)
+_STYBLINSKI_LOW = STYBLINSKI_MIN**4 - 16.0 * STYBLINSKI_MIN**2 + 5.0 * STYBLINSKI_MIN  # its value there
 _NORMALISATION_SAMPLE = 2000
 _BLOCK = 1024  # noise draws per seeded block of an Objective's stream
 PEAK_WIDTHS = (1.0, 1.3)  # widths of the global peak and of the widest (decoy) peak, in units of sqrt(N / 2)
@@ -221,6 +222,9 @@ UNSEEN_FAMILIES: dict[str, Family] = _by_name(
     Family("styblinski-none", "styblinski", "none"),
 )
 
+# every family make_problem builds: the suite's, the tuning-only pairs and the unseen check's
+KNOWN_FAMILIES: dict[str, Family] = {**FAMILIES, **OFF_SUITE_FAMILIES, **UNSEEN_FAMILIES}
+
 
 # ---------------------------------------------------------------------------------------------- landscapes
 
@@ -228,6 +232,19 @@ UNSEEN_FAMILIES: dict[str, Family] = _by_name(
 def _rotation(rng: np.random.Generator, n: int) -> np.ndarray:
     q, r = np.linalg.qr(rng.standard_normal((n, n)))
     return q * np.sign(np.diag(r))
+
+
+def _log_spaced(top: float, n: int) -> np.ndarray:
+    """``n`` weights log-spaced from 1 to ``top``."""
+    return top ** (np.arange(n) / max(n - 1, 1))
+
+
+def _weighted_powers(
+    x_opt: np.ndarray, q: np.ndarray, weights: np.ndarray, power: int
+) -> Callable[[np.ndarray], np.ndarray]:
+    """``sum_i w_i (Q (x - x*))_i^power`` of each row: the ellipsoid (2), the quartic (4) and, under a
+    root, the cone."""
+    return lambda X: ((((X - x_opt) @ q.T) ** power) * weights).sum(axis=1)
 
 
 def _rows(x: np.ndarray) -> np.ndarray:
@@ -367,12 +384,11 @@ def make_problem(family: str, dim: int, seed: int) -> Problem:
     Raises:
         KeyError: unknown family. ValueError: ``dim`` < 1.
     """
-    known = {**FAMILIES, **OFF_SUITE_FAMILIES, **UNSEEN_FAMILIES}
-    if family not in known:
-        raise KeyError(f"unknown family {family!r}; choose from {sorted(known)}")
+    if family not in KNOWN_FAMILIES:
+        raise KeyError(f"unknown family {family!r}; choose from {sorted(KNOWN_FAMILIES)}")
     if int(dim) != dim or dim < 1:
         raise ValueError(f"dim must be an integer >= 1, got {dim!r}")
-    fam = known[family]
+    fam = KNOWN_FAMILIES[family]
     n = int(dim)
     rng = np.random.default_rng([_key(fam.landscape), n, int(seed)])
     params: dict = {}
@@ -385,9 +401,9 @@ def make_problem(family: str, dim: int, seed: int) -> Problem:
         elif fam.landscape == "ellipsoid":
             q = _rotation(rng, n)
             condition = 10 ** rng.uniform(3.0, 4.0)
-            weights = condition ** (np.arange(n) / max(n - 1, 1))
+            weights = _log_spaced(condition, n)
             params = {"rotation": q, "condition": condition, "weights": weights}
-            raw = lambda X: ((((X - x_opt) @ q.T) ** 2) * weights).sum(axis=1)  # noqa: E731
+            raw = _weighted_powers(x_opt, q, weights, 2)
         elif fam.landscape == "rosenbrock":
             q = _rotation(rng, n)
             params = {"rotation": q}
@@ -404,14 +420,15 @@ def make_problem(family: str, dim: int, seed: int) -> Problem:
                 return (z**2 + amplitude * (1.0 - np.cos(2 * np.pi * z))).sum(axis=1)
         elif fam.landscape == "quartic":
             q = _rotation(rng, n)
-            weights = 10.0 ** (np.arange(n) / max(n - 1, 1))  # 1 to 10
+            weights = _log_spaced(10.0, n)
             params = {"rotation": q, "weights": weights}
-            raw = lambda X: ((((X - x_opt) @ q.T) ** 4) * weights).sum(axis=1)  # noqa: E731
+            raw = _weighted_powers(x_opt, q, weights, 4)
         elif fam.landscape == "cone":
             q = _rotation(rng, n)
-            weights = 100.0 ** (np.arange(n) / max(n - 1, 1))  # 1 to 100 under the root
+            weights = _log_spaced(100.0, n)  # under the root
             params = {"rotation": q, "weights": weights}
-            raw = lambda X: np.sqrt(((((X - x_opt) @ q.T) ** 2) * weights).sum(axis=1))  # noqa: E731
+            squares = _weighted_powers(x_opt, q, weights, 2)
+            raw = lambda X: np.sqrt(squares(X))  # noqa: E731
         elif fam.landscape == "ackley":
 
             def raw(X: np.ndarray) -> np.ndarray:
@@ -422,8 +439,7 @@ def make_problem(family: str, dim: int, seed: int) -> Problem:
 
             def raw(X: np.ndarray) -> np.ndarray:
                 t = X - x_opt + STYBLINSKI_MIN
-                t0 = STYBLINSKI_MIN
-                return 0.5 * (t**4 - 16.0 * t**2 + 5.0 * t - (t0**4 - 16.0 * t0**2 + 5.0 * t0)).sum(axis=1)
+                return 0.5 * (t**4 - 16.0 * t**2 + 5.0 * t - _STYBLINSKI_LOW).sum(axis=1)
         else:  # pragma: no cover - LANDSCAPES and the branches agree
             raise KeyError(fam.landscape)
     cube = x_opt + rng.uniform(-1.0, 1.0, (_NORMALISATION_SAMPLE, n))
