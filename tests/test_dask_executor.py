@@ -19,6 +19,9 @@ from helpers.fake_optimizer import FakeOptimizer  # noqa: E402
 from tao_opt.adapters.dask import DaskExecutor, import_distributed  # noqa: E402
 from tao_opt.adapters.runner import run  # noqa: E402
 
+# one worker runs this module (setup.cfg: --dist loadgroup), so the shared cluster starts once
+pytestmark = pytest.mark.xdist_group("dask")
+
 
 def start_cluster():
     # allowed-failures=0: Dask does not silently rerun a task whose worker died, so the

@@ -12,6 +12,9 @@ import pytest
 
 from tao_opt import Archive
 
+# one worker runs this module (setup.cfg: --dist loadgroup), so its reference runs are made once
+pytestmark = pytest.mark.xdist_group("resume-kill")
+
 SCRIPT = textwrap.dedent(
     """
     import os, signal, sys, time
@@ -113,7 +116,9 @@ PIPELINE_SCRIPT = textwrap.dedent(
 
     def f(x, cid):
         x = np.asarray(x)
-        wobble = 0.01 * np.sin(1e4 * float(np.sum(x * [1.0, 1.618])))  # deterministic "noise"
+        # noise that differs between repeats, keyed on the record, so that a rerun agrees (a deterministic
+        # "noise" of x alone is a rough noise-free objective: it never stops on topology, design record 0027)
+        wobble = 0.01 * np.sin(1e4 * (float(np.sum(x * [1.0, 1.618])) + cid))
         if mode == "noisy":  # noise that differs between repeats (keyed on the record, so a rerun agrees)
             return float(np.sum(np.cos(6 * x)) - np.sum(x**2) + 0.3 * np.sin(1e4 * (float(np.sum(x)) + cid)))
         if mode == "exact":  # noise-free: the budget ends the GA and the model steps run
@@ -163,25 +168,31 @@ def pipeline_reference(tmp_path_factory):
     return script, refs
 
 
-# told results: plain: GA 1..124 (the GA's last generation completes at 124), the gradient ascent
-# 125..138, the confirmation 139..142; expand: the expansion follows the generation completed at 124,
-# the GA goes on in the wider box, the gradient ascent from 186.
-# (kills in the GA phase are test_killed_at_a_tell_count_resumes_to_the_same_archive's; expand 125 is one tell
-# after expand 124)
+# told results (the monitor's replicates come between generations): plain: the GA 1..68, the gradient ascent
+# 69..98, the confirmation 99..106; expand: the expansion follows the generation completed at 183 (184 is the
+# first tell after it; the first point beyond the old face is told at 187), the GA goes on in the wider box to
+# 227, the gradient ascent 228..273, the confirmation 274..279.
+# (kills in the GA phase are test_killed_at_a_tell_count_resumes_to_the_same_archive's)
 # noisy: the GA's share ends at 143 (7 of the budget of 150 kept), the final confirmation 144..150
 # exact: noise-free, the GA's share ends at 143 (7 kept), the model steps, one at a time, 144..149 (one of them
 # fails: the next fit is narrower); no model has a new maximum, so the last evaluation goes back to the GA, 150.
 # exact-147 resumed before handed the GA's 150th evaluation to a pending candidate of the generation the
 # budget had completed (dropped in the uninterrupted run)
-@pytest.mark.parametrize("mode,kill_at", [("plain", 126), ("plain", 140), ("expand", 124), ("expand", 190),
-                                          ("noisy", 146), ("exact", 147), ("exact", 149)])
-def test_killed_in_any_phase_resumes_to_the_same_archive_and_answer(pipeline_reference, tmp_path, mode, kill_at):
+@pytest.mark.parametrize("mode,kill_at,phase", [("plain", 70, ("stage", 0)), ("plain", 100, ("confirm", 0)),
+                                                ("expand", 184, ("ga", 1)), ("expand", 230, ("stage", 1)),
+                                                ("noisy", 146, ("confirm", 0)), ("exact", 147, ("confirm", 0)),
+                                                ("exact", 149, ("confirm", 0))])
+def test_killed_in_any_phase_resumes_to_the_same_archive_and_answer(pipeline_reference, tmp_path, mode, kill_at,
+                                                                     phase):
     script, refs = pipeline_reference
     expected_out, expected = refs[mode]
     path = tmp_path / "run.sqlite"
     killed = subprocess.run([sys.executable, str(script), str(path), str(kill_at), mode],
                             capture_output=True, text=True, timeout=300)
     assert killed.returncode == -signal.SIGKILL, killed.stderr
+    with Archive(path) as archive:  # the kill landed in the phase it is meant to test (phase, expansions so far)
+        state = archive.get_meta("pipeline")
+        assert (state["phase"], state["expansions"]) == phase
     done = subprocess.run([sys.executable, str(script), str(path), "-1", mode], capture_output=True, text=True,
                           timeout=300)
     assert done.returncode == 0, done.stderr
