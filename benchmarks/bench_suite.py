@@ -67,6 +67,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from suite_families import (  # noqa: E402
     DIMS,
     FAMILIES,
+    FROZEN_FAMILIES,
     KNOWN_FAMILIES,
     OFF_SUITE_FAMILIES,
     TUNING_FAMILIES,
@@ -77,8 +78,8 @@ from suite_families import (  # noqa: E402
     make_problem,
 )
 
-METHODS = ("pipeline", "ga-full", "cma", "pymoo")
-STREAMS = {"pipeline": 1, "ga-full": 1, "cma": 2, "pymoo": 3}
+METHODS = ("pipeline", "ga-full", "cma", "pymoo", "pipeline-noise")
+STREAMS = {"pipeline": 1, "ga-full": 1, "cma": 2, "pymoo": 3, "pipeline-noise": 1}
 SPLITS = {"tune": tuple(range(100, 120)), "report": tuple(range(1000, 1020))}
 FORMAT = "tao-opt-suite/1"
 FLOOR = 1e-12  # losses are floored here for ratios
@@ -120,12 +121,14 @@ def _score(problem: Problem, x: Any) -> dict[str, Any]:
     return {"x": x.tolist(), "loss": problem.loss(x), "true_noise": problem.true_noise_level(x)}
 
 
-def run_pipeline(problem: Problem, seed: int) -> dict[str, Any]:
+def run_pipeline(problem: Problem, seed: int, noise_level: float | None = None) -> dict[str, Any]:
     import tao_opt
+    from tao_opt.monitor import TopologyMonitor
 
     b = budget(problem.dim)
     obj = Objective(problem, STREAMS["pipeline"])
-    result = tao_opt.minimize(obj, problem.bounds, max_evaluations=b, seed=seed, progress=False)
+    extra = {} if noise_level is None else {"monitor": TopologyMonitor(noise_level=noise_level)}
+    result = tao_opt.minimize(obj, problem.bounds, max_evaluations=b, seed=seed, progress=False, **extra)
     out = _score(problem, result.x)
     rules = [getattr(r, "rule", str(r)) for r in result.stop_reasons]
     history = result.optimizer.history
@@ -150,6 +153,12 @@ def run_pipeline(problem: Problem, seed: int) -> dict[str, Any]:
         text = json.dumps(phases)
         out["phases"] = phases if len(text) <= 20_000 else text[:20_000] + " ...(truncated)"
     return out
+
+
+def run_pipeline_known_noise(problem: Problem, seed: int) -> dict[str, Any]:
+    """The pipeline told the noise level at the optimum (``monitor=TopologyMonitor(noise_level=N_L)``, the
+    true N_L there), as a user who knows the noise of the solver near a converged design would (0027)."""
+    return run_pipeline(problem, seed, noise_level=problem.true_noise_level(problem.x_opt))
 
 
 def run_ga_full(problem: Problem, seed: int, on_generation: Callable[[Any], None] | None = None) -> dict[str, Any]:
@@ -217,7 +226,8 @@ def run_pymoo(problem: Problem, seed: int) -> dict[str, Any]:
     return out
 
 
-RUNNERS = {"pipeline": run_pipeline, "ga-full": run_ga_full, "cma": run_cma, "pymoo": run_pymoo}
+RUNNERS = {"pipeline": run_pipeline, "ga-full": run_ga_full, "cma": run_cma, "pymoo": run_pymoo,
+           "pipeline-noise": run_pipeline_known_noise}
 
 
 def run_key(rec: dict[str, Any]) -> tuple[str, int, int, str]:
@@ -471,6 +481,23 @@ def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str],
             f"{fam} N={d}: {_fmt(_median(r['loss_xbest'] for r in cma_x if (r['family'], int(r['dim'])) == (fam, d)))}"
             for fam, d in sorted({(r["family"], int(r["dim"])) for r in cma_x}, key=lambda t: (list(FAMILIES).index(t[0])
                                                                                               if t[0] in FAMILIES else 99, t[1])))]
+    known = [c for c in cs if c.loss.get("pipeline-noise") is not None]
+    if known:
+        lines += ["", "## The pipeline told the noise level", "",
+                  "`pipeline-noise`: `minimize(..., monitor=TopologyMonitor(noise_level=N_L))` with the true N_L at the optimum, as a user who "
+                  "knows the solver's noise near a converged design. Ratios: medians of per-seed ratios; share = its "
+                  "evaluations / B (median); topo = its runs stopped by a topology rule.", "",
+                  "| family | N | pipeline-noise | ga-full | pipe-noise/ga | share | topo |", "|---|---|---|---|---|---|---|"]
+        for c in known:
+            seeds = {int(r["seed"]): r for r in runs if r["method"] == "pipeline-noise" and "error" not in r
+                     and (r["family"], int(r["dim"]), r["split"]) == (c.family, c.dim, c.split)}
+            ga = {int(r["seed"]): r for r in runs if r["method"] == "ga-full" and "error" not in r
+                  and (r["family"], int(r["dim"]), r["split"]) == (c.family, c.dim, c.split)}
+            ratio = _median(_ratio(seeds[s]["loss"], ga[s]["loss"]) for s in seeds if s in ga)
+            share = _median(seeds[s]["nfev"] / seeds[s]["budget"] for s in seeds)
+            topo = sum(1 for r in seeds.values() if r.get("topology_stop"))
+            lines.append(f"| {c.family} | {c.dim} | {_fmt(c.loss['pipeline-noise'])} | {_fmt(c.loss['ga-full'])} | "
+                         f"{_fmt(ratio)} | {_fmt(share)} | {topo}/{len(seeds)} |")
     rules: dict[str, int] = {}
     for r in runs:
         if r["method"] == "pipeline" and "error" not in r:
@@ -510,11 +537,13 @@ def _families(text: str) -> list[str]:
         return [f for f in FAMILIES if f not in TUNING_FAMILIES]
     if text == "unseen":
         return list(UNSEEN_FAMILIES)
+    if text == "frozen":
+        return list(FROZEN_FAMILIES)
     names = [t.strip() for t in text.split(",") if t.strip()]
     unknown = [n for n in names if n not in KNOWN_FAMILIES]
     if unknown:
         raise SystemExit(f"--families: unknown {unknown}; choose from {list(FAMILIES)}, 'all', 'tuning', 'held-out', "
-                         f"'unseen' ({list(UNSEEN_FAMILIES)}), or, for tuning only, {list(OFF_SUITE_FAMILIES)}")
+                         f"'unseen' ({list(UNSEEN_FAMILIES)}), 'frozen' ({list(FROZEN_FAMILIES)}), or, for tuning only, {list(OFF_SUITE_FAMILIES)}")
     return names
 
 

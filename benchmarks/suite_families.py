@@ -34,11 +34,15 @@ Noise models (``Z`` standard normal, one draw per evaluation; tag in brackets):
 * ``none`` [none]; ``additive``: ``f + 0.02 Z`` [moderate];
 * ``lognormal-moderate``: ``f exp(0.01 Z)`` [moderate]; ``lognormal-severe``: ``f exp(Z)`` [severe];
 * ``linear``: ``f (1 + 0.03 Z)`` [moderate];
-* ``distance``: ``f + 0.05 |x - x*| Z`` (growing with the distance, zero at x*) [moderate].
+* ``distance``: ``f + 0.05 |x - x*| Z`` (growing with the distance, zero at x*) [moderate];
+* ``frozen``: ``f (1 + 0.03 Z(x))`` with ``Z(x)`` a fixed pseudo-random function of the point
+  (seeded by its bytes): a deterministic objective whose repeats agree exactly but whose nearby
+  points differ as under the ``linear`` noise, like a converged CFD run's discretisation noise
+  [moderate].
 
 ``Problem.true_noise_level(x)`` is the mean absolute difference of two
 independent evaluations at ``x`` (what tao-opt's N_L estimates), exact for every
-model: ``2 s / sqrt(pi)`` for Gaussian noise of standard deviation ``s``, and
+model (for ``frozen``: of two distinct nearby points): ``2 s / sqrt(pi)`` for Gaussian noise of standard deviation ``s``, and
 ``2 f exp(b^2 / 2) erf(b / 2)`` for ``f exp(b Z)`` (the lognormal's Gini mean difference).
 
 Families (:data:`FAMILIES`, 10 landscape x noise pairs covering every landscape
@@ -64,7 +68,7 @@ from scipy import optimize
 
 __all__ = [
     "LANDSCAPES", "NOISE_MODELS", "FAMILIES", "TUNING_FAMILIES", "OFF_SUITE_FAMILIES", "DIMS", "BOX", "NoiseModel", "Family",
-    "UNSEEN_FAMILIES", "UNSEEN_LANDSCAPES", "KNOWN_FAMILIES", "Problem", "Objective", "budget", "make_problem",
+    "UNSEEN_FAMILIES", "UNSEEN_LANDSCAPES", "FROZEN_FAMILIES", "KNOWN_FAMILIES", "Problem", "Objective", "budget", "make_problem",
 ]
 
 BOX = 5.0  # the box is [-BOX, BOX]^N
@@ -96,7 +100,7 @@ def _key(text: str) -> int:
 
 @dataclass(frozen=True)
 class NoiseModel:
-    """One noise model: ``kind`` in none/additive/lognormal/linear/distance, its parameter, and its tag."""
+    """One noise model: ``kind`` in none/additive/lognormal/linear/distance/frozen, its parameter, and its tag."""
 
     name: str
     kind: str
@@ -109,7 +113,7 @@ class NoiseModel:
             return np.zeros_like(f)
         if self.kind == "additive":
             return np.full_like(f, self.level)
-        if self.kind == "linear":
+        if self.kind in ("linear", "frozen"):
             return np.abs(f) * self.level
         if self.kind == "distance":
             return self.level * dist
@@ -130,7 +134,7 @@ class NoiseModel:
             return f * math.exp(self.level * z)
         if kind == "additive":
             return f + self.level * z
-        if kind == "linear":
+        if kind in ("linear", "frozen"):
             return f + abs(f) * self.level * z
         return f + self.level * dist * z
 
@@ -158,6 +162,7 @@ NOISE_MODELS: dict[str, NoiseModel] = {
         NoiseModel("lognormal-severe", "lognormal", 1.0, "severe"),
         NoiseModel("linear", "linear", 0.03, "moderate"),
         NoiseModel("distance", "distance", 0.05, "moderate"),
+        NoiseModel("frozen", "frozen", 0.03, "moderate"),
     )
 }
 
@@ -206,6 +211,19 @@ OFF_SUITE_FAMILIES: dict[str, Family] = _by_name(
     Family("ellipsoid-none", "ellipsoid", "none"),
     Family("peaks-linear", "peaks", "linear"),
     Family("peaks-none", "peaks", "none"),
+    Family("ellipsoid-frozen", "ellipsoid", "frozen"),
+    Family("peaks-frozen", "peaks", "frozen"),
+)
+
+# deterministic objectives with discretisation-like noise (repeats agree exactly, nearby points do not), for a
+# report on landscapes whose frozen variant no tuning looked at (the tuning-only ones above are ellipsoid and peaks)
+FROZEN_FAMILIES: dict[str, Family] = _by_name(
+    Family("sphere-frozen", "sphere", "frozen"),
+    Family("rosenbrock-frozen", "rosenbrock", "frozen"),
+    Family("rugged-frozen", "rugged", "frozen"),
+    Family("quartic-frozen", "quartic", "frozen"),
+    Family("cone-frozen", "cone", "frozen"),
+    Family("styblinski-frozen", "styblinski", "frozen"),
 )
 
 # landscapes outside the suite and outside every tuning, for a check on what nobody tuned on (never tune here):
@@ -223,7 +241,7 @@ UNSEEN_FAMILIES: dict[str, Family] = _by_name(
 )
 
 # every family make_problem builds: the suite's, the tuning-only pairs and the unseen check's
-KNOWN_FAMILIES: dict[str, Family] = {**FAMILIES, **OFF_SUITE_FAMILIES, **UNSEEN_FAMILIES}
+KNOWN_FAMILIES: dict[str, Family] = {**FAMILIES, **OFF_SUITE_FAMILIES, **UNSEEN_FAMILIES, **FROZEN_FAMILIES}
 
 
 # ---------------------------------------------------------------------------------------------- landscapes
@@ -481,6 +499,11 @@ class Objective:
     def __call__(self, x: np.ndarray) -> float:
         i = self.n_evaluations
         self.n_evaluations = i + 1
+        if self.problem.noise_model.kind == "frozen":  # deterministic: the draw is a function of the point alone
+            xb = np.ascontiguousarray(np.asarray(x, dtype=float)).tobytes()
+            p = self.problem
+            rng = np.random.default_rng([_key(p.family), p.dim, p.seed, zlib.crc32(xb)])
+            return self.problem.noisy_from_z(x, float(rng.standard_normal()))
         if self.common:
             # common random numbers: the draw depends on the point and on how many times it was
             # evaluated before, not on the call order, so two methods that evaluate the same points

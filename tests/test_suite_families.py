@@ -10,7 +10,8 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
 from suite_families import (  # noqa: E402
-    DIMS, FAMILIES, LANDSCAPES, NOISE_MODELS, TUNING_FAMILIES, UNSEEN_FAMILIES, Objective, budget, make_problem,
+    DIMS, FAMILIES, FROZEN_FAMILIES, LANDSCAPES, NOISE_MODELS, TUNING_FAMILIES, UNSEEN_FAMILIES, Objective, budget,
+    make_problem,
 )
 
 ONE_PER_LANDSCAPE = {fam.landscape: name for name, fam in reversed(list(FAMILIES.items()))}
@@ -143,9 +144,26 @@ def test_determinism_per_seed_and_stream():
     assert obj.n_evaluations == 5
 
 
+@pytest.mark.parametrize("family", list(FROZEN_FAMILIES))
+def test_frozen_noise_repeats_exactly_and_differs_between_nearby_points_as_stated(family):
+    """A deterministic rough objective: every stream and every repeat gives one value at a point, and
+    points 1e-6 apart differ by the stated mean absolute difference (that of the linear noise)."""
+    p = make_problem(family, 5, 3)
+    x = p.x_opt + 0.3
+    a, b = Objective(p, 1), Objective(p, 2)
+    assert a(x) == a(x) == b(x) != p.f_true(x)
+    near = x + 1e-6 * np.random.default_rng(0).standard_normal((3000, 5))
+    diffs = np.abs(np.diff([a(v) for v in near]))
+    assert np.ptp(p.f_true(near)) < 1e-3 * p.true_noise_level(x)  # the landscape itself is flat over them
+    assert np.mean(diffs) == pytest.approx(p.true_noise_level(x), rel=0.05)
+    assert p.true_noise_level(x) == NOISE_MODELS["linear"].mean_abs_difference(p.f_true(x), 0.0)
+
+
 def test_families_cover_the_suite_and_bad_input():
     assert {f.landscape for f in FAMILIES.values()} == set(LANDSCAPES)
-    assert {f.noise for f in FAMILIES.values()} == set(NOISE_MODELS)
+    # every noise model in the suite, but the deterministic rough one, reported on its own (FROZEN_FAMILIES)
+    assert {f.noise for f in FAMILIES.values()} == set(NOISE_MODELS) - {"frozen"}
+    assert {f.noise for f in FROZEN_FAMILIES.values()} == {"frozen"}
     pairs = {(f.landscape, f.noise) for f in FAMILIES.values()}
     assert {("sphere", "lognormal-severe"), ("sphere", "none"), ("rosenbrock", "none"), ("rosenbrock", "lognormal-moderate"),
             ("peaks", "additive"), ("peaks", "lognormal-moderate"), ("rugged", "additive")} <= pairs
