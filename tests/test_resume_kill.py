@@ -12,8 +12,10 @@ import pytest
 
 from tao_opt import Archive
 
-# one worker runs this module (setup.cfg: --dist loadgroup), so its reference runs are made once
-pytestmark = pytest.mark.xdist_group("resume-kill")
+# each module fixture's tests run on one worker (setup.cfg: --dist loadgroup), so its reference runs are made
+# once; the two groups may run side by side
+GA_GROUP = pytest.mark.xdist_group("resume-kill-ga")
+PIPELINE_GROUP = pytest.mark.xdist_group("resume-kill-pipeline")
 
 SCRIPT = textwrap.dedent(
     """
@@ -71,6 +73,7 @@ def reference(tmp_path_factory):
     return script, snapshot(folder / "ref.sqlite")
 
 
+@GA_GROUP
 @pytest.mark.parametrize("kill_at", [1, 8, 9, 40])  # first tell, a generation's last and next's first, late
 def test_killed_at_a_tell_count_resumes_to_the_same_archive(reference, tmp_path, kill_at):
     script, expected = reference
@@ -83,6 +86,7 @@ def test_killed_at_a_tell_count_resumes_to_the_same_archive(reference, tmp_path,
     assert snapshot(path) == expected
 
 
+@GA_GROUP
 def test_killed_from_outside_at_random_moments_resumes_to_the_same_archive(reference, tmp_path):
     script, expected = reference
     path = tmp_path / "run.sqlite"
@@ -178,6 +182,7 @@ def pipeline_reference(tmp_path_factory):
 # fails: the next fit is narrower); no model has a new maximum, so the last evaluation goes back to the GA, 150.
 # exact-147 resumed before handed the GA's 150th evaluation to a pending candidate of the generation the
 # budget had completed (dropped in the uninterrupted run)
+@PIPELINE_GROUP
 @pytest.mark.parametrize("mode,kill_at,phase", [("plain", 70, ("stage", 0)), ("plain", 100, ("confirm", 0)),
                                                 ("expand", 184, ("ga", 1)), ("expand", 230, ("stage", 1)),
                                                 ("noisy", 146, ("confirm", 0)), ("exact", 147, ("confirm", 0)),
@@ -203,6 +208,7 @@ def test_killed_in_any_phase_resumes_to_the_same_archive_and_answer(pipeline_ref
     assert done.stdout.split(" ", 3)[3] == expected_out.split(" ", 3)[3]
 
 
+@PIPELINE_GROUP
 def test_a_finished_run_reopened_spends_nothing_and_says_the_same(pipeline_reference, tmp_path):
     script, refs = pipeline_reference
     expected_out, expected = refs["plain"]
