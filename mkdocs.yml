@@ -101,6 +101,7 @@ nav:
       - benchmarks/index.md
       - Stop-rule suite: benchmarks/suite.md
       - Landscapes nobody tuned on: benchmarks/unseen.md
+      - Deterministic objectives with numerical noise: benchmarks/frozen.md
       - "Tuning of 0024: before": benchmarks/tuning-0024-before.md
       - "Tuning of 0024: after": benchmarks/tuning-0024.md
       - "Tuning of 0025: before, N = 10": benchmarks/tuning-0025-before-n10.md
@@ -150,6 +151,7 @@ nav:
       - design/0024-basin-metric-count.md
       - design/0025-widen-when-not-located.md
       - design/0026-unseen-landscapes.md
+      - design/0027-deterministic-numerical-noise.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
