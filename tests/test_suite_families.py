@@ -207,6 +207,18 @@ def test_report_cells_ratios_wrong_stops_and_targets():
     assert "| peaks-additive | 2 | tuned | multimodal |" in text and "not met in 1 of 1 cells" in text
 
 
+def test_report_tables_the_pipeline_told_the_noise_level():
+    runs = []
+    for seed, (told, ga, topo) in enumerate([(0.001, 0.01, True), (0.03, 0.01, True), (0.01, 0.01, False)]):
+        runs.append(_rec("pipeline-noise", seed, told, family="sphere-distance", nfev=375 if topo else 750,
+                         topology_stop=topo))
+        runs.append(_rec("ga-full", seed, ga, family="sphere-distance"))
+    text = bench_suite.report({"format": bench_suite.FORMAT, "sessions": [], "runs": runs}, bench_suite.session_info(),
+                              ["sphere-distance"])
+    # per-seed ratios 0.1, 3 and 1: median 1; shares 0.5, 0.5, 1: median 0.5; 2 of 3 stopped on topology
+    assert "| sphere-distance | 2 | 0.01 | 0.01 | 1 | 0.5 | 2/3 |" in text
+
+
 def test_runner_resumes_and_skips_done_runs(tmp_path, capsys):
     out = tmp_path / "r.json"
     args = ["--families", "sphere-none", "--dims", "2", "--seeds", "1", "--methods", "ga-full", "--out", str(out),
