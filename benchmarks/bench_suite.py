@@ -79,6 +79,7 @@ from suite_families import (  # noqa: E402
 )
 
 METHODS = ("pipeline", "ga-full", "cma", "pymoo", "pipeline-noise")
+DEFAULT_METHODS = METHODS[:4]  # pipeline-noise (the pipeline told N_L) only on request
 STREAMS = {"pipeline": 1, "ga-full": 1, "cma": 2, "pymoo": 3, "pipeline-noise": 1}
 SPLITS = {"tune": tuple(range(100, 120)), "report": tuple(range(1000, 1020))}
 FORMAT = "tao-opt-suite/1"
@@ -554,11 +555,12 @@ def _expected_cost(task: tuple[str, int, int, str, str]) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--families", default="all", help="comma list, 'all', 'tuning' or 'held-out'")
+    ap.add_argument("--families", default="all", help="comma list, 'all', 'tuning', 'held-out', 'unseen' or 'frozen'")
     ap.add_argument("--dims", default=",".join(map(str, DIMS)))
     ap.add_argument("--split", choices=sorted(SPLITS), default="tune")
     ap.add_argument("--seeds", type=int, default=20, help="the first K seeds of the split")
-    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--methods", default=",".join(DEFAULT_METHODS),
+                    help=f"comma list of {', '.join(METHODS)} (default: {', '.join(DEFAULT_METHODS)})")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--out", default=None,
                     help="results file (default suite-results.json); with --collect, the merged results are written here")
