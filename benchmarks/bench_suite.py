@@ -23,9 +23,12 @@ Methods:
 * ``pymoo``: pymoo's ``GA(pop_size=50)`` (tao-opt's population size) with
   ``DefaultSingleObjectiveTermination(n_max_evals=B)`` (its default tolerances
   plus the budget), seeded; answer ``res.X``.
+* ``pipeline-noise`` (only on request): ``pipeline`` with
+  ``monitor=TopologyMonitor(noise_level=N_L)``, N_L the true level at the optimum, as a user who
+  knows the solver's noise (design record 0027); the report gives it a table of its own.
 
 Noise streams (common random numbers: the noise of an evaluation depends on the point and its repeat count):
-pipeline and ga-full use stream 1, cma 2, pymoo 3 (see
+pipeline, pipeline-noise and ga-full use stream 1, cma 2, pymoo 3 (see
 ``suite_families.Objective``). Seeds: ``--split tune`` is 100..119, ``report``
 1000..1019. Tune only on the tuning seeds of ``TUNING_FAMILIES``; report on all.
 
