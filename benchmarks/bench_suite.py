@@ -492,11 +492,13 @@ def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str],
                   "knows the solver's noise near a converged design. Ratios: medians of per-seed ratios; share = its "
                   "evaluations / B (median); topo = its runs stopped by a topology rule.", "",
                   "| family | N | pipeline-noise | ga-full | pipe-noise/ga | share | topo |", "|---|---|---|---|---|---|---|"]
+        by_cell: dict[tuple[str, str, int, str], dict[int, dict[str, Any]]] = {}  # the runs indexed once
+        for r in runs:
+            if r["method"] in ("pipeline-noise", "ga-full") and "error" not in r:
+                by_cell.setdefault((r["method"], r["family"], int(r["dim"]), r["split"]), {})[int(r["seed"])] = r
         for c in known:
-            seeds = {int(r["seed"]): r for r in runs if r["method"] == "pipeline-noise" and "error" not in r
-                     and (r["family"], int(r["dim"]), r["split"]) == (c.family, c.dim, c.split)}
-            ga = {int(r["seed"]): r for r in runs if r["method"] == "ga-full" and "error" not in r
-                  and (r["family"], int(r["dim"]), r["split"]) == (c.family, c.dim, c.split)}
+            seeds = by_cell.get(("pipeline-noise", c.family, c.dim, c.split), {})
+            ga = by_cell.get(("ga-full", c.family, c.dim, c.split), {})
             ratio = _median(_ratio(seeds[s]["loss"], ga[s]["loss"]) for s in seeds if s in ga)
             share = _median(seeds[s]["nfev"] / seeds[s]["budget"] for s in seeds)
             topo = sum(1 for r in seeds.values() if r.get("topology_stop"))

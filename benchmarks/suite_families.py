@@ -496,25 +496,26 @@ class Objective:
             self._block, self._block_index = rng.standard_normal(_BLOCK), b
         return float(self._block[i % _BLOCK])
 
+    def _seeded_z(self, *parts: int) -> float:
+        """One standard normal draw from a generator seeded by (problem, seed, ``parts``)."""
+        p = self.problem
+        return float(np.random.default_rng([_key(p.family), p.dim, p.seed, *parts]).standard_normal())
+
     def __call__(self, x: np.ndarray) -> float:
         i = self.n_evaluations
         self.n_evaluations = i + 1
-        if self.problem.noise_model.kind == "frozen":  # deterministic: the draw is a function of the point alone
+        frozen = self.problem.noise_model.kind == "frozen"
+        if frozen or self.common:
             xb = np.ascontiguousarray(np.asarray(x, dtype=float)).tobytes()
-            p = self.problem
-            rng = np.random.default_rng([_key(p.family), p.dim, p.seed, zlib.crc32(xb)])
-            return self.problem.noisy_from_z(x, float(rng.standard_normal()))
-        if self.common:
+            if frozen:  # deterministic: the draw is a function of the point alone, the same in every stream
+                return self.problem.noisy_from_z(x, self._seeded_z(zlib.crc32(xb)))
             # common random numbers: the draw depends on the point and on how many times it was
             # evaluated before, not on the call order, so two methods that evaluate the same points
             # see the same noise (the pipeline and the same GA run to B follow one trajectory until
             # the pipeline's first evaluation the GA did not ask for)
-            xb = np.ascontiguousarray(np.asarray(x, dtype=float)).tobytes()
             k = self._seen.get(xb, 0)
             self._seen[xb] = k + 1
-            p = self.problem
-            rng = np.random.default_rng([_key(p.family), p.dim, p.seed, self.stream, zlib.crc32(xb), k])
-            return self.problem.noisy_from_z(x, float(rng.standard_normal()))
+            return self.problem.noisy_from_z(x, self._seeded_z(self.stream, zlib.crc32(xb), k))
         if i // _BLOCK != self._block_index:
             self._z(i)
         return self.problem.noisy_from_z(x, float(self._block[i % _BLOCK]))
