@@ -483,8 +483,8 @@ def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str],
     if cma_x:
         lines += ["", "pycma's xbest (best evaluated point) instead of xfavorite, median loss per cell: " + ", ".join(
             f"{fam} N={d}: {_fmt(_median(r['loss_xbest'] for r in cma_x if (r['family'], int(r['dim'])) == (fam, d)))}"
-            for fam, d in sorted({(r["family"], int(r["dim"])) for r in cma_x}, key=lambda t: (list(FAMILIES).index(t[0])
-                                                                                              if t[0] in FAMILIES else 99, t[1])))]
+            for fam, d in sorted({(r["family"], int(r["dim"])) for r in cma_x}, key=lambda t: (
+                list(FAMILIES).index(t[0]) if t[0] in FAMILIES else 99, t[1], t[0])))]
     known = [c for c in cs if c.loss.get("pipeline-noise") is not None]
     if known:
         lines += ["", "## The pipeline told the noise level", "",
