@@ -152,6 +152,7 @@ nav:
       - design/0025-widen-when-not-located.md
       - design/0026-unseen-landscapes.md
       - design/0027-deterministic-numerical-noise.md
+      - design/0028-sharp-peak-and-flat-elite-diagnosed.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
