@@ -311,6 +311,9 @@ class Pipeline:
         self.handed: set[int] = set()  # handed out in this session, not told yet (every source)
         self.draining = False  # steady-state: the GA's rules said stop; no new GA candidate, the rest is awaited
         self.released = False  # the final reserve went back to the GA (no model point to start the model steps)
+        # a stage found nothing better than the GA's incumbent on a noisy objective: the GA's verdicts no longer
+        # end the run, which goes on to its budget (0029)
+        self.verdicts_off = False
         self._reissue: list[Any] = []  # a resumed stage's candidates asked before the resume
 
     # ------------------------------------------------------------------ budget
@@ -368,6 +371,7 @@ class Pipeline:
             "confirm": self.confirm,
             "final": best_to_json(self.final),
             "released": self.released,
+            "verdicts_off": self.verdicts_off,
         }
 
     def save(self) -> None:
@@ -399,6 +403,7 @@ class Pipeline:
         self.confirm = state.get("confirm")
         self.final = best_from_json(state.get("final"))
         self.released = bool(state.get("released", False))
+        self.verdicts_off = bool(state.get("verdicts_off", False))
         if self.phase == Phase.STAGE and self.spec is not None:
             self.stage, self._reissue = replay_stage(
                 self.spec, archive=self.host.archive, space=self.host.space, maximize=self.host.maximize
@@ -528,6 +533,11 @@ class Pipeline:
         if host.generation <= self.hold:
             return
         decision = host._ga_decision()
+        if decision and self.verdicts_off and all(r.rule in VERDICT_RULES for r in decision.reasons):
+            # a stage found nothing better than the GA's point after a verdict: the data's basin gave nothing
+            # to climb, so no verdict ends the run again; the GA goes on to the budget (0029)
+            self.hold = host.generation
+            return
         self.draining = bool(decision) and not idle  # steady-state: wait for the candidates still out
         if not decision or not idle:
             return
@@ -749,6 +759,15 @@ class Pipeline:
         if model is not None and room is not None and room < repeats * len(compared) + model_repeats:
             model = None
         if model is None and (not close or (room is not None and room < 2 * CONFIRM_REPEATS)):
+            if (
+                (same or leader is inc)
+                and not exact
+                and self._hand_back_to_ga(
+                    f"the stage's best {stage_best.value:.6g} is no better than the GA's incumbent {inc.value:.6g}",
+                    Phase.STAGE,
+                )
+            ):
+                return
             self._done(leader, None, Phase.STAGE)
             return
         labels = [label for label, _ in compared] + (["model"] if model is not None else [])
@@ -876,7 +895,40 @@ class Pipeline:
                 "winner": None if won is None else won[0],
             },
         )
+        exact = bool(self.spec.get("deterministic")) if self.spec is not None else False
+        if won is not None and won[0] == "ga" and not exact:
+            self.reasons.append(reason_in_phase(reason, Phase.CONFIRM))
+            if self._hand_back_to_ga(f"the GA's incumbent won the confirmation ({text})", Phase.CONFIRM):
+                return
+            self.reasons.pop()
         self._done(None if won is None else won[1], reason, Phase.CONFIRM)
+
+    def _hand_back_to_ga(self, why: str, phase: Phase) -> bool:
+        """Send the run back to the GA for the rest of its budget, its verdicts off (False: no budget is set,
+        or nothing is left for the GA beyond the final reserve).
+
+        A stage that finds nothing better than the GA's incumbent has found no basin to climb where the
+        verdict saw one. In the committed runs, half of such stops left a worse answer than the same GA at the
+        budget, 8 of 26 by more than 2x (design records 0028 and 0029). The same verdict would come again
+        from the same data, so the GA goes on to the budget without verdict stops, and the final
+        confirmation chooses the answer among all the data."""
+        left = self._left()
+        if left is None or left <= self.final_reserve():
+            return False
+        self.reasons.append(
+            StopReason(
+                "hand-back",
+                f"{why}: the stage found no basin to climb, so the GA goes on to the budget ({left} evaluations "
+                "left) and no topology verdict ends the run again",
+                {"phase": phase.value, "left": left},
+            )
+        )
+        self.stage, self.spec, self.confirm, self.phase = None, None, None, Phase.GA
+        self.verdicts_off = True
+        self.hold = self.host.generation
+        self.save()
+        logger.info("phase ga: %s; the GA goes on to the budget", why)
+        return True
 
     def _end_for_budget(self) -> None:
         host = self.host
