@@ -71,7 +71,7 @@ from tao_opt.stages.multistart import MultistartGradientAscent
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
 from tao_opt.stopping.base import StopDecision, StopReason
 from tao_opt.topology.duplicates import near_rows
-from tao_opt.topology.regression import quadratic_optimum
+from tao_opt.topology.regression import noise_sd_from_level, quadratic_optimum
 from tao_opt.validation import check_int, check_number
 
 __all__ = [
@@ -120,6 +120,9 @@ CONFIRM_SOURCE = "confirm"
 REPLICATE_SOURCE = "replicate"
 #: Meta key of the pipeline's state in the archive.
 STATE_KEY = "pipeline"
+#: A point trails the GA's incumbent "beyond the noise" when their means differ by more than this many standard
+#: errors of the difference (0029).
+HAND_BACK_Z = 2.0
 #: Most stages one run carries out (hand-backs and repeated verdicts cannot loop forever).
 MAX_STAGES = 8
 #: The GA's rules whose stop is a verdict of the data (deferred or acted on); any other rule's stop is a limit.
@@ -760,7 +763,8 @@ class Pipeline:
             model = None
         if model is None and (not close or (room is not None and room < 2 * CONFIRM_REPEATS)):
             if (
-                (same or leader is inc)
+                leader is inc
+                and not same
                 and not exact
                 and self._hand_back_to_ga(
                     f"the stage's best {stage_best.value:.6g} is no better than the GA's incumbent {inc.value:.6g}",
@@ -895,20 +899,44 @@ class Pipeline:
                 "winner": None if won is None else won[0],
             },
         )
-        exact = bool(self.spec.get("deterministic")) if self.spec is not None else False
-        if won is not None and won[0] == "ga" and not exact:
+        if won is not None and won[0] == "ga" and self._all_trail_beyond_noise(won[1], points, apart):
             self.reasons.append(reason_in_phase(reason, Phase.CONFIRM))
-            if self._hand_back_to_ga(f"the GA's incumbent won the confirmation ({text})", Phase.CONFIRM):
+            if self._hand_back_to_ga(
+                f"the GA's incumbent won the confirmation beyond the noise ({text})", Phase.CONFIRM
+            ):
                 return
             self.reasons.pop()
         self._done(None if won is None else won[1], reason, Phase.CONFIRM)
+
+    def _all_trail_beyond_noise(
+        self, incumbent: BestPoint, points: list[tuple[str, BestPoint]], apart: dict[str, Any] | None
+    ) -> bool:
+        """On a noisy objective, whether the stage's best and the model's point, where evaluated, all trail the
+        GA's incumbent by more than :data:`HAND_BACK_Z` standard errors of the difference of the means (noise sd
+        from the stage's N_L), a point left out as more than 2 N_L behind counting as trailing: the model of
+        the verdict's basin and the stage both missed, so the basin was not what the verdict saw. Points
+        within the noise of each other are a basin's top reached (no hand-back)."""
+        spec = self.spec or {}
+        noise = spec.get("noise")
+        if spec.get("deterministic") or noise is None or not noise > 0:
+            return False
+        sd = noise_sd_from_level(float(noise))
+        sign = 1.0 if self.host.maximize else -1.0
+        others = [p for label, p in points if label != "ga"]
+        if not others and apart is None:
+            return False
+        for p in others:
+            gap = sign * (incumbent.value - p.value)
+            if gap <= HAND_BACK_Z * sd * math.sqrt(1.0 / incumbent.n_evaluations + 1.0 / p.n_evaluations):
+                return False
+        return True
 
     def _hand_back_to_ga(self, why: str, phase: Phase) -> bool:
         """Send the run back to the GA for the rest of its budget, its verdicts off (False: no budget is set,
         or nothing is left for the GA beyond the final reserve).
 
-        A stage that finds nothing better than the GA's incumbent has found no basin to climb where the
-        verdict saw one. In the committed runs, half of such stops left a worse answer than the same GA at the
+        A stage whose best and whose model point trail the GA's incumbent beyond the noise found no basin to
+        climb where the verdict saw one. In the committed runs, half of such stops left a worse answer than the same GA at the
         budget, 8 of 26 by more than 2x (design records 0028 and 0029). The same verdict would come again
         from the same data, so the GA goes on to the budget without verdict stops, and the final
         confirmation chooses the answer among all the data."""

@@ -1,5 +1,6 @@
-"""A stage that finds nothing better than the GA's incumbent hands the run back to the GA, which goes on to
-the budget without verdict stops (design record 0029), and a resumed run does the same."""
+"""A stage whose best and model point trail the GA's incumbent beyond the noise hands the run back to the GA,
+which goes on to the budget without verdict stops (design record 0029), and a resumed run does the same.
+Points within the noise of each other keep the stop (tests/test_pipeline.py's steady-state run)."""
 
 import numpy as np
 
@@ -8,7 +9,7 @@ from tao_opt import Archive, TAOptimizer
 X_PEAK = np.array([0.4, -0.7])
 WEIGHTS = np.array([1.0, 30.0])
 BUDGET = 450
-SEED = 15  # a run whose gradient stage ends where it started and whose confirmation keeps the GA's point
+SEED = 50  # a run whose stage and model point trail the GA's incumbent beyond the noise in its confirmation
 VERDICTS = {"topology-convergence", "few-maxima-convergence", "boundary-convergence"}
 
 
@@ -50,10 +51,10 @@ def test_a_confirmation_the_gas_incumbent_wins_sends_the_run_on_to_the_budget():
     assert not VERDICTS & set(rules[first + 1 :])
     assert rules[-3:] == ["max-evaluations", "confirmed", "final-answer"]
     assert opt._n_evaluations == BUDGET
-    # the answer is no worse, noise-free, than the GA's incumbent the stage could not improve (the first
-    # confirmation's first point); here the GA finds nothing better either and the incumbent stays the answer
+    # noise-free, the answer is closer to the tip than the GA's incumbent that the stage could not improve
+    # (the first confirmation's first point): 0.024 against 0.055 on this seed
     incumbent = next(r for r in opt.archive.records() if r.source == "confirm")
-    assert distance(reasons[-1].figures["x"]) <= distance(incumbent.x) * (1 + 1e-9)
+    assert distance(reasons[-1].figures["x"]) < 0.6 * distance(incumbent.x)
 
 
 def test_a_run_killed_after_the_hand_back_resumes_without_verdict_stops(tmp_path):
