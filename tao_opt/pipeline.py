@@ -28,7 +28,11 @@ loop goes through every phase without knowing them:
     source ``"confirm"``; the better one alone when they are farther apart),
     and the maximum of a full quadratic fit around the better one, when that
     model has one, ``MODEL_REPEATS`` times (once when noise-free; 0022); the
-    best pooled mean is the answer. When the budget leaves no room for them
+    best pooled mean is the answer. On a noisy objective, when the GA's
+    incumbent wins with the stage's best and the model's point trailing it
+    beyond the noise (:data:`HAND_BACK_Z` standard errors), the run goes back
+    to the GA for the rest of its budget instead, its verdicts off (0029).
+    When the budget leaves no room for them
     (or ends during the stage), the better current mean is the answer. The *final confirmation*: on a noisy objective (the
     last row measured N_L > 0) the GA's share of the budget leaves
     ``FINAL_RESERVE_PER_DIM (N + 1)`` evaluations (at most 1/20 of it); when
@@ -765,9 +769,11 @@ class Pipeline:
             if (
                 leader is inc
                 and not same
+                and not close
                 and not exact
                 and self._hand_back_to_ga(
-                    f"the stage's best {stage_best.value:.6g} is no better than the GA's incumbent {inc.value:.6g}",
+                    f"the stage's best {stage_best.value:.6g} lay more than 2 N_L behind the GA's incumbent "
+                    f"{inc.value:.6g}, and no model point was left to evaluate",
                     Phase.STAGE,
                 )
             ):
