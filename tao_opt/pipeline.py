@@ -540,16 +540,19 @@ class Pipeline:
         if host.generation <= self.hold:
             return
         decision = host._ga_decision()
-        if decision and self.verdicts_off and all(r.rule in VERDICT_RULES for r in decision.reasons):
-            # a stage found nothing better than the GA's point after a verdict: the data's basin gave nothing
-            # to climb, so no verdict ends the run again; the GA goes on to the budget (0029)
-            self.hold = host.generation
-            return
+        if decision and self.verdicts_off:
+            # after a hand-back whose stage and model missed (0029) no verdict of the data ends the run again; a
+            # limit rule still does, with no new stage in the basin the stage found empty
+            decision = StopDecision(tuple(r for r in decision.reasons if r.rule not in VERDICT_RULES))
+            if not decision:
+                self.hold = host.generation
+                self.draining = False
+                return
         self.draining = bool(decision) and not idle  # steady-state: wait for the candidates still out
         if not decision or not idle:
             return
         ga_reasons = [reason_in_phase(r, Phase.GA) for r in decision.reasons]
-        advice = host._advice() if self.follow_up and self.stage_runs < MAX_STAGES else None
+        advice = host._advice() if self.follow_up and self.stage_runs < MAX_STAGES and not self.verdicts_off else None
         rec = None if advice is None else advice.recommendation.value
         if rec in STAGE_KINDS and self._start_stage(advice, ga_reasons):
             return
@@ -771,12 +774,16 @@ class Pipeline:
                 and not same
                 and not close
                 and not exact
-                and self._hand_back_to_ga(
+                and noise is not None
+                and noise > 0
+                and self._room_for_the_ga()
+            ):
+                self._hand_back_to_ga(
                     f"the stage's best {stage_best.value:.6g} lay more than 2 N_L behind the GA's incumbent "
                     f"{inc.value:.6g}, and no model point was left to evaluate",
                     Phase.STAGE,
+                    {"gap": float(-diff), "noise_level": float(noise)},
                 )
-            ):
                 return
             self._done(leader, None, Phase.STAGE)
             return
@@ -905,56 +912,97 @@ class Pipeline:
                 "winner": None if won is None else won[0],
             },
         )
-        if won is not None and won[0] == "ga" and self._all_trail_beyond_noise(won[1], points, apart):
+        leads = won is not None and won[0] == "ga" and self._room_for_the_ga()
+        trail = self._trail_beyond_noise([label for label, _ in points], apart) if leads else None
+        if trail is not None:
+            reason = StopReason(
+                "confirmed",
+                f"confirmation: {text}; the GA's point leads beyond the noise, so the run goes back to the GA",
+                {**reason.figures, "trail": trail},
+            )
             self.reasons.append(reason_in_phase(reason, Phase.CONFIRM))
-            if self._hand_back_to_ga(
-                f"the GA's incumbent won the confirmation beyond the noise ({text})", Phase.CONFIRM
-            ):
-                return
-            self.reasons.pop()
+            self._hand_back_to_ga(
+                "the stage's best and the quadratic model's point trail the GA's incumbent beyond the noise in the "
+                "confirmation's own evaluations",
+                Phase.CONFIRM,
+                trail,
+            )
+            return
         self._done(None if won is None else won[1], reason, Phase.CONFIRM)
 
-    def _all_trail_beyond_noise(
-        self, incumbent: BestPoint, points: list[tuple[str, BestPoint]], apart: dict[str, Any] | None
-    ) -> bool:
-        """On a noisy objective, whether the stage's best and the model's point, where evaluated, all trail the
-        GA's incumbent by more than :data:`HAND_BACK_Z` standard errors of the difference of the means (noise sd
-        from the stage's N_L), a point left out as more than 2 N_L behind counting as trailing: the model of
-        the verdict's basin and the stage both missed, so the basin was not what the verdict saw. Points
-        within the noise of each other are a basin's top reached (no hand-back)."""
+    def _fresh_values(self) -> dict[str, list[float]]:
+        """The values the confirmation itself evaluated, by label (its repeats only: a point's earlier evaluations,
+        among which it was chosen as the best, would favour it)."""
+        assert self.confirm is not None
+        archive = self.host.archive
+        labels = list(self.confirm.get("labels") or ["ga", "stage"])
+        model_ids = [int(i) for i in self.confirm.get("model_ids", [])]
+        ids = [int(i) for i in self.confirm["ids"] if int(i) not in set(model_ids)]
+        compared = [label for label in labels if label != "model"]
+        per = len(ids) // len(compared) if compared else 0
+        groups = {label: ids[k * per : (k + 1) * per] for k, label in enumerate(compared)}
+        if "model" in labels:
+            groups["model"] = model_ids
+        out: dict[str, list[float]] = {}
+        for label, group in groups.items():
+            values = [archive.record(i).value for i in group if archive.record(i).status == "evaluated"]
+            out[label] = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+        return out
+
+    def _trail_beyond_noise(self, labels: list[str], apart: dict[str, Any] | None) -> dict[str, Any] | None:
+        """On a noisy objective, the figures of the test that the stage's best and the model's point, where
+        evaluated, all trail the GA's incumbent beyond the noise, or None when one of them does not (or nothing
+        can be tested): on the confirmation's own evaluations, each mean more than :data:`HAND_BACK_Z` standard
+        errors of the difference behind the GA's (noise sd from the stage's N_L); a stage's best left out as
+        more than 2 N_L behind is tested with its earlier mean. The model of the verdict's basin and the stage
+        then both missed, so the basin was not what the verdict saw. Points within the noise of each other are
+        a basin's top reached (no hand-back; 0029)."""
         spec = self.spec or {}
         noise = spec.get("noise")
         if spec.get("deterministic") or noise is None or not noise > 0:
-            return False
+            return None
         sd = noise_sd_from_level(float(noise))
         sign = 1.0 if self.host.maximize else -1.0
-        others = [p for label, p in points if label != "ga"]
-        if not others and apart is None:
-            return False
-        for p in others:
-            gap = sign * (incumbent.value - p.value)
-            if gap <= HAND_BACK_Z * sd * math.sqrt(1.0 / incumbent.n_evaluations + 1.0 / p.n_evaluations):
-                return False
-        return True
+        fresh = self._fresh_values()
+        ga = fresh.get("ga", [])
+        if not ga:
+            return None
+        others = {label: (float(np.mean(v)), len(v)) for label, v in fresh.items() if label != "ga" and v}
+        if apart is not None and apart.get("label") == "stage" and "stage" not in others:
+            others["stage"] = (float(apart["value"]), int(apart["n_evaluations"]))
+        missing = [label for label in labels if label != "ga" and label not in others]
+        if not others or missing:
+            return None
+        ga_mean = float(np.mean(ga))
+        figures: dict[str, Any] = {"noise_sd": sd, "z": HAND_BACK_Z, "incumbent": ga_mean, "n_incumbent": len(ga)}
+        for label, (mean, n) in others.items():
+            se = sd * math.sqrt(1.0 / len(ga) + 1.0 / n)
+            gap = sign * (ga_mean - mean)
+            if not gap > HAND_BACK_Z * se:  # a NaN gap is no evidence either
+                return None
+            figures[label] = {"mean": mean, "n": n, "gap_in_se": gap / se}
+        return figures
 
-    def _hand_back_to_ga(self, why: str, phase: Phase) -> bool:
-        """Send the run back to the GA for the rest of its budget, its verdicts off (False: no budget is set,
-        or nothing is left for the GA beyond the final reserve).
+    def _room_for_the_ga(self) -> bool:
+        """A budget is set and leaves the GA at least one population beyond the final reserve."""
+        left = self._left()
+        return left is not None and left - self.final_reserve() >= self.host.population_size
+
+    def _hand_back_to_ga(self, why: str, phase: Phase, figures: dict[str, Any] | None = None) -> None:
+        """Send the run back to the GA for the rest of its budget, its verdicts off (the caller checked
+        :meth:`_room_for_the_ga`).
 
         A stage whose best and whose model point trail the GA's incumbent beyond the noise found no basin to
-        climb where the verdict saw one. In the committed runs, half of such stops left a worse answer than the same GA at the
-        budget, 8 of 26 by more than 2x (design records 0028 and 0029). The same verdict would come again
-        from the same data, so the GA goes on to the budget without verdict stops, and the final
-        confirmation chooses the answer among all the data."""
-        left = self._left()
-        if left is None or left <= self.final_reserve():
-            return False
+        climb where the verdict saw one. The same verdict would come again from the same data, so the GA goes
+        on to the budget without verdict stops (a limit rule still ends it, with no new stage), and the final
+        confirmation chooses the answer among all the data (design record 0029)."""
+        left = self._left() or 0
         self.reasons.append(
             StopReason(
                 "hand-back",
-                f"{why}: the stage found no basin to climb, so the GA goes on to the budget ({left} evaluations "
-                "left) and no topology verdict ends the run again",
-                {"phase": phase.value, "left": left},
+                f"{why}: the GA goes on to the budget ({left} evaluations left, {self.final_reserve()} of them kept "
+                "for the final confirmation) and no topology verdict ends the run again",
+                {"phase": phase.value, "left": left, "reserve": self.final_reserve(), **(figures or {})},
             )
         )
         self.stage, self.spec, self.confirm, self.phase = None, None, None, Phase.GA
@@ -962,7 +1010,6 @@ class Pipeline:
         self.hold = self.host.generation
         self.save()
         logger.info("phase ga: %s; the GA goes on to the budget", why)
-        return True
 
     def _end_for_budget(self) -> None:
         host = self.host

@@ -8,8 +8,8 @@ from tao_opt import Archive, TAOptimizer
 
 X_PEAK = np.array([0.4, -0.7])
 WEIGHTS = np.array([1.0, 30.0])
-BUDGET = 450
-SEED = 50  # a run whose stage and model point trail the GA's incumbent beyond the noise in its confirmation
+BUDGET = 1000
+SEED = 55  # a run whose stage and model point trail the GA's incumbent beyond the noise in its confirmation
 VERDICTS = {"topology-convergence", "few-maxima-convergence", "boundary-convergence"}
 
 
@@ -52,9 +52,12 @@ def test_a_confirmation_the_gas_incumbent_wins_sends_the_run_on_to_the_budget():
     assert rules[-3:] == ["max-evaluations", "confirmed", "final-answer"]
     assert opt._n_evaluations == BUDGET
     # noise-free, the answer is closer to the tip than the GA's incumbent that the stage could not improve
-    # (the first confirmation's first point): 0.024 against 0.055 on this seed
+    # (the first confirmation's first point): 0.0057 against 0.027 on this seed
     incumbent = next(r for r in opt.archive.records() if r.source == "confirm")
-    assert distance(reasons[-1].figures["x"]) < 0.6 * distance(incumbent.x)
+    assert distance(reasons[-1].figures["x"]) < 0.5 * distance(incumbent.x)
+    # the test's own figures: on the confirmation's fresh evaluations, every other point trails beyond 2 se
+    trail = reasons[first].figures["trail"]
+    assert all(trail[label]["gap_in_se"] > 2.0 for label in ("stage", "model") if label in trail)
 
 
 def test_a_run_killed_after_the_hand_back_resumes_without_verdict_stops(tmp_path):
@@ -67,3 +70,25 @@ def test_a_run_killed_after_the_hand_back_resumes_without_verdict_stops(tmp_path
         assert [(r.id, tuple(r.x), r.value, r.source) for r in a.records()] == [
             (r.id, tuple(r.x), r.value, r.source) for r in b.records()
         ]
+
+
+def test_after_a_hand_back_a_steady_state_driver_with_candidates_out_reaches_the_end():
+    """A limit rule's stop seen while candidates are out drains them; when the drained results lift it and only
+    a verdict is left, which a hand-back has switched off, the GA must hand out candidates again (it used to
+    wait forever: ask() empty, nothing out, stop() falsy)."""
+    from tao_opt.stopping import Stagnation, TopologyConvergence
+
+    rng = np.random.default_rng(1)
+    opt = TAOptimizer([(-1, 1)] * 2, population_size=20, seed=1, mode="steady-state", max_evaluations=1500,
+                      stop_rules=[TopologyConvergence(basin=False, stall=True), Stagnation(tol=0.0, generations=2)])
+    opt._pipe.verdicts_off = True  # the state a hand-back leaves (white box: set here to reach it directly)
+    out, idle = list(opt.ask(30)), 0
+    while not opt.stop():
+        if out:
+            c = out.pop(0)
+            opt.tell(c, -float(np.sum((np.asarray(c.x) - 0.3) ** 2)) + 0.01 * rng.standard_normal())
+        else:
+            idle += 1
+            assert idle < 50, "the driver waits forever: nothing out and no new candidate"
+        out += opt.ask(30 - len(out))
+    assert opt.stop().rules[0] == "stagnation" and "topology-convergence" not in opt.stop().rules
