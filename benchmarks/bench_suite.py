@@ -573,6 +573,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--collect", nargs="+", default=None, help="merge these result files and report without running")
     ap.add_argument("--tuning-families", default=",".join(TUNING_FAMILIES),
                     help="families marked 'tuned' in the report (default: the module's TUNING_FAMILIES)")
+    ap.add_argument("--tasks", help="a JSON list of [family, dim, seed]: run only those of the selected runs "
+                    "(a rerun of the runs a change can reach)")
     ap.add_argument("--title", default="tao-opt stop-rule suite", help="the report's title")
     args = ap.parse_args(argv)
     tuning = _families(args.tuning_families)
@@ -605,6 +607,9 @@ def main(argv: list[str] | None = None) -> int:
         done = {run_key(r) for r in data["runs"]}
         tasks = [(f, d, s, m, args.split) for f in _families(args.families) for d in dims for s in seeds for m in methods
                  if (f, d, s, m) not in done]
+        if args.tasks:  # only the listed (family, dim, seed) runs among those
+            listed = {(str(f), int(d), int(s)) for f, d, s in json.loads(Path(args.tasks).read_text())}
+            tasks = [t for t in tasks if t[:3] in listed]
         # seed by seed (an interrupted run leaves whole seeds), the longest runs first within a seed (a balanced pool)
         tasks.sort(key=lambda t: (seeds.index(t[2]), -_expected_cost(t)))
         print(f"{len(tasks)} runs to do ({len(done)} already in {args.out}), {args.workers} worker(s)", file=sys.stderr)
