@@ -321,6 +321,9 @@ class Pipeline:
         # a stage found nothing better than the GA's incumbent on a noisy objective: the GA's verdicts no longer
         # end the run, which goes on to its budget (0029)
         self.verdicts_off = False
+        self.kept: list[float] | None = (
+            None  # the GA's incumbent handed back from: a candidate of the final confirmation
+        )
         self._reissue: list[Any] = []  # a resumed stage's candidates asked before the resume
 
     # ------------------------------------------------------------------ budget
@@ -379,6 +382,7 @@ class Pipeline:
             "final": best_to_json(self.final),
             "released": self.released,
             "verdicts_off": self.verdicts_off,
+            "kept": self.kept,
         }
 
     def save(self) -> None:
@@ -411,6 +415,7 @@ class Pipeline:
         self.final = best_from_json(state.get("final"))
         self.released = bool(state.get("released", False))
         self.verdicts_off = bool(state.get("verdicts_off", False))
+        self.kept = state.get("kept")
         if self.phase == Phase.STAGE and self.spec is not None:
             self.stage, self._reissue = replay_stage(
                 self.spec, archive=self.host.archive, space=self.host.space, maximize=self.host.maximize
@@ -783,6 +788,7 @@ class Pipeline:
                     f"{inc.value:.6g}, and no model point was left to evaluate",
                     Phase.STAGE,
                     {"gap": float(-diff), "noise_level": float(noise)},
+                    keep=inc.x,
                 )
                 return
             self._done(leader, None, Phase.STAGE)
@@ -914,7 +920,7 @@ class Pipeline:
         )
         leads = won is not None and won[0] == "ga" and self._room_for_the_ga()
         trail = self._trail_beyond_noise([label for label, _ in points], apart) if leads else None
-        if trail is not None:
+        if trail is not None and won is not None:
             reason = StopReason(
                 "confirmed",
                 f"confirmation: {text}; the GA's point leads beyond the noise, so the run goes back to the GA",
@@ -926,6 +932,7 @@ class Pipeline:
                 "confirmation's own evaluations",
                 Phase.CONFIRM,
                 trail,
+                keep=won[1].x,
             )
             return
         self._done(None if won is None else won[1], reason, Phase.CONFIRM)
@@ -988,14 +995,17 @@ class Pipeline:
         left = self._left()
         return left is not None and left - self.final_reserve() >= self.host.population_size
 
-    def _hand_back_to_ga(self, why: str, phase: Phase, figures: dict[str, Any] | None = None) -> None:
+    def _hand_back_to_ga(
+        self, why: str, phase: Phase, figures: dict[str, Any] | None = None, *, keep: Any = None
+    ) -> None:
         """Send the run back to the GA for the rest of its budget, its verdicts off (the caller checked
         :meth:`_room_for_the_ga`).
 
         A stage whose best and whose model point trail the GA's incumbent beyond the noise found no basin to
         climb where the verdict saw one. The same verdict would come again from the same data, so the GA goes
         on to the budget without verdict stops (a limit rule still ends it, with no new stage), and the final
-        confirmation chooses the answer among all the data (design record 0029)."""
+        confirmation chooses the answer among all the data, with ``keep`` (the GA's incumbent, user units) among
+        its candidates (design record 0029)."""
         left = self._left() or 0
         self.reasons.append(
             StopReason(
@@ -1007,6 +1017,8 @@ class Pipeline:
         )
         self.stage, self.spec, self.confirm, self.phase = None, None, None, Phase.GA
         self.verdicts_off = True
+        if keep is not None:
+            self.kept = [float(v) for v in np.asarray(keep, dtype=float)]
         self.hold = self.host.generation
         self.save()
         logger.info("phase ga: %s; the GA goes on to the budget", why)
@@ -1065,6 +1077,14 @@ class Pipeline:
         sign = 1.0 if host.maximize else -1.0
         top = np.argsort(-sign * y, kind="stable")[:FINAL_CANDIDATES]
         points = X[top]
+        if self.kept is not None:
+            # the incumbent a hand-back went on from (0029), measured many times: the best few means, among which
+            # some lucky single draws, must beat it on their new evaluations
+            kept = np.asarray(self.kept, dtype=float)
+            if not near_rows(
+                host.space.normalize(kept)[None, :], host.space.normalize(points), host.archive.duplicate_tol
+            )[0]:
+                points = np.vstack([points, kept])
         # the maximum of a full quadratic fit around the best mean joins them (0022): a GA's best point is
         # one of its samples, the model's locates the optimum between them; it wins only by its own mean
         model = self._model_point(X[top[0]])  # the 3 points are cleaned points: never the model's
@@ -1083,7 +1103,7 @@ class Pipeline:
             self.confirm = {
                 "ids": [int(i) for i in ids],
                 "points": points.tolist(),
-                "labels": ["data"] * len(top) + (["model"] if model is not None else []),
+                "labels": ["data"] * (len(points) - (model is not None)) + (["model"] if model is not None else []),
                 "model_ids": [int(i) for i in ids[k - 1 :: k]] if model is not None else [],
                 "final": True,
             }
