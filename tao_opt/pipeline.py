@@ -318,13 +318,15 @@ class Pipeline:
         self.handed: set[int] = set()  # handed out in this session, not told yet (every source)
         self.draining = False  # steady-state: the GA's rules said stop; no new GA candidate, the rest is awaited
         self.released = False  # the final reserve went back to the GA (no model point to start the model steps)
-        # a stage found nothing better than the GA's incumbent on a noisy objective: the GA's verdicts no longer
-        # end the run, which goes on to its budget (0029)
-        self.verdicts_off = False
-        self.kept: list[float] | None = (
-            None  # the GA's incumbent handed back from: a candidate of the final confirmation
-        )
+        # the GA's incumbent a hand-back went on from (0029): a candidate of the final confirmation; once set, the
+        # GA's verdicts no longer end the run (:attr:`verdicts_off`)
+        self.kept: list[float] | None = None
         self._reissue: list[Any] = []  # a resumed stage's candidates asked before the resume
+
+    @property
+    def verdicts_off(self) -> bool:
+        """A hand-back whose stage and model point missed (0029) happened: no verdict of the data ends the run."""
+        return self.kept is not None
 
     # ------------------------------------------------------------------ budget
 
@@ -381,7 +383,6 @@ class Pipeline:
             "confirm": self.confirm,
             "final": best_to_json(self.final),
             "released": self.released,
-            "verdicts_off": self.verdicts_off,
             "kept": self.kept,
         }
 
@@ -414,7 +415,6 @@ class Pipeline:
         self.confirm = state.get("confirm")
         self.final = best_from_json(state.get("final"))
         self.released = bool(state.get("released", False))
-        self.verdicts_off = bool(state.get("verdicts_off", False))
         self.kept = state.get("kept")
         if self.phase == Phase.STAGE and self.spec is not None:
             self.stage, self._reissue = replay_stage(
@@ -944,7 +944,8 @@ class Pipeline:
         archive = self.host.archive
         labels = list(self.confirm.get("labels") or ["ga", "stage"])
         model_ids = [int(i) for i in self.confirm.get("model_ids", [])]
-        ids = [int(i) for i in self.confirm["ids"] if int(i) not in set(model_ids)]
+        in_model = set(model_ids)
+        ids = [int(i) for i in self.confirm["ids"] if int(i) not in in_model]
         compared = [label for label in labels if label != "model"]
         per = len(ids) // len(compared) if compared else 0
         groups = {label: ids[k * per : (k + 1) * per] for k, label in enumerate(compared)}
@@ -952,8 +953,9 @@ class Pipeline:
             groups["model"] = model_ids
         out: dict[str, list[float]] = {}
         for label, group in groups.items():
-            values = [archive.record(i).value for i in group if archive.record(i).status == "evaluated"]
-            out[label] = [float(v) for v in values if v is not None and math.isfinite(float(v))]
+            records = [archive.record(i) for i in group]
+            values = [r.value for r in records if r.status == "evaluated" and r.value is not None]
+            out[label] = [float(v) for v in values if math.isfinite(float(v))]
         return out
 
     def _trail_beyond_noise(self, labels: list[str], apart: dict[str, Any] | None) -> dict[str, Any] | None:
@@ -995,9 +997,7 @@ class Pipeline:
         left = self._left()
         return left is not None and left - self.final_reserve() >= self.host.population_size
 
-    def _hand_back_to_ga(
-        self, why: str, phase: Phase, figures: dict[str, Any] | None = None, *, keep: Any = None
-    ) -> None:
+    def _hand_back_to_ga(self, why: str, phase: Phase, figures: dict[str, Any], *, keep: Any) -> None:
         """Send the run back to the GA for the rest of its budget, its verdicts off (the caller checked
         :meth:`_room_for_the_ga`).
 
@@ -1012,13 +1012,11 @@ class Pipeline:
                 "hand-back",
                 f"{why}: the GA goes on to the budget ({left} evaluations left, {self.final_reserve()} of them kept "
                 "for the final confirmation) and no topology verdict ends the run again",
-                {"phase": phase.value, "left": left, "reserve": self.final_reserve(), **(figures or {})},
+                {"phase": phase.value, "left": left, "reserve": self.final_reserve(), **figures},
             )
         )
         self.stage, self.spec, self.confirm, self.phase = None, None, None, Phase.GA
-        self.verdicts_off = True
-        if keep is not None:
-            self.kept = [float(v) for v in np.asarray(keep, dtype=float)]
+        self.kept = [float(v) for v in np.asarray(keep, dtype=float)]
         self.hold = self.host.generation
         self.save()
         logger.info("phase ga: %s; the GA goes on to the budget", why)

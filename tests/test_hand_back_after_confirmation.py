@@ -5,6 +5,7 @@ Points within the noise of each other keep the stop (tests/test_pipeline.py's st
 import numpy as np
 
 from tao_opt import Archive, TAOptimizer
+from tao_opt.stopping import Stagnation, TopologyConvergence
 
 X_PEAK = np.array([0.4, -0.7])
 WEIGHTS = np.array([1.0, 30.0])
@@ -79,12 +80,10 @@ def test_after_a_hand_back_a_steady_state_driver_with_candidates_out_reaches_the
     """A limit rule's stop seen while candidates are out drains them; when the drained results lift it and only
     a verdict is left, which a hand-back has switched off, the GA must hand out candidates again (it used to
     wait forever: ask() empty, nothing out, stop() falsy)."""
-    from tao_opt.stopping import Stagnation, TopologyConvergence
-
     rng = np.random.default_rng(1)
     opt = TAOptimizer([(-1, 1)] * 2, population_size=20, seed=1, mode="steady-state", max_evaluations=1500,
                       stop_rules=[TopologyConvergence(basin=False, stall=True), Stagnation(tol=0.0, generations=2)])
-    opt._pipe.verdicts_off = True  # the state a hand-back leaves (white box: set here to reach it directly)
+    opt._pipe.kept = [0.3, 0.3]  # the state a hand-back leaves, verdicts off (white box: set to reach it directly)
     out, idle = list(opt.ask(30)), 0
     while not opt.stop():
         if out:
