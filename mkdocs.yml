@@ -154,6 +154,7 @@ nav:
       - design/0027-deterministic-numerical-noise.md
       - design/0028-sharp-peak-and-flat-elite-diagnosed.md
       - design/0029-hand-back-when-the-stage-finds-nothing.md
+      - design/0030-cone-harm-three-pilots-refused.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
