@@ -815,6 +815,8 @@ class Pipeline:
                 "points": [list(map(float, p)) for p in points],
                 "labels": labels,
                 "model_ids": model_ids,
+                # each compared point's own evaluations, for the hand-back's test (_fresh_values)
+                "by_label": {label: ids[k * repeats : (k + 1) * repeats] for k, (label, _) in enumerate(compared)},
             }
             if not close and not same:  # the point left out, for the record
                 other = inc if leader is stage_best else stage_best
@@ -944,11 +946,15 @@ class Pipeline:
         archive = self.host.archive
         labels = list(self.confirm.get("labels") or ["ga", "stage"])
         model_ids = [int(i) for i in self.confirm.get("model_ids", [])]
-        in_model = set(model_ids)
-        ids = [int(i) for i in self.confirm["ids"] if int(i) not in in_model]
-        compared = [label for label in labels if label != "model"]
-        per = len(ids) // len(compared) if compared else 0
-        groups = {label: ids[k * per : (k + 1) * per] for k, label in enumerate(compared)}
+        stored = self.confirm.get("by_label")
+        if stored is not None:
+            groups = {str(label): [int(i) for i in group] for label, group in stored.items()}
+        else:  # a state written before the ids were stored per label: _compare's order, an equal share each
+            in_model = set(model_ids)
+            ids = [int(i) for i in self.confirm["ids"] if int(i) not in in_model]
+            compared = [label for label in labels if label != "model"]
+            per = len(ids) // len(compared) if compared else 0
+            groups = {label: ids[k * per : (k + 1) * per] for k, label in enumerate(compared)}
         if "model" in labels:
             groups["model"] = model_ids
         out: dict[str, list[float]] = {}

@@ -94,3 +94,32 @@ def test_after_a_hand_back_a_steady_state_driver_with_candidates_out_reaches_the
             assert idle < 50, "the driver waits forever: nothing out and no new candidate"
         out += opt.ask(30 - len(out))
     assert opt.stop().rules[0] == "stagnation" and "topology-convergence" not in opt.stop().rules
+
+
+def test_the_hand_back_test_reads_each_points_own_confirmation_evaluations():
+    """The confirmation stores its ids per compared point; each group is that point's evaluations, and a state
+    written before the ids were stored (no ``by_label``) is read as the same groups. Seed 1's first confirmation
+    compares the GA's incumbent, the stage's best and the model's point."""
+
+    def noisy(c):
+        return (1.0 + distance(c.x)) * (1.0 + 0.03 * np.random.default_rng([1, c.id]).standard_normal())
+
+    opt = TAOptimizer([(-2.0, 2.0)] * 2, seed=1, maximize=False, max_evaluations=BUDGET)
+    pipe = opt._pipe
+    while not opt.stop() and not (pipe.confirm and "by_label" in pipe.confirm):
+        for c in opt.ask():
+            opt.tell(c, noisy(c))
+    confirm = pipe.confirm
+    assert confirm is not None and confirm["labels"] == ["ga", "stage", "model"]
+    for c in opt.ask():  # the confirmation's evaluations
+        opt.tell(c, noisy(c))
+    assert pipe.confirm is confirm and all(opt.archive.record(i).status == "evaluated" for i in confirm["ids"])
+    points = dict(zip(confirm["labels"], confirm["points"]))
+    fresh = pipe._fresh_values()
+    assert set(fresh) == {"ga", "stage", "model"}
+    for label, group in [*confirm["by_label"].items(), ("model", confirm["model_ids"])]:
+        assert group and all(np.allclose(opt.archive.record(i).x, points[label]) for i in group)
+        assert fresh[label] == [opt.archive.record(i).value for i in group]
+    pipe.confirm = {k: v for k, v in confirm.items() if k != "by_label"}
+    assert pipe._fresh_values() == fresh
+    pipe.confirm = confirm
