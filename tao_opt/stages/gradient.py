@@ -47,6 +47,11 @@ the noise level, sigma = N_L sqrt(pi) / 2 the noise standard deviation it implie
    one N_L of the optimum has a gradient the stencil cannot resolve, but its
    curvature still locates the optimum; this step is what improves it.
    ``finish_repeats=0`` switches it off.
+6. **Refinement at a sharp top.** Before that finish, when the fitted value at c lies more than
+   :data:`MISFIT_Z` (3) standard errors below the mean of c's own evaluations (the model rounds off a
+   top sharper than the stencil: a kink, a cone's tip), the stage probes again at h / 4, its spacing
+   capped at twice that from then on, at most :data:`REFINEMENTS` (3) times; the stop tests then apply
+   at the finer scale (design record 0031).
 
 ``best`` is the current center (the archive's mean value there). The stage also
 stops at its evaluation budget (default ``40 (N + 1)``).
@@ -72,6 +77,11 @@ __all__ = ["GradientAscent", "default_budget", "HAND_BACK"]
 HAND_BACK = "hand-back"
 #: Widenings of the stencil, in a row, while the gradient is within its uncertainty.
 WIDENINGS = 3
+#: Refinements of the stencil (h / 4 each) where the local model misses the center's own mean.
+REFINEMENTS = 3
+#: Standard errors by which the fitted value at the center may fall below the center's mean before
+#: the stencil is refined: a top sharper than the stencil (a kink, a cone's tip) that the model rounds off.
+MISFIT_Z = 3.0
 
 logger = logging.getLogger("tao_opt.stages.gradient")
 
@@ -157,6 +167,8 @@ class GradientAscent(Stage):
         self._prev: tuple[np.ndarray, LocalModel, float] | None = None
         self._widened = 0
         self._small = 0
+        self._refinements = 0
+        self._ceiling = math.inf  # the stencil's largest spacing after a refinement (step 6)
         self._phase = "probe"
         self.n_accepted = 0
         if step is not None:
@@ -169,7 +181,7 @@ class GradientAscent(Stage):
     # ------------------------------------------------------------------ pieces
 
     def _clip_h(self, h: float) -> float:
-        return float(min(max(h, self.min_step), self.max_step))
+        return float(min(max(h, self.min_step), self.max_step, self._ceiling))
 
     def _initial_step(self) -> float:
         U, v = self._data()
@@ -271,6 +283,7 @@ class GradientAscent(Stage):
             "gradient_se": None if m is None else float(np.linalg.norm(m.gradient_se)),
             "wald": None if m is None else m.wald,
             "value_estimate": None if m is None else float(self._sign * m.value),
+            "refinements": self._refinements,
             "x": self.space.denormalize(self.center).tolist(),
         }
 
@@ -424,8 +437,44 @@ class GradientAscent(Stage):
             return p, predicted, scale
         return None
 
+    def _misfit(self) -> float | None:
+        """The fitted value at the center less the mean of the center's own evaluations, in standard errors
+        (None: no model, no noise level, or the center evaluated once)."""
+        best = self.best
+        if self.model is None or best is None or best.n_evaluations < 2 or not self._noise_sd > 0:
+            return None
+        se = math.hypot(self._noise_sd / math.sqrt(best.n_evaluations), self.model.value_se)
+        return float((self.model.value - self._sign * best.value) / se) if se > 0 else None
+
+    def _refine(self) -> bool:
+        """Step 6: where the fitted value at the center lies more than :data:`MISFIT_Z` standard errors below
+        the center's own mean, the stencil is too wide for the top (a sharp one the model rounds off): probe
+        again at h / 4, with the spacing capped at 2 h / 4 from then on, at most :data:`REFINEMENTS` times."""
+        z = self._misfit()
+        h = self.h / 4.0
+        room = self.max_evaluations - self.n_evaluations
+        if (
+            z is None
+            or not z < -MISFIT_Z
+            or self._refinements >= REFINEMENTS
+            or h < self.min_step
+            or room < 2 * self.space.dim + 1 + self.finish_repeats
+        ):
+            return False
+        self._refinements += 1
+        self._ceiling = 2.0 * h
+        self.h, self.trust = h, 2.0 * h
+        self._small = self._widened = 0
+        self._prev = None
+        logger.debug("gradient-ascent: the model misses the center by %.3g se; stencil refined to h = %.3g", z, h)
+        self._propose_probe()
+        return True
+
     def _stop_with_finish(self, rule: str, message: str) -> None:
-        """Stop with ``rule``; first try the Newton finishing point once when budget remains."""
+        """Stop with ``rule``; first refine the stencil where the model misses the center (step 6), then try the
+        Newton finishing point once when budget remains."""
+        if self._finish_figures is None and self._refine():
+            return
         room = self.max_evaluations - self.n_evaluations
         if self._finish_figures is None and self.finish_repeats > 0 and room >= self.finish_repeats:
             found = self._newton_point()
