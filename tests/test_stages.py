@@ -155,6 +155,43 @@ def test_newton_finish_improves_a_start_within_one_noise_level_of_the_optimum():
     assert np.mean(gaps[4]) < 0.5 * np.mean(gaps[0])  # without the finish: about 0.0015 on average
 
 
+def test_a_sharp_top_refines_the_stencil_and_a_smooth_one_does_not(monkeypatch):
+    """Step 6: on a noisy cone (slope 3, N_L = 0.0113) a stencil that rounds the tip off leaves the fitted value
+    at the center below the center's own mean; the stage probes again at h / 4. Measured on these seeds: a mean
+    loss of 0.0175 without the refinement against 0.0037 with it; the bowl never refines."""
+    import tao_opt.stages.gradient as gradient
+
+    tip = np.array([0.6, 0.45])
+    default = gradient.REFINEMENTS
+
+    def run(kind, refinements):
+        monkeypatch.setattr(gradient, "REFINEMENTS", refinements)
+        losses, counts = [], []
+        for seed in range(6):
+            rng = np.random.default_rng(70 + seed)
+            space = SearchSpace.from_bounds([(0, 1)] * 2)
+            if kind == "cone":
+                f0 = lambda x: 1 - 3.0 * float(np.linalg.norm(np.asarray(x) - tip))  # noqa: E731
+                f = lambda x, f0=f0, rng=rng: f0(x) + 0.01 * rng.standard_normal()  # noqa: E731
+                start = tip + np.array([0.08, -0.06])
+            else:
+                f0, f = noisy_bowl(rng, 2, 0.01)
+                start = np.array([0.68, 0.54])
+            arch = seeded_archive(rng, space, f, 40)
+            st = GradientAscent(start, archive=arch, space=space, noise_level=0.0113, seed=seed)
+            drive(st, f)
+            losses.append(1 - f0(st.best.x))
+            counts.append(st.stop().reasons[0].figures["refinements"])
+        return np.array(losses), counts
+
+    plain, none = run("cone", 0)
+    refined, counts = run("cone", default)
+    assert none == [0] * 6 and sum(c > 0 for c in counts) >= 4
+    assert np.mean(refined) < 0.3 * np.mean(plain) and np.all(refined <= plain + 1e-3)
+    bowl, bowl_counts = run("bowl", default)
+    assert bowl_counts == [0] * 6 and bowl.max() < 0.001
+
+
 def test_gradient_ascent_minimises_when_asked():
     rng = np.random.default_rng(3)
     space = SearchSpace.from_bounds([(0, 1)] * 2)
