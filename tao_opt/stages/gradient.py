@@ -439,12 +439,21 @@ class GradientAscent(Stage):
 
     def _misfit(self) -> float | None:
         """The fitted value at the center less the mean of the center's own evaluations, in standard errors
-        (None: no model, no noise level, or the center evaluated once)."""
-        best = self.best
-        if self.model is None or best is None or best.n_evaluations < 2 or not self._noise_sd > 0:
+        (None: no model, no noise level, or the center evaluated once). Repeats that agree exactly (a
+        deterministic objective's roughness, the noise level given by the user) count as one evaluation: their
+        mean averages no noise away."""
+        merged = self.archive.cleaned()
+        if self.model is None or merged.y.size == 0 or not self._noise_sd > 0:
             return None
-        se = math.hypot(self._noise_sd / math.sqrt(best.n_evaluations), self.model.value_se)
-        return float((self.model.value - self._sign * best.value) / se) if se > 0 else None
+        X = self.space.normalize(merged.X)
+        i = int(np.argmin(np.sum((X - self.center) ** 2, axis=1)))
+        n = int(merged.counts[i])
+        if n < 2:
+            return None
+        if not merged.spread[i] > 0:
+            n = 1
+        se = math.hypot(self._noise_sd / math.sqrt(n), self.model.value_se)
+        return float((self.model.value - self._sign * float(merged.y[i])) / se) if se > 0 else None
 
     def _refine(self) -> bool:
         """Step 6: where the fitted value at the center lies more than :data:`MISFIT_Z` standard errors below
