@@ -70,6 +70,7 @@ from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.decisions import WALL_TOLERANCE
 from tao_opt.runcore import as_evaluated, best_point, best_point_near
+from tao_opt.space import max_width
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stages.multistart import MultistartGradientAscent
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
@@ -187,18 +188,29 @@ def as_expand_bounds(value: Any) -> ExpandBounds | None:
 def expanded_box(
     lower: np.ndarray, upper: np.ndarray, width0: np.ndarray, direction: Any, factor: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The box after one expansion (see :class:`ExpandBounds`), user units."""
-    low, up = np.array(lower, dtype=float), np.array(upper, dtype=float)
+    """The box after one expansion (see :class:`ExpandBounds`), user units, cut back where it would leave
+    what float64 holds: bounds within +-fmax and each range at most :func:`~tao_opt.space.max_width`
+    (the two sides' growth scaled down together). Equal to the box when it cannot grow."""
+    lo0, up0 = np.array(lower, dtype=float), np.array(upper, dtype=float)
     step = factor * np.asarray(width0, dtype=float)
     if direction is None:
-        return low - step / 2, up + step / 2
-    e = np.asarray(direction, dtype=float).reshape(-1)
-    chosen = np.abs(e) > 0.3
-    if not chosen.any():
-        chosen[int(np.argmax(np.abs(e)))] = True
-    up = np.where(chosen & (e > 0), up + step, up)
-    low = np.where(chosen & (e < 0), low - step, low)
-    return low, up
+        grow_lo, grow_up = step / 2, step / 2
+    else:
+        e = np.asarray(direction, dtype=float).reshape(-1)
+        chosen = np.abs(e) > 0.3
+        if not chosen.any():
+            chosen[int(np.argmax(np.abs(e)))] = True
+        grow_lo = np.where(chosen & (e < 0), step, 0.0)
+        grow_up = np.where(chosen & (e > 0), step, 0.0)
+    big = float(np.finfo(float).max)
+    with np.errstate(over="ignore"):  # lo0 + big, big - up0 may overflow to inf: no limit on that side
+        grow_lo = np.minimum(grow_lo, lo0 + big)
+        grow_up = np.minimum(grow_up, big - up0)
+    # the room each range has left, in halves (a width near fmax overflows), with a margin for rounding
+    room = (max_width(lo0.size) * (1 - 1e-12) - (up0 - lo0)) / 2
+    total = grow_lo / 2 + grow_up / 2
+    scale = np.where(total > room, np.maximum(room, 0.0) / np.where(total > 0, total, 1.0), 1.0)
+    return lo0 - grow_lo * scale, up0 + grow_up * scale
 
 
 def noise_of_row(row: Any) -> float | None:
@@ -565,7 +577,7 @@ class Pipeline:
             # only a verdict of the data is deferred or acted on: a limit rule's stop (budget, generations,
             # stagnation, failing evaluations, the noise-free tolerance) ends the run with the advice
             verdict = all(r.rule in VERDICT_RULES for r in decision.reasons)
-            if verdict and self.expand is not None and self.expansions < self.expand.max_expansions:
+            if verdict and self._can_expand(advice.direction):
                 self._expand(advice.direction, ga_reasons)
                 return
             if verdict and not advice.figures.get("best_on_box", True):
@@ -576,6 +588,8 @@ class Pipeline:
                 if self.expand is None
                 else f" (the {self.expand.max_expansions} expansion{'s' if self.expand.max_expansions > 1 else ''} "
                 "allowed are used)"
+                if self.expansions >= self.expand.max_expansions
+                else " (the box cannot grow that way within what float64 holds)"
             )
             direction = None if advice.direction is None else [float(v) for v in advice.direction]
             text = f"{advice.text}{note or ' (expand_bounds is off: recommend only)'}"
@@ -689,8 +703,17 @@ class Pipeline:
         self.save()
         logger.info("expand-bounds deferred (%s): the GA goes on", "on the box" if on_box else "not on the box yet")
 
+    def _can_expand(self, direction: Any) -> bool:
+        """An expansion is left and the box can still grow toward ``direction`` within float64."""
+        if self.expand is None or self.expansions >= self.expand.max_expansions:
+            return False
+        host = self.host
+        low, up = expanded_box(host.space.lower, host.space.upper, host._width0, direction, self.expand.factor)
+        return bool(np.any(low < host.space.lower) or np.any(up > host.space.upper))
+
     def _expand(self, direction: Any, ga_reasons: list[StopReason]) -> None:
-        """Widen the box toward ``direction`` (the outward e*, normalised; None: every face) and go on."""
+        """Widen the box toward ``direction`` (the outward e*, normalised; None: every face) and go on (the caller
+        checked :meth:`_can_expand`)."""
         host = self.host
         assert self.expand is not None
         low, up = expanded_box(host.space.lower, host.space.upper, host._width0, direction, self.expand.factor)
@@ -742,7 +765,7 @@ class Pipeline:
         space = self.host.space
         u = space.normalize(np.asarray(best.x, dtype=float))
         faces = np.where(u <= WALL_TOLERANCE, -1.0, np.where(u >= 1.0 - WALL_TOLERANCE, 1.0, 0.0))
-        return faces if faces.any() else None
+        return faces if faces.any() and self._can_expand(faces) else None
 
     def _compare(self, stage_best: BestPoint | None) -> None:
         """The noise-aware comparison of the stage's best with the GA's incumbent (module docstring).

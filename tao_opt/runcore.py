@@ -140,13 +140,30 @@ def as_evaluated(archive: Archive, point: BestPoint | None) -> BestPoint | None:
         return None
     merged = archive.cleaned()
     X, _ = archive.evaluated_arrays()
-    hit = np.flatnonzero((merged.X == np.asarray(point.x, dtype=float)).all(axis=1))  # the cleaned point itself
-    if hit.size == 0 or len(X) != len(merged.groups):
+    if len(X) != len(merged.groups):
         return point
-    rows = X[merged.groups == hit[0]]
-    if not (rows.size and (rows == rows[0]).all()):
+    # the group of the point's own record (two groups' means may coincide in a box a few ulps wide)
+    ids = [r.id for r in archive.records(status="evaluated")]
+    if point.id not in ids:
         return point
-    x = np.array(rows[0], dtype=float)
+    group = merged.groups[ids.index(point.id)]
+    if not np.array_equal(merged.X[group], np.asarray(point.x, dtype=float)):
+        return point
+    rows = X[merged.groups == group]
+    if not rows.size:
+        return point
+    if (rows == rows[0]).all():
+        x = np.array(rows[0], dtype=float)
+    else:
+        # rows that differ: their mean is the answer, unless rounding put it farther than the duplicate
+        # distance from every one of them (a box a few ulps wide): then the nearest evaluated row
+        space = archive.space
+        U = rows if space is None else space.normalize(rows)
+        u = np.asarray(point.x, dtype=float) if space is None else space.normalize(np.asarray(point.x, dtype=float))
+        d = np.linalg.norm(U - u, axis=1)
+        if d.min() <= archive.duplicate_tol:
+            return point
+        x = np.array(rows[int(np.argmin(d))], dtype=float)
     x.setflags(write=False)
     return BestPoint(x, point.value, point.n_evaluations, point.id)
 

@@ -13,7 +13,13 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["SearchSpace", "as_space"]
+__all__ = ["SearchSpace", "as_space", "max_width"]
+
+
+def max_width(n_dims: int) -> float:
+    """The widest parameter range (user units) whose distances over ``n_dims`` parameters float64 holds:
+    ``fmax / sqrt(N)``, the bound of the analysis's own check on the data's columns."""
+    return float(np.finfo(float).max) / math.sqrt(max(int(n_dims), 1))
 
 
 @dataclass(frozen=True)
@@ -48,8 +54,9 @@ class SearchSpace:
 
         Raises:
             ValueError: no parameter, a pair that is not two numbers, a
-                non-finite bound, ``lo >= hi``, duplicated names or a number of
-                names that does not match. The message names the parameter.
+                non-finite bound, ``lo >= hi``, a range wider than :func:`max_width`,
+                duplicated names or a number of names that does not match. The
+                message names the parameter.
         """
         if isinstance(bounds, Mapping):
             if names is not None:
@@ -76,8 +83,14 @@ class SearchSpace:
             dup = sorted({n for n in names if names.count(n) > 1})
             raise ValueError(f"parameter names must be unique, repeated: {dup}")
         lower, upper = [], []
+        widest = max_width(len(pairs))
         for name, pair in zip(names, pairs):
             lo, hi = _parse_pair(name, pair)
+            if hi / 2 - lo / 2 > widest / 2:
+                raise ValueError(
+                    f"bounds of parameter {name!r} span ({lo!r}, {hi!r}), wider than the {widest:.6g} whose distances "
+                    f"over N = {len(pairs)} parameters float64 can hold; scale the parameter"
+                )
             lower.append(lo)
             upper.append(hi)
         lo_arr = np.array(lower, dtype=float)

@@ -102,8 +102,19 @@ class IncrementalCleaning:
             Xm = X.copy()
         else:
             Xm = np.zeros((merged.counts.size, X.shape[1]))
-            np.add.at(Xm, merged.groups, X)
+            with np.errstate(over="ignore"):
+                np.add.at(Xm, merged.groups, X)
             Xm /= np.maximum(merged.counts, 1)[:, None]
+            over = ~np.isfinite(Xm).all(axis=1)
+            if over.any():
+                # a sum of k rows beyond fmax / k overflowed: the group's first row plus the mean of the
+                # offsets from it (equal rows give that row exactly)
+                first = np.full(merged.counts.size, X.shape[0], dtype=np.int64)
+                np.minimum.at(first, merged.groups, np.arange(X.shape[0]))
+                offsets = np.zeros_like(Xm)
+                np.add.at(offsets, merged.groups, X - X[first][merged.groups])
+                exact = X[first] + offsets / np.maximum(merged.counts, 1)[:, None]
+                Xm[over] = exact[over]
         self._index = NearIndex(X.shape[1], self._tol, self.normalize(Xm))
         return _frozen(MergedPoints(Xm, merged.y, merged.counts, merged.spread, merged.groups))
 
