@@ -1,4 +1,5 @@
-"""Property-based fuzzing of the public boundary: analyze, ask/tell sequences, CSV import.
+"""Property-based fuzzing of the public boundary: analyze, ask/tell sequences, whole runs through ask/tell
+(GA, stage, confirmation, final answer; killed and resumed on SQLite), CSV import.
 
 Each property: the call finishes (a per-example alarm guards against hangs),
 raises only ValueError / TypeError / KeyError with a message, leaves the
@@ -327,6 +328,427 @@ def test_tell_refuses_values_that_are_not_real_numbers(value):
         opt.tell_prior([[0.1, 0.1]], [value])
     assert snapshot(opt.archive) == before
     count("tell hostile values", "refused")
+
+
+# --------------------------------------------------------------------------- the whole run through ask/tell
+
+#: Objective families, written in the unit box of the bounds the run starts with (u = (x - lo) / (hi - lo)) as a
+#: "goodness" to maximise; a minimising run is told its negative, so the optimum lies at the same point.
+FAMILIES = ("bowl", "cone", "plateau", "ridge", "peaks", "corner")
+NOISES = ("none", "additive", "multiplicative")
+#: How the driver hands out and tells: whole batches told in order / in one batch tell / shuffled; partial asks
+#: (ask(n)) told in full; steady-state (tell some of what is out, in any order, ask more before the rest).
+PATTERNS = ("full", "batch", "shuffled", "partial", "steady")
+#: What a failed evaluation is told as: tell(c, x) with x one of None, NaN, +-inf, beyond 1e150; tell_failure.
+FAILURE_KINDS = (None, math.nan, math.inf, -math.inf, 1e200, "tell_failure")
+#: Told before the real result, at random: each must be refused (type and message naming the candidate).
+HOSTILE_VALUES = ("1.0", True, 10**400, [1.0, 2.0], np.array([1.0, 2.0]), 1 + 1j)
+
+
+@st.composite
+def boxes(draw):
+    """1 to 4 parameters, each the unit box, an offset one, a narrow one (1e-6, 1e-9 relative), one a few ulps wide,
+    a huge one (up to +-6e307, or [0, 1.7e308]); all alike or mixed."""
+    kind = draw(st.sampled_from(["unit", "offset", "narrow", "ulps", "huge", "mixed"]))
+    pairs = []
+    for _ in range(draw(st.integers(1, 4))):
+        k = draw(st.sampled_from(["unit", "offset", "narrow", "ulps", "huge"])) if kind == "mixed" else kind
+        if k == "unit":
+            pairs.append((-1.0, 1.0))
+        elif k == "offset":
+            lo = draw(st.sampled_from([-1e6, -3.5, 0.0, 2.0, 1e9]))
+            pairs.append((lo, lo + draw(st.sampled_from([1e-3, 0.5, 10.0, 1e4]))))
+        elif k == "narrow":
+            c = draw(st.sampled_from([0.0, 1.0, -7.25, 1e6]))
+            pairs.append((c, c + draw(st.sampled_from([1e-6, 1e-9])) * max(1.0, abs(c))))
+        elif k == "ulps":
+            c = draw(st.sampled_from([1.0, -3.0, 1e6]))
+            pairs.append((c, c + draw(st.sampled_from([2, 16, 1000])) * float(np.spacing(c))))
+        else:
+            pairs.append(draw(st.sampled_from([(-1e12, 1e12), (-1e100, 1e100), (-1e300, 1e300), (-6e307, 6e307),
+                                               (0.0, 1.7e308)])))
+    return pairs
+
+
+#: Largest drawn budget and generation limit: the product's range in the large profile; smaller in the default one,
+#: which stays cheap (a run costs one analysis per generation, about 0.1-0.2 s).
+MAX_BUDGET = 600 if PROFILE == "large" else 120
+MAX_GENERATIONS = 12 if PROFILE == "large" else 6
+
+@st.composite
+def pipeline_runs(draw, kills: bool = False):
+    """One whole run: box, sense, budget (30-600, or None with a generation or evaluation limit rule), GA settings,
+    an objective of a family with its noise, scale and failures, a driving pattern and, with ``kills``, the tell
+    counts at which the process is "killed" (everything not told is lost) and a new optimizer resumes the file."""
+    bounds = draw(boxes())
+    budget = None if draw(st.integers(0, 4)) == 0 else draw(st.integers(30, MAX_BUDGET))
+    limit = None
+    if budget is None:
+        limit = draw(st.one_of(st.tuples(st.just("generations"), st.integers(2, MAX_GENERATIONS)),
+                               st.tuples(st.just("evaluations"), st.integers(30, 2 * MAX_BUDGET // 3))))
+    run = dict(
+        bounds=bounds, budget=budget, limit=limit, maximize=draw(st.booleans()),
+        seed=draw(st.integers(0, 2**31 - 1)), population_size=draw(st.sampled_from([4, 6, 10, 20, 50])),
+        mode=draw(st.sampled_from(["generational", "steady-state"])), expand_bounds=draw(st.integers(0, 5)) == 0,
+        family=draw(st.sampled_from(FAMILIES)), noise=draw(st.sampled_from(NOISES)),
+        sd=draw(st.sampled_from([1e-3, 0.05, 0.5])), scale=draw(st.sampled_from([1.0, 1e-9, 1e8, 1e140])),
+        offset=draw(st.sampled_from([0.0, 1.0, -1e6])), p_fail=draw(st.sampled_from([0.0, 0.0, 0.05, 0.3, 1.0])),
+        fail_region=draw(st.booleans()), p_hostile=draw(st.sampled_from([0.0, 0.05])),
+        pattern=draw(st.sampled_from(PATTERNS)), driver=draw(st.integers(0, 2**32 - 1)),
+    )
+    if kills:  # fractions of the run's tells (the budget, or a nominal 200)
+        at = draw(st.lists(st.floats(0.0, 1.0), min_size=1, max_size=2))
+        run["kills"] = sorted({1 + int(f * ((budget or 200) - 1)) for f in at})
+    return run
+
+
+def pipeline_objective(run):
+    """``value(id, x) -> ("tell", v) | ("failure", reason)``: the run's objective, keyed on the record (a repeat
+    of a point gets fresh noise; a candidate asked again after a resume gets what it would have got)."""
+    bounds = np.array(run["bounds"], dtype=float)
+    lo, width = bounds[:, 0], bounds[:, 1] - bounds[:, 0]
+    dim = len(lo)
+    start = np.random.default_rng([run["seed"], 99])
+    centre, weights = start.uniform(0.15, 0.85, dim), start.uniform(1.0, 10.0, dim)
+    family, sign = run["family"], 1.0 if run["maximize"] else -1.0
+
+    def goodness(u):
+        d2 = float(np.sum(weights * (u - centre) ** 2))
+        if family == "bowl":
+            return -d2
+        if family == "cone":
+            return -math.sqrt(d2)
+        if family == "plateau":
+            return 0.0
+        if family == "ridge":  # a curved, ill-conditioned valley along u1 = u0 ** 2 (a bowl in one dimension)
+            return -((u[0] - centre[0]) ** 2) - 1e3 * float(np.sum((u[1:] - u[0] ** 2) ** 2))
+        if family == "peaks":
+            return float(np.sum(np.cos(6 * np.pi * (u - centre)))) - d2
+        return float(np.sum(u - 0.2 * u**2))  # "corner": rises toward the upper corner of the box
+
+    def value(record_id, x):
+        u = (np.asarray(x, dtype=float) - lo) / width
+        draws = np.random.default_rng([run["seed"], record_id])
+        z, fail, kind = draws.standard_normal(), draws.random(), int(draws.integers(len(FAILURE_KINDS)))
+        if fail < run["p_fail"] or (run["fail_region"] and u[0] > 0.85):
+            told = FAILURE_KINDS[kind]
+            return ("failure", "the solver crashed") if told == "tell_failure" else ("tell", told)
+        g = goodness(u)
+        if run["noise"] == "additive":
+            g += run["sd"] * z
+        elif run["noise"] == "multiplicative":
+            g = (g - 1.0) * (1.0 + run["sd"] * z)
+        return "tell", sign * (run["offset"] + run["scale"] * g)
+
+    return value
+
+
+def pipeline_optimizer(run, path=None):
+    from tao_opt.stopping import MaxEvaluations, MaxGenerations
+    from tao_opt.stopping.defaults import default_stop_rules
+
+    rules = None
+    if run["limit"] is not None:
+        kind, n = run["limit"]
+        rules = (default_stop_rules()[:-1] + [MaxGenerations(n)] if kind == "generations"
+                 else default_stop_rules() + [MaxEvaluations(n)])
+    return TAOptimizer(run["bounds"], max_evaluations=run["budget"], maximize=run["maximize"], seed=run["seed"],
+                       population_size=run["population_size"], mode=run["mode"], archive=path,
+                       expand_bounds=run["expand_bounds"], stop_rules=rules)
+
+
+def tell_cap(run) -> int:
+    """The most results a run may be told: its budget; without one, what its limit rule lets the GA spend (with
+    failures replaced and the monitor's replicates) and every stage's default budget with its confirmation."""
+    from tao_opt.pipeline import MAX_STAGES, default_stage_budget
+
+    if run["budget"] is not None:
+        return run["budget"]
+    dim, pop = len(run["bounds"]), run["population_size"]
+    kind, n = run["limit"]
+    ga = (n + 2) * (2 * pop + 20) if kind == "generations" else n + 2 * pop + 20
+    stages = MAX_STAGES * (default_stage_budget("multistart-gradient-ascent", dim, 6) + 2 * pop + 40)
+    return ga + stages
+
+
+def told_records(archive: Archive) -> dict[int, tuple]:
+    return {r.id: (r.status, r.value) for r in archive.records() if r.status != "pending"}
+
+
+def check_hostile_tell(opt: TAOptimizer, c, told: dict, rng) -> None:
+    """A value that is no real number, a second result for a told candidate, an unknown id: each is refused with
+    an allowed exception whose message names the candidate, and the archive is unchanged."""
+    before = snapshot(opt.archive)
+    if told and rng.random() < 0.3:
+        target, value = int(rng.choice(list(told))), 1.0
+    elif rng.random() < 0.1:
+        target, value = 10**9 + int(rng.integers(1000)), 1.0
+    else:
+        target, value = c, HOSTILE_VALUES[int(rng.integers(len(HOSTILE_VALUES)))]
+    with pytest.raises(ALLOWED) as info:
+        opt.tell(target, value)
+    rid = target.id if isinstance(target, tao_opt.Candidate) else target
+    assert f"candidate {rid}" in str(info.value), f"the refusal names no candidate: {info.value}"
+    assert snapshot(opt.archive) == before, f"a refused tell of {value!r} changed the archive"
+
+
+def drive_pipeline(prop: str, run, path=None) -> str:
+    """Drive one whole run through ask/tell as ``run`` says and check it (:func:`run_and_check`); its outcome,
+    counted, or "refused" (the optimizer refused the settings: counted by :func:`refused`)."""
+    try:
+        outcome = run_and_check(run, path)
+    except Hang as hang:  # re-raised without the interrupted frames (pytest cannot format them)
+        count(prop, "hang")
+        raise AssertionError(f"{prop}: {hang}") from None
+    except (AssertionError, pytest.fail.Exception):
+        count(prop, "failed")
+        raise
+    except Exception as exc:  # any exception from a valid ask/tell is a failure; counted, then reported by pytest
+        count(prop, f"error {type(exc).__name__}")
+        raise
+    if isinstance(outcome, Exception):
+        refused(prop, outcome)
+        return "refused"
+    count(prop, outcome)
+    return outcome
+
+
+def run_and_check(run, path=None) -> str | Exception:
+    """The README loop, driven as ``run`` says (pattern, failures, hostile tells, kills and resumes), then the
+    checks: an end within a bounded number of asks, never more results than the budget, every told result kept
+    as told (after each resume too, and none handed out again), and a final answer that is a point of the box
+    evaluated with a finite value, or a reason why there is none. Returns the outcome, or the exception with
+    which TAOptimizer refused the settings. The optimizer lives in this frame alone: a "kill" drops the only
+    reference, and the dropped archive's lock goes when it is collected (as a killed process's goes)."""
+    try:
+        with guard():
+            opt = pipeline_optimizer(run, path)
+    except Hang:
+        raise
+    except Exception as exc:
+        return exc
+    value = pipeline_objective(run)
+    rng = np.random.default_rng(run["driver"])
+    cap, kills = tell_cap(run), list(run.get("kills", ()))
+    told: dict[int, tuple] = {}  # what the driver told: id -> (status, value)
+    finite: list[float] = []
+    out: list = []  # handed out and not told yet
+    steps, resumed = 0, 0
+    max_steps = 4 * cap + 50 * (1 + len(kills))
+
+    def tell_one(c):
+        if run["p_hostile"] and rng.random() < run["p_hostile"]:
+            check_hostile_tell(opt, c, told, rng)
+        kind, v = value(c.id, c.x)
+        target = c if rng.random() < 0.8 else int(c.id)
+        if kind == "failure":
+            opt.tell_failure(target, v)
+            told[c.id] = ("failed", None)
+            return
+        opt.tell(target, wrap(v))
+        record_told(c, v)
+
+    def wrap(v):
+        """A numpy scalar or a one-element array now and then, as an evaluator may return."""
+        r = rng.random()
+        return v if v is None or r < 0.7 else (np.float64(v) if r < 0.85 else np.array([v]))
+
+    def record_told(c, v):
+        ok = v is not None and abs(v) <= 1e150  # NaN fails the comparison
+        told[c.id] = ("evaluated", float(v)) if ok else ("failed", None)
+        if ok:
+            finite.append(float(v))
+
+    def kill_due() -> bool:
+        return bool(kills) and len(told) >= kills[0]
+
+    def step() -> bool:
+        """One ask and the tells that follow it; True when the driver was "killed"."""
+        nonlocal out
+        pattern = run["pattern"]
+        if pattern in ("partial", "steady"):
+            fresh = opt.ask(int(rng.integers(1, 6))) if (pattern == "partial" or not out or rng.random() < 0.7) else []
+        else:
+            fresh = opt.ask()
+        for c in fresh:
+            assert c.id not in told, f"candidate {c.id} was handed out again after it was told (a re-evaluation)"
+            assert all(c.id != o.id for o in out), f"candidate {c.id} was handed out twice"
+            assert np.isfinite(c.x).all() and (c.x >= opt.space.lower).all() and (c.x <= opt.space.upper).all(), (
+                f"candidate {c.id} at {c.x.tolist()} is outside the box")
+        out += fresh
+        assert len(told) + len(out) <= cap, f"{len(told)} told and {len(out)} out exceed the cap {cap}"
+        if not out:
+            assert opt.stop(), "ask() gave nothing, nothing is out, and stop() is falsy: the driver waits forever"
+            return False
+        if pattern == "steady":  # tell some (at least one when ask gave nothing), in any order; the rest stays out
+            k = int(rng.integers(0 if fresh else 1, len(out) + 1))
+            order = rng.permutation(len(out))
+            now, out = [out[i] for i in order[:k]], [out[i] for i in order[k:]]
+        else:
+            now, out = (list(rng.permutation(out)) if pattern == "shuffled" else out), []
+        if pattern == "batch":  # one tell for the batch: tell_failure takes one candidate, so a failure is None
+            values = [v if kind == "tell" else None for kind, v in (value(c.id, c.x) for c in now)]
+            opt.tell(now, [wrap(v) for v in values])
+            for c, v in zip(now, values):
+                record_told(c, v)
+            return kill_due()
+        for c in now:
+            tell_one(c)
+            if kill_due():
+                return True
+        return False
+
+    while True:
+        with guard():
+            if opt.stop():
+                break
+            steps += 1
+            assert steps <= max_steps, f"no end after {max_steps} asks ({len(told)} told)"
+            killed = step()
+        if killed:  # everything not told is lost; a new optimizer resumes the file
+            kills.pop(0)
+            opt, out = None, []  # a kill closes nothing: the dropped optimizer's lock goes with it
+            with guard():
+                opt = pipeline_optimizer(run, path)
+            resumed += 1
+            assert opt.n_evaluations == len(told), f"resumed with {opt.n_evaluations} of {len(told)} told"
+            assert told_records(opt.archive) == told, "the resumed archive lost or changed told records"
+
+    # the end: within the budget, every told result kept as told, a final answer that was evaluated
+    decision = opt.stop()
+    reasons = decision.reasons
+    assert reasons, "stop() is truthy without a reason"
+    assert opt.n_evaluations == len(told) <= cap, f"{opt.n_evaluations} evaluations, {len(told)} told, cap {cap}"
+    assert told_records(opt.archive) == told, "the archive's told records differ from what was told"
+    assert opt.ask() == [] and opt.ask(3) == [] and opt.stop().rules == decision.rules, "a done run went on"
+    if opt.archive.n_evaluated == 0:
+        assert opt.best is None and reasons[-1].rule != "final-answer", "a final answer without an evaluation"
+        assert reasons[-1].message.strip(), f"the run ends with no answer and no word why: {decision.rules}"
+        outcome = f"ok no answer ({reasons[-1].rule})"
+    else:
+        assert reasons[-1].rule == "final-answer", f"the reasons end with {reasons[-1].rule!r}: {decision.rules}"
+        fig = reasons[-1].figures
+        x, v = np.asarray(fig["x"], dtype=float), fig["value"]
+        assert math.isfinite(v) and np.isfinite(x).all(), f"final answer {x.tolist()} {v!r} is not finite"
+        assert (x >= opt.space.lower).all() and (x <= opt.space.upper).all(), f"final answer {x.tolist()} off the box"
+        record = opt.archive.record(fig["id"])
+        assert record.status == "evaluated" and told.get(record.id, (None,))[0] == "evaluated", (
+            f"the final answer's record {record.id} was not evaluated")
+        space = opt.archive.space
+        gap = float(np.linalg.norm(space.normalize(record.x) - space.normalize(x)))
+        assert gap <= 2 * opt.archive.duplicate_tol + 1e-12, f"final x {x.tolist()} is {gap:g} from record {record.id}"
+        assert min(finite) <= v <= max(finite), f"final value {v!r} outside the told values"
+        best = opt.best
+        assert best is not None and best.value == v and np.array_equal(best.x, x) and best.id == record.id
+        outcome = "ok with stage" if "stage" in {r.figures.get("phase") for r in reasons} else "ok ga only"
+    if "kills" in run and not outcome.startswith("ok no answer"):
+        outcome = f"ok resumed {resumed}x" if resumed else "ok ended before the kill"
+    if path is not None:  # the file says the same, and a finished run reopened spends nothing
+        mine = snapshot(opt.archive)
+        opt.archive.close()
+        with Archive(path, read_only=True) as again:
+            assert snapshot(again) == mine, "the file differs from the archive in memory"
+        opt = None
+        with guard():
+            reopened = pipeline_optimizer(run, path)
+        try:
+            assert reopened.stop().rules == decision.rules, "a finished run reopened says otherwise"
+            assert reopened.ask() == [] and reopened.n_evaluations == len(told), "a finished run reopened went on"
+        finally:
+            reopened.archive.close()
+    else:
+        opt.archive.close()
+    return outcome
+
+
+@FUZZ
+@given(run=pipeline_runs())
+def test_pipeline_runs_through_ask_tell_to_a_final_answer(run):
+    prop = "pipeline ask/tell"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a warning is not a failure; its consequences are checked
+        drive_pipeline(prop, run)
+
+
+@FUZZ
+@given(run=pipeline_runs(kills=True))
+def test_pipeline_killed_and_resumed_keeps_every_told_result(run):
+    prop = "pipeline kill/resume"
+    with tempfile.TemporaryDirectory(prefix="tao-fuzz-") as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        drive_pipeline(prop, run, Path(tmp) / "run.sqlite")
+
+
+def test_a_box_wider_than_the_analysis_takes_is_refused_or_run_to_the_end():
+    # found by the pipeline fuzz: tell() raised the analysis's ValueError at the 16th result, and ask() gave [] for ever
+    try:
+        opt = TAOptimizer([(0.0, 1.0), (0.0, 1.7e308)], seed=0, population_size=4, max_evaluations=100)
+    except ValueError as exc:  # refusing the box up front, naming it, is a fix too
+        assert "bounds" in str(exc)
+        return
+    for _ in range(200):
+        if opt.stop():
+            break
+        for c in opt.ask():
+            opt.tell(c, -float(np.sum((c.x / [1.0, 1.7e308] - 0.3) ** 2)))
+    assert opt.stop() and opt.stop().rules[-1] == "final-answer"
+
+
+def test_an_expansion_beyond_float64_is_refused_or_run_to_the_end():
+    # found by the pipeline fuzz: the expansion made an infinite bound; the 182nd tell raised, every ask() after too
+    try:
+        opt = TAOptimizer([(0.0, 1.7e308)], seed=1, max_evaluations=400, population_size=10, expand_bounds=True)
+    except ValueError as exc:
+        assert "bounds" in str(exc)
+        return
+    for _ in range(500):
+        if opt.stop():
+            break
+        for c in opt.ask():
+            opt.tell(c, float(c.x[0] / 1.7e308) + 0.01 * np.random.default_rng(c.id).standard_normal())
+    assert opt.stop() and opt.stop().rules[-1] == "final-answer" and np.isfinite(opt.space.upper).all()
+
+
+def test_the_final_answers_x_is_its_records_x_when_two_cleaned_means_coincide():
+    # found by the pipeline fuzz: seven equal rows at the upper bound of a box
+    # 2 ulps wide average to 1 ulp below it, the coordinates of the best point, and as_evaluated takes the first match
+    from tao_opt.runcore import as_evaluated, best_point
+
+    lo = 1e6
+    ulp = float(np.spacing(lo))
+    archive = Archive(space=tao_opt.SearchSpace.from_bounds([(lo, lo + 2 * ulp)]))
+    archive.add_evaluated([[lo + 2 * ulp]] * 7, [0.0] * 7)
+    archive.add_evaluated([[lo + ulp]] * 3, [5.0] * 3)
+    final = as_evaluated(archive, best_point(archive, maximize=True))
+    assert final.value == 5.0 and final.x[0] == archive.record(final.id).x[0] == lo + ulp
+
+
+def test_the_final_answer_is_an_evaluated_point_when_its_rows_differ_by_an_ulp():
+    # found by the pipeline fuzz (a noise-free bowl, a stage, its confirmation asked
+    # at the cleaned point: the answer's x[2] was -999999.999151789, every evaluation's -999999.9991517891)
+    from tao_opt.runcore import as_evaluated, best_point
+
+    a, b = -3.400170925067379, -999999.9991517891
+    space = tao_opt.SearchSpace.from_bounds([(-3.5, -3.0), (-1e6, -999999.999)])
+    archive = Archive(space=space)
+    archive.add_evaluated([[a, b]] * 4, [1e-14] * 4)
+    archive.add_evaluated([[np.nextafter(a, 0), b]], [1.1e-14])
+    archive.add_evaluated([[-3.2, -999999.9995]] * 3, [1.0] * 3)
+    final = as_evaluated(archive, best_point(archive, maximize=False))
+    rows = np.array([r.x for r in archive.records(status="evaluated")])
+    assert np.linalg.norm(space.normalize(rows) - space.normalize(final.x), axis=1).min() <= archive.duplicate_tol
+
+
+def test_the_cleaned_mean_of_points_near_the_float64_limit_is_finite():
+    # found by the pipeline fuzz (a run in (0, 1.7e308): LinAlgError from stop())
+    archive = Archive(space=tao_opt.SearchSpace.from_bounds([(0.0, 1.7e308)]))
+    archive.add_evaluated([[1.6e308], [1.6e308], [1e307]], [1.0, 1.1, 0.0])
+    box = Archive(space=tao_opt.SearchSpace.from_bounds([(-6e307, 6e307)]))  # 4 repeats: -inf (a run's confirmation)
+    box.add_evaluated([[-5.9e307]] * 4 + [[0.0]] * 3, [1.0] * 4 + [0.0] * 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)  # "overflow encountered in at" before
+        assert archive.cleaned().X.ravel().tolist() == [1.6e308, 1e307]
+        assert box.cleaned().X.ravel().tolist() == [-5.9e307, 0.0]
 
 
 # --------------------------------------------------------------------------- CSV import
