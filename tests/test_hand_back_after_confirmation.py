@@ -3,7 +3,9 @@ which goes on to the budget without verdict stops (design record 0029), and a re
 Points within the noise of each other keep the stop (tests/test_pipeline.py's steady-state run)."""
 
 import numpy as np
+import pytest
 
+import tao_opt.stages.gradient as gradient
 from tao_opt import Archive, TAOptimizer
 from tao_opt.stopping import Stagnation, TopologyConvergence
 
@@ -25,6 +27,13 @@ def value(c):
     return (1.0 + distance(c.x)) * (1.0 + 0.03 * z)
 
 
+@pytest.fixture
+def stage_misses(monkeypatch):
+    """The stage as it was before it refined its stencil at a sharp top (design record 0031): on this cone it then
+    misses, which is the case the hand-back is for. With the refinement the stage finds the tip on this seed."""
+    monkeypatch.setattr(gradient, "REFINEMENTS", 0)
+
+
 def make(path=None):
     return TAOptimizer([(-2.0, 2.0)] * 2, seed=SEED, maximize=False, max_evaluations=BUDGET, archive=path)
 
@@ -41,7 +50,7 @@ def drive(opt, kill_at=None, path=None):
     return opt
 
 
-def test_a_confirmation_the_gas_incumbent_wins_sends_the_run_on_to_the_budget():
+def test_a_confirmation_the_gas_incumbent_wins_sends_the_run_on_to_the_budget(stage_misses):
     opt = drive(make())
     reasons = opt.stop().reasons
     rules = [r.rule for r in reasons]
@@ -64,7 +73,7 @@ def test_a_confirmation_the_gas_incumbent_wins_sends_the_run_on_to_the_budget():
     assert all(trail[label]["gap_in_se"] > 2.0 for label in ("stage", "model") if label in trail)
 
 
-def test_a_run_killed_after_the_hand_back_resumes_without_verdict_stops(tmp_path):
+def test_a_run_killed_after_the_hand_back_resumes_without_verdict_stops(tmp_path, stage_misses):
     expected = drive(make(tmp_path / "a.sqlite"))
     left = next(r for r in expected.stop().reasons if r.rule == "hand-back").figures["left"]
     path = tmp_path / "b.sqlite"
@@ -98,13 +107,13 @@ def test_after_a_hand_back_a_steady_state_driver_with_candidates_out_reaches_the
 
 def test_the_hand_back_test_reads_each_points_own_confirmation_evaluations():
     """The confirmation stores its ids per compared point; each group is that point's evaluations, and a state
-    written before the ids were stored (no ``by_label``) is read as the same groups. Seed 1's first confirmation
+    written before the ids were stored (no ``by_label``) is read as the same groups. Seed 4's first confirmation
     compares the GA's incumbent, the stage's best and the model's point."""
 
     def noisy(c):
-        return (1.0 + distance(c.x)) * (1.0 + 0.03 * np.random.default_rng([1, c.id]).standard_normal())
+        return (1.0 + distance(c.x)) * (1.0 + 0.03 * np.random.default_rng([4, c.id]).standard_normal())
 
-    opt = TAOptimizer([(-2.0, 2.0)] * 2, seed=1, maximize=False, max_evaluations=BUDGET)
+    opt = TAOptimizer([(-2.0, 2.0)] * 2, seed=4, maximize=False, max_evaluations=BUDGET)
     pipe = opt._pipe
     while not opt.stop() and not (pipe.confirm and "by_label" in pipe.confirm):
         for c in opt.ask():
