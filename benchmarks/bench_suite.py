@@ -586,7 +586,9 @@ def main(argv: list[str] | None = None) -> int:
         for path in args.collect:
             d = load(path)
             # a file collected again, or a run file already merged in, brings its sessions once
-            sessions += [s for s in d.get("sessions", []) if s not in sessions]
+            for s in d.get("sessions", []):
+                if s not in sessions:
+                    sessions.append(s)
             for r in d["runs"]:
                 merged[run_key(r) + (r["split"],)] = r
         data = {"format": FORMAT, "sessions": sessions, "runs": list(merged.values())}
