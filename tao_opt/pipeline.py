@@ -128,6 +128,9 @@ STATE_KEY = "pipeline"
 #: A point trails the GA's incumbent "beyond the noise" when their means differ by more than this many standard
 #: errors of the difference (0029).
 HAND_BACK_Z = 2.0
+#: The least growth of a side, as a fraction of the first box's width, that counts as an expansion (near the
+#: limit of float64 the box may grow by an ulp only).
+EXPAND_MIN_GROWTH = 1e-9
 #: Most stages one run carries out (hand-backs and repeated verdicts cannot loop forever).
 MAX_STAGES = 8
 #: The GA's rules whose stop is a verdict of the data (deferred or acted on); any other rule's stop is a limit.
@@ -190,9 +193,14 @@ def expanded_box(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The box after one expansion (see :class:`ExpandBounds`), user units, cut back where it would leave
     what float64 holds: bounds within +-fmax and each range at most :func:`~tao_opt.space.max_width`
-    (the two sides' growth scaled down together). Equal to the box when it cannot grow."""
+    (the two sides' growth scaled down together). Equal to the box (or grown by rounding only) when it cannot
+    grow."""
     lo0, up0 = np.array(lower, dtype=float), np.array(upper, dtype=float)
-    step = factor * np.asarray(width0, dtype=float)
+    big = float(np.finfo(float).max)
+    # the room each range has left (with a margin for rounding); no side grows by more
+    room = np.maximum(max_width(lo0.size) * (1 - 1e-12) - (up0 - lo0), 0.0)
+    with np.errstate(over="ignore"):
+        step = np.minimum(factor * np.asarray(width0, dtype=float), room)
     if direction is None:
         grow_lo, grow_up = step / 2, step / 2
     else:
@@ -202,14 +210,13 @@ def expanded_box(
             chosen[int(np.argmax(np.abs(e)))] = True
         grow_lo = np.where(chosen & (e < 0), step, 0.0)
         grow_up = np.where(chosen & (e > 0), step, 0.0)
-    big = float(np.finfo(float).max)
     with np.errstate(over="ignore"):  # lo0 + big, big - up0 may overflow to inf: no limit on that side
         grow_lo = np.minimum(grow_lo, lo0 + big)
         grow_up = np.minimum(grow_up, big - up0)
-    # the room each range has left, in halves (a width near fmax overflows), with a margin for rounding
-    room = (max_width(lo0.size) * (1 - 1e-12) - (up0 - lo0)) / 2
+    # both sides together within the room, in halves (each is at most the room, so this is finite)
     total = grow_lo / 2 + grow_up / 2
-    scale = np.where(total > room, np.maximum(room, 0.0) / np.where(total > 0, total, 1.0), 1.0)
+    with np.errstate(over="ignore"):  # the ratio of the branch not taken may overflow
+        scale = np.where(total > room / 2, (room / 2) / np.where(total > 0, total, 1.0), 1.0)
     return lo0 - grow_lo * scale, up0 + grow_up * scale
 
 
@@ -589,6 +596,8 @@ class Pipeline:
                 else f" (the {self.expand.max_expansions} expansion{'s' if self.expand.max_expansions > 1 else ''} "
                 "allowed are used)"
                 if self.expansions >= self.expand.max_expansions
+                else " (a limit rule ended the run: an expansion follows a verdict only)"
+                if not verdict
                 else " (the box cannot grow that way within what float64 holds)"
             )
             direction = None if advice.direction is None else [float(v) for v in advice.direction]
@@ -709,7 +718,8 @@ class Pipeline:
             return False
         host = self.host
         low, up = expanded_box(host.space.lower, host.space.upper, host._width0, direction, self.expand.factor)
-        return bool(np.any(low < host.space.lower) or np.any(up > host.space.upper))
+        grown = np.maximum(host.space.lower - low, up - host.space.upper)
+        return bool(np.any(grown > EXPAND_MIN_GROWTH * np.asarray(host._width0, dtype=float)))
 
     def _expand(self, direction: Any, ga_reasons: list[StopReason]) -> None:
         """Widen the box toward ``direction`` (the outward e*, normalised; None: every face) and go on (the caller
@@ -756,8 +766,8 @@ class Pipeline:
         self._compare(best)
 
     def _faces_reached(self, best: BestPoint | None, decision: StopDecision) -> np.ndarray | None:
-        """With expansions left, the outward direction (-1, 0, +1 per coordinate) of the faces the
-        stage's best point lies on when the stage stopped at the bounds (``at-bounds``), else None."""
+        """With expansions left and room to grow, the outward direction (-1, 0, +1 per coordinate) of the faces
+        the stage's best point lies on when the stage stopped at the bounds (``at-bounds``), else None."""
         if self.expand is None or self.expansions >= self.expand.max_expansions:
             return None
         if not any(r.rule == "at-bounds" for r in decision.reasons) or best is None:

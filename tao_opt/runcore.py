@@ -134,7 +134,10 @@ def as_evaluated(archive: Archive, point: BestPoint | None) -> BestPoint | None:
     """``point`` with ``x`` the evaluated row itself when every evaluation merged into it was at one x.
 
     A cleaned point's x is the mean of its group's rows, and the mean of k equal floats can differ
-    from them by an ulp (k = 3, 6, ...). The final answer gives the point that was evaluated.
+    from them by an ulp (k = 3, 6, ...). The final answer gives the point that was evaluated. When the
+    rows differ and the mean lies farther than the duplicate distance from every one of them (a box a
+    few ulps wide, or a chain of merged points), it is the nearest row, with that row's record id; the
+    value stays the group's mean.
     """
     if point is None:
         return None
@@ -163,7 +166,11 @@ def as_evaluated(archive: Archive, point: BestPoint | None) -> BestPoint | None:
         d = np.linalg.norm(U - u, axis=1)
         if d.min() <= archive.duplicate_tol:
             return point
-        x = np.array(rows[int(np.argmin(d))], dtype=float)
+        k = int(np.argmin(d))
+        x = np.array(rows[k], dtype=float)
+        members = np.flatnonzero(merged.groups == group)
+        x.setflags(write=False)
+        return BestPoint(x, point.value, point.n_evaluations, int(ids[int(members[k])]))  # that row's own record
     x.setflags(write=False)
     return BestPoint(x, point.value, point.n_evaluations, point.id)
 

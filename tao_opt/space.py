@@ -82,11 +82,15 @@ class SearchSpace:
         if len(set(names)) != len(names):
             dup = sorted({n for n in names if names.count(n) > 1})
             raise ValueError(f"parameter names must be unique, repeated: {dup}")
+        return cls._from_pairs(pairs, names, check_width=True)
+
+    @classmethod
+    def _from_pairs(cls, pairs: list[Any], names: list[str], *, check_width: bool) -> "SearchSpace":
         lower, upper = [], []
         widest = max_width(len(pairs))
         for name, pair in zip(names, pairs):
             lo, hi = _parse_pair(name, pair)
-            if hi / 2 - lo / 2 > widest / 2:
+            if check_width and hi / 2 - lo / 2 > widest / 2:
                 raise ValueError(
                     f"bounds of parameter {name!r} span ({lo!r}, {hi!r}), wider than the {widest:.6g} whose distances "
                     f"over N = {len(pairs)} parameters float64 can hold; scale the parameter"
@@ -139,8 +143,9 @@ class SearchSpace:
             )
         if inside:
             tol = 1e-12 * self.width
-            low = arr < self.lower - tol
-            high = arr > self.upper + tol
+            with np.errstate(over="ignore"):  # a bound at +-fmax: the tolerance beyond it is inf, as it should
+                low = arr < self.lower - tol
+                high = arr > self.upper + tol
             out = low | high
             if out.any():
                 row, col = np.argwhere(out)[0]
@@ -168,8 +173,16 @@ class SearchSpace:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> "SearchSpace":
-        """Inverse of :meth:`to_dict`."""
-        return cls.from_bounds(list(zip(data["lower"], data["upper"])), names=data["names"])
+        """Inverse of :meth:`to_dict`. A stored range wider than :func:`max_width` (an archive written before
+        such boxes were refused) is read as it is, so that its data can still be opened and exported; an
+        optimizer given it refuses it."""
+        pairs = list(zip(data["lower"], data["upper"]))
+        try:
+            return cls.from_bounds(pairs, names=data["names"])
+        except ValueError as exc:
+            if "float64 can hold; scale the parameter" not in str(exc):
+                raise
+        return cls._from_pairs(pairs, [str(n) for n in data["names"]], check_width=False)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SearchSpace):

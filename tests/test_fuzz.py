@@ -737,6 +737,7 @@ def test_the_final_answer_is_an_evaluated_point_when_its_rows_differ_by_an_ulp()
     final = as_evaluated(archive, best_point(archive, maximize=False))
     rows = np.array([r.x for r in archive.records(status="evaluated")])
     assert np.linalg.norm(space.normalize(rows) - space.normalize(final.x), axis=1).min() <= archive.duplicate_tol
+    assert np.array_equal(archive.record(final.id).x, final.x)  # the id names the record whose x it is
 
 
 def test_the_cleaned_mean_of_points_near_the_float64_limit_is_finite():
@@ -749,6 +750,59 @@ def test_the_cleaned_mean_of_points_near_the_float64_limit_is_finite():
         warnings.simplefilter("error", RuntimeWarning)  # "overflow encountered in at" before
         assert archive.cleaned().X.ravel().tolist() == [1.6e308, 1e307]
         assert box.cleaned().X.ravel().tolist() == [-5.9e307, 0.0]
+
+
+def test_an_expansion_near_the_float64_limit_is_finite_silent_and_not_a_mere_ulp():
+    # a review of the expansion's fix: 2 widths overflowed to inf and gave a NaN bound; and a box already at the
+    # width limit could "grow" by an ulp, which spent an expansion and changed nothing
+    from tao_opt.pipeline import expanded_box
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        low, up = expanded_box(np.array([1e300]), np.array([1e308]), np.array([1e308 - 1e300]), None, 2.0)
+        assert np.isfinite(low).all() and np.isfinite(up).all() and low[0] < 1e300 and up[0] > 1e308
+        tao_opt.SearchSpace.from_bounds(list(zip(low, up)))  # a valid box
+        low, up = expanded_box(np.zeros(2), np.ones(2), np.ones(2), [1.0, 0.0], 0.5)
+        assert low.tolist() == [0.0, 0.0] and up.tolist() == [1.5, 1.0]
+    opt = TAOptimizer([(0.0, 1.7e308)], seed=1, max_evaluations=400, population_size=10, expand_bounds=True)
+    for _ in range(500):
+        if opt.stop():
+            break
+        for c in opt.ask():
+            opt.tell(c, float(c.x[0] / 1.7e308) + 0.01 * np.random.default_rng(c.id).standard_normal())
+    widths = [r.figures["upper"][0] - r.figures["lower"][0] for r in opt.stop().reasons if r.rule == "expand-bounds"
+              and "upper" in r.figures]
+    assert all(b > a * (1 + 1e-9) for a, b in zip([1.7e308, *widths], widths))  # each expansion grew the box
+
+
+def test_a_limit_rule_stop_with_expand_bounds_advice_does_not_blame_float64():
+    # a review of the note: a [0, 1]^2 box ended by a generation limit said "cannot grow within float64"
+    from tao_opt.stopping import MaxGenerations
+
+    for g in (4, 8):
+        opt = TAOptimizer([(0.0, 1.0)] * 2, seed=2, expand_bounds=True, stop_rules=[MaxGenerations(g)])
+        while not opt.stop():
+            for c in opt.ask():
+                opt.tell(c, float(c.x[0] + c.x[1]) + 0.01 * np.random.default_rng(c.id).standard_normal())
+        assert all("float64" not in r.message for r in opt.stop().reasons)
+
+
+def test_an_archive_stored_with_a_box_wider_than_the_limit_still_opens(tmp_path):
+    # boxes wider than fmax / sqrt(N) are refused now; an archive written before can still be read and exported
+    import sqlite3 as sq
+
+    path = tmp_path / "old.sqlite"
+    with Archive(path, space=tao_opt.SearchSpace.from_bounds([(0.0, 1.0), (0.0, 1.0)])) as a:
+        a.add_evaluated([[0.2, 0.3]], [1.0])
+    db = sq.connect(path)
+    with db:  # the box as an earlier version would have stored it
+        db.execute("UPDATE tao_opt_info SET value = ? WHERE key = 'space'",
+                   (json.dumps({"names": ["x0", "x1"], "lower": [0.0, 0.0], "upper": [1.0, 1.7e308]}),))
+    db.close()
+    with Archive(path, read_only=True) as a:
+        assert a.space is not None and a.space.upper[1] == 1.7e308 and len(a) == 1
+    with pytest.raises(ValueError, match="x1"):
+        tao_opt.SearchSpace.from_bounds(a.space.as_pairs())
 
 
 # --------------------------------------------------------------------------- CSV import

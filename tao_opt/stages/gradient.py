@@ -51,7 +51,8 @@ the noise level, sigma = N_L sqrt(pi) / 2 the noise standard deviation it implie
    :data:`MISFIT_Z` (3) standard errors below the mean of c's own evaluations (the model rounds off a
    top sharper than the stencil: a kink, a cone's tip), the stage probes again at h / 4, its spacing
    capped at twice that from then on, at most :data:`REFINEMENTS` (3) times; the stop tests then apply
-   at the finer scale (design record 0031).
+   at the finer scale, and a gradient still within its uncertainty widens the stencil up to that cap,
+   so that each refinement halves the spacing it stops at (design record 0031).
 
 ``best`` is the current center (the archive's mean value there). The stage also
 stops at its evaluation budget (default ``40 (N + 1)``).
@@ -446,9 +447,10 @@ class GradientAscent(Stage):
         if self.model is None or merged.y.size == 0 or not self._noise_sd > 0:
             return None
         X = self.space.normalize(merged.X)
-        i = int(np.argmin(np.sum((X - self.center) ** 2, axis=1)))
+        d2 = np.sum((X - self.center) ** 2, axis=1)
+        i = int(np.argmin(d2))
         n = int(merged.counts[i])
-        if n < 2:
+        if n < 2 or math.sqrt(float(d2[i])) > self.archive.duplicate_tol:  # the center itself, evaluated twice
             return None
         if not merged.spread[i] > 0:
             n = 1
