@@ -192,32 +192,25 @@ def expanded_box(
     lower: np.ndarray, upper: np.ndarray, width0: np.ndarray, direction: Any, factor: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The box after one expansion (see :class:`ExpandBounds`), user units, cut back where it would leave
-    what float64 holds: bounds within +-fmax and each range at most :func:`~tao_opt.space.max_width`
-    (the two sides' growth scaled down together). Equal to the box (or grown by rounding only) when it cannot
-    grow."""
+    what float64 holds: bounds within +-fmax and each range at most :func:`~tao_opt.space.max_width`.
+    Equal to the box (or grown by rounding only) when it cannot grow."""
     lo0, up0 = np.array(lower, dtype=float), np.array(upper, dtype=float)
     big = float(np.finfo(float).max)
-    # the room each range has left (with a margin for rounding); no side grows by more
+    # the room each range has left (with a margin for rounding): a range grows by at most that in all, since
+    # its step is split between the two sides (every face) or goes to one
     room = np.maximum(max_width(lo0.size) * (1 - 1e-12) - (up0 - lo0), 0.0)
-    with np.errstate(over="ignore"):
+    with np.errstate(over="ignore"):  # factor * width0, lo0 + big and big - up0 may overflow: no limit there
         step = np.minimum(factor * np.asarray(width0, dtype=float), room)
-    if direction is None:
-        grow_lo, grow_up = step / 2, step / 2
-    else:
-        e = np.asarray(direction, dtype=float).reshape(-1)
-        chosen = np.abs(e) > 0.3
-        if not chosen.any():
-            chosen[int(np.argmax(np.abs(e)))] = True
-        grow_lo = np.where(chosen & (e < 0), step, 0.0)
-        grow_up = np.where(chosen & (e > 0), step, 0.0)
-    with np.errstate(over="ignore"):  # lo0 + big, big - up0 may overflow to inf: no limit on that side
-        grow_lo = np.minimum(grow_lo, lo0 + big)
-        grow_up = np.minimum(grow_up, big - up0)
-    # both sides together within the room, in halves (each is at most the room, so this is finite)
-    total = grow_lo / 2 + grow_up / 2
-    with np.errstate(over="ignore"):  # the ratio of the branch not taken may overflow
-        scale = np.where(total > room / 2, (room / 2) / np.where(total > 0, total, 1.0), 1.0)
-    return lo0 - grow_lo * scale, up0 + grow_up * scale
+        if direction is None:
+            grow_lo, grow_up = step / 2, step / 2
+        else:
+            e = np.asarray(direction, dtype=float).reshape(-1)
+            chosen = np.abs(e) > 0.3
+            if not chosen.any():
+                chosen[int(np.argmax(np.abs(e)))] = True
+            grow_lo = np.where(chosen & (e < 0), step, 0.0)
+            grow_up = np.where(chosen & (e > 0), step, 0.0)
+        return lo0 - np.minimum(grow_lo, lo0 + big), up0 + np.minimum(grow_up, big - up0)
 
 
 def noise_of_row(row: Any) -> float | None:
@@ -590,16 +583,7 @@ class Pipeline:
             if verdict and not advice.figures.get("best_on_box", True):
                 self._defer_expand(advice, ga_reasons)
                 return
-            note = (
-                ""
-                if self.expand is None
-                else f" (the {self.expand.max_expansions} expansion{'s' if self.expand.max_expansions > 1 else ''} "
-                "allowed are used)"
-                if self.expansions >= self.expand.max_expansions
-                else " (a limit rule ended the run: an expansion follows a verdict only)"
-                if not verdict
-                else " (the box cannot grow that way within what float64 holds)"
-            )
+            note = "" if self.expand is None else self._no_expansion_note(verdict)
             direction = None if advice.direction is None else [float(v) for v in advice.direction]
             text = f"{advice.text}{note or ' (expand_bounds is off: recommend only)'}"
             if verdict and self.expand is None:
@@ -711,6 +695,16 @@ class Pipeline:
         )
         self.save()
         logger.info("expand-bounds deferred (%s): the GA goes on", "on the box" if on_box else "not on the box yet")
+
+    def _no_expansion_note(self, verdict: bool) -> str:
+        """Why an expand-bounds advice was not carried out (``expand_bounds`` on)."""
+        assert self.expand is not None
+        n = self.expand.max_expansions
+        if self.expansions >= n:
+            return f" (the {n} expansion{'s' if n > 1 else ''} allowed are used)"
+        if not verdict:
+            return " (a limit rule ended the run: an expansion follows a verdict only)"
+        return " (the box cannot grow that way within what float64 holds)"
 
     def _can_expand(self, direction: Any) -> bool:
         """An expansion is left and the box can still grow toward ``direction`` within float64."""

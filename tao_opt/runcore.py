@@ -9,6 +9,7 @@ whether a resumed archive was written with the same settings (:func:`check_setti
 from __future__ import annotations
 
 import logging
+import math
 from typing import Any, Iterable, Mapping, TypeGuard
 
 import numpy as np
@@ -118,16 +119,24 @@ def best_point(archive: Archive, maximize: bool) -> BestPoint | None:
     return _point(archive, merged, best)
 
 
-def best_point_near(archive: Archive, x: np.ndarray) -> BestPoint | None:
-    """The cleaned point of ``archive`` nearest ``x`` (user units, normalised distance), or None."""
+def nearest_cleaned(archive: Archive, x: np.ndarray) -> tuple[int, float] | None:
+    """The row of ``archive.cleaned()`` nearest ``x`` (user units) and its distance (normalised units), or None
+    before any result."""
     merged = archive.cleaned()
     if merged.y.size == 0:
         return None
     space = archive.space
     X = merged.X if space is None else space.normalize(merged.X)
     u = np.asarray(x, dtype=float) if space is None else space.normalize(np.asarray(x, dtype=float))
-    i = int(np.argmin(np.sum((X - u) ** 2, axis=1)))
-    return _point(archive, merged, i)
+    d2 = np.sum((X - u) ** 2, axis=1)
+    i = int(np.argmin(d2))
+    return i, math.sqrt(float(d2[i]))
+
+
+def best_point_near(archive: Archive, x: np.ndarray) -> BestPoint | None:
+    """The cleaned point of ``archive`` nearest ``x`` (user units, normalised distance), or None."""
+    hit = nearest_cleaned(archive, x)
+    return None if hit is None else _point(archive, archive.cleaned(), hit[0])
 
 
 def as_evaluated(archive: Archive, point: BestPoint | None) -> BestPoint | None:
@@ -152,9 +161,8 @@ def as_evaluated(archive: Archive, point: BestPoint | None) -> BestPoint | None:
     group = merged.groups[ids.index(point.id)]
     if not np.array_equal(merged.X[group], np.asarray(point.x, dtype=float)):
         return point
-    rows = X[merged.groups == group]
-    if not rows.size:
-        return point
+    members = np.flatnonzero(merged.groups == group)
+    rows = X[members]
     if (rows == rows[0]).all():
         x = np.array(rows[0], dtype=float)
     else:
@@ -168,7 +176,6 @@ def as_evaluated(archive: Archive, point: BestPoint | None) -> BestPoint | None:
             return point
         k = int(np.argmin(d))
         x = np.array(rows[k], dtype=float)
-        members = np.flatnonzero(merged.groups == group)
         x.setflags(write=False)
         return BestPoint(x, point.value, point.n_evaluations, int(ids[int(members[k])]))  # that row's own record
     x.setflags(write=False)

@@ -58,6 +58,16 @@ class SearchSpace:
                 duplicated names or a number of names that does not match. The
                 message names the parameter.
         """
+        return cls._build(bounds, names, check_width=True)
+
+    @classmethod
+    def _build(
+        cls,
+        bounds: Sequence[Sequence[float]] | Mapping[str, Sequence[float]],
+        names: Sequence[str] | None,
+        *,
+        check_width: bool,
+    ) -> "SearchSpace":
         if isinstance(bounds, Mapping):
             if names is not None:
                 raise ValueError("give parameter names either as the keys of bounds or as names=, not both")
@@ -82,10 +92,6 @@ class SearchSpace:
         if len(set(names)) != len(names):
             dup = sorted({n for n in names if names.count(n) > 1})
             raise ValueError(f"parameter names must be unique, repeated: {dup}")
-        return cls._from_pairs(pairs, names, check_width=True)
-
-    @classmethod
-    def _from_pairs(cls, pairs: list[Any], names: list[str], *, check_width: bool) -> "SearchSpace":
         lower, upper = [], []
         widest = max_width(len(pairs))
         for name, pair in zip(names, pairs):
@@ -176,13 +182,7 @@ class SearchSpace:
         """Inverse of :meth:`to_dict`. A stored range wider than :func:`max_width` (an archive written before
         such boxes were refused) is read as it is, so that its data can still be opened and exported; an
         optimizer given it refuses it."""
-        pairs = list(zip(data["lower"], data["upper"]))
-        try:
-            return cls.from_bounds(pairs, names=data["names"])
-        except ValueError as exc:
-            if "float64 can hold; scale the parameter" not in str(exc):
-                raise
-        return cls._from_pairs(pairs, [str(n) for n in data["names"]], check_width=False)
+        return cls._build(list(zip(data["lower"], data["upper"])), data["names"], check_width=False)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, SearchSpace):
