@@ -73,6 +73,8 @@ from tao_opt.runcore import as_evaluated, best_point, best_point_near
 from tao_opt.space import max_width
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stages.multistart import MultistartGradientAscent
+from tao_opt.stages.quasi_newton import TRIALS as QUASI_NEWTON_TRIALS
+from tao_opt.stages.quasi_newton import QuasiNewton
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
 from tao_opt.stopping.base import StopDecision, StopReason
 from tao_opt.topology.duplicates import near_rows
@@ -89,6 +91,8 @@ __all__ = [
     "FINAL_RESERVE_PER_DIM",
     "MODEL_REPEATS",
     "MODEL_STEPS_PER_DIM",
+    "POLISH_KIND",
+    "POLISH_PER_DIM",
     "REPLICATE_SOURCE",
     "STATE_KEY",
     "expanded_box",
@@ -115,6 +119,14 @@ MODEL_REPEATS = 2 * CONFIRM_REPEATS
 #: the budget) for quadratic-model points, one at a time, each fitted with the last one's value (0022); as
 #: many as a noisy run keeps to confirm its answer (0023).
 MODEL_STEPS_PER_DIM = FINAL_RESERVE_PER_DIM
+#: A noise-free run the budget ends in the GA keeps POLISH_PER_DIM (N + 1) evaluations (at most 1/10 of the
+#: budget): the model steps (0023) take at most their own MODEL_STEPS_PER_DIM (N + 1) (1/20 of the budget),
+#: then a quasi-Newton ascent from the best point has the rest (design record 0032); what it leaves goes
+#: back to the GA.
+POLISH_PER_DIM = 25
+POLISH_KIND = "quasi-newton"
+#: Evaluations one line search of the polish takes (its trial points).
+POLISH_TRIALS = QUASI_NEWTON_TRIALS
 #: Fit widths of the noise-free model steps, in points per coefficient: a step that does not improve the
 #: best value (or fails, or finds no new maximum) narrows the next fit, as a trust region shrinks; one that
 #: improves keeps it. Exact values need no averaging, and a narrower fit follows a curved valley (0023).
@@ -297,6 +309,8 @@ def build_stage(spec: dict[str, Any], *, archive: Any, space: Any, maximize: boo
         return RidgelineExtrapolation(
             starts[0], np.asarray(spec["direction"], dtype=float), seed=spec.get("seed"), **common
         )
+    if kind == POLISH_KIND:
+        return QuasiNewton(starts[0], hand_back=not spec.get("polish", False), **common)
     raise ValueError(f"unknown stage kind {kind!r}")  # pragma: no cover
 
 
@@ -370,7 +384,7 @@ class Pipeline:
         if self.max_evaluations is None or not self.follow_up or self.released:
             return 0
         if self._noise_free():
-            return min(MODEL_STEPS_PER_DIM * (self.host.space.dim + 1), self.max_evaluations // 20)
+            return min(POLISH_PER_DIM * (self.host.space.dim + 1), self.max_evaluations // 10)
         if noisy_level(self.host.history[-1] if self.host.history else None) is None:
             return 0
         reserve = min(FINAL_RESERVE_PER_DIM * (self.host.space.dim + 1), self.max_evaluations // 20)
@@ -743,6 +757,9 @@ class Pipeline:
             return
         stage_reasons = [reason_in_phase(r, Phase.STAGE) for r in decision.reasons]
         self.reasons.extend(stage_reasons)
+        if self.spec is not None and self.spec.get("polish"):
+            self._finish_polish()
+            return
         if any(r.rule == "hand-back" for r in decision.reasons):
             self.stage, self.spec, self.phase = None, None, Phase.GA
             self.hold = self.host.generation
@@ -1097,7 +1114,10 @@ class Pipeline:
         """The GA's share of the budget is spent: evaluate the best ``FINAL_CANDIDATES`` points by
         mean again with what is left (False: nothing is left for it, or no reserve applies)."""
         if self._noise_free():
-            return self._start_model_steps(reason)
+            return self._start_model_steps(reason) or (
+                self.final_reserve() > 0
+                and self._start_polish(self._ga_spent(reason, "for a quasi-Newton ascent from the best point"))
+            )
         host = self.host
         left = self._left() or 0
         if self.final_reserve() == 0 or left < FINAL_CANDIDATES:
@@ -1149,10 +1169,81 @@ class Pipeline:
         )
         return True
 
+    def _start_polish(self, note: StopReason) -> bool:
+        """Noise-free, the GA's share spent: a quasi-Newton ascent from the best point with what is left of the
+        reserve (0032), after the model steps. ``note``: the reason to record in the phase that hands over
+        (the GA's budget, or the model steps' end). False: too little left for one gradient and one line
+        search, or no result yet."""
+        host = self.host
+        left = self._left() or 0
+        n = host.space.dim
+        best = best_point(host.archive, host.maximize)
+        if self.released or left < n + 1 + len(POLISH_TRIALS) or best is None:
+            return False
+        # the noise-free N_L (a relative tolerance on the value, like pycma's tolfun): gains below it are none
+        row = host.history[-1] if host.history else None
+        noise = noise_of_row({"noise_level": row.get("noise_level")} if row is not None else None)
+        spec = {
+            "kind": POLISH_KIND,
+            "starts": [[float(v) for v in best.x]],
+            "direction": None,
+            "noise_level": noise,
+            "seed": None,
+            "max_evaluations": int(left),
+            "first_id": len(host.archive),
+            "incumbent": best_to_json(best),
+            "noise": noise,
+            "deterministic": True,
+            "polish": True,
+        }
+        stage = build_stage(spec, archive=host.archive, space=host.space, maximize=host.maximize)
+        with host.archive.transaction():
+            self.reasons.append(note)
+            self.stage, self.spec, self.phase, self.confirm = stage, spec, Phase.STAGE, None
+            self.stage_runs += 1
+            self.save()
+        logger.info("phase stage: quasi-newton polish of a noise-free run, up to %d evaluations", left)
+        return True
+
+    def _finish_polish(self) -> None:
+        """The noise-free polish ended: its best (never worse than its start) is the answer; what it left of
+        the reserve goes back to the GA, which would have spent it without the reserve."""
+        host = self.host
+        left = self._left() or 0
+        self.stage, self.spec = None, None
+        if left > 0 and not self.released:
+            self.reasons.append(
+                StopReason(
+                    POLISH_KIND,
+                    f"the quasi-Newton ascent ended with {left} evaluations of the reserve left: they go back to the GA",
+                    {"phase": Phase.STAGE.value, "returned": left},
+                )
+            )
+            self.released = True
+            self.phase = Phase.GA
+            self.save()
+            logger.info("the polish ends with %d evaluations left: they go back to the GA", left)
+            return
+        self._done(best_point(host.archive, host.maximize), None, Phase.STAGE)
+
+    def _ga_spent(self, reason: StopReason, what: str) -> StopReason:
+        """The GA-phase reason of a budget whose GA share is spent, the rest kept ``what`` for."""
+        gave = (
+            f"{self.host._n_evaluations} evaluations: the GA's share of the budget of {self.max_evaluations} is "
+            f"spent ({self._left()} kept {what})"
+        )
+        return reason_in_phase(StopReason(reason.rule, gave, reason.figures), Phase.GA)
+
+    def _model_steps_cap(self) -> int:
+        """The most model steps a noise-free run takes: ``MODEL_STEPS_PER_DIM (N + 1)``, at most 1/20 of the
+        budget (0023); the rest of the reserve is the quasi-Newton polish's (0032)."""
+        return min(MODEL_STEPS_PER_DIM * (self.host.space.dim + 1), (self.max_evaluations or 0) // 20)
+
     def _start_model_steps(self, reason: StopReason) -> bool:
         """Noise-free, the GA's share spent: evaluate the quadratic model's maximum around the best point,
-        then the next model's with that value, while the reserve lasts and a model has a new maximum
-        (False: no reserve, or no model point to start with). Exact values: the best one is the answer."""
+        then the next model's with that value, while :meth:`_model_steps_cap` lasts and a model has a new
+        maximum (False: no reserve, or no model point to start with). Exact values: the best one is the
+        answer. The polish follows with what is left."""
         host = self.host
         if self.final_reserve() == 0 or (self._left() or 0) < 1:
             return False
@@ -1160,12 +1251,8 @@ class Pipeline:
         width, model = (0, None) if best is None else self._narrowest_new_model(best.x, [], 0)
         if best is None or model is None:
             return False
-        gave = (
-            f"{host._n_evaluations} evaluations: the GA's share of the budget of {self.max_evaluations} is "
-            f"spent ({self._left()} kept for the quadratic model's points)"
-        )
         with host.archive.transaction():
-            self.reasons.append(reason_in_phase(StopReason(reason.rule, gave, reason.figures), Phase.GA))
+            self.reasons.append(self._ga_spent(reason, "for the quadratic model's points, then a quasi-Newton ascent"))
             self.confirm = {
                 "ids": [],
                 "points": [],
@@ -1183,10 +1270,10 @@ class Pipeline:
         return True
 
     def _next_model_step(self) -> bool:
-        """One more model point while the reserve lasts (False: none left, or no new model maximum)."""
+        """One more model point while the reserve and the cap last (False: none left, or no new model maximum)."""
         host = self.host
         assert self.confirm is not None
-        if (self._left() or 0) < 1:
+        if (self._left() or 0) < 1 or len(self.confirm["model_ids"]) >= self._model_steps_cap():
             return False
         best = best_point(host.archive, host.maximize)
         if best is None:
@@ -1237,22 +1324,34 @@ class Pipeline:
         )
         start = float(self.confirm["start"])
         left = self._left() or 0
-        # the narrowest fit has no new maximum before the reserve is spent: the rest goes back to the GA,
-        # which would have spent it without the reserve (no harm against the same GA at the budget)
-        back = left > 0 and not self.released
-        reason = StopReason(
-            MODEL_STEPS_RULE,
+        capped = len(ids) >= self._model_steps_cap()
+        steps = (
             f"model steps on a noise-free objective: {len(ids)} quadratic-model point"
             f"{'s' if len(ids) != 1 else ''} evaluated ({len(evaluated)} successfully); the best value went from "
             f"{start:.6g} to {'unknown' if best is None else format(best.value, '.6g')}"
-            + (f"; no model has a new maximum, the {left} evaluations left go back to the GA" if back else ""),
-            {
-                "n_points": len(ids),
-                "start": start,
-                "value": None if best is None else best.value,
-                "winner": "model" if won else "data",
-                "returned": left if back else 0,
-            },
+        )
+        figures = {
+            "n_points": len(ids),
+            "start": start,
+            "value": None if best is None else best.value,
+            "winner": "model" if won else "data",
+        }
+        why = f"{'the model steps allowed are taken' if capped else 'no model has a new maximum'}"
+        polish = StopReason(
+            MODEL_STEPS_RULE,
+            f"{steps}; {why}, the {left} evaluations left go to a quasi-Newton ascent from the best point",
+            {**figures, "returned": 0, "polish": left, "phase": Phase.CONFIRM.value},
+        )
+        if left > 0 and self._start_polish(polish):
+            return
+        # the narrowest fit has no new maximum before the reserve is spent (and too little is left for the
+        # polish): the rest goes back to the GA, which would have spent it without the reserve (no harm against
+        # the same GA at the budget)
+        back = left > 0 and not self.released
+        reason = StopReason(
+            MODEL_STEPS_RULE,
+            steps + (f"; {why}, the {left} evaluations left go back to the GA" if back else ""),
+            {**figures, "returned": left if back else 0},
         )
         if back:
             with self.host.archive.transaction():

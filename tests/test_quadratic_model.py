@@ -7,6 +7,7 @@ import pytest
 
 import tao_opt
 from helpers.landscapes import noisy_ellipsoid
+from tao_opt.pipeline import Pipeline
 from tao_opt.topology.regression import QUADRATIC_POINTS_PER_COEFFICIENT, quadratic_optimum
 
 
@@ -88,21 +89,28 @@ def _rastrigin(x):
     return float(np.sum(x**2) + 2.0 * np.sum(1 - np.cos(2 * np.pi * x)))
 
 
-def test_a_noise_free_run_the_budget_ends_takes_model_steps():
-    # noise-free, and no topology stop within B = 600: the GA leaves 4 (N + 1) = 12 evaluations for
-    # quadratic-model points, one at a time; exact values, so the best one is the answer. A step that does
-    # not improve narrows the next fit; when even the narrowest fit has no new maximum, the evaluations
-    # left go back to the GA, which spends them as it would have without the reserve
+@pytest.fixture
+def no_polish(monkeypatch):
+    """The model steps of 0023, which a noise-free run takes where its reserve cannot hold the quasi-Newton
+    polish of 0032 (one gradient and one line search): the polish is switched off."""
+    monkeypatch.setattr(Pipeline, "_start_polish", lambda self, reason: False)
+
+
+def test_a_noise_free_run_the_budget_ends_takes_model_steps(no_polish):
+    # noise-free, and no topology stop within B = 600: the GA leaves B / 10 = 60 evaluations for the end;
+    # without the polish, quadratic-model points, one at a time; exact values, so the best one is the
+    # answer. A step that does not improve narrows the next fit; when even the narrowest fit has no new
+    # maximum, the evaluations left go back to the GA, which spends them as it would have without the reserve
     r = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False)
     rules = [s.rule for s in r.stop_reasons]
     assert rules == ["max-evaluations", "model-steps", "max-evaluations", "final-answer"] and r.nfev == 600
     assert r.phases == ["ga", "confirm", "ga", "done"]
-    assert "588 evaluations" in r.stop_reasons[0].message and "12 kept for the quadratic model's points" in (
+    assert "540 evaluations" in r.stop_reasons[0].message and "60 kept for the quadratic model's points" in (
         r.stop_reasons[0].message
     )
     steps = r.stop_reasons[1]
     k = steps.figures["n_points"]
-    assert 2 <= k < 12 and steps.figures["returned"] == 12 - k and f"the {12 - k} evaluations left go back" in (
+    assert 2 <= k < 60 and steps.figures["returned"] == 60 - k and f"the {60 - k} evaluations left go back" in (
         steps.message
     )
     records = r.archive.records()
@@ -115,14 +123,14 @@ def test_a_noise_free_run_the_budget_ends_takes_model_steps():
     assert r.fun == min(rec.value for rec in records if rec.status == "evaluated") <= steps.figures["value"]
 
 
-def test_a_failed_model_step_narrows_the_next_fit_and_the_steps_go_on():
+def test_a_failed_model_step_narrows_the_next_fit_and_the_steps_go_on(no_polish):
     # the first model point's evaluation fails (the solver raises): its fit would propose it again, so the
     # next step fits fewer points (MODEL_STEP_WIDTHS) and the steps go on; before, they ended there
     calls = [0]
 
     def flaky(x):
         calls[0] += 1
-        if calls[0] == 589:  # B = 600, 12 kept for model steps after 588: the first of them
+        if calls[0] == 541:  # B = 600, 60 kept for model steps after 540: the first of them
             raise RuntimeError("solver diverged")
         return _rastrigin(x)
 
@@ -130,13 +138,13 @@ def test_a_failed_model_step_narrows_the_next_fit_and_the_steps_go_on():
     steps = r.stop_reasons[1]
     assert [s.rule for s in r.stop_reasons][:2] == ["max-evaluations", "model-steps"] and r.nfev == 600
     confirm = r.archive.records(source="confirm")
-    assert len(confirm) >= 3 and len(confirm) == steps.figures["n_points"] == 12 - steps.figures["returned"]
+    assert len(confirm) >= 3 and len(confirm) == steps.figures["n_points"] == 60 - steps.figures["returned"]
     assert confirm[0].status == "failed" and all(rec.status == "evaluated" for rec in confirm[1:])
     assert len({tuple(rec.x) for rec in confirm}) == len(confirm)  # each a different point
     assert steps.figures["winner"] == "model" and steps.figures["start"] > 0.1 and r.fun < 1e-4
 
 
-def test_a_reserve_given_back_to_the_ga_is_said_in_the_stop_reason():
+def test_a_reserve_given_back_to_the_ga_is_said_in_the_stop_reason(no_polish):
     # an exact plane has no quadratic-model maximum: the N + 1 evaluations kept for model steps go back to
     # the GA, which spends the whole budget, and the budget's stop reason says so
     r = tao_opt.minimize(lambda x: float(np.sum(x)), [(-5, 5)] * 2, max_evaluations=300, seed=0, progress=False)

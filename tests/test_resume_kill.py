@@ -178,15 +178,15 @@ def pipeline_reference(tmp_path_factory):
 # 227, the gradient ascent 228..273, the confirmation 274..279.
 # (kills in the GA phase are test_killed_at_a_tell_count_resumes_to_the_same_archive's)
 # noisy: the GA's share ends at 143 (7 of the budget of 150 kept), the final confirmation 144..150
-# exact: noise-free, the GA's share ends at 143 (7 kept), the model steps, one at a time, 144..149 (one of them
-# fails: the next fit is narrower); no model has a new maximum, so the last evaluation goes back to the GA, 150.
-# exact-147 resumed before handed the GA's 150th evaluation to a pending candidate of the generation the
-# budget had completed (dropped in the uninterrupted run)
+# exact: noise-free, the GA's share ends at 135 (15 kept, B / 10), the model steps, one at a time, 136..142 (their
+# cap, 7 = B / 20), then the quasi-Newton polish with the other 8: its first batch (the start and its 2 stencil
+# points) 143..145, a line search 146..148, the next stencil 149..150 (0032); a kill mid-batch in the polish
+# replays its tells into a rebuilt stage
 @PIPELINE_GROUP
 @pytest.mark.parametrize("mode,kill_at,phase", [("plain", 70, ("stage", 0)), ("plain", 100, ("confirm", 0)),
                                                 ("expand", 184, ("ga", 1)), ("expand", 230, ("stage", 1)),
-                                                ("noisy", 146, ("confirm", 0)), ("exact", 147, ("confirm", 0)),
-                                                ("exact", 149, ("confirm", 0))])
+                                                ("noisy", 146, ("confirm", 0)), ("exact", 139, ("confirm", 0)),
+                                                ("exact", 146, ("stage", 0)), ("exact", 149, ("stage", 0))])
 def test_killed_in_any_phase_resumes_to_the_same_archive_and_answer(pipeline_reference, tmp_path, mode, kill_at,
                                                                      phase):
     script, refs = pipeline_reference

@@ -1,4 +1,5 @@
-"""Follow-up stages that carry out a recommendation (gradient ascent, multistart, ridgeline extrapolation).
+"""Follow-up stages that carry out a recommendation (gradient ascent, multistart, ridgeline extrapolation),
+and the quasi-Newton ascent that polishes a noise-free run.
 
 Each stage is an ask/tell optimiser with the interface of ``TAOptimizer``
 (``ask(n=None)``, ``tell(candidate_or_id, value)`` / ``tell(candidates, values)``,
@@ -10,6 +11,7 @@ writing its evaluations into it (records with ``source`` = the stage's name).
 from tao_opt.stages.factory import make_stage
 from tao_opt.stages.gradient import GradientAscent
 from tao_opt.stages.multistart import MultistartGradientAscent
+from tao_opt.stages.quasi_newton import QuasiNewton
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
 
-__all__ = ["make_stage", "GradientAscent", "MultistartGradientAscent", "RidgelineExtrapolation"]
+__all__ = ["make_stage", "GradientAscent", "MultistartGradientAscent", "QuasiNewton", "RidgelineExtrapolation"]

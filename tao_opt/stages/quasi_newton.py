@@ -1,0 +1,333 @@
+"""A quasi-Newton ascent for noise-free objectives: forward-difference gradients, BFGS, a two-point line search.
+
+On exact values a GA closes in on an optimum slowly (its last digits come from chance), and the noisy
+:class:`~tao_opt.stages.gradient.GradientAscent` cannot resolve them either: its stencil is sized to
+beat a noise there is none of. This stage finishes such a run the way a local method for smooth
+deterministic objectives does (the role pycma's own local convergence plays). Normalised coordinates,
+values signed so that larger is better:
+
+1. **Gradient.** At the center c, the ``N`` points ``c + s_i h e_i`` (``h`` = :data:`FD_STEP` of the
+   box's width, ``s_i = -1`` where ``c_i + h`` is beyond the face) give the forward-difference gradient
+   g. The first batch also evaluates c itself again: the stage's reference value is its own.
+2. **Direction.** ``d = H g`` with H the BFGS approximation of the inverse of minus the Hessian,
+   updated from the last accepted step ``s`` and gradient change ``y = g_old - g`` when ``s . y > 0``;
+   before the first update (or when ``d`` is not an ascent direction) ``H`` is the identity scaled so
+   that the step's length is the data's spacing around the start. Components that leave the box at
+   a face c lies on are dropped (a projected step).
+3. **Line search.** One batch of two trial points, ``c + d`` and ``c + d / 4`` (clipped to the box).
+   The better is accepted when its value beats c's (exact values: any gain is real); otherwise the
+   step is divided by 16 and tried again.
+4. **Stops.** Two accepted steps in a row that gain at most ``tolerance`` (the noise-free N_L, a
+   relative tolerance on the value, like pycma's ``tolfun``): converged. A step below
+   :data:`MIN_STEP` (at least 10 duplicate tolerances) with no gain: converged when some step was accepted before; when none was, the
+   start is not in a smooth basin at the stencil's scale (a kink, a rough deterministic objective)
+   and the stage **hands the run back** to the GA (unless every stencil point is worse than the start: an
+   optimum at the stencil's scale). A zero gradient, likewise. A first step that gains less than
+   :data:`ROUGH_RATIO` of what the gradient predicts over it hands back too (roughness at the stencil's
+   scale: the differences are noise). A budget that runs out while the last step still gained more than
+   the tolerance hands back (a long curved valley).
+
+The result (``best``) is the current center, never worse than the start: only gains move it.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+import numpy as np
+
+from tao_opt.candidate import BestPoint
+from tao_opt.space import SearchSpace, as_space
+from tao_opt.stages.base import Stage, check_noise_level
+from tao_opt.stages.gradient import HAND_BACK
+from tao_opt.validation import check_flag, check_int, check_number
+
+__all__ = ["QuasiNewton", "default_budget", "FD_STEP", "MIN_STEP"]
+
+#: Forward-difference spacing, a fraction of the box's width (normalised units): the truncation error of a
+#: smooth objective and the rounding of float64 values (1e-16 / FD_STEP) balance near here.
+FD_STEP = 1e-7
+#: The shortest trial step (normalised units) before a line search gives up, at least 10 times the archive's
+#: duplicate tolerance: a trial closer to the center would be merged with it as a repeat that disagrees.
+MIN_STEP = 1e-8
+#: Trial fractions of the step in one line-search batch, and the factor a failed batch divides it by.
+TRIALS = (1.0, 0.25, 4.0)
+SHRINK = 16.0
+#: Accepted steps in a row that gain at most the tolerance before the stage has converged.
+PATIENCE = 2
+#: The first accepted step must gain at least this fraction of what the gradient predicts over it (``g . s``):
+#: on a smooth objective the best of the trials gains a good part of it (at least 0.2 of it on a quadratic,
+#: unless only the shortest trial gains), where the objective is rough at the stencil's scale (a
+#: deterministic solver's discretisation noise) the stencil's differences are the roughness's, and predict
+#: thousands of times the gain.
+ROUGH_RATIO = 1e-3
+
+logger = logging.getLogger("tao_opt.stages.quasi_newton")
+
+
+def default_budget(n_dims: int) -> int:
+    """Default evaluation budget: ``25 (N + 1)`` (about 20 iterations of ``N + 2`` evaluations at N = 5)."""
+    return 25 * (int(n_dims) + 1)
+
+
+class QuasiNewton(Stage):
+    """Ask/tell BFGS ascent with forward-difference gradients, for noise-free objectives (module docstring).
+
+    Args:
+        start: the start point, user units, shape ``(N,)`` (inside the box).
+        archive: the run's archive (data source and sink).
+        space: the search space.
+        maximize: the sense of the objective (False: descent).
+        noise_level: the tolerance on the value (objective units, >= 0; None: 0): steps that gain at most
+            this much count as no progress. A noise-free run's N_L (``1e-9`` of the values' scale).
+        seed: accepted for the interface of the other stages; the method draws no random numbers.
+        max_evaluations: budget of told results (default ``25 (N + 1)``).
+        step: the first step's length, normalised units (default: the median distance from the start
+            to its ``2 (N + 1)`` nearest archive points, within ``[1e-6, 0.1]``).
+        hand_back: a budget that runs out while the last step still gains beyond the tolerance hands the
+            run back (default True); False stops with ``max-evaluations`` (a run's final polish, whose
+            budget is all the run has left).
+        source: archive ``source`` of the stage's records.
+
+    Raises:
+        ValueError: an argument out of range (the message names it), a start outside the box.
+    """
+
+    name = "quasi-newton"
+
+    def __init__(
+        self,
+        start: Any,
+        *,
+        archive: Any,
+        space: SearchSpace,
+        maximize: bool = True,
+        noise_level: float | None = None,
+        seed: Any = None,
+        max_evaluations: int | None = None,
+        step: float | None = None,
+        hand_back: bool = True,
+        source: str = "quasi-newton",
+    ) -> None:
+        space = as_space(space)
+        budget = default_budget(space.dim) if max_evaluations is None else max_evaluations
+        check_int("max_evaluations", budget, minimum=1)
+        super().__init__(archive=archive, space=space, maximize=maximize, source=source, max_evaluations=budget)
+        x0 = space.check_points(start, argument="start", inside=True)
+        if x0.shape[0] != 1:
+            raise ValueError(f"start must be one point, got {x0.shape[0]}")
+        self.tolerance = check_noise_level(noise_level)
+        self.min_step = max(MIN_STEP, 10.0 * float(archive.duplicate_tol))
+        self.hand_back = check_flag("hand_back", hand_back)
+        self.center = space.normalize(x0[0])
+        self.start = self.center.copy()
+        if step is not None:
+            self.first_step = check_number("step", step, minimum=0, strict=True)
+        else:
+            self.first_step = self._spacing()
+        self.value: float | None = None  # the center's value (signed), known after the first batch
+        self.gradient: np.ndarray | None = None
+        self.inverse: np.ndarray | None = None  # H, the BFGS inverse of minus the Hessian
+        self._last_step: np.ndarray | None = None
+        self._direction = np.zeros(space.dim)
+        self._small = 0
+        self._gain = math.inf
+        self.n_accepted = 0
+        self._optimal_at_start = False
+        self._phase = "gradient"
+        self._propose_gradient(with_center=True)
+
+    # ------------------------------------------------------------------ pieces
+
+    def _spacing(self) -> float:
+        U, _ = self._data()
+        n = self.space.dim
+        if U.shape[0] < 2:
+            return 0.05
+        d = np.sort(np.sqrt(((U - self.center) ** 2).sum(axis=1)))
+        near = d[d > 0][: 2 * (n + 1)]
+        spacing = float(np.median(near)) if near.size else 0.05
+        return float(min(max(spacing, 1e-6), 0.1))
+
+    def _offsets(self) -> np.ndarray:
+        """The stencil's signed spacings: backward where the forward point would leave the box."""
+        return np.where(self.center + FD_STEP > 1.0, -FD_STEP, FD_STEP)
+
+    def _propose_gradient(self, *, with_center: bool = False) -> None:
+        h = self._offsets()
+        pts = [self.center.copy()] if with_center else []
+        for i in range(self.space.dim):
+            p = self.center.copy()
+            p[i] += h[i]
+            pts.append(p)
+        self._phase = "gradient"
+        self._with_center = with_center
+        self._propose(pts)
+
+    def _projected(self, d: np.ndarray) -> np.ndarray:
+        """``d`` without the components that leave the box at a face the center lies on."""
+        out = d.copy()
+        out[(self.center <= 0.0) & (out < 0)] = 0.0
+        out[(self.center >= 1.0) & (out > 0)] = 0.0
+        return out
+
+    def _scaled_identity(self, g: np.ndarray) -> np.ndarray:
+        gn = float(np.linalg.norm(g))
+        return np.eye(self.space.dim) * (self.first_step / gn if gn > 0 else 1.0)
+
+    def _update(self, g: np.ndarray) -> None:
+        """BFGS update of the inverse Hessian from the last accepted step (skipped when the curvature
+        condition ``s . y > 0`` fails: the model stays positive definite)."""
+        assert self.gradient is not None
+        s = self._last_step
+        if s is None:
+            return
+        y = self.gradient - g  # the change of -grad J along s
+        sy = float(s @ y)
+        if not sy > 1e-12 * float(np.linalg.norm(s)) * float(np.linalg.norm(y)):
+            return
+        n = self.space.dim
+        if self.inverse is None or self.n_accepted <= 1:
+            self.inverse = np.eye(n) * (sy / float(y @ y))
+        rho = 1.0 / sy
+        left = np.eye(n) - rho * np.outer(s, y)
+        self.inverse = left @ self.inverse @ left.T + rho * np.outer(s, s)
+
+    def _figures(self) -> dict[str, Any]:
+        return {
+            "n_evaluations": self.n_evaluations,
+            "steps_accepted": self.n_accepted,
+            "tolerance": self.tolerance,
+            "gradient_norm": None if self.gradient is None else float(np.linalg.norm(self.gradient)),
+            "value": None if self.value is None else float(self._sign * self.value),
+            "start_distance": float(np.linalg.norm(self.center - self.start)),
+            "x": self.space.denormalize(self.center).tolist(),
+        }
+
+    # ------------------------------------------------------------------ the state machine
+
+    def _batch_done(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+        if self._phase == "gradient":
+            self._after_gradient(results)
+        else:
+            self._after_line(results)
+
+    def _after_gradient(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+        values = [v for _, _, v in results]
+        if any(v is None for v in values):
+            self._finish(
+                HAND_BACK,
+                "quasi-newton: hands the run back to the GA: an evaluation of the finite-difference stencil failed",
+                self._figures(),
+            )
+            return
+        vals = np.asarray(values, dtype=float)
+        if self._with_center:
+            self.value = float(vals[0])
+            vals = vals[1:]
+        assert self.value is not None
+        self._optimal_at_start = self.n_accepted == 0 and bool(np.all(vals < self.value))
+        g = (vals - self.value) / self._offsets()
+        if not np.all(np.isfinite(g)) or not np.any(g != 0):
+            self.gradient = g
+            self._converged_or_hand_back("the finite-difference gradient is zero (or not finite) at the center")
+            return
+        if self.gradient is not None:
+            self._update(g)
+        self.gradient = g
+        H = self.inverse if self.inverse is not None else self._scaled_identity(g)
+        d = self._projected(H @ g)
+        if not float(d @ g) > 0:  # not an ascent direction: steepest ascent, at the first step's length
+            d = self._projected(self._scaled_identity(g) @ g)
+        self._direction = d
+        self._propose_line()
+
+    def _propose_line(self) -> None:
+        d = self._direction
+        if not float(np.linalg.norm(d)) >= self.min_step:
+            self._converged_or_hand_back(f"no trial step longer than {self.min_step:g} (normalised units) gains")
+            return
+        pts = [np.clip(self.center + t * d, 0.0, 1.0) for t in TRIALS]
+        self._phase = "line"
+        self._propose(pts)
+
+    def _after_line(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+        assert self.value is not None
+        ok = [(u, v) for _, u, v in results if v is not None]
+        if ok:
+            k = int(np.argmax([v for _, v in ok]))
+            u, v = ok[k]
+            if v > self.value:
+                self._gain = v - self.value
+                self._last_step = np.asarray(u, dtype=float) - self.center
+                predicted = float(self.gradient @ self._last_step) if self.gradient is not None else math.inf
+                if self.n_accepted == 0 and not self._gain >= ROUGH_RATIO * predicted:
+                    self._finish(
+                        HAND_BACK,
+                        (
+                            f"quasi-newton: hands the run back to the GA: its first step gained {self._gain:.3g}, "
+                            f"where the finite-difference gradient predicted {predicted:.3g}: the objective is rough "
+                            "at the stencil's scale (a deterministic solver's numerical noise), not a smooth basin"
+                        ),
+                        {**self._figures(), "predicted": predicted, "gain": self._gain},
+                    )
+                    return
+                self.center, self.value = np.asarray(u, dtype=float), float(v)
+                self.n_accepted += 1
+                self._small = self._small + 1 if self._gain <= self.tolerance else 0
+                if self._small >= PATIENCE:
+                    self._finish(
+                        "improvement-below-tolerance",
+                        (
+                            f"quasi-newton: {PATIENCE} steps in a row gained at most the tolerance "
+                            f"{self.tolerance:.3g}: converged after {self.n_accepted} steps"
+                        ),
+                        self._figures(),
+                    )
+                    return
+                self._propose_gradient()
+                return
+        self._direction = self._direction / SHRINK
+        self._propose_line()
+
+    def _converged_or_hand_back(self, why: str) -> None:
+        if self.n_accepted == 0 and self._optimal_at_start:
+            self._finish(
+                "step-below-resolution",
+                f"quasi-newton: {why}, and every stencil point is worse than the start: the start is an optimum at "
+                "the stencil's scale",
+                self._figures(),
+            )
+            return
+        if self.n_accepted == 0:
+            self._finish(
+                HAND_BACK,
+                (
+                    f"quasi-newton: hands the run back to the GA: {why}, and no step from the start gained: "
+                    "the start is not in a smooth basin at the stencil's scale (a kink, or a rough objective)"
+                ),
+                self._figures(),
+            )
+            return
+        self._finish(
+            "step-below-resolution", f"quasi-newton: {why}: converged after {self.n_accepted} steps", self._figures()
+        )
+
+    def _finish(self, rule: str, message: str, figures: dict[str, Any]) -> None:
+        """Stop; a budget that runs out while the last step still gained beyond the tolerance hands back."""
+        if rule == "max-evaluations" and self.hand_back and self.n_accepted > 0 and self._gain > self.tolerance:
+            rule = HAND_BACK
+            message = (
+                f"quasi-newton: hands the run back to the GA: its budget of {self.max_evaluations} evaluations ran "
+                f"out while its last step still gained {self._gain:.3g} (> {self.tolerance:.3g}), after "
+                f"{self.n_accepted} steps: a long climb or a curved valley it does not finish"
+            )
+            figures = {**self._figures(), **figures}
+        super()._finish(rule, message, figures)
+
+    @property
+    def best(self) -> BestPoint | None:
+        """The current center: the archive point there with its value."""
+        return self._best_point_at(self.center)

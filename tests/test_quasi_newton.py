@@ -1,0 +1,171 @@
+"""The quasi-Newton ascent for noise-free objectives, and the pipeline's polish of a noise-free run (0032)."""
+
+from __future__ import annotations
+
+import hashlib
+
+import numpy as np
+import pytest
+
+import tao_opt
+from tao_opt.archive import Archive
+from tao_opt.pipeline import POLISH_KIND, POLISH_PER_DIM
+from tao_opt.space import SearchSpace
+from tao_opt.stages import QuasiNewton
+from tao_opt.stages.gradient import HAND_BACK
+
+
+def drive(stage, f, limit=10_000):
+    asks = 0
+    while not stage.stop() and asks < limit:
+        cs = stage.ask()
+        if not cs:
+            break
+        asks += 1
+        stage.tell(cs, [float(f(c.x)) for c in cs])
+    return asks
+
+
+def rosenbrock(x):
+    x = np.asarray(x, dtype=float)
+    return float(1.0 + np.sum(100.0 * (x[1:] - x[:-1] ** 2) ** 2 + (1.0 - x[:-1]) ** 2))
+
+
+def rough(x):
+    """A deterministic objective rough at every scale: a bowl plus a hash of the point (frozen noise)."""
+    h = int.from_bytes(hashlib.sha256(np.asarray(x, dtype=float).tobytes()).digest()[:8], "little") / 2.0**64
+    return float(np.sum((np.asarray(x) - 0.2) ** 2) + 0.05 * h)
+
+
+def archive_with(space, f, points):
+    arch = Archive(space=space)
+    arch.add_evaluated(points, [f(x) for x in points])
+    return arch
+
+
+def test_climbs_a_curved_valley_to_the_tolerance_and_never_loses():
+    # the Rosenbrock valley from a point a GA would end at (loss 1.2e-2): BFGS on forward differences reaches
+    # 1e-7 within 25 (N + 1) = 75 evaluations (it stops when two steps gain at most the tolerance 1e-9); the
+    # noisy gradient stage's stencil (h >= 1e-3) cannot
+    space = SearchSpace.from_bounds([(-2, 2)] * 2)
+    start = np.array([0.9, 0.82])
+    rng = np.random.default_rng(0)
+    arch = archive_with(space, rosenbrock, np.clip(start + 0.05 * rng.standard_normal((20, 2)), -2, 2))
+    n0 = len(arch)
+    st = QuasiNewton(start, archive=arch, space=space, maximize=False, noise_level=1e-9)
+    drive(st, rosenbrock)
+    assert rosenbrock(start) - 1.0 > 1e-2
+    assert st.best.value - 1.0 < 1e-7 and st.best.value <= rosenbrock(start)
+    assert st.stop().rules[0] in ("improvement-below-tolerance", "step-below-resolution")
+    assert st.n_evaluations <= 75 and len(arch) == n0 + st.n_evaluations
+    assert {r.source for r in arch.records()[n0:]} == {"quasi-newton"}
+    # the first batch evaluates the start again beside its N stencil points
+    assert np.allclose(arch.records()[n0].x, start)
+
+
+def test_a_budget_that_ends_while_gaining_hands_back_unless_it_is_a_final_polish():
+    space = SearchSpace.from_bounds([(-2, 2)] * 2)
+    start = np.array([-1.2, 1.0])  # the classic start: a long way round the valley
+    for hand_back, rule in ((True, HAND_BACK), (False, "max-evaluations")):
+        arch = archive_with(space, rosenbrock, np.array([[0.0, 0.0], [1.5, 1.5], [-1.0, 1.0]]))
+        st = QuasiNewton(start, archive=arch, space=space, maximize=False, noise_level=1e-9, max_evaluations=30,
+                         hand_back=hand_back)  # fmt: skip
+        drive(st, rosenbrock)
+        assert st.stop().rules == [rule] and st.n_evaluations == 30
+        assert st.best.value < rosenbrock(start)
+
+
+def test_a_rough_objective_hands_back_without_loss():
+    # frozen noise: the forward differences are the hash's, and predict about 1e5 times what a step along them
+    # gains (or no step gains at all); the stage gives the run back after its first line search, its best still
+    # the start, for every start
+    space = SearchSpace.from_bounds([(-1, 1)] * 3)
+    rng = np.random.default_rng(1)
+    for start in rng.uniform(-0.5, 0.5, (10, 3)):
+        arch = archive_with(space, rough, rng.uniform(-1, 1, (30, 3)))
+        st = QuasiNewton(start, archive=arch, space=space, maximize=False, noise_level=1e-9)
+        drive(st, rough)
+        assert st.stop().rules == [HAND_BACK] and st.n_accepted == 0
+        assert "rough at the stencil's scale" in st.stop().reasons[0].message or "not in a smooth basin" in (
+            st.stop().reasons[0].message
+        )
+        first = arch.records(source="quasi-newton")[0]  # the start, evaluated again (a hash of its bytes)
+        assert np.allclose(first.x, start) and st.best.value == first.value and st.n_evaluations <= 3 + 1 + 3 * 10
+
+
+def test_stays_in_the_box_and_ends_on_the_face_the_optimum_lies_beyond():
+    space = SearchSpace.from_bounds([(0, 1)] * 2)
+    f = lambda x: float((x[0] - 1.5) ** 2 + (x[1] - 0.4) ** 2)  # noqa: E731
+    arch = archive_with(space, f, np.array([[0.5, 0.5], [0.6, 0.2], [0.7, 0.7]]))
+    st = QuasiNewton([0.6, 0.5], archive=arch, space=space, maximize=False, noise_level=1e-12)
+    drive(st, f)
+    asked = np.array([r.x for r in arch.records(source="quasi-newton")])
+    assert np.all((asked >= 0) & (asked <= 1))
+    assert st.best.x[0] == 1.0 and abs(st.best.x[1] - 0.4) < 1e-6
+
+
+def test_maximises_and_reports_its_figures():
+    # an ellipsoid of condition 1000: the BFGS model learns the curvatures (its inverse Hessian's eigenvalues
+    # match the true ones within 10 %) and converges within 200 evaluations (155 here)
+    space = SearchSpace.from_bounds([(-3, 3)] * 4)
+    A = np.diag([1.0, 10.0, 100.0, 1000.0])
+    f = lambda x: float(5.0 - (np.asarray(x) - 0.7) @ A @ (np.asarray(x) - 0.7))  # noqa: E731
+    arch = archive_with(space, f, np.random.default_rng(3).uniform(-3, 3, (40, 4)))
+    st = QuasiNewton(np.zeros(4), archive=arch, space=space, maximize=True, noise_level=5e-9, max_evaluations=200)
+    drive(st, f)
+    assert 5.0 - st.best.value < 1e-8 and st.n_evaluations < 200
+    true = np.sort(1.0 / (2.0 * 36.0 * np.diag(A)))  # the inverse of minus the Hessian in normalised units (width 6)
+    assert np.allclose(np.sort(np.linalg.eigvalsh(st.inverse)), true, rtol=0.1)
+    reason = st.stop().reasons[0]
+    assert reason.figures["steps_accepted"] == st.n_accepted > 0 and reason.figures["tolerance"] == 5e-9
+
+
+@pytest.mark.parametrize(
+    "kw, word",
+    [({"max_evaluations": 0}, "max_evaluations"), ({"step": -1.0}, "step"), ({"hand_back": "yes"}, "hand_back"),
+     ({"noise_level": -1.0}, "noise_level"), ({"noise_level": float("nan")}, "noise_level")],
+)  # fmt: skip
+def test_rejects_bad_arguments(kw, word):
+    space = SearchSpace.from_bounds([(0, 1)] * 2)
+    arch = archive_with(space, rosenbrock, np.array([[0.5, 0.5]]))
+    with pytest.raises(ValueError, match=word):
+        QuasiNewton([0.5, 0.5], archive=arch, space=space, **kw)
+    with pytest.raises(ValueError, match="start"):
+        QuasiNewton([1.5, 0.5], archive=arch, space=space)
+
+
+def test_a_noise_free_run_the_budget_ends_is_polished_and_what_is_left_goes_back_to_the_ga():
+    # no topology verdict on the valley within B = 750 (its curved floor holds many maxima of the data's graph):
+    # the GA keeps B / 10 = 75 evaluations, the quasi-Newton ascent from its best point spends what it needs,
+    # and the rest goes back to the GA; the answer is the best value of all, far below the GA's
+    def rb(x):
+        return rosenbrock(np.asarray(x) / 2.0)
+
+    plain = tao_opt.minimize(rb, [(-5, 5)] * 2, max_evaluations=750, seed=4, progress=False, follow_up=False)
+    r = tao_opt.minimize(rb, [(-5, 5)] * 2, max_evaluations=750, seed=4, progress=False)
+    rules = [s.rule for s in r.stop_reasons]
+    assert r.nfev == 750 and rules[0] == "max-evaluations" and rules[-1] == "final-answer"
+    assert "675 evaluations" in r.stop_reasons[0].message and "75 kept for the quadratic model's points, then" in (
+        r.stop_reasons[0].message
+    )
+    # at most 4 (N + 1) = 12 model steps (0023), then the polish with the rest
+    steps = r.stop_reasons[1]
+    assert steps.rule == "model-steps" and steps.figures["n_points"] <= 12 and "quasi-Newton ascent" in steps.message
+    polish = r.archive.records(source=POLISH_KIND)
+    assert len(polish) > 0 and len(polish) + steps.figures["n_points"] <= 75 and POLISH_PER_DIM * 3 >= 75
+    assert steps.figures["polish"] == 75 - steps.figures["n_points"]
+    start = min(rec.value for rec in r.archive.records() if rec.status == "evaluated" and rec.id < polish[0].id)
+    assert r.fun - 1.0 < 1e-6 < start - 1.0 and r.fun - 1.0 < 1e-3 * (plain.fun - 1.0)
+    assert r.fun == min(rec.value for rec in r.archive.records() if rec.status == "evaluated")
+    if len(polish) < steps.figures["polish"]:  # converged early: the rest went back to the GA, which spent it
+        back = next(s for s in r.stop_reasons if s.rule == POLISH_KIND)
+        assert back.figures["returned"] == 75 - steps.figures["n_points"] - len(polish)
+        assert r.archive.records()[-1].source == "ga"
+
+
+def test_a_noisy_run_keeps_its_final_confirmation():
+    # a noisy objective's reserve stays the final confirmation's (0021): no polish
+    rng = np.random.default_rng(0)
+    r = tao_opt.minimize(lambda x: rosenbrock(np.asarray(x) / 2.0) + 0.01 * rng.standard_normal(), [(-5, 5)] * 2,
+                         max_evaluations=450, seed=1, progress=False)  # fmt: skip
+    assert not r.archive.records(source=POLISH_KIND)
