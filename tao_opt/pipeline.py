@@ -40,12 +40,14 @@ loop goes through every phase without knowing them:
     evaluated again with them and the best pooled mean is the answer
     (0021), with the maximum of a full quadratic fit around the best mean
     as one more candidate when that model has one (0022). On a noise-free
-    objective the GA's share leaves ``MODEL_STEPS_PER_DIM (N + 1)`` (at most
-    1/20 of the budget) for *model steps*: the model's maximum around the
-    best point, then the next model's with that value, one at a time while
-    they last and a model has a new maximum, each fit narrower
-    (``MODEL_STEP_WIDTHS``) after a step that did not improve (0023); the
-    best value is the answer.
+    objective the GA's share leaves ``POLISH_PER_DIM (N + 1)`` (at most 1/10
+    of the budget): first *model steps*, the model's maximum around the best
+    point, then the next model's with that value, one at a time while a model
+    has a new maximum, at most ``MODEL_STEPS_PER_DIM (N + 1)`` (1/20 of the
+    budget), each fit narrower (``MODEL_STEP_WIDTHS``) after a step that did
+    not improve (0023); then a quasi-Newton ascent from the best point with
+    the rest (:class:`~tao_opt.stages.QuasiNewton`, phase ``STAGE``, 0032),
+    whose leftover goes back to the GA; the best value is the answer.
 ``DONE``
     the final answer is :attr:`TAOptimizer.best`; ``stop()`` carries every
     phase's reasons (each reason's figures name its ``phase``).

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import warnings
 
 import numpy as np
 import pytest
@@ -142,7 +143,9 @@ def test_a_noise_free_run_the_budget_ends_is_polished_and_what_is_left_goes_back
         return rosenbrock(np.asarray(x) / 2.0)
 
     plain = tao_opt.minimize(rb, [(-5, 5)] * 2, max_evaluations=750, seed=4, progress=False, follow_up=False)
-    r = tao_opt.minimize(rb, [(-5, 5)] * 2, max_evaluations=750, seed=4, progress=False)
+    with warnings.catch_warnings():  # the analyses of data with the polish's stencils in it warn of nothing
+        warnings.simplefilter("error", RuntimeWarning)
+        r = tao_opt.minimize(rb, [(-5, 5)] * 2, max_evaluations=750, seed=4, progress=False)
     rules = [s.rule for s in r.stop_reasons]
     assert r.nfev == 750 and rules[0] == "max-evaluations" and rules[-1] == "final-answer"
     assert "675 evaluations" in r.stop_reasons[0].message and "75 kept for the quadratic model's points, then" in (

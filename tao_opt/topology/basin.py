@@ -361,11 +361,15 @@ def quadratic_basin(
     # the coefficients' sampling covariance, for the larger of the residual and the noise sd
     sd = max(rms, noise_sd or 0.0)
     cov = sd * sd * np.linalg.pinv(A.T @ A) if sd > 0 else None
-    # draws of the coefficients from that distribution and their Hessians, shared by the two location tests
+    # draws of the coefficients from that distribution and their Hessians, shared by the two location tests;
+    # the pseudo-inverse of a Gram matrix is positive semi-definite: points close together (a finite-difference
+    # stencil, 1e-7 of the box) only round its null eigenvalues to tiny negatives, which the SVD draws ignore
     draws = (
         None
         if cov is None
-        else np.random.default_rng(0).multivariate_normal(coef, cov, size=LOCATE_DRAWS, method="svd")
+        else np.random.default_rng(0).multivariate_normal(
+            coef, cov, size=LOCATE_DRAWS, method="svd", check_valid="ignore"
+        )
     )
     draw_H = None if draws is None else _hessians(draws, n, full)
     located = concave and inside and _located(draws, draw_H, H, d_opt, n, noise_sd)
