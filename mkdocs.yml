@@ -156,6 +156,7 @@ nav:
       - design/0029-hand-back-when-the-stage-finds-nothing.md
       - design/0030-cone-harm-three-pilots-refused.md
       - design/0031-refine-the-stencil-at-a-sharp-top.md
+      - design/0032-quasi-newton-polish.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md

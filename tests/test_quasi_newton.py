@@ -7,6 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
+from helpers.stages import drive
 
 import tao_opt
 from tao_opt.archive import Archive
@@ -16,15 +17,6 @@ from tao_opt.stages import QuasiNewton
 from tao_opt.stages.gradient import HAND_BACK
 
 
-def drive(stage, f, limit=10_000):
-    asks = 0
-    while not stage.stop() and asks < limit:
-        cs = stage.ask()
-        if not cs:
-            break
-        asks += 1
-        stage.tell(cs, [float(f(c.x)) for c in cs])
-    return asks
 
 
 def rosenbrock(x):

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers.stages import drive
 
 from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint, Candidate
@@ -16,16 +17,6 @@ from tao_opt.topology.regression import gradient_is_significant, local_regressio
 from tao_opt.topology.ridge import fit_ridgeline, knn_smooth, ridge_points, ridgeline_at, ridgeline_tangent
 
 
-def drive(stage, f, limit=10_000):
-    """Run a stage to its stop; return the number of asks."""
-    asks = 0
-    while not stage.stop() and asks < limit:
-        cs = stage.ask()
-        if not cs:
-            break
-        asks += 1
-        stage.tell(cs, [float(f(c.x)) for c in cs])
-    return asks
 
 
 # ---------------------------------------------------------------------- regression numerics
