@@ -56,6 +56,24 @@ def test_climbs_a_curved_valley_to_the_tolerance_and_never_loses():
     assert np.allclose(arch.records()[n0].x, start)
 
 
+def test_results_told_in_any_order_give_the_same_ascent():
+    # the stencil's values are matched to its points by record id, not by the order of the tells
+    space = SearchSpace.from_bounds([(-2, 2)] * 3)
+    start = np.array([0.5, 0.4, 0.3])
+    ends = []
+    for reverse in (False, True):
+        arch = archive_with(space, rosenbrock, np.array([[0.0, 0.0, 0.0], [1.5, 1.5, 1.5], [start[0], 0.0, 1.0]]))
+        st = QuasiNewton(start, archive=arch, space=space, maximize=False, noise_level=1e-9, max_evaluations=60)
+        while not st.stop():
+            cs = st.ask()
+            if not cs:
+                break
+            for c in reversed(cs) if reverse else cs:
+                st.tell(c, rosenbrock(c.x))
+        ends.append((st.best.value, st.n_accepted))
+    assert ends[0] == ends[1] and ends[0][1] > 3
+
+
 def test_a_budget_that_ends_while_gaining_hands_back_unless_it_is_a_final_polish():
     space = SearchSpace.from_bounds([(-2, 2)] * 2)
     start = np.array([-1.2, 1.0])  # the classic start: a long way round the valley
@@ -152,6 +170,9 @@ def test_a_noise_free_run_the_budget_ends_is_polished_and_what_is_left_goes_back
     start = min(rec.value for rec in r.archive.records() if rec.status == "evaluated" and rec.id < polish[0].id)
     assert r.fun - 1.0 < 1e-6 < start - 1.0 and r.fun - 1.0 < 1e-3 * (plain.fun - 1.0)
     assert r.fun == min(rec.value for rec in r.archive.records() if rec.status == "evaluated")
+    # no point evaluated twice through different rounding: the objective is still found noise-free afterwards
+    merged = r.archive.cleaned()
+    assert not (merged.spread[merged.counts > 1] > 0).any() and r.optimizer.history[-1]["deterministic"]
     if len(polish) < steps.figures["polish"]:  # converged early: the rest went back to the GA, which spent it
         back = next(s for s in r.stop_reasons if s.rule == POLISH_KIND)
         assert back.figures["returned"] == 75 - steps.figures["n_points"] - len(polish)

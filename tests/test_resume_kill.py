@@ -179,9 +179,9 @@ def pipeline_reference(tmp_path_factory):
 # (kills in the GA phase are test_killed_at_a_tell_count_resumes_to_the_same_archive's)
 # noisy: the GA's share ends at 143 (7 of the budget of 150 kept), the final confirmation 144..150
 # exact: noise-free, the GA's share ends at 135 (15 kept, B / 10), the model steps, one at a time, 136..142 (their
-# cap, 7 = B / 20), then the quasi-Newton polish with the other 8: its first batch (the start and its 2 stencil
-# points) 143..145, a line search 146..148, the next stencil 149..150 (0032); a kill mid-batch in the polish
-# replays its tells into a rebuilt stage
+# cap, 7 = B / 20), then the quasi-Newton polish with the other 8: its first stencil (2 points) 143..144, a line
+# search 145..147, the next stencil 148..149, a line search 150 (0032); a kill mid-batch in the polish replays its
+# tells into a rebuilt stage
 @PIPELINE_GROUP
 @pytest.mark.parametrize("mode,kill_at,phase", [("plain", 70, ("stage", 0)), ("plain", 100, ("confirm", 0)),
                                                 ("expand", 184, ("ga", 1)), ("expand", 230, ("stage", 1)),

@@ -8,15 +8,15 @@ values signed so that larger is better:
 
 1. **Gradient.** At the center c, the ``N`` points ``c + s_i h e_i`` (``h`` = :data:`FD_STEP` of the
    box's width, ``s_i = -1`` where ``c_i + h`` is beyond the face) give the forward-difference gradient
-   g. The first batch also evaluates c itself again: the stage's reference value is its own.
+   g. The start's value is its evaluation in the archive (evaluated first when the archive has none).
 2. **Direction.** ``d = H g`` with H the BFGS approximation of the inverse of minus the Hessian,
    updated from the last accepted step ``s`` and gradient change ``y = g_old - g`` when ``s . y > 0``;
    before the first update (or when ``d`` is not an ascent direction) ``H`` is the identity scaled so
    that the step's length is the data's spacing around the start. Components that leave the box at
    a face c lies on are dropped (a projected step).
-3. **Line search.** One batch of two trial points, ``c + d`` and ``c + d / 4`` (clipped to the box).
-   The better is accepted when its value beats c's (exact values: any gain is real); otherwise the
-   step is divided by 16 and tried again.
+3. **Line search.** One batch of three trial points, ``c + d``, ``c + d / 4`` and ``c + 4 d`` (clipped to
+   the box). The best is accepted when its value beats c's (exact values: any gain is real); otherwise
+   the step is divided by 8 and tried again (no trial point repeats an earlier one).
 4. **Stops.** Two accepted steps in a row that gain at most ``tolerance`` (the noise-free N_L, a
    relative tolerance on the value, like pycma's ``tolfun``): converged. A step below
    :data:`MIN_STEP` (at least 10 duplicate tolerances) with no gain: converged when some step was accepted before; when none was, the
@@ -39,6 +39,7 @@ from typing import Any
 import numpy as np
 
 from tao_opt.candidate import BestPoint
+from tao_opt.runcore import nearest_cleaned
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage, check_noise_level
 from tao_opt.stages.gradient import HAND_BACK
@@ -127,7 +128,7 @@ class QuasiNewton(Stage):
             self.first_step = check_number("step", step, minimum=0, strict=True)
         else:
             self.first_step = self._spacing()
-        self.value: float | None = None  # the center's value (signed), known after the first batch
+        self.value: float | None = None  # the center's value (signed)
         self.gradient: np.ndarray | None = None
         self.inverse: np.ndarray | None = None  # H, the BFGS inverse of minus the Hessian
         self._last_step: np.ndarray | None = None
@@ -137,7 +138,14 @@ class QuasiNewton(Stage):
         self.n_accepted = 0
         self._optimal_at_start = False
         self._phase = "gradient"
-        self._propose_gradient(with_center=True)
+        self._points: list[np.ndarray] = []
+        self._known: list[float | None] = []
+        # the start's value: its own evaluation when the archive holds it (a second one through the round trip
+        # to normalised units may differ in its last bits, a repeat that disagrees); else evaluated first
+        hit = nearest_cleaned(archive, x0[0])
+        if hit is not None and hit[1] <= archive.duplicate_tol:
+            self.value = self._sign * float(archive.cleaned().y[hit[0]])
+        self._propose_gradient(with_center=self.value is None)
 
     # ------------------------------------------------------------------ pieces
 
@@ -162,9 +170,28 @@ class QuasiNewton(Stage):
             p = self.center.copy()
             p[i] += h[i]
             pts.append(p)
-        self._phase = "gradient"
         self._with_center = with_center
-        self._propose(pts)
+        self._propose_points("gradient", pts)
+
+    def _propose_points(self, phase: str, points: list[np.ndarray]) -> None:
+        """Ask for ``points`` (normalised), in this order; a point the archive already holds within its duplicate
+        tolerance is not evaluated again: its value is known (a second evaluation through other rounding is a
+        repeat that may disagree in its last digits, and would mark the objective noisy)."""
+        self._phase = phase
+        self._points = [np.clip(np.asarray(p, dtype=float), 0.0, 1.0) for p in points]
+        self._known = []
+        new = []
+        merged = self.archive.cleaned()
+        for p in self._points:
+            hit = nearest_cleaned(self.archive, self.space.denormalize(p))
+            known = hit is not None and hit[1] <= self.archive.duplicate_tol
+            self._known.append(self._sign * float(merged.y[hit[0]]) if known and hit is not None else None)
+            if not known:
+                new.append(p)
+        if new:
+            self._propose(new)
+        else:  # every point known: go on at once (each batch shortens the step or moves: bounded)
+            self._batch_done([])
 
     def _projected(self, d: np.ndarray) -> np.ndarray:
         """``d`` without the components that leave the box at a face the center lies on."""
@@ -209,13 +236,15 @@ class QuasiNewton(Stage):
     # ------------------------------------------------------------------ the state machine
 
     def _batch_done(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+        # the values in the order the points were proposed (ids grow in that order; tells may come in any)
+        told = iter(v for _, _, v in sorted(results, key=lambda r: r[0]))
+        values = [k if k is not None else next(told) for k in self._known]
         if self._phase == "gradient":
-            self._after_gradient(results)
+            self._after_gradient(values)
         else:
-            self._after_line(results)
+            self._after_line(values)
 
-    def _after_gradient(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
-        values = [v for _, _, v in results]
+    def _after_gradient(self, values: list[float | None]) -> None:
         if any(v is None for v in values):
             self._finish(
                 HAND_BACK,
@@ -249,13 +278,19 @@ class QuasiNewton(Stage):
         if not float(np.linalg.norm(d)) >= self.min_step:
             self._converged_or_hand_back(f"no trial step longer than {self.min_step:g} (normalised units) gains")
             return
-        pts = [np.clip(self.center + t * d, 0.0, 1.0) for t in TRIALS]
-        self._phase = "line"
-        self._propose(pts)
+        pts: list[np.ndarray] = []
+        for t in TRIALS:  # clipped at a face two trials may coincide: each point once
+            p = np.clip(self.center + t * d, 0.0, 1.0)
+            if not any(np.array_equal(p, q) for q in pts) and not np.array_equal(p, self.center):
+                pts.append(p)
+        if not pts:
+            self._converged_or_hand_back("every trial step leaves the box at the current point")
+            return
+        self._propose_points("line", pts)
 
-    def _after_line(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+    def _after_line(self, values: list[float | None]) -> None:
         assert self.value is not None
-        ok = [(u, v) for _, u, v in results if v is not None]
+        ok = [(u, v) for u, v in zip(self._points, values) if v is not None]
         if ok:
             k = int(np.argmax([v for _, v in ok]))
             u, v = ok[k]
