@@ -75,7 +75,7 @@ from tao_opt.runcore import as_evaluated, best_point, best_point_near
 from tao_opt.space import max_width
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stages.multistart import MultistartGradientAscent
-from tao_opt.stages.quasi_newton import TRIALS as QUASI_NEWTON_TRIALS
+from tao_opt.stages.quasi_newton import TRIALS as POLISH_TRIALS  # the evaluations of one line search
 from tao_opt.stages.quasi_newton import QuasiNewton
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
 from tao_opt.stopping.base import StopDecision, StopReason
@@ -127,8 +127,6 @@ MODEL_STEPS_PER_DIM = FINAL_RESERVE_PER_DIM
 #: back to the GA.
 POLISH_PER_DIM = 25
 POLISH_KIND = "quasi-newton"
-#: Evaluations one line search of the polish takes (its trial points).
-POLISH_TRIALS = QUASI_NEWTON_TRIALS
 #: Fit widths of the noise-free model steps, in points per coefficient: a step that does not improve the
 #: best value (or fails, or finds no new maximum) narrows the next fit, as a trust region shrinks; one that
 #: improves keeps it. Exact values need no averaging, and a narrower fit follows a curved valley (0023).

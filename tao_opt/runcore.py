@@ -133,6 +133,13 @@ def nearest_cleaned(archive: Archive, x: np.ndarray) -> tuple[int, float] | None
     return i, math.sqrt(float(d2[i]))
 
 
+def cleaned_row_at(archive: Archive, x: np.ndarray) -> int | None:
+    """The row of ``archive.cleaned()`` that ``x`` (user units) is, within the archive's duplicate tolerance
+    (normalised units), or None: a point evaluated already."""
+    hit = nearest_cleaned(archive, x)
+    return None if hit is None or hit[1] > archive.duplicate_tol else hit[0]
+
+
 def best_point_near(archive: Archive, x: np.ndarray) -> BestPoint | None:
     """The cleaned point of ``archive`` nearest ``x`` (user units, normalised distance), or None."""
     hit = nearest_cleaned(archive, x)

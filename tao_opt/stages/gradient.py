@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 
 from tao_opt.candidate import BestPoint
-from tao_opt.runcore import nearest_cleaned
+from tao_opt.runcore import cleaned_row_at
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage, check_noise_level, stage_rng
 from tao_opt.topology.regression import LocalModel, gradient_is_significant, local_regression, noise_sd_from_level
@@ -444,13 +444,12 @@ class GradientAscent(Stage):
         (None: no model, no noise level, or the center evaluated once). Repeats that agree exactly (a
         deterministic objective's roughness, the noise level given by the user) count as one evaluation: their
         mean averages no noise away."""
-        hit = nearest_cleaned(self.archive, self.space.denormalize(self.center))
-        if self.model is None or hit is None or not self._noise_sd > 0:
+        i = cleaned_row_at(self.archive, self.space.denormalize(self.center))
+        if self.model is None or i is None or not self._noise_sd > 0:
             return None
-        i, distance = hit
         merged = self.archive.cleaned()
         n = int(merged.counts[i])
-        if n < 2 or distance > self.archive.duplicate_tol:  # the center itself, evaluated twice
+        if n < 2:  # the center itself, evaluated twice
             return None
         if not merged.spread[i] > 0:
             n = 1

@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from tao_opt.candidate import BestPoint
-from tao_opt.runcore import nearest_cleaned
+from tao_opt.runcore import cleaned_row_at
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage, check_noise_level
 from tao_opt.stages.gradient import HAND_BACK
@@ -142,9 +142,9 @@ class QuasiNewton(Stage):
         self._known: list[float | None] = []
         # the start's value: its own evaluation when the archive holds it (a second one through the round trip
         # to normalised units may differ in its last bits, a repeat that disagrees); else evaluated first
-        hit = nearest_cleaned(archive, x0[0])
-        if hit is not None and hit[1] <= archive.duplicate_tol:
-            self.value = self._sign * float(archive.cleaned().y[hit[0]])
+        row = cleaned_row_at(archive, x0[0])
+        if row is not None:
+            self.value = self._sign * float(archive.cleaned().y[row])
         self._propose_gradient(with_center=self.value is None)
 
     # ------------------------------------------------------------------ pieces
@@ -183,10 +183,9 @@ class QuasiNewton(Stage):
         new = []
         merged = self.archive.cleaned()
         for p in self._points:
-            hit = nearest_cleaned(self.archive, self.space.denormalize(p))
-            known = hit is not None and hit[1] <= self.archive.duplicate_tol
-            self._known.append(self._sign * float(merged.y[hit[0]]) if known and hit is not None else None)
-            if not known:
+            row = cleaned_row_at(self.archive, self.space.denormalize(p))
+            self._known.append(None if row is None else self._sign * float(merged.y[row]))
+            if row is None:
                 new.append(p)
         if new:
             self._propose(new)
