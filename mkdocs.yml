@@ -110,6 +110,7 @@ nav:
       - Corner optimum: benchmarks/corner.md
       - Ellipsoid with additive noise: benchmarks/ellipsoid-noise.md
       - A stop at half the budget: benchmarks/half-budget.md
+      - A stop on an elite flat within the noise: benchmarks/elite-flat.md
       - A valley-following stage: benchmarks/valley-stage.md
       - Monitor cost: benchmarks/monitor.md
       - Analysis cost: benchmarks/analysis.md
@@ -157,6 +158,7 @@ nav:
       - design/0030-cone-harm-three-pilots-refused.md
       - design/0031-refine-the-stencil-at-a-sharp-top.md
       - design/0032-quasi-newton-polish.md
+      - design/0033-elite-flat-within-the-noise-refused.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
