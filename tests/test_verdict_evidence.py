@@ -128,6 +128,23 @@ def test_few_maxima_and_boundary_rules_need_the_local_noise_too(source, stops):
     assert (BoundaryConvergence().check(Run(side)) is not None) is stops
 
 
+def test_the_few_maxima_message_says_which_count_decided_with_its_figures():
+    """Issue 13 item 3: the stop message names the count that decided (the exact curve) with its eps,
+    the noise level and where it was measured, and the basin fit it relied on."""
+    few = _rows(
+        "local", persistent_exact=3, recommendation="multistart-gradient-ascent", eps=0.02,
+        noise_method="repeats at the best point", basin_model="full quadratic", basin_points=60, basin_ratio=1.13,
+    )
+    reason = FewMaximaConvergence().check(Run(few))
+    assert reason is not None
+    assert "3 interior maxima persisted at eps = 0.02 (count: exact curve; N_L = 0.01, local, repeats at" in reason.message
+    assert "a full quadratic model of the 60 best points fits them within the noise (residual 1.1 x noise sd)" in (
+        reason.message
+    )
+    assert reason.figures["count"] == "exact" and reason.figures["eps"] == 0.02
+    assert reason.figures["basin_ratio"] == 1.13 and reason.figures["persistent_exact"] == 3
+
+
 def test_a_one_sided_verdict_needs_a_significant_slope():
     side = _rows("local", recommendation="ridgeline-extrapolation", best_is_interior=False)
     assert BoundaryConvergence().check(Run(side)) is not None

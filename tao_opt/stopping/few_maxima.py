@@ -97,9 +97,16 @@ class FewMaximaConvergence(StopRule):
         noise, improvement, b1 = stalled
         count = counts[-1]
         extremum = "maxima" if run.maximize else "minima"
+        eps = row_value(last, "eps")
+        source, method = row_value(last, "noise_source"), row_value(last, "noise_method")
+        ratio = row_value(last, "basin_ratio")
         message = (
-            f"for {k} consecutive generation{'s' if k > 1 else ''} {count} interior {extremum} persisted "
-            f"(N_L = {noise:.3g}, {row_value(last, 'n_points')} points) and the best point is interior; the best "
+            f"for {k} consecutive generation{'s' if k > 1 else ''} {count} interior {extremum} persisted"
+            + ("" if eps is None else f" at eps = {float(eps):.3g}")
+            + f" (count: exact curve; N_L = {noise:.3g}, {source or 'estimated'}{', ' + str(method) if method else ''}; "
+            f"{row_value(last, 'n_points')} points) and the best point is interior; a "
+            f"{row_value(last, 'basin_model')} model of the {row_value(last, 'basin_points')} best points fits them "
+            f"within the noise (residual {'' if ratio is None else f'{float(ratio):.2g} x '}noise sd); the best "
             f"value improved by {improvement:.3g} <= N_L: one local search from each"
         )
         figures = {
@@ -110,5 +117,9 @@ class FewMaximaConvergence(StopRule):
             "n_points": row_value(last, "n_points"),
             "max_multistart": self.max_multistart,
             "best_value": float(b1),
+            "count": "exact",
+            "eps": None if eps is None else float(eps),
+            "basin_ratio": None if ratio is None else float(ratio),
+            "basin_points": row_value(last, "basin_points"),
         }
         return StopReason(self.name, message, figures)
