@@ -1,4 +1,4 @@
-"""A quasi-Newton ascent for noise-free objectives: forward-difference gradients, BFGS, a two-point line search.
+"""A quasi-Newton ascent for noise-free objectives: forward-difference gradients, BFGS, a three-point line search.
 
 On exact values a GA closes in on an optimum slowly (its last digits come from chance), and the noisy
 :class:`~tao_opt.stages.gradient.GradientAscent` cannot resolve them either: its stencil is sized to
@@ -16,7 +16,8 @@ values signed so that larger is better:
    a face c lies on are dropped (a projected step).
 3. **Line search.** One batch of three trial points, ``c + d``, ``c + d / 4`` and ``c + 4 d`` (clipped to
    the box). The best is accepted when its value beats c's (exact values: any gain is real); otherwise
-   the step is divided by 8 and tried again (no trial point repeats an earlier one).
+   the step is divided by :data:`SHRINK` (16) and tried again. The new batch's longest trial is then the
+   failed batch's shortest, whose value the archive holds: it is read, not evaluated again.
 4. **Stops.** Two accepted steps in a row that gain at most ``tolerance`` (the noise-free N_L, a
    relative tolerance on the value, like pycma's ``tolfun``): converged. A step below
    :data:`MIN_STEP` (at least 10 duplicate tolerances) with no gain: converged when some step was accepted before; when none was, the
