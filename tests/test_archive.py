@@ -331,7 +331,7 @@ def test_cleaned_kept_incrementally_equals_cleaning_everything(seed):
     archive = Archive(space=space)
     pending: list[int] = []
     for _ in range(40):
-        action = rng.integers(6)
+        action = rng.integers(7)
         if action == 0 or not pending:
             pending += archive.add_candidates(space.denormalize(rng.random((int(rng.integers(1, 8)), 3))), 0)
         elif action == 1:  # a result, in any order (sometimes an old candidate told late)
@@ -342,6 +342,11 @@ def test_cleaned_kept_incrementally_equals_cleaning_everything(seed):
                 archive.add_evaluated(X[int(rng.integers(len(X)))][None] + 1e-12, [float(rng.normal())])
         elif action == 3:
             archive.set_failed(pending.pop(), "crashed")
+        elif action == 5:  # a point 0.9 tolerances from an evaluated row: chains groups, as merge_duplicates does
+            X, _ = archive.evaluated_arrays()
+            if len(X):
+                u = space.normalize(X[int(rng.integers(len(X)))]) + 0.9 * archive.duplicate_tol * np.array([1.0, 0, 0])
+                archive.add_evaluated(space.denormalize(u)[None], [float(rng.normal())])
         elif action == 4 and len(pending) >= 2:  # a batch that fails half way: rolled back
             try:
                 with archive.transaction():
@@ -384,3 +389,20 @@ def test_add_records_checks_ids_and_fields():
     with pytest.raises(ValueError, match="record 1: x has shape"):
         a.add_records([Record(id=1, x=[0.2, 0.3], generation=-1, status="pending")])
     assert len(a) == 1
+
+
+def test_a_point_near_a_member_of_a_group_joins_it_when_the_cleaning_is_kept_incrementally():
+    """Rows A and B 0.9 tolerances apart are one group (mean between them); C lies 0.95 tolerances beyond B,
+    1.4 from the mean. merge_duplicates links C to B, so the incremental cleaning must too: a resumed run
+    (cleaning everything from the file) would otherwise see other groups than the run that wrote it."""
+    space = SearchSpace.from_bounds([(0.0, 1.0)])
+    archive = Archive(space=space)
+    tol = archive.duplicate_tol
+    archive.add_evaluated([[0.5], [0.5 + 0.9 * tol]], [1.0, 2.0])
+    assert archive.cleaned().counts.tolist() == [2]
+    assert archive.repeats([[0.5 + 1.85 * tol]]).tolist() == [True]  # the GA would not hand it out
+    archive.add_evaluated([[0.5 + 1.85 * tol]], [3.0])
+    assert archive.cleaned().counts.tolist() == [3]
+    fresh = Archive(space=space)
+    fresh.add_evaluated(archive.evaluated_arrays()[0], archive.evaluated_arrays()[1])
+    assert fresh.cleaned().counts.tolist() == [3]

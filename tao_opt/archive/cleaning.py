@@ -37,7 +37,7 @@ class IncrementalCleaning:
         self._tol = tol
         self.normalize = normalize
         self._merged: MergedPoints | None = None
-        self._index: NearIndex | None = None  # the normalised rows of merged.X
+        self._index: NearIndex | None = None  # every evaluated row, normalised (a repeat of any joins its group)
         self._key: tuple[int, int, int] = (-1, -1, -1)  # (rows held, rows removed, largest id) when built
 
     def merged(
@@ -68,7 +68,7 @@ class IncrementalCleaning:
         return result
 
     def index(self) -> NearIndex:
-        """The normalised cleaned points, for :meth:`~tao_opt.topology.duplicates.NearIndex.near` (call :meth:`merged` first)."""
+        """Every evaluated row, normalised, for :meth:`~tao_opt.topology.duplicates.NearIndex.near` (call :meth:`merged` first)."""
         assert self._index is not None  # noqa: S101  (internal ordering)
         return self._index
 
@@ -77,7 +77,9 @@ class IncrementalCleaning:
         self._key = (appended, removals, largest)
 
     def _extend(self, X: np.ndarray, y: np.ndarray, merged: MergedPoints) -> MergedPoints | None:
-        """``merged`` plus the rows of ``X`` after its own, or None when one of them repeats a point."""
+        """``merged`` plus the rows of ``X`` after its own, or None when one of them repeats a point: lies within
+        the tolerance of an evaluated row (not only of a group's mean: :func:`merge_duplicates` links rows
+        one by one, so a row near any member of a group joins it) or of another new row."""
         assert self._index is not None  # noqa: S101
         start = merged.groups.size
         X_new, y_new = X[start:], y[start:]
@@ -115,7 +117,7 @@ class IncrementalCleaning:
                 np.add.at(offsets, merged.groups, X - X[first][merged.groups])
                 exact = X[first] + offsets / np.maximum(merged.counts, 1)[:, None]
                 Xm[over] = exact[over]
-        self._index = NearIndex(X.shape[1], self._tol, self.normalize(Xm))
+        self._index = NearIndex(X.shape[1], self._tol, self.normalize(X))
         return _frozen(MergedPoints(Xm, merged.y, merged.counts, merged.spread, merged.groups))
 
 
