@@ -29,6 +29,8 @@ __all__ = [
     "batch_pairs",
     "best_point",
     "best_point_near",
+    "best_point_at",
+    "cleaned_row_at",
     "check_settings",
 ]
 
@@ -134,10 +136,25 @@ def nearest_cleaned(archive: Archive, x: np.ndarray) -> tuple[int, float] | None
 
 
 def cleaned_row_at(archive: Archive, x: np.ndarray) -> int | None:
-    """The row of ``archive.cleaned()`` that ``x`` (user units) is, within the archive's duplicate tolerance
-    (normalised units), or None: a point evaluated already."""
-    hit = nearest_cleaned(archive, x)
-    return None if hit is None or hit[1] > archive.duplicate_tol else hit[0]
+    """The row of ``archive.cleaned()`` that ``x`` (user units) would join, or None: the group of an evaluated
+    row within the archive's duplicate tolerance (normalised units) of ``x``. Rows, not the groups' means: the
+    cleaning links rows one by one, so a point near any member of a group is a repeat of it."""
+    merged = archive.cleaned()
+    if merged.y.size == 0:
+        return None
+    X, _ = archive.evaluated_arrays()
+    space = archive.space
+    U = X if space is None else space.normalize(X)
+    u = np.asarray(x, dtype=float) if space is None else space.normalize(np.asarray(x, dtype=float))
+    d2 = np.sum((U - u) ** 2, axis=1)
+    i = int(np.argmin(d2))
+    return None if math.sqrt(float(d2[i])) > archive.duplicate_tol else int(merged.groups[i])
+
+
+def best_point_at(archive: Archive, x: np.ndarray) -> BestPoint | None:
+    """The cleaned point that ``x`` (user units) is (:func:`cleaned_row_at`), or None when it has no evaluation."""
+    row = cleaned_row_at(archive, x)
+    return None if row is None else _point(archive, archive.cleaned(), row)
 
 
 def best_point_near(archive: Archive, x: np.ndarray) -> BestPoint | None:

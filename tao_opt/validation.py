@@ -57,20 +57,38 @@ def check_int(
 
 @overload
 def check_number(
-    name: str, value: Any, *, minimum: float | None = ..., strict: bool = ..., allow_none: Literal[False] = ...
+    name: str,
+    value: Any,
+    *,
+    minimum: float | None = ...,
+    strict: bool = ...,
+    allow_none: Literal[False] = ...,
+    maximum: float | None = ...,
 ) -> float: ...
 @overload
 def check_number(
-    name: str, value: Any, *, minimum: float | None = ..., strict: bool = ..., allow_none: bool
+    name: str,
+    value: Any,
+    *,
+    minimum: float | None = ...,
+    strict: bool = ...,
+    allow_none: bool,
+    maximum: float | None = ...,
 ) -> float | None: ...
 def check_number(
-    name: str, value: Any, *, minimum: float | None = None, strict: bool = False, allow_none: bool = False
+    name: str,
+    value: Any,
+    *,
+    minimum: float | None = None,
+    strict: bool = False,
+    allow_none: bool = False,
+    maximum: float | None = None,
 ) -> float | None:
     """``value`` as a ``float`` when it is a finite real number (not a bool) at least ``minimum``
-    (more than it when ``strict``), or None when ``allow_none``.
+    (more than it when ``strict``) and at most ``maximum``, or None when ``allow_none``.
 
     Raises:
-        ValueError: anything else (NaN, inf, "1", True, a number below the minimum), naming ``name``.
+        ValueError: anything else (NaN, inf, "1", True, a number out of range), naming ``name``.
     """
     if value is None and allow_none:
         return None
@@ -78,8 +96,11 @@ def check_number(
     ok = ok and bool(np.isfinite(value))
     if ok and minimum is not None:
         ok = value > minimum if strict else value >= minimum
+    if ok and maximum is not None:
+        ok = value <= maximum
     if not ok:
         bound = "" if minimum is None else f" {'>' if strict else '>='} {minimum:g}"
+        bound += "" if maximum is None else f"{' and' if bound else ''} <= {maximum:g}"
         raise ValueError(f"{name} must be a finite number{bound}{' or None' if allow_none else ''}, got {value!r}")
     return float(value)
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import hashlib
+import inspect
+import sys
 import warnings
 
 import numpy as np
@@ -134,7 +136,9 @@ def test_maximises_and_reports_its_figures():
 @pytest.mark.parametrize(
     "kw, word",
     [({"max_evaluations": 0}, "max_evaluations"), ({"step": -1.0}, "step"), ({"hand_back": "yes"}, "hand_back"),
-     ({"noise_level": -1.0}, "noise_level"), ({"noise_level": float("nan")}, "noise_level")],
+     ({"noise_level": -1.0}, "noise_level"), ({"noise_level": float("nan")}, "noise_level"),
+     ({"step": 1e300}, "step must be a finite number >= 1e-08 and <= 1.41421"), ({"step": 1e-300}, "step"),
+     ({"seed": "banana"}, "seed"), ({"seed": -1}, "seed"), ({"source": ""}, "source"), ({"source": None}, "source")],
 )  # fmt: skip
 def test_rejects_bad_arguments(kw, word):
     space = SearchSpace.from_bounds([(0, 1)] * 2)
@@ -185,3 +189,87 @@ def test_a_noisy_run_keeps_its_final_confirmation():
     r = tao_opt.minimize(lambda x: rosenbrock(np.asarray(x) / 2.0) + 0.01 * rng.standard_normal(), [(-5, 5)] * 2,
                          max_evaluations=450, seed=1, progress=False)  # fmt: skip
     assert not r.archive.records(source=POLISH_KIND)
+
+
+def test_a_resumed_long_ascent_replays_from_the_archive_in_a_loop_not_a_recursion():
+    """A resumed run builds the stage again on the archive that holds its points: each batch is known, and
+    the stage goes through them without evaluating. The first version recursed about 8 frames per accepted
+    step (a RecursionError past about 125 steps); the replay now runs at a fixed depth."""
+    n = 10
+    space = SearchSpace.from_bounds([(-2, 2)] * n)
+    start = np.full(n, -0.5)
+    arch = archive_with(space, rosenbrock, start[None])
+    kw = dict(maximize=False, max_evaluations=20_000, noise_level=0.0, step=0.05)
+    first = QuasiNewton(start, archive=arch, space=space, **kw)
+    drive(first, rosenbrock)
+    assert first.n_accepted > 40  # 73 steps
+    n_records = len(arch)
+    limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(len(inspect.stack()) + 150)  # the recursion needed 8 n_accepted > 300 frames
+    try:
+        again = QuasiNewton(start, archive=arch, space=space, **kw)
+    finally:
+        sys.setrecursionlimit(limit)
+    assert again.stopped and again.n_evaluations == 0 and len(arch) == n_records
+    assert again.n_accepted == first.n_accepted and again.best.value == first.best.value
+
+
+def test_a_step_far_beyond_the_box_is_capped_and_the_stage_ends():
+    """The longest trial stays within the box's diagonal: an overlong step used to clip every trial to one
+    face point, then divide by 16 about 250 times in a recursion. Values near the float range end cleanly."""
+    space = SearchSpace.from_bounds([(0, 1)])
+    f = lambda x: float(-((x[0] - 0.5) ** 2))  # noqa: E731
+    st = QuasiNewton([0.4], archive=Archive(space=space), space=space, step=1.0)
+    drive(st, f)
+    assert st.stopped and abs(st.best.x[0] - 0.5) < 1e-6
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        steep = QuasiNewton([0.4], archive=Archive(space=space), space=space, step=1.0)
+        drive(steep, lambda x: float(1e149 * np.tanh(1e3 * (x[0] - 0.4))))
+    assert steep.stopped and steep.best.value >= 0.0
+
+
+def test_a_coarse_duplicate_tolerance_widens_the_stencil_instead_of_merging_it_into_the_start():
+    """A user's Archive(duplicate_tol=1e-6): a stencil at 1e-7 of the box would merge with the start (a zero
+    gradient, or a repeat that disagrees). It lies at 10 tolerances instead."""
+    space = SearchSpace.from_bounds([(-1, 1)] * 2)
+    f = lambda x: float(-np.sum((np.asarray(x) - 0.3) ** 2))  # noqa: E731
+    for known_start in (True, False):
+        arch = Archive(space=space, duplicate_tol=1e-6)
+        if known_start:
+            arch.add_evaluated([[0.05, -0.4]], [f([0.05, -0.4])])
+        st = QuasiNewton([0.05, -0.4], archive=arch, space=space, noise_level=1e-12)
+        drive(st, f)
+        assert st.n_accepted > 0 and np.allclose(st.best.x, 0.3, atol=1e-5)
+        merged = arch.cleaned()
+        assert merged.spread.max() == 0.0 and merged.counts.max() == 1  # no repeat, let alone one that disagrees
+
+
+def test_an_unbound_archive_gets_the_space_and_the_stencil_is_not_taken_for_repeats():
+    """Without a bound space the archive cleaned in raw units, where a box 1e-6 wide makes every stencil point
+    a repeat of the start: a zero gradient and a hand-back on a smooth bowl. The stage binds its space."""
+    space = SearchSpace.from_bounds([(0, 1e-6)] * 2)
+    f = lambda x: float(-np.sum((np.asarray(x) * 1e6 - 0.3) ** 2))  # noqa: E731
+    arch = Archive()
+    arch.add_evaluated([[0.5e-7, 0.6e-7], [9e-7, 1e-7]], [f([0.5e-7, 0.6e-7]), f([9e-7, 1e-7])])
+    st = QuasiNewton([0.5e-7, 0.6e-7], archive=arch, space=space, noise_level=1e-12)
+    assert arch.space == space
+    drive(st, f)
+    assert st.n_accepted > 0 and st.best.value > -1e-8
+
+
+def test_a_box_too_narrow_for_the_stencil_hands_back_without_asking():
+    space = SearchSpace.from_bounds([(1.0, 1.0 + 1e-15)] * 2)  # a few floats wide
+    st = QuasiNewton([1.0 + 4e-16] * 2, archive=Archive(space=space), space=space)
+    assert st.stopped and st.stop().rules == [HAND_BACK] and st.ask() == []
+    assert "too narrow" in st.stop().reasons[0].message
+
+
+def test_best_is_none_while_the_center_has_no_evaluation():
+    """The start's evaluation failed: no point of the archive is the stage's answer (not the nearest one)."""
+    space = SearchSpace.from_bounds([(-1, 1)] * 2)
+    arch = archive_with(space, lambda x: 10.0, np.array([[0.9, 0.9]]))
+    st = QuasiNewton([0.0, 0.0], archive=arch, space=space)
+    cs = st.ask()
+    st.tell(cs, [float("nan")] * len(cs))
+    assert st.stopped and st.best is None

@@ -38,12 +38,16 @@ class Stage(ABC):
         space: the search space (its box is where candidates are clipped): a
             SearchSpace or ``[(lo, hi), ...]``; it must equal the archive's space when that is bound.
         maximize: the sense of the objective.
-        source: the archive ``source`` of the records this stage creates.
+        source: the archive ``source`` of the records this stage creates (a non-empty string).
         max_evaluations: the stage's own budget of told results (successes and failures).
 
+    An archive without a bound space gets ``space`` bound (:meth:`~tao_opt.archive.Archive.bind_space`): the
+    stage's test for a point the archive holds and the archive's cleaning then measure in the same units.
+
     Raises:
-        ValueError: ``max_evaluations`` is not an integer >= 1, bad bounds, or a
-            space that differs from the archive's.
+        ValueError: ``max_evaluations`` is not an integer >= 1, ``source`` is not a non-empty string, bad
+            bounds, a space that differs from the archive's, or an unbound archive whose points have another
+            number of coordinates.
         TypeError: ``archive`` is not an Archive.
     """
 
@@ -53,12 +57,16 @@ class Stage(ABC):
         check_int("max_evaluations", max_evaluations, minimum=1)
         if not isinstance(archive, Archive):
             raise TypeError(f"archive must be a tao_opt Archive, got {type(archive).__name__}")
+        if not isinstance(source, str) or not source:
+            raise ValueError(f"source must be a non-empty string, got {source!r}")
         space = as_space(space)
         if archive.space is not None and archive.space != space and not _contains(space, archive.space):
             raise ValueError(
                 "space differs from the archive's space: a stage searches the box of its data "
                 "(or a wider one with the same parameters, after an expansion of the bounds)"
             )
+        if archive.space is None:
+            archive.bind_space(space)
         self.archive = archive
         self.space = space
         self.maximize = check_flag("maximize", maximize)

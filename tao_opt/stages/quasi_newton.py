@@ -40,9 +40,9 @@ from typing import Any
 import numpy as np
 
 from tao_opt.candidate import BestPoint
-from tao_opt.runcore import cleaned_row_at
+from tao_opt.runcore import best_point_at, cleaned_row_at
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.stages.base import Stage, check_noise_level
+from tao_opt.stages.base import Stage, check_noise_level, check_seed
 from tao_opt.stages.gradient import HAND_BACK
 from tao_opt.validation import check_flag, check_int, check_number
 
@@ -84,14 +84,20 @@ class QuasiNewton(Stage):
         maximize: the sense of the objective (False: descent).
         noise_level: the tolerance on the value (objective units, >= 0; None: 0): steps that gain at most
             this much count as no progress. A noise-free run's N_L (``1e-9`` of the values' scale).
-        seed: accepted for the interface of the other stages; the method draws no random numbers.
+        seed: accepted for the interface of the other stages (None, an integer >= 0 or a numpy Generator);
+            the method draws no random numbers.
         max_evaluations: budget of told results (default ``25 (N + 1)``).
-        step: the first step's length, normalised units (default: the median distance from the start
-            to its ``2 (N + 1)`` nearest archive points, within ``[1e-6, 0.1]``).
+        step: the first step's length, normalised units, in ``[min_step, sqrt(N)]`` (the box's diagonal;
+            ``min_step`` is the larger of :data:`MIN_STEP` and 10 duplicate tolerances). Default: the median
+            distance from the start to its ``2 (N + 1)`` nearest archive points, within ``[1e-6, 0.1]``.
         hand_back: a budget that runs out while the last step still gains beyond the tolerance hands the
             run back (default True); False stops with ``max-evaluations`` (a run's final polish, whose
             budget is all the run has left).
         source: archive ``source`` of the stage's records.
+
+    An archive without a bound space gets ``space`` bound (:class:`~tao_opt.stages.base.Stage`). Points are
+    checked against the archive when they are proposed: a point another writer evaluates between the
+    proposal and the ask is evaluated again (a repeat).
 
     Raises:
         ValueError: an argument out of range (the message names it), a start outside the box.
@@ -121,12 +127,16 @@ class QuasiNewton(Stage):
         if x0.shape[0] != 1:
             raise ValueError(f"start must be one point, got {x0.shape[0]}")
         self.tolerance = check_noise_level(noise_level)
+        check_seed(seed)
+        # the stencil's spacing and the shortest step both lie beyond the archive's duplicate distance: a point
+        # closer to the center would merge with it as a repeat
+        self.fd_step = max(FD_STEP, 10.0 * float(archive.duplicate_tol))
         self.min_step = max(MIN_STEP, 10.0 * float(archive.duplicate_tol))
         self.hand_back = check_flag("hand_back", hand_back)
         self.center = space.normalize(x0[0])
         self.start = self.center.copy()
         if step is not None:
-            self.first_step = check_number("step", step, minimum=0, strict=True)
+            self.first_step = check_number("step", step, minimum=self.min_step, maximum=math.sqrt(space.dim))
         else:
             self.first_step = self._spacing()
         self.value: float | None = None  # the center's value (signed)
@@ -141,12 +151,14 @@ class QuasiNewton(Stage):
         self._phase = "gradient"
         self._points: list[np.ndarray] = []
         self._known: list[float | None] = []
+        self._all_known = False  # the batch just proposed is all in the archive: go on without asking
         # the start's value: its own evaluation when the archive holds it (a second one through the round trip
         # to normalised units may differ in its last bits, a repeat that disagrees); else evaluated first
         row = cleaned_row_at(archive, x0[0])
         if row is not None:
             self.value = self._sign * float(archive.cleaned().y[row])
         self._propose_gradient(with_center=self.value is None)
+        self._go_on()
 
     # ------------------------------------------------------------------ pieces
 
@@ -162,7 +174,8 @@ class QuasiNewton(Stage):
 
     def _offsets(self) -> np.ndarray:
         """The stencil's signed spacings: backward where the forward point would leave the box."""
-        return np.where(self.center + FD_STEP > 1.0, -FD_STEP, FD_STEP)
+        h = self.fd_step
+        return np.where(self.center + h > 1.0, -h, h)
 
     def _propose_gradient(self, *, with_center: bool = False) -> None:
         h = self._offsets()
@@ -172,6 +185,19 @@ class QuasiNewton(Stage):
             p[i] += h[i]
             pts.append(p)
         self._with_center = with_center
+        # a box a few floats wide: a stencil point the round trip to user units puts back on the center (or
+        # far from c + h e_i) gives no difference to divide
+        c = self.space.normalize(self.space.clip(self.space.denormalize(self.center)))
+        for i in range(self.space.dim):
+            back = self.space.normalize(self.space.clip(self.space.denormalize(pts[-self.space.dim + i])))
+            if not abs((back[i] - c[i]) - h[i]) <= 0.5 * abs(h[i]):
+                self._finish(
+                    HAND_BACK,
+                    "quasi-newton: hands the run back to the GA: the box is too narrow for a finite-difference "
+                    f"stencil ({self.fd_step:g} of its width does not survive the rounding of user units)",
+                    self._figures(),
+                )
+                return
         self._propose_points("gradient", pts)
 
     def _propose_points(self, phase: str, points: list[np.ndarray]) -> None:
@@ -190,8 +216,8 @@ class QuasiNewton(Stage):
                 new.append(p)
         if new:
             self._propose(new)
-        else:  # every point known: go on at once (each batch shortens the step or moves: bounded)
-            self._batch_done([])
+        else:  # every point known: go on at once, in _go_on's loop (a resumed run replays many such batches)
+            self._all_known = True
 
     def _projected(self, d: np.ndarray) -> np.ndarray:
         """``d`` without the components that leave the box at a face the center lies on."""
@@ -201,8 +227,9 @@ class QuasiNewton(Stage):
         return out
 
     def _scaled_identity(self, g: np.ndarray) -> np.ndarray:
-        gn = float(np.linalg.norm(g))
-        return np.eye(self.space.dim) * (self.first_step / gn if gn > 0 else 1.0)
+        scale = float(np.max(np.abs(g))) if g.size else 0.0  # ||g|| without overflow: ||g / scale|| * scale
+        gn = scale * float(np.linalg.norm(g / scale)) if scale > 0 and math.isfinite(scale) else 0.0
+        return np.eye(self.space.dim) * (self.first_step / gn if gn > 0 and math.isfinite(gn) else 1.0)
 
     def _update(self, g: np.ndarray) -> None:
         """BFGS update of the inverse Hessian from the last accepted step (skipped when the curvature
@@ -236,6 +263,17 @@ class QuasiNewton(Stage):
     # ------------------------------------------------------------------ the state machine
 
     def _batch_done(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
+        self._advance(results)
+        self._go_on()
+
+    def _go_on(self) -> None:
+        """Advance through batches whose points the archive holds, one after another (a loop, not a recursion:
+        each such batch shortens the step or moves to a better known point, so it ends)."""
+        while self._all_known and not self.stopped:
+            self._all_known = False
+            self._advance([])
+
+    def _advance(self, results: list[tuple[int, np.ndarray, float | None]]) -> None:
         # the values in the order the points were proposed (ids grow in that order; tells may come in any)
         told = iter(v for _, _, v in sorted(results, key=lambda r: r[0]))
         values = [k if k is not None else next(told) for k in self._known]
@@ -267,9 +305,18 @@ class QuasiNewton(Stage):
             self._update(g)
         self.gradient = g
         H = self.inverse if self.inverse is not None else self._scaled_identity(g)
-        d = self._projected(H @ g)
-        if not float(d @ g) > 0:  # not an ascent direction: steepest ascent, at the first step's length
-            d = self._projected(self._scaled_identity(g) @ g)
+        with np.errstate(over="ignore", invalid="ignore"):
+            d = self._projected(H @ g)
+            if not (np.all(np.isfinite(d)) and float(d @ g) > 0):
+                # not an ascent direction (or beyond floats): steepest ascent, at the first step's length
+                d = self._projected(self._scaled_identity(g) @ g)
+        if not np.all(np.isfinite(d)):
+            self._converged_or_hand_back("the step is not finite (values beyond the float range's reach)")
+            return
+        # the longest trial stays within the box's diagonal: a longer one is clipped to the same face point
+        longest = max(TRIALS) * float(np.linalg.norm(d))
+        if longest > math.sqrt(self.space.dim):
+            d = d * (math.sqrt(self.space.dim) / longest)
         self._direction = d
         self._propose_line()
 
@@ -364,5 +411,6 @@ class QuasiNewton(Stage):
 
     @property
     def best(self) -> BestPoint | None:
-        """The current center: the archive point there with its value."""
-        return self._best_point_at(self.center)
+        """The current center: the archive point there with its value, or None while it has no evaluation
+        (the start's failed or is not told yet)."""
+        return best_point_at(self.archive, self.space.denormalize(self.center))
