@@ -273,3 +273,12 @@ def test_best_is_none_while_the_center_has_no_evaluation():
     cs = st.ask()
     st.tell(cs, [float("nan")] * len(cs))
     assert st.stopped and st.best is None
+
+
+def test_values_near_the_bottom_of_the_float_range_end_the_ascent_cleanly():
+    """A gradient change whose square underflows to 0 skipped the BFGS update's division (ZeroDivisionError)."""
+    space = SearchSpace.from_bounds([(-1, 1)] * 2)
+    f = lambda x: 1e-300 * -float(np.sum((np.asarray(x) - 0.3) ** 2))  # noqa: E731
+    st = QuasiNewton([-0.26, -0.26], archive=Archive(space=space), space=space)
+    drive(st, f)
+    assert st.stopped and st.best is not None and np.allclose(st.best.x, 0.3, atol=1e-4)

@@ -261,6 +261,7 @@ def test_stage_budget_stops_it():
 @pytest.mark.parametrize("kw,word", [
     (dict(max_evaluations=0), "max_evaluations"), (dict(step=-1.0), "step"), (dict(noise_steps=0), "noise_steps"),
     (dict(patience=0), "patience"), (dict(finish_repeats=-1), "finish_repeats"), (dict(significance=1.0), "significance"), (dict(min_step=0.5), "min_step"),
+    (dict(significance="0.9"), "significance must be"), (dict(significance=None), "significance must be"),
 ])
 def test_gradient_ascent_rejects_bad_arguments(kw, word):
     space = SearchSpace.from_bounds([(0, 1)] * 2)
@@ -380,6 +381,33 @@ def test_ridgeline_rejects_a_zero_direction():
     space = SearchSpace.from_bounds([(0, 1)] * 2)
     with pytest.raises(ValueError, match="direction"):
         RidgelineExtrapolation([0.5, 0.5], [0.0, 0.0], archive=Archive(space=space), space=space)
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"direction": "ab"}, "direction must be a finite non-zero vector"), ({"noise_multiple": "2"}, "noise_multiple must be"),
+    ({"noise_multiple": True}, "noise_multiple must be"), ({"growth": "1.5"}, "growth must be"), ({"growth": True}, "growth must be"),
+    ({"lateral": "no"}, "lateral must be"), ({"lateral": None}, "lateral must be"), ({"step": "0.1"}, "step must be"),
+    ({"step": True}, "step must be"), ({"step": 1e300}, "step must be"), ({"step": 1e-300}, "step must be"),
+])  # fmt: skip
+def test_ridgeline_refuses_badly_typed_or_out_of_range_options_naming_them(kw, match):
+    # each was accepted (lateral="no" meant lateral probes on) or failed inside numpy without naming its argument
+    space = SearchSpace.from_bounds([(0, 1)] * 2)
+    archive = Archive(space=space)
+    X = np.random.default_rng(0).uniform(0, 1, (30, 2))
+    archive.add_evaluated(X, X.sum(axis=1))
+    args = {"direction": [1.0, 0.0], **kw}
+    with pytest.raises(ValueError, match=match):
+        RidgelineExtrapolation([0.5, 0.5], archive=archive, space=space, **args)
+
+
+def test_gradient_best_is_none_while_the_center_has_no_evaluation():
+    """Every evaluation failed: the stage's answer is no point, not the nearest archive point anywhere."""
+    space = SearchSpace.from_bounds([(-1, 1)] * 2)
+    archive = Archive(space=space)
+    archive.add_evaluated([[-0.40, -0.15]], [1.0])
+    st = GradientAscent([-0.26, -0.26], archive=archive, space=space, noise_level=0.01)
+    drive(st, lambda x: float("nan"))
+    assert st.stopped and st.best is None
 
 
 # ---------------------------------------------------------------------- make_stage

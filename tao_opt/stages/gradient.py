@@ -67,7 +67,7 @@ from typing import Any
 import numpy as np
 
 from tao_opt.candidate import BestPoint
-from tao_opt.runcore import cleaned_row_at
+from tao_opt.runcore import best_point_at, cleaned_row_at
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage, check_noise_level, stage_rng
 from tao_opt.topology.regression import LocalModel, gradient_is_significant, local_regression, noise_sd_from_level
@@ -150,7 +150,8 @@ class GradientAscent(Stage):
         if self.min_step >= self.max_step:
             raise ValueError(f"min_step ({min_step!r}) must be smaller than max_step ({max_step!r})")
         self.noise_steps = check_number("noise_steps", noise_steps, minimum=0, strict=True)
-        if not 0 < significance < 1:
+        check_number("significance", significance, minimum=0, strict=True, maximum=1)
+        if not significance < 1:
             raise ValueError(f"significance must be in (0, 1), got {significance!r}")
         check_int("patience", patience, minimum=1)
         check_int("finish_repeats", finish_repeats, minimum=0)
@@ -557,5 +558,10 @@ class GradientAscent(Stage):
 
     @property
     def best(self) -> BestPoint | None:
-        """The current center: the archive point there with the mean of its evaluations."""
-        return self._best_point_at(self.center)
+        """The current center: the archive point there with the mean of its evaluations, or None while it has
+        none (every evaluation there failed).
+
+        The stage moves on its fitted values, so ``best`` is not compared with the start here: the pipeline's
+        noise-aware comparison does that, evaluating both again when they lie within the noise
+        (:mod:`tao_opt.pipeline`). Used alone, compare ``best`` with the start yourself."""
+        return best_point_at(self.archive, self.space.denormalize(self.center))

@@ -242,9 +242,12 @@ class QuasiNewton(Stage):
         sy = float(s @ y)
         if not sy > 1e-12 * float(np.linalg.norm(s)) * float(np.linalg.norm(y)):
             return
+        yy = float(y @ y)
+        if not (yy > 0 and math.isfinite(yy) and math.isfinite(sy)):  # values near the float range's ends
+            return
         n = self.space.dim
         if self.inverse is None or self.n_accepted <= 1:
-            self.inverse = np.eye(n) * (sy / float(y @ y))
+            self.inverse = np.eye(n) * (sy / yy)
         rho = 1.0 / sy
         left = np.eye(n) - rho * np.outer(s, y)
         self.inverse = left @ self.inverse @ left.T + rho * np.outer(s, s)

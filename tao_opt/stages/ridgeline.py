@@ -30,7 +30,7 @@ from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage, check_noise_level, stage_rng
 from tao_opt.stages.gradient import HAND_BACK
 from tao_opt.topology.ridge import erm_smooth, fit_ridgeline, ridge_points, ridgeline_at, ridgeline_tangent
-from tao_opt.validation import check_int
+from tao_opt.validation import check_flag, check_int, check_number
 
 __all__ = ["RidgelineExtrapolation"]
 
@@ -47,7 +47,7 @@ class RidgelineExtrapolation(Stage):
         noise_level: N_L in objective units (None: 0).
         seed: seed of the stage's ``numpy.random.Generator`` (lateral probes).
         max_evaluations: budget (default ``20 (N + 1)``).
-        step: h, normalised units (default the local data spacing at u*).
+        step: h, normalised units, in ``[10 duplicate tolerances, sqrt(N)]`` (default the local data spacing at u*).
         degree: the largest degree of the ridgeline polynomial (default 2).
         n_slices: slices along e* (default: points behind the front / (2 (N + 1)), in [3, 8]).
         lateral: evaluate the two lateral probes per step (default True).
@@ -87,7 +87,12 @@ class RidgelineExtrapolation(Stage):
         budget = 20 * (space.dim + 1) if max_evaluations is None else max_evaluations
         super().__init__(archive=archive, space=space, maximize=maximize, source=source, max_evaluations=budget)
         x0 = space.check_points(start, argument="start", inside=True)[0]
-        e = np.asarray(direction, dtype=float).reshape(-1)
+        try:
+            e = np.asarray(direction, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"direction must be a finite non-zero vector of {space.dim} coordinates, got {direction!r}"
+            ) from None
         if e.shape == (space.dim,) and np.isfinite(e).all() and np.abs(e).max() > 0:
             e = e / np.abs(e).max()  # scaled first: the norm of [1e-200, 0] or [1e200, 0] is representable
         if e.shape != (space.dim,) or not np.isfinite(e).all() or not np.linalg.norm(e) > 0:
@@ -98,16 +103,13 @@ class RidgelineExtrapolation(Stage):
         check_int("n_slices", n_slices, minimum=1, allow_none=True)
         check_int("patience", patience, minimum=1)
         noise_level = check_noise_level(noise_level)
-        if not (math.isfinite(noise_multiple) and noise_multiple > 0):
-            raise ValueError(f"noise_multiple must be a finite number > 0, got {noise_multiple!r}")
-        if not (math.isfinite(growth) and growth >= 1):
-            raise ValueError(f"growth must be a finite number >= 1, got {growth!r}")
-        self.growth = float(growth)
+        noise_multiple = check_number("noise_multiple", noise_multiple, minimum=0, strict=True)
+        self.growth = check_number("growth", growth, minimum=1)
         self.direction = e / np.linalg.norm(e)
         self.origin = space.normalize(x0)
         self.noise_level = float(noise_level) if noise_level else 0.0
         self.degree = int(degree)
-        self.lateral = bool(lateral)
+        self.lateral = check_flag("lateral", lateral)
         self.patience = int(patience)
         self._rng = stage_rng(seed)
 
@@ -116,6 +118,8 @@ class RidgelineExtrapolation(Stage):
         if U.shape[0] < n + 2:
             raise ValueError(f"the archive holds {U.shape[0]} points; the ridgeline needs at least N + 2 = {n + 2}")
         i0 = int(np.argmin(((U - self.origin) ** 2).sum(axis=1)))
+        if step is not None:  # normalised units, beyond the duplicate distance and within the box's diagonal
+            step = check_number("step", step, minimum=10.0 * float(archive.duplicate_tol), maximum=math.sqrt(n))
         self.h = float(step) if step is not None else local_spacing(U, i0)
         if not (math.isfinite(self.h) and self.h > 0):
             raise ValueError(f"step must be a finite number > 0, got {step!r} (local spacing {self.h!r})")
