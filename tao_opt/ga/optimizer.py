@@ -70,6 +70,8 @@ class _DefaultMonitor:
 
 _DEFAULT: Any = _DefaultMonitor()
 _DEDUP_TRIES = 10
+#: a box with a bound beyond this (user units) runs the default operators in the unit box: their sums overflow
+_HUGE_BOUND = float(np.finfo(float).max) / 16
 #: Settings added after archives were first written, with the value older archives had.
 _SETTINGS_BEFORE = {"profile": "default"}
 _GA_TOLD = GA_TOLD
@@ -862,7 +864,6 @@ class TAOptimizer:
         children = ops.vary(
             parents, n, mate=self._mate, mutate=self._mutate, crossover_prob=self.crossover_prob, rand=rand
         )
-        low, up = self._box_lists
         try:
             xs = np.array(children, dtype=float).reshape(len(children), self.space.dim)
         except (TypeError, ValueError):
@@ -879,7 +880,7 @@ class TAOptimizer:
             changed = np.flatnonzero(copies)
             for i in changed:
                 children[i][:] = xs[i].tolist()  # mutated again from its clipped values (in the box)
-                tools.mutPolynomialBounded(children[i], self.mutation_eta, low, up, 1.0)
+                self._default_op(tools.mutPolynomialBounded, [children[i]], self.mutation_eta, 1.0)
             xs = self.space.clip(np.array(children, dtype=float))
             copies = self.archive.repeats(xs, rows=changed)  # the others were checked against the archive already
         for i in np.flatnonzero((xs != np.array(children, dtype=float)).any(axis=1)):
@@ -897,12 +898,27 @@ class TAOptimizer:
     def _mate(self, first: ops.Individual, second: ops.Individual) -> Any:
         if self._user_ops["mate"] is not None:
             return self._user_ops["mate"](first, second)
-        return tools.cxSimulatedBinaryBounded(first, second, self.crossover_eta, *self._box_lists)
+        return self._default_op(tools.cxSimulatedBinaryBounded, [first, second], self.crossover_eta)
 
     def _mutate(self, individual: ops.Individual) -> Any:
         if self._user_ops["mutate"] is not None:
             return self._user_ops["mutate"](individual)
-        return tools.mutPolynomialBounded(individual, self.mutation_eta, *self._box_lists, self.mutation_prob)
+        return self._default_op(tools.mutPolynomialBounded, [individual], self.mutation_eta, self.mutation_prob)
+
+    def _default_op(self, op: Any, individuals: list[ops.Individual], eta: float, *rest: float) -> Any:
+        """DEAP's bounded ``op`` on ``individuals`` (in place), in user units: it is scale invariant. In a box
+        whose bounds come near the float range's end (beyond fmax / 16) its sums of two coordinates
+        overflow, so there it works in the unit box and the children are mapped back."""
+        low, up = self._box_lists
+        if max(map(abs, low + up)) <= _HUGE_BOUND:
+            return op(*individuals, eta, low, up, *rest)
+        lower, width = self.space.lower, self.space.width
+        for ind in individuals:
+            ind[:] = ((np.asarray(ind, dtype=float) - lower) / width).tolist()
+        out = op(*individuals, eta, [0.0] * len(low), [1.0] * len(low), *rest)
+        for ind in individuals:
+            ind[:] = np.clip(lower + np.asarray(ind, dtype=float) * width, lower, self.space.upper).tolist()
+        return out
 
 
 # ---------------------------------------------------------------------- helpers
