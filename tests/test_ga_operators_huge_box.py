@@ -40,3 +40,18 @@ def test_a_whole_run_in_that_box_ends_with_an_answer():
             for c in cs:
                 opt.tell(c, -abs(float(c.x[0]) / 1.7e308 - 0.9) + 1e-3 * float(rng.standard_normal()))
         assert opt.best is not None and 0.0 <= opt.best.x[0] <= 1.7e308
+
+
+def test_a_coordinate_the_operator_leaves_keeps_its_value_exactly():
+    # the round trip through the unit box turned an untouched 0.1 into 0.09999999999999964
+    opt = TAOptimizer([(0.0, 1e308), (-5.0, 5.0), (0.1, 0.3)], seed=1)
+    start = [5e307, 1.25, 0.1]
+    kept = 0
+    for s in range(200):
+        random.seed(s)
+        (ind,) = ops.make_individuals(np.array([start]), [0.0], True, [0])
+        opt._mutate(ind)
+        for old, new in zip(start, ind):
+            assert new == old or abs(new - old) > 1e-12 * max(abs(old), 1.0)
+            kept += new == old
+    assert kept > 0

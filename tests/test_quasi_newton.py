@@ -214,9 +214,9 @@ def test_a_resumed_long_ascent_replays_from_the_archive_in_a_loop_not_a_recursio
     assert again.n_accepted == first.n_accepted and again.best.value == first.best.value
 
 
-def test_a_step_far_beyond_the_box_is_capped_and_the_stage_ends():
-    """The longest trial stays within the box's diagonal: an overlong step used to clip every trial to one
-    face point, then divide by 16 about 250 times in a recursion. Values near the float range end cleanly."""
+def test_a_step_as_long_as_the_box_and_values_near_the_float_range_end_the_stage_cleanly():
+    """The longest step allowed (the box's diagonal) clips its trials to the face and shrinks from there; an
+    overlong one (1e300) is refused, where it divided by 16 about 250 times in a recursion."""
     space = SearchSpace.from_bounds([(0, 1)])
     f = lambda x: float(-((x[0] - 0.5) ** 2))  # noqa: E731
     st = QuasiNewton([0.4], archive=Archive(space=space), space=space, step=1.0)

@@ -913,11 +913,15 @@ class TAOptimizer:
         if max(map(abs, low + up)) <= _HUGE_BOUND:
             return op(*individuals, eta, low, up, *rest)
         lower, width = self.space.lower, self.space.width
-        for ind in individuals:
-            ind[:] = ((np.asarray(ind, dtype=float) - lower) / width).tolist()
+        before = [np.asarray(ind, dtype=float) for ind in individuals]
+        units = [(x - lower) / width for x in before]
+        for ind, u in zip(individuals, units):
+            ind[:] = u.tolist()
         out = op(*individuals, eta, [0.0] * len(low), [1.0] * len(low), *rest)
-        for ind in individuals:
-            ind[:] = np.clip(lower + np.asarray(ind, dtype=float) * width, lower, self.space.upper).tolist()
+        for ind, x, u in zip(individuals, before, units):
+            new = np.asarray(ind, dtype=float)
+            mapped = np.clip(lower + new * width, lower, self.space.upper)
+            ind[:] = np.where(new == u, x, mapped).tolist()  # a coordinate the operator left keeps its value
         return out
 
 

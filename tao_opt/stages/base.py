@@ -42,7 +42,8 @@ class Stage(ABC):
         max_evaluations: the stage's own budget of told results (successes and failures).
 
     An archive without a bound space gets ``space`` bound (:meth:`~tao_opt.archive.Archive.bind_space`): the
-    stage's test for a point the archive holds and the archive's cleaning then measure in the same units.
+    stage's test for a point the archive holds and the archive's cleaning then measure in the same units. The
+    binding comes before a stage checks its own arguments, so it stays when one of them is refused.
 
     Raises:
         ValueError: ``max_evaluations`` is not an integer >= 1, ``source`` is not a non-empty string, bad

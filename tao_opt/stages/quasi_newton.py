@@ -227,8 +227,11 @@ class QuasiNewton(Stage):
         return out
 
     def _scaled_identity(self, g: np.ndarray) -> np.ndarray:
-        scale = float(np.max(np.abs(g))) if g.size else 0.0  # ||g|| without overflow: ||g / scale|| * scale
-        gn = scale * float(np.linalg.norm(g / scale)) if scale > 0 and math.isfinite(scale) else 0.0
+        with np.errstate(over="ignore"):
+            gn = float(np.linalg.norm(g))
+        if not (math.isfinite(gn) and gn > 0) and np.any(g != 0):  # squares beyond floats: ||g / s|| s
+            scale = float(np.max(np.abs(g)))
+            gn = scale * float(np.linalg.norm(g / scale)) if math.isfinite(scale) else math.inf
         return np.eye(self.space.dim) * (self.first_step / gn if gn > 0 and math.isfinite(gn) else 1.0)
 
     def _update(self, g: np.ndarray) -> None:
@@ -316,21 +319,20 @@ class QuasiNewton(Stage):
         if not np.all(np.isfinite(d)):
             self._converged_or_hand_back("the step is not finite (values beyond the float range's reach)")
             return
-        # the longest trial stays within the box's diagonal: a longer one is clipped to the same face point
-        longest = max(TRIALS) * float(np.linalg.norm(d))
-        if longest > math.sqrt(self.space.dim):
-            d = d * (math.sqrt(self.space.dim) / longest)
         self._direction = d
         self._propose_line()
 
     def _propose_line(self) -> None:
         d = self._direction
-        if not float(np.linalg.norm(d)) >= self.min_step:
+        with np.errstate(over="ignore"):
+            length = float(np.linalg.norm(d))
+        if not length >= self.min_step:
             self._converged_or_hand_back(f"no trial step longer than {self.min_step:g} (normalised units) gains")
             return
         pts: list[np.ndarray] = []
         for t in TRIALS:  # clipped at a face two trials may coincide: each point once
-            p = np.clip(self.center + t * d, 0.0, 1.0)
+            with np.errstate(over="ignore"):  # a long step beyond the floats is clipped to the face all the same
+                p = np.clip(self.center + t * d, 0.0, 1.0)
             if not any(np.array_equal(p, q) for q in pts) and not np.array_equal(p, self.center):
                 pts.append(p)
         if not pts:
