@@ -31,6 +31,7 @@ __all__ = [
     "best_point_near",
     "best_point_at",
     "cleaned_row_at",
+    "cleaned_rows_at",
     "check_settings",
 ]
 
@@ -121,34 +122,43 @@ def best_point(archive: Archive, maximize: bool) -> BestPoint | None:
     return _point(archive, merged, best)
 
 
+def _unit(archive: Archive, X: np.ndarray) -> np.ndarray:
+    """``X`` (user units) in the archive's normalised coordinates (as given when no space is bound)."""
+    X = np.asarray(X, dtype=float)
+    return X if archive.space is None else archive.space.normalize(X)
+
+
 def nearest_cleaned(archive: Archive, x: np.ndarray) -> tuple[int, float] | None:
     """The row of ``archive.cleaned()`` nearest ``x`` (user units) and its distance (normalised units), or None
     before any result."""
     merged = archive.cleaned()
     if merged.y.size == 0:
         return None
-    space = archive.space
-    X = merged.X if space is None else space.normalize(merged.X)
-    u = np.asarray(x, dtype=float) if space is None else space.normalize(np.asarray(x, dtype=float))
-    d2 = np.sum((X - u) ** 2, axis=1)
+    d2 = np.sum((_unit(archive, merged.X) - _unit(archive, x)) ** 2, axis=1)
     i = int(np.argmin(d2))
     return i, math.sqrt(float(d2[i]))
 
 
-def cleaned_row_at(archive: Archive, x: np.ndarray) -> int | None:
-    """The row of ``archive.cleaned()`` that ``x`` (user units) would join, or None: the group of an evaluated
-    row within the archive's duplicate tolerance (normalised units) of ``x``. Rows, not the groups' means: the
-    cleaning links rows one by one, so a point near any member of a group is a repeat of it."""
+def cleaned_rows_at(archive: Archive, xs: np.ndarray) -> list[int | None]:
+    """For each point of ``xs`` (user units, shape ``(k, N)``), the row of ``archive.cleaned()`` it would join,
+    or None: the group of an evaluated row within the archive's duplicate tolerance (normalised units). Rows,
+    not the groups' means: the cleaning links rows one by one, so a point near any member of a group is a
+    repeat of it."""
     merged = archive.cleaned()
     if merged.y.size == 0:
-        return None
-    X, _ = archive.evaluated_arrays()
-    space = archive.space
-    U = X if space is None else space.normalize(X)
-    u = np.asarray(x, dtype=float) if space is None else space.normalize(np.asarray(x, dtype=float))
-    d2 = np.sum((U - u) ** 2, axis=1)
-    i = int(np.argmin(d2))
-    return None if math.sqrt(float(d2[i])) > archive.duplicate_tol else int(merged.groups[i])
+        return [None] * len(xs)
+    U = _unit(archive, archive.evaluated_arrays()[0])
+    out: list[int | None] = []
+    for u in _unit(archive, np.atleast_2d(xs)):
+        d2 = np.sum((U - u) ** 2, axis=1)
+        i = int(np.argmin(d2))
+        out.append(None if math.sqrt(float(d2[i])) > archive.duplicate_tol else int(merged.groups[i]))
+    return out
+
+
+def cleaned_row_at(archive: Archive, x: np.ndarray) -> int | None:
+    """:func:`cleaned_rows_at` for one point ``x`` (user units)."""
+    return cleaned_rows_at(archive, np.asarray(x, dtype=float)[None, :])[0]
 
 
 def best_point_at(archive: Archive, x: np.ndarray) -> BestPoint | None:

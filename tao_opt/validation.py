@@ -84,8 +84,8 @@ def check_number(
     allow_none: bool = False,
     maximum: float | None = None,
 ) -> float | None:
-    """``value`` as a ``float`` when it is a finite real number (not a bool) at least ``minimum``
-    (more than it when ``strict``) and at most ``maximum``, or None when ``allow_none``.
+    """``value`` as a ``float`` when it is a finite real number (not a bool) at least ``minimum`` and at most
+    ``maximum`` (strictly between them when ``strict``), or None when ``allow_none``.
 
     Raises:
         ValueError: anything else (NaN, inf, "1", True, a number out of range), naming ``name``.
@@ -97,10 +97,10 @@ def check_number(
     if ok and minimum is not None:
         ok = value > minimum if strict else value >= minimum
     if ok and maximum is not None:
-        ok = value <= maximum
+        ok = value < maximum if strict else value <= maximum
     if not ok:
         bound = "" if minimum is None else f" {'>' if strict else '>='} {minimum:g}"
-        bound += "" if maximum is None else f"{' and' if bound else ''} <= {maximum:g}"
+        bound += "" if maximum is None else f"{' and' if bound else ''} {'<' if strict else '<='} {maximum:g}"
         raise ValueError(f"{name} must be a finite number{bound}{' or None' if allow_none else ''}, got {value!r}")
     return float(value)
 

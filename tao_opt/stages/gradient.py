@@ -150,13 +150,7 @@ class GradientAscent(Stage):
         if self.min_step >= self.max_step:
             raise ValueError(f"min_step ({min_step!r}) must be smaller than max_step ({max_step!r})")
         self.noise_steps = check_number("noise_steps", noise_steps, minimum=0, strict=True)
-        try:
-            check_number("significance", significance, minimum=0, strict=True, maximum=1)
-            ok = significance < 1
-        except ValueError:
-            ok = False
-        if not ok:
-            raise ValueError(f"significance must be a number in (0, 1), got {significance!r}")
+        check_number("significance", significance, minimum=0, strict=True, maximum=1)
         check_int("patience", patience, minimum=1)
         check_int("finish_repeats", finish_repeats, minimum=0)
         self.significance = float(significance)

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 
 from tao_opt.candidate import BestPoint
-from tao_opt.runcore import best_point_at, cleaned_row_at
+from tao_opt.runcore import best_point_at, cleaned_row_at, cleaned_rows_at
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stages.base import Stage, check_noise_level, check_seed
 from tao_opt.stages.gradient import HAND_BACK
@@ -206,14 +206,10 @@ class QuasiNewton(Stage):
         repeat that may disagree in its last digits, and would mark the objective noisy)."""
         self._phase = phase
         self._points = [np.clip(np.asarray(p, dtype=float), 0.0, 1.0) for p in points]
-        self._known = []
-        new = []
         merged = self.archive.cleaned()
-        for p in self._points:
-            row = cleaned_row_at(self.archive, self.space.denormalize(p))
-            self._known.append(None if row is None else self._sign * float(merged.y[row]))
-            if row is None:
-                new.append(p)
+        rows = cleaned_rows_at(self.archive, self.space.denormalize(np.array(self._points)))
+        self._known = [None if row is None else self._sign * float(merged.y[row]) for row in rows]
+        new = [p for p, row in zip(self._points, rows) if row is None]
         if new:
             self._propose(new)
         else:  # every point known: go on at once, in _go_on's loop (a resumed run replays many such batches)
