@@ -73,6 +73,7 @@ from suite_families import (  # noqa: E402
     FROZEN_FAMILIES,
     KNOWN_FAMILIES,
     OFF_SUITE_FAMILIES,
+    SECOND_UNSEEN_FAMILIES,
     TUNING_FAMILIES,
     UNSEEN_FAMILIES,
     Objective,
@@ -543,13 +544,15 @@ def _families(text: str) -> list[str]:
         return [f for f in FAMILIES if f not in TUNING_FAMILIES]
     if text == "unseen":
         return list(UNSEEN_FAMILIES)
+    if text == "unseen2":
+        return list(SECOND_UNSEEN_FAMILIES)
     if text == "frozen":
         return list(FROZEN_FAMILIES)
     names = [t.strip() for t in text.split(",") if t.strip()]
     unknown = [n for n in names if n not in KNOWN_FAMILIES]
     if unknown:
         raise SystemExit(f"--families: unknown {unknown}; choose from {list(FAMILIES)}, 'all', 'tuning', 'held-out', "
-                         f"'unseen' ({list(UNSEEN_FAMILIES)}), 'frozen' ({list(FROZEN_FAMILIES)}), or, for tuning only, {list(OFF_SUITE_FAMILIES)}")
+                         f"'unseen' ({list(UNSEEN_FAMILIES)}), 'unseen2' ({list(SECOND_UNSEEN_FAMILIES)}), 'frozen' ({list(FROZEN_FAMILIES)}), or, for tuning only, {list(OFF_SUITE_FAMILIES)}")
     return names
 
 
@@ -560,7 +563,7 @@ def _expected_cost(task: tuple[str, int, int, str, str]) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--families", default="all", help="comma list, 'all', 'tuning', 'held-out', 'unseen' or 'frozen'")
+    ap.add_argument("--families", default="all", help="comma list, 'all', 'tuning', 'held-out', 'unseen', 'unseen2' or 'frozen'")
     ap.add_argument("--dims", default=",".join(map(str, DIMS)))
     ap.add_argument("--split", choices=sorted(SPLITS), default="tune")
     ap.add_argument("--seeds", type=int, default=20, help="the first K seeds of the split")

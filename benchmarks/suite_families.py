@@ -31,7 +31,8 @@ whose noise scales with the loads. Landscapes:
 
 Noise models (``Z`` standard normal, one draw per evaluation; tag in brackets):
 
-* ``none`` [none]; ``additive``: ``f + 0.02 Z`` [moderate];
+* ``none`` [none]; ``additive``: ``f + 0.02 Z`` [moderate]; for the second unseen check only: ``additive-high``
+  ``f + 0.2 Z`` and ``linear-high`` ``f (1 + 0.1 Z)`` [high], ``additive-low`` ``f + 0.001 Z`` [low];
 * ``lognormal-moderate``: ``f exp(0.01 Z)`` [moderate]; ``lognormal-severe``: ``f exp(Z)`` [severe];
 * ``linear``: ``f (1 + 0.03 Z)`` [moderate];
 * ``distance``: ``f + 0.05 |x - x*| Z`` (growing with the distance, zero at x*) [moderate];
@@ -68,7 +69,7 @@ from scipy import optimize
 
 __all__ = [
     "LANDSCAPES", "NOISE_MODELS", "FAMILIES", "TUNING_FAMILIES", "OFF_SUITE_FAMILIES", "DIMS", "BOX", "NoiseModel", "Family",
-    "UNSEEN_FAMILIES", "UNSEEN_LANDSCAPES", "FROZEN_FAMILIES", "KNOWN_FAMILIES", "Problem", "Objective", "budget", "make_problem",
+    "UNSEEN_FAMILIES", "UNSEEN_LANDSCAPES", "SECOND_UNSEEN_FAMILIES", "SECOND_UNSEEN_LANDSCAPES", "UNSEEN_NOISE_MODELS", "FROZEN_FAMILIES", "KNOWN_FAMILIES", "Problem", "Objective", "budget", "make_problem",
 ]
 
 BOX = 5.0  # the box is [-BOX, BOX]^N
@@ -77,8 +78,13 @@ DIMS = (2, 5, 10)
 LANDSCAPES = ("sphere", "ellipsoid", "rosenbrock", "peaks", "rugged")
 #: landscapes of :data:`UNSEEN_FAMILIES` only: never looked at by a tuning, nor by the suite's own report
 UNSEEN_LANDSCAPES = ("quartic", "cone", "ackley", "styblinski")
+#: landscapes of :data:`SECOND_UNSEEN_FAMILIES` only, added after every default was chosen (never tune here)
+SECOND_UNSEEN_LANDSCAPES = ("diffpowers", "sharpridge", "levy", "griewank")
+#: noise models of :data:`SECOND_UNSEEN_FAMILIES` only: levels no tuning saw
+UNSEEN_NOISE_MODELS = ("additive-high", "additive-low", "linear-high")
 _KIND = {"sphere": "unimodal", "ellipsoid": "unimodal", "rosenbrock": "unimodal", "peaks": "multimodal", "rugged": "multimodal",
-         "quartic": "unimodal", "cone": "unimodal", "ackley": "multimodal", "styblinski": "multimodal"}
+         "quartic": "unimodal", "cone": "unimodal", "ackley": "multimodal", "styblinski": "multimodal",
+         "diffpowers": "unimodal", "sharpridge": "unimodal", "levy": "multimodal", "griewank": "multimodal"}
 STYBLINSKI_MIN = -2.903534027771178  # the Styblinski-Tang minimiser per coordinate (its other minimum: 2.7468)
 _STYBLINSKI_LOW = STYBLINSKI_MIN**4 - 16.0 * STYBLINSKI_MIN**2 + 5.0 * STYBLINSKI_MIN  # its value there
 _NORMALISATION_SAMPLE = 2000
@@ -163,6 +169,10 @@ NOISE_MODELS: dict[str, NoiseModel] = {
         NoiseModel("linear", "linear", 0.03, "moderate"),
         NoiseModel("distance", "distance", 0.05, "moderate"),
         NoiseModel("frozen", "frozen", 0.03, "moderate"),
+        # levels outside the suite's, for the second unseen check only
+        NoiseModel("additive-high", "additive", 0.2, "high"),
+        NoiseModel("additive-low", "additive", 0.001, "low"),
+        NoiseModel("linear-high", "linear", 0.1, "high"),
     )
 }
 
@@ -240,8 +250,28 @@ UNSEEN_FAMILIES: dict[str, Family] = _by_name(
     Family("styblinski-none", "styblinski", "none"),
 )
 
-# every family make_problem builds: the suite's, the tuning-only pairs and the unseen check's
-KNOWN_FAMILIES: dict[str, Family] = {**FAMILIES, **OFF_SUITE_FAMILIES, **UNSEEN_FAMILIES, **FROZEN_FAMILIES}
+# a second check on landscapes nobody tuned on, written after every default of the stop rules was chosen:
+# a flat-bottomed bowl whose powers differ by axis (different powers), a non-smooth ridge (sharp ridge), a
+# multimodal landscape of wide cells (Levy) and a product of cosines over a shallow bowl (Griewank type)
+SECOND_UNSEEN_FAMILIES: dict[str, Family] = _by_name(
+    Family("diffpowers-lognormal", "diffpowers", "lognormal-moderate"),
+    Family("diffpowers-none", "diffpowers", "none"),
+    Family("sharpridge-additive", "sharpridge", "additive"),
+    Family("levy-distance", "levy", "distance"),
+    Family("levy-none", "levy", "none"),
+    Family("griewank-linear", "griewank", "linear"),
+    # noise levels no tuning saw (10 times the suite's, and a twentieth of it), on landscapes old and new
+    Family("sphere-additive-high", "sphere", "additive-high"),
+    Family("ellipsoid-additive-low", "ellipsoid", "additive-low"),
+    Family("peaks-additive-high", "peaks", "additive-high"),
+    Family("rosenbrock-linear-high", "rosenbrock", "linear-high"),
+    Family("levy-additive-low", "levy", "additive-low"),
+    Family("sharpridge-linear-high", "sharpridge", "linear-high"),
+)
+
+# every family make_problem builds: the suite's, the tuning-only pairs and the unseen checks'
+KNOWN_FAMILIES: dict[str, Family] = {**FAMILIES, **OFF_SUITE_FAMILIES, **UNSEEN_FAMILIES, **FROZEN_FAMILIES,
+                                     **SECOND_UNSEEN_FAMILIES}
 
 
 # ---------------------------------------------------------------------------------------------- landscapes
@@ -458,6 +488,31 @@ def make_problem(family: str, dim: int, seed: int) -> Problem:
             def raw(X: np.ndarray) -> np.ndarray:
                 t = X - x_opt + STYBLINSKI_MIN
                 return 0.5 * (t**4 - 16.0 * t**2 + 5.0 * t - _STYBLINSKI_LOW).sum(axis=1)
+        elif fam.landscape == "diffpowers":
+            q = _rotation(rng, n)
+            powers = 2.0 + 4.0 * np.arange(n) / max(n - 1, 1)  # 2 along the first axis to 6 along the last
+            params = {"rotation": q, "powers": powers}
+            raw = lambda X: (np.abs((X - x_opt) @ q.T) ** powers).sum(axis=1)  # noqa: E731
+        elif fam.landscape == "sharpridge":
+            q = _rotation(rng, n)
+            params = {"rotation": q}
+
+            def raw(X: np.ndarray) -> np.ndarray:
+                z = (X - x_opt) @ q.T
+                return z[:, 0] ** 2 + 10.0 * np.sqrt((z[:, 1:] ** 2).sum(axis=1))
+        elif fam.landscape == "levy":
+
+            def raw(X: np.ndarray) -> np.ndarray:
+                w = 1.0 + (X - x_opt) / 4.0  # the minimum at w = 1; cells of width 4
+                inner = ((w[:, :-1] - 1.0) ** 2 * (1.0 + 10.0 * np.sin(np.pi * w[:, :-1] + 1.0) ** 2)).sum(axis=1)
+                last = (w[:, -1] - 1.0) ** 2 * (1.0 + np.sin(2.0 * np.pi * w[:, -1]) ** 2)
+                return np.sin(np.pi * w[:, 0]) ** 2 - np.sin(np.pi) ** 2 + inner + last
+        elif fam.landscape == "griewank":
+            divisor = np.sqrt(np.arange(1, n + 1) / 4.0)  # cells of width 2 pi sqrt(i / 4) along axis i
+
+            def raw(X: np.ndarray) -> np.ndarray:
+                z = X - x_opt
+                return (z * z).sum(axis=1) / 40.0 - np.prod(np.cos(z / divisor), axis=1) + 1.0
         else:  # pragma: no cover - LANDSCAPES and the branches agree
             raise KeyError(fam.landscape)
     cube = x_opt + rng.uniform(-1.0, 1.0, (_NORMALISATION_SAMPLE, n))

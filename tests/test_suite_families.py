@@ -10,7 +10,18 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
 from suite_families import (  # noqa: E402
-    DIMS, FAMILIES, FROZEN_FAMILIES, LANDSCAPES, NOISE_MODELS, TUNING_FAMILIES, UNSEEN_FAMILIES, Objective, budget,
+    DIMS,
+    FAMILIES,
+    FROZEN_FAMILIES,
+    LANDSCAPES,
+    NOISE_MODELS,
+    SECOND_UNSEEN_FAMILIES,
+    SECOND_UNSEEN_LANDSCAPES,
+    TUNING_FAMILIES,
+    UNSEEN_FAMILIES,
+    UNSEEN_NOISE_MODELS,
+    Objective,
+    budget,
     make_problem,
 )
 
@@ -38,7 +49,7 @@ def test_optimum_value_location_and_box(landscape, dim):
         assert np.mean(p.f_true(cube) - p.f_opt) == pytest.approx(1.0, rel=0.15)
 
 
-@pytest.mark.parametrize("family", list(UNSEEN_FAMILIES))
+@pytest.mark.parametrize("family", [*UNSEEN_FAMILIES, *SECOND_UNSEEN_FAMILIES])
 @pytest.mark.parametrize("dim", DIMS)
 def test_unseen_landscapes_have_their_optimum_where_drawn(family, dim):
     p = make_problem(family, dim, 5)
@@ -47,8 +58,11 @@ def test_unseen_landscapes_have_their_optimum_where_drawn(family, dim):
     rng = np.random.default_rng(5)
     assert np.all(p.f_true(rng.uniform(-5, 5, (400, dim))) > p.f_opt)
     assert np.all(p.f_true(p.x_opt + rng.normal(0, 1e-3, (50, dim))) > p.f_opt)
-    assert not set(UNSEEN_FAMILIES) & (set(FAMILIES) | set(TUNING_FAMILIES))
-    assert p.landscape not in LANDSCAPES
+    assert not (set(UNSEEN_FAMILIES) | set(SECOND_UNSEEN_FAMILIES)) & (set(FAMILIES) | set(TUNING_FAMILIES))
+    if family in UNSEEN_FAMILIES:
+        assert p.landscape not in LANDSCAPES
+    else:  # the second check: a landscape no check had, or a noise level no tuning saw
+        assert p.landscape in SECOND_UNSEEN_LANDSCAPES or p.noise in UNSEEN_NOISE_MODELS
 
 
 def test_peaks_global_peak_is_the_highest_not_the_widest():
@@ -162,7 +176,7 @@ def test_frozen_noise_repeats_exactly_and_differs_between_nearby_points_as_state
 def test_families_cover_the_suite_and_bad_input():
     assert {f.landscape for f in FAMILIES.values()} == set(LANDSCAPES)
     # every noise model in the suite, but the deterministic rough one, reported on its own (FROZEN_FAMILIES)
-    assert {f.noise for f in FAMILIES.values()} == set(NOISE_MODELS) - {"frozen"}
+    assert {f.noise for f in FAMILIES.values()} == set(NOISE_MODELS) - {"frozen", *UNSEEN_NOISE_MODELS}
     assert {f.noise for f in FROZEN_FAMILIES.values()} == {"frozen"}
     pairs = {(f.landscape, f.noise) for f in FAMILIES.values()}
     assert {("sphere", "lognormal-severe"), ("sphere", "none"), ("rosenbrock", "none"), ("rosenbrock", "lognormal-moderate"),
