@@ -223,6 +223,9 @@ OFF_SUITE_FAMILIES: dict[str, Family] = _by_name(
     Family("peaks-none", "peaks", "none"),
     Family("ellipsoid-frozen", "ellipsoid", "frozen"),
     Family("peaks-frozen", "peaks", "frozen"),
+    # the second unseen check's high noise level on landscapes it does not have, for tuning at that level
+    Family("ellipsoid-additive-high", "ellipsoid", "additive-high"),
+    Family("rugged-additive-high", "rugged", "additive-high"),
 )
 
 # deterministic objectives with discretisation-like noise (repeats agree exactly, nearby points do not), for a
