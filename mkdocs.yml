@@ -101,6 +101,7 @@ nav:
       - benchmarks/index.md
       - Stop-rule suite: benchmarks/suite.md
       - Landscapes nobody tuned on: benchmarks/unseen.md
+      - A second unseen check: benchmarks/unseen2.md
       - Deterministic objectives with numerical noise: benchmarks/frozen.md
       - "Tuning of 0024: before": benchmarks/tuning-0024-before.md
       - "Tuning of 0024: after": benchmarks/tuning-0024.md
@@ -111,6 +112,7 @@ nav:
       - Ellipsoid with additive noise: benchmarks/ellipsoid-noise.md
       - A stop at half the budget: benchmarks/half-budget.md
       - A stop on an elite flat within the noise: benchmarks/elite-flat.md
+      - The final confirmation's pick: benchmarks/final-pick.md
       - A valley-following stage: benchmarks/valley-stage.md
       - Monitor cost: benchmarks/monitor.md
       - Analysis cost: benchmarks/analysis.md
@@ -159,6 +161,7 @@ nav:
       - design/0031-refine-the-stencil-at-a-sharp-top.md
       - design/0032-quasi-newton-polish.md
       - design/0033-elite-flat-within-the-noise-refused.md
+      - design/0034-second-unseen-check.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
