@@ -316,6 +316,9 @@ class LandscapeFacts:
         persistent_metric: interior maxima persisting at eps on the data's graph in the metric of
             a quadratic basin model that fits the best points (``tao_opt.topology.basin``), or
             None when no such model fits (the monitor fills it; ``landscape_facts`` does not).
+        persistent_one_sided: cleaned-data indices of the one-sided maxima persisting at eps on
+            ``curve``, best first: the values rise toward a region without data there (the paper's
+            one-sided maxima); a multistart also ascends from them (design record 0035).
     """
 
     n_points: int
@@ -346,6 +349,7 @@ class LandscapeFacts:
     wall_slope_se: float | None = None
     maximize: bool = True
     persistent_metric: int | None = None
+    persistent_one_sided: tuple[int, ...] = ()
 
     @property
     def best_on_box(self) -> bool:
@@ -482,6 +486,8 @@ def _facts_from_report(
     p_erm: int | None = None
     rows_exact: list[int] = []
     rows_erm: list[int] | None = None
+    sided_exact: list[int] = []
+    sided_erm: list[int] = []
     if eps is not None:
         entry = None
         for row in getattr(pers, "at_noise", {}).values():
@@ -490,16 +496,20 @@ def _facts_from_report(
                 break
         alive = set(int(p) for p in peaks[prom > 2.0 * eps]) if peaks.size else set()
         rows_exact = [int(m.index) for m in maxima if m.kind != "one-sided" and int(m.index) in alive]
+        sided_exact = [int(m.index) for m in maxima if m.kind == "one-sided" and int(m.index) in alive]
         p_exact = len(rows_exact)
         if entry is not None:
             p_erm = int(entry.erm_interior)
             erm_alive = set(int(r) for r in entry.persistent_erm)
             rows_erm = [int(m.index) for m in maxima if m.kind != "one-sided" and int(m.index) in erm_alive]
+            sided_erm = [int(m.index) for m in maxima if m.kind == "one-sided" and int(m.index) in erm_alive]
         elif curve == "erm":
             found = report.persistent_maxima(eps, curve="erm")
             rows_erm = [int(m.index) for m in found if m.kind != "one-sided"]
+            sided_erm = [int(m.index) for m in found if m.kind == "one-sided"]
             p_erm = len(rows_erm)
     persistent = rows_exact if curve == "exact" else (rows_erm or [])
+    persistent_sided = sided_exact if curve == "exact" else sided_erm
     best = report.best
     best_kind = "none" if best is None else ("one-sided" if best.kind == "one-sided" else "interior")
     direction = None
@@ -540,6 +550,7 @@ def _facts_from_report(
         persistent_exact=p_exact,
         persistent_erm=p_erm,
         persistent=tuple(persistent),
+        persistent_one_sided=tuple(persistent_sided),
         best_index=int(report.best_index),
         best_value=float(report.y[int(report.best_index)]),
         best_kind=best_kind,
@@ -773,12 +784,22 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
             ),
         )
     if n >= 2:
-        starts = list(f.persistent)[:max_multistart]
+        # the persistent one-sided maxima too, after the interior ones: the values rise there toward a region
+        # the data has not sampled, possibly a better peak's slope (design record 0035)
+        sided = [r for r in f.persistent_one_sided if r not in f.persistent]
+        starts = (list(f.persistent) + sided)[:max_multistart]
+        also = len(starts) - min(len(f.persistent), max_multistart)
+        side = (
+            f", and from {also} persistent one-sided {one if also == 1 else many} (the values rise toward "
+            "unsampled data there)"
+            if also
+            else ""
+        )
         return advice(
             R.MULTISTART,
             (
                 f"multistart-gradient-ascent: {base}: a few separate {many} stand out of the noise (at most "
-                f"{max_multistart}); one local ascent from each; {where}."
+                f"{max_multistart}); one local ascent from each{side}; {where}."
             ),
             starts,
         )

@@ -95,6 +95,41 @@ def test_max_multistart_is_the_limit():
     assert decide(f, max_multistart=2) == R.CONTINUE_GA
 
 
+def test_multistart_also_ascends_from_persistent_one_sided_maxima():
+    # two interior maxima and one one-sided: ascents from all three, the interior ones first (0035)
+    f = facts(persistent_exact=2, persistent=(0, 4), persistent_one_sided=(9, 4), best_index=0)
+    a = decide(f)
+    assert a == R.MULTISTART and a.starts == [0, 4, 9]
+    assert "1 persistent one-sided minimum" in a.text or "1 persistent one-sided maximum" in a.text
+    # the interior ones first: the limit cuts the one-sided ones
+    assert decide(f, max_multistart=2).starts == [0, 4]
+    assert "one-sided" not in decide(f, max_multistart=2).text
+    # a single interior maximum: no multistart, whatever the one-sided ones
+    assert decide(facts(persistent_one_sided=(9,))) == R.GRADIENT_ASCENT
+
+
+def test_data_rising_toward_an_unsampled_peak_gets_an_ascent_from_its_slope():
+    # two small bumps inside the sampled half of the box; a higher, wider peak beyond the data's edge
+    # (x = 0.6) whose slope the data holds: the analysis finds a persistent one-sided maximum there
+    rng = np.random.default_rng(5)
+
+    def f(X):
+        bump = lambda c, h, w: h * np.exp(-np.sum((X - c) ** 2, axis=1) / (2 * w * w))  # noqa: E731
+        return bump(np.array([0.15, 0.3]), 0.6, 0.06) + bump(np.array([0.35, 0.75]), 0.5, 0.06) + bump(
+            np.array([0.9, 0.5]), 1.0, 0.2)
+
+    X = jittered_grid(rng, 24, 0.0, 1.0)
+    X = X[X[:, 0] <= 0.6]
+    X, y = _with_close_pairs(rng, X, f, 0.002)
+    report = _analyze(X, y, [(0, 1)] * 2)
+    a = recommend(report)
+    assert a == R.MULTISTART
+    starts = report.X[np.asarray(a.starts)]
+    assert len(a.starts) == 3
+    assert np.linalg.norm(starts[:2] - np.array([[0.15, 0.3], [0.35, 0.75]]), axis=1).max() < 0.05
+    assert starts[2, 0] > 0.55 and abs(starts[2, 1] - 0.5) < 0.1  # on the slope of the unsampled peak
+
+
 def test_multimodal_beats_one_sided_best():
     f = facts(persistent_exact=3, persistent=(1, 2, 3), best_index=0, best_kind="one-sided",
               direction=np.array([1.0, 0.0]), box_distance=0.5)
