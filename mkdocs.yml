@@ -113,6 +113,7 @@ nav:
       - A stop at half the budget: benchmarks/half-budget.md
       - A stop on an elite flat within the noise: benchmarks/elite-flat.md
       - The final confirmation's pick: benchmarks/final-pick.md
+      - Ascents from one-sided maxima: benchmarks/one-sided-starts.md
       - A valley-following stage: benchmarks/valley-stage.md
       - Monitor cost: benchmarks/monitor.md
       - Analysis cost: benchmarks/analysis.md
@@ -162,6 +163,7 @@ nav:
       - design/0032-quasi-newton-polish.md
       - design/0033-elite-flat-within-the-noise-refused.md
       - design/0034-second-unseen-check.md
+      - design/0035-one-sided-starts.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md

@@ -15,6 +15,9 @@ than 2 times, the runs whose answer moved to the global optimum's basin (loss be
 one), and the median share of B. Tuning seeds only (100..).
 
     python benchmarks/bench_one_sided_starts.py --dims 2,5 --seeds 12 --workers 2 --markdown docs/benchmarks/one-sided-starts.md
+
+Since 9bd2719 the library's multistart does this itself (design record 0035), so both variants now run
+the same rule; the report was written at beaa089, before it (``git checkout beaa089`` to reproduce it).
 """
 
 from __future__ import annotations

@@ -29,7 +29,9 @@ point lies. The rules, in the order they are applied (first match wins):
 5. ``continue-ga`` when more than ``max_multistart`` (default 5) interior maxima
    persist: a multimodal landscape the GA has not resolved.
 6. ``multistart-gradient-ascent`` when 2 to ``max_multistart`` interior maxima
-   persist: one local ascent from each (starts: those maxima, best first).
+   persist: one local ascent from each (starts: those maxima, best first), then
+   from each persistent one-sided maximum, whose values rise toward data not
+   sampled (at most ``max_multistart`` starts in all; design record 0035).
 7. ``ridgeline-extrapolation`` when the best point is one-sided (on the
    boundary of the sampled data) and at most one interior maximum persists
    (rule 3 did not apply): better values probably lie outside the data. Near
