@@ -20,7 +20,6 @@ suite's tuning families and the off-suite tuning pairs by default.
 
 from __future__ import annotations
 
-import argparse
 import math
 import statistics
 import sys
@@ -34,7 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_suite import run_ga_full  # noqa: E402
 from report import Table, git_info, write_markdown  # noqa: E402
-from suite_families import KNOWN_FAMILIES, budget, make_problem  # noqa: E402
+from suite_families import budget, make_problem  # noqa: E402
+from tuning_cli import parse_tuning_args  # noqa: E402
 
 THRESHOLDS = (0.5, 0.7, 1.0, 1.3)  # c: the stop fires when sd(elite) < c sigma in two rows in a row
 ORACLE_TOP = 5  # the answers an oracle confirmation chooses among
@@ -77,23 +77,11 @@ def first_stop(rows: list[dict[str, float]], c: float) -> dict[str, float] | Non
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument(
-        "--families", default=DEFAULT_FAMILIES, help=f"comma-separated families (default {DEFAULT_FAMILIES})"
-    )
-    ap.add_argument("--dims", default="2,5,10", help="comma-separated N (default 2,5,10)")
-    ap.add_argument("--seeds", type=int, default=12, help="tuning seeds 100..100+S-1 (default 12)")
-    ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    ap.add_argument("--markdown", help="write the report here")
-    args = ap.parse_args(argv)
-    families = [f for f in args.families.split(",") if f]
-    unknown = [f for f in families if f not in KNOWN_FAMILIES]
-    if unknown:
-        ap.error(f"--families: unknown {unknown}")
-    dims = [int(v) for v in args.dims.split(",")]
+    args = parse_tuning_args(__doc__, DEFAULT_FAMILIES, "2,5,10", argv)
+    families, dims = args.families, args.dims
     commit = git_info()
-    tasks = [(f, n, s) for f in families for n in dims for s in range(100, 100 + args.seeds)]
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
+    tasks = [(f, n, s) for f in families for n in dims for s in args.seeds]
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
         traces = list(pool.map(trace, tasks))
     sections = []
     for c in THRESHOLDS:
@@ -137,7 +125,7 @@ def main(argv: list[str] | None = None) -> None:
         sections.append((f"Stop at sd(elite) < {c:g} sigma", [table]))
     if args.markdown:
         intro = (
-            f"Tuning seeds 100..{99 + args.seeds}, B = 250 (N + 1), {len(tasks)} GA runs. Ratios: median over "
+            f"Tuning seeds 100..{args.seeds[-1]}, B = 250 (N + 1), {len(tasks)} GA runs. Ratios: median over "
             f"seeds of the per-seed noise-free loss ratio against the same GA at B (losses below {FLOOR:g} count "
             f"as {FLOOR:g}; a run where the stop never fires counts 1, at share 1). '> 1', '> 2': seeds whose "
             "ratio exceeds 1 or 2."

@@ -21,7 +21,6 @@ off-suite pairs at the second unseen check's high noise level.
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -34,7 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_suite import STREAMS, run_ga_full  # noqa: E402
 from report import Table, git_info, write_markdown  # noqa: E402
-from suite_families import KNOWN_FAMILIES, Objective, budget, make_problem  # noqa: E402
+from suite_families import Objective, budget, make_problem  # noqa: E402
+from tuning_cli import parse_tuning_args  # noqa: E402
 
 FLOOR = 1e-12  # losses below this count as this in the ratios
 DEFAULT_FAMILIES = (
@@ -78,21 +78,11 @@ def ratio(loss: float, ga: float) -> float:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--families", default=DEFAULT_FAMILIES, help=f"comma-separated families (default {DEFAULT_FAMILIES})")
-    ap.add_argument("--dims", default="2,5", help="comma-separated N (default 2,5)")
-    ap.add_argument("--seeds", type=int, default=12, help="tuning seeds 100..100+S-1 (default 12)")
-    ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    ap.add_argument("--markdown", help="write the report here")
-    args = ap.parse_args(argv)
-    families = [f for f in args.families.split(",") if f]
-    unknown = [f for f in families if f not in KNOWN_FAMILIES]
-    if unknown:
-        ap.error(f"--families: unknown {unknown}")
-    dims = [int(v) for v in args.dims.split(",")]
+    args = parse_tuning_args(__doc__, DEFAULT_FAMILIES, "2,5", argv)
+    families, dims = args.families, args.dims
     commit = git_info()
-    tasks = [(f, n, s) for f in families for n in dims for s in range(100, 100 + args.seeds)]
-    with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
+    tasks = [(f, n, s) for f in families for n in dims for s in args.seeds]
+    with ProcessPoolExecutor(max_workers=args.workers) as pool:
         runs = list(pool.map(run, tasks))
     table = Table(
         ["family", "N", "final confirmations", "pooled pick / GA at B", "fresh pick / GA at B", "fresh better", "fresh worse"]
@@ -120,7 +110,7 @@ def main(argv: list[str] | None = None) -> None:
     print(table.to_markdown() + "\n\n" + summary)
     if args.markdown:
         intro = (
-            f"Tuning seeds 100..{99 + args.seeds}, B = 250 (N + 1), {len(tasks)} pipeline runs and as many runs of "
+            f"Tuning seeds 100..{args.seeds[-1]}, B = 250 (N + 1), {len(tasks)} pipeline runs and as many runs of "
             f"the same GA to B. Ratios: median over seeds of the per-seed noise-free loss ratio against the same GA "
             f"at B (losses below {FLOOR:g} count as {FLOOR:g}); a run without a final confirmation keeps its answer "
             "under both picks. 'pooled pick': the best mean over all of a candidate's evaluations (the pipeline's "

@@ -22,7 +22,6 @@ the same rule; the report was written at beaa089, before it (``git checkout beaa
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -34,7 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_suite import STREAMS  # noqa: E402
 from report import Table, git_info, write_markdown  # noqa: E402
-from suite_families import KNOWN_FAMILIES, Objective, budget, make_problem  # noqa: E402
+from suite_families import Objective, budget, make_problem  # noqa: E402
+from tuning_cli import parse_tuning_args  # noqa: E402
 
 FLOOR = 1e-12  # losses below this count as this in the ratios
 DEFAULT_FAMILIES = "peaks-additive,peaks-linear,rosenbrock-lognormal,ellipsoid-additive"
@@ -86,23 +86,13 @@ def run(task: tuple[str, int, int, str]) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--families", default=DEFAULT_FAMILIES, help=f"comma-separated families (default {DEFAULT_FAMILIES})")
-    ap.add_argument("--dims", default="2,5", help="comma-separated N (default 2,5)")
-    ap.add_argument("--seeds", type=int, default=12, help="tuning seeds 100..100+S-1 (default 12)")
-    ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
-    ap.add_argument("--markdown", help="write the report here")
-    args = ap.parse_args(argv)
-    families = [f for f in args.families.split(",") if f]
-    unknown = [f for f in families if f not in KNOWN_FAMILIES]
-    if unknown:
-        ap.error(f"--families: unknown {unknown}")
-    dims = [int(v) for v in args.dims.split(",")]
+    args = parse_tuning_args(__doc__, DEFAULT_FAMILIES, "2,5", argv)
+    families, dims = args.families, args.dims
     commit = git_info()
-    tasks = [(f, n, s, v) for f in families for n in dims for s in range(100, 100 + args.seeds)
+    tasks = [(f, n, s, v) for f in families for n in dims for s in args.seeds
              for v in ("shipped", "one-sided")]
     # a fresh process per task: the variant's wrapper must not leak into a shipped run
-    with ProcessPoolExecutor(max_workers=max(1, args.workers), max_tasks_per_child=1) as pool:
+    with ProcessPoolExecutor(max_workers=args.workers, max_tasks_per_child=1) as pool:
         runs = list(pool.map(run, tasks))
     table = Table(["family", "N", "few-maxima stops", "one-sided / shipped", "better > 2x", "worse > 2x",
                    "to a 10x lower loss", "share of B, shipped", "share of B, one-sided"])
@@ -120,7 +110,7 @@ def main(argv: list[str] | None = None) -> None:
     print(table.to_markdown())
     if args.markdown:
         intro = (
-            f"Tuning seeds 100..{99 + args.seeds}, B = 250 (N + 1), {len(tasks)} pipeline runs. 'one-sided / shipped': "
+            f"Tuning seeds 100..{args.seeds[-1]}, B = 250 (N + 1), {len(tasks)} pipeline runs. 'one-sided / shipped': "
             f"median over seeds of the per-seed noise-free loss ratio (losses below {FLOOR:g} count as {FLOOR:g}); "
             "'better > 2x', 'worse > 2x': seeds whose ratio is below 0.5 or above 2; 'to a 10x lower loss': below 0.1; "
             "'few-maxima stops': shipped runs whose GA a few-maxima verdict stopped (only those can differ)."
