@@ -463,6 +463,15 @@ def _noise_of(report: Any, noise_level: float | None, noise_source: str = "user"
     return None, "none"
 
 
+def _by_kind(maxima: Any) -> tuple[list[int], list[int]]:
+    """The rows of ``maxima`` (in their order), interior ones and one-sided ones apart."""
+    found = list(maxima)
+    return (
+        [int(m.index) for m in found if m.kind != "one-sided"],
+        [int(m.index) for m in found if m.kind == "one-sided"],
+    )
+
+
 def _facts_from_report(
     report: Any, c: float, curve: str, min_points: int | None, noise_level: float | None, noise_source: str = "user"
 ) -> LandscapeFacts:
@@ -497,18 +506,14 @@ def _facts_from_report(
                 entry = row
                 break
         alive = set(int(p) for p in peaks[prom > 2.0 * eps]) if peaks.size else set()
-        rows_exact = [int(m.index) for m in maxima if m.kind != "one-sided" and int(m.index) in alive]
-        sided_exact = [int(m.index) for m in maxima if m.kind == "one-sided" and int(m.index) in alive]
+        rows_exact, sided_exact = _by_kind(m for m in maxima if int(m.index) in alive)
         p_exact = len(rows_exact)
         if entry is not None:
             p_erm = int(entry.erm_interior)
             erm_alive = set(int(r) for r in entry.persistent_erm)
-            rows_erm = [int(m.index) for m in maxima if m.kind != "one-sided" and int(m.index) in erm_alive]
-            sided_erm = [int(m.index) for m in maxima if m.kind == "one-sided" and int(m.index) in erm_alive]
+            rows_erm, sided_erm = _by_kind(m for m in maxima if int(m.index) in erm_alive)
         elif curve == "erm":
-            found = report.persistent_maxima(eps, curve="erm")
-            rows_erm = [int(m.index) for m in found if m.kind != "one-sided"]
-            sided_erm = [int(m.index) for m in found if m.kind == "one-sided"]
+            rows_erm, sided_erm = _by_kind(report.persistent_maxima(eps, curve="erm"))
             p_erm = len(rows_erm)
     persistent = rows_exact if curve == "exact" else (rows_erm or [])
     persistent_sided = sided_exact if curve == "exact" else sided_erm
@@ -788,13 +793,13 @@ def decide(facts: LandscapeFacts, *, max_multistart: int = DEFAULT_MAX_MULTISTAR
     if n >= 2:
         # the persistent one-sided maxima too, after the interior ones: the values rise there toward a region
         # the data has not sampled, possibly a better peak's slope (design record 0035)
-        sided = [r for r in f.persistent_one_sided if r not in f.persistent]
-        starts = (list(f.persistent) + sided)[:max_multistart]
-        also = len(starts) - min(len(f.persistent), max_multistart)
+        room = max(0, max_multistart - len(f.persistent))
+        sided = [r for r in f.persistent_one_sided if r not in f.persistent][:room]
+        starts = list(f.persistent)[:max_multistart] + sided
         side = (
-            f", and from {also} persistent one-sided {one if also == 1 else many} (the values rise toward "
-            "unsampled data there)"
-            if also
+            f", and from {len(sided)} persistent one-sided {one if len(sided) == 1 else many} (the values rise "
+            "toward unsampled data there)"
+            if sided
             else ""
         )
         return advice(
