@@ -4,8 +4,9 @@ When a noisy run's budget ends in the GA, the pipeline evaluates its 3 best poin
 quadratic model's maximum) again and answers with the best *pooled* mean (design records 0021, 0022).
 A point is among the 3 best by mean partly because its earlier draws were lucky, so its pooled mean
 keeps part of that luck (the winner's curse), while the confirmation's own evaluations are independent
-of the choice. This script measures what choosing by those evaluations alone would change, before
-building it (design record 0034).
+of the choice. This script measured what choosing by those evaluations alone would change, before
+building it (design record 0034); the pipeline chooses so since design record 0036, and the script still
+compares the two rules (its check now reads back the fresh pick as the pipeline's answer).
 
 The pick is the run's last act, so the counterfactual is exact: each seed runs the pipeline as the suite
 does (``minimize()`` to B) and, when the run ended with a final confirmation, reads its candidates from
@@ -101,10 +102,10 @@ def main(argv: list[str] | None = None) -> None:
                 [family, n, f"{len(confirmed)} of {len(cell)}", f"{statistics.median(now):.3g}",
                  f"{statistics.median(new):.3g}", better, worse]
             )
-    check = sum(1 for r in runs if "pooled" in r and r["pooled"] != r["loss"])
+    check = sum(1 for r in runs if "fresh" in r and r["fresh"] != r["loss"])
     summary = (
         f"Over all cells: {totals[0]} final confirmations; the fresh pick is better in {totals[1]}, worse in "
-        f"{totals[2]}, the same point in {totals[0] - totals[1] - totals[2]}. Runs where the pooled pick read "
+        f"{totals[2]}, the same point in {totals[0] - totals[1] - totals[2]}. Runs where the fresh pick read "
         f"back here is not the pipeline's answer (a check of the reading; 0 expected): {check}."
     )
     print(table.to_markdown() + "\n\n" + summary)
@@ -114,7 +115,8 @@ def main(argv: list[str] | None = None) -> None:
             f"the same GA to B. Ratios: median over seeds of the per-seed noise-free loss ratio against the same GA "
             f"at B (losses below {FLOOR:g} count as {FLOOR:g}); a run without a final confirmation keeps its answer "
             "under both picks. 'pooled pick': the best mean over all of a candidate's evaluations (the pipeline's "
-            "rule); 'fresh pick': the best mean over the final confirmation's evaluations only."
+            "rule before design record 0036); 'fresh pick': the best mean over the final confirmation's evaluations "
+            "only (the pipeline's rule since 0036)."
         )
         write_markdown(
             args.markdown,

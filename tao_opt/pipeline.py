@@ -37,8 +37,9 @@ loop goes through every phase without knowing them:
     last row measured N_L > 0) the GA's share of the budget leaves
     ``FINAL_RESERVE_PER_DIM (N + 1)`` evaluations (at most 1/20 of it); when
     the budget ends the GA, the ``FINAL_CANDIDATES`` best points by mean are
-    evaluated again with them and the best pooled mean is the answer
-    (0021), with the maximum of a full quadratic fit around the best mean
+    evaluated again with them and the best mean of those new evaluations is
+    the answer (0021, 0036: the earlier ones, among which the points were
+    chosen, favour a lucky draw), with the maximum of a full quadratic fit around the best mean
     as one more candidate when that model has one (0022). On a noise-free
     objective the GA's share leaves ``POLISH_PER_DIM (N + 1)`` (at most 1/10
     of the budget): first *model steps*, the model's maximum around the best
@@ -110,8 +111,9 @@ logger = logging.getLogger("tao_opt.pipeline")
 CONFIRM_REPEATS = 2
 #: The final confirmation of a noisy run the budget ends in the GA: the best FINAL_CANDIDATES points by
 #: mean are evaluated again, FINAL_RESERVE_PER_DIM (N + 1) evaluations in all (at most 1/20 of the
-#: budget), kept from the GA's share, and the best pooled mean is the answer. The best of many single
-#: draws is biased toward a lucky one (design record 0021).
+#: budget), kept from the GA's share, and the best mean of those new evaluations is the answer. The best of
+#: many single draws is biased toward a lucky one (design record 0021), and so is a pooled mean that keeps the
+#: draws a point was chosen by (0036).
 FINAL_CANDIDATES = 3
 FINAL_RESERVE_PER_DIM = 4
 #: Evaluations of the quadratic model's maximum in a stage's confirmation (a new point: it has none yet),
@@ -1156,6 +1158,8 @@ class Pipeline:
                 "points": points.tolist(),
                 "labels": ["data"] * (len(points) - (model is not None)) + (["model"] if model is not None else []),
                 "model_ids": [int(i) for i in ids[k - 1 :: k]] if model is not None else [],
+                # each point's own new evaluations (the round-robin above), for the fresh pick (0036)
+                "groups": [[int(i) for i in ids[j::k]] for j in range(k)],
                 "final": True,
             }
             self.phase = Phase.CONFIRM
@@ -1364,25 +1368,63 @@ class Pipeline:
             return
         self._done(best, reason, Phase.CONFIRM)
 
+    def _final_fresh_means(self) -> list[float | None]:
+        """The mean of each final-confirmation point's own new evaluations (None: none succeeded), in the order
+        of ``confirm["points"]``. A state written before the groups were stored: the round-robin of
+        :meth:`_start_final_confirm`."""
+        assert self.confirm is not None
+        archive = self.host.archive
+        ids = [int(i) for i in self.confirm["ids"]]
+        k = len(self.confirm["points"])
+        groups = self.confirm.get("groups") or [ids[j::k] for j in range(k)]
+        out: list[float | None] = []
+        for group in groups:
+            records = [archive.record(int(i)) for i in group]
+            values = [float(r.value) for r in records if r.status == "evaluated" and r.value is not None]
+            values = [v for v in values if math.isfinite(v)]
+            out.append(float(np.mean(values)) if values else None)
+        return out
+
     def _finish_final_confirm(self) -> None:
+        """The answer of the final confirmation: the best mean of the points' new evaluations (0036). A point
+        is among the best by mean partly by lucky earlier draws, so its pooled mean keeps part of that luck,
+        while the new evaluations are independent of the choice; the answer's value is still its pooled mean
+        (every evaluation of it). Without any new value, the best pooled mean."""
         assert self.confirm is not None
         sign = 1.0 if self.host.maximize else -1.0
-        found = self._confirmed_points()
-        won = max(found, key=lambda t: sign * t[1].value) if found else None
-        model = next((p for label, p in found if label == "model"), None)
+        labels = self.confirm.get("labels") or ["data"] * len(self.confirm["points"])
+        archive = self.host.archive
+        found: list[tuple[str, BestPoint, float | None]] = []
+        for label, p, fresh in zip(labels, self.confirm["points"], self._final_fresh_means()):
+            if label == "model" and fresh is None:  # a new point: without a successful evaluation, no candidate
+                continue
+            point = best_point_near(archive, np.array(p))
+            if point is not None:
+                found.append((label, point, fresh))
+        scored = [(label, p, fresh) for label, p, fresh in found if fresh is not None]
+        won: tuple[str, BestPoint, float | None] | None = None
+        if scored:  # a tie: the earlier point (the best by mean first)
+            won = max(scored, key=lambda t: sign * (t[2] or 0.0))
+        elif found:
+            won = max(found, key=lambda t: sign * t[1].value)
+        model = next((p for label, p, _ in found if label == "model"), None)
         means = ", ".join(
-            f"{p.value:.6g} (mean of {p.n_evaluations}{', the model' if label == 'model' else ''})"
-            for label, p in found
+            f"{'failed' if fresh is None else format(fresh, '.6g')} (new; {p.value:.6g} mean of {p.n_evaluations}"
+            f"{', the model' if label == 'model' else ''})"
+            for label, p, fresh in found
         )
         what = "the best points by mean" + (" and the quadratic model's maximum" if model is not None else "")
+        rule = "the best mean of the new evaluations" if scored else "the best pooled mean"
         reason = StopReason(
             "confirmed",
-            f"final confirmation: {what}, evaluated again: {means}; the best pooled mean is the answer",
+            f"final confirmation: {what}, evaluated again: {means}; {rule} is the answer",
             {
-                "values": [p.value for _, p in found],
-                "n_evaluations": [p.n_evaluations for _, p in found],
+                "values": [p.value for _, p, _ in found],
+                "fresh_values": [fresh for _, _, fresh in found],
+                "n_evaluations": [p.n_evaluations for _, p, _ in found],
                 "model": None if model is None else model.value,
                 "winner": None if won is None else won[0],
+                "pick": "fresh" if scored else "pooled",
             },
         )
         self._done(None if won is None else won[1], reason, Phase.CONFIRM)

@@ -1,11 +1,14 @@
 """The final answer says how far it can be trusted: a value evaluated once on a noisy objective is
 flagged (the best of many single draws is biased toward luck), a repeated or noise-free one is not."""
 
+import hashlib
+
 import numpy as np
 import pytest
 
 import tao_opt
 from helpers.landscapes import noisy_ellipsoid
+from tao_opt.stopping import MaxEvaluations
 from tao_opt.validation import check_int, check_number
 
 
@@ -48,11 +51,51 @@ def test_a_noisy_run_the_budget_ends_confirms_its_best_points():
     confirmed = r.stop_reasons[-2]
     k = 3 + (confirmed.figures["model"] is not None)
     assert len({tuple(rec.x) for rec in confirm}) == k
-    # the answer is one of them, by its pooled mean, and no longer a single draw
+    # the answer is one of them, by the mean of its new evaluations, and no longer a single draw
     final = r.stop_reasons[-1]
     assert final.figures["n_evaluations"] >= reserve // k and not final.figures["unconfirmed"]
     assert tuple(r.x) in {tuple(rec.x) for rec in confirm}
-    assert r.fun == min(r.stop_reasons[-2].figures["values"])
+    fresh = confirmed.figures["fresh_values"]
+    assert confirmed.figures["pick"] == "fresh" and r.fun == confirmed.figures["values"][int(np.argmin(fresh))]
+    new = [rec.value for rec in confirm if np.array_equal(rec.x, r.x)]
+    assert min(fresh) == pytest.approx(np.mean(new), rel=1e-12)  # the winner's new evaluations, and only those
+
+
+B_CURSE, RESERVE_CURSE = 400, 12  # N = 2: FINAL_RESERVE_PER_DIM (N + 1) = 12 <= B / 20
+
+
+def _cursed(seed):
+    """A bowl at 0.5 whose GA-phase draws are lucky by up to 2, by an amount that differs by point, and whose
+    last RESERVE_CURSE calls (the final confirmation's) are not: the winner's curse, made extreme."""
+    rng = np.random.default_rng(seed)
+    calls = [0]
+
+    def f(x):
+        x = np.asarray(x, dtype=float)
+        calls[0] += 1
+        value = float(np.sum((x - 0.5) ** 2)) + 0.01 * rng.standard_normal()
+        if calls[0] <= B_CURSE - RESERVE_CURSE:
+            value -= 2.0 * int.from_bytes(hashlib.sha256(x.tobytes()).digest()[:8], "little") / 2**64
+        return value
+
+    return f
+
+
+@pytest.mark.parametrize("seed", [0, 1, 3, 4])
+def test_the_final_pick_goes_by_the_new_evaluations_not_the_lucky_earlier_ones(seed):
+    # 0036: the pooled mean keeps the luck the points were chosen by; the confirmation's own evaluations do not
+    r = tao_opt.minimize(_cursed(seed), [(-5, 5)] * 2, max_evaluations=B_CURSE, seed=seed, progress=False,
+                         stop_rules=[MaxEvaluations(B_CURSE)])
+    confirmed = r.stop_reasons[-2]
+    assert confirmed.rule == "confirmed" and confirmed.figures["pick"] == "fresh"
+    candidates = list(dict.fromkeys(tuple(rec.x) for rec in r.archive.records()[-RESERVE_CURSE:]))
+    loss = {c: float(np.sum((np.array(c) - 0.5) ** 2)) for c in candidates}
+    # the answer is the truly best candidate (the new evaluations' noise, 0.01 / sqrt(3), is far below the gaps)
+    assert loss[tuple(r.x)] == min(loss.values())
+    # the pooled mean would have picked a point at least 5 times worse (the best by mean among the lucky draws)
+    pooled = candidates[int(np.argmin(confirmed.figures["values"]))]
+    assert loss[pooled] > 5 * loss[tuple(r.x)]
+    assert "the best mean of the new evaluations is the answer" in confirmed.message
 
 
 def test_the_quadratic_model_locates_the_optimum_between_the_gas_samples():
