@@ -164,6 +164,8 @@ nav:
       - design/0033-elite-flat-within-the-noise-refused.md
       - design/0034-second-unseen-check.md
       - design/0035-one-sided-starts.md
+      - design/0036-final-pick-by-new-evaluations.md
+      - design/0037-no-scipy-stats-import.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md

@@ -21,7 +21,6 @@ from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 from deap import base, tools
-from scipy.stats import qmc
 
 __all__ = [
     "OwnRandom",
@@ -177,22 +176,33 @@ def make_individuals(
 
 
 def latin_hypercube(n: int, lower: np.ndarray, upper: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """``n`` points of a Latin hypercube in the box, shape ``(n, N)``, user units."""
-    sampler = (
-        qmc.LatinHypercube(d=lower.size, rng=rng) if _qmc_takes_rng() else qmc.LatinHypercube(d=lower.size, seed=rng)
-    )
-    return qmc.scale(sampler.random(n), lower, upper)
+    """``n`` points of a Latin hypercube in the box, shape ``(n, N)``, user units.
+
+    Each coordinate's ``n`` strata of width ``1 / n`` hold one point each, at a uniform position inside
+    its stratum; the strata are paired across coordinates by independent random permutations. The draws
+    from a child generator spawned from ``rng``'s seed sequence (``rng``'s own stream is not drawn from),
+    the uniforms first, then one shuffle per coordinate: the points of scipy's ``qmc.LatinHypercube``
+    (scrambled, no optimisation, scipy >= 1.15), so that runs keep their seeds' streams, without importing
+    :mod:`scipy.stats` (about a second per process)."""
+    child = _spawn(rng)
+    u = child.uniform(size=(n, lower.size))
+    strata = np.tile(np.arange(1, n + 1), (lower.size, 1))
+    for row in strata:
+        child.shuffle(row)
+    return (strata.T - u) / n * (upper - lower) + lower
+
+
+def _spawn(rng: np.random.Generator) -> np.random.Generator:
+    """One child generator from ``rng``'s seed sequence (``Generator.spawn``, numpy >= 1.25, by hand before)."""
+    if hasattr(rng, "spawn"):
+        return rng.spawn(1)[0]
+    bits = rng.bit_generator
+    return np.random.Generator(type(bits)(bits._seed_seq.spawn(1)[0]))  # type: ignore[attr-defined]
 
 
 def uniform_random(n: int, lower: np.ndarray, upper: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """``n`` independent uniform points in the box, shape ``(n, N)``, user units."""
     return lower + rng.random((n, lower.size)) * (upper - lower)
-
-
-def _qmc_takes_rng() -> bool:
-    import inspect
-
-    return "rng" in inspect.signature(qmc.LatinHypercube).parameters
 
 
 Operator = Callable[..., Any]

@@ -22,11 +22,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 from scipy.spatial import cKDTree
 
 from tao_opt.topology.noise import CLOSE_FRACTION, MIN_TREND_PAIRS, corrected_close_pair_level, repeat_noise
 from tao_opt.topology.persistence import PersistenceDiagram, knn_graph_edges, superlevel_persistence
+from tao_opt.topology.significance import chi2_quantile, f_quantile
 
 __all__ = [
     "LocalNoise",
@@ -395,9 +395,9 @@ def quadratic_basin(
     else:
         ratio = rms / noise_sd
         if noise_dof is not None and noise_dof > 0:
-            smooth = ratio**2 <= float(stats.f.ppf(1.0 - BASIN_ALPHA, dof, int(noise_dof)))
+            smooth = ratio**2 <= f_quantile(1.0 - BASIN_ALPHA, dof, int(noise_dof))
         else:
-            smooth = ratio**2 <= float(stats.chi2.ppf(1.0 - BASIN_ALPHA, dof)) / dof
+            smooth = ratio**2 <= chi2_quantile(1.0 - BASIN_ALPHA, dof) / dof
     return BasinFit(
         int(elite.size),
         name,
@@ -431,7 +431,7 @@ def _slope(coef: np.ndarray, cov: np.ndarray | None, n: int) -> tuple[float, boo
     if cov is None:
         return (math.inf if np.any(g != 0) else 0.0), bool(np.any(g != 0))
     stat = float(g @ np.linalg.pinv(cov[1 : 1 + n, 1 : 1 + n]) @ g)
-    return stat, stat > float(stats.chi2.ppf(1.0 - BASIN_ALPHA, n))
+    return stat, stat > chi2_quantile(1.0 - BASIN_ALPHA, n)
 
 
 def _located(

@@ -23,9 +23,9 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
+from tao_opt.topology.significance import kendall_greater, theil_sen_slope
 from tao_opt.validation import check_int
 
 __all__ = [
@@ -306,12 +306,12 @@ def corrected_close_pair_level(
     level = float(a.mean())
     if np.ptp(d) == 0 or np.ptp(a) == 0:
         return CorrectedDiscrepancy(level, mean, n_pairs, None, None, False, threshold)
-    p_value = float(stats.kendalltau(d, a, alternative="greater").pvalue)
+    p_value = kendall_greater(d, a)
     if not math.isfinite(p_value):
         return CorrectedDiscrepancy(level, mean, n_pairs, None, None, False, threshold)
     if p_value >= alpha:
         return CorrectedDiscrepancy(level, mean, n_pairs, p_value, None, False, threshold)
-    slope = float(stats.theilslopes(a, d).slope)
+    slope = theil_sen_slope(a, d)
     at_zero = HALF_NORMAL_MEAN_OVER_MEDIAN * float(np.median(a - max(slope, 0.0) * d))
     logger.debug(
         "close pairs: slope-corrected |dJ| rises with distance (Kendall p = %.3g, Theil-Sen slope %.3g); "

@@ -20,7 +20,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
+
+from tao_opt.topology.significance import chi2_quantile
 
 __all__ = ["LocalModel", "local_regression", "noise_sd_from_level", "gradient_is_significant", "quadratic_optimum"]
 
@@ -190,7 +191,7 @@ def gradient_is_significant(model: LocalModel, level: float = 0.95) -> bool:
     of the chi-square distribution with N degrees of freedom (N = dimension).
     """
     n = model.gradient.size
-    return model.wald > float(stats.chi2.ppf(level, n))
+    return model.wald > chi2_quantile(level, n)
 
 
 #: Points of the full-quadratic fit, per coefficient ((N + 1)(N + 2) / 2 of them): wide enough that the
