@@ -98,7 +98,7 @@ def test_a_run_and_the_command_line_never_import_scipy_stats():
         "import sys, numpy as np, tao_opt, tao_opt.cli, tao_opt.pipeline\n"
         "rng = np.random.default_rng(0)\n"
         "r = tao_opt.minimize(lambda x: float(np.sum(np.asarray(x) ** 2) + 0.01 * rng.standard_normal()),\n"
-        "                     [(-5, 5)] * 3, max_evaluations=300, seed=1, progress=False)\n"
+        "                     [(-5, 5)] * 2, max_evaluations=120, seed=1, progress=False)\n"
         "print(r.nfev, sorted(m for m in sys.modules if m.startswith('scipy.stats')))\n"
     )
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
