@@ -912,8 +912,7 @@ class Pipeline:
         """The confirmation's points with their labels; the model's point only when it was evaluated."""
         archive = self.host.archive
         assert self.confirm is not None
-        final = bool(self.confirm.get("final"))
-        labels = self.confirm.get("labels") or (["data"] * len(self.confirm["points"]) if final else ["ga", "stage"])
+        labels = self.confirm.get("labels") or ["ga", "stage"]  # a stage's confirmation (the final one has its own)
         model_ids = self.confirm.get("model_ids", [])
         evaluated = any(archive.record(i).status == "evaluated" for i in model_ids)
         out = []
@@ -989,7 +988,6 @@ class Pipeline:
         """The values the confirmation itself evaluated, by label (its repeats only: a point's earlier evaluations,
         among which it was chosen as the best, would favour it)."""
         assert self.confirm is not None
-        archive = self.host.archive
         labels = list(self.confirm.get("labels") or ["ga", "stage"])
         model_ids = [int(i) for i in self.confirm.get("model_ids", [])]
         stored = self.confirm.get("by_label")
@@ -1003,12 +1001,13 @@ class Pipeline:
             groups = {label: ids[k * per : (k + 1) * per] for k, label in enumerate(compared)}
         if "model" in labels:
             groups["model"] = model_ids
-        out: dict[str, list[float]] = {}
-        for label, group in groups.items():
-            records = [archive.record(i) for i in group]
-            values = [r.value for r in records if r.status == "evaluated" and r.value is not None]
-            out[label] = [float(v) for v in values if math.isfinite(float(v))]
-        return out
+        return {label: self._values_of(group) for label, group in groups.items()}
+
+    def _values_of(self, ids: list[int]) -> list[float]:
+        """The finite values of the evaluated records among ``ids`` (failed and pending ones left out)."""
+        records = [self.host.archive.record(int(i)) for i in ids]
+        values = [float(r.value) for r in records if r.status == "evaluated" and r.value is not None]
+        return [v for v in values if math.isfinite(v)]
 
     def _trail_beyond_noise(self, labels: list[str], apart: dict[str, Any] | None) -> dict[str, Any] | None:
         """On a noisy objective, the figures of the test that the stage's best and the model's point, where
@@ -1158,8 +1157,6 @@ class Pipeline:
                 "points": points.tolist(),
                 "labels": ["data"] * (len(points) - (model is not None)) + (["model"] if model is not None else []),
                 "model_ids": [int(i) for i in ids[k - 1 :: k]] if model is not None else [],
-                # each point's own new evaluations (the round-robin above), for the fresh pick (0036)
-                "groups": [[int(i) for i in ids[j::k]] for j in range(k)],
                 "final": True,
             }
             self.phase = Phase.CONFIRM
@@ -1370,20 +1367,12 @@ class Pipeline:
 
     def _final_fresh_means(self) -> list[float | None]:
         """The mean of each final-confirmation point's own new evaluations (None: none succeeded), in the order
-        of ``confirm["points"]``. A state written before the groups were stored: the round-robin of
-        :meth:`_start_final_confirm`."""
+        of ``confirm["points"]``: point j's are ``ids[j::k]``, the round-robin of :meth:`_start_final_confirm`."""
         assert self.confirm is not None
-        archive = self.host.archive
         ids = [int(i) for i in self.confirm["ids"]]
         k = len(self.confirm["points"])
-        groups = self.confirm.get("groups") or [ids[j::k] for j in range(k)]
-        out: list[float | None] = []
-        for group in groups:
-            records = [archive.record(int(i)) for i in group]
-            values = [float(r.value) for r in records if r.status == "evaluated" and r.value is not None]
-            values = [v for v in values if math.isfinite(v)]
-            out.append(float(np.mean(values)) if values else None)
-        return out
+        means = [self._values_of(ids[j::k]) for j in range(k)]
+        return [float(np.mean(v)) if v else None for v in means]
 
     def _finish_final_confirm(self) -> None:
         """The answer of the final confirmation: the best mean of the points' new evaluations (0036). A point

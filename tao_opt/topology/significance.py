@@ -38,12 +38,6 @@ def f_quantile(q: float, dfn: float, dfd: float) -> float:
     return float(special.fdtri(dfn, dfd, q))
 
 
-def _signs(v: np.ndarray) -> np.ndarray:
-    """``sign(v_j - v_i)`` for every pair i < j, flattened."""
-    i, j = np.triu_indices(v.size, k=1)
-    return np.sign(v[j] - v[i])
-
-
 def _tie_sums(v: np.ndarray) -> tuple[int, int, int]:
     """Over the groups of t equal values: sum t(t-1)/2, sum t(t-1)(t-2), sum t(t-1)(2t+5) (exact integers)."""
     _, counts = np.unique(v, return_counts=True)
@@ -86,7 +80,8 @@ def kendall_greater(x: np.ndarray, y: np.ndarray) -> float:
         raise ValueError(f"x and y must have the same length, got {x.size} and {y.size}")
     if n < 2:
         return math.nan
-    product = _signs(x) * _signs(y)
+    i, j = np.triu_indices(n, k=1)  # every pair i < j
+    product = np.sign(x[j] - x[i]) * np.sign(y[j] - y[i])
     tot = n * (n - 1) // 2
     xtie, x0, x1 = _tie_sums(x)
     ytie, y0, y1 = _tie_sums(y)
