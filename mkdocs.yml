@@ -111,6 +111,7 @@ nav:
       - Corner optimum: benchmarks/corner.md
       - Ellipsoid with additive noise: benchmarks/ellipsoid-noise.md
       - A stop at half the budget: benchmarks/half-budget.md
+      - "A stop at half the budget: reporting seeds, N = 10": benchmarks/half-budget-report.md
       - A stop on an elite flat within the noise: benchmarks/elite-flat.md
       - The final confirmation's pick: benchmarks/final-pick.md
       - Ascents from one-sided maxima: benchmarks/one-sided-starts.md
@@ -166,6 +167,7 @@ nav:
       - design/0035-one-sided-starts.md
       - design/0036-final-pick-by-new-evaluations.md
       - design/0037-no-scipy-stats-import.md
+      - design/0038-stage-pick-stays-pooled.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
