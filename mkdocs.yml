@@ -168,6 +168,7 @@ nav:
       - design/0036-final-pick-by-new-evaluations.md
       - design/0037-no-scipy-stats-import.md
       - design/0038-stage-pick-stays-pooled.md
+      - design/0039-noise-level-option.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md

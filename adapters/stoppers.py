@@ -41,7 +41,7 @@ from tao_opt.runcore import best_point, check_settings, generation_row
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
 from tao_opt.stopping.topology import TopologyConvergence
-from tao_opt.validation import check_flag, check_int
+from tao_opt.validation import check_flag, check_int, check_noise_level
 
 if TYPE_CHECKING:  # pragma: no cover
     from tao_opt.report import TopologyReport
@@ -58,9 +58,9 @@ OBSERVED_SOURCE = "observed"
 SETTINGS_KEY = "stopper_settings"
 
 
-def _default_monitor(profile: str = "default") -> Any:
+def _default_monitor(profile: str = "default", noise_level: float | None = None) -> Any:
     # a stopper only watches another optimizer's evaluations: it cannot ask for replicates
-    return TopologyMonitor(profile=profile, replicate_budget=0)
+    return TopologyMonitor(profile=profile, noise_level=noise_level, replicate_budget=0)
 
 
 def _default_rules() -> list[StopRule]:
@@ -122,13 +122,17 @@ class TopologyStopper:
         duplicate_tol: for a new archive, the distance in normalised coordinates
             below which two points are one (default: the archive's).
         profile: ``"default"`` or ``"paper"``: the default monitor's analysis
-            settings (:mod:`tao_opt.profile`). A noise-free objective that the
-            watched optimizer never evaluates twice cannot show itself: give
-            ``TopologyStopper(monitor=TopologyMonitor(noise_level=0))``.
+            settings (:mod:`tao_opt.profile`).
+        noise_level: the objective's noise level N_L when you know it (objective
+            units; 0: deterministic), given to the default monitor instead of its
+            estimate. A noise-free objective that the watched optimizer never
+            evaluates twice cannot show itself: give ``noise_level=0``. None
+            (default): estimated from the data.
 
     Raises:
-        ValueError: bad bounds, batch size, rules or archive (the message names
-            the argument), or an archive whose stored settings differ.
+        ValueError: bad bounds, batch size, rules, noise level or archive (the
+            message names the argument), an archive whose stored settings differ, or
+            ``profile`` or ``noise_level`` given with your own ``monitor``.
     """
 
     def __init__(
@@ -143,6 +147,7 @@ class TopologyStopper:
         archive: Archive | str | os.PathLike[str] | None = None,
         duplicate_tol: float | None = None,
         profile: str = "default",
+        noise_level: float | None = None,
     ) -> None:
         self.space: SearchSpace | None = None if bounds is None else as_space(bounds, names)
         if bounds is None and names is not None:
@@ -154,7 +159,13 @@ class TopologyStopper:
                 "profile configures the default monitor; give it to your own monitor instead "
                 f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}"
             )
-        self.monitor = _default_monitor(profile) if monitor is None else monitor
+        noise_level = check_noise_level(noise_level)
+        if monitor is not None and noise_level is not None:
+            raise ValueError(
+                "noise_level configures the default monitor; give it to your own monitor instead "
+                f"(TopologyMonitor(noise_level={noise_level!r})), got monitor={monitor!r}"
+            )
+        self.monitor = _default_monitor(profile, noise_level) if monitor is None else monitor
         if not callable(getattr(self.monitor, "diagnose", None)):
             raise ValueError(
                 f"monitor must have a diagnose(X, y, *, space, maximize, generation) method, got {monitor!r}"

@@ -61,7 +61,7 @@ from tao_opt.topology.maxima import HullCache
 from tao_opt.topology.neighbors import NeighborCache
 from tao_opt.topology.noise import MIN_TREND_PAIRS
 from tao_opt.topology.persistence import default_graph_k
-from tao_opt.validation import check_int, check_number
+from tao_opt.validation import check_int, check_noise_level, check_number
 
 __all__ = ["TopologyMonitor", "ROW_FIELDS", "DEPTH_MODES"]
 
@@ -160,7 +160,7 @@ class TopologyMonitor:
         noise_multiple: c in ``eps = c * N_L`` (> 0, default 2).
         min_points: fewest cleaned points before any analysis and verdict
             (default ``5 (N + 1)``); below it the row says ``"too-sparse"``.
-        noise_level: a known N_L (objective units, >= 0; 0: noise-free) used instead of the
+        noise_level: a known N_L (objective units, 0 to 1e150; 0: noise-free) used instead of the
             data's estimate (needed when the data has no close pairs or repeats).
         curve: ``"exact"`` (default) or ``"erm"``: the curve the recommendation reads.
             Both counts are in every row.
@@ -206,7 +206,7 @@ class TopologyMonitor:
         self.noise_multiple: float = check_number("noise_multiple", noise_multiple, minimum=0, strict=True)
         check_int("min_points", min_points, minimum=1, allow_none=True)
         self.min_points = None if min_points is None else int(min_points)
-        self.noise_level = check_number("noise_level", noise_level, minimum=0, allow_none=True)
+        self.noise_level = check_noise_level(noise_level)
         check_int("replicate_budget", replicate_budget, minimum=0, allow_none=True)
         self.replicate_budget = None if replicate_budget is None else int(replicate_budget)
         if curve not in CURVES:

@@ -9,6 +9,8 @@ from typing import Any, Literal, overload
 
 import numpy as np
 
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
+
 __all__ = ["check_flag", "check_int", "check_number", "check_file_path", "check_output_file", "is_plain_number"]
 
 
@@ -144,3 +146,14 @@ def is_plain_number(text: str) -> bool:
     """Whether ``text`` (outer spaces ignored) is one plain number (``float()`` also takes
     ``"1_000"`` and non-ASCII digits, which a CSV cell or a solver's output should not hold)."""
     return _NUMBER.fullmatch(text.strip()) is not None
+
+
+def check_noise_level(value: Any, name: str = "noise_level") -> float | None:
+    """A known noise level N_L (objective units) as a ``float``, or None (unknown: estimated).
+
+    Raises:
+        ValueError: naming ``name``, when ``value`` is not a real number (a bool is not) in
+            ``[0, MAX_OBJECTIVE_MAGNITUDE]``: negative, NaN, infinite, or beyond the largest
+            objective value a run takes (its multiples would overflow in the analysis).
+    """
+    return check_number(name, value, minimum=0, maximum=MAX_OBJECTIVE_MAGNITUDE, allow_none=True)

@@ -45,7 +45,7 @@ from tao_opt.stages.factory import make_stage
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
 from tao_opt.stopping.defaults import default_stop_rules
 from tao_opt.stopping.rows import row_value
-from tao_opt.validation import check_flag, check_int, check_number
+from tao_opt.validation import check_flag, check_int, check_noise_level, check_number
 
 if TYPE_CHECKING:
     from tao_opt.report import TopologyReport
@@ -73,14 +73,14 @@ _DEDUP_TRIES = 10
 #: a box with a bound beyond this (user units) runs the default operators in the unit box: their sums overflow
 _HUGE_BOUND = float(np.finfo(float).max) / 16
 #: Settings added after archives were first written, with the value older archives had.
-_SETTINGS_BEFORE = {"profile": "default"}
+_SETTINGS_BEFORE = {"profile": "default", "noise_level": None}
 _GA_TOLD = GA_TOLD
 #: The most candidates one steady-state ``ask(n)`` hands out.
 STEADY_STATE_MAX_ASK = 10_000
 
 
-def _default_monitor(profile: str = "default") -> Any:
-    return TopologyMonitor(profile=profile)
+def _default_monitor(profile: str = "default", noise_level: float | None = None) -> Any:
+    return TopologyMonitor(profile=profile, noise_level=noise_level)
 
 
 def _failed_value(value: Any) -> str:
@@ -160,6 +160,11 @@ class TAOptimizer:
             :class:`tao_opt.monitor.TopologyMonitor`; None disables it).
         profile: ``"default"`` or ``"paper"``: the default monitor's analysis
             settings (:mod:`tao_opt.profile`); stored and checked on resume.
+        noise_level: the objective's noise level N_L when you know it (objective units: the
+            mean absolute difference of two evaluations of one design; 0 declares the objective
+            deterministic, so that a relative tolerance on the values replaces the noise), given
+            to the default monitor instead of its estimate from the data; None (default):
+            estimated. Stored and checked on resume.
         mate, mutate, select: your own DEAP toolbox operators (DEAP signatures:
             ``mate(ind1, ind2)``, ``mutate(ind)``, ``select(individuals, k)``),
             used instead of the defaults. Individuals are lists of floats in user
@@ -169,7 +174,8 @@ class TAOptimizer:
 
     Raises:
         ValueError: invalid bounds or settings (the message names the argument),
-            or settings that differ from those stored in a resumed archive.
+            or settings that differ from those stored in a resumed archive; ``profile`` or
+            ``noise_level`` given with your own ``monitor`` (or with ``monitor=None``).
         TypeError: ``monitor`` is not a TopologyMonitor (an object with ``diagnose``) or None.
     """
 
@@ -198,6 +204,7 @@ class TAOptimizer:
         stop_rules: Iterable[StopRule] | None = None,
         monitor: Any = _DEFAULT,
         profile: str = "default",
+        noise_level: float | None = None,
         mate: Callable[..., Any] | None = None,
         mutate: Callable[..., Any] | None = None,
         select: Callable[..., Any] | None = None,
@@ -245,9 +252,15 @@ class TAOptimizer:
                 "profile configures the default monitor; give it to your own monitor instead "
                 f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}"
             )
+        self.noise_level = check_noise_level(noise_level)
+        if monitor is not _DEFAULT and self.noise_level is not None:
+            raise ValueError(
+                "noise_level configures the default monitor; give it to your own monitor instead "
+                f"(TopologyMonitor(noise_level={self.noise_level!r})), got monitor={monitor!r}"
+            )
         if monitor is not _DEFAULT and monitor is not None and not callable(getattr(monitor, "diagnose", None)):
             raise TypeError(f"monitor must be a TopologyMonitor (or None), got {type(monitor).__name__} {monitor!r}")
-        self.monitor = _default_monitor(self.profile) if monitor is _DEFAULT else monitor
+        self.monitor = _default_monitor(self.profile, self.noise_level) if monitor is _DEFAULT else monitor
 
         self.archive = _open_archive(archive, duplicate_tol)
         self.archive.bind_space(self.space)
@@ -626,6 +639,7 @@ class TAOptimizer:
             "selection": self.selection,
             "tournament_size": self.tournament_size,
             "profile": self.profile,
+            "noise_level": self.noise_level,
             "max_replacements": self.max_replacements,
             "duplicate_tol": self.archive.duplicate_tol,
             "operators": {k: _operator_name(op) for k, op in self._user_ops.items()},

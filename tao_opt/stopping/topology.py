@@ -15,7 +15,7 @@ from typing import Any, Mapping, Sequence
 
 from tao_opt.stopping.base import RunView, StopReason, StopRule
 from tao_opt.stopping.rows import local_noise_known
-from tao_opt.validation import check_int, check_number
+from tao_opt.validation import check_int, check_noise_level, check_number
 
 #: A noise-free objective (``noise_level=0``): differences below this fraction of the best value are rounding.
 DETERMINISTIC_RTOL = 1e-9
@@ -98,7 +98,7 @@ class TopologyConvergence(StopRule):
         if curve not in _CURVES:
             raise ValueError(f"curve must be one of {_CURVES}, got {curve!r}")
         check_int("min_points", min_points, minimum=1, allow_none=True)
-        check_number("noise_level", noise_level, minimum=0, allow_none=True)
+        check_noise_level(noise_level)
         check_number("elite_tolerance", elite_tolerance, minimum=0, strict=True)
         check_int("elite_generations", elite_generations, minimum=1, allow_none=True)
         if elite not in (True, False, "sparse"):
