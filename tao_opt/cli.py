@@ -33,7 +33,7 @@ from decimal import Decimal
 from pathlib import Path
 from typing import Any, Iterator, Sequence, TextIO
 
-from tao_opt.validation import check_output_file
+from tao_opt.validation import check_noise_level, check_output_file
 
 __all__ = ["main", "build_parser", "CLIError"]
 
@@ -452,6 +452,16 @@ def _stored_sense(archive: Any) -> bool | None:
     return None
 
 
+def _stored_noise_level(archive: Any) -> float | None:
+    """The noise level the run was told (``TAOptimizer(noise_level=...)``), when the archive records a valid one."""
+    settings = archive.get_meta("ga_settings")
+    level = settings.get("noise_level") if isinstance(settings, dict) else None
+    try:
+        return check_noise_level(level)
+    except ValueError:  # a damaged or hand-edited setting: the data's own estimate instead
+        return None
+
+
 # ---------------------------------------------------------------------- analysis and output
 
 
@@ -638,10 +648,14 @@ def _cmd_report(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
             )
         history = archive.history()
         space = archive.space
+        told = _stored_noise_level(archive) if args.noise_level is None else None
+        if told is not None:  # the run's decisions used this level: so does its report
+            args.noise_level = told
         out += [
             f"{args.archive}: {len(archive)} records, {archive.n_evaluated} evaluated, {archive.n_failed} failed, "
             f"{archive.n_pending} pending; {len(history)} generations; {'maximised' if maximize else 'minimised'}"
-            f"{'' if space is not None else '; no bounds stored: coordinates normalised by the data range'}.",
+            f"{'' if space is not None else '; no bounds stored: coordinates normalised by the data range'}"
+            f"{'' if told is None else f'; the run was told noise_level={told:g} (--noise-level overrides it)'}.",
             "",
         ]
         report, advice = _analyze(archive, space, maximize, args, str(args.archive))

@@ -14,6 +14,7 @@ import sys
 import numpy as np
 import pytest
 
+import tao_opt
 from tao_opt import TAOptimizer, analyze
 from tao_opt.archive import Archive
 from tao_opt.cli import main
@@ -460,3 +461,24 @@ def test_levels_are_bounded_and_a_zero_noise_level_means_noise_free(table, tmp_p
     capsys.readouterr()
     document = json.loads(out.read_text())
     assert "noise-free" in json.dumps(document)
+
+
+def test_report_of_a_run_told_its_noise_level_uses_that_level(tmp_path, capsys):
+    # a run told noise_level=0 decided with the relative tolerance; its report says so and analyses the same way
+    path = tmp_path / "told.sqlite"
+    tao_opt.minimize(lambda x: float(np.sum(np.asarray(x) ** 2)), [(-1, 1)] * 2, noise_level=0, max_evaluations=300,
+                     seed=1, archive=path, progress=False)
+    assert main(["report", str(path)]) == 0
+    told = capsys.readouterr().out
+    assert "the run was told noise_level=0 (--noise-level overrides it)" in told.splitlines()[0]
+    assert "noise-free (user): relative tolerance" in told
+    # --noise-level overrides it, and without the setting the report estimates from the data
+    assert main(["report", str(path), "--noise-level", "0.01"]) == 0
+    given = capsys.readouterr().out
+    assert "told noise_level" not in given and "N_L = 0.01 " in given
+    with Archive(path) as a:
+        settings = dict(a.get_meta("ga_settings"))
+        a.set_meta("ga_settings", {**settings, "noise_level": -1})  # damaged: not a level
+    assert main(["report", str(path)]) == 0
+    damaged = capsys.readouterr().out
+    assert "told noise_level" not in damaged and "relative tolerance" not in damaged.split("Near the best")[0]
