@@ -67,6 +67,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report import cpu_model  # noqa: E402
 from suite_families import (  # noqa: E402
     DIMS,
     FAMILIES,
@@ -291,7 +292,7 @@ def session_info() -> dict[str, Any]:
         "commit": _git("rev-parse", "HEAD") or "unknown",
         "dirty": bool(_git("status", "--porcelain", "--untracked-files=no")),
         "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC"),
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), **versions},
+        "machine": {"platform": platform.platform(), "cpu": cpu_model(), "cpus": os.cpu_count(), **versions},
     }
 
 
@@ -441,7 +442,7 @@ def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str],
         f"- command: `{session['command']}`",
         f"- commit: `{session['commit']}`{' (dirty)' if session['dirty'] else ''}",
         f"- date: {session['date']}",
-        f"- machine: {m['platform']}, {m['cpus']} CPUs; python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, "
+        f"- machine: {m['platform']}{', ' + m['cpu'] if m.get('cpu') else ''}, {m['cpus']} CPUs; python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, "
         f"tao_opt {m['tao_opt']}, cma {m['cma']}, pymoo {m['pymoo']}",
         f"- runs: {len(runs)} ({sum(1 for r in runs if 'error' in r)} failed); splits: "
         f"{', '.join(sorted({r['split'] for r in runs}))}; tuning families: {', '.join(sorted(set(tuning)))}",
@@ -451,7 +452,10 @@ def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str],
         lines += ["- runs produced by:"] + [
             f"  - `{s['command']}` at `{s['commit'][:12]}`{' (dirty)' if s.get('dirty') else ''}, {s['date']}"
             + (f", {s['runs_done']} runs in {s['wall_seconds']:.0f} s wall with {s['workers']} worker(s)"
-               if "wall_seconds" in s else "") for s in produced]
+               if "wall_seconds" in s else "")
+            + (f", on {s['machine'].get('cpu', s['machine']['platform'])}"
+               if isinstance(s.get("machine"), dict) and "platform" in s["machine"] else "")
+            for s in produced]
     lines += ["", "## Targets", ""]
     for target, failing, checked in targets(cs):
         verdict = "met" if not failing else f"**not met in {len(failing)} of {checked} cells**"

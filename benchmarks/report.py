@@ -127,6 +127,18 @@ def git_info(root: Path | None = None) -> str:
     return f"{commit} (dirty)" if dirty else commit
 
 
+
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo``; else ``platform.processor()``): the linear algebra's kernels,
+    and so the last bits of a run's fits, depend on it (design record 0040)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
 def machine_info() -> dict[str, str]:
     """Platform, CPU count and the versions that matter for timings."""
     try:
@@ -147,6 +159,7 @@ def machine_info() -> dict[str, str]:
         load = "unknown"
     return {
         "platform": platform.platform(),
+        "CPU": cpu_model(),
         "load average": load,
         "CPU count": str(os.cpu_count()),
         "Python": platform.python_version(),
