@@ -169,6 +169,7 @@ nav:
       - design/0037-no-scipy-stats-import.md
       - design/0038-stage-pick-stays-pooled.md
       - design/0039-noise-level-option.md
+      - design/0040-reproducible-per-machine.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
