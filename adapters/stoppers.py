@@ -131,8 +131,9 @@ class TopologyStopper:
 
     Raises:
         ValueError: bad bounds, batch size, rules, noise level or archive (the
-            message names the argument), an archive whose stored settings differ, or
-            ``profile`` or ``noise_level`` given with your own ``monitor``.
+            message names the argument), an archive whose stored settings differ
+            (``maximize``, and the level the monitor decides with), or ``profile`` or
+            ``noise_level`` given with your own ``monitor``.
     """
 
     def __init__(
@@ -327,12 +328,18 @@ class TopologyStopper:
     # ------------------------------------------------------------------ internals
 
     def _check_settings(self) -> None:
-        settings = {"maximize": self.maximize}
+        # the level the monitor decides with (given here or to your own monitor), as TAOptimizer stores it
+        settings: dict[str, Any] = {
+            "maximize": self.maximize,
+            "noise_level": getattr(self.monitor, "noise_level", None),
+        }
         stored = self.archive.get_meta(SETTINGS_KEY)
         if stored is None:
             self.archive.set_meta(SETTINGS_KEY, {**settings, "batch_size": self.batch_size})
-        else:
-            check_settings(stored, settings)
+            return
+        if "noise_level" not in stored:  # written before the setting: its monitor's level is not known
+            settings.pop("noise_level")
+        check_settings(stored, settings)
 
     def _check_pairs(self, X: Any, values: Any) -> tuple[np.ndarray, list[float | None], list[Any]]:
         """The checked points, their values as numbers (None: a failure) and the values as given."""

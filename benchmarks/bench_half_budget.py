@@ -5,8 +5,6 @@ suite's GA (``TAOptimizer`` without the monitor, the suite's ``ga-full`` run) to
 and records the noise-free loss of its best point when it has spent each fraction of B; pycma
 (``xfavorite``, the suite's settings) runs with ``maxfevals`` = each fraction of B. The figure is
 the median over seeds of the per-seed loss ratio against the same GA at B: what a stop at that
-fraction must beat for the issue's "ratio at most 1".
-
 fraction must beat for the issue's "ratio at most 1". A ratio above 1 at 0.5 B means that no stop
 rule that keeps the GA's answer can meet "at most 0.5 B" in that cell: only a stage that beats the
 GA can. Tuning seeds (``--split tune``) are 100..; reporting seeds (``--split report``) 1000..,

@@ -192,8 +192,8 @@ def _common(parser: argparse.ArgumentParser) -> None:
     ana.add_argument(
         "--profile",
         choices=PROFILES,
-        default="default",
-        help="analysis settings: the library's defaults, or the paper's (default: default)",
+        default=None,
+        help="analysis settings: the library's defaults, or the paper's (default: default; for report, the run's own)",
     )
 
 
@@ -452,14 +452,28 @@ def _stored_sense(archive: Any) -> bool | None:
     return None
 
 
+def _stored_setting(archive: Any, key: str) -> Any:
+    """A setting a run stored (the optimizer's, else a stopper's), or None."""
+    for meta in ("ga_settings", "stopper_settings"):
+        settings = archive.get_meta(meta)
+        if isinstance(settings, dict) and settings.get(key) is not None:
+            return settings[key]
+    return None
+
+
 def _stored_noise_level(archive: Any) -> float | None:
-    """The noise level the run was told (``TAOptimizer(noise_level=...)``), when the archive records a valid one."""
-    settings = archive.get_meta("ga_settings")
-    level = settings.get("noise_level") if isinstance(settings, dict) else None
+    """The noise level the run decided with (given as ``noise_level=`` or to its monitor), when the archive
+    records a valid one."""
     try:
-        return check_noise_level(level)
+        return check_noise_level(_stored_setting(archive, "noise_level"))
     except ValueError:  # a damaged or hand-edited setting: the data's own estimate instead
         return None
+
+
+def _stored_profile(archive: Any) -> str:
+    """The analysis profile the run used (``TAOptimizer(profile=...)``), ``"default"`` when none valid is stored."""
+    profile = _stored_setting(archive, "profile")
+    return profile if profile in PROFILES else "default"
 
 
 # ---------------------------------------------------------------------- analysis and output
@@ -491,7 +505,7 @@ def _analyze(archive: Any, space: Any, maximize: bool, args: argparse.Namespace,
             noise_multiples=(args.noise_multiple,),
             noise_level=args.noise_level,
             seed=args.seed,
-            **_profile_options(getattr(args, "profile", "default")),
+            **_profile_options(getattr(args, "profile", None) or "default"),
         )
         advice = recommend(report, noise_multiple=args.noise_multiple, noise_level=args.noise_level)
     except ValueError as exc:
@@ -651,11 +665,14 @@ def _cmd_report(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
         told = _stored_noise_level(archive) if args.noise_level is None else None
         if told is not None:  # the run's decisions used this level: so does its report
             args.noise_level = told
+        if args.profile is None:  # likewise its analysis profile
+            args.profile = _stored_profile(archive)
         out += [
             f"{args.archive}: {len(archive)} records, {archive.n_evaluated} evaluated, {archive.n_failed} failed, "
             f"{archive.n_pending} pending; {len(history)} generations; {'maximised' if maximize else 'minimised'}"
             f"{'' if space is not None else '; no bounds stored: coordinates normalised by the data range'}"
-            f"{'' if told is None else f'; the run was told noise_level={told:g} (--noise-level overrides it)'}.",
+            f"{'' if told is None else f'; the run decided with noise_level={told:g} (--noise-level overrides it)'}"
+            f"{'' if args.profile == 'default' else f'; profile {args.profile!r}'}.",
             "",
         ]
         report, advice = _analyze(archive, space, maximize, args, str(args.archive))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import re
 from pathlib import Path
@@ -11,7 +12,15 @@ import numpy as np
 
 from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 
-__all__ = ["check_flag", "check_int", "check_number", "check_file_path", "check_output_file", "is_plain_number"]
+__all__ = [
+    "check_flag",
+    "check_int",
+    "check_number",
+    "check_noise_level",
+    "check_file_path",
+    "check_output_file",
+    "is_plain_number",
+]
 
 
 def check_flag(name: str, value: Any) -> bool:
@@ -96,10 +105,11 @@ def check_number(
         return None
     ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
     ok = ok and bool(np.isfinite(value))
+    number = float(value) if ok else math.nan  # compared as float64: a float32 bound would overflow
     if ok and minimum is not None:
-        ok = value > minimum if strict else value >= minimum
+        ok = number > minimum if strict else number >= minimum
     if ok and maximum is not None:
-        ok = value < maximum if strict else value <= maximum
+        ok = number < maximum if strict else number <= maximum
     if not ok:
         bound = "" if minimum is None else f" {'>' if strict else '>='} {minimum:g}"
         bound += "" if maximum is None else f"{' and' if bound else ''} {'<' if strict else '<='} {maximum:g}"

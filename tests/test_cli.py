@@ -470,15 +470,35 @@ def test_report_of_a_run_told_its_noise_level_uses_that_level(tmp_path, capsys):
                      seed=1, archive=path, progress=False)
     assert main(["report", str(path)]) == 0
     told = capsys.readouterr().out
-    assert "the run was told noise_level=0 (--noise-level overrides it)" in told.splitlines()[0]
+    assert "the run decided with noise_level=0 (--noise-level overrides it)" in told.splitlines()[0]
     assert "noise-free (user): relative tolerance" in told
     # --noise-level overrides it, and without the setting the report estimates from the data
     assert main(["report", str(path), "--noise-level", "0.01"]) == 0
     given = capsys.readouterr().out
-    assert "told noise_level" not in given and "N_L = 0.01 " in given
+    assert "decided with noise_level" not in given and "N_L = 0.01 " in given
     with Archive(path) as a:
         settings = dict(a.get_meta("ga_settings"))
         a.set_meta("ga_settings", {**settings, "noise_level": -1})  # damaged: not a level
     assert main(["report", str(path)]) == 0
     damaged = capsys.readouterr().out
-    assert "told noise_level" not in damaged and "relative tolerance" not in damaged.split("Near the best")[0]
+    assert "decided with noise_level" not in damaged and "relative tolerance" not in damaged.split("Near the best")[0]
+
+
+def test_report_of_a_stoppers_run_and_of_a_paper_profile_run_uses_their_settings(tmp_path, capsys):
+    from tao_opt.adapters import TopologyStopper
+
+    path = tmp_path / "watched.sqlite"
+    stopper = TopologyStopper([(-1, 1)] * 2, maximize=False, batch_size=20, noise_level=0, archive=path)
+    X = np.random.default_rng(0).uniform(-1, 1, (120, 2))
+    stopper.observe_batch(X, np.sum(X**2, axis=1))
+    stopper.archive.close()
+    assert main(["report", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "decided with noise_level=0" in out.splitlines()[0] and "relative tolerance" in out
+    paper = tmp_path / "paper.sqlite"
+    tao_opt.minimize(lambda x: float(np.sum(np.asarray(x) ** 2)), [(-1, 1)] * 2, profile="paper", max_evaluations=200,
+                     seed=1, archive=paper, progress=False)
+    assert main(["report", str(paper)]) == 0
+    assert "profile 'paper'" in capsys.readouterr().out.splitlines()[0]
+    assert main(["report", str(paper), "--profile", "default"]) == 0
+    assert "profile" not in capsys.readouterr().out.splitlines()[0]

@@ -35,6 +35,7 @@ def test_the_option_is_the_default_monitor_told_the_level(level):
     rows = a.archive.history()
     assert rows, "the monitor analysed the run"
     analysed = [r for r in rows if r.get("noise_level") is not None]
+    assert analysed
     if level == 0:  # deterministic: a relative tolerance on the values, no replicates asked for
         assert all("noise-free" in str(r.get("noise_method")) for r in analysed)
     else:  # the level given, in every decision
@@ -89,7 +90,7 @@ def test_the_level_is_stored_and_checked_on_resume(tmp_path):
             TAOptimizer(BOUNDS, seed=1, archive=path, noise_level=other, max_evaluations=100)
 
 
-def test_an_archive_written_before_the_option_resumes_as_estimated(tmp_path):
+def test_an_archive_written_before_the_setting_resumes_and_is_not_checked_for_it(tmp_path):
     path = tmp_path / "old.sqlite"
     opt = TAOptimizer(BOUNDS, seed=1, archive=path, max_evaluations=100)
     for c in opt.ask():
@@ -102,11 +103,60 @@ def test_an_archive_written_before_the_option_resumes_as_estimated(tmp_path):
     old = TAOptimizer(BOUNDS, seed=1, archive=path, max_evaluations=100)
     assert old.monitor.noise_level is None and old.generation == 1
     old.archive.close()
-    with pytest.raises(ValueError, match="noise_level"):
-        TAOptimizer(BOUNDS, seed=1, archive=path, noise_level=0.0, max_evaluations=100)
+    # the level its monitor used is not recorded, so it cannot be checked; the stored settings stay as they were
+    TAOptimizer(BOUNDS, seed=1, archive=path, noise_level=0.0, max_evaluations=100).archive.close()
+    with Archive(path) as a:
+        assert "noise_level" not in a.get_meta("ga_settings")
+    # other settings are still checked
+    with pytest.raises(ValueError, match="population_size"):
+        TAOptimizer(BOUNDS, seed=1, archive=path, population_size=7, max_evaluations=100)
 
 
 def test_the_stopper_keeps_its_no_replicate_monitor_with_the_level():
     s = TopologyStopper(BOUNDS, maximize=False, noise_level=0)
     assert s.monitor.noise_level == 0 and s.monitor.replicate_budget == 0
     assert TopologyStopper(BOUNDS).monitor.noise_level is None
+
+
+def test_the_stopper_stores_its_level_and_checks_it_on_resume(tmp_path):
+    path = tmp_path / "stopper.sqlite"
+    TopologyStopper(BOUNDS, maximize=False, noise_level=0, archive=path).archive.close()
+    TopologyStopper(BOUNDS, maximize=False, noise_level=0, archive=path).archive.close()
+    with pytest.raises(ValueError, match=r"noise_level=0\.5 differs from the value stored"):
+        TopologyStopper(BOUNDS, maximize=False, noise_level=0.5, archive=path)
+
+
+def test_the_level_given_to_your_own_monitor_is_the_same_setting(tmp_path):
+    # written the earlier documented way, resumed with the option (and back): one run, one setting
+    path = tmp_path / "monitor.sqlite"
+    a = TAOptimizer(BOUNDS, seed=1, archive=path, monitor=TopologyMonitor(noise_level=0.05), max_evaluations=100)
+    a.archive.close()
+    b = TAOptimizer(BOUNDS, seed=1, archive=path, noise_level=0.05, max_evaluations=100)
+    b.archive.close()
+    c = TAOptimizer(BOUNDS, seed=1, archive=path, monitor=TopologyMonitor(noise_level=0.05), max_evaluations=100)
+    c.archive.close()
+    with pytest.raises(ValueError, match=r"noise_level=None differs from the value stored .*stored 0\.05"):
+        TAOptimizer(BOUNDS, seed=1, archive=path, max_evaluations=100)
+
+
+def test_an_archive_written_before_the_setting_resumes_with_its_own_monitor(tmp_path):
+    path = tmp_path / "older.sqlite"
+    TAOptimizer(BOUNDS, seed=1, archive=path, monitor=TopologyMonitor(noise_level=0.05),
+                max_evaluations=100).archive.close()
+    with Archive(path) as a:  # an earlier version stored no noise_level
+        settings = dict(a.get_meta("ga_settings"))
+        settings.pop("noise_level")
+        a.set_meta("ga_settings", settings)
+    again = TAOptimizer(BOUNDS, seed=1, archive=path, monitor=TopologyMonitor(noise_level=0.05), max_evaluations=100)
+    assert again.monitor.noise_level == 0.05
+    again.archive.close()
+
+
+def test_a_float32_level_is_taken_without_a_warning():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert TAOptimizer(BOUNDS, noise_level=np.float32(0.25)).monitor.noise_level == 0.25
+        with pytest.raises(ValueError, match="noise_level"):
+            TopologyMonitor(noise_level=np.float32(-1.0))

@@ -73,7 +73,7 @@ _DEDUP_TRIES = 10
 #: a box with a bound beyond this (user units) runs the default operators in the unit box: their sums overflow
 _HUGE_BOUND = float(np.finfo(float).max) / 16
 #: Settings added after archives were first written, with the value older archives had.
-_SETTINGS_BEFORE = {"profile": "default", "noise_level": None}
+_SETTINGS_BEFORE = {"profile": "default"}
 _GA_TOLD = GA_TOLD
 #: The most candidates one steady-state ``ask(n)`` hands out.
 STEADY_STATE_MAX_ASK = 10_000
@@ -164,7 +164,8 @@ class TAOptimizer:
             mean absolute difference of two evaluations of one design; 0 declares the objective
             deterministic, so that a relative tolerance on the values replaces the noise), given
             to the default monitor instead of its estimate from the data; None (default):
-            estimated. Stored and checked on resume.
+            estimated. Stored and checked on resume (as the level the monitor decides with, so
+            ``monitor=TopologyMonitor(noise_level=x)`` resumes as ``noise_level=x``).
         mate, mutate, select: your own DEAP toolbox operators (DEAP signatures:
             ``mate(ind1, ind2)``, ``mutate(ind)``, ``select(individuals, k)``),
             used instead of the defaults. Individuals are lists of floats in user
@@ -174,8 +175,10 @@ class TAOptimizer:
 
     Raises:
         ValueError: invalid bounds or settings (the message names the argument),
-            or settings that differ from those stored in a resumed archive; ``profile`` or
-            ``noise_level`` given with your own ``monitor`` (or with ``monitor=None``).
+            or settings that differ from those stored in a resumed archive (``noise_level``: the
+            level the monitor decides with, given here or to your own monitor); ``profile``
+            given with your own ``monitor``, or ``noise_level`` with your own ``monitor`` or
+            ``monitor=None``.
         TypeError: ``monitor`` is not a TopologyMonitor (an object with ``diagnose``) or None.
     """
 
@@ -639,7 +642,8 @@ class TAOptimizer:
             "selection": self.selection,
             "tournament_size": self.tournament_size,
             "profile": self.profile,
-            "noise_level": self.noise_level,
+            # the level the monitor decides with, given here or to the user's own monitor (the same run)
+            "noise_level": getattr(self.monitor, "noise_level", None),
             "max_replacements": self.max_replacements,
             "duplicate_tol": self.archive.duplicate_tol,
             "operators": {k: _operator_name(op) for k, op in self._user_ops.items()},
@@ -656,6 +660,8 @@ class TAOptimizer:
             return seed
         if seed is not None:  # the seed first: a different seed is a different run
             check_settings(stored, {"seed": seed})
+        if "noise_level" not in stored:  # written before the setting: its monitor's level is not known
+            settings.pop("noise_level")
         check_settings(stored, settings, defaults=_SETTINGS_BEFORE)
         return int(stored["seed"])
 
