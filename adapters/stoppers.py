@@ -36,7 +36,7 @@ from tao_opt.candidate import BestPoint
 from tao_opt.decisions import Advice, recommend
 from tao_opt.diagnostics import GenerationDiagnostics
 from tao_opt.evaluation import as_objective_value, unusable_value_reason
-from tao_opt.monitor import TopologyMonitor
+from tao_opt.monitor import TopologyMonitor, own_monitor_conflict
 from tao_opt.runcore import best_point, check_settings, generation_row
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopRule, check_rules
@@ -156,16 +156,10 @@ class TopologyStopper:
         self.maximize = check_flag("maximize", maximize)
         self.batch_size = _check_batch_size(batch_size)
         if monitor is not None and profile != "default":
-            raise ValueError(
-                "profile configures the default monitor; give it to your own monitor instead "
-                f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}"
-            )
+            raise own_monitor_conflict("profile", profile, monitor)
         noise_level = check_noise_level(noise_level)
         if monitor is not None and noise_level is not None:
-            raise ValueError(
-                "noise_level configures the default monitor; give it to your own monitor instead "
-                f"(TopologyMonitor(noise_level={noise_level!r})), got monitor={monitor!r}"
-            )
+            raise own_monitor_conflict("noise_level", noise_level, monitor)
         self.monitor = _default_monitor(profile, noise_level) if monitor is None else monitor
         if not callable(getattr(self.monitor, "diagnose", None)):
             raise ValueError(
@@ -336,10 +330,8 @@ class TopologyStopper:
         stored = self.archive.get_meta(SETTINGS_KEY)
         if stored is None:
             self.archive.set_meta(SETTINGS_KEY, {**settings, "batch_size": self.batch_size})
-            return
-        if "noise_level" not in stored:  # written before the setting: its monitor's level is not known
-            settings.pop("noise_level")
-        check_settings(stored, settings)
+        else:  # an archive written before the level was stored cannot tell the one its monitor used
+            check_settings(stored, settings, unknown_before=("noise_level",))
 
     def _check_pairs(self, X: Any, values: Any) -> tuple[np.ndarray, list[float | None], list[Any]]:
         """The checked points, their values as numbers (None: a failure) and the values as given."""

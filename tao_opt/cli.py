@@ -31,7 +31,7 @@ import sys
 import tempfile
 from decimal import Decimal
 from pathlib import Path
-from typing import Any, Iterator, Sequence, TextIO
+from typing import Any, Callable, Iterator, Sequence, TextIO
 
 from tao_opt.validation import check_noise_level, check_output_file
 
@@ -444,21 +444,18 @@ def _archive_copy(path: Path) -> Iterator[Any]:
             archive.close()
 
 
-def _stored_sense(archive: Any) -> bool | None:
-    for key in ("ga_settings", "stopper_settings"):
-        settings = archive.get_meta(key)
-        if isinstance(settings, dict) and isinstance(settings.get("maximize"), bool):
-            return settings["maximize"]
-    return None
-
-
-def _stored_setting(archive: Any, key: str) -> Any:
-    """A setting a run stored (the optimizer's, else a stopper's), or None."""
+def _stored_setting(archive: Any, key: str, valid: Callable[[Any], bool] = lambda v: v is not None) -> Any:
+    """A setting a run stored (the optimizer's, else a stopper's) that ``valid`` accepts, or None."""
     for meta in ("ga_settings", "stopper_settings"):
         settings = archive.get_meta(meta)
-        if isinstance(settings, dict) and settings.get(key) is not None:
+        if isinstance(settings, dict) and valid(settings.get(key)):
             return settings[key]
     return None
+
+
+def _stored_sense(archive: Any) -> bool | None:
+    sense: bool | None = _stored_setting(archive, "maximize", lambda v: isinstance(v, bool))
+    return sense
 
 
 def _stored_noise_level(archive: Any) -> float | None:

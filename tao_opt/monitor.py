@@ -135,6 +135,15 @@ def default_replicate_dof(n_dims: int) -> int:
     return repeat_target_dof(n_dims)
 
 
+def own_monitor_conflict(name: str, value: Any, monitor: Any) -> ValueError:
+    """The error for a setting of the default monitor (``profile``, ``noise_level``) given beside your own
+    ``monitor``: it names the monitor call that takes it."""
+    return ValueError(
+        f"{name} configures the default monitor; give it to your own monitor instead "
+        f"(TopologyMonitor({name}={value!r})), got monitor={monitor!r}"
+    )
+
+
 def default_replicate_budget(n_dims: int) -> int:
     """Repeated evaluations the monitor may ask for, in all: ``3 max(10, 2 (N + 1))``.
 

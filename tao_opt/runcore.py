@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any, Iterable, Mapping, TypeGuard
+from typing import Any, Iterable, Mapping, Sequence, TypeGuard
 
 import numpy as np
 
@@ -86,14 +86,20 @@ def batch_pairs(candidates: Iterable[Any], values: Any) -> list[tuple[int, Any]]
 
 
 def check_settings(
-    stored: Mapping[str, Any], given: Mapping[str, Any], *, defaults: Mapping[str, Any] | None = None
+    stored: Mapping[str, Any],
+    given: Mapping[str, Any],
+    *,
+    defaults: Mapping[str, Any] | None = None,
+    unknown_before: Sequence[str] = (),
 ) -> None:
     """Refuse to resume an archive whose stored settings differ from the given ones.
 
     Every key of ``given`` is compared (``==``) with the same key of ``stored``
     (the settings the archive was created with); a key missing from ``stored``
     takes its value from ``defaults`` (settings added after older archives were
-    written), else None. Keys of ``stored`` not in ``given`` are not compared.
+    written), else None, except the keys of ``unknown_before``: settings whose
+    value an older archive cannot tell, compared only when stored. Keys of
+    ``stored`` not in ``given`` are not compared.
 
     Raises:
         ValueError: a setting differs; the message names each differing setting
@@ -102,7 +108,8 @@ def check_settings(
             given False)"``.
     """
     before = defaults or {}
-    differ = sorted(k for k in given if stored.get(k, before.get(k)) != given[k])
+    compared = [k for k in given if k in stored or k not in unknown_before]
+    differ = sorted(k for k in compared if stored.get(k, before.get(k)) != given[k])
     if differ:
         raise ValueError(
             "; ".join(

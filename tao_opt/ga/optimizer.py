@@ -19,7 +19,7 @@ from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE, as_objective_value
 from tao_opt.ga import operators as ops
 from tao_opt.ga.replacement import FailureReplacement
 from tao_opt.ga.strategies import GA_SOURCE, GA_TOLD, GAMode, GAState, Strategy, make_strategy
-from tao_opt.monitor import TopologyMonitor
+from tao_opt.monitor import TopologyMonitor, own_monitor_conflict
 from tao_opt.pipeline import (
     REPLICATE_SOURCE,
     ExpandBounds,
@@ -74,6 +74,8 @@ _DEDUP_TRIES = 10
 _HUGE_BOUND = float(np.finfo(float).max) / 16
 #: Settings added after archives were first written, with the value older archives had.
 _SETTINGS_BEFORE = {"profile": "default"}
+#: Settings added later whose value older archives cannot tell (the level their own monitor used): not compared there.
+_UNKNOWN_BEFORE = ("noise_level",)
 _GA_TOLD = GA_TOLD
 #: The most candidates one steady-state ``ask(n)`` hands out.
 STEADY_STATE_MAX_ASK = 10_000
@@ -251,16 +253,10 @@ class TAOptimizer:
                 raise ValueError(f"stop_rules must hold StopRule objects, got {rule!r}")
         self.profile = settings_for(profile).profile.value  # ValueError naming profile
         if monitor is not _DEFAULT and monitor is not None and profile != "default":
-            raise ValueError(
-                "profile configures the default monitor; give it to your own monitor instead "
-                f"(TopologyMonitor(profile={profile!r})), got monitor={monitor!r}"
-            )
+            raise own_monitor_conflict("profile", profile, monitor)
         self.noise_level = check_noise_level(noise_level)
         if monitor is not _DEFAULT and self.noise_level is not None:
-            raise ValueError(
-                "noise_level configures the default monitor; give it to your own monitor instead "
-                f"(TopologyMonitor(noise_level={self.noise_level!r})), got monitor={monitor!r}"
-            )
+            raise own_monitor_conflict("noise_level", self.noise_level, monitor)
         if monitor is not _DEFAULT and monitor is not None and not callable(getattr(monitor, "diagnose", None)):
             raise TypeError(f"monitor must be a TopologyMonitor (or None), got {type(monitor).__name__} {monitor!r}")
         self.monitor = _default_monitor(self.profile, self.noise_level) if monitor is _DEFAULT else monitor
@@ -660,9 +656,7 @@ class TAOptimizer:
             return seed
         if seed is not None:  # the seed first: a different seed is a different run
             check_settings(stored, {"seed": seed})
-        if "noise_level" not in stored:  # written before the setting: its monitor's level is not known
-            settings.pop("noise_level")
-        check_settings(stored, settings, defaults=_SETTINGS_BEFORE)
+        check_settings(stored, settings, defaults=_SETTINGS_BEFORE, unknown_before=_UNKNOWN_BEFORE)
         return int(stored["seed"])
 
     def _load(self) -> None:
