@@ -74,6 +74,7 @@ from tao_opt.candidate import BestPoint, Candidate
 from tao_opt.decisions import WALL_TOLERANCE
 from tao_opt.runcore import as_evaluated, best_point, best_point_near
 from tao_opt.space import max_width
+from tao_opt.stages.agreement import QuasiNewtonAgreement
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stages.multistart import MultistartGradientAscent
 from tao_opt.stages.quasi_newton import TRIALS as POLISH_TRIALS  # the evaluations of one line search
@@ -94,6 +95,10 @@ __all__ = [
     "FINAL_RESERVE_PER_DIM",
     "MODEL_REPEATS",
     "MODEL_STEPS_PER_DIM",
+    "AGREEMENT_KIND",
+    "AGREEMENT_RULE",
+    "AGREEMENT_PER_SEARCH",
+    "AGREEMENT_MIN_SPREAD",
     "POLISH_KIND",
     "POLISH_PER_DIM",
     "REPLICATE_SOURCE",
@@ -129,6 +134,18 @@ MODEL_STEPS_PER_DIM = FINAL_RESERVE_PER_DIM
 #: back to the GA.
 POLISH_PER_DIM = 25
 POLISH_KIND = "quasi-newton"
+#: The noise-free test for one basin (design record 0041), when the GA's rule ``agreement-test``
+#: (:class:`~tao_opt.stopping.OneBasinTest`) says it is due: quasi-Newton ascents from the best point and from
+#: the elite point farthest from it (the best AGREEMENT_ELITE_SHARE of the cleaned points, at least 2 (N + 1)),
+#: each with at most AGREEMENT_PER_SEARCH of the budget (and together at most what is left but one generation,
+#: the polish's reserve included: their ends are polished points); they end at one point (the verdict), or the GA
+#: goes on. The starts must lie AGREEMENT_MIN_SPREAD of the box's diagonal apart: an elite packed closer cannot
+#: show a second basin. A quarter of the budget per ascent is about 50 BFGS iterations at N = 5.
+AGREEMENT_KIND = "quasi-newton-agreement"
+AGREEMENT_RULE = "agreement-test"
+AGREEMENT_PER_SEARCH = 0.25
+AGREEMENT_MIN_SPREAD = 0.1
+AGREEMENT_ELITE_SHARE = 0.25
 #: Fit widths of the noise-free model steps, in points per coefficient: a step that does not improve the
 #: best value (or fails, or finds no new maximum) narrows the next fit, as a trust region shrinks; one that
 #: improves keeps it. Exact values need no averaging, and a narrower fit follows a curved valley (0023).
@@ -313,6 +330,8 @@ def build_stage(spec: dict[str, Any], *, archive: Any, space: Any, maximize: boo
         )
     if kind == POLISH_KIND:
         return QuasiNewton(starts[0], hand_back=not spec.get("polish", False), **common)
+    if kind == AGREEMENT_KIND:
+        return QuasiNewtonAgreement(starts, **common)
     raise ValueError(f"unknown stage kind {kind!r}")  # pragma: no cover
 
 
@@ -341,6 +360,7 @@ class Pipeline:
         self.spec: dict[str, Any] | None = None
         self.stage_runs = 0
         self.face_ridgeline = False  # a fixed box: the one ridgeline to the face was started (or could not be)
+        self.agreement_tried = False  # a noise-free run's one test for one basin (0041) was started or skipped
         self.confirm: dict[str, Any] | None = None
         self.final: BestPoint | None = None
         self.handed: set[int] = set()  # handed out in this session, not told yet (every source)
@@ -408,6 +428,7 @@ class Pipeline:
             "spec": self.spec,
             "stage_runs": self.stage_runs,
             "face_ridgeline": self.face_ridgeline,
+            "agreement_tried": self.agreement_tried,
             "confirm": self.confirm,
             "final": best_to_json(self.final),
             "released": self.released,
@@ -440,6 +461,7 @@ class Pipeline:
         self.spec = state.get("spec")
         self.stage_runs = int(state["stage_runs"])
         self.face_ridgeline = bool(state.get("face_ridgeline", False))
+        self.agreement_tried = bool(state.get("agreement_tried", False))
         self.confirm = state.get("confirm")
         self.final = best_from_json(state.get("final"))
         self.released = bool(state.get("released", False))
@@ -581,6 +603,20 @@ class Pipeline:
                 self.hold = host.generation
                 self.draining = False
                 return
+        if decision and any(r.rule == AGREEMENT_RULE for r in decision.reasons):
+            others = tuple(r for r in decision.reasons if r.rule != AGREEMENT_RULE)
+            if not others and idle and not self.agreement_tried:
+                if self._start_agreement(decision.reasons[0]):
+                    return
+            if not others and not idle and not self.agreement_tried:
+                self.draining = True  # steady-state: the test starts once the candidates still out are in
+                return
+            # tried once (or it cannot run): the rule is not heard again, the GA goes on
+            decision = StopDecision(others)
+            if not decision:
+                self.hold = host.generation
+                self.draining = False
+                return
         self.draining = bool(decision) and not idle  # steady-state: wait for the candidates still out
         if not decision or not idle:
             return
@@ -669,6 +705,79 @@ class Pipeline:
         self.stage_runs += 1
         self.save()
         logger.info("phase stage: %s from %d start(s), budget %d evaluations", kind, len(starts), budget)
+        return True
+
+    def _agreement_starts(self) -> tuple[np.ndarray, float] | None:
+        """The best point and the elite point farthest from it (user units), and their distance over the box's
+        diagonal; None without data."""
+        host = self.host
+        merged = host.archive.cleaned()
+        n = host.space.dim
+        if merged.y.size < 2:
+            return None
+        order = np.argsort(-merged.y if host.maximize else merged.y, kind="stable")
+        elite = order[: max(int(AGREEMENT_ELITE_SHARE * merged.y.size), 2 * (n + 1))]
+        U = host.space.normalize(merged.X[elite])
+        d = np.linalg.norm(U - U[0], axis=1)
+        far = int(np.argmax(d))
+        best = best_point(host.archive, host.maximize)
+        first = merged.X[elite[0]] if best is None else np.asarray(best.x, dtype=float)
+        pts = host.space.clip(np.array([first, merged.X[elite[far]]]))
+        return pts, float(d[far]) / math.sqrt(n)
+
+    def _start_agreement(self, due: StopReason) -> bool:
+        """Start the test for one basin (0041) on the rule's ``due`` reason; False (the test skipped for good,
+        the GA goes on) without follow-up or a budget, after a hand-back's verdicts-off, with the elite packed
+        within :data:`AGREEMENT_MIN_SPREAD` of the diagonal, or with too little budget left."""
+        host = self.host
+        self.agreement_tried = True
+        n = host.space.dim
+        got = self._agreement_starts()
+        left = self._left() or 0
+        budget = min(2 * int(AGREEMENT_PER_SEARCH * (self.max_evaluations or 0)), left - host.population_size)
+        why = None
+        if not self.follow_up or self.max_evaluations is None or self.verdicts_off or self.released:
+            why = "no follow-up stage in this run"
+        elif self.stage_runs >= MAX_STAGES:
+            why = f"{MAX_STAGES} stages have run"
+        elif got is None:
+            why = "no data"
+        elif got[1] < AGREEMENT_MIN_SPREAD:
+            why = f"the elite lies within {got[1]:.3g} of the box's diagonal: it cannot show a second basin"
+        elif budget < 2 * (n + 5):
+            why = f"{max(budget, 0)} evaluations left for it"
+        if why is not None or got is None:
+            logger.info("no test for one basin (%s): the GA goes on", why)
+            self.save()
+            return False
+        starts, spread = got
+        row = host.history[-1] if host.history else None
+        noise = noise_of_row({"noise_level": row.get("noise_level")} if row is not None else None)
+        spec = {
+            "kind": AGREEMENT_KIND,
+            "starts": starts.tolist(),
+            "direction": None,
+            "noise_level": noise,
+            "seed": None,
+            "max_evaluations": int(budget),
+            "first_id": len(host.archive),
+            "incumbent": best_to_json(best_point(host.archive, host.maximize)),
+            "noise": noise,
+            "deterministic": True,
+        }
+        stage = build_stage(spec, archive=host.archive, space=host.space, maximize=host.maximize)
+        note = StopReason(
+            due.rule,
+            f"{due.message} (from the best point and from the elite point {spread:.3g} of the box's diagonal away, "
+            f"up to {budget} evaluations)",
+            {**due.figures, "phase": Phase.GA.value, "start_distance": spread, "stage_budget": int(budget)},
+        )
+        with host.archive.transaction():
+            self.reasons.append(note)
+            self.stage, self.spec, self.phase = stage, spec, Phase.STAGE
+            self.stage_runs += 1
+            self.save()
+        logger.info("phase stage: %s, up to %d evaluations", AGREEMENT_KIND, budget)
         return True
 
     def _defer_expand(self, advice: Any, ga_reasons: list[StopReason], *, on_box: bool = False) -> None:
@@ -762,7 +871,23 @@ class Pipeline:
         if self.spec is not None and self.spec.get("polish"):
             self._finish_polish()
             return
+        on_face = any(r.figures.get("on_face") for r in decision.reasons)
+        if on_face and stage.best is not None and self._can_expand_toward(stage.best):
+            # the test for one basin ended on the box's face and an expansion is left: widen the box toward the
+            # faces its best point lies on, and the GA goes on, as after a stage that stops at the bounds
+            outward = self._faces_of(stage.best)
+            self.stage, self.spec, self.phase = None, None, Phase.GA
+            self._expand(outward, [])
+            return
         if any(r.rule == "hand-back" for r in decision.reasons):
+            if self.spec is not None and self.spec.get("kind") == AGREEMENT_KIND and not on_face:
+                # the data at the ascents' ends is their stencils', one-sided by construction: the maxima tests
+                # would misread it, so no verdict of the data ends the run again (as after 0029's hand-back);
+                # the limit rules and the polish at the budget still do. An end on the box's face leaves the
+                # verdicts on: the boundary verdicts (a ridgeline, expand-bounds) are that case's (0041)
+                ended = stage.best or best_point(self.host.archive, self.host.maximize)
+                if ended is not None:
+                    self.kept = [float(v) for v in np.asarray(ended.x, dtype=float)]
             self.stage, self.spec, self.phase = None, None, Phase.GA
             self.hold = self.host.generation
             self.save()
@@ -781,14 +906,21 @@ class Pipeline:
     def _faces_reached(self, best: BestPoint | None, decision: StopDecision) -> np.ndarray | None:
         """With expansions left and room to grow, the outward direction (-1, 0, +1 per coordinate) of the faces
         the stage's best point lies on when the stage stopped at the bounds (``at-bounds``), else None."""
-        if self.expand is None or self.expansions >= self.expand.max_expansions:
-            return None
         if not any(r.rule == "at-bounds" for r in decision.reasons) or best is None:
             return None
-        space = self.host.space
-        u = space.normalize(np.asarray(best.x, dtype=float))
-        faces = np.where(u <= WALL_TOLERANCE, -1.0, np.where(u >= 1.0 - WALL_TOLERANCE, 1.0, 0.0))
-        return faces if faces.any() and self._can_expand(faces) else None
+        return self._faces_of(best) if self._can_expand_toward(best) else None
+
+    def _faces_of(self, best: BestPoint) -> np.ndarray:
+        """The outward direction (-1, 0, +1 per coordinate) of the faces ``best`` lies on."""
+        u = self.host.space.normalize(np.asarray(best.x, dtype=float))
+        return np.where(u <= WALL_TOLERANCE, -1.0, np.where(u >= 1.0 - WALL_TOLERANCE, 1.0, 0.0))
+
+    def _can_expand_toward(self, best: BestPoint) -> bool:
+        """An expansion is left and the box can grow toward a face ``best`` lies on."""
+        if self.expand is None or self.expansions >= self.expand.max_expansions:
+            return False
+        faces = self._faces_of(best)
+        return bool(faces.any()) and self._can_expand(faces)
 
     def _compare(self, stage_best: BestPoint | None) -> None:
         """The noise-aware comparison of the stage's best with the GA's incumbent (module docstring).

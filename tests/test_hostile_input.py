@@ -462,9 +462,12 @@ def test_a_stage_that_stops_on_the_box_uses_the_expansion_left():
     r = tao_opt.minimize(lambda x: float(np.sum(x)), [(0.0, 1.0)] * 5, max_evaluations=1000, seed=0,
                          expand_bounds=True, progress=False)  # fmt: skip
     rules = [s.rule for s in r.stop_reasons]
-    assert rules.count("expand-bounds") == 2  # both expansions used
-    assert "at-bounds" in rules and rules.index("at-bounds") < len(rules) - 1 - rules[::-1].index("expand-bounds")
-    assert r.nfev == 1000 and r.fun < -2.5
+    expansions = [i for i, s in enumerate(r.stop_reasons) if s.rule == "expand-bounds" and "expansion" in s.figures]
+    assert len(expansions) == 2  # both expansions used
+    assert "at-bounds" in rules and rules.index("at-bounds") < expansions[-1]
+    # the widest box's corner: -0.5 - 0.5 + 0 - 1 - 1 (since 0041 the test for one basin reaches it and the
+    # expand-bounds advice ends the run there; before, the GA spent the budget and ended above -2.5)
+    assert r.nfev <= 1000 and r.fun == pytest.approx(-3.0, abs=1e-9)
 
 
 def test_the_final_answer_is_the_evaluated_point_itself():

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import tao_opt
+from helpers.rules import without_one_basin_test
 from helpers.landscapes import noisy_ellipsoid
 from tao_opt.pipeline import Pipeline
 from tao_opt.topology.regression import QUADRATIC_POINTS_PER_COEFFICIENT, quadratic_optimum
@@ -101,7 +102,8 @@ def test_a_noise_free_run_the_budget_ends_takes_model_steps(no_polish):
     # without the polish, quadratic-model points, one at a time; exact values, so the best one is the
     # answer. A step that does not improve narrows the next fit; when even the narrowest fit has no new
     # maximum, the evaluations left go back to the GA, which spends them as it would have without the reserve
-    r = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False)
+    r = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False,
+                         stop_rules=without_one_basin_test())
     rules = [s.rule for s in r.stop_reasons]
     assert rules == ["max-evaluations", "model-steps", "max-evaluations", "final-answer"] and r.nfev == 600
     assert r.phases == ["ga", "confirm", "ga", "done"]
@@ -134,7 +136,8 @@ def test_a_failed_model_step_narrows_the_next_fit_and_the_steps_go_on(no_polish)
             raise RuntimeError("solver diverged")
         return _rastrigin(x)
 
-    r = tao_opt.minimize(flaky, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False)
+    r = tao_opt.minimize(flaky, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False,
+                         stop_rules=without_one_basin_test())
     steps = r.stop_reasons[1]
     assert [s.rule for s in r.stop_reasons][:2] == ["max-evaluations", "model-steps"] and r.nfev == 600
     confirm = r.archive.records(source="confirm")
@@ -147,13 +150,15 @@ def test_a_failed_model_step_narrows_the_next_fit_and_the_steps_go_on(no_polish)
 def test_a_reserve_given_back_to_the_ga_is_said_in_the_stop_reason(no_polish):
     # an exact plane has no quadratic-model maximum: the N + 1 evaluations kept for model steps go back to
     # the GA, which spends the whole budget, and the budget's stop reason says so
-    r = tao_opt.minimize(lambda x: float(np.sum(x)), [(-5, 5)] * 2, max_evaluations=300, seed=0, progress=False)
+    r = tao_opt.minimize(lambda x: float(np.sum(x)), [(-5, 5)] * 2, max_evaluations=300, seed=0, progress=False,
+                         stop_rules=without_one_basin_test())
     first = r.stop_reasons[0]
     assert [s.rule for s in r.stop_reasons] == ["max-evaluations", "final-answer"] and r.nfev == 300
     assert first.figures["reserve_released"] is True and "went back to the GA" in first.message
     assert not r.archive.records(source="confirm")
     # with model steps the reserve was spent, not given back
-    steps = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False)
+    steps = tao_opt.minimize(_rastrigin, [(-5, 5)] * 2, max_evaluations=600, seed=2, progress=False,
+                             stop_rules=without_one_basin_test())
     assert steps.stop_reasons[0].figures.get("reserve_released") is not True
 
 

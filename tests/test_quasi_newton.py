@@ -9,6 +9,7 @@ import warnings
 
 import numpy as np
 import pytest
+from helpers.rules import without_one_basin_test
 from helpers.stages import drive
 
 import tao_opt
@@ -156,10 +157,12 @@ def test_a_noise_free_run_the_budget_ends_is_polished_and_what_is_left_goes_back
     def rb(x):
         return rosenbrock(np.asarray(x) / 2.0)
 
+    # (without the test for one basin of 0041, which ends this run at 489 evaluations with the same answer)
     plain = tao_opt.minimize(rb, [(-5, 5)] * 2, max_evaluations=750, seed=4, progress=False, follow_up=False)
     with warnings.catch_warnings():  # the analyses of data with the polish's stencils in it warn of nothing
         warnings.simplefilter("error", RuntimeWarning)
-        r = tao_opt.minimize(rb, [(-5, 5)] * 2, max_evaluations=750, seed=4, progress=False)
+        r = tao_opt.minimize(rb, [(-5, 5)] * 2, max_evaluations=750, seed=4, progress=False,
+                             stop_rules=without_one_basin_test())
     rules = [s.rule for s in r.stop_reasons]
     assert r.nfev == 750 and rules[0] == "max-evaluations" and rules[-1] == "final-answer"
     assert "675 evaluations" in r.stop_reasons[0].message and "75 kept for the quadratic model's points, then" in (

@@ -1,5 +1,6 @@
 """Stop rules: small composable objects answering one question, "should the run stop?"."""
 
+from tao_opt.stopping.agreement import OneBasinTest
 from tao_opt.stopping.base import RunView, StopDecision, StopReason, StopRule
 from tao_opt.stopping.boundary import BoundaryConvergence
 from tao_opt.stopping.defaults import default_stop_rules
@@ -13,6 +14,7 @@ __all__ = [
     "FewMaximaConvergence",
     "BoundaryConvergence",
     "ResolutionConvergence",
+    "OneBasinTest",
     "default_stop_rules",
     "RunView",
     "StopDecision",

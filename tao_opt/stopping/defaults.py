@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from tao_opt.stopping.agreement import OneBasinTest
 from tao_opt.stopping.base import StopRule
 from tao_opt.stopping.boundary import BoundaryConvergence
 from tao_opt.stopping.few_maxima import FewMaximaConvergence
@@ -28,6 +29,9 @@ def default_stop_rules() -> list[StopRule]:
     - resolution convergence (:class:`~tao_opt.stopping.resolution.ResolutionConvergence`),
       noise-free runs only: over 2 generations the elite's mean within 10 N_L (the
       relative tolerance) of the best value, the best value stalled;
+    - the test for one basin (:class:`~tao_opt.stopping.agreement.OneBasinTest`), noise-free runs with a
+      budget only: at half the budget without a verdict, the pipeline runs quasi-Newton ascents from
+      two distant elite points; they end at one point (the verdict), or the GA goes on;
     - stagnation: no improvement at all of the best value over 30 generations;
     - a failure streak: every evaluation of the last 2 generations failed (a broken evaluator);
     - a safety net of 1,000 generations.
@@ -40,6 +44,7 @@ def default_stop_rules() -> list[StopRule]:
         FewMaximaConvergence(),
         BoundaryConvergence(),
         ResolutionConvergence(),
+        OneBasinTest(),
         Stagnation(tol=0.0, generations=30),
         FailureStreak(2),
         MaxGenerations(1000),
