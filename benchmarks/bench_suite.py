@@ -90,8 +90,9 @@ SPLITS = {"tune": tuple(range(100, 120)), "report": tuple(range(1000, 1020))}
 FORMAT = "tao-opt-suite/1"
 FLOOR = 1e-12  # losses are floored here for ratios
 WRONG_FACTOR = 10.0  # a topology stop with loss > 10x the ga-full median is "wrong"
-#: The GA stop rules that decide on topology (the pipeline then runs a stage); the rest are budgets.
-TOPOLOGY_RULES = ("topology-convergence", "few-maxima-convergence", "boundary-convergence")
+#: The rules that decide on topology: the GA's verdicts (the pipeline then runs a stage) and the noise-free test
+#: for one basin's verdict (0041); the rest are budgets.
+TOPOLOGY_RULES = ("topology-convergence", "few-maxima-convergence", "boundary-convergence", "local-searches-agree")
 POP = 50
 
 
@@ -236,6 +237,13 @@ RUNNERS = {"pipeline": run_pipeline, "ga-full": run_ga_full, "cma": run_cma, "py
            "pipeline-noise": run_pipeline_known_noise}
 
 
+def topology_stopped(rec: dict[str, Any]) -> bool:
+    """A pipeline run ended by a rule of :data:`TOPOLOGY_RULES`, read from its stop rules (so that a run recorded
+    before a rule joined the list is counted by the list of the report)."""
+    rules = rec.get("stop_rules")
+    return any(r in TOPOLOGY_RULES for r in rules) if isinstance(rules, list) else bool(rec.get("topology_stop"))
+
+
 def run_key(rec: dict[str, Any]) -> tuple[str, int, int, str]:
     return (rec["family"], int(rec["dim"]), int(rec["seed"]), rec["method"])
 
@@ -376,7 +384,7 @@ def cells(runs: list[dict[str, Any]], tuning: Iterable[str]) -> list[Cell]:
 
         pipes = [ms["pipeline"] for ms in ok.values() if "pipeline" in ms]
         ga_median = loss["ga-full"]
-        topo = [p for p in pipes if p.get("topology_stop")]
+        topo = [p for p in pipes if topology_stopped(p)]
         wrong = sum(1 for p in topo if ga_median is not None and p["loss"] > WRONG_FACTOR * max(ga_median, FLOOR))
 
         def noise_ratio(field: str) -> float | None:
@@ -465,8 +473,8 @@ def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str],
         "## Cells",
         "",
         "Loss = f_true(answer) - f* (noise-free), median over seeds. Ratios are medians of per-seed ratios "
-        f"(losses floored at {FLOOR:g}). share = pipeline evaluations / B (median). topo = pipeline runs stopped by a "
-        f"rule other than max-evaluations; wrong = of those, loss > {WRONG_FACTOR:g}x the ga-full median. "
+        f"(losses floored at {FLOOR:g}). share = pipeline evaluations / B (median). topo = pipeline runs ended by a "
+        f"topology verdict ({', '.join(TOPOLOGY_RULES)}); wrong = of those, loss > {WRONG_FACTOR:g}x the ga-full median. "
         "N_L est/true = the last history row's decision noise_level and its noise_local, over the true noise level at "
         "the GA's best point of that row, where the monitor measured (median; noise-free cells have none).",
         "",
@@ -506,7 +514,7 @@ def report(data: dict[str, Any], session: dict[str, Any], tuning: Iterable[str],
             ga = by_cell.get(("ga-full", c.family, c.dim, c.split), {})
             ratio = _median(_ratio(seeds[s]["loss"], ga[s]["loss"]) for s in seeds if s in ga)
             share = _median(seeds[s]["nfev"] / seeds[s]["budget"] for s in seeds)
-            topo = sum(1 for r in seeds.values() if r.get("topology_stop"))
+            topo = sum(1 for r in seeds.values() if topology_stopped(r))
             lines.append(f"| {c.family} | {c.dim} | {_fmt(c.loss['pipeline-noise'])} | {_fmt(c.loss['ga-full'])} | "
                          f"{_fmt(ratio)} | {_fmt(share)} | {topo}/{len(seeds)} |")
     rules: dict[str, int] = {}

@@ -361,6 +361,7 @@ class Pipeline:
         self.stage_runs = 0
         self.face_ridgeline = False  # a fixed box: the one ridgeline to the face was started (or could not be)
         self.agreement_tried = False  # a noise-free run's one test for one basin (0041) was started or skipped
+        self.apart = False  # the test's ascents converged at different points: the polish starts outside them
         self.confirm: dict[str, Any] | None = None
         self.final: BestPoint | None = None
         self.handed: set[int] = set()  # handed out in this session, not told yet (every source)
@@ -429,6 +430,7 @@ class Pipeline:
             "stage_runs": self.stage_runs,
             "face_ridgeline": self.face_ridgeline,
             "agreement_tried": self.agreement_tried,
+            "apart": self.apart,
             "confirm": self.confirm,
             "final": best_to_json(self.final),
             "released": self.released,
@@ -462,6 +464,7 @@ class Pipeline:
         self.stage_runs = int(state["stage_runs"])
         self.face_ridgeline = bool(state.get("face_ridgeline", False))
         self.agreement_tried = bool(state.get("agreement_tried", False))
+        self.apart = bool(state.get("apart", False))
         self.confirm = state.get("confirm")
         self.final = best_from_json(state.get("final"))
         self.released = bool(state.get("released", False))
@@ -596,9 +599,13 @@ class Pipeline:
             return
         decision = host._ga_decision()
         if decision and self.verdicts_off:
-            # after a hand-back whose stage and model missed (0029) no verdict of the data ends the run again; a
-            # limit rule still does, with no new stage in the basin the stage found empty
-            decision = StopDecision(tuple(r for r in decision.reasons if r.rule not in VERDICT_RULES))
+            # after a hand-back whose stage and model missed (0029), or the test for one basin's (0041), no verdict
+            # of the data ends the run again; a limit rule still does, with no new stage in the basin the stage
+            # found empty. The resolution rule is off too: its elite would be the ascents' stencil points, which
+            # agree with their end to the tolerance by construction (on a noisy run it never fires)
+            decision = StopDecision(
+                tuple(r for r in decision.reasons if r.rule not in VERDICT_RULES and r.rule != "resolution-reached")
+            )
             if not decision:
                 self.hold = host.generation
                 self.draining = False
@@ -888,6 +895,7 @@ class Pipeline:
                 ended = stage.best or best_point(self.host.archive, self.host.maximize)
                 if ended is not None:
                     self.kept = [float(v) for v in np.asarray(ended.x, dtype=float)]
+                self.apart = any("spread" in r.figures for r in decision.reasons)
             self.stage, self.spec, self.phase = None, None, Phase.GA
             self.hold = self.host.generation
             self.save()
@@ -1310,7 +1318,7 @@ class Pipeline:
         host = self.host
         left = self._left() or 0
         n = host.space.dim
-        best = best_point(host.archive, host.maximize)
+        best = self._polish_start()
         if self.released or left < n + 1 + len(POLISH_TRIALS) or best is None:
             return False
         # the noise-free N_L (a relative tolerance on the value, like pycma's tolfun): gains below it are none
@@ -1337,6 +1345,25 @@ class Pipeline:
             self.save()
         logger.info("phase stage: quasi-newton polish of a noise-free run, up to %d evaluations", left)
         return True
+
+    def _polish_start(self) -> BestPoint | None:
+        """The polish's start: the best point; after the test for one basin found its ascents' ends apart, the
+        best point outside the test's records. Those ends are converged maxima already, and one of them can
+        outrank a GA point of a better basin that no ascent has climbed (0041)."""
+        host = self.host
+        best = best_point(host.archive, host.maximize)
+        if not self.apart or best is None:
+            return best
+        sign = 1.0 if host.maximize else -1.0
+        rest = [
+            r
+            for r in host.archive.records(status="evaluated")
+            if r.source != AGREEMENT_KIND and r.value is not None and math.isfinite(float(r.value))
+        ]
+        if not rest:
+            return best
+        top = max(rest, key=lambda r: sign * float(r.value))
+        return best_point_near(host.archive, np.asarray(top.x, dtype=float)) or best
 
     def _finish_polish(self) -> None:
         """The noise-free polish ended: its best (never worse than its start) is the answer; what it left of

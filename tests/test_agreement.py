@@ -225,3 +225,36 @@ def test_ascents_that_end_on_the_box_hand_back_for_the_boundary_verdicts():
     st, _ = stage_on(f, [[0.5, 1.0], [-1.0, -1.0]], maximize=False)
     (reason,) = st.stop().reasons
     assert reason.rule == HAND_BACK and "face" in reason.message and st.best.x[0] == pytest.approx(2.0)
+
+
+def test_after_ascents_that_end_apart_the_polish_starts_from_the_best_point_outside_them():
+    # the ascents' converged ends (0.9 and 0.5, exact maxima) outrank a GA point of the higher basin (0.8, not
+    # climbed yet): the polish starts there, or it would stay at a maximum already known (0041)
+    opt = tao_opt.TAOptimizer([(-1, 1)] * 2, seed=0, max_evaluations=400)
+    arch = opt.archive
+    arch.add_evaluated([[0.5, 0.5], [-0.5, 0.2]], [0.8, 0.3], source="ga")
+    arch.add_evaluated([[0.1, -0.6], [0.9, -0.9]], [0.9, 0.5], source=AGREEMENT_KIND)
+    pipe = opt._pipe
+    assert np.allclose(pipe._polish_start().x, [0.1, -0.6])  # before the test ends apart: the best point
+    pipe.apart = True
+    start = pipe._polish_start()
+    assert np.allclose(start.x, [0.5, 0.5]) and start.value == 0.8
+    pipe.apart = False
+    assert pipe.to_json()["apart"] is False and "agreement_tried" in pipe.to_json()
+
+
+def test_after_the_test_hands_back_the_resolution_rule_no_longer_ends_the_run():
+    # the elite of the data after a hand-back is the ascents' stencil around their end, within the tolerance of
+    # it by construction: resolution-reached would end the run there, with the GA's best basin unpolished
+    from tao_opt.stopping.base import StopDecision, StopReason
+
+    opt = tao_opt.TAOptimizer([(-1, 1)] * 2, seed=0, max_evaluations=400)
+    pipe = opt._pipe
+    pipe.kept = [0.0, 0.0]  # verdicts off, as the test's hand-back sets them
+    opt._ga_idle = lambda: True
+    opt._ga_decision = lambda: StopDecision((StopReason("resolution-reached", "converged", {}),))
+    pipe._advance_ga()
+    assert pipe.phase == "ga" and pipe.hold == opt.generation and not pipe.reasons
+    pipe.kept, pipe.hold = None, -1  # verdicts on: the same decision ends the run
+    pipe._advance_ga()
+    assert pipe.phase == "done" and [r.rule for r in pipe.reasons][0] == "resolution-reached"
