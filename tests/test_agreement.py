@@ -258,3 +258,15 @@ def test_after_the_test_hands_back_the_resolution_rule_no_longer_ends_the_run():
     pipe.kept, pipe.hold = None, -1  # verdicts on: the same decision ends the run
     pipe._advance_ga()
     assert pipe.phase == "done" and [r.rule for r in pipe.reasons][0] == "resolution-reached"
+
+
+def test_an_ascent_that_takes_no_step_ends_the_test_without_a_second_one():
+    # a kink at the first start (every stencil point worse, as at a rough objective's spike): no test, the
+    # second ascent is not run
+    def kink(x):
+        return float(np.sum(np.abs(np.asarray(x) - [0.3, -0.2])))
+
+    st, arch = stage_on(kink, [[0.3, -0.2], [-1.0, 1.0]], maximize=False)
+    (reason,) = st.stop().reasons
+    assert reason.rule == HAND_BACK and "took no step" in reason.message and len(st.searches) == 1
+    assert st.best.value == 0.0 and st.n_evaluations < 40

@@ -13,9 +13,10 @@ The ascents (:class:`~tao_opt.stages.quasi_newton.QuasiNewton`, ``hand_back=True
 other, each with an equal share of what the earlier ones left of the stage's budget; the second starts when
 the first has stopped, and reads the archive as it then is. The stage stops with
 
-- ``"local-searches-agree"`` when every ascent converged and their values lie within the tolerance: the
-  verdict;
-- ``"hand-back"`` when an ascent hands back (a rough objective, a climb its budget does not finish), when
+- ``"local-searches-agree"`` when every ascent converged and they end at one point (values within the
+  tolerance, ends within :data:`AGREE_DISTANCE`): the verdict;
+- ``"hand-back"`` when an ascent hands back (a rough objective, a climb its budget does not finish) or
+  takes no step at all (every stencil point worse than its start: a rough objective's spike), when
   the ascents end apart (several maxima), or when one ends on the box's face (a boundary optimum, which the
   boundary verdicts handle): the GA goes on, the ascents' points in the archive.
 
@@ -153,6 +154,16 @@ class QuasiNewtonAgreement:
                     HAND_BACK,
                     f"quasi-newton-agreement: ascent {k} handed back ({handed[0].message})",
                     {"ascent": k, **handed[0].figures},
+                )
+                return
+            if current.n_accepted == 0:
+                # every stencil point worse than the start, and no step taken: on exact values a spike of a rough
+                # objective (a converged solver's numerical noise) looks so, and the ascents would test nothing
+                self._finish(
+                    HAND_BACK,
+                    f"quasi-newton-agreement: ascent {k} took no step (every stencil point is worse than its start: "
+                    "an optimum at the stencil's scale, as a rough objective's spikes are): no test",
+                    {"ascent": k, **decision.reasons[0].figures},
                 )
                 return
             if len(self.searches) < len(self.starts):
