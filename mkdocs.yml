@@ -170,6 +170,7 @@ nav:
       - design/0038-stage-pick-stays-pooled.md
       - design/0039-noise-level-option.md
       - design/0040-reproducible-per-machine.md
+      - design/0041-noise-free-test-for-one-basin.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
