@@ -743,8 +743,10 @@ class Pipeline:
         left = self._left() or 0
         budget = min(2 * int(AGREEMENT_PER_SEARCH * (self.max_evaluations or 0)), left - host.population_size)
         why = None
-        if not self.follow_up or self.max_evaluations is None or self.verdicts_off or self.released:
+        if not self.follow_up or self.max_evaluations is None or self.released:
             why = "no follow-up stage in this run"
+        elif self.verdicts_off:
+            why = "the verdicts of the data are off after a hand-back"
         elif self.stage_runs >= MAX_STAGES:
             why = f"{MAX_STAGES} stages have run"
         elif got is None:
@@ -895,7 +897,7 @@ class Pipeline:
                 ended = stage.best or best_point(self.host.archive, self.host.maximize)
                 if ended is not None:
                     self.kept = [float(v) for v in np.asarray(ended.x, dtype=float)]
-                self.apart = any("spread" in r.figures for r in decision.reasons)
+                self.apart = any(r.figures.get("ends_apart") for r in decision.reasons)
             self.stage, self.spec, self.phase = None, None, Phase.GA
             self.hold = self.host.generation
             self.save()

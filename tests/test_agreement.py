@@ -66,7 +66,7 @@ def test_two_ascents_along_a_curved_valley_reach_one_point_the_verdict():
 def test_ascents_that_end_on_two_peaks_hand_back_with_the_higher_one_as_best():
     st, _ = stage_on(two_peaks, [[-0.45, 0.05], [0.55, -0.05]], maximize=True)
     (reason,) = st.stop().reasons
-    assert reason.rule == HAND_BACK and "several maxima" in reason.message
+    assert reason.rule == HAND_BACK and "several maxima" in reason.message and reason.figures["ends_apart"]
     assert reason.figures["spread"] == pytest.approx(0.4, abs=1e-6)
     assert st.best.value == pytest.approx(1.0, abs=1e-6) and np.allclose(st.best.x, [-0.5, 0.0], atol=1e-4)
 
@@ -143,6 +143,8 @@ def test_the_test_runs_once_and_never_on_a_noisy_objective():
     rules = [s.rule for s in r.stop_reasons]
     assert rules.count("agreement-test") <= 1 and AGREE_RULE not in rules
     assert r.fun == pytest.approx(1.0, abs=1e-6)
+    if "agreement-test" in rules:  # the ascents ended on the two peaks: verdicts off, the polish starts outside
+        assert r.optimizer._pipe.apart and r.optimizer._pipe.verdicts_off
 
 
 def test_no_test_without_a_budget_or_follow_up():

@@ -219,7 +219,7 @@ class QuasiNewtonAgreement:
                 f"{spread:.3g} apart (at most {AGREE_TOLERANCES:g} N_L = {allowed:.3g} is one maximum) and points "
                 f"{end_distance:.3g} of the box's diagonal apart (at most {AGREE_DISTANCE:g}): the elite "
                 "spans several maxima",
-                figures,
+                {**figures, "ends_apart": True},
             )
 
     def _finish(self, rule: str, message: str, figures: dict[str, Any]) -> None:
