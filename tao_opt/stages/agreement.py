@@ -31,11 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from tao_opt.candidate import BestPoint, Candidate
+from tao_opt.candidate import Candidate
 from tao_opt.decisions import WALL_TOLERANCE
-from tao_opt.runcore import batch_pairs, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.stages.base import check_noise_level
+from tao_opt.stages.base import Composite, Stage, check_noise_level
 from tao_opt.stages.gradient import HAND_BACK
 from tao_opt.stages.quasi_newton import QuasiNewton
 from tao_opt.stopping.base import StopDecision, StopReason
@@ -58,7 +57,7 @@ AGREE_DISTANCE = 1e-3
 FIRST_STEP = 1e-3
 
 
-class QuasiNewtonAgreement:
+class QuasiNewtonAgreement(Composite):
     """Quasi-Newton ascents from each start in turn; their ends agree, or the run goes back to the GA.
 
     Args:
@@ -228,6 +227,9 @@ class QuasiNewtonAgreement:
 
     # ------------------------------------------------------------------ ask / tell
 
+    def _parts(self) -> list[Stage]:
+        return list(self.searches)
+
     @property
     def n_evaluations(self) -> int:
         """Results told to all ascents."""
@@ -243,15 +245,6 @@ class QuasiNewtonAgreement:
         self._advance()
         return bool(self._reasons)
 
-    @property
-    def pending(self) -> list[Candidate]:
-        """Asked candidates waiting for a result."""
-        return [c for s in self.searches for c in s.pending]
-
-    def owns(self, id: int) -> bool:
-        """True when ``id`` is a candidate of one of the ascents waiting for a result."""
-        return any(s.owns(int(id)) for s in self.searches)
-
     def ask(self, n: int | None = None) -> list[Candidate]:
         """Up to ``n`` candidates of the current ascent ([] while it waits for results, or once stopped).
 
@@ -264,45 +257,10 @@ class QuasiNewtonAgreement:
             return []
         return self.searches[-1].ask(n)
 
-    def _owner(self, c: Any) -> QuasiNewton:
-        cid = candidate_id(c)
-        for s in self.searches:
-            if s.owns(cid):
-                return s
-        try:
-            self._archive.record(cid)
-        except KeyError:
-            raise KeyError(f"candidate {cid} is unknown to this stage's archive") from None
-        raise ValueError(f"candidate {cid} is not a pending candidate of this {self.name} stage")
-
-    def tell(self, candidate_or_id: Any, value: Any) -> None:
-        """Record one result, or a batch (see :meth:`tao_opt.stages.base.Stage.tell`); a batch is checked whole."""
-        if is_batch(candidate_or_id):
-            pairs = batch_pairs(candidate_or_id, value)
-            owners = [self._owner(c) for c, _ in pairs]
-            values = [coerce_value(v, candidate_id(c)) for c, v in pairs]
-            for s, (c, raw), v in zip(owners, pairs, values):
-                s.tell(c, raw if v is None else v)
-            return
-        self._owner(candidate_or_id).tell(candidate_or_id, value)
-
-    def tell_failure(self, candidate_or_id: Any, reason: str) -> None:
-        """Mark a candidate failed (see :meth:`tao_opt.stages.base.Stage.tell_failure`)."""
-        self._owner(candidate_or_id).tell_failure(candidate_or_id, reason)
-
     def stop(self) -> StopDecision:
         """Falsy while an ascent goes on; then the verdict or the hand-back, with figures."""
         self._advance()
         return StopDecision(tuple(self._reasons))
-
-    @property
-    def best(self) -> BestPoint | None:
-        """The best of the ascents' current centers (by the archive's value there)."""
-        points = [b for s in self.searches if (b := s.best) is not None]
-        if not points:
-            return None
-        sign = 1.0 if self.maximize else -1.0
-        return max(points, key=lambda b: sign * b.value)
 
     def __repr__(self) -> str:
         return (

@@ -25,7 +25,7 @@ from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopReason
 from tao_opt.validation import check_flag, check_int
 
-__all__ = ["Stage"]
+__all__ = ["Stage", "Composite"]
 
 logger = logging.getLogger("tao_opt.stages")
 
@@ -251,6 +251,62 @@ class Stage(ABC):
     def _best_point_at(self, u: np.ndarray) -> BestPoint | None:
         """The cleaned archive point nearest ``u`` (normalised) as a BestPoint (mean of its evaluations)."""
         return best_point_near(self.archive, self.space.denormalize(np.asarray(u, dtype=float)))
+
+
+class Composite:
+    """The ask/tell routing of a stage made of stages that share one archive (several ascents): a result goes to
+    the part that asked its candidate. Subclasses give :meth:`_parts` and ``name``."""
+
+    name: str = "stage"
+
+    def _parts(self) -> Sequence[Stage]:
+        raise NotImplementedError  # pragma: no cover
+
+    @property
+    def pending(self) -> list[Candidate]:
+        """Asked candidates waiting for a result."""
+        return [c for part in self._parts() for c in part.pending]
+
+    def owns(self, id: int) -> bool:
+        """True when ``id`` is a candidate of one of the parts waiting for a result."""
+        return any(part.owns(int(id)) for part in self._parts())
+
+    def _owner(self, c: Any) -> Stage:
+        cid = candidate_id(c)
+        parts = self._parts()
+        for part in parts:
+            if part.owns(cid):
+                return part
+        try:
+            parts[0].archive.record(cid)
+        except KeyError:
+            raise KeyError(f"candidate {cid} is unknown to this stage's archive") from None
+        raise ValueError(f"candidate {cid} is not a pending candidate of this {self.name} stage")
+
+    def tell(self, candidate_or_id: Any, value: Any) -> None:
+        """Record one result, or a batch (see :meth:`Stage.tell`); a batch is checked whole (owners, values)
+        before anything is written."""
+        if is_batch(candidate_or_id):
+            pairs = batch_pairs(candidate_or_id, value)
+            owners = [self._owner(c) for c, _ in pairs]
+            values = [coerce_value(v, candidate_id(c)) for c, v in pairs]
+            for part, (c, raw), v in zip(owners, pairs, values):
+                part.tell(c, raw if v is None else v)  # a failed value keeps its own reason
+            return
+        self._owner(candidate_or_id).tell(candidate_or_id, value)
+
+    def tell_failure(self, candidate_or_id: Any, reason: str) -> None:
+        """Mark a candidate failed (see :meth:`Stage.tell_failure`)."""
+        self._owner(candidate_or_id).tell_failure(candidate_or_id, reason)
+
+    @property
+    def best(self) -> BestPoint | None:
+        """The best of the parts' current points (by the archive's mean value there), or None before any."""
+        points = [b for part in self._parts() if (b := part.best) is not None]
+        if not points:
+            return None
+        sign = 1.0 if getattr(self, "maximize", True) else -1.0
+        return max(points, key=lambda b: sign * b.value)
 
 
 def _contains(wide: SearchSpace, narrow: SearchSpace) -> bool:

@@ -7,10 +7,9 @@ from typing import Any
 
 import numpy as np
 
-from tao_opt.candidate import BestPoint, Candidate
-from tao_opt.runcore import batch_pairs, candidate_id, coerce_value, is_batch
+from tao_opt.candidate import Candidate
 from tao_opt.space import SearchSpace, as_space
-from tao_opt.stages.base import check_noise_level, check_seed
+from tao_opt.stages.base import Composite, Stage, check_noise_level, check_seed
 from tao_opt.stages.gradient import GradientAscent, default_budget
 from tao_opt.stopping.base import StopDecision, StopReason
 from tao_opt.validation import check_flag, check_int
@@ -20,7 +19,7 @@ __all__ = ["MultistartGradientAscent"]
 logger = logging.getLogger("tao_opt.stages.multistart")
 
 
-class MultistartGradientAscent:
+class MultistartGradientAscent(Composite):
     """One :class:`~tao_opt.stages.gradient.GradientAscent` per start, interleaved.
 
     ``ask(n)`` deals candidates round-robin from the ascents that have some to
@@ -94,6 +93,9 @@ class MultistartGradientAscent:
         self._merged: dict[int, StopReason] = {}
         self._turn = 0
 
+    def _parts(self) -> list[Stage]:
+        return list(self.ascents)
+
     @property
     def n_evaluations(self) -> int:
         """Results told to all ascents."""
@@ -149,44 +151,6 @@ class MultistartGradientAscent:
                 idle += 1
         return out
 
-    def owns(self, id: int) -> bool:
-        """True when ``id`` is a candidate of one of the ascents waiting for a result."""
-        return any(a.owns(int(id)) for a in self.ascents)
-
-    def _owner(self, c: Any) -> GradientAscent:
-        cid = candidate_id(c)
-        for a in self.ascents:
-            if a.owns(cid):
-                return a
-        try:
-            self.ascents[0].archive.record(cid)
-        except KeyError:
-            raise KeyError(f"candidate {cid} is unknown to this stage's archive") from None
-        raise ValueError(f"candidate {cid} is not a pending candidate of this multistart stage")
-
-    def tell(self, candidate_or_id: Any, value: Any) -> None:
-        """Record one result, or a batch: any iterable of candidates with as many values (see :meth:`GradientAscent.tell`).
-
-        A batch is checked whole (owners, values) before anything is written.
-        """
-        if is_batch(candidate_or_id):
-            pairs = batch_pairs(candidate_or_id, value)
-            owners = [self._owner(c) for c, _ in pairs]
-            values = [coerce_value(v, c) for c, v in pairs]
-            for a, (c, _), v in zip(owners, pairs, values):
-                a.tell(c, v)
-            return
-        self._owner(candidate_or_id).tell(candidate_or_id, value)
-
-    def tell_failure(self, candidate_or_id: Any, reason: str) -> None:
-        """Mark a candidate failed."""
-        self._owner(candidate_or_id).tell_failure(candidate_or_id, reason)
-
-    @property
-    def pending(self) -> list[Candidate]:
-        """Asked candidates waiting for a result."""
-        return [c for a in self.ascents for c in a.pending]
-
     def stop(self) -> StopDecision:
         """Falsy while some ascent goes on and the total budget lasts; then one reason per ascent."""
         self._merge_check()
@@ -209,15 +173,6 @@ class MultistartGradientAscent:
             for r in d.reasons:
                 reasons.append(StopReason(r.rule, f"ascent {i}: {r.message}", {"ascent": i, **r.figures}))
         return StopDecision(tuple(reasons))
-
-    @property
-    def best(self) -> BestPoint | None:
-        """The best of the ascents' current centers (by the archive's mean value there)."""
-        points = [b for a in self.ascents if (b := a.best) is not None]
-        if not points:
-            return None
-        sign = 1.0 if self.maximize else -1.0
-        return max(points, key=lambda b: sign * b.value)
 
     @property
     def centers(self) -> list[np.ndarray]:
