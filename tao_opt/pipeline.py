@@ -137,9 +137,9 @@ POLISH_KIND = "quasi-newton"
 #: The noise-free test for one basin (design record 0041), when the GA's rule ``agreement-test``
 #: (:class:`~tao_opt.stopping.OneBasinTest`) says it is due: quasi-Newton ascents from the best point and from
 #: the elite point farthest from it (the best AGREEMENT_ELITE_SHARE of the cleaned points, at least 2 (N + 1)),
-#: each with at most AGREEMENT_PER_SEARCH of the budget (and together at most what is left but one generation,
-#: the polish's reserve included: their ends are polished points); they end at one point (the verdict), or the GA
-#: goes on. The starts must lie AGREEMENT_MIN_SPREAD of the box's diagonal apart: an elite packed closer cannot
+#: together at most 2 AGREEMENT_PER_SEARCH of the budget and what is left but one generation (the polish's reserve
+#: included: their ends are polished points), the first ascent half of it, the second what the first left; they
+#: end at one point (the verdict), or the GA goes on. The starts must lie AGREEMENT_MIN_SPREAD of the box's diagonal apart: an elite packed closer cannot
 #: show a second basin. A quarter of the budget per ascent is about 50 BFGS iterations at N = 5.
 AGREEMENT_KIND = "quasi-newton-agreement"
 AGREEMENT_RULE = "agreement-test"
@@ -724,11 +724,10 @@ class Pipeline:
             return None
         order = np.argsort(-merged.y if host.maximize else merged.y, kind="stable")
         elite = order[: max(int(AGREEMENT_ELITE_SHARE * merged.y.size), 2 * (n + 1))]
-        U = host.space.normalize(merged.X[elite])
-        d = np.linalg.norm(U - U[0], axis=1)
-        far = int(np.argmax(d))
         best = best_point(host.archive, host.maximize)
         first = merged.X[elite[0]] if best is None else np.asarray(best.x, dtype=float)
+        d = np.linalg.norm(host.space.normalize(merged.X[elite]) - host.space.normalize(first), axis=1)
+        far = int(np.argmax(d))
         pts = host.space.clip(np.array([first, merged.X[elite[far]]]))
         return pts, float(d[far]) / math.sqrt(n)
 
@@ -738,6 +737,7 @@ class Pipeline:
         within :data:`AGREEMENT_MIN_SPREAD` of the diagonal, or with too little budget left."""
         host = self.host
         self.agreement_tried = True
+        self.draining = False  # steady-state: the candidates the test waited for are in
         n = host.space.dim
         got = self._agreement_starts()
         left = self._left() or 0

@@ -272,3 +272,64 @@ def test_an_ascent_that_takes_no_step_ends_the_test_without_a_second_one():
     (reason,) = st.stop().reasons
     assert reason.rule == HAND_BACK and "took no step" in reason.message and len(st.searches) == 1
     assert st.best.value == 0.0 and st.n_evaluations < 40
+
+
+def test_steady_state_with_evaluations_in_flight_goes_on_after_the_test():
+    # four evaluations out at a time, the oldest finishing first: the test waited for the GA's candidates still
+    # out, and its hand-back used to leave the GA waiting forever (the run neither asked nor stopped)
+    def rb(x):
+        return rosenbrock(np.asarray(x) / 2.0)
+
+    for seed in (1, 3):
+        opt = tao_opt.TAOptimizer([(-5, 5)] * 2, seed=seed, maximize=False, max_evaluations=750, mode="steady-state")
+        out, idle = [], 0
+        while not opt.stop() and idle < 50:
+            out += opt.ask(4 - len(out)) if len(out) < 4 else []
+            if not out:
+                idle += 1
+                continue
+            c = out.pop(0)
+            opt.tell(c, rb(c.x))
+        assert opt.stop() and opt.n_evaluations <= 750
+        assert "agreement-test" in opt.stop().rules and opt.best.value - 1.0 < 1e-6
+
+
+def test_a_steady_state_run_resumed_after_the_test_rebuilds_the_population_from_the_ga_alone(tmp_path):
+    # the live population holds only the GA's records; rebuilt from every record, it was the ascents' stencil
+    def rb(x):
+        return rosenbrock(np.asarray(x) / 2.0)
+
+    def run(path, cut=None):
+        opt = tao_opt.TAOptimizer([(-5, 5)] * 2, seed=2, maximize=False, archive=str(path), max_evaluations=750,
+                                  mode="steady-state")  # fmt: skip
+        told = opt.n_evaluations
+        while not opt.stop():
+            for c in opt.ask(1):
+                opt.tell(c, rb(c.x))
+                told += 1
+                if cut is not None and told >= cut:
+                    opt.archive.close()
+                    return None
+        rows = [(r.id, tuple(r.x), r.status, r.value, r.source) for r in opt.archive.records()]
+        opt.archive.close()
+        return rows
+
+    reference = run(tmp_path / "ref.sqlite")
+    test = [row[0] for row in reference if row[4] == AGREEMENT_KIND]
+    assert test and test[-1] < len(reference) - 50  # the GA went on after the test
+    for cut in (test[0] + 5, test[-1] + 20):
+        path = tmp_path / f"cut{cut}.sqlite"
+        assert run(path, cut) is None
+        assert run(path) == reference
+
+
+def test_only_the_better_end_on_the_face_makes_a_boundary_case():
+    # the better ascent ends at an interior peak, the other on the face: ends apart, not a boundary optimum
+    def f(x):
+        x = np.asarray(x, dtype=float)
+        return float(np.exp(-4 * np.sum((x - [-1.0, 0.0]) ** 2)) + 0.5 * np.exp(-2 * (x[0] - 2.0) ** 2 - 4 * x[1] ** 2))
+
+    st, _ = stage_on(f, [[-0.9, 0.1], [1.4, 0.2]], maximize=True)
+    (reason,) = st.stop().reasons
+    assert reason.rule == HAND_BACK and reason.figures["ends_apart"] and not reason.figures.get("on_face")
+    assert st.best.value == pytest.approx(1.0, abs=1e-6)

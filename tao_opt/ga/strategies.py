@@ -331,8 +331,10 @@ class SteadyState:
         return ids
 
     def _best_evaluated(self) -> list[ops.Individual]:
+        """The population a resumed run rebuilds: the best of the GA's own evaluated records, as the live
+        population holds only those (a stage's points and prior data never join it)."""
         archive = self.host.archive
-        ids = [r.id for r in archive.records(status="evaluated") if r.source not in NOT_SELECTED]
+        ids = [r.id for r in archive.records(status="evaluated", source=GA_SOURCE)]
         return ops.select_best(self.host._individuals(ids), self.host.population_size)
 
 

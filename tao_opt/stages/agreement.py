@@ -17,8 +17,9 @@ the first has stopped, and reads the archive as it then is. The stage stops with
   tolerance, ends within :data:`AGREE_DISTANCE`): the verdict;
 - ``"hand-back"`` when an ascent hands back (a rough objective, a climb its budget does not finish) or
   takes no step at all (every stencil point worse than its start: a rough objective's spike), when
-  the ascents end apart (several maxima), or when one ends on the box's face (a boundary optimum, which the
-  boundary verdicts handle): the GA goes on, the ascents' points in the archive.
+  the ascents end apart (several maxima), or when the better one ends on the box's face (a boundary optimum,
+  which the boundary verdicts handle): the GA goes on, the ascents' points in the archive. An ascent that
+  does not hand back counts as converged: its last step gained at most the tolerance.
 
 Its ``best`` is the best of the ascents' current centers, never worse than the best start.
 """
@@ -193,13 +194,14 @@ class QuasiNewtonAgreement(Composite):
             "end_distance": end_distance,
             "n_evaluations": self.n_evaluations,
         }
-        on_face = bool(np.any((U <= WALL_TOLERANCE) | (U >= 1.0 - WALL_TOLERANCE)))
+        top = int(np.argmax(signed))
+        on_face = bool(np.any((U[top] <= WALL_TOLERANCE) | (U[top] >= 1.0 - WALL_TOLERANCE)))
         if on_face:
             # an optimum the box cuts off is the boundary verdicts' (ridgeline, expand-bounds), not one interior basin
             self._finish(
                 HAND_BACK,
-                "quasi-newton-agreement: hands the run back to the GA: an ascent ended on the box's face (the "
-                "optimum may lie beyond it)",
+                "quasi-newton-agreement: hands the run back to the GA: the better ascent ended on the box's face "
+                "(the optimum may lie beyond it)",
                 {**figures, "on_face": True},
             )
             return

@@ -4,9 +4,10 @@ On a deterministic objective (exact repeats, or the user's ``noise_level=0``) wh
 no verdict of the data comes: the basin fit misses and the graph of a sparse sample counts spurious maxima
 along a curved floor (0032). Exact values allow another test: quasi-Newton ascents from two distant points of
 the elite that end at one point (:class:`~tao_opt.stages.agreement.QuasiNewtonAgreement`). This rule says when:
-once the run has spent ``share`` of its budget. The pipeline runs the test once; when the test cannot run
-(follow-up off, an elite too packed to show a second basin, too little budget left) or its ascents end apart,
-the GA goes on and the rule is not asked again.
+once the run has spent ``share`` of its budget. The pipeline runs the test once. When the test cannot run
+(follow-up off, an elite too packed to show a second basin, too little budget left) or hands back (ends apart,
+an ascent that hands back or takes no step), the GA goes on, and the pipeline ignores this rule's later
+reasons (it is still checked each generation). The rule alone never ends a run.
 """
 
 from __future__ import annotations
