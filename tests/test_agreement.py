@@ -50,6 +50,27 @@ def stage_on(f, starts, *, maximize, budget=600, bounds=((-2, 2), (-2, 2))):
     return st, arch
 
 
+def valley_run(path, *, mode="generational", cut=None):
+    """The noise-free valley run of the resume tests on an SQLite archive: its records, or None when cut after
+    ``cut`` tells (counted over the whole run, resumed or not)."""
+    opt = tao_opt.TAOptimizer([(-5, 5)] * 2, seed=2, maximize=False, archive=str(path), max_evaluations=750,
+                              mode=mode)  # fmt: skip
+    told = opt.n_evaluations
+    while not opt.stop():
+        cs = opt.ask(1 if mode == "steady-state" else None)
+        if not cs:
+            break
+        for c in cs:
+            opt.tell(c, rosenbrock(np.asarray(c.x) / 2.0))
+            told += 1
+            if cut is not None and told >= cut:
+                opt.archive.close()
+                return None
+    rows = [(r.id, tuple(r.x), r.status, r.value, r.source) for r in opt.archive.records()]
+    opt.archive.close()
+    return rows
+
+
 def test_two_ascents_along_a_curved_valley_reach_one_point_the_verdict():
     # starts 1.1 apart on the valley's floor (loss 0.23 and 0.81): both ascents reach the minimum 1.0 to 1e-8
     st, arch = stage_on(rosenbrock, [[0.5, 0.26], [-0.7, 0.5]], maximize=False)
@@ -163,32 +184,13 @@ def test_no_test_without_a_budget_or_follow_up():
 
 
 def test_a_run_interrupted_during_the_test_resumes_to_the_same_archive(tmp_path):
-    def rb(x):
-        return rosenbrock(np.asarray(x) / 2.0)
-
-    def run(path, stop_after=None):
-        opt = tao_opt.TAOptimizer([(-5, 5)] * 2, seed=2, maximize=False, archive=str(path), max_evaluations=750)
-        told = 0
-        while not opt.stop():
-            cs = opt.ask()
-            if not cs:
-                break
-            for c in cs:
-                opt.tell(c, rb(c.x))
-                told += c.id >= 0 and opt.phase == "stage"
-                if stop_after is not None and told >= stop_after:
-                    opt.archive.close()
-                    return None
-        rows = [(r.id, tuple(r.x), r.status, r.value, r.source) for r in opt.archive.records()]
-        opt.archive.close()
-        return rows
-
-    reference = run(tmp_path / "ref.sqlite")
-    assert any(row[4] == AGREEMENT_KIND for row in reference)
-    for k in (1, 5, 40):
-        path = tmp_path / f"cut{k}.sqlite"
-        assert run(path, stop_after=k) is None
-        assert run(path) == reference
+    reference = valley_run(tmp_path / "ref.sqlite")
+    test = [row[0] for row in reference if row[4] == AGREEMENT_KIND]
+    assert test
+    for cut in (test[0] + 1, test[0] + 5, test[0] + 40):  # in the first ascent's stencil, later in the stage
+        path = tmp_path / f"cut{cut}.sqlite"
+        assert valley_run(path, cut=cut) is None
+        assert valley_run(path) == reference
 
 
 def test_the_rule_asks_only_noise_free_runs_with_a_budget_and_checks_its_share():
@@ -296,31 +298,13 @@ def test_steady_state_with_evaluations_in_flight_goes_on_after_the_test():
 
 def test_a_steady_state_run_resumed_after_the_test_rebuilds_the_population_from_the_ga_alone(tmp_path):
     # the live population holds only the GA's records; rebuilt from every record, it was the ascents' stencil
-    def rb(x):
-        return rosenbrock(np.asarray(x) / 2.0)
-
-    def run(path, cut=None):
-        opt = tao_opt.TAOptimizer([(-5, 5)] * 2, seed=2, maximize=False, archive=str(path), max_evaluations=750,
-                                  mode="steady-state")  # fmt: skip
-        told = opt.n_evaluations
-        while not opt.stop():
-            for c in opt.ask(1):
-                opt.tell(c, rb(c.x))
-                told += 1
-                if cut is not None and told >= cut:
-                    opt.archive.close()
-                    return None
-        rows = [(r.id, tuple(r.x), r.status, r.value, r.source) for r in opt.archive.records()]
-        opt.archive.close()
-        return rows
-
-    reference = run(tmp_path / "ref.sqlite")
+    reference = valley_run(tmp_path / "ref.sqlite", mode="steady-state")
     test = [row[0] for row in reference if row[4] == AGREEMENT_KIND]
     assert test and test[-1] < len(reference) - 50  # the GA went on after the test
     for cut in (test[0] + 5, test[-1] + 20):
         path = tmp_path / f"cut{cut}.sqlite"
-        assert run(path, cut) is None
-        assert run(path) == reference
+        assert valley_run(path, mode="steady-state", cut=cut) is None
+        assert valley_run(path, mode="steady-state") == reference
 
 
 def test_only_the_better_end_on_the_face_makes_a_boundary_case():
