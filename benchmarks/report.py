@@ -127,7 +127,6 @@ def git_info(root: Path | None = None) -> str:
     return f"{commit} (dirty)" if dirty else commit
 
 
-
 def cpu_model() -> str:
     """The CPU's model name (``/proc/cpuinfo``; else ``platform.processor()``): the linear algebra's kernels,
     and so the last bits of a run's fits, depend on it (design record 0040)."""
@@ -138,6 +137,7 @@ def cpu_model() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
+
 
 def machine_info() -> dict[str, str]:
     """Platform, CPU count and the versions that matter for timings."""

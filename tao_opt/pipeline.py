@@ -80,7 +80,9 @@ from tao_opt.stages.multistart import MultistartGradientAscent
 from tao_opt.stages.quasi_newton import TRIALS as POLISH_TRIALS  # the evaluations of one line search
 from tao_opt.stages.quasi_newton import QuasiNewton
 from tao_opt.stages.ridgeline import RidgelineExtrapolation
+from tao_opt.stopping.agreement import OneBasinTest
 from tao_opt.stopping.base import StopDecision, StopReason
+from tao_opt.stopping.resolution import ResolutionConvergence
 from tao_opt.topology.duplicates import near_rows
 from tao_opt.topology.regression import noise_sd_from_level, quadratic_optimum
 from tao_opt.validation import check_int, check_number
@@ -142,7 +144,7 @@ POLISH_KIND = "quasi-newton"
 #: end at one point (the verdict), or the GA goes on. The starts must lie AGREEMENT_MIN_SPREAD of the box's diagonal apart: an elite packed closer cannot
 #: show a second basin. A quarter of the budget per ascent is about 50 BFGS iterations at N = 5.
 AGREEMENT_KIND = "quasi-newton-agreement"
-AGREEMENT_RULE = "agreement-test"
+AGREEMENT_RULE = OneBasinTest.name
 AGREEMENT_PER_SEARCH = 0.25
 AGREEMENT_MIN_SPREAD = 0.1
 AGREEMENT_ELITE_SHARE = 0.25
@@ -598,32 +600,26 @@ class Pipeline:
         if host.generation <= self.hold:
             return
         decision = host._ga_decision()
-        if decision and self.verdicts_off:
+        if decision:
             # after a hand-back whose stage and model missed (0029), or the test for one basin's (0041), no verdict
             # of the data ends the run again; a limit rule still does, with no new stage in the basin the stage
             # found empty. The resolution rule is off too: its elite would be the ascents' stencil points, which
             # agree with their end to the tolerance by construction (on a noisy run it never fires)
-            decision = StopDecision(
-                tuple(r for r in decision.reasons if r.rule not in VERDICT_RULES and r.rule != "resolution-reached")
-            )
-            if not decision:
-                self.hold = host.generation
-                self.draining = False
-                return
-        if decision and any(r.rule == AGREEMENT_RULE for r in decision.reasons):
-            others = tuple(r for r in decision.reasons if r.rule != AGREEMENT_RULE)
-            if not others and idle and not self.agreement_tried:
-                if self._start_agreement(decision.reasons[0]):
+            muted = (*VERDICT_RULES, ResolutionConvergence.name) if self.verdicts_off else ()
+            heard = tuple(r for r in decision.reasons if r.rule not in muted)
+            if heard and all(r.rule == AGREEMENT_RULE for r in heard) and not self.agreement_tried:
+                if not idle:
+                    self.draining = True  # steady-state: the test starts once the candidates still out are in
                     return
-            if not others and not idle and not self.agreement_tried:
-                self.draining = True  # steady-state: the test starts once the candidates still out are in
-                return
-            # tried once (or it cannot run): the rule is not heard again, the GA goes on
-            decision = StopDecision(others)
-            if not decision:
+                if self._start_agreement(heard[0]):
+                    return
+            # the test's rule is heard once (tried, or it cannot run): then the GA goes on
+            heard = tuple(r for r in heard if r.rule != AGREEMENT_RULE)
+            if not heard:
                 self.hold = host.generation
                 self.draining = False
                 return
+            decision = StopDecision(heard)
         self.draining = bool(decision) and not idle  # steady-state: wait for the candidates still out
         if not decision or not idle:
             return
