@@ -567,7 +567,7 @@ class Pipeline:
     def advance(self) -> None:
         """Move to the next phase while the current one is over (bounded: each pass ends a phase)."""
         for _ in range(2 * MAX_STAGES + 8):
-            before = (self.phase, self.stage_runs, self.expansions)
+            before = self._progress()
             if self.phase == Phase.DONE:
                 return
             if self.phase == Phase.GA:
@@ -578,8 +578,14 @@ class Pipeline:
                 self._advance_confirm()
             if self.phase != Phase.DONE and self.room() == 0 and not self.handed and not self._waiting():
                 self._end_for_budget()
-            if (self.phase, self.stage_runs, self.expansions) == before:
+            if self._progress() == before:
                 return
+
+    def _progress(self) -> tuple[Any, ...]:
+        """What a pass of :meth:`advance` may change: one more pass follows any change, so that a step that
+        only releases the final reserve (``released``) or records a reason is followed by the phase it leads to
+        before ``stop()`` answers (a stale "go on" with nothing left to ask would stall a caller's loop)."""
+        return (self.phase, self.stage_runs, self.expansions, self.released, len(self.reasons))
 
     def _advance_ga(self) -> None:
         host = self.host

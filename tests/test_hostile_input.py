@@ -484,3 +484,25 @@ def test_the_final_answer_is_the_evaluated_point_itself():
     X, y = r.optimizer.archive.evaluated_arrays()
     assert any(np.array_equal(row, r.x) for row in X)
     assert f(r.x) == r.fun
+
+
+def test_a_released_final_reserve_never_leaves_stop_false_with_nothing_to_ask():
+    """A small budget whose GA share ends, releases the final reserve and then ends the run: stop() must say so
+    in the same call (a stale "go on" made minimize's loop raise with nothing to ask, found by fuzzing)."""
+    from tao_opt import minimize
+
+    def f(x):
+        return float((4 * np.asarray(x)[0] - 3) ** 2)
+
+    result = minimize(f, [(0.0, 1.0)], max_evaluations=44, seed=1, population_size=10)
+    assert abs(result.x[0] - 0.75) < 0.05 and result.nfev <= 44
+
+    opt = TAOptimizer([(0.0, 1.0)], max_evaluations=44, seed=1, population_size=10, maximize=False)
+    for _ in range(100):
+        if opt.stop():
+            break
+        candidates = opt.ask()
+        assert candidates, f"stop() was false but ask() gave nothing (phase {opt.phase}, {opt.n_evaluations} told)"
+        for c in candidates:
+            opt.tell(c, f(c.x))
+    assert opt.stop() and opt.n_evaluations <= 44
