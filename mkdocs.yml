@@ -171,6 +171,7 @@ nav:
       - design/0039-noise-level-option.md
       - design/0040-reproducible-per-machine.md
       - design/0041-noise-free-test-for-one-basin.md
+      - design/0042-stage-points-stay-in-the-selection.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
