@@ -56,10 +56,9 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from tao_opt.analysis import noise_free_tolerance
-from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 from tao_opt.topology.basin import LOCAL_METHODS
 from tao_opt.topology.regression import local_regression, noise_sd_from_level
-from tao_opt.validation import check_int, check_number
+from tao_opt.validation import check_int, check_noise_level, check_number
 
 __all__ = [
     "Recommendation",
@@ -400,14 +399,7 @@ def _check_options(noise_multiple: Any, curve: Any, max_multistart: Any, min_poi
         raise ValueError(f"curve must be one of {CURVES}, got {curve!r}")
     check_int("max_multistart", max_multistart, minimum=2)
     check_int("min_points", min_points, minimum=1, allow_none=True)
-    if noise_level is not None and (
-        isinstance(noise_level, bool)
-        or not isinstance(noise_level, (int, float, np.floating))
-        or not (math.isfinite(float(noise_level)) and 0 <= noise_level <= MAX_OBJECTIVE_MAGNITUDE)
-    ):
-        raise ValueError(
-            f"noise_level must be a number in [0, {MAX_OBJECTIVE_MAGNITUDE:g}] (0: noise-free) or None, got {noise_level!r}"
-        )
+    check_noise_level(noise_level)
 
 
 def landscape_facts(

@@ -1025,12 +1025,44 @@ def test_a_noise_level_beyond_the_value_bound_is_refused_where_it_would_overflow
     # RuntimeWarnings, an infinite eps and LAPACK's "DLASCL illegal value" on stderr before
     with pytest.raises(ValueError, match="noise_level must be at most 1e"):
         analyze(X, y, noise_level=1e300)
-    with pytest.raises(ValueError, match=r"noise_level must be a number in \[0, 1e\+150\]"):
+    with pytest.raises(ValueError, match=r"noise_level must be a finite number >= 0 and <= 1e\+150 or None"):
         recommend(analyze(X, y), noise_level=1e308)
     with pytest.raises(ValueError, match="overflows float64"):  # figures["eps"] was inf
         recommend(analyze(X, y), noise_multiple=1e308, noise_level=1e10)
     archive = tao_opt.Archive()
     archive.add_evaluated(X, y)
-    with pytest.raises(ValueError, match="noise_level must be a number"):
+    with pytest.raises(ValueError, match="noise_level must be a finite number"):
         GradientAscent([0.5, 0.5], archive=archive, space=tao_opt.SearchSpace.from_bounds([(0, 1)] * 2),
                        noise_level=1e300)
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), True, "0.1", 1e151])
+def test_every_entry_point_refuses_a_bad_noise_level_with_the_same_message(bad):
+    from tao_opt.decisions import recommend
+    from tao_opt.monitor import TopologyMonitor
+    from tao_opt.stages import GradientAscent
+
+    X = np.random.default_rng(0).uniform(0, 1, (40, 2))
+    y = -np.sum(X**2, axis=1)
+    archive = tao_opt.Archive()
+    archive.add_evaluated(X, y)
+    space = tao_opt.SearchSpace.from_bounds([(0, 1)] * 2)
+    message = r"noise_level must be a finite number >= 0 and <= 1e\+150 or None, got "
+    for build in (
+        lambda: TAOptimizer([(0, 1)] * 2, noise_level=bad),
+        lambda: TopologyMonitor(noise_level=bad),
+        lambda: recommend(analyze(X, y), noise_level=bad),
+        lambda: GradientAscent([0.5, 0.5], archive=archive, space=space, noise_level=bad),
+    ):
+        with pytest.raises(ValueError, match=message):
+            build()
+
+
+def test_a_numpy_integer_noise_level_is_a_number_everywhere():
+    from tao_opt.decisions import recommend
+
+    X = np.random.default_rng(0).uniform(0, 1, (40, 2))
+    y = -np.sum(X**2, axis=1)
+    # recommend() refused numpy integers while the optimizer and the monitor took them
+    assert recommend(analyze(X, y), noise_level=np.int64(0)) is not None
+    assert TAOptimizer([(0, 1)] * 2, noise_level=np.int64(0)).noise_level == 0.0

@@ -11,7 +11,6 @@ non-finite value) and, when the whole batch is in, calls the stage's
 from __future__ import annotations
 
 import logging
-import math
 from abc import ABC, abstractmethod
 from typing import Any, Sequence
 
@@ -19,11 +18,12 @@ import numpy as np
 
 from tao_opt.archive import Archive
 from tao_opt.candidate import BestPoint, Candidate
-from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE, unusable_value_reason
+from tao_opt.evaluation import unusable_value_reason
 from tao_opt.runcore import batch_pairs, best_point_near, candidate_id, coerce_value, is_batch
 from tao_opt.space import SearchSpace, as_space
 from tao_opt.stopping.base import StopDecision, StopReason
 from tao_opt.validation import check_flag, check_int
+from tao_opt.validation import check_noise_level as check_level
 
 __all__ = ["Stage", "Composite"]
 
@@ -319,22 +319,14 @@ def _contains(wide: SearchSpace, narrow: SearchSpace) -> bool:
 
 
 def check_noise_level(noise_level: Any) -> float:
-    """A stage's ``noise_level`` as a float (None: 0).
+    """A stage's ``noise_level`` as a float (None: 0), by the library's one rule
+    (:func:`tao_opt.validation.check_noise_level`).
 
     Raises:
         ValueError: a bool, a non-number, a negative, non-finite or above 1e150 value (the message names it).
     """
-    if noise_level is None:
-        return 0.0
-    if (
-        isinstance(noise_level, (bool, np.bool_))
-        or not isinstance(noise_level, (int, float, np.integer, np.floating))
-        or not (math.isfinite(float(noise_level)) and 0 <= noise_level <= MAX_OBJECTIVE_MAGNITUDE)
-    ):
-        raise ValueError(
-            f"noise_level must be a number in [0, {MAX_OBJECTIVE_MAGNITUDE:g}] or None, got {noise_level!r}"
-        )
-    return float(noise_level)
+    level = check_level(noise_level)
+    return 0.0 if level is None else level
 
 
 def check_seed(seed: Any, *, generator: bool = True) -> Any:
