@@ -74,7 +74,9 @@ def reference(tmp_path_factory):
 
 
 @GA_GROUP
-@pytest.mark.parametrize("kill_at", [1, 8, 9, 40])  # first tell, a generation's last and next's first, late
+# first tell, a generation's last and next's first, late, and the GA's last (63: its row is committed, the stage it
+# recommends is not started yet: a resume must end the GA phase on the same verdict, not on an analysis made again)
+@pytest.mark.parametrize("kill_at", [1, 8, 9, 40, 63])
 def test_killed_at_a_tell_count_resumes_to_the_same_archive(reference, tmp_path, kill_at):
     script, expected = reference
     path = tmp_path / "run.sqlite"

@@ -572,19 +572,22 @@ class TAOptimizer:
         )
 
     def _advice(self) -> Advice | None:
-        """The verdict the GA phase ends on: the monitor's last advice (recomputed from the archive
-        after a resume, on the same data the last row was made from); None without a monitor."""
+        """The verdict the GA phase ends on: the monitor's last advice (after a resume, the one stored
+        with the last row; recomputed from the archive, on the same data the last row was made from,
+        for an archive that stored none); None without a monitor."""
         if self.monitor is None:
             return None
         advice = getattr(self.monitor, "last_advice", None)
         if advice is None:
-            merged = self.archive.cleaned()
-            if merged.y.size == 0:
+            # the raw rows, as generation_row gives them: the cleaned points hold no repeat, so the noise
+            # level measured from the repeats (the monitor's replicates) would be missing
+            X, y = self.archive.evaluated_arrays()
+            if y.size == 0:
                 return None
             saved = _monitor_state(self.monitor)  # the analysis again must not move the monitor's warm start
             try:
                 self.monitor.diagnose(
-                    merged.X, merged.y, space=self.space, maximize=self.maximize, generation=max(0, self.generation - 1)
+                    X, y, space=self.space, maximize=self.maximize, generation=max(0, self.generation - 1)
                 )
             except (ArithmeticError, np.linalg.LinAlgError) as exc:  # as in generation_row: no verdict
                 logger.warning("the topological analysis failed (%s: %s); no recommendation", type(exc).__name__, exc)
@@ -670,6 +673,7 @@ class TAOptimizer:
         self._rng.load_json(stored.pop("random"))
         self._state = GAState(**stored)
         _restore_monitor(self.monitor, self._state.monitor)
+        _restore_advice(self.monitor, self._state.advice)
         self._strategy.restore(ga_records)
         pending = [r.id for r in ga_records if r.status == "pending"]
         if pending:
@@ -728,6 +732,7 @@ class TAOptimizer:
     def _complete_generation(self) -> None:
         row = self._diagnose()
         self._state.monitor = _monitor_state(self.monitor)
+        self._state.advice = _advice_state(self.monitor)  # committed with the row it was made from
         self._strategy.select()
         self._state.generation += 1
         replicates = self._strategy.replicates_after(row)
@@ -983,6 +988,26 @@ def _restore_monitor(monitor: Any, state: Any) -> None:
         monitor.set_state(state)
     elif isinstance(state, dict) and "last_barrier" in state and hasattr(monitor, "_last_barrier"):
         monitor._last_barrier = np.array(state["last_barrier"], dtype=float)
+
+
+def _advice_state(monitor: Any) -> Any:
+    """The monitor's last advice as JSON (None without one)."""
+    advice = getattr(monitor, "last_advice", None)
+    return advice.to_dict() if isinstance(advice, Advice) else None
+
+
+def _restore_advice(monitor: Any, state: Any) -> None:
+    """The inverse of :func:`_advice_state`: the verdict of the last row, as the uninterrupted run holds it."""
+    if monitor is None or not isinstance(state, dict) or not hasattr(monitor, "last_advice"):
+        return
+    monitor.last_advice = Advice(
+        recommendation=state["recommendation"],
+        text=state["text"],
+        figures=dict(state["figures"]),
+        starts=[int(i) for i in state["starts"]],
+        direction=None if state["direction"] is None else np.array(state["direction"], dtype=float),
+        start_points=None if state["start_points"] is None else np.array(state["start_points"], dtype=float),
+    )
 
 
 def _candidate(record: Record) -> Candidate:

@@ -61,6 +61,9 @@ class GAState:
     replacements: int = 0  # failed candidates replaced in the current generation
     told_in_generation: int = 0  # steady-state: results told since the last generation mark
     monitor: Any = None  # the monitor's warm start for the next analysis, JSON
+    # the monitor's verdict on the last row (Advice.to_dict()): the GA phase ends on it, so a run resumed
+    # between that row's commit and the next phase's must not analyse again to get it
+    advice: Any = None
     replicates: list[list[float]] | None = None  # steady-state: the last row's replicate points, not asked yet
 
     def to_json(self, rng: ops.OwnRandom) -> dict[str, Any]:
