@@ -172,6 +172,7 @@ nav:
       - design/0040-reproducible-per-machine.md
       - design/0041-noise-free-test-for-one-basin.md
       - design/0042-stage-points-stay-in-the-selection.md
+      - design/0043-no-ascent-on-a-packed-elite.md
   - API reference:
       - api/index.md
   - Changelog: changelog.md
