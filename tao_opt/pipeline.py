@@ -501,6 +501,8 @@ class Pipeline:
             if self.phase == Phase.GA:
                 out = [] if self.draining else self.host._ga_ask(n)
             elif self.phase == Phase.STAGE:
+                archive = self.host.archive
+                self._reissue = [c for c in self._reissue if archive.record(c.id).status == "pending"]
                 out = self._reissue[:n] if n is not None else list(self._reissue)
                 self._reissue = self._reissue[len(out) :]
                 if n is None or len(out) < n:
@@ -557,6 +559,13 @@ class Pipeline:
                 self.host.archive.set_value(record.id, value)
         self.host._n_evaluations += 1
         self.handed.discard(record.id)
+        if self._reissue:  # a candidate asked before a resume, told before it was handed out again
+            self._reissue = [c for c in self._reissue if c.id != record.id]
+
+    def outstanding(self) -> set[int]:
+        """Ids of the candidates of this phase that wait for a result: those handed out in this session and a
+        resumed stage's candidates asked before the resume (not handed out again yet)."""
+        return self.handed | {c.id for c in self._reissue}
 
     # ------------------------------------------------------------------ the transitions
 
@@ -776,7 +785,12 @@ class Pipeline:
             "noise": noise,
             "deterministic": True,
         }
-        stage = build_stage(spec, archive=host.archive, space=host.space, maximize=host.maximize)
+        try:
+            stage = build_stage(spec, archive=host.archive, space=host.space, maximize=host.maximize)
+        except ValueError as exc:  # e.g. a duplicate_tol so wide that no stencil fits in the box: the GA goes on
+            logger.warning("the test for one basin cannot start (%s): the GA goes on", exc)
+            self.save()
+            return False
         note = StopReason(
             due.rule,
             f"{due.message} (from the best point and from the elite point {spread:.3g} of the box's diagonal away, "

@@ -317,3 +317,47 @@ def test_only_the_better_end_on_the_face_makes_a_boundary_case():
     (reason,) = st.stop().reasons
     assert reason.rule == HAND_BACK and reason.figures["ends_apart"] and not reason.figures.get("on_face")
     assert st.best.value == pytest.approx(1.0, abs=1e-6)
+
+
+def test_stage_candidates_asked_before_a_resume_and_told_after_it_are_not_handed_out_again(tmp_path):
+    """Found by fuzzing: a resumed stage handed its candidates of before the resume out again although they had
+    been told directly (as the guide allows), and telling them again raised "already told"; ``pending`` did
+    not list them after the resume."""
+    path = tmp_path / "run.sqlite"
+    kw = dict(max_evaluations=600, seed=1, population_size=20, archive=path, maximize=False)
+    opt = tao_opt.TAOptimizer([(-2, 2), (-2, 2)], **kw)
+    for _ in range(600):  # bounded: the test is due at 300 evaluations
+        if opt.stage is not None and opt.stage.name == AGREEMENT_KIND and opt.stage.n_evaluations >= 10:
+            break
+        assert not opt.stop(), "the run ended before the test for one basin"
+        for c in opt.ask():
+            opt.tell(c, rosenbrock(c.x))
+    asked = [c.id for c in opt.ask()]
+    assert asked
+    opt.archive.close()
+    del opt
+
+    opt = tao_opt.TAOptimizer([(-2, 2), (-2, 2)], **kw)
+    assert [c.id for c in opt.pending] == asked
+    for i in asked:
+        opt.tell(i, rosenbrock(opt.archive.record(i).x))
+    assert opt.pending == []
+    again = opt.ask()
+    assert again and not {c.id for c in again} & set(asked)
+    for c in again:
+        opt.tell(c, rosenbrock(c.x))
+    for _ in range(600):  # the run goes on to its end
+        if opt.stop():
+            break
+        for c in opt.ask():
+            opt.tell(c, rosenbrock(c.x))
+    assert opt.stop() and opt.n_evaluations <= 600
+
+
+def test_a_duplicate_tolerance_too_wide_for_the_ascents_skips_the_test_instead_of_raising():
+    """Found by fuzzing: with duplicate_tol = 0.15 the ascents' shortest step (10 tolerances) exceeds the box's
+    diagonal; building the test raised "step must be ..." from stop(), naming an argument nobody gave."""
+    result = tao_opt.minimize(rosenbrock, [(-2, 2), (-2, 2)], max_evaluations=400, seed=1, population_size=20,
+                              duplicate_tol=0.15)
+    assert result.nfev <= 400
+    assert not any(r.rule == AGREE_RULE for r in result.stop_reasons)

@@ -325,7 +325,9 @@ class TAOptimizer:
     @property
     def pending(self) -> list[Candidate]:
         """Candidates handed out by :meth:`ask` that wait for a result (every phase)."""
-        records = (self.archive.record(i) for i in sorted(self._open | self._strategy.waiting() | self._pipe.handed))
+        records = (
+            self.archive.record(i) for i in sorted(self._open | self._strategy.waiting() | self._pipe.outstanding())
+        )
         return [_candidate(r) for r in records if r.ask_time is not None and r.status == "pending"]
 
     @property
