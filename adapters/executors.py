@@ -131,7 +131,8 @@ class ExecutorHandle:
         executor is left as it is. Any other broken user executor is reported.
 
         Raises:
-            RuntimeError: a user's executor other than a process pool is broken.
+            RuntimeError: a user's executor other than a process pool is broken, or it
+                refused the task with a RuntimeError (e.g. it was shut down).
         """
         try:
             return self.executor.submit(fn, *args)
@@ -154,6 +155,13 @@ class ExecutorHandle:
                 return self.executor.submit(fn, *args)
             self.rebuild()
             return self.executor.submit(fn, *args)
+        except RuntimeError as exc:  # after BrokenExecutor (a RuntimeError too): "cannot schedule ... after shutdown"
+            if self.owned:
+                raise
+            raise RuntimeError(
+                f"the executor {self.executor!r} refused an evaluation ({type(exc).__name__}: {exc}); was it shut "
+                "down while the run used it? The candidates not told stay pending: resume with a working executor"
+            ) from exc
 
     def rebuild(self) -> None:
         """Replace an owned, broken pool by a fresh one."""

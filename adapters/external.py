@@ -23,6 +23,7 @@ the first evaluation, where they default to ``x0, x1, ...``).
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import math
@@ -30,6 +31,7 @@ import os
 import re
 import shutil
 import signal
+import stat
 import subprocess
 import threading
 import time
@@ -41,7 +43,7 @@ from typing import Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from tao_opt.evaluation import EvalResult, as_objective_value
+from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE, EvalResult, as_objective_value
 from tao_opt.validation import check_int, is_plain_number
 
 from .evaluators import BaseEvaluator
@@ -359,20 +361,26 @@ class SubprocessEvaluator(BaseEvaluator):
             text, n_read, size = _read_output(source, self.output_tail, last_line_only=self.parser is parse_float)
         except FileNotFoundError:
             return EvalResult.failed(_with_tail(f"solver wrote no {label}", run.stderr_tail), elapsed)
-        except OSError as exc:  # the solver made it a folder, or replaced its working directory
+        except OSError as exc:  # a folder or a named pipe in its place, or the working directory replaced
             reason = f"cannot read the {label}: {exc.strerror or exc}"
             return EvalResult.failed(_with_tail(reason, run.stderr_tail), elapsed)
         try:
-            value = as_objective_value(self.parser(text))
+            raw = self.parser(text)
+            value = as_objective_value(raw)
         except Exception as exc:  # the parser is user code
             reason = f"could not parse the objective from {label}: {type(exc).__name__}: {exc}"
             if n_read < size and self.output_tail is not None and n_read >= self.output_tail:
                 reason += f" (only its last {n_read} of {size} bytes were read: output_tail={self.output_tail})"
             return EvalResult.failed(_with_tail(reason, run.stderr_tail), elapsed)
         if value is None:
-            return EvalResult.failed(
-                _with_tail(f"the objective read from {label} is not finite", run.stderr_tail), elapsed
-            )
+            if raw is not None and np.isfinite(np.asarray(raw, dtype=float)).all():  # a real number: too large
+                reason = (
+                    f"the objective read from {label}, {raw!r}, is beyond the largest magnitude accepted "
+                    f"({MAX_OBJECTIVE_MAGNITUDE:g}: the analysis squares values)"
+                )
+            else:
+                reason = f"the objective read from {label} is not finite"
+            return EvalResult.failed(_with_tail(reason, run.stderr_tail), elapsed)
         return EvalResult(value, None, elapsed)
 
 
@@ -385,8 +393,26 @@ TOKEN_VARIABLE = "TAO_OPT_SOLVER_TOKEN"
 
 def _read_output(path: Path, limit: int | None, *, last_line_only: bool) -> tuple[str, int, int]:
     """The output's text, or only its last ``limit`` bytes; ``last_line_only``: back to the last
-    non-empty line. Returns the text, the bytes read and the file's size."""
-    with open(path, "rb") as f:
+    non-empty line. Returns the text, the bytes read and the file's size.
+
+    Raises:
+        OSError: ``path`` cannot be opened, or is not a regular file (a folder, a named pipe,
+            a device, a socket: a solver may leave one there, and reading a pipe would block
+            for good, whatever the timeout).
+    """
+    # O_NONBLOCK: opening a named pipe does not wait for a writer; it is refused by the check below
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    try:
+        mode = os.fstat(fd).st_mode
+    except BaseException:
+        os.close(fd)
+        raise
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        if stat.S_ISDIR(mode):
+            raise IsADirectoryError(errno.EISDIR, os.strerror(errno.EISDIR), str(path))
+        raise OSError(errno.EINVAL, f"not a regular file but {_file_kind(mode)}", str(path))
+    with os.fdopen(fd, "rb") as f:
         size = f.seek(0, os.SEEK_END)
         cap = size if limit is None else min(size, limit)
         if not last_line_only:
@@ -401,6 +427,18 @@ def _read_output(path: Path, limit: int | None, *, last_line_only: bool) -> tupl
             if take == cap or (stripped and b"\n" in stripped.lstrip()) or (stripped and take == size):
                 return data.decode("utf-8", errors="replace"), take, size
             block *= 4
+
+
+def _file_kind(mode: int) -> str:
+    for test, kind in (
+        (stat.S_ISFIFO, "a named pipe"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return kind
+    return f"a special file (mode {stat.S_IFMT(mode):#o})"
 
 
 @contextmanager

@@ -24,6 +24,10 @@ __all__ = ["run", "RunStats", "RunEvent"]
 
 logger = logging.getLogger("tao_opt.adapters")
 
+#: Seconds between two looks for futures cancelled behind the run's back (``Future.cancel()`` from
+#: another thread, ``shutdown(cancel_futures=True)``): ``concurrent.futures.wait`` never wakes for them.
+_CANCEL_POLL = 0.5
+
 
 @dataclass(frozen=True)
 class RunEvent:
@@ -91,7 +95,8 @@ def run(
     completes. Asynchronous mode: keep ``max_in_flight`` evaluations running, asking for a new
     candidate whenever one is told (with ``TAOptimizer(mode="steady-state")``). Once ``stop()``
     is truthy nothing more is asked and the running evaluations are waited for and told. A
-    candidate whose worker was lost is run again (alone); a loss while it ran alone counts
+    candidate whose worker was lost (or whose future was cancelled behind the run's back) is
+    run again (alone); a loss while it ran alone counts
     against ``retries``, after which it is told as a failure. No candidate is told twice. On KeyboardInterrupt (or any error of the machinery)
     results already computed are told (a serial batch is evaluated before it is told),
     outstanding evaluations are cancelled, told results stay in the archive, running
@@ -117,11 +122,15 @@ def run(
         :class:`RunStats`.
 
     Raises:
-        TypeError: an argument of the wrong kind (the message names it), or an
-            objective that cannot be pickled for a process pool.
+        TypeError: an argument of the wrong kind (the message names it), an
+            objective that cannot be pickled for a process pool, or a future of the
+            executor that holds something other than the task's list of EvalResult
+            (the message names the executor and the type it held).
         ValueError: ``max_in_flight`` or ``retries`` out of range.
         RuntimeError: the optimizer returned no candidate while nothing was running
-            and it did not want to stop (it would wait forever).
+            and it did not want to stop (it would wait forever), or the user's executor
+            refused a (re)submission (e.g. it was shut down, which cancels its queued
+            evaluations; they are run again first).
         KeyboardInterrupt: re-raised after the clean-up above.
     """
     _check_optimizer(optimizer)
@@ -199,7 +208,7 @@ class _Driver:
                     "the optimizer returned no candidate while no evaluation was running and stop() was false; "
                     f"its pending candidates: {[c.id for c in getattr(self.optimizer, 'pending', [])]}"
                 )
-            done, _ = cf.wait(list(self.in_flight), return_when=cf.FIRST_COMPLETED)
+            done = self._wait()
             for future in sorted(done, key=lambda f: self.in_flight[f].ids[0]):  # one order for what completed together
                 self._complete(future)
         self.stats.decision = decision
@@ -212,6 +221,22 @@ class _Driver:
             self.stats.wall_time,
         )
         return self.stats
+
+    def _wait(self) -> set[cf.Future]:
+        """The futures in flight that completed (at least one), cancelled ones included.
+
+        A future cancelled by someone else (``Future.cancel()``, e.g. by
+        ``ThreadPoolExecutor.shutdown(cancel_futures=True)`` in another thread) is CANCELLED but
+        never notified, and ``cf.wait`` does not return for it: the wait is cut in rounds of
+        ``_CANCEL_POLL`` seconds, each looking for such futures.
+        """
+        futures = list(self.in_flight)
+        while True:
+            cancelled = {f for f in futures if f.cancelled()}
+            done, _ = cf.wait(futures, timeout=0 if cancelled else _CANCEL_POLL, return_when=cf.FIRST_COMPLETED)
+            done |= cancelled
+            if done:
+                return done
 
     def abort(self) -> None:
         # results already computed are told first: a serial run evaluates a whole batch before it tells,
@@ -273,6 +298,7 @@ class _Driver:
         except self.handle.lost_errors as exc:
             self._lost(task, exc)
             return
+        _check_results(results, self.handle.executor, self.evaluator)
         if len(results) != len(task.candidates):
             raise RuntimeError(
                 f"evaluator {self.evaluator!r} returned {len(results)} results for {len(task.candidates)} candidates"
@@ -281,7 +307,7 @@ class _Driver:
             self._tell(candidate, result)
 
     def _lost(self, task: _Task, exc: BaseException) -> None:
-        why = f"{type(exc).__name__}: {exc}".strip()
+        why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
         # A broken process pool fails every evaluation running in it, not only the one that killed
         # it. Only a loss while the candidate ran alone (or a loss of its own task, as Dask's
         # KilledWorker) costs it an attempt; the others are run again one at a time, so that a
@@ -322,6 +348,22 @@ class _Driver:
 
 
 # --- validation --------------------------------------------------------------------------------
+
+
+def _check_results(results: Any, executor: Any, evaluator: Evaluator) -> None:
+    """``results``, what a future held, must be the list of EvalResult that ``evaluate_task`` returns."""
+    if isinstance(results, (list, tuple)):
+        wrong = sorted({type(r).__name__ for r in results if not isinstance(r, EvalResult)})
+        if not wrong:
+            return
+        got = f"a {type(results).__name__} holding {', '.join(wrong)}"
+    else:
+        got = f"{type(results).__name__} {results!r:.80}"
+    raise TypeError(
+        f"a future of the executor {executor!r} held {got}, not the list of EvalResult that the task returns "
+        f"(an executor must hand back the task's own return value; the evaluator {evaluator!r} must return "
+        "EvalResult from evaluate and evaluate_batch); the candidates not told stay pending"
+    )
 
 
 def _check_optimizer(optimizer: Any) -> None:

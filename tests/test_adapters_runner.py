@@ -236,3 +236,83 @@ def test_a_lost_worker_costs_only_its_own_candidate(users_pool):
     assert sorted(opt.values) == [0, 1, 2]  # the candidates beside the culprit were evaluated, not failed
     assert list(opt.failures) == [3] and opt.failures[3].startswith("worker lost during evaluation (2 attempts)")
     assert len(opt.tell_order) == 4 and stats.n_told == 4  # nothing left pending
+
+
+def _run_in_a_thread(limit, *args, **kwargs):
+    """``run(*args, **kwargs)`` in a daemon thread: ("returned", stats), ("raised", exc), or None when it hung."""
+    out = []
+
+    def target():
+        try:
+            out.append(("returned", run(*args, **kwargs)))
+        except BaseException as exc:  # noqa: BLE001 (handed to the test)
+            out.append(("raised", exc))
+
+    worker = threading.Thread(target=target, daemon=True)
+    worker.start()
+    worker.join(limit)
+    return out[0] if out else None
+
+
+def test_a_pool_shut_down_with_cancel_futures_behind_the_run_is_a_clear_error_not_a_hang():
+    # shutdown(cancel_futures=True) leaves the queued futures CANCELLED but not notified: cf.wait never woke for them
+    opt = FakeOptimizer(generations=1, size=4)
+    pool = cf.ThreadPoolExecutor(max_workers=1)
+
+    def objective(x):
+        if x[0] < 0.05:  # candidate 0: a clean-up handler shuts the pool down while 1..3 are queued
+            pool.shutdown(wait=False, cancel_futures=True)
+        return 1.0
+
+    outcome = _run_in_a_thread(10, opt, objective, executor=pool)
+    assert outcome is not None, "run() hung on futures cancelled behind its back"
+    kind, exc = outcome
+    assert kind == "raised" and isinstance(exc, RuntimeError)
+    assert "refused an evaluation" in str(exc) and "after shutdown" in str(exc) and "ThreadPoolExecutor" in str(exc)
+    # nothing lost, nothing told twice: the cancelled candidates stay pending
+    assert list(opt.values) == [0] and sorted(c.id for c in opt.pending) == [1, 2, 3]
+
+
+class CancellingExecutor(cf.Executor):
+    """Hands back futures already cancelled (never notified): a custom executor dropping its work."""
+
+    n_workers = 2
+
+    def submit(self, fn, /, *args, **kwargs):
+        future = cf.Future()
+        future.cancel()
+        return future
+
+
+def test_futures_handed_back_cancelled_are_lost_evaluations_not_a_hang():
+    opt = FakeOptimizer(generations=1, size=2)
+    outcome = _run_in_a_thread(10, opt, neg_sum, executor=CancellingExecutor(), retries=1)
+    assert outcome is not None, "run() hung on futures handed back cancelled"
+    kind, stats = outcome
+    assert kind == "returned" and stats.n_told == 2 and stats.n_failed == 2 and stats.n_resubmitted == 2
+    assert sorted(opt.failures) == [0, 1]
+    assert opt.failures[0] == "worker lost during evaluation (2 attempts): CancelledError"
+
+
+class WrongResults(cf.Executor):
+    """Futures holding the bare value, or a list of bare values, instead of the task's list of EvalResult."""
+
+    n_workers = 2
+
+    def __init__(self, as_list):
+        self.as_list = as_list
+
+    def submit(self, fn, /, *args, **kwargs):
+        future = cf.Future()
+        future.set_running_or_notify_cancel()
+        future.set_result([1.0] * len(args[2]) if self.as_list else 1.0)
+        return future
+
+
+@pytest.mark.parametrize("as_list, held", [(False, "held float 1.0"), (True, "held a list holding float")])
+def test_an_executor_whose_futures_hold_the_wrong_thing_is_named(as_list, held):
+    opt = FakeOptimizer(generations=1, size=2)
+    expected = f"a future of the executor .*WrongResults.* {held}, not the list of EvalResult"
+    with pytest.raises(TypeError, match=expected):
+        run(opt, neg_sum, executor=WrongResults(as_list))
+    assert opt.values == {} and opt.failures == {} and sorted(c.id for c in opt.pending) == [0, 1]

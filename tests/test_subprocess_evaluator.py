@@ -5,6 +5,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -304,3 +305,33 @@ def test_a_parse_failure_on_a_cut_output_says_it_was_cut(tmp_path):
                                 output_tail=100)
     reason = short.evaluate(np.array([1.0]), candidate_id=2).failure
     assert "the output is empty" in reason and "only its last" not in reason
+
+
+def _evaluate_in_a_thread(ev, x, limit):
+    """``ev.evaluate(x)`` in a daemon thread: the result, or None when it did not return within ``limit`` s."""
+    out = []
+    worker = threading.Thread(target=lambda: out.append(ev.evaluate(np.array(x), candidate_id=1)), daemon=True)
+    worker.start()
+    worker.join(limit)
+    return out[0] if out else None
+
+
+def test_a_named_pipe_left_as_the_output_fails_its_candidate_instead_of_hanging(tmp_path):
+    # open() of a FIFO waits for a writer, and timeout= covered only the solver: the evaluation hung for good
+    ev = SubprocessEvaluator([sys.executable, "-c", "import os; os.mkfifo('output.txt')"], workdir_root=tmp_path,
+                             timeout=5, kill_grace=1)  # fmt: skip
+    result = _evaluate_in_a_thread(ev, [0.5], 10)
+    if result is None:  # unblock the reader (a writer end) so that the thread ends
+        os.close(os.open(tmp_path / "eval-000001" / "output.txt", os.O_WRONLY | os.O_NONBLOCK))
+    assert result is not None, "evaluate() blocked on the named pipe"
+    assert not result.ok
+    assert "cannot read the output file 'output.txt': not a regular file but a named pipe" in result.failure
+
+
+def test_an_objective_beyond_the_accepted_magnitude_is_said_so_not_called_not_finite(tmp_path):
+    ev = SubprocessEvaluator([sys.executable, "-c", "print(-1.1e150)"], workdir_root=tmp_path, output_file=None)
+    failure = ev.evaluate(np.array([0.5]), candidate_id=1).failure
+    assert "the objective read from stdout, -1.1e+150, is beyond the largest magnitude accepted (1e+150" in failure
+    assert "not finite" not in failure
+    ev = SubprocessEvaluator([sys.executable, "-c", "print(1e150)"], workdir_root=tmp_path, output_file=None)
+    assert ev.evaluate(np.array([0.5]), candidate_id=2).value == 1e150
