@@ -179,7 +179,8 @@ def analyze(
         A :class:`~tao_opt.report.TopologyReport`.
 
     Raises:
-        ValueError: non-numeric, NaN or infinite entries in ``X`` or ``y``, ragged
+        ValueError: non-numeric, NaN or infinite entries in ``X`` or ``y`` (or numbers too
+            large for a float64, such as the int ``10**400``, there or in an option), ragged
             or mismatched shapes, points outside ``bounds``, or a bad option
             (``erm_max_iter`` above 1,000,000 among them); the message names the
             argument and the bad value.
@@ -295,6 +296,8 @@ def _finite_array(value: Any, name: str) -> np.ndarray:
         raise ValueError(f"{name} must be numbers, got booleans")
     try:
         arr = np.asarray(raw, dtype=float)
+    except OverflowError:  # a Python int beyond float64 (10**400)
+        raise ValueError(f"{name} must be finite, got a number too large for a float64") from None
     except (TypeError, ValueError):
         raise ValueError(
             f"{name} must be numeric, got {type(value).__name__} that does not convert to floats"
@@ -490,7 +493,7 @@ def _check_levels(levels: Any) -> int | np.ndarray:
         return int(levels)
     try:
         eps = np.asarray(levels, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"levels must be an integer or a sequence of eps values, got {levels!r}") from None
     if eps.ndim != 1 or not np.isfinite(eps).all() or (eps < 0).any():
         raise ValueError(f"levels as a sequence must hold finite eps values >= 0, got {levels!r}")
@@ -507,15 +510,25 @@ def _check_multiples(multiples: Any) -> tuple[float, ...]:
         raise ValueError(f"noise_multiples must be a sequence of numbers (e.g. (2.0,)), got {multiples!r}")
     try:
         arr = np.asarray(multiples, dtype=float).ravel()
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError(f"noise_multiples must be a sequence of numbers, got {multiples!r}") from None
     if not np.isfinite(arr).all() or (arr <= 0).any():
         raise ValueError(f"noise_multiples must be finite numbers > 0, got {multiples!r}")
     return tuple(dict.fromkeys(float(c) for c in arr))
 
 
+def _finite_real(value: Any) -> bool:
+    """``value`` is a real number (not a bool) that float64 holds as a finite number (10**400 is not)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # a Python int beyond float64
+        return False
+
+
 def _check_nonneg(name: str, value: Any) -> None:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value) or value < 0:
+    if not _finite_real(value) or value < 0:
         raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
 
 
@@ -523,11 +536,11 @@ def _check_erm(step: Any, alpha: Any, beta: Any, max_iter: Any) -> None:
     if step not in STEP_RULES:
         raise ValueError(f"erm_step must be one of {STEP_RULES}, got {step!r}")
     if alpha is not None:
-        ok = isinstance(alpha, numbers.Real) and math.isfinite(alpha) and float(alpha) > 0
+        ok = _finite_real(alpha) and float(alpha) > 0
         if not ok or (step == "normalized" and float(alpha) > 1):
             rng_txt = "in (0, 1]" if step == "normalized" else "> 0"
             raise ValueError(f"erm_alpha must be a number {rng_txt} for erm_step={step!r}, got {alpha!r}")
-    if beta is not None and not (isinstance(beta, numbers.Real) and math.isfinite(beta) and float(beta) > 0):
+    if beta is not None and not (_finite_real(beta) and float(beta) > 0):
         raise ValueError(f"erm_beta must be a finite number > 0, got {beta!r}")
     if not (_is_int(max_iter) and 1 <= max_iter <= MAX_ERM_ITER):
         raise ValueError(f"erm_max_iter must be an integer in [1, {MAX_ERM_ITER}], got {max_iter!r}")

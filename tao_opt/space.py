@@ -54,7 +54,8 @@ class SearchSpace:
 
         Raises:
             ValueError: no parameter, a pair that is not two numbers, a
-                non-finite bound, ``lo >= hi``, a range wider than :func:`max_width`,
+                non-finite bound (or one too large for a float64, such as the int
+                ``10**400``), ``lo >= hi``, a range wider than :func:`max_width`,
                 duplicated names or a number of names that does not match. The
                 message names the parameter.
         """
@@ -127,12 +128,15 @@ class SearchSpace:
         """Return ``x`` as a float array of shape ``(M, N)`` (a single point gives ``M = 1``).
 
         Raises:
-            ValueError: wrong number of coordinates, non-finite coordinates, or
+            ValueError: wrong number of coordinates, non-finite coordinates (or ones too large for a
+                float64, such as the int ``10**400``), or
                 (with ``inside=True``) a coordinate outside its bounds; the
                 message names the parameter.
         """
         try:
             arr = np.asarray(x, dtype=float)
+        except OverflowError:  # a Python int beyond float64 (10**400)
+            raise ValueError(f"{argument} must be finite numbers, got one too large for a float64: {x!r}") from None
         except (TypeError, ValueError):
             raise ValueError(f"{argument} must be numbers of shape (M, {self.dim}), got {x!r}") from None
         if arr.ndim == 1:
@@ -203,6 +207,10 @@ def _parse_pair(name: str, pair: Any) -> tuple[float, float]:
         if any(isinstance(v, (str, bytes, bool, np.bool_)) for v in (lo, hi)):
             raise TypeError  # "0" or True are not bounds, though float() takes them
         lo, hi = float(lo), float(hi)
+    except OverflowError:  # a Python int beyond float64 (10**400)
+        raise ValueError(
+            f"bounds of parameter {name!r} must be finite, got {pair!r} (too large for a float64)"
+        ) from None
     except (TypeError, ValueError):
         raise ValueError(f"bounds of parameter {name!r} must be a pair of numbers (lo, hi), got {pair!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi)):

@@ -99,13 +99,17 @@ def check_number(
     ``maximum`` (strictly between them when ``strict``), or None when ``allow_none``.
 
     Raises:
-        ValueError: anything else (NaN, inf, "1", True, a number out of range), naming ``name``.
+        ValueError: anything else (NaN, inf, "1", True, an int too large for a float64 such as
+            ``10**400``, a number out of range), naming ``name``.
     """
     if value is None and allow_none:
         return None
     ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    ok = ok and bool(np.isfinite(value))
-    number = float(value) if ok else math.nan  # compared as float64: a float32 bound would overflow
+    try:
+        number = float(value) if ok else math.nan  # compared as float64: a float32 bound would overflow
+    except OverflowError:  # a Python int beyond float64 (10**400): refused as not finite
+        ok, number = False, math.nan
+    ok = ok and math.isfinite(number)
     if ok and minimum is not None:
         ok = number > minimum if strict else number >= minimum
     if ok and maximum is not None:
@@ -114,7 +118,7 @@ def check_number(
         bound = "" if minimum is None else f" {'>' if strict else '>='} {minimum:g}"
         bound += "" if maximum is None else f"{' and' if bound else ''} {'<' if strict else '<='} {maximum:g}"
         raise ValueError(f"{name} must be a finite number{bound}{' or None' if allow_none else ''}, got {value!r}")
-    return float(value)
+    return number
 
 
 def check_file_path(path: str | os.PathLike[str], argument: str) -> Path:

@@ -483,3 +483,19 @@ def test_scalar_noise_multiples_is_refused():
     X = np.random.default_rng(0).uniform(0, 1, (10, 2))
     with pytest.raises(ValueError, match="noise_multiples must be a sequence"):
         analyze(X, X[:, 0], noise_multiples=2.0)
+
+
+@pytest.mark.parametrize(
+    "call, match",
+    [
+        (lambda X: analyze(X, [10**400] + [1.0] * 29), "y must be finite, got a number too large"),
+        (lambda X: analyze([[10**400, 1.0]] + X.tolist()[1:], X.sum(1)), "X must be finite, got a number too large"),
+        (lambda X: analyze(X, X.sum(1), noise_level=10**400), "noise_level must be a finite number"),
+        (lambda X: analyze(X, X.sum(1), erm_beta=10**400), "erm_beta must be a finite number"),
+        (lambda X: analyze(X, X.sum(1), levels=[0.0, 10**400]), "levels must be an integer or a sequence"),
+    ],
+)
+def test_ints_too_large_for_a_float_are_value_errors_naming_the_argument(call, match):
+    X = np.random.default_rng(0).uniform(size=(30, 2))
+    with pytest.raises(ValueError, match=match):
+        call(X)

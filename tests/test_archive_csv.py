@@ -305,3 +305,40 @@ def test_csvio_does_not_import_the_archive_class():
     imported |= {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
     assert not any(m and m.startswith("tao_opt.archive.core") for m in imported)
     assert "_insert_records" not in Path(csvio.__file__).read_text()
+
+
+def test_csv_export_of_nul_and_over_long_reasons_and_sources_reads_back(tmp_path):
+    from tao_opt.archive.csvio import MAX_CSV_TEXT
+
+    sp = SearchSpace.from_bounds([(0, 1)], names=["x"])
+    a = Archive(space=sp)
+    ids = a.add_candidates([[0.1], [0.2], [0.3], [0.4]], generation=0)
+    a.mark_asked(ids)
+    a.set_failed(ids[0], "stderr tail:\ncore\x00dump")
+    a.set_failed(ids[1], "RuntimeError: solver log\n" + "residual 1e-3\n" * 12000)  # 156 kB
+    a.add_evaluated([[0.5]], [1.0], source="s" * 200_000)
+    a.to_csv(tmp_path / "t.csv")
+    back = Archive.from_csv(tmp_path / "t.csv", space=sp).records()
+    assert back[0].reason == "stderr tail:\ncore\ufffddump"
+    assert MAX_CSV_TEXT - 10 < len(back[1].reason) <= MAX_CSV_TEXT and back[1].reason.startswith("RuntimeError: solver log\n")
+    assert back[1].reason.endswith(" characters cut in the CSV export]")
+    assert MAX_CSV_TEXT - 10 < len(back[4].source) <= MAX_CSV_TEXT
+
+
+@pytest.mark.parametrize("names", [[" id", "x"], ["value ", "x"], [" a", "a "]])
+def test_to_csv_refuses_names_that_clash_once_stripped(tmp_path, names):
+    a = Archive(space=SearchSpace.from_bounds([(0, 1)] * 2, names=names))
+    with pytest.raises(ValueError, match="cannot write CSV: parameter names"):
+        a.to_csv(tmp_path / "t.csv")
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_19_digit_generation_round_trips_through_csv(tmp_path):
+    sp = SearchSpace.from_bounds([(0, 1)], names=["x"])
+    a = Archive(space=sp)
+    a.add_candidates([[0.1]], generation=2**63 - 1)
+    a.to_csv(tmp_path / "t.csv")
+    assert Archive.from_csv(tmp_path / "t.csv", space=sp).records()[0].generation == 2**63 - 1
+    write(tmp_path / "big.csv", [["x", "value", "generation"], ["0.1", "1", "9" * 19], ["0.2", "2", "1"]])
+    with pytest.raises(ValueError, match="beyond the 64-bit integers"):
+        Archive.from_csv(tmp_path / "big.csv")

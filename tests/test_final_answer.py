@@ -136,3 +136,9 @@ def test_check_int_and_check_number_accept_what_they_should():
     for bad in (0, float("nan"), float("inf"), True, "1"):
         with pytest.raises(ValueError, match="tol must be a finite number > 0"):
             check_number("tol", bad, minimum=0, strict=True)
+
+
+@pytest.mark.parametrize("value", [10**400, -(10**400)])
+def test_check_number_refuses_ints_too_large_for_a_float_naming_the_argument(value):
+    with pytest.raises(ValueError, match=r"noise_level must be a finite number >= 0 or None, got -?10000"):
+        check_number("noise_level", value, minimum=0, allow_none=True)

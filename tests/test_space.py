@@ -59,3 +59,11 @@ def test_dict_round_trip_and_equality():
 def test_names_given_as_one_string_are_refused():
     with pytest.raises(ValueError, match="names must be a sequence of strings.*'ab'"):
         SearchSpace.from_bounds([(0, 1), (0, 1)], names="ab")
+
+
+def test_huge_int_bounds_and_points_are_value_errors_naming_them():
+    with pytest.raises(ValueError, match="bounds of parameter 'x0' must be finite"):
+        SearchSpace.from_bounds([(0, 10**400)])
+    sp = SearchSpace.from_bounds([(0, 1), (0, 1)], names=["a", "b"])
+    with pytest.raises(ValueError, match="pt must be finite numbers, got one too large"):
+        sp.check_points([10**400, 0.1], argument="pt")

@@ -41,6 +41,13 @@ _BOOKKEEPING = frozenset(_HEAD + _TAIL) - {"value"}
 #: A number cell: ASCII digits, optional sign, fraction and exponent (no ``1_0``, no other scripts' digits).
 _INTEGER = re.compile(r"[+-]?[0-9]+")
 _BLANK = " \t"
+#: Longest reason or source written to a cell (the csv module reads fields of at most 131,072 characters);
+#: a longer one is cut and ends with :data:`TRUNCATION_MARKER`.
+MAX_CSV_TEXT = 100_000
+#: Ends a reason or source cut to :data:`MAX_CSV_TEXT` characters (``{n}``: the characters left out).
+TRUNCATION_MARKER = " [... {n} characters cut in the CSV export]"
+#: Longest integer cell (id, generation) read: the 19 digits of an int64, as the archive stores them.
+_MAX_DIGITS = 19
 
 
 def write_csv(path: str | Path, records: Sequence[Record], names: Sequence[str]) -> None:
@@ -52,16 +59,21 @@ def write_csv(path: str | Path, records: Sequence[Record], names: Sequence[str])
     temporary file in the same folder (created with the user's umask) that is
     then renamed, so a crash never leaves half a table.
 
+    What :func:`parse_csv` could not read back is cleaned in reasons and
+    sources: a NUL character becomes U+FFFD, and a text longer than
+    :data:`MAX_CSV_TEXT` (100,000) characters is cut to that length, ending
+    with :data:`TRUNCATION_MARKER`.
+
     Raises:
-        ValueError: a parameter name equals a bookkeeping column name; ``path`` is a
+        ValueError: a parameter name equals a bookkeeping column name, or another parameter name,
+            once outer spaces are stripped (as :func:`parse_csv` reads the header), or holds a NUL
+            character, or is longer than :data:`MAX_CSV_TEXT` characters; ``path`` is a
             folder, names no file, or is not a regular file (a symbolic link is written through).
         FileNotFoundError: the folder of ``path`` does not exist.
     """
     path = check_output_file(path, "path")
     names = [str(n) for n in names]
-    clash = sorted(set(names) & set(_HEAD + _TAIL))
-    if clash:
-        raise ValueError(f"cannot write CSV: parameter names {clash} clash with the bookkeeping columns")
+    _check_names(names)
     if not path.parent.exists():
         raise FileNotFoundError(f"cannot write CSV {str(path)!r}: folder {str(path.parent)!r} does not exist")
     tmp = path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp")
@@ -72,14 +84,47 @@ def write_csv(path: str | Path, records: Sequence[Record], names: Sequence[str])
             writer.writerow([*_HEAD, *names, *_TAIL])
             for r in records:
                 writer.writerow([
-                    r.id, r.generation, r.status, r.source, *(repr(float(v)) for v in r.x),
-                    _cell(r.value), _cell(r.reason), _cell(r.ask_time), _cell(r.tell_time), _cell(r.created_time),
+                    r.id, r.generation, r.status, _text(r.source), *(repr(float(v)) for v in r.x),
+                    _cell(r.value), _text(r.reason), _cell(r.ask_time), _cell(r.tell_time), _cell(r.created_time),
                 ])  # fmt: skip
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
     logger.info("wrote %d records to %s", len(records), path)
+
+
+def _check_names(names: list[str]) -> None:
+    """Refuse parameter names that :func:`parse_csv` would not read back as written."""
+    clash = sorted({n for n in names if n.strip() in _HEAD + _TAIL})
+    if clash:
+        raise ValueError(
+            f"cannot write CSV: parameter names {clash} clash with the bookkeeping columns "
+            f"{list(_HEAD + _TAIL)} (outer spaces are stripped when the table is read)"
+        )
+    stripped = Counter(n.strip() for n in names)
+    repeated = [n for n in names if stripped[n.strip()] > 1]
+    if repeated:
+        raise ValueError(
+            f"cannot write CSV: parameter names {repeated} become the same column once outer spaces are "
+            "stripped (as the table is read)"
+        )
+    bad = [n if len(n) <= 40 else n[:40] + "..." for n in names if "\x00" in n or len(n) > MAX_CSV_TEXT]
+    if bad:
+        raise ValueError(
+            f"cannot write CSV: parameter names {bad} hold a NUL character or are longer than {MAX_CSV_TEXT} characters"
+        )
+
+
+def _text(text: str | None) -> str:
+    """A reason or source as a cell :func:`parse_csv` reads: NUL as U+FFFD, at most MAX_CSV_TEXT characters."""
+    if text is None:
+        return ""
+    text = text.replace("\x00", "\ufffd")
+    if len(text) > MAX_CSV_TEXT:
+        keep = MAX_CSV_TEXT - len(TRUNCATION_MARKER.format(n=len(text)))  # n has at most these digits
+        text = text[:keep] + TRUNCATION_MARKER.format(n=len(text) - keep)
+    return text
 
 
 def _cell(value: float | str | None) -> str:
@@ -175,9 +220,14 @@ class _Table:
         text = self.cell(row, column).strip(_BLANK)
         if not text:
             return default
-        if not _INTEGER.fullmatch(text) or len(text) > 18:
-            raise ValueError(f"{self.where(line, column)}: {text[:40]!r} is not an integer (at most 18 digits)")
-        return int(text)
+        if not _INTEGER.fullmatch(text) or len(text.lstrip("+-")) > _MAX_DIGITS:
+            raise ValueError(
+                f"{self.where(line, column)}: {text[:40]!r} is not an integer (at most {_MAX_DIGITS} digits)"
+            )
+        number = int(text)
+        if not np.iinfo(np.int64).min <= number <= np.iinfo(np.int64).max:
+            raise ValueError(f"{self.where(line, column)}: {text!r} is beyond the 64-bit integers")
+        return number
 
 
 def _is_number(text: str) -> bool:
