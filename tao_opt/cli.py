@@ -418,14 +418,15 @@ def _archive_copy(path: Path) -> Iterator[Any]:
     from tao_opt.archive import Archive
 
     _check_file(path, "archive")
-    if path.stat().st_size == 0 and not path.with_name(path.name + "-wal").exists():
+    real = path.resolve()  # through a symbolic link, the -wal is the one beside the real file
+    wal = real.with_name(real.name + "-wal")
+    if real.stat().st_size == 0 and not wal.exists():
         raise CLIError(f"{str(path)!r} is an empty file, not a tao-opt archive")
     with tempfile.TemporaryDirectory(prefix="tao-opt-report-") as tmp:
         copy = Path(tmp) / "archive.sqlite"
         try:
-            wal = path.with_name(path.name + "-wal")
             mode = "mode=ro" if wal.exists() else "mode=ro&immutable=1"
-            source = sqlite3.connect(f"{path.resolve().as_uri()}?{mode}", uri=True)
+            source = sqlite3.connect(f"{real.as_uri()}?{mode}", uri=True)
             try:
                 target = sqlite3.connect(copy)
                 with target:
@@ -539,6 +540,14 @@ def _same_file(a: Path, b: Path) -> bool:
         return False
 
 
+def _archive_or_companion(out: Path, archive: Path) -> bool:
+    """Whether ``out`` is the archive file or one of its companions (``-wal``, ``-shm``, ``-journal``,
+    ``.lock``), through symbolic or hard links too: writing it would destroy committed records."""
+    from tao_opt.archive import is_archive_file
+
+    return is_archive_file(out, archive)
+
+
 def _write_json(path: Path, document: dict[str, Any]) -> None:
     from tao_opt.report import jsonable
 
@@ -608,6 +617,12 @@ def _finish(
         read = source.get("path")
         if read is not None and _same_file(args.json, Path(read)):
             raise CLIError(f"--json {str(args.json)!r} is the file being read; give another file name", EXIT_USAGE)
+        if read is not None and command == "report" and _archive_or_companion(args.json, Path(read)):
+            raise CLIError(
+                f"--json {str(args.json)!r} is a companion file of the archive being read (its -wal, -shm, "
+                "-journal or .lock); give another file name",
+                EXIT_USAGE,
+            )
         _write_json(args.json, _document(command, source, report, advice, history))
         out += ["", f"JSON written to {args.json}"]
     bar.update(3)
@@ -692,6 +707,12 @@ def _cmd_export(args: argparse.Namespace, bar: Any, out: list[str]) -> int:
         raise CLIError(f"OUT.csv: the folder {str(args.out.parent)!r} does not exist")
     if _same_file(args.out, args.archive):
         raise CLIError("OUT.csv must not be the archive itself", EXIT_USAGE)
+    if _archive_or_companion(args.out, args.archive):
+        raise CLIError(
+            f"OUT.csv {str(args.out)!r} is the archive or one of its companion files (-wal, -shm, -journal, "
+            ".lock); give another file name",
+            EXIT_USAGE,
+        )
     with _archive_copy(args.archive) as archive:
         bar.update(2)
         try:

@@ -176,6 +176,29 @@ def test_to_csv_refuses_clashing_parameter_names(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
+def test_to_csv_refuses_the_archives_own_file_and_its_companions(tmp_path, space):
+    """Fuzz round s39/fuzz2, finding 2: to_csv onto the open archive's file (or its -wal) replaced the database
+    with the CSV, and the run was lost ("file is not a database" on reopening)."""
+    path = tmp_path / "run.sqlite"
+    a = Archive(path, space=space)
+    ids = a.add_candidates([[0.5, 0.0], [0.2, 1.0]], generation=0)
+    a.mark_asked(ids)
+    a.set_value(ids[0], 1.0)
+    (tmp_path / "latest.sqlite").symlink_to(path.name)
+    targets = [path, tmp_path / "latest.sqlite", *(path.with_name(path.name + s) for s in
+                                                   ("-wal", "-shm", "-journal", ".lock"))]
+    for target in targets:
+        with pytest.raises(ValueError, match=r"path '.*%s' is this archive's own file" % target.name):
+            a.to_csv(target)
+    assert not (tmp_path / "run.sqlite-journal").exists()
+    a.set_value(ids[1], 2.0)  # the archive goes on undisturbed
+    a.to_csv(tmp_path / "run.csv")
+    a.close()
+    with Archive(path, read_only=True) as again:
+        assert [r.value for r in again.records()] == [1.0, 2.0]
+    assert [r.value for r in Archive.from_csv(tmp_path / "run.csv").records()] == [1.0, 2.0]
+
+
 finite = st.floats(allow_nan=False, allow_infinity=False)
 # values as tell() takes them: finite, of magnitude at most MAX_OBJECTIVE_MAGNITUDE (1e150)
 usable = st.floats(min_value=-MAX_OBJECTIVE_MAGNITUDE, max_value=MAX_OBJECTIVE_MAGNITUDE)

@@ -99,6 +99,73 @@ def test_a_killed_writer_leaves_a_lock_that_is_reclaimed(tmp_path):
         assert con.execute("SELECT COUNT(*) FROM tao_opt_writer").fetchone()[0] == 0  # released at close
 
 
+def test_a_writer_through_a_symbolic_link_is_refused_while_the_first_is_alive(tmp_path):
+    """Fuzz round s39/fuzz2, finding 7: the lock was named after the link, so a second writer through a link
+    was admitted, took the writer row over, and the live writer's next write failed."""
+    path = tmp_path / "run.sqlite"
+    link = tmp_path / "latest.sqlite"
+    link.symlink_to(path.name)
+    holder = start_holder(path)
+    try:
+        b = Archive(link)
+        with pytest.raises(ArchiveLockedError, match=r"being written by another Archive \(pid %d" % holder.pid):
+            b.set_value(1, 99.0)
+        b.close()
+    finally:
+        holder.stdin.close()
+        assert holder.wait(timeout=60) == 0  # its last write went through
+    with Archive(path) as a:
+        assert [r.value for r in a.records()] == [1.0, 2.0]
+    assert not (tmp_path / "latest.sqlite.lock").exists()
+
+
+def test_a_removed_lock_file_does_not_hand_a_live_writers_file_over(tmp_path):
+    """Fuzz round s39/fuzz2, finding 7: after someone removed the lock file, a second writer took the row of the
+    live writer over (flock on the new lock file succeeded); now the row's live process is checked."""
+    path = tmp_path / "run.sqlite"
+    holder = start_holder(path)
+    try:
+        os.remove(tmp_path / "run.sqlite.lock")
+        b = Archive(path)
+        with pytest.raises(ArchiveLockedError, match=r"being written by pid %d .*lock file .* was removed" % holder.pid):
+            b.set_value(1, 99.0)
+        with pytest.raises(ArchiveLockedError, match=r"pid %d" % holder.pid):  # and again: the lock file is back
+            b.add_candidates([[0.9, 0.9]], 1)
+        b.close()
+    finally:
+        holder.stdin.close()
+        assert holder.wait(timeout=60) == 0  # its last write went through
+    with Archive(path) as a:
+        assert [r.value for r in a.records()] == [1.0, 2.0]
+
+
+def test_a_removed_lock_file_in_one_process_and_after_a_kill(tmp_path):
+    # in one process: the first Archive still holds the row; once it is closed (or dropped), a writer is admitted
+    path = tmp_path / "one.sqlite"
+    first = Archive(path)
+    (rid,) = first.add_candidates([[0.5, 0.5]], 0)
+    os.remove(tmp_path / "one.sqlite.lock")
+    second = Archive(path)
+    with pytest.raises(ArchiveLockedError, match="was removed"):
+        second.set_value(rid, 2.0)
+    second.close()
+    first.set_value(rid, 1.0)
+    del first  # dropped without close(): its row stays, its lock goes with it
+    os.remove(tmp_path / "one.sqlite.lock")
+    with Archive(path) as third:
+        third.add_candidates([[0.1, 0.1]], 1)
+        assert third.record(rid).value == 1.0
+    # a killed writer whose lock file was removed afterwards: its row is reclaimed (its process has ended)
+    path = tmp_path / "killed.sqlite"
+    holder = start_holder(path)
+    os.kill(holder.pid, signal.SIGKILL)
+    holder.wait(timeout=60)
+    os.remove(tmp_path / "killed.sqlite.lock")
+    with Archive(path) as a:
+        a.set_value(1, 3.0)
+        assert a.n_evaluated == 2
+
+
 def test_readers_open_read_only_beside_a_writer(tmp_path):
     path = tmp_path / "read.sqlite"
     holder = start_holder(path)

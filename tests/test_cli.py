@@ -342,6 +342,66 @@ def test_report_of_a_live_run_sees_its_committed_results(tmp_path):
         opt.archive.close()
 
 
+def live_writer(path, n=20):
+    """An open Archive on ``path`` whose ``n`` evaluated records are committed into its ``-wal`` only."""
+    writer = Archive(path)
+    rng = np.random.default_rng(5)
+    X = rng.uniform(-1, 1, size=(n, 2))
+    ids = writer.add_candidates(X, 0)
+    writer.mark_asked(ids)
+    for i, y in zip(ids, two_bumps(X)):
+        writer.set_value(i, float(y))
+    assert (path.parent / (path.name + "-wal")).exists()
+    return writer
+
+
+def test_export_and_json_refuse_the_archives_companion_files(tmp_path, capsys):
+    """Fuzz round s39/fuzz2, finding 1: `export RUN.sqlite RUN.sqlite-wal` (or --json onto it, or the .lock)
+    overwrote the write-ahead log of the run, and its committed records were lost."""
+    path = tmp_path / "run.sqlite"
+    (tmp_path / "latest.sqlite").symlink_to(path.name)
+    writer = live_writer(path)
+    try:
+        wal, lock = path.with_name(path.name + "-wal"), path.with_name(path.name + ".lock")
+        kept = {wal: wal.read_bytes(), lock: lock.read_bytes()}
+        for archive in (path, tmp_path / "latest.sqlite"):
+            for suffix in ("-wal", "-shm", "-journal", ".lock"):
+                target = path.with_name(path.name + suffix)
+                assert main(["export", str(archive), str(target)]) == 2
+                line = one_error_line(capsys.readouterr().err)
+                assert f"OUT.csv {str(target)!r} is the archive or one of its companion files" in line
+            for target in (wal, lock):
+                assert main(["report", str(archive), "--minimize", "--json", str(target)]) == 2
+                line = one_error_line(capsys.readouterr().err)
+                assert f"--json {str(target)!r} is a companion file of the archive" in line
+        assert not path.with_name(path.name + "-journal").exists()
+        assert {p: p.read_bytes() for p in kept} == kept
+        writer.add_candidates([[0.0, 0.0]], 1)  # the writer goes on undisturbed
+    finally:
+        writer.close()
+    with Archive(path, read_only=True) as again:
+        assert (len(again), again.n_evaluated) == (21, 20)
+
+
+def test_export_and_report_through_a_symbolic_link_read_the_wal(tmp_path, capsys):
+    """Fuzz round s39/fuzz2, finding 3: through a link, the -wal was looked for beside the link, not found, and
+    the file read as immutable: the records committed in the real -wal were left out (exit 0)."""
+    path = tmp_path / "run.sqlite"
+    link = tmp_path / "latest.sqlite"
+    link.symlink_to(path.name)
+    writer = live_writer(path)
+    try:
+        out = tmp_path / "via_link.csv"
+        assert main(["export", str(link), str(out)]) == 0, capsys.readouterr().err
+        assert "20 records (20 evaluated" in capsys.readouterr().out
+        assert Archive.from_csv(out).n_evaluated == 20
+        document = tmp_path / "via_link.json"
+        assert main(["report", str(link), "--json", str(document)]) == 0, capsys.readouterr().err
+        assert json.loads(document.read_text())["source"]["evaluated"] == 20
+    finally:
+        writer.close()
+
+
 # ---------------------------------------------------------------------- export, tao-opt's own CSV, --profile
 
 

@@ -17,6 +17,7 @@ from tao_opt.analysis import analyze as _analyze
 from tao_opt.archive.cleaning import IncrementalCleaning
 from tao_opt.archive.csvio import parse_csv, write_csv
 from tao_opt.archive.evaluated import EvaluatedRows
+from tao_opt.archive.locking import is_archive_file
 from tao_opt.archive.record import EVALUATED, FAILED, PENDING, STATUSES, Record
 from tao_opt.archive.storage import MemoryStorage, SQLiteStorage, Storage, loads_stored
 from tao_opt.archive.transaction import Transaction, TransactionLog
@@ -672,7 +673,18 @@ class Archive:
         """Write one row per record; see :func:`tao_opt.archive.csvio.write_csv`.
 
         Parameter names are the space's, or ``x0, x1, ...`` without a space.
+
+        Raises:
+            ValueError: ``path`` is this archive's own file or one of its companions (``-wal``, ``-shm``,
+                ``-journal``, ``.lock``; through links too): replacing it would destroy the run; or as
+                :func:`~tao_opt.archive.csvio.write_csv`.
+            FileNotFoundError: the folder of ``path`` does not exist.
         """
+        if self.path is not None and is_archive_file(path, self.path):
+            raise ValueError(
+                f"path {str(path)!r} is this archive's own file {str(self.path)!r} or one of its companion files; "
+                "give another file name for the CSV"
+            )
         with self._lock:
             names = list(self._space.names) if self._space is not None else [f"x{i}" for i in range(self._dim or 0)]
             write_csv(path, self.records(), names)

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from tao_opt.archive.locking import ArchiveLockedError, WriterIdentity, WriterLock, describe_holder, pid_alive
+from tao_opt.archive.locking import ArchiveLockedError, WriterIdentity, WriterLock, describe_holder, writer_alive
 from tao_opt.archive.record import EVALUATED, STATUSES, Record
 from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE
 
@@ -306,11 +306,24 @@ class SQLiteStorage(Storage):
             self._con.execute(_WRITER_TABLE)
             row = self._con.execute("SELECT pid, host, token, since FROM tao_opt_writer").fetchone()
             if row is not None and row[2] != self._identity.token:
-                pid, host, _, since = row
+                pid, host, token, since = row
                 same_host = host == self._identity.host
-                if not self._lock.available and (not same_host or pid_alive(int(pid))):
+                if not self._lock.available:  # the row guards alone
+                    ended = same_host and not writer_alive(int(pid), token)
+                elif self._lock.previous_token == token:  # its lock was this file's, and is free
+                    ended = True
+                else:  # the lock file was created again (or is a hard link's): is that writer's process gone?
+                    ended = not same_host or not writer_alive(int(pid), token)
+                if not ended:
+                    why = ""
+                    if self._lock.available:
+                        why = (
+                            f" (its lock file {str(self._lock.path)!r} was removed, or this is another hard link "
+                            "to its file)"
+                        )
                     raise ArchiveLockedError(
-                        f"archive {self._name} is being written by {describe_holder(pid, host, since)}"
+                        f"archive {self._name} is being written by {describe_holder(pid, host, since)}{why}; a file "
+                        "has one writer at a time: close the other one, or open this one with read_only=True"
                     )
                 logger.warning(
                     "archive %s: reclaiming the writer row of %s (its lock is free: that writer ended)",
