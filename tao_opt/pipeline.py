@@ -563,9 +563,16 @@ class Pipeline:
             self._reissue = [c for c in self._reissue if c.id != record.id]
 
     def outstanding(self) -> set[int]:
-        """Ids of the candidates of this phase that wait for a result: those handed out in this session and a
-        resumed stage's candidates asked before the resume (not handed out again yet)."""
-        return self.handed | {c.id for c in self._reissue}
+        """Ids of the candidates of this phase that wait for a result: those handed out in this session, a
+        resumed stage's candidates asked before the resume (not handed out again yet) and a confirmation's
+        asked ones."""
+        waiting = self.handed | {c.id for c in self._reissue}
+        if self.confirm is not None:  # a confirmation's candidates asked before a resume
+            archive = self.host.archive
+            waiting |= {
+                i for i in self.confirm["ids"] if archive.record(i).status == "pending" and archive.record(i).ask_time
+            }
+        return waiting
 
     # ------------------------------------------------------------------ the transitions
 

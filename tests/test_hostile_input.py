@@ -506,3 +506,48 @@ def test_a_released_final_reserve_never_leaves_stop_false_with_nothing_to_ask():
         for c in candidates:
             opt.tell(c, f(c.x))
     assert opt.stop() and opt.n_evaluations <= 44
+
+
+def test_pending_lists_a_confirmations_candidates_asked_before_a_resume(tmp_path):
+    """``pending`` holds every phase's waiting candidates after a resume, a confirmation's too (found by review)."""
+
+    def noisy(x, i):
+        return float(np.sum((np.asarray(x) - 0.3) ** 2) + 0.02 * (((i * 2654435761) % 1000) / 1000 - 0.5))
+
+    path = tmp_path / "run.sqlite"
+    kw = dict(max_evaluations=200, seed=1, population_size=20, maximize=False, archive=path)
+    opt = TAOptimizer([(0, 1), (0, 1)], **kw)
+    for _ in range(400):
+        assert not opt.stop(), "the run ended before its confirmation"
+        if opt.phase.value == "confirm":
+            break
+        for c in opt.ask():
+            opt.tell(c, noisy(c.x, c.id))
+    asked = [c.id for c in opt.ask()]
+    assert asked
+    opt.archive.close()
+    del opt
+    opt = TAOptimizer([(0, 1), (0, 1)], **kw)
+    assert sorted(c.id for c in opt.pending) == sorted(asked)
+    for i in asked:
+        opt.tell(i, noisy(opt.archive.record(i).x, i))
+    assert opt.pending == []
+
+
+def test_a_monitor_of_the_users_without_last_advice_runs_to_its_end():
+    """A duck-typed monitor (``diagnose`` only) raised AttributeError when a rule ended the GA phase (found by
+    review)."""
+    from tao_opt.stopping import MaxGenerations
+
+    class Plain:
+        def diagnose(self, X, y, *, space=None, maximize=False, generation=0):
+            return {}
+
+    opt = TAOptimizer([(0, 1)] * 2, population_size=8, seed=1, monitor=Plain(), stop_rules=[MaxGenerations(3)],
+                      max_evaluations=200)
+    for _ in range(50):
+        if opt.stop():
+            break
+        for c in opt.ask():
+            opt.tell(c, float(np.sum(c.x**2)))
+    assert [r.rule for r in opt.stop().reasons] == ["max-generations", "final-answer"]

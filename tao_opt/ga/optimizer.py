@@ -519,7 +519,7 @@ class TAOptimizer:
         """What to do next (a :class:`tao_opt.decisions.Advice`), from the latest analysis.
 
         Uses the monitor's last verdict when there is one (after a resume, the
-        monitor's verdict on the archive, as the run's own phases use it),
+        verdict stored with the last generation's row, as the run's own phases use it),
         otherwise analyses the archive now.
 
         Raises:
@@ -555,11 +555,7 @@ class TAOptimizer:
         if self.archive.n_evaluated == 0:
             raise ValueError("next_stage() needs evaluated points: tell some results first (the archive holds none)")
         report = self.analyze(levels=0, noise_multiples=(getattr(self.monitor, "noise_multiple", 2.0),))
-        advice = (
-            self.recommendation
-            if self.monitor is not None and self.monitor.last_advice is not None
-            else recommend(report)
-        )
+        advice = self.recommendation if getattr(self.monitor, "last_advice", None) is not None else recommend(report)
         if advice.recommendation in (Recommendation.CONTINUE_GA, Recommendation.EXPAND_BOUNDS):
             logger.info("next_stage: no stage to carry out: %s", advice.text)
             return None
@@ -596,7 +592,7 @@ class TAOptimizer:
                 return None
             finally:
                 _restore_monitor(self.monitor, saved)
-            advice = self.monitor.last_advice
+            advice = getattr(self.monitor, "last_advice", None)  # a monitor of the user's may keep none
         if advice is not None and advice.recommendation.value != "continue-ga" and start_points(advice) is None:
             advice = _with_starts(advice, self.archive, self.maximize)
         return advice
