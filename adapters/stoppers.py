@@ -249,19 +249,39 @@ class TopologyStopper:
             ValueError: mis-shaped or non-finite points, points outside ``bounds``,
                 a number of values that differs from the number of points.
             TypeError: a value that is not a real number.
-            Nothing is recorded when an error is raised.
+            Any error of the archive or of the monitor's analysis of a generation the
+            batch completes is re-raised.
+            Nothing is recorded when an error is raised: the whole batch is undone
+            (its records, the history rows of the generations it completed, the
+            counts and the monitor's last verdict), so the batch can be given again.
         """
         points, numbers_, raw = self._check_pairs(X, values)
         rows: list[GenerationDiagnostics] = []
         with self._lock:
-            start = 0
-            while start < len(points):
-                room = len(points) - start if self.batch_size is None else self.batch_size - self._in_generation
-                chunk = slice(start, start + room)
-                self._record(points[chunk], numbers_[chunk], raw[chunk])
-                start += room
-                if self.batch_size is not None and self._in_generation >= self.batch_size:
-                    rows.append(self._complete_generation())
+            saved = (self._n_evaluations, self._in_generation, len(self._history), self._monitor_verdict())
+            try:
+                with self.archive.transaction():  # an exception undoes every write of the batch
+                    start = 0
+                    while start < len(points):
+                        room = len(points) - start if self.batch_size is None else self.batch_size - self._in_generation
+                        chunk = slice(start, start + room)
+                        self._record(points[chunk], numbers_[chunk], raw[chunk])
+                        start += room
+                        if self.batch_size is not None and self._in_generation >= self.batch_size:
+                            rows.append(self._complete_generation())
+            except BaseException:
+                self._n_evaluations, self._in_generation = saved[0], saved[1]
+                del self._history[saved[2] :]
+                for name, value in saved[3].items():
+                    setattr(self.monitor, name, value)
+                if rows:
+                    logger.warning(
+                        "observe_batch: an error undid the whole batch of %d pairs, with the %d generation(s) it "
+                        "had completed",
+                        len(points),
+                        len(rows),
+                    )
+                raise
         return rows
 
     def end_generation(self) -> GenerationDiagnostics | None:
@@ -357,6 +377,12 @@ class TopologyStopper:
             raise ValueError(f"values must hold one value per point: got {len(points)} points and {len(vals)} values")
         return points, [as_objective_value(v, f"values[{i}]") for i, v in enumerate(vals)], vals
 
+    def _monitor_verdict(self) -> dict[str, Any]:
+        """The monitor's verdict of the last generation, as :meth:`observe_batch` restores it after an error
+        (only what the monitor holds itself: a monitor that hands these on to another object keeps its own)."""
+        own = getattr(self.monitor, "__dict__", {})
+        return {name: own[name] for name in _MONITOR_VERDICT if name in own}
+
     def _record(self, points: np.ndarray, values: Sequence[float | None], raw: Sequence[Any]) -> None:
         g = self.generation
         with self.archive.transaction():
@@ -385,6 +411,10 @@ class TopologyStopper:
             row.get("recommendation"),
         )
         return row
+
+
+#: The monitor's attributes that hold the verdict of its last analysis (read by ``recommendation``).
+_MONITOR_VERDICT = ("last_report", "last_facts", "last_advice", "_last_barrier")
 
 
 def _generation_row(
@@ -635,6 +665,8 @@ def _pymoo_class() -> type:
                 "decision": StopDecision(),
                 "iteration": None,
                 "previous": {},
+                "evaluator": None,  # the evaluator whose evaluations are captured
+                "captured": [],  # the individuals it evaluated since the last generation
             }
             self._options = stopper_options
 
@@ -677,17 +709,27 @@ def _pymoo_class() -> type:
             return 1.0 if state["decision"] else 0.0
 
         def _new_evaluations(self, algorithm: Any) -> tuple[np.ndarray, list[float | None]]:
-            # algorithm.off holds the individuals evaluated in this iteration (the
-            # initial population at the first); an algorithm that has none is
-            # fed the members of its population not seen in the previous one, so
-            # that survivors are never fed twice (that would fake repeats).
-            pop = algorithm.off if getattr(algorithm, "off", None) is not None else None
-            if pop is None:
-                current = {id(ind): ind for ind in algorithm.pop}
-                pop = [ind for key, ind in current.items() if key not in self._state["previous"]]
-                self._state["previous"] = current  # kept alive, so no new individual reuses an id
-            if not hasattr(pop, "__len__"):  # one Individual (NelderMead, PatternSearch evaluate one at a time)
-                pop = [pop]
+            # Every evaluation goes through algorithm.evaluator.eval, which pymoo calls
+            # before the first update (the initial population) and then any number of
+            # times per iteration (NelderMead and PatternSearch evaluate one point per
+            # call, several calls per iteration, and algorithm.off holds only the last).
+            # At the first update of an algorithm the initial population is fed
+            # (algorithm.off, or its population) and the evaluator's eval is wrapped;
+            # from then on every individual it evaluates is fed once, at the next update.
+            state = self._state
+            evaluator = getattr(algorithm, "evaluator", None)
+            if evaluator is not None and state["evaluator"] is evaluator:
+                pop: Any = list(state["captured"])
+                state["captured"].clear()  # the list the evaluator's wrapper appends to
+            else:
+                pop = algorithm.off if getattr(algorithm, "off", None) is not None else None
+                if pop is None:
+                    current = {id(ind): ind for ind in algorithm.pop}
+                    pop = [ind for key, ind in current.items() if key not in state["previous"]]
+                    state["previous"] = current  # kept alive, so no new individual reuses an id
+                if not hasattr(pop, "__len__"):  # one Individual
+                    pop = [pop]
+                self._capture(evaluator)
             if len(pop) == 0:
                 return np.zeros((0, int(algorithm.problem.n_var))), []
             X = np.array([ind.X for ind in pop], dtype=float)
@@ -696,17 +738,59 @@ def _pymoo_class() -> type:
             values = [float(f) if ok else None for f, ok in zip(F, feasible)]  # infeasible: counted as failed
             return X, values
 
+        def _capture(self, evaluator: Any) -> None:
+            state = self._state
+            if not callable(getattr(evaluator, "eval", None)):
+                if not state.get("warned"):
+                    state["warned"] = True
+                    logging.getLogger("tao_opt").warning(
+                        "PymooTermination: the algorithm's evaluator %r has no eval method; only algorithm.off "
+                        "is fed, so evaluations made between two generations may be missed",
+                        evaluator,
+                    )
+                return
+            state["captured"] = []
+            evaluator.eval = _CapturingEval(evaluator.eval, evaluator, state["captured"])
+            state["evaluator"] = evaluator
+
     _PYMOO_CLASS = PymooTermination
     return PymooTermination
+
+
+class _CapturingEval:
+    """Stands for a pymoo evaluator's ``eval``: calls it, and appends the individuals it evaluated to ``sink``.
+
+    The individuals evaluated are those pymoo's ``Evaluator.eval`` does not skip: all of them with
+    ``skip_already_evaluated=False``, else those lacking one of ``evaluate_values_of``.
+    """
+
+    def __init__(self, original: Any, evaluator: Any, sink: list[Any]) -> None:
+        self.original, self.evaluator, self.sink = original, evaluator, sink
+
+    def __call__(self, problem: Any, pop: Any, *args: Any, **kwargs: Any) -> Any:
+        options = dict(zip(("skip_already_evaluated", "evaluate_values_of"), args))
+        options.update({k: kwargs[k] for k in ("skip_already_evaluated", "evaluate_values_of") if k in kwargs})
+        skip = options.get("skip_already_evaluated")
+        skip = getattr(self.evaluator, "skip_already_evaluated", True) if skip is None else skip
+        wanted = options.get("evaluate_values_of")
+        wanted = getattr(self.evaluator, "evaluate_values_of", ["F"]) if wanted is None else wanted
+        members = [pop] if not hasattr(pop, "__len__") else list(pop)
+        todo = [ind for ind in members if not skip or not all(e in getattr(ind, "evaluated", ()) for e in wanted)]
+        result = self.original(problem, pop, *args, **kwargs)
+        self.sink.extend(ind for ind in todo if getattr(ind, "F", None) is not None)
+        return result
 
 
 _PYMOO_DOC = """A ``pymoo.core.termination.Termination`` that stops on topology (pymoo minimises).
 
 ``minimize(problem, algorithm, termination=PymooTermination())``. After each
-generation pymoo calls ``update(algorithm)``; the individuals evaluated in it
-(``algorithm.off``, the initial population at the first) are fed to the
-stopper with their single objective ``F``; an infeasible individual (``CV > 0``)
-counts as a failed evaluation. With ``stopper.batch_size`` None each pymoo
+generation pymoo calls ``update(algorithm)``; every individual evaluated since the
+previous call is fed to the stopper once, with its single objective ``F``: the initial
+population at the first call (``algorithm.off``), then each individual that
+``algorithm.evaluator.eval`` evaluated (the hook wraps that method at the first call),
+so algorithms that evaluate several times per generation (NelderMead, PatternSearch
+and the other local searches, which evaluate one point at a time) lose none. An
+infeasible individual (``CV > 0``) counts as a failed evaluation. With ``stopper.batch_size`` None each pymoo
 generation is one topology generation. Combine with a budget through
 ``pymoo.core.termination.TerminateIfAny(PymooTermination(), get_termination("n_eval", 5000))``.
 

@@ -421,8 +421,11 @@ def test_the_pymoo_hook_takes_an_algorithm_that_evaluates_one_individual_at_a_ti
         def _evaluate(self, X, out, *args, **kwargs):
             out["F"] = ((X - 0.3) ** 2).sum(axis=1)
 
-    term = PymooTermination()
-    res = pymoo_minimize(Bowl(), NelderMead(), term, seed=1)
+    from pymoo.core.termination import TerminateIfAny
+    from pymoo.termination import get_termination
+
+    term = PymooTermination()  # every evaluation is fed: a budget ends the run on this noise-free bowl
+    res = pymoo_minimize(Bowl(), NelderMead(), TerminateIfAny(term, get_termination("n_eval", 300)), seed=1)
     assert term.stopper.n_evaluations == res.algorithm.evaluator.n_eval
 
 

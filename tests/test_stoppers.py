@@ -233,6 +233,57 @@ def test_bad_pairs_are_refused_and_nothing_is_recorded():
         free.observe([0.0, 1.0], 1.0)
 
 
+class _FailingOnceMonitor:
+    """A stopper's default monitor whose analysis raises at the ``fail_at``-th call (a bug, out of memory...)."""
+
+    def __init__(self, fail_at: int):
+        from tao_opt.adapters.stoppers import _default_monitor
+
+        self.inner, self.calls, self.fail_at = _default_monitor(), 0, fail_at
+
+    def __getattr__(self, name):
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
+
+    def diagnose(self, *args, **kwargs):
+        self.calls += 1
+        if self.calls == self.fail_at:
+            raise RuntimeError("analysis failed")
+        return self.inner.diagnose(*args, **kwargs)
+
+
+@pytest.mark.parametrize("own_monitor", [True, False])
+def test_a_batch_whose_analysis_fails_is_undone_whole(tmp_path, own_monitor):
+    """observe_batch records nothing when it raises, also when the batch completed generations before the error."""
+    rng = np.random.default_rng(0)
+    X, y = rng.uniform(-1, 1, size=(30, 2)), rng.uniform(size=30)
+    path = tmp_path / "s.sqlite"
+    stopper = TopologyStopper(BOX, batch_size=10, archive=path, monitor=_FailingOnceMonitor(2) if own_monitor else None)
+    if not own_monitor:  # the default monitor, failing at the analysis of the 2nd generation of the batch
+        real, calls = stopper.monitor.diagnose, []
+
+        def diagnose(*args, **kwargs):
+            calls.append(1)
+            if len(calls) == 2:
+                raise RuntimeError("analysis failed")
+            return real(*args, **kwargs)
+
+        stopper.monitor.diagnose = diagnose
+    with pytest.raises(RuntimeError, match="analysis failed"):
+        stopper.observe_batch(X, y)
+    assert len(stopper.archive) == 0 and stopper.n_evaluations == 0 and stopper.n_pending == 0
+    assert stopper.generation == 0 and stopper.history == [] and stopper.archive.history() == []
+    if not own_monitor:
+        assert stopper.monitor.last_advice is None  # the undone generation's verdict is not kept
+    again = TopologyStopper(BOX, batch_size=10, archive=path)
+    assert len(again.archive) == 0 and again.generation == 0  # nothing reached the file either
+    again.archive.close()
+    rows = stopper.observe_batch(X, y)  # the retry records each evaluation once
+    assert len(rows) == 3 and len(stopper.archive) == 30 and stopper.n_evaluations == 30
+    assert [r["n_evaluations"] for r in stopper.history] == [10, 20, 30]
+
+
 def test_recommendation_before_any_generation_analyses_now():
     rng = np.random.default_rng(4)
     X = rng.uniform(-1, 1, (40, 2))
@@ -380,6 +431,38 @@ def test_pymoo_termination_stops_a_ga_before_its_budget():
     assert stopper.generation == stopper.n_evaluations // 20  # one generation per pymoo generation of 20
     X, y = stopper.archive.evaluated_arrays()
     assert len(np.unique(X, axis=0)) == len(X)  # survivors were not fed again
+
+
+@pytest.mark.parametrize("algorithm", ["NelderMead", "PatternSearch"])
+def test_pymoo_termination_feeds_every_evaluation_of_a_local_search(algorithm):
+    """NelderMead and PatternSearch evaluate several times per iteration (algorithm.off holds only the last):
+    every evaluation is fed once, none is lost."""
+    pytest.importorskip("pymoo")
+    import pymoo.algorithms.soo.nonconvex.nelder as nelder
+    import pymoo.algorithms.soo.nonconvex.pattern as pattern
+    from pymoo.core.problem import Problem
+    from pymoo.core.termination import TerminateIfAny
+    from pymoo.optimize import minimize
+    from pymoo.termination import get_termination
+
+    from tao_opt.adapters.stoppers import PymooTermination
+
+    class Wavy(Problem):
+        def __init__(self):
+            super().__init__(n_var=2, n_obj=1, xl=-1.0, xu=1.0)
+            self.seen = []
+
+        def _evaluate(self, X, out, *args, **kwargs):
+            self.seen.extend(map(tuple, X))
+            out["F"] = ((X - 0.3) ** 2).sum(axis=1) + 0.1 * np.sin(20 * X[:, 0])
+
+    cls = getattr(nelder, algorithm, None) or getattr(pattern, algorithm)
+    problem = Wavy()
+    stopper = TopologyStopper(BOX, maximize=False, rule=MaxGenerations(10**6), duplicate_tol=1e-12)  # watch only
+    res = minimize(problem, cls(), TerminateIfAny(PymooTermination(stopper), get_termination("n_eval", 200)), seed=1)
+    assert stopper.n_evaluations == res.algorithm.evaluator.n_eval == len(problem.seen)
+    fed = {tuple(r.x) for r in stopper.archive.records()}
+    assert fed == set(problem.seen)
 
 
 def test_pymoo_termination_reads_bounds_from_the_problem():
