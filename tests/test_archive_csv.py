@@ -177,7 +177,7 @@ def test_to_csv_refuses_clashing_parameter_names(tmp_path):
 
 
 def test_to_csv_refuses_the_archives_own_file_and_its_companions(tmp_path, space):
-    """Fuzz round s39/fuzz2, finding 2: to_csv onto the open archive's file (or its -wal) replaced the database
+    """Found by fuzzing: to_csv onto the open archive's file (or its -wal) replaced the database
     with the CSV, and the run was lost ("file is not a database" on reopening)."""
     path = tmp_path / "run.sqlite"
     a = Archive(path, space=space)

@@ -100,7 +100,7 @@ def test_a_killed_writer_leaves_a_lock_that_is_reclaimed(tmp_path):
 
 
 def test_a_writer_through_a_symbolic_link_is_refused_while_the_first_is_alive(tmp_path):
-    """Fuzz round s39/fuzz2, finding 7: the lock was named after the link, so a second writer through a link
+    """Found by fuzzing: the lock was named after the link, so a second writer through a link
     was admitted, took the writer row over, and the live writer's next write failed."""
     path = tmp_path / "run.sqlite"
     link = tmp_path / "latest.sqlite"
@@ -120,7 +120,7 @@ def test_a_writer_through_a_symbolic_link_is_refused_while_the_first_is_alive(tm
 
 
 def test_a_removed_lock_file_does_not_hand_a_live_writers_file_over(tmp_path):
-    """Fuzz round s39/fuzz2, finding 7: after someone removed the lock file, a second writer took the row of the
+    """Found by fuzzing: after someone removed the lock file, a second writer took the row of the
     live writer over (flock on the new lock file succeeded); now the row's live process is checked."""
     path = tmp_path / "run.sqlite"
     holder = start_holder(path)

@@ -356,7 +356,7 @@ def live_writer(path, n=20):
 
 
 def test_export_and_json_refuse_the_archives_companion_files(tmp_path, capsys):
-    """Fuzz round s39/fuzz2, finding 1: `export RUN.sqlite RUN.sqlite-wal` (or --json onto it, or the .lock)
+    """Found by fuzzing: `export RUN.sqlite RUN.sqlite-wal` (or --json onto it, or the .lock)
     overwrote the write-ahead log of the run, and its committed records were lost."""
     path = tmp_path / "run.sqlite"
     (tmp_path / "latest.sqlite").symlink_to(path.name)
@@ -384,7 +384,7 @@ def test_export_and_json_refuse_the_archives_companion_files(tmp_path, capsys):
 
 
 def test_export_and_report_through_a_symbolic_link_read_the_wal(tmp_path, capsys):
-    """Fuzz round s39/fuzz2, finding 3: through a link, the -wal was looked for beside the link, not found, and
+    """Found by fuzzing: through a link, the -wal was looked for beside the link, not found, and
     the file read as immutable: the records committed in the real -wal were left out (exit 0)."""
     path = tmp_path / "run.sqlite"
     link = tmp_path / "latest.sqlite"
