@@ -619,10 +619,18 @@ def _check_relative(name: str, argument: str) -> str:
     return name
 
 
+def _finite(value: float) -> bool:
+    """A finite number that float64 holds (an int beyond it, such as ``10**400``, is not)."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def _check_positive(value: float | None, argument: str, *, allow_none: bool = False) -> float | None:
     if value is None and allow_none:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not _finite(value) or value <= 0:
         raise ValueError(
             f"{argument} must be a positive number of seconds{' or None' if allow_none else ''}, got {value!r}"
         )
@@ -630,6 +638,6 @@ def _check_positive(value: float | None, argument: str, *, allow_none: bool = Fa
 
 
 def _check_non_negative(value: float, argument: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not _finite(value) or value < 0:
         raise ValueError(f"{argument} must be a non-negative number of seconds, got {value!r}")
     return float(value)

@@ -554,3 +554,15 @@ def test_a_monitor_of_the_users_without_last_advice_runs_to_its_end():
         for c in opt.ask():
             opt.tell(c, float(np.sum(c.x**2)))
     assert [r.rule for r in opt.stop().reasons] == ["max-generations", "final-answer"]
+
+
+def test_ints_beyond_float64_are_value_errors_naming_the_archive_and_solver_arguments(tmp_path):
+    """``10**400`` raised a bare OverflowError from ``Archive(duplicate_tol=)`` and the solver wrapper's times
+    (found by fuzzing)."""
+    from tao_opt.adapters.external import SubprocessEvaluator
+
+    with pytest.raises(ValueError, match="duplicate_tol must be a finite number"):
+        Archive(duplicate_tol=10**400)
+    for argument in ("timeout", "kill_grace"):
+        with pytest.raises(ValueError, match=f"{argument} must be a"):
+            SubprocessEvaluator([sys.executable, "-c", "print(1)"], workdir_root=tmp_path, **{argument: 10**400})

@@ -82,7 +82,7 @@ class Archive:
     ) -> None:
         try:
             tol = float(duplicate_tol)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):  # OverflowError: an int beyond float64 (10**400)
             raise ValueError(f"duplicate_tol must be a finite number >= 0, got {duplicate_tol!r}") from None
         if isinstance(duplicate_tol, bool) or not (math.isfinite(tol) and tol >= 0):
             raise ValueError(f"duplicate_tol must be a finite number >= 0, got {duplicate_tol!r}")
