@@ -26,7 +26,6 @@ from __future__ import annotations
 import errno
 import json
 import logging
-import math
 import os
 import re
 import shutil
@@ -44,7 +43,7 @@ from typing import Callable, Iterator, Mapping, Sequence
 import numpy as np
 
 from tao_opt.evaluation import MAX_OBJECTIVE_MAGNITUDE, EvalResult, as_objective_value
-from tao_opt.validation import check_int, is_plain_number
+from tao_opt.validation import check_int, is_finite_float, is_plain_number
 
 from .evaluators import BaseEvaluator
 
@@ -619,18 +618,10 @@ def _check_relative(name: str, argument: str) -> str:
     return name
 
 
-def _finite(value: float) -> bool:
-    """A finite number that float64 holds (an int beyond it, such as ``10**400``, is not)."""
-    try:
-        return math.isfinite(value)
-    except OverflowError:
-        return False
-
-
 def _check_positive(value: float | None, argument: str, *, allow_none: bool = False) -> float | None:
     if value is None and allow_none:
         return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not _finite(value) or value <= 0:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not is_finite_float(value) or value <= 0:
         raise ValueError(
             f"{argument} must be a positive number of seconds{' or None' if allow_none else ''}, got {value!r}"
         )
@@ -638,6 +629,6 @@ def _check_positive(value: float | None, argument: str, *, allow_none: bool = Fa
 
 
 def _check_non_negative(value: float, argument: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not _finite(value) or value < 0:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not is_finite_float(value) or value < 0:
         raise ValueError(f"{argument} must be a non-negative number of seconds, got {value!r}")
     return float(value)

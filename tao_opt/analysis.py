@@ -41,6 +41,7 @@ from tao_opt.topology.noise import (
     repeat_noise,
 )
 from tao_opt.topology.persistence import PersistenceDiagram, default_graph_k, knn_graph_edges, superlevel_persistence
+from tao_opt.validation import is_finite_float
 
 __all__ = ["analyze", "TooFewDistinctPoints", "DEFAULT_TIE_TOL", "DEFAULT_LEVELS", "BOUND_TOL"]
 
@@ -519,12 +520,7 @@ def _check_multiples(multiples: Any) -> tuple[float, ...]:
 
 def _finite_real(value: Any) -> bool:
     """``value`` is a real number (not a bool) that float64 holds as a finite number (10**400 is not)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:  # a Python int beyond float64
-        return False
+    return not isinstance(value, bool) and isinstance(value, numbers.Real) and is_finite_float(value)
 
 
 def _check_nonneg(name: str, value: Any) -> None:

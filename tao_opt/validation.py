@@ -19,6 +19,7 @@ __all__ = [
     "check_noise_level",
     "check_file_path",
     "check_output_file",
+    "is_finite_float",
     "is_plain_number",
 ]
 
@@ -154,6 +155,15 @@ def check_output_file(path: str | os.PathLike[str], argument: str) -> Path:
 
 #: A plain decimal number as text: ASCII digits, optional sign, point and exponent, or inf/nan.
 _NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|[+-]?(?:inf|infinity|nan)", re.I)
+
+
+def is_finite_float(value: Any) -> bool:
+    """Whether the real number ``value`` is finite as a float64: NaN, infinities and ints beyond float64 (such
+    as ``10**400``, for which ``math.isfinite`` raises OverflowError) are not."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
 
 
 def is_plain_number(text: str) -> bool:
