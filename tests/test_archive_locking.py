@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sqlite3
@@ -35,6 +36,20 @@ def start_holder(path):
                             text=True)
     assert proc.stdout.readline().strip() == "ready"
     return proc
+
+
+@contextlib.contextmanager
+def live_writer(path):
+    """A writer process holding ``path`` while the block runs; then its last write goes through and the
+    archive holds its two values."""
+    holder = start_holder(path)
+    try:
+        yield holder
+    finally:
+        holder.stdin.close()
+        assert holder.wait(timeout=60) == 0  # its last write went through
+    with Archive(path) as a:
+        assert [r.value for r in a.records()] == [1.0, 2.0]
 
 
 def test_two_archives_on_one_file_in_one_process(tmp_path):
@@ -71,8 +86,7 @@ def test_two_optimizers_on_one_file_refuse_a_double_tell(tmp_path):
 def test_a_second_process_cannot_write_while_the_first_holds_the_file(tmp_path):
     """Item 10: process B resuming the file of a live process A gets an error, and A's results stay."""
     path = tmp_path / "shared.sqlite"
-    holder = start_holder(path)
-    try:
+    with live_writer(path) as holder:
         b = Archive(path)
         assert b.n_evaluated == 1
         with pytest.raises(ArchiveLockedError, match=r"pid %d" % holder.pid):
@@ -80,11 +94,6 @@ def test_a_second_process_cannot_write_while_the_first_holds_the_file(tmp_path):
         with pytest.raises(ArchiveLockedError):
             b.add_candidates([[0.9, 0.9]], 1)
         b.close()
-    finally:
-        holder.stdin.close()
-        assert holder.wait(timeout=60) == 0
-    with Archive(path) as a:
-        assert [r.value for r in a.records()] == [1.0, 2.0]
 
 
 def test_a_killed_writer_leaves_a_lock_that_is_reclaimed(tmp_path):
@@ -105,17 +114,11 @@ def test_a_writer_through_a_symbolic_link_is_refused_while_the_first_is_alive(tm
     path = tmp_path / "run.sqlite"
     link = tmp_path / "latest.sqlite"
     link.symlink_to(path.name)
-    holder = start_holder(path)
-    try:
+    with live_writer(path) as holder:
         b = Archive(link)
         with pytest.raises(ArchiveLockedError, match=r"being written by another Archive \(pid %d" % holder.pid):
             b.set_value(1, 99.0)
         b.close()
-    finally:
-        holder.stdin.close()
-        assert holder.wait(timeout=60) == 0  # its last write went through
-    with Archive(path) as a:
-        assert [r.value for r in a.records()] == [1.0, 2.0]
     assert not (tmp_path / "latest.sqlite.lock").exists()
 
 
@@ -123,8 +126,7 @@ def test_a_removed_lock_file_does_not_hand_a_live_writers_file_over(tmp_path):
     """Found by fuzzing: after someone removed the lock file, a second writer took the row of the
     live writer over (flock on the new lock file succeeded); now the row's live process is checked."""
     path = tmp_path / "run.sqlite"
-    holder = start_holder(path)
-    try:
+    with live_writer(path) as holder:
         os.remove(tmp_path / "run.sqlite.lock")
         b = Archive(path)
         with pytest.raises(ArchiveLockedError, match=r"being written by pid %d .*lock file .* was removed" % holder.pid):
@@ -132,11 +134,6 @@ def test_a_removed_lock_file_does_not_hand_a_live_writers_file_over(tmp_path):
         with pytest.raises(ArchiveLockedError, match=r"pid %d" % holder.pid):  # and again: the lock file is back
             b.add_candidates([[0.9, 0.9]], 1)
         b.close()
-    finally:
-        holder.stdin.close()
-        assert holder.wait(timeout=60) == 0  # its last write went through
-    with Archive(path) as a:
-        assert [r.value for r in a.records()] == [1.0, 2.0]
 
 
 def test_a_removed_lock_file_in_one_process_and_after_a_kill(tmp_path):
